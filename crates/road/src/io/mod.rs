@@ -1,0 +1,143 @@
+//! Road file readers and writers.
+//!
+//! | format | reader | notes |
+//! |---|---|---|
+//! | road CSV `time_s,distance_m,elevation_m`, `distance_m,elevation_m`, `time_s,elevation_m` | [`read_road_csv`] | the last needs a speed |
+//! | two-column text (distance, elevation), whitespace or comma separated, `#` comments | [`text::read_two_column`] | the real profile in `shared/data/roads/` |
+//! | ERD (UMTRI RoadRuf / ProVAL), text data | [`erd::read_erd`] | binary `.bin` data is rejected |
+//! | OpenCRG, LRFI / LDFI text and KRBI / KDBI binary | [`crg::read_crg`] | a long section by lateral offset |
+//!
+//! [`import`] picks the reader from the file's content.
+
+pub mod crg;
+pub mod erd;
+pub mod table;
+pub mod text;
+
+use crate::{Profile, RoadError, TimedRoad};
+use std::path::Path;
+pub use table::{Table, read_table};
+
+/// A road read from a file: the profile, and the time column when the file had one.
+#[derive(Debug, Clone)]
+pub struct RoadFile {
+    /// The profile in distance.
+    pub profile: Profile,
+    /// Time of each sample, s, when the file gave it.
+    pub time_s: Option<Vec<f64>>,
+}
+
+/// Reads a road CSV in any of its three forms. `speed_mps` is required for `time_s,elevation_m`.
+///
+/// # Errors
+/// Unreadable file, missing columns, non-numeric or non-finite cells, distance or time not
+/// strictly increasing, a time-only file without a speed; each names the file and line.
+pub fn read_road_csv(path: &Path, speed_mps: Option<f64>) -> Result<RoadFile, RoadError> {
+    let table = read_table(path)?;
+    let name = path.display().to_string();
+    let elevation = table.column("elevation_m").ok_or_else(|| {
+        RoadError::file(&name, Some(1), format!("no elevation_m column (found: {}): a road CSV has time_s,distance_m,elevation_m, distance_m,elevation_m or time_s,elevation_m", table.headers.join(",")))
+    })?;
+    let time = table.column("time_s");
+    let distance = match (table.column("distance_m"), time) {
+        (Some(d), _) => d.to_vec(),
+        (None, Some(t)) => {
+            let speed = speed_mps.ok_or_else(|| RoadError::file(&name, Some(1), "the file has time_s but no distance_m: give --speed-mps"))?;
+            crate::check_positive("speed_mps", speed)?;
+            t.iter().map(|v| (v - t[0]) * speed).collect()
+        }
+        (None, None) => return Err(RoadError::file(&name, Some(1), "no distance_m or time_s column: a road CSV has time_s,distance_m,elevation_m")),
+    };
+    if let Some(t) = time {
+        table.check_strictly_increasing("time_s", t)?;
+    }
+    table.check_strictly_increasing("distance_m", &distance)?;
+    let profile = Profile::new(distance, elevation.to_vec()).map_err(|e| RoadError::file(&name, None, e.to_string()))?;
+    Ok(RoadFile { profile, time_s: time.map(|t| t.to_vec()) })
+}
+
+/// Writes a road CSV `time_s,distance_m,elevation_m` atomically (temporary file, then rename).
+///
+/// # Errors
+/// I/O failures.
+pub fn write_road_csv(path: &Path, road: &TimedRoad) -> Result<(), RoadError> {
+    let mut out = String::with_capacity(road.time_s.len() * 48);
+    out.push_str("time_s,distance_m,elevation_m\n");
+    for ((t, d), z) in road.time_s.iter().zip(&road.distance_m).zip(&road.elevation_m) {
+        out.push_str(&format!("{t:.9},{d:.9},{z:.12e}\n"));
+    }
+    write_atomic(path, out.as_bytes())
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so a
+/// failure never leaves a half-written file.
+///
+/// # Errors
+/// I/O failures, naming the path.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RoadError> {
+    use std::io::Write;
+    let name = path.display().to_string();
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let fail = |e: std::io::Error| RoadError::file(&name, None, format!("cannot write: {e}"));
+    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(fail)?;
+    tmp.write_all(bytes).map_err(fail)?;
+    tmp.persist(path).map_err(|e| fail(e.error))?;
+    Ok(())
+}
+
+/// Which reader a file needs, from its content.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// OpenCRG.
+    Crg,
+    /// ERD.
+    Erd,
+    /// CSV with a header row.
+    RoadCsv,
+    /// Two numeric columns.
+    TwoColumn,
+}
+
+/// Detects the format from the first bytes of the file.
+///
+/// # Errors
+/// Unreadable or empty file.
+pub fn detect(path: &Path) -> Result<Format, RoadError> {
+    let name = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| RoadError::file(&name, None, format!("cannot read: {e}")))?;
+    let head = String::from_utf8_lossy(&bytes[..bytes.len().min(4096)]).to_string();
+    let first = head.lines().map(str::trim).find(|l| !l.is_empty()).ok_or_else(|| RoadError::file(&name, Some(1), "the file is empty"))?;
+    if head.contains("$ROAD_CRG") || first.starts_with("$CT") || first.starts_with('$') {
+        Ok(Format::Crg)
+    } else if first.to_ascii_uppercase().starts_with("ERDFILE") {
+        Ok(Format::Erd)
+    } else if first.chars().any(|c| c.is_ascii_alphabetic() && c != 'e' && c != 'E') {
+        Ok(Format::RoadCsv)
+    } else {
+        Ok(Format::TwoColumn)
+    }
+}
+
+/// Options of [`import`].
+#[derive(Debug, Clone, Default)]
+pub struct ImportOptions {
+    /// Speed for time-only CSV files, m/s.
+    pub speed_mps: Option<f64>,
+    /// Lateral offset of the OpenCRG long section, m (default 0, the reference line).
+    pub lateral_m: Option<f64>,
+    /// ERD channel, 1-based (default 1).
+    pub channel: Option<usize>,
+}
+
+/// Reads any supported road file.
+///
+/// # Errors
+/// As the chosen reader.
+pub fn import(path: &Path, options: &ImportOptions) -> Result<Profile, RoadError> {
+    match detect(path)? {
+        Format::Crg => crg::read_crg(path, options.lateral_m.unwrap_or(0.0)),
+        Format::Erd => erd::read_erd(path, options.channel.unwrap_or(1)),
+        Format::RoadCsv => Ok(read_road_csv(path, options.speed_mps)?.profile),
+        Format::TwoColumn => text::read_two_column(path),
+    }
+}
