@@ -1,0 +1,396 @@
+//! The linear recovery system of thesis eq. 4.9.
+//!
+//! A model `x' = A x + B u`, `y = C x + D u` runs with the recovered road `u` as its input;
+//! the controller `u' = -G u + H (r - y)` (eqs. 4.5-4.7) drives it with the measured
+//! accelerations `r`. Combined state `x' = [x; u]` (eq. 4.8):
+//!
+//! ```text
+//! A' = [[A, B], [-H C, -G I - H D]],   B' = [[0], [H]],   C' = [0, I]   (eq. 4.9)
+//! ```
+//!
+//! `G` (1/s) is a scalar times the identity (the thesis's convergence gain, one per road
+//! input), `H` (1/s) maps sensor errors (m/s^2) to road rates (m/s): roads x sensors.
+//!
+//! Recovery from sampled accelerations discretises eq. 4.9 exactly for the chosen hold
+//! ([`crate::discretize`]). The combined system is extremely stiff (with the thesis gains a
+//! real pole sits at `-G - H D = -3.2e9 rad/s`), which exact discretisation takes in its stride:
+//! the per-sample work is two small matrix-vector products, whatever the stiffness.
+
+use crate::discretize::{Discrete, discretize};
+use crate::{Complex, LinearError, StateSpace, VehicleModel, check_positive};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use roadrec_signal::Hold;
+
+/// Controller gains of eq. 4.6.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Gains {
+    /// `G`, 1/s: convergence (leak) rate of every road input.
+    pub g_per_s: f64,
+    /// `H`, 1/s: roads x sensors.
+    pub h_per_s: DMatrix<f64>,
+}
+
+/// The thesis's quarter-car gains (section 5.1 and 6.2.1): `G = 2`, `H = [8.998e6, 1.075e6]`.
+pub const THESIS_G_PER_S: f64 = 2.0;
+/// The thesis's quarter-car `H` (body, wheel), 1/s.
+pub const THESIS_H_PER_S: [f64; 2] = [8.998e6, 1.075e6];
+
+impl Gains {
+    /// The thesis's quarter-car gains.
+    pub fn thesis_quarter_car() -> Self {
+        Gains { g_per_s: THESIS_G_PER_S, h_per_s: DMatrix::from_row_slice(1, 2, &THESIS_H_PER_S) }
+    }
+
+    /// Per-corner gains for any model: road `i` is driven by corner `i`'s body-point and wheel
+    /// errors with `[h_body, h_wheel]`, as in the quarter car.
+    pub fn per_corner(model: &VehicleModel, g_per_s: f64, h_body_wheel: [f64; 2]) -> Self {
+        let corners = model.corners.len();
+        let mut h = DMatrix::zeros(model.roads(), model.outputs());
+        for i in 0..corners {
+            h[(i, i)] = h_body_wheel[0];
+            h[(i, corners + i)] = h_body_wheel[1];
+        }
+        Gains { g_per_s, h_per_s: h }
+    }
+
+    /// Gains from a flat list: two values `[h_body, h_wheel]` per corner, or the full
+    /// roads x sensors matrix row by row.
+    ///
+    /// # Errors
+    /// A list of another length, non-finite values, `G` not positive.
+    pub fn from_list(model: &VehicleModel, g_per_s: f64, h: &[f64]) -> Result<Self, LinearError> {
+        check_positive("g_per_s", g_per_s)?;
+        if let Some(bad) = h.iter().find(|v| !v.is_finite()) {
+            return Err(LinearError::InvalidParameter { name: "h_per_s".into(), value: *bad, expected: "finite numbers" });
+        }
+        if h.len() == 2 {
+            Ok(Gains::per_corner(model, g_per_s, [h[0], h[1]]))
+        } else if h.len() == model.roads() * model.outputs() {
+            Ok(Gains { g_per_s, h_per_s: DMatrix::from_row_slice(model.roads(), model.outputs(), h) })
+        } else {
+            Err(LinearError::Dimension(format!(
+                "{} H values: give 2 (body, wheel, applied at every corner) or {} x {} = {} (roads x sensors, row by row)",
+                h.len(),
+                model.roads(),
+                model.outputs(),
+                model.roads() * model.outputs()
+            )))
+        }
+    }
+}
+
+/// The combined system of eq. 4.9.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecoverySystem {
+    /// `A'`, (n + m) x (n + m).
+    pub a: DMatrix<f64>,
+    /// `B'`, (n + m) x l.
+    pub b: DMatrix<f64>,
+    /// Model states `n`.
+    pub model_states: usize,
+    /// Road inputs `m`.
+    pub roads: usize,
+    /// Sensors `l`.
+    pub sensors: usize,
+}
+
+impl RecoverySystem {
+    /// Builds eq. 4.9 from the recovery model's state space and the gains.
+    ///
+    /// # Errors
+    /// `H` of the wrong shape.
+    pub fn new(model: &StateSpace, gains: &Gains) -> Result<Self, LinearError> {
+        let (n, m, l) = (model.states(), model.inputs(), model.outputs());
+        let h = &gains.h_per_s;
+        if h.nrows() != m || h.ncols() != l {
+            return Err(LinearError::Dimension(format!("H is {}x{}, the model needs {m}x{l} (roads x sensors)", h.nrows(), h.ncols())));
+        }
+        let mut a = DMatrix::zeros(n + m, n + m);
+        a.view_mut((0, 0), (n, n)).copy_from(&model.a);
+        a.view_mut((0, n), (n, m)).copy_from(&model.b);
+        a.view_mut((n, 0), (m, n)).copy_from(&(-(h * &model.c)));
+        let uu = -(h * &model.d) - DMatrix::identity(m, m) * gains.g_per_s;
+        a.view_mut((n, n), (m, m)).copy_from(&uu);
+        let mut b = DMatrix::zeros(n + m, l);
+        b.view_mut((n, 0), (m, l)).copy_from(h);
+        Ok(RecoverySystem { a, b, model_states: n, roads: m, sensors: l })
+    }
+
+    /// Poles of eq. 4.9 (eigenvalues of `A'`), rad/s, ascending magnitude.
+    pub fn poles(&self) -> Vec<Complex<f64>> {
+        crate::modal::eigenvalues(&self.a).unwrap_or_default()
+    }
+
+    /// Refuses gains with any pole at or right of the imaginary axis.
+    ///
+    /// # Errors
+    /// [`LinearError::Unstable`] listing the offending poles.
+    pub fn check_stable(&self) -> Result<(), LinearError> {
+        let unstable: Vec<(f64, f64)> = self.poles().iter().filter(|p| p.re >= 0.0).map(|p| (p.re, p.im)).collect();
+        if unstable.is_empty() { Ok(()) } else { Err(LinearError::Unstable { poles: unstable }) }
+    }
+
+    /// Transfer matrix (roads x sensors) from measured accelerations to recovered road at
+    /// `frequency_hz`: `C' (j w I - A')^-1 B'`.
+    pub fn response(&self, frequency_hz: f64) -> DMatrix<Complex<f64>> {
+        let c: DMatrix<Complex<f64>> = {
+            let mut c = DMatrix::zeros(self.roads, self.a.nrows());
+            c.view_mut((0, self.model_states), (self.roads, self.roads)).fill_with_identity();
+            c
+        };
+        transfer(&self.a, &self.b, &c, None, frequency_hz)
+    }
+
+    /// The overall road -> recovered road response (roads x roads) when `test` generates the
+    /// accelerations: recovery response times the test model's `C (j w I - A)^-1 B + D`.
+    pub fn overall_response(&self, test: &StateSpace, frequency_hz: f64) -> DMatrix<Complex<f64>> {
+        let c = test.c.map(|v| Complex::new(v, 0.0));
+        let plant = transfer(&test.a, &test.b, &c, Some(&test.d), frequency_hz);
+        self.response(frequency_hz) * plant
+    }
+}
+
+/// `C (j w I - A)^-1 B + D` by an LU solve.
+fn transfer(a: &DMatrix<f64>, b: &DMatrix<f64>, c: &DMatrix<Complex<f64>>, d: Option<&DMatrix<f64>>, frequency_hz: f64) -> DMatrix<Complex<f64>> {
+    let w = 2.0 * std::f64::consts::PI * frequency_hz;
+    let n = a.nrows();
+    let mut system: DMatrix<Complex<f64>> = a.map(|v| Complex::new(-v, 0.0));
+    for i in 0..n {
+        system[(i, i)] += Complex::new(0.0, w);
+    }
+    let rhs = b.map(|v| Complex::new(v, 0.0));
+    let x = system.lu().solve(&rhs).unwrap_or_else(|| DMatrix::from_element(n, b.ncols(), Complex::new(f64::NAN, f64::NAN)));
+    let mut out = c * x;
+    if let Some(d) = d {
+        out += d.map(|v| Complex::new(v, 0.0));
+    }
+    out
+}
+
+/// Propagates `x_{k+1} = phi x_k + gamma_now u_k + gamma_next u_{k+1}` from `x_0 = 0` over
+/// `samples` input rows (row-major, `width` per row), calling `observe(k, x_k)` before each
+/// step. Fixed-size kernels for the models' sizes; a preallocated dynamic loop otherwise. No
+/// allocation inside the loop.
+pub fn propagate(discrete: &Discrete, inputs: &[f64], width: usize, mut observe: impl FnMut(usize, &[f64])) {
+    let n = discrete.phi.nrows();
+    macro_rules! fixed {
+        ($($n:literal, $l:literal);*) => {
+            match (n, width) {
+                $(($n, $l) => return propagate_fixed::<$n, $l>(discrete, inputs, &mut observe),)*
+                _ => {}
+            }
+        };
+    }
+    // quarter / half / full car: test models (4, 1), (8, 2), (14, 4); recovery systems (5, 2),
+    // (10, 4), (18, 8)
+    fixed!(4, 1; 8, 2; 14, 4; 5, 2; 10, 4; 18, 8);
+    propagate_dynamic(discrete, inputs, width, &mut observe);
+}
+
+fn propagate_fixed<const N: usize, const L: usize>(discrete: &Discrete, inputs: &[f64], observe: &mut impl FnMut(usize, &[f64])) {
+    let phi = SMatrix::<f64, N, N>::from_column_slice(discrete.phi.as_slice());
+    let g0 = SMatrix::<f64, N, L>::from_column_slice(discrete.gamma_now.as_slice());
+    let g1 = SMatrix::<f64, N, L>::from_column_slice(discrete.gamma_next.as_slice());
+    let samples = inputs.len() / L;
+    let mut x = SVector::<f64, N>::zeros();
+    if samples == 0 {
+        return;
+    }
+    let mut now = SVector::<f64, L>::from_column_slice(&inputs[..L]);
+    for k in 0..samples {
+        observe(k, x.as_slice());
+        if k + 1 == samples {
+            break;
+        }
+        let next = SVector::<f64, L>::from_column_slice(&inputs[(k + 1) * L..(k + 2) * L]);
+        x = phi * x + g0 * now + g1 * next;
+        now = next;
+    }
+}
+
+fn propagate_dynamic(discrete: &Discrete, inputs: &[f64], width: usize, observe: &mut impl FnMut(usize, &[f64])) {
+    let n = discrete.phi.nrows();
+    let samples = inputs.len() / width.max(1);
+    let mut x = DVector::zeros(n);
+    let mut next_x = DVector::zeros(n);
+    for k in 0..samples {
+        observe(k, x.as_slice());
+        if k + 1 == samples {
+            break;
+        }
+        let now = nalgebra::DVectorView::from_slice(&inputs[k * width..(k + 1) * width], width);
+        let next = nalgebra::DVectorView::from_slice(&inputs[(k + 1) * width..(k + 2) * width], width);
+        next_x.gemv(1.0, &discrete.phi, &x, 0.0);
+        next_x.gemv(1.0, &discrete.gamma_now, &now, 1.0);
+        next_x.gemv(1.0, &discrete.gamma_next, &next, 1.0);
+        std::mem::swap(&mut x, &mut next_x);
+    }
+}
+
+/// Offline linear recovery: eq. 4.9 discretised for a sample interval and hold.
+#[derive(Debug, Clone)]
+pub struct LinearRecovery {
+    /// The continuous system.
+    pub system: RecoverySystem,
+    /// Its exact discretisation.
+    pub discrete: Discrete,
+}
+
+impl LinearRecovery {
+    /// Checks stability and discretises.
+    ///
+    /// # Errors
+    /// Unstable gains; a non-positive rate; `H` of the wrong shape.
+    pub fn new(model: &StateSpace, gains: &Gains, rate_hz: f64, hold: Hold) -> Result<Self, LinearError> {
+        check_positive("rate_hz", rate_hz)?;
+        let system = RecoverySystem::new(model, gains)?;
+        system.check_stable()?;
+        let discrete = discretize(&system.a, &system.b, 1.0 / rate_hz, hold);
+        Ok(LinearRecovery { system, discrete })
+    }
+
+    /// Recovers the roads from accelerations given row-major (`samples x sensors`), writing
+    /// `samples x roads` row-major into `roads_out` (resized). Starts from rest: zero model
+    /// state and zero road, i.e. static equilibrium on a road that starts at 0.
+    ///
+    /// # Errors
+    /// A sensor count that does not match.
+    pub fn recover_into(&self, accelerations: &[f64], sensors: usize, roads_out: &mut Vec<f64>) -> Result<(), LinearError> {
+        if sensors != self.system.sensors || accelerations.len() % sensors != 0 {
+            return Err(LinearError::Dimension(format!("{sensors} acceleration channels given, the model has {} sensors", self.system.sensors)));
+        }
+        let samples = accelerations.len() / sensors;
+        let (n, m) = (self.system.model_states, self.system.roads);
+        roads_out.clear();
+        roads_out.resize(samples * m, 0.0);
+        propagate(&self.discrete, accelerations, sensors, |k, x| roads_out[k * m..(k + 1) * m].copy_from_slice(&x[n..n + m]));
+        Ok(())
+    }
+}
+
+/// Output of [`simulate`]: row-major `samples x sensors` accelerations and `samples x states`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Simulation {
+    /// Sensor accelerations, m/s^2, row-major.
+    pub outputs: Vec<f64>,
+    /// States `[q, q']`, row-major.
+    pub states: Vec<f64>,
+    /// Sensors per row.
+    pub sensors: usize,
+    /// States per row.
+    pub state_count: usize,
+}
+
+/// Drives a model with road inputs (row-major `samples x roads`) sampled at `rate_hz` and held
+/// with `hold`, from static equilibrium (zero state); exact at the samples for inputs that
+/// really follow the hold.
+///
+/// # Errors
+/// A road count that does not match; a non-positive rate.
+pub fn simulate(model: &StateSpace, roads: &[f64], road_count: usize, rate_hz: f64, hold: Hold) -> Result<Simulation, LinearError> {
+    check_positive("rate_hz", rate_hz)?;
+    if road_count != model.inputs() || roads.len() % road_count != 0 {
+        return Err(LinearError::Dimension(format!("{road_count} road inputs given, the model has {}", model.inputs())));
+    }
+    let discrete = discretize(&model.a, &model.b, 1.0 / rate_hz, hold);
+    let samples = roads.len() / road_count;
+    let (n, l) = (model.states(), model.outputs());
+    let mut outputs = vec![0.0; samples * l];
+    let mut states = vec![0.0; samples * n];
+    let c = &model.c;
+    let d = &model.d;
+    propagate(&discrete, roads, road_count, |k, x| {
+        states[k * n..(k + 1) * n].copy_from_slice(x);
+        let w = &roads[k * road_count..(k + 1) * road_count];
+        for i in 0..l {
+            let mut y = 0.0;
+            for j in 0..n {
+                y += c[(i, j)] * x[j];
+            }
+            for j in 0..road_count {
+                y += d[(i, j)] * w[j];
+            }
+            outputs[k * l + i] = y;
+        }
+    });
+    Ok(Simulation { outputs, states, sensors: l, state_count: n })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::{FullCarParams, HalfCarPitchParams, QuarterCarParams};
+
+    #[test]
+    fn thesis_gains_have_the_fast_pole_near_minus_3_2e9() {
+        let model = QuarterCarParams::default().model().unwrap();
+        let system = RecoverySystem::new(&model.state_space(), &Gains::thesis_quarter_car()).unwrap();
+        let poles = system.poles();
+        let fastest = poles.iter().map(|p| p.re).fold(0.0, f64::min);
+        // -G - H D = -2 - 1.075e6 * 150000 / 50 = -3.225e9 to first order; the coupling to the
+        // slow states shifts it by parts in 1e6
+        assert!((fastest / -3.225e9 - 1.0).abs() < 1e-3, "fastest pole {fastest}");
+        system.check_stable().unwrap();
+        assert_eq!(poles.len(), 5);
+    }
+
+    /// Law: the recovery system's DC gain from a road the test model generated is zero (the
+    /// accelerations of a constant road are zero) and its response at mid frequencies is
+    /// close to one.
+    #[test]
+    fn overall_response_is_near_one_in_band() {
+        let model = QuarterCarParams::default().model().unwrap();
+        let ss = model.state_space();
+        let system = RecoverySystem::new(&ss, &Gains::thesis_quarter_car()).unwrap();
+        for f in [0.5, 1.0, 5.0, 10.0, 30.0] {
+            let t = system.overall_response(&ss, f)[(0, 0)];
+            assert!((t - Complex::new(1.0, 0.0)).norm() < 1e-3, "f {f}: {t}");
+        }
+        assert!(system.overall_response(&ss, 1e-6)[(0, 0)].norm() < 1e-3);
+    }
+
+    #[test]
+    fn unstable_gains_are_refused_with_poles() {
+        let model = QuarterCarParams::default().model().unwrap();
+        let gains = Gains { g_per_s: 2.0, h_per_s: DMatrix::from_row_slice(1, 2, &[-8.998e6, -1.075e6]) };
+        let err = LinearRecovery::new(&model.state_space(), &gains, 512.0, Hold::Linear).unwrap_err();
+        assert!(matches!(err, LinearError::Unstable { .. }), "{err}");
+        assert!(err.to_string().contains("poles"));
+    }
+
+    /// Law: a zero road is recovered as zero, and recovery is linear in the road.
+    #[test]
+    fn recovery_is_linear_and_zero_for_zero() {
+        let model = QuarterCarParams::default().model().unwrap();
+        let ss = model.state_space();
+        let rec = LinearRecovery::new(&ss, &Gains::thesis_quarter_car(), 512.0, Hold::Linear).unwrap();
+        let road: Vec<f64> = (0..2048).map(|k| 0.01 * (k as f64 * 0.05).sin() * (k as f64 * 0.003).sin()).collect();
+        let sim = simulate(&ss, &road, 1, 512.0, Hold::Linear).unwrap();
+        let mut out = Vec::new();
+        rec.recover_into(&vec![0.0; 4096], 2, &mut out).unwrap();
+        assert!(out.iter().all(|&v| v == 0.0));
+        rec.recover_into(&sim.outputs, 2, &mut out).unwrap();
+        let scaled: Vec<f64> = sim.outputs.iter().map(|v| 3.0 * v).collect();
+        let mut out3 = Vec::new();
+        rec.recover_into(&scaled, 2, &mut out3).unwrap();
+        for (a, b) in out.iter().zip(&out3) {
+            assert!((3.0 * a - b).abs() <= 1e-12 * (1.0 + b.abs()));
+        }
+    }
+
+    /// The dynamic fallback and the fixed kernels agree (same arithmetic, other order).
+    #[test]
+    fn dynamic_and_fixed_kernels_agree() {
+        let ss = HalfCarPitchParams::default().model().unwrap().state_space();
+        let d = discretize(&ss.a, &ss.b, 1.0 / 512.0, Hold::Linear);
+        let inputs: Vec<f64> = (0..400).map(|k| (k as f64 * 0.01).sin()).collect();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        propagate(&d, &inputs, 2, |_, x| a.extend_from_slice(x));
+        propagate_dynamic(&d, &inputs, 2, &mut |_, x: &[f64]| b.extend_from_slice(x));
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() <= 1e-12 * (1.0 + y.abs()));
+        }
+        let full = FullCarParams::default().model().unwrap();
+        assert_eq!(Gains::per_corner(&full, 2.0, THESIS_H_PER_S).h_per_s.shape(), (4, 8));
+    }
+}

@@ -1,0 +1,297 @@
+//! Gain tuning with the three penalties of thesis section 5.1 (eq. 5.1,
+//! `Delta = sum (f_desired - f_simulated)^2`):
+//! - time domain: the recovery of `road` from the accelerations the recovery model itself
+//!   produces on it, as `sum (w - u)^2 / sum w^2` (0 is perfect);
+//! - stability: `sum max(0, Re(p) + margin)^2 / margin^2` over the poles of eq. 4.9 (0 when
+//!   every pole lies left of `-margin`), plus [`UNSTABLE_PENALTY`] when any pole is in the
+//!   right half plane (such gains are never returned);
+//! - frequency-response flatness: mean of `|T(j w) - 1|^2` over log-spaced frequencies of the
+//!   band, `T` the overall road -> recovered road response.
+//!
+//! `G` stays fixed (the thesis chose `G = 2`, a 0.5 s time constant, and tuned `H`); the two
+//! corner gains `[h_body, h_wheel]` are searched in log space within bounds. Methods:
+//! Nelder-Mead (argmin) from a start, or a real-coded genetic algorithm: tournament selection
+//! (3), blend crossover BLX-0.5, Gaussian mutation, two elites, a seeded ChaCha8 stream.
+
+use crate::models::VehicleModel;
+use crate::recovery::{Gains, LinearRecovery, RecoverySystem, simulate};
+use crate::{Complex, LinearError, StateSpace, check_positive};
+use argmin::core::{CostFunction, Executor};
+use argmin::solver::neldermead::NelderMead;
+use rand_chacha::ChaCha8Rng;
+use rand_core::{Rng, SeedableRng};
+use roadrec_signal::Hold;
+use serde::Serialize;
+
+/// Penalty added for gains with a pole in the right half plane.
+pub const UNSTABLE_PENALTY: f64 = 1e6;
+
+/// Search method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Nelder-Mead simplex from the start gains.
+    NelderMead,
+    /// Genetic algorithm over the bounds.
+    Genetic,
+}
+
+/// Tuning settings.
+#[derive(Debug, Clone)]
+pub struct TuneConfig {
+    /// (default: 2 1/s) the fixed `G`.
+    pub g_per_s: f64,
+    /// (default: the thesis's) start `[h_body, h_wheel]`, 1/s (Nelder-Mead).
+    pub start_h_per_s: [f64; 2],
+    /// (default: 1e3 .. 1e9 1/s) bounds of each `h`.
+    pub bounds_h_per_s: [f64; 2],
+    /// (default: 1, 1, 1) weights of the time, stability and flatness penalties.
+    pub weights: [f64; 3],
+    /// (default: 0.5 1/s) stability margin: poles should lie left of `-margin`.
+    pub margin_per_s: f64,
+    /// (default: 0.1 .. 30 Hz, 30 points) flatness band.
+    pub band_hz: [f64; 2],
+    /// Points in the flatness band.
+    pub band_points: usize,
+    /// (default: 300) Nelder-Mead iterations.
+    pub max_iterations: u64,
+    /// (default: 24) GA population.
+    pub population: usize,
+    /// (default: 30) GA generations.
+    pub generations: usize,
+    /// (default: 1) GA seed.
+    pub seed: u64,
+    /// Sample rate of the road, Hz.
+    pub rate_hz: f64,
+}
+
+impl Default for TuneConfig {
+    fn default() -> Self {
+        TuneConfig {
+            g_per_s: 2.0,
+            start_h_per_s: crate::recovery::THESIS_H_PER_S,
+            bounds_h_per_s: [1e3, 1e9],
+            weights: [1.0, 1.0, 1.0],
+            margin_per_s: 0.5,
+            band_hz: [0.1, 30.0],
+            band_points: 30,
+            max_iterations: 300,
+            population: 24,
+            generations: 30,
+            seed: 1,
+            rate_hz: 512.0,
+        }
+    }
+}
+
+/// Tuning result.
+#[derive(Debug, Clone, Serialize)]
+pub struct TuneResult {
+    /// `G`, 1/s.
+    pub g_per_s: f64,
+    /// `[h_body, h_wheel]`, 1/s.
+    pub h_per_s: [f64; 2],
+    /// Total penalty.
+    pub penalty: f64,
+    /// The three penalty terms, unweighted: time, stability, flatness.
+    pub components: [f64; 3],
+    /// Penalty evaluations.
+    pub evaluations: usize,
+}
+
+/// The penalty of section 5.1 for one model and road.
+pub struct Penalty<'a> {
+    model: &'a VehicleModel,
+    state_space: StateSpace,
+    road: Vec<f64>,
+    accelerations: Vec<f64>,
+    road_power: f64,
+    config: &'a TuneConfig,
+    frequencies: Vec<f64>,
+    evaluations: std::cell::Cell<usize>,
+}
+
+impl<'a> Penalty<'a> {
+    /// Prepares the penalty: simulates the model on `road` (row-major samples x roads).
+    ///
+    /// # Errors
+    /// A road of the wrong width; a zero road.
+    pub fn new(model: &'a VehicleModel, road: &[f64], config: &'a TuneConfig) -> Result<Self, LinearError> {
+        check_positive("g_per_s", config.g_per_s)?;
+        let state_space = model.state_space();
+        let sim = simulate(&state_space, road, model.roads(), config.rate_hz, Hold::Linear)?;
+        let road_power: f64 = road.iter().map(|w| w * w).sum();
+        if road_power == 0.0 {
+            return Err(LinearError::InvalidParameter { name: "road".into(), value: 0.0, expected: "a road that is not flat" });
+        }
+        let [lo, hi] = config.band_hz;
+        let points = config.band_points.max(2);
+        let frequencies = (0..points).map(|i| lo * (hi / lo).powf(i as f64 / (points - 1) as f64)).collect();
+        Ok(Penalty { model, state_space, road: road.to_vec(), accelerations: sim.outputs, road_power, config, frequencies, evaluations: std::cell::Cell::new(0) })
+    }
+
+    /// The three unweighted terms for gains `h`, or `None` when the gains are unstable.
+    pub fn components(&self, h: [f64; 2]) -> Option<[f64; 3]> {
+        self.evaluations.set(self.evaluations.get() + 1);
+        let gains = Gains::per_corner(self.model, self.config.g_per_s, h);
+        let system = RecoverySystem::new(&self.state_space, &gains).ok()?;
+        let poles = system.poles();
+        if poles.iter().any(|p| p.re >= 0.0) {
+            return None;
+        }
+        let margin = self.config.margin_per_s;
+        let stability: f64 = poles.iter().map(|p| ((p.re + margin).max(0.0) / margin).powi(2)).sum();
+        let recovery = LinearRecovery::new(&self.state_space, &gains, self.config.rate_hz, Hold::Linear).ok()?;
+        let mut recovered = Vec::new();
+        recovery.recover_into(&self.accelerations, self.model.outputs(), &mut recovered).ok()?;
+        let time = recovered.iter().zip(&self.road).map(|(u, w)| (u - w).powi(2)).sum::<f64>() / self.road_power;
+        let one = Complex::new(1.0, 0.0);
+        let flatness = self
+            .frequencies
+            .iter()
+            .map(|&f| {
+                let t = system.overall_response(&self.state_space, f);
+                (0..self.model.roads()).map(|i| (t[(i, i)] - one).norm_sqr()).sum::<f64>() / self.model.roads() as f64
+            })
+            .sum::<f64>()
+            / self.frequencies.len() as f64;
+        Some([time, stability, flatness])
+    }
+
+    /// Weighted total for log-gains `y = ln h`, with bounds enforced by a quadratic wall.
+    pub fn total(&self, y: &[f64]) -> f64 {
+        let [lo, hi] = self.config.bounds_h_per_s.map(f64::ln);
+        let wall: f64 = y.iter().map(|&v| ((lo - v).max(0.0) + (v - hi).max(0.0)).powi(2)).sum();
+        let h = [y[0].clamp(lo, hi).exp(), y[1].clamp(lo, hi).exp()];
+        match self.components(h) {
+            Some(c) => c.iter().zip(self.config.weights).map(|(c, w)| c * w).sum::<f64>() + UNSTABLE_PENALTY * wall,
+            None => UNSTABLE_PENALTY * (1.0 + wall),
+        }
+    }
+}
+
+/// The penalty by reference, as argmin's problem (so its evaluation count stays readable).
+struct Problem<'p, 'a>(&'p Penalty<'a>);
+
+impl CostFunction for Problem<'_, '_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, y: &Self::Param) -> Result<f64, argmin::core::Error> {
+        Ok(self.0.total(y))
+    }
+}
+
+fn uniform(rng: &mut ChaCha8Rng) -> f64 {
+    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    // Box-Muller
+    let (u1, u2) = (uniform(rng).max(1e-300), uniform(rng));
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+/// Tunes `[h_body, h_wheel]` for `model` on `road` (row-major samples x roads).
+///
+/// # Errors
+/// Invalid settings; no stable gains found.
+pub fn tune(model: &VehicleModel, road: &[f64], method: Method, config: &TuneConfig) -> Result<TuneResult, LinearError> {
+    let penalty = Penalty::new(model, road, config)?;
+    let best: Vec<f64> = match method {
+        Method::NelderMead => {
+            let y0 = config.start_h_per_s.map(f64::ln);
+            let simplex = vec![y0.to_vec(), vec![y0[0] + 0.5, y0[1]], vec![y0[0], y0[1] + 0.5]];
+            let solver = NelderMead::new(simplex).with_sd_tolerance(1e-10).map_err(|e| LinearError::Optimisation(e.to_string()))?;
+            let result = Executor::new(Problem(&penalty), solver).configure(|s| s.max_iters(config.max_iterations)).run().map_err(|e| LinearError::Optimisation(e.to_string()))?;
+            result.state().best_param.clone().ok_or_else(|| LinearError::Optimisation("no parameter found".into()))?
+        }
+        Method::Genetic => genetic(&penalty, config),
+    };
+    let [lo, hi] = config.bounds_h_per_s.map(f64::ln);
+    let h = [best[0].clamp(lo, hi).exp(), best[1].clamp(lo, hi).exp()];
+    let components = penalty.components(h).ok_or_else(|| LinearError::Optimisation("no stable gains found within the bounds".into()))?;
+    let total = components.iter().zip(config.weights).map(|(c, w)| c * w).sum();
+    Ok(TuneResult { g_per_s: config.g_per_s, h_per_s: h, penalty: total, components, evaluations: penalty.evaluations.get() })
+}
+
+fn genetic(penalty: &Penalty, config: &TuneConfig) -> Vec<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    let [lo, hi] = config.bounds_h_per_s.map(f64::ln);
+    let size = config.population.max(4);
+    let mut population: Vec<(Vec<f64>, f64)> = (0..size)
+        .map(|_| {
+            let y = vec![lo + (hi - lo) * uniform(&mut rng), lo + (hi - lo) * uniform(&mut rng)];
+            let cost = penalty.total(&y);
+            (y, cost)
+        })
+        .collect();
+    for _ in 0..config.generations {
+        population.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let mut next: Vec<(Vec<f64>, f64)> = population[..2].to_vec();
+        while next.len() < size {
+            let mut pick = || {
+                let mut best = (rng.next_u64() as usize) % size;
+                for _ in 0..2 {
+                    let other = (rng.next_u64() as usize) % size;
+                    if population[other].1 < population[best].1 {
+                        best = other;
+                    }
+                }
+                best
+            };
+            let (a, b) = (pick(), pick());
+            let child: Vec<f64> = (0..2)
+                .map(|i| {
+                    let (x, y) = (population[a].0[i], population[b].0[i]);
+                    let (min, max) = (x.min(y), x.max(y));
+                    let spread = 0.5 * (max - min);
+                    let mut v = min - spread + (max - min + 2.0 * spread) * uniform(&mut rng);
+                    if uniform(&mut rng) < 0.2 {
+                        v += 0.1 * (hi - lo) * gaussian(&mut rng);
+                    }
+                    v.clamp(lo, hi)
+                })
+                .collect();
+            let cost = penalty.total(&child);
+            next.push((child, cost));
+        }
+        population = next;
+    }
+    population.sort_by(|a, b| a.1.total_cmp(&b.1));
+    population.swap_remove(0).0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::QuarterCarParams;
+
+    fn road() -> Vec<f64> {
+        (0..4096).map(|k| 0.01 * (k as f64 * 0.02).sin() + 0.003 * (k as f64 * 0.21).sin()).collect()
+    }
+
+    /// Nelder-Mead never returns worse than its start, and the result is stable.
+    #[test]
+    fn nelder_mead_improves_on_the_start() {
+        let model = QuarterCarParams::default().model().unwrap();
+        let config = TuneConfig { max_iterations: 60, ..Default::default() };
+        let w = road();
+        let penalty = Penalty::new(&model, &w, &config).unwrap();
+        let start = penalty.total(&config.start_h_per_s.map(f64::ln));
+        let result = tune(&model, &w, Method::NelderMead, &config).unwrap();
+        assert!(result.penalty <= start * (1.0 + 1e-12), "{} vs start {start}", result.penalty);
+        let system = RecoverySystem::new(&model.state_space(), &Gains::per_corner(&model, 2.0, result.h_per_s)).unwrap();
+        system.check_stable().unwrap();
+    }
+
+    /// The GA is deterministic for a seed and finds stable gains.
+    #[test]
+    fn genetic_is_deterministic_and_stable() {
+        let model = QuarterCarParams::default().model().unwrap();
+        let config = TuneConfig { population: 8, generations: 4, ..Default::default() };
+        let w = road();
+        let a = tune(&model, &w, Method::Genetic, &config).unwrap();
+        let b = tune(&model, &w, Method::Genetic, &config).unwrap();
+        assert_eq!(a.h_per_s, b.h_per_s);
+        assert!(a.penalty < UNSTABLE_PENALTY);
+    }
+}
