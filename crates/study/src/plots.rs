@@ -1,0 +1,173 @@
+//! PNG plots: recovered over true profile with the difference, PSDs with the ISO 8608 class
+//! bands, the Bode diagram of the recovery system. Drawn with plotters' bitmap back end and the
+//! DejaVu Sans font shipped in `assets/` (no system font lookup). Each file is drawn to a
+//! temporary name and renamed, so a failure leaves no half-written plot.
+
+use crate::StudyError;
+use plotters::prelude::*;
+use roadrec_signal::welch::Spectrum;
+use std::path::Path;
+
+const FONT: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
+/// Most points drawn per curve: longer series are decimated by min/max pairs per bucket,
+/// which keeps every extreme visible.
+const MAX_POINTS: usize = 4000;
+
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // a font that fails to load leaves plotters without text: the plot still draws
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+fn fail(path: &Path, e: impl std::fmt::Debug) -> StudyError {
+    StudyError::Output { path: path.display().to_string(), message: format!("cannot draw the plot: {e:?}") }
+}
+
+/// Draws into a temporary file beside `path`, then renames it into place.
+fn with_png(path: &Path, size: (u32, u32), draw: impl FnOnce(&DrawingArea<BitMapBackend, plotters::coord::Shift>) -> Result<(), StudyError>) -> Result<(), StudyError> {
+    register_font();
+    // the encoder picks the format from the extension, so the temporary ends in .png too
+    let tmp = path.with_file_name(format!(".{}.tmp.png", path.file_stem().and_then(|s| s.to_str()).unwrap_or("plot")));
+    {
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| fail(path, e))?;
+        draw(&root)?;
+        root.present().map_err(|e| fail(path, e))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| fail(path, e))
+}
+
+fn decimate(x: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
+    if x.len() <= MAX_POINTS {
+        return x.iter().copied().zip(y.iter().copied()).collect();
+    }
+    let bucket = x.len().div_ceil(MAX_POINTS / 2);
+    let mut out = Vec::with_capacity(MAX_POINTS + 2);
+    for (xs, ys) in x.chunks(bucket).zip(y.chunks(bucket)) {
+        let (imin, imax) = ys.iter().enumerate().fold((0, 0), |(a, b), (i, v)| (if *v < ys[a] { i } else { a }, if *v > ys[b] { i } else { b }));
+        let (first, second) = if imin < imax { (imin, imax) } else { (imax, imin) };
+        out.push((xs[first], ys[first]));
+        out.push((xs[second], ys[second]));
+    }
+    out
+}
+
+fn range(values: &[f64]) -> (f64, f64) {
+    let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let pad = 0.05 * (hi - lo).max(1e-9);
+    (lo - pad, hi + pad)
+}
+
+/// Recovered over true profile (top) and their difference in mm (bottom).
+///
+/// # Errors
+/// Drawing or file failures.
+pub fn profile(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recovered: &[f64]) -> Result<(), StudyError> {
+    let png = png_path(path);
+    with_png(&png, (1400, 900), |root| {
+        let (top, bottom) = root.split_vertically(560);
+        let (x0, x1) = (distance_m[0], distance_m[distance_m.len() - 1]);
+        let (y0, y1) = range(&truth.iter().chain(recovered).copied().collect::<Vec<_>>());
+        let mut chart = ChartBuilder::on(&top)
+            .caption(format!("{name}: recovered and true road"), ("sans-serif", 26))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(80)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(|e| fail(path, e))?;
+        chart.configure_mesh().x_desc("distance (m)").y_desc("elevation (m)").draw().map_err(|e| fail(path, e))?;
+        chart.draw_series(LineSeries::new(decimate(distance_m, truth), BLUE.stroke_width(2))).map_err(|e| fail(path, e))?.label("true").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+        chart.draw_series(LineSeries::new(decimate(distance_m, recovered), RED)).map_err(|e| fail(path, e))?.label("recovered").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.85)).draw().map_err(|e| fail(path, e))?;
+        let diff: Vec<f64> = recovered.iter().zip(truth).map(|(u, w)| 1e3 * (u - w)).collect();
+        let (d0, d1) = range(&diff);
+        let mut chart = ChartBuilder::on(&bottom)
+            .caption("difference recovered - true (mm)", ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(80)
+            .build_cartesian_2d(x0..x1, d0..d1)
+            .map_err(|e| fail(path, e))?;
+        chart.configure_mesh().x_desc("distance (m)").y_desc("difference (mm)").draw().map_err(|e| fail(path, e))?;
+        chart.draw_series(LineSeries::new(decimate(distance_m, &diff), BLACK)).map_err(|e| fail(path, e))?;
+        Ok(())
+    })
+}
+
+/// Both PSDs on log-log axes in cycles/m, with the ISO 8608 class boundaries.
+///
+/// # Errors
+/// Drawing or file failures.
+pub fn psd(path: &Path, name: &str, truth: &Spectrum, recovered: &Spectrum) -> Result<(), StudyError> {
+    let png = png_path(path);
+    with_png(&png, (1200, 900), |root| {
+        let (n0, n1) = (0.01f64, 10.0f64);
+        let (g0, g1) = (1e-12f64, 1e-1f64);
+        let mut chart = ChartBuilder::on(root)
+            .caption(format!("{name}: displacement PSD and ISO 8608 classes"), ("sans-serif", 26))
+            .margin(12)
+            .x_label_area_size(50)
+            .y_label_area_size(90)
+            .build_cartesian_2d((n0..n1).log_scale(), (g0..g1).log_scale())
+            .map_err(|e| fail(path, e))?;
+        chart.configure_mesh().x_desc("spatial frequency n (cycles/m)").y_desc("Gd(n) (m^3)").x_label_formatter(&|v| format!("{v:.2}")).y_label_formatter(&|v| format!("{v:.0e}")).draw().map_err(|e| fail(path, e))?;
+        // class boundaries A/B .. G/H and the class letters between them
+        let letters = ["A", "B", "C", "D", "E", "F", "G", "H"];
+        for k in 0..7 {
+            let gd = 32e-6 * 4f64.powi(k);
+            let line = [(n0, gd * (n0 / 0.1f64).powi(-2)), (n1, gd * (n1 / 0.1f64).powi(-2))];
+            chart.draw_series(LineSeries::new(line, BLACK.mix(0.35))).map_err(|e| fail(path, e))?;
+        }
+        for (k, letter) in letters.iter().enumerate() {
+            let gd = 16e-6 * 4f64.powi(k as i32) * (0.03f64 / 0.1).powi(-2);
+            if gd < g1 && gd > g0 {
+                chart.draw_series([Text::new(letter.to_string(), (0.03, gd), ("sans-serif", 20).into_font().color(&BLACK.mix(0.6)))]).map_err(|e| fail(path, e))?;
+            }
+        }
+        let points = |s: &Spectrum| -> Vec<(f64, f64)> { s.frequency.iter().zip(&s.density).filter(|(f, d)| **f >= n0 && **f <= n1 && **d > g0).map(|(f, d)| (*f, *d)).collect() };
+        chart.draw_series(LineSeries::new(points(truth), BLUE.stroke_width(2))).map_err(|e| fail(path, e))?.label("true").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+        chart.draw_series(LineSeries::new(points(recovered), RED)).map_err(|e| fail(path, e))?.label("recovered").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.85)).draw().map_err(|e| fail(path, e))?;
+        Ok(())
+    })
+}
+
+/// Bode diagram: magnitude (dB) and phase (deg) of the overall response.
+///
+/// # Errors
+/// Drawing or file failures.
+pub fn bode(path: &Path, points: &[(f64, f64, f64)]) -> Result<(), StudyError> {
+    let png = png_path(path);
+    with_png(&png, (1200, 900), |root| {
+        let (top, bottom) = root.split_vertically(450);
+        let (f0, f1) = (points[0].0, points[points.len() - 1].0);
+        let db: Vec<f64> = points.iter().map(|p| 20.0 * p.1.log10()).collect();
+        let (d0, d1) = range(&db);
+        let mut chart = ChartBuilder::on(&top)
+            .caption("recovery system: road -> recovered road", ("sans-serif", 26))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(80)
+            .build_cartesian_2d((f0..f1).log_scale(), d0.min(-1.0)..d1.max(1.0))
+            .map_err(|e| fail(path, e))?;
+        chart.configure_mesh().x_desc("frequency (Hz)").y_desc("magnitude (dB)").x_label_formatter(&|v| format!("{v:.2}")).draw().map_err(|e| fail(path, e))?;
+        chart.draw_series(LineSeries::new(points.iter().zip(&db).map(|(p, d)| (p.0, *d)), BLUE.stroke_width(2))).map_err(|e| fail(path, e))?;
+        let phase: Vec<f64> = points.iter().map(|p| p.2).collect();
+        let (p0, p1) = range(&phase);
+        let mut chart = ChartBuilder::on(&bottom)
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(80)
+            .build_cartesian_2d((f0..f1).log_scale(), p0.min(-5.0)..p1.max(5.0))
+            .map_err(|e| fail(path, e))?;
+        chart.configure_mesh().x_desc("frequency (Hz)").y_desc("phase (deg)").x_label_formatter(&|v| format!("{v:.2}")).draw().map_err(|e| fail(path, e))?;
+        chart.draw_series(LineSeries::new(points.iter().map(|p| (p.0, p.2)), RED.stroke_width(2))).map_err(|e| fail(path, e))?;
+        Ok(())
+    })
+}
+
+fn png_path(path: &Path) -> std::path::PathBuf {
+    path.with_extension("png")
+}

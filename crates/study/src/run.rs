@@ -1,0 +1,246 @@
+//! Running a study: roads -> simulation -> recovery -> metrics -> files.
+
+use crate::{MEASURED_PROFILE, RoadSource, StudyConfig, StudyError, plots};
+use roadrec_linear::models::QuarterCarParams;
+use roadrec_linear::recovery::{Gains, LinearRecovery, RecoverySystem, simulate};
+use roadrec_road::io::{ImportOptions, import, write_atomic};
+use roadrec_road::iso8608::{IsoRoad, RoadClass};
+use roadrec_road::{Profile, classify, iri};
+use roadrec_signal::Hold;
+use roadrec_signal::butterworth::{Pass, digital};
+use roadrec_signal::zero_phase::filtfilt_default;
+use serde::Serialize;
+use std::path::Path;
+
+/// One road's results.
+#[derive(Debug, Clone, Serialize)]
+pub struct RoadResult {
+    /// Road name.
+    pub name: String,
+    /// Length, m.
+    pub length_m: f64,
+    /// Samples.
+    pub samples: usize,
+    /// Max |recovered - true|, linear hold, mm.
+    pub max_error_mm: f64,
+    /// RMS error, linear hold, mm.
+    pub rms_error_mm: f64,
+    /// Max error after the zero-phase high pass on both, mm.
+    pub max_error_filtered_mm: f64,
+    /// RMS error after the high pass, mm.
+    pub rms_error_filtered_mm: f64,
+    /// Max error with a zero-order hold on the accelerations instead, mm.
+    pub max_error_zero_hold_mm: f64,
+    /// RMS error with a zero-order hold, mm.
+    pub rms_error_zero_hold_mm: f64,
+    /// IRI of the true road, m/km.
+    pub iri_true_m_per_km: f64,
+    /// IRI of the recovered road, m/km.
+    pub iri_recovered_m_per_km: f64,
+    /// Largest per-segment IRI difference, m/km.
+    pub iri_segment_max_difference_m_per_km: f64,
+    /// G_d(n0) of the true road, m^3.
+    pub gd_n0_true_m3: f64,
+    /// G_d(n0) of the recovered road, m^3.
+    pub gd_n0_recovered_m3: f64,
+    /// ISO class of the true road.
+    pub class_true: String,
+    /// ISO class of the recovered road.
+    pub class_recovered: String,
+    /// Peak body acceleration, m/s^2.
+    pub body_acc_peak_mps2: f64,
+    /// Peak wheel acceleration, m/s^2.
+    pub wheel_acc_peak_mps2: f64,
+    /// Wall time of the recovery alone, s.
+    pub recovery_time_s: f64,
+}
+
+/// A study's results, data first.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// Settings used.
+    pub config: StudyConfig,
+    /// Poles of the recovery system, rad/s, as (re, im).
+    pub poles: Vec<(f64, f64)>,
+    /// |T(j 2 pi 0.015 Hz)| of the overall response (the thesis claims 1.0011).
+    pub magnitude_at_0_015_hz: f64,
+    /// Frequencies (Hz) and |T|, phase (deg) of the Bode plot.
+    pub bode: Vec<(f64, f64, f64)>,
+    /// Per-road results.
+    pub roads: Vec<RoadResult>,
+    /// Total wall time, s.
+    pub wall_time_s: f64,
+}
+
+fn max_rms(d: &[f64]) -> (f64, f64) {
+    let max = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    (max, (d.iter().map(|v| v * v).sum::<f64>() / d.len().max(1) as f64).sqrt())
+}
+
+fn build_profile(source: &RoadSource, step_m: f64) -> Result<Profile, StudyError> {
+    Ok(match source {
+        RoadSource::Iso { class, length_m, seed } => IsoRoad::for_class(RoadClass::parse(class)?, *seed).generate(*length_m, step_m)?,
+        RoadSource::MeasuredProfile => {
+            let (mut d, mut z) = (Vec::new(), Vec::new());
+            for line in MEASURED_PROFILE.lines() {
+                let mut parts = line.split_whitespace().map(str::parse::<f64>);
+                if let (Some(Ok(a)), Some(Ok(b))) = (parts.next(), parts.next()) {
+                    d.push(a);
+                    z.push(b);
+                }
+            }
+            Profile::new(d, z)?.detrended().starting_at_zero()
+        }
+        RoadSource::File { path } => import(Path::new(path), &ImportOptions::default())?.detrended().starting_at_zero(),
+    })
+}
+
+/// Runs the study, writing into `out`; `progress(done, name)` is called before each road.
+///
+/// # Errors
+/// Bad roads or gains; output files that cannot be written.
+pub fn run(config: &StudyConfig, out: &Path, progress: &mut dyn FnMut(usize, &str)) -> Result<Report, StudyError> {
+    let start = std::time::Instant::now();
+    if !(config.speed_mps > 0.0 && config.rate_hz > 0.0) {
+        return Err(StudyError::Config("speed_mps and rate_hz must be positive".into()));
+    }
+    let model = QuarterCarParams::default().model()?;
+    let ss = model.state_space();
+    let gains = Gains::per_corner(&model, config.g_per_s, config.h_per_s);
+    let system = RecoverySystem::new(&ss, &gains)?;
+    system.check_stable()?;
+    let recovery = LinearRecovery::new(&ss, &gains, config.rate_hz, Hold::Linear)?;
+    let recovery_zero = LinearRecovery::new(&ss, &gains, config.rate_hz, Hold::Zero)?;
+    let highpass = digital(config.highpass_order, config.highpass_hz, config.rate_hz, Pass::High)?;
+    let bode: Vec<(f64, f64, f64)> = (0..=120)
+        .map(|i| {
+            let f = 0.01 * 10f64.powf(i as f64 / 30.0);
+            let t = system.overall_response(&ss, f)[(0, 0)];
+            (f, t.norm(), t.arg().to_degrees())
+        })
+        .collect();
+    plots::bode(&out.join("bode.png"), &bode)?;
+    let mut roads = Vec::new();
+    for (index, road_config) in config.roads.iter().enumerate() {
+        progress(index, &road_config.name);
+        let profile = build_profile(&road_config.source, config.speed_mps / config.rate_hz)?;
+        let timed = profile.on_time_grid(config.speed_mps, config.rate_hz)?;
+        let truth = &timed.elevation_m;
+        let sim = simulate(&ss, truth, 1, config.rate_hz, Hold::Linear)?;
+        let clock = std::time::Instant::now();
+        let mut recovered = Vec::new();
+        recovery.recover_into(&sim.outputs, 2, &mut recovered)?;
+        let recovery_time_s = clock.elapsed().as_secs_f64();
+        let mut recovered_zero = Vec::new();
+        recovery_zero.recover_into(&sim.outputs, 2, &mut recovered_zero)?;
+        let diff: Vec<f64> = recovered.iter().zip(truth).map(|(u, w)| u - w).collect();
+        let diff_zero: Vec<f64> = recovered_zero.iter().zip(truth).map(|(u, w)| u - w).collect();
+        let truth_filtered = filtfilt_default(&highpass, truth)?;
+        let recovered_filtered = filtfilt_default(&highpass, &recovered)?;
+        let diff_filtered: Vec<f64> = recovered_filtered.iter().zip(&truth_filtered).map(|(u, w)| u - w).collect();
+        let (max, rms) = max_rms(&diff);
+        let (max_f, rms_f) = max_rms(&diff_filtered);
+        let (max_z, rms_z) = max_rms(&diff_zero);
+        let true_profile = Profile::new(timed.distance_m.clone(), truth.clone())?;
+        let recovered_profile = Profile::new(timed.distance_m.clone(), recovered.clone())?;
+        let iri_true = iri::iri(&true_profile, Some(config.iri_segment_m))?;
+        let iri_recovered = iri::iri(&recovered_profile, Some(config.iri_segment_m))?;
+        let segment_difference = iri_true.segments.iter().zip(&iri_recovered.segments).map(|(a, b)| (a.iri_m_per_km - b.iri_m_per_km).abs()).fold(0.0, f64::max);
+        let class_true = classify::classify(&true_profile)?;
+        let class_recovered = classify::classify(&recovered_profile)?;
+        let body: Vec<f64> = sim.outputs.iter().step_by(2).copied().collect();
+        let wheel: Vec<f64> = sim.outputs.iter().skip(1).step_by(2).copied().collect();
+        // files
+        let stem = road_config.name.replace(['/', ' '], "_");
+        let mut csv = String::from("time_s,distance_m,road_true_m,road_m,difference_m,road_true_filtered_m,road_filtered_m,body_acc_mps2,wheel_acc_mps2\n");
+        for k in 0..truth.len() {
+            csv.push_str(&format!(
+                "{:.9},{:.9},{:.12e},{:.12e},{:.6e},{:.12e},{:.12e},{:.9e},{:.9e}\n",
+                timed.time_s[k], timed.distance_m[k], truth[k], recovered[k], diff[k], truth_filtered[k], recovered_filtered[k], body[k], wheel[k]
+            ));
+        }
+        write_atomic(&out.join(format!("{stem}.csv")), csv.as_bytes())?;
+        plots::profile(&out.join(format!("{stem}_profile.png")), &road_config.name, &timed.distance_m, truth, &recovered)?;
+        let psd_true = classify::profile_psd(&true_profile)?;
+        let psd_recovered = classify::profile_psd(&recovered_profile)?;
+        plots::psd(&out.join(format!("{stem}_psd.png")), &road_config.name, &psd_true, &psd_recovered)?;
+        roads.push(RoadResult {
+            name: road_config.name.clone(),
+            length_m: true_profile.length_m(),
+            samples: truth.len(),
+            max_error_mm: max * 1e3,
+            rms_error_mm: rms * 1e3,
+            max_error_filtered_mm: max_f * 1e3,
+            rms_error_filtered_mm: rms_f * 1e3,
+            max_error_zero_hold_mm: max_z * 1e3,
+            rms_error_zero_hold_mm: rms_z * 1e3,
+            iri_true_m_per_km: iri_true.iri_m_per_km,
+            iri_recovered_m_per_km: iri_recovered.iri_m_per_km,
+            iri_segment_max_difference_m_per_km: segment_difference,
+            gd_n0_true_m3: class_true.gd_n0_m3,
+            gd_n0_recovered_m3: class_recovered.gd_n0_m3,
+            class_true: class_true.class,
+            class_recovered: class_recovered.class,
+            body_acc_peak_mps2: max_rms(&body).0,
+            wheel_acc_peak_mps2: max_rms(&wheel).0,
+            recovery_time_s,
+        });
+    }
+    progress(config.roads.len(), "done");
+    let magnitude_at_0_015_hz = system.overall_response(&ss, 0.015)[(0, 0)].norm();
+    let report = Report {
+        config: config.clone(),
+        poles: system.poles().iter().map(|p| (p.re, p.im)).collect(),
+        magnitude_at_0_015_hz,
+        bode,
+        roads,
+        wall_time_s: start.elapsed().as_secs_f64(),
+    };
+    write_atomic(&out.join("summary.json"), serde_json::to_string_pretty(&report).unwrap_or_default().as_bytes())?;
+    write_atomic(&out.join("report.md"), report.markdown().as_bytes())?;
+    Ok(report)
+}
+
+impl Report {
+    /// The per-road results table in Markdown.
+    pub fn markdown_table(&self) -> String {
+        let mut s = String::from("| road | length m | max error mm | RMS error mm | max filtered mm | max zero-hold mm | IRI true m/km | IRI recovered m/km | Gd(n0) true m^3 | Gd(n0) recovered m^3 | class true / recovered |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+        for r in &self.roads {
+            s.push_str(&format!(
+                "| {} | {:.1} | {:.4} | {:.4} | {:.4} | {:.3} | {:.4} | {:.4} | {:.3e} | {:.3e} | {} / {} |\n",
+                r.name, r.length_m, r.max_error_mm, r.rms_error_mm, r.max_error_filtered_mm, r.max_error_zero_hold_mm, r.iri_true_m_per_km, r.iri_recovered_m_per_km, r.gd_n0_true_m3, r.gd_n0_recovered_m3, r.class_true, r.class_recovered
+            ));
+        }
+        s
+    }
+
+    /// The whole report in Markdown.
+    pub fn markdown(&self) -> String {
+        let c = &self.config;
+        let mut s = format!(
+            "# roadrec study: linear recovery (thesis section 6.2.1)\n\n\
+             Linear quarter car of thesis Table 4.1 as both test and recovery model; G = {} 1/s, H = [{:.4e}, {:.4e}] 1/s; \
+             {} m/s, {} Hz. The test model's accelerations are exact for the road held linearly between samples; the recovery \
+             holds the accelerations linearly too (`docs/conventions.md`). Filtered errors: 9th-order zero-phase Butterworth high \
+             pass at {} Hz on both roads.\n\n",
+            c.g_per_s, c.h_per_s[0], c.h_per_s[1], c.speed_mps, c.rate_hz, c.highpass_hz
+        );
+        s.push_str(&self.markdown_table());
+        s.push_str("\n## Recovery system (eq. 4.9)\n\nPoles, rad/s:\n\n");
+        for (re, im) in &self.poles {
+            s.push_str(&format!("- {re:+.6e} {im:+.6e}i\n"));
+        }
+        s.push_str(&format!(
+            "\n|T(j 2 pi 0.015 Hz)| = {:.8} ({:+.3e} dB). The thesis reports 1.0011 (0.01 dB) at this frequency; the number above comes from the transfer function of eq. 4.9 in series with the test model.\n\n",
+            self.magnitude_at_0_015_hz,
+            20.0 * self.magnitude_at_0_015_hz.log10()
+        ));
+        s.push_str("![Bode](bode.png)\n\n## Roads\n\n");
+        for r in &self.roads {
+            let stem = r.name.replace(['/', ' '], "_");
+            s.push_str(&format!("### {}\n\n![profile]({stem}_profile.png)\n![psd]({stem}_psd.png)\n\n", r.name));
+        }
+        s.push_str(&format!("Wall time {:.2} s.\n", self.wall_time_s));
+        s
+    }
+}

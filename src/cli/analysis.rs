@@ -1,0 +1,261 @@
+//! `modal`, `poles`, `bode`, `filter design`, `equivalent`, `fit-eigen`, `tune`, `study`.
+
+use super::road::timed_road;
+use super::{CliResult, GainArgs, ModelArgs, Output, Path, usage};
+use clap::{Args, Subcommand};
+use roadrec_linear::equivalent::{Frequencies, fit_eigenvalues, from_frequencies};
+use roadrec_linear::modal::{eigenvalues, modes};
+use roadrec_linear::recovery::RecoverySystem;
+use roadrec_linear::tune::{Method, TuneConfig};
+use roadrec_linear::{Complex, tune as tuning};
+use roadrec_signal::butterworth::{Pass, analog, digital};
+use serde_json::json;
+
+#[derive(Debug, Args)]
+pub struct BodeArgs {
+    #[command(flatten)]
+    gains: GainArgs,
+    /// Frequencies, Hz, comma separated.
+    #[arg(long = "frequencies-hz", value_delimiter = ',', default_value = "0.01,0.015,0.1,1,10,100")]
+    frequencies_hz: Vec<f64>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum FilterCommand {
+    /// Butterworth design: analog coefficients, and second-order sections with --rate-hz.
+    Design(FilterArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct FilterArgs {
+    /// Filter order.
+    #[arg(long, default_value_t = 9)]
+    order: usize,
+    /// High-pass cut-off, Hz.
+    #[arg(long = "highpass-hz", conflicts_with = "lowpass_hz")]
+    highpass_hz: Option<f64>,
+    /// Low-pass cut-off, Hz.
+    #[arg(long = "lowpass-hz")]
+    lowpass_hz: Option<f64>,
+    /// Sample rate for the digital (bilinear, pre-warped) design, Hz.
+    #[arg(long = "rate-hz")]
+    rate_hz: Option<f64>,
+}
+
+#[derive(Debug, Args)]
+pub struct FitEigenArgs {
+    /// Body eigenvalue in Hz as RE,IM.
+    #[arg(long = "body-hz", value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
+    body_hz: Vec<f64>,
+    /// Wheel eigenvalue in Hz as RE,IM.
+    #[arg(long = "wheel-hz", value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
+    wheel_hz: Vec<f64>,
+    /// Tire stiffness (held fixed), N/m.
+    #[arg(long = "tire-stiffness-n-per-m")]
+    tire_stiffness_n_per_m: f64,
+    /// Start KS,MU,CS,MS.
+    #[arg(long, value_delimiter = ',', default_value = "15000,50,1000,500")]
+    start: Vec<f64>,
+}
+
+#[derive(Debug, Args)]
+pub struct TuneArgs {
+    #[command(flatten)]
+    gains: GainArgs,
+    /// Road file to recover during tuning.
+    #[arg(long)]
+    road: Path,
+    /// Speed for distance-only roads, m/s.
+    #[arg(long = "speed-mps")]
+    speed_mps: Option<f64>,
+    /// Rate for distance-only roads, Hz.
+    #[arg(long = "rate-hz", default_value_t = 512.0)]
+    rate_hz: f64,
+    /// nelder-mead or genetic.
+    #[arg(long, default_value = "nelder-mead")]
+    method: String,
+    /// GA seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct StudyArgs {
+    /// Study configuration (JSON); the built-in default without it.
+    #[arg(long)]
+    config: Option<Path>,
+    /// Output directory.
+    #[arg(long, default_value = "study-out")]
+    out: Path,
+}
+
+fn complex_json(values: &[Complex<f64>]) -> serde_json::Value {
+    json!(values.iter().map(|v| json!({ "re": v.re, "im": v.im })).collect::<Vec<_>>())
+}
+
+pub fn modal(a: &ModelArgs) -> CliResult<Output> {
+    let model = a.build()?;
+    let ss = model.state_space();
+    let values = eigenvalues(&ss.a)?;
+    let m = modes(&ss.a)?;
+    let mut text = format!("{} modes of {}:\n", m.len(), model.name);
+    for mode in &m {
+        text.push_str(&format!("  {:>10.5} Hz  damping ratio {:.5}\n", mode.frequency_hz, mode.damping_ratio));
+    }
+    Ok(Output { text, json: json!({ "model": model.name, "modes": m, "eigenvalues": complex_json(&values) }) })
+}
+
+pub fn poles(a: &GainArgs) -> CliResult<Output> {
+    let model = a.model.build()?;
+    let system = RecoverySystem::new(&model.state_space(), &a.gains(&model)?)?;
+    let poles = system.poles();
+    let stable = poles.iter().all(|p| p.re < 0.0);
+    let mut text = format!("{} poles of the recovery system ({}):\n", poles.len(), if stable { "stable" } else { "UNSTABLE" });
+    for p in &poles {
+        text.push_str(&format!("  {:+.6e} {:+.6e}i rad/s\n", p.re, p.im));
+    }
+    Ok(Output { text, json: json!({ "model": model.name, "stable": stable, "poles": complex_json(&poles) }) })
+}
+
+pub fn bode(a: &BodeArgs) -> CliResult<Output> {
+    let model = a.gains.model.build()?;
+    let ss = model.state_space();
+    let system = RecoverySystem::new(&ss, &a.gains.gains(&model)?)?;
+    if let Some(bad) = a.frequencies_hz.iter().find(|f| !(f.is_finite() && **f > 0.0)) {
+        return Err(usage(format!("--frequencies-hz: {bad} is not a positive frequency")));
+    }
+    let mut points = Vec::new();
+    let mut text = String::from("frequency_hz magnitude magnitude_db phase_deg\n");
+    for &f in &a.frequencies_hz {
+        let t = system.overall_response(&ss, f)[(0, 0)];
+        let magnitude = t.norm();
+        let (db, phase) = (20.0 * magnitude.log10(), t.arg().to_degrees());
+        text.push_str(&format!("{f} {magnitude:.8} {db:.6} {phase:.6}\n"));
+        points.push(json!({ "frequency_hz": f, "magnitude": magnitude, "magnitude_db": db, "phase_deg": phase }));
+    }
+    Ok(Output { text, json: json!({ "model": model.name, "road": model.road_names[0], "points": points }) })
+}
+
+pub fn filter(c: &FilterCommand) -> CliResult<Output> {
+    let FilterCommand::Design(a) = c;
+    let (pass, cutoff) = match (a.highpass_hz, a.lowpass_hz) {
+        (Some(f), None) => (Pass::High, f),
+        (None, Some(f)) => (Pass::Low, f),
+        _ => return Err(usage("give --highpass-hz or --lowpass-hz")),
+    };
+    let design = analog(a.order, cutoff, pass)?;
+    let mut json = json!({ "order": a.order, "cutoff_hz": cutoff, "type": if pass == Pass::High { "highpass" } else { "lowpass" }, "numerator": design.numerator, "denominator": design.denominator });
+    let mut text = format!("H(s) = ({}) / ({})\n", poly(&design.numerator), poly(&design.denominator));
+    if let Some(rate) = a.rate_hz {
+        let sos = digital(a.order, cutoff, rate, pass)?;
+        text.push_str(&format!("digital at {rate} Hz: {} second-order sections\n", sos.sections.len()));
+        json["rate_hz"] = json!(rate);
+        json["sections"] = json!(sos.sections.iter().map(|s| json!({ "b": s.b, "a": [1.0, s.a[0], s.a[1]] })).collect::<Vec<_>>());
+    }
+    Ok(Output { text, json })
+}
+
+fn poly(c: &[f64]) -> String {
+    let n = c.len() - 1;
+    c.iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(i, v)| format!("{v:.6} s^{}", n - i)).collect::<Vec<_>>().join(" + ")
+}
+
+pub fn equivalent(a: &ModelArgs) -> CliResult<Output> {
+    if a.model != "quarter-car" {
+        return Err(usage(format!("equivalent: model '{}' has no single corner; use --model quarter-car (the multibody corners come with the multibody engine)", a.model)));
+    }
+    let params = roadrec::model_choice::quarter_car_params(&roadrec::model_choice::parse_params(a.params.as_deref().unwrap_or(""))?)?;
+    let model = params.model()?;
+    let m = modes(&model.state_space().a)?;
+    if m.len() != 2 || m.iter().any(|x| x.damping_ratio >= 1.0) {
+        return Err(usage("equivalent: the model does not have an oscillatory body and wheel mode"));
+    }
+    let f = Frequencies { body_frequency_hz: m[0].frequency_hz, wheel_frequency_hz: m[1].frequency_hz, body_damping_ratio: m[0].damping_ratio };
+    let eq = from_frequencies(&f, params.sprung_mass_kg, params.tire_stiffness_n_per_m)?;
+    let text = format!(
+        "body {:.5} Hz (damping {:.4}), wheel {:.5} Hz\nsprung_mass_kg {:.4}\nunsprung_mass_kg {:.4}\nspring_stiffness_n_per_m {:.4}\ndamping_ns_per_m {:.4}\ntire_stiffness_n_per_m {:.4}\n",
+        f.body_frequency_hz, f.body_damping_ratio, f.wheel_frequency_hz, eq.sprung_mass_kg, eq.unsprung_mass_kg, eq.spring_stiffness_n_per_m, eq.damping_ns_per_m, eq.tire_stiffness_n_per_m
+    );
+    Ok(Output {
+        text,
+        json: json!({
+            "model": model.name,
+            "sprung_mass_kg": eq.sprung_mass_kg, "unsprung_mass_kg": eq.unsprung_mass_kg, "spring_stiffness_n_per_m": eq.spring_stiffness_n_per_m,
+            "damping_ns_per_m": eq.damping_ns_per_m, "tire_stiffness_n_per_m": eq.tire_stiffness_n_per_m,
+            "body_frequency_hz": f.body_frequency_hz, "wheel_frequency_hz": f.wheel_frequency_hz, "body_damping_ratio": f.body_damping_ratio,
+        }),
+    })
+}
+
+pub fn fit_eigen(a: &FitEigenArgs) -> CliResult<Output> {
+    let pair = |v: &[f64], name: &str| -> CliResult<Complex<f64>> {
+        if v.len() != 2 {
+            return Err(usage(format!("{name}: give RE,IM (two numbers), found {}", v.len())));
+        }
+        Ok(Complex::new(v[0], v[1]))
+    };
+    let (body, wheel) = (pair(&a.body_hz, "--body-hz")?, pair(&a.wheel_hz, "--wheel-hz")?);
+    if a.start.len() != 4 {
+        return Err(usage(format!("--start: give KS,MU,CS,MS (four numbers), found {}", a.start.len())));
+    }
+    let fit = fit_eigenvalues(body, wheel, a.tire_stiffness_n_per_m, [a.start[0], a.start[1], a.start[2], a.start[3]])?;
+    let p = fit.params;
+    Ok(Output {
+        text: format!(
+            "ks {:.4} N/m, mu {:.4} kg, cs {:.4} N s/m, ms {:.4} kg (kt {} N/m fixed); penalty {:.3e} Hz^2 after {} iterations\n",
+            p.spring_stiffness_n_per_m, p.unsprung_mass_kg, p.damping_ns_per_m, p.sprung_mass_kg, p.tire_stiffness_n_per_m, fit.penalty, fit.iterations
+        ),
+        json: json!({
+            "spring_stiffness_n_per_m": p.spring_stiffness_n_per_m, "unsprung_mass_kg": p.unsprung_mass_kg, "damping_ns_per_m": p.damping_ns_per_m,
+            "sprung_mass_kg": p.sprung_mass_kg, "tire_stiffness_n_per_m": p.tire_stiffness_n_per_m, "penalty": fit.penalty, "iterations": fit.iterations,
+        }),
+    })
+}
+
+pub fn tune(a: &TuneArgs) -> CliResult<Output> {
+    let model = a.gains.model.build()?;
+    let method = match a.method.as_str() {
+        "nelder-mead" => Method::NelderMead,
+        "genetic" => Method::Genetic,
+        other => return Err(usage(format!("--method {other}: choose nelder-mead or genetic"))),
+    };
+    let road = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
+    let d0 = road.profile.distance_m[0];
+    let mut inputs = Vec::with_capacity(road.time_s.len() * model.roads());
+    for &t in &road.time_s {
+        for i in 0..model.roads() {
+            inputs.push(road.profile.elevation_at(d0 + road.speed_mps * t + model.road_offsets_m[i]));
+        }
+    }
+    let start = a.gains.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
+    if start.len() != 2 {
+        return Err(usage("tune: --h-per-s takes the two corner gains body,wheel as the start"));
+    }
+    let config = TuneConfig { g_per_s: a.gains.g_per_s, start_h_per_s: [start[0], start[1]], seed: a.seed, rate_hz: road.rate_hz, ..Default::default() };
+    let result = tuning::tune(&model, &inputs, method, &config)?;
+    Ok(Output {
+        text: format!(
+            "G {} 1/s, H [{:.6e}, {:.6e}] 1/s, penalty {:.6e} (time {:.3e}, stability {:.3e}, flatness {:.3e}) after {} evaluations\n",
+            result.g_per_s, result.h_per_s[0], result.h_per_s[1], result.penalty, result.components[0], result.components[1], result.components[2], result.evaluations
+        ),
+        json: json!({ "model": model.name, "method": a.method, "g_per_s": result.g_per_s, "h_per_s": result.h_per_s, "penalty": result.penalty,
+            "penalty_time": result.components[0], "penalty_stability": result.components[1], "penalty_flatness": result.components[2], "evaluations": result.evaluations }),
+    })
+}
+
+pub fn study(a: &StudyArgs, json_output: bool) -> CliResult<Output> {
+    let config = match &a.config {
+        Some(path) => roadrec_study::StudyConfig::read(path)?,
+        None => roadrec_study::StudyConfig::default(),
+    };
+    std::fs::create_dir_all(&a.out).map_err(|e| usage(format!("{}: cannot create the output directory: {e}", a.out.display())))?;
+    let show = !json_output && std::io::IsTerminal::is_terminal(&std::io::stderr()) && std::env::var_os("CI").is_none();
+    let bar = if show { indicatif::ProgressBar::new(config.roads.len() as u64) } else { indicatif::ProgressBar::hidden() };
+    bar.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed}]").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+    let report = roadrec_study::run(&config, &a.out, &mut |done, name| {
+        bar.set_position(done as u64);
+        bar.set_message(name.to_string());
+    })?;
+    bar.finish_and_clear();
+    Ok(Output { text: format!("{}\nwrote {}\n", report.markdown_table(), a.out.join("report.md").display()), json: serde_json::to_value(&report).unwrap_or_default() })
+}

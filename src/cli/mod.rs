@@ -1,0 +1,189 @@
+//! Command definitions, dispatch and the error -> exit code mapping.
+
+mod analysis;
+mod road;
+mod vehicle;
+
+use clap::{Args, Parser, Subcommand};
+use serde_json::Value;
+use std::path::PathBuf;
+
+/// Road profile recovery from vertical body and wheel accelerations.
+#[derive(Debug, Parser)]
+#[command(name = "roadrec", version, about)]
+pub struct Cli {
+    /// Print one JSON object on stdout (keys carry unit suffixes).
+    #[arg(long, global = true)]
+    pub json: bool,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Road profiles: generate, classify, IRI, import.
+    #[command(subcommand)]
+    Road(road::RoadCommand),
+    /// Drive a model over a road from static equilibrium; write its accelerations.
+    Simulate(vehicle::SimulateArgs),
+    /// Recover the road from measured accelerations (offline, linear models).
+    Recover(vehicle::RecoverArgs),
+    /// Linearised modes of a model, ascending frequency.
+    Modal(ModelArgs),
+    /// Poles of the recovery system (thesis eq. 4.9).
+    Poles(GainArgs),
+    /// Road -> recovered road frequency response of the recovery system.
+    Bode(analysis::BodeArgs),
+    /// Filter design.
+    #[command(subcommand)]
+    Filter(analysis::FilterCommand),
+    /// Equivalent linear quarter car (thesis eqs. 5.2-5.4).
+    Equivalent(ModelArgs),
+    /// Appendix A fit: quarter-car parameters from body and wheel eigenvalues (Hz).
+    FitEigen(analysis::FitEigenArgs),
+    /// Gain tuning by Nelder-Mead or a genetic algorithm.
+    Tune(analysis::TuneArgs),
+    /// The main job: the built-in default study (report, CSVs, plots).
+    Study(analysis::StudyArgs),
+}
+
+/// A model and its parameter overrides.
+#[derive(Debug, Args, Clone)]
+pub struct ModelArgs {
+    /// quarter-car, half-car-pitch, half-car-roll or full-car.
+    #[arg(long, default_value = "quarter-car")]
+    pub model: String,
+    /// Parameter overrides, key=value,... (quarter-car: sprung_mass_kg, unsprung_mass_kg,
+    /// spring_stiffness_n_per_m, damping_ns_per_m, tire_stiffness_n_per_m).
+    #[arg(long)]
+    pub params: Option<String>,
+}
+
+/// A model with controller gains.
+#[derive(Debug, Args, Clone)]
+pub struct GainArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Controller G, 1/s.
+    #[arg(long = "g-per-s", default_value_t = roadrec_linear::recovery::THESIS_G_PER_S)]
+    pub g_per_s: f64,
+    /// Controller H, 1/s: body,wheel (every corner) or the full roads x sensors matrix.
+    #[arg(long = "h-per-s", value_delimiter = ',', allow_hyphen_values = true)]
+    pub h_per_s: Option<Vec<f64>>,
+}
+
+/// What a command produced: JSON for `--json`, text otherwise.
+pub struct Output {
+    pub json: Value,
+    pub text: String,
+}
+
+/// Exit 2 for bad input or usage, 1 for a failed computation.
+#[derive(Debug, Clone, Copy)]
+pub enum Kind {
+    Usage,
+    Computation,
+}
+
+impl Kind {
+    pub fn code(self) -> u8 {
+        match self {
+            Kind::Usage => 2,
+            Kind::Computation => 1,
+        }
+    }
+}
+
+pub struct CliError {
+    pub kind: Kind,
+    pub message: String,
+}
+
+pub type CliResult<T> = Result<T, CliError>;
+
+pub fn usage(message: impl Into<String>) -> CliError {
+    CliError { kind: Kind::Usage, message: message.into() }
+}
+
+impl From<roadrec_road::RoadError> for CliError {
+    fn from(e: roadrec_road::RoadError) -> Self {
+        usage(e.to_string())
+    }
+}
+
+impl From<roadrec_signal::SignalError> for CliError {
+    fn from(e: roadrec_signal::SignalError) -> Self {
+        usage(e.to_string())
+    }
+}
+
+impl From<roadrec_linear::LinearError> for CliError {
+    fn from(e: roadrec_linear::LinearError) -> Self {
+        let kind = match e {
+            roadrec_linear::LinearError::Optimisation(_) | roadrec_linear::LinearError::Singular(_) => Kind::Computation,
+            _ => Kind::Usage,
+        };
+        CliError { kind, message: e.to_string() }
+    }
+}
+
+impl From<roadrec::model_choice::ModelChoiceError> for CliError {
+    fn from(e: roadrec::model_choice::ModelChoiceError) -> Self {
+        usage(e.to_string())
+    }
+}
+
+impl From<roadrec_study::StudyError> for CliError {
+    fn from(e: roadrec_study::StudyError) -> Self {
+        let kind = match e {
+            roadrec_study::StudyError::Config(_) | roadrec_study::StudyError::Road(_) => Kind::Usage,
+            _ => Kind::Computation,
+        };
+        CliError { kind, message: e.to_string() }
+    }
+}
+
+impl ModelArgs {
+    pub fn build(&self) -> CliResult<roadrec_linear::VehicleModel> {
+        let params = roadrec::model_choice::parse_params(self.params.as_deref().unwrap_or(""))?;
+        Ok(roadrec::model_choice::resolve(&self.model, &params)?)
+    }
+}
+
+impl GainArgs {
+    pub fn gains(&self, model: &roadrec_linear::VehicleModel) -> CliResult<roadrec_linear::recovery::Gains> {
+        let h = self.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
+        Ok(roadrec_linear::recovery::Gains::from_list(model, self.g_per_s, &h)?)
+    }
+}
+
+/// Checks a path for an output file before any work: its directory must exist.
+pub fn check_output(path: &std::path::Path) -> CliResult<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    if !dir.is_dir() {
+        return Err(usage(format!("{}: the output directory {} does not exist: create it first", path.display(), dir.display())));
+    }
+    if path.is_dir() {
+        return Err(usage(format!("{}: is a directory: give a file name for --out", path.display())));
+    }
+    Ok(())
+}
+
+pub fn run(cli: &Cli) -> CliResult<Output> {
+    match &cli.command {
+        Command::Road(c) => road::run(c),
+        Command::Simulate(a) => vehicle::simulate(a),
+        Command::Recover(a) => vehicle::recover(a),
+        Command::Modal(a) => analysis::modal(a),
+        Command::Poles(a) => analysis::poles(a),
+        Command::Bode(a) => analysis::bode(a),
+        Command::Filter(c) => analysis::filter(c),
+        Command::Equivalent(a) => analysis::equivalent(a),
+        Command::FitEigen(a) => analysis::fit_eigen(a),
+        Command::Tune(a) => analysis::tune(a),
+        Command::Study(a) => analysis::study(a, cli.json),
+    }
+}
+
+/// `PathBuf` arguments, for brevity in the subcommand modules.
+pub type Path = PathBuf;

@@ -1,0 +1,227 @@
+//! `roadrec road generate | classify | iri | import`.
+
+use super::{CliResult, Output, Path, check_output, usage};
+use clap::{Args, Subcommand};
+use roadrec_road::io::{ImportOptions, import, read_road_csv, write_road_csv};
+use roadrec_road::iso8608::{IsoRoad, RoadClass};
+use roadrec_road::shapes::Shape;
+use roadrec_road::{Profile, classify, iri};
+use serde_json::json;
+
+#[derive(Debug, Subcommand)]
+pub enum RoadCommand {
+    /// Generate an ISO 8608 random road or a deterministic shape.
+    Generate(GenerateArgs),
+    /// Welch PSD fit over the ISO band: G_d(n0), class, waviness.
+    Classify(FileArgs),
+    /// International Roughness Index (ASTM E1926), overall and per segment.
+    Iri(IriArgs),
+    /// Convert CSV, two-column text, ERD or OpenCRG to a road CSV on a time grid.
+    Import(ImportArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// ISO 8608 class A..H (geometric mean) or boundary A-B..G-H.
+    #[arg(long, conflicts_with_all = ["gd_n0_m3", "shape"])]
+    class: Option<String>,
+    /// Any G_d(n0), m^3.
+    #[arg(long = "gd-n0-m3", conflicts_with = "shape")]
+    gd_n0_m3: Option<f64>,
+    /// PSD waviness w.
+    #[arg(long, default_value_t = 2.0)]
+    waviness: f64,
+    /// Deterministic shape instead: bump (1-cos), ramp, sine, planks.
+    #[arg(long)]
+    shape: Option<String>,
+    /// Shape height (bump, ramp, planks) or amplitude (sine), m.
+    #[arg(long = "height-m", default_value_t = 0.05)]
+    height_m: f64,
+    /// Shape length: bump base, ramp rise, plank length, m.
+    #[arg(long = "shape-length-m", default_value_t = 0.5)]
+    shape_length_m: f64,
+    /// Shape start, m.
+    #[arg(long = "start-m", default_value_t = 5.0)]
+    start_m: f64,
+    /// Sine wavelength, m.
+    #[arg(long = "wavelength-m", default_value_t = 5.0)]
+    wavelength_m: f64,
+    /// Plank pitch, m.
+    #[arg(long = "pitch-m", default_value_t = 2.0)]
+    pitch_m: f64,
+    /// Number of planks.
+    #[arg(long, default_value_t = 10)]
+    count: usize,
+    /// Road length, m.
+    #[arg(long = "length-m", default_value_t = 250.0)]
+    length_m: f64,
+    /// Speed, m/s.
+    #[arg(long = "speed-mps", default_value_t = 10.0)]
+    speed_mps: f64,
+    /// Sample rate, Hz.
+    #[arg(long = "rate-hz", default_value_t = 512.0)]
+    rate_hz: f64,
+    /// Seed of the random phases.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output road CSV.
+    #[arg(long)]
+    out: Path,
+}
+
+#[derive(Debug, Args)]
+pub struct FileArgs {
+    /// Road file (road CSV, two-column text, ERD, OpenCRG).
+    road: Path,
+    /// Speed for time-only road CSVs, m/s.
+    #[arg(long = "speed-mps")]
+    speed_mps: Option<f64>,
+    /// OpenCRG lateral offset of the long section, m.
+    #[arg(long = "lateral-m", allow_hyphen_values = true)]
+    lateral_m: Option<f64>,
+}
+
+#[derive(Debug, Args)]
+pub struct IriArgs {
+    #[command(flatten)]
+    file: FileArgs,
+    /// Segment length, m.
+    #[arg(long = "segment-m")]
+    segment_m: Option<f64>,
+}
+
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// Input file.
+    file: Path,
+    /// Speed, m/s.
+    #[arg(long = "speed-mps", default_value_t = 10.0)]
+    speed_mps: f64,
+    /// Sample rate, Hz.
+    #[arg(long = "rate-hz", default_value_t = 512.0)]
+    rate_hz: f64,
+    /// OpenCRG lateral offset of the long section, m (default 0).
+    #[arg(long = "lateral-m", allow_hyphen_values = true)]
+    lateral_m: Option<f64>,
+    /// ERD channel, 1-based.
+    #[arg(long)]
+    channel: Option<usize>,
+    /// Remove the least-squares line (grade) before writing.
+    #[arg(long)]
+    detrend: bool,
+    /// Output road CSV.
+    #[arg(long)]
+    out: Path,
+}
+
+pub fn run(command: &RoadCommand) -> CliResult<Output> {
+    match command {
+        RoadCommand::Generate(a) => generate(a),
+        RoadCommand::Classify(a) => {
+            let profile = read_any(a)?;
+            let c = classify::classify(&profile)?;
+            Ok(Output {
+                text: format!("G_d(n0) = {:.4e} m^3, class {}, waviness {:.3}\n", c.gd_n0_m3, c.class, c.waviness),
+                json: json!({ "gd_n0_m3": c.gd_n0_m3, "class": c.class, "waviness": c.waviness, "gd_n0_free_m3": c.gd_n0_free_m3, "band_cycles_per_m": c.band_cycles_per_m, "segments": c.segments, "length_m": profile.length_m() }),
+            })
+        }
+        RoadCommand::Iri(a) => {
+            let profile = read_any(&a.file)?;
+            let result = iri::iri(&profile, a.segment_m)?;
+            let mut text = format!("IRI {:.4} m/km over {:.2} m\n", result.iri_m_per_km, result.evaluated_length_m);
+            for s in &result.segments {
+                text.push_str(&format!("  {:>10.2} .. {:>10.2} m  {:.4} m/km\n", s.start_m, s.end_m, s.iri_m_per_km));
+            }
+            Ok(Output { text, json: json!({ "iri_m_per_km": result.iri_m_per_km, "evaluated_length_m": result.evaluated_length_m, "segments": result.segments }) })
+        }
+        RoadCommand::Import(a) => import_file(a),
+    }
+}
+
+/// Reads a road file of any supported format as a distance profile.
+pub fn read_any(a: &FileArgs) -> CliResult<Profile> {
+    let options = ImportOptions { speed_mps: a.speed_mps, lateral_m: a.lateral_m, channel: None };
+    Ok(import(&a.road, &options)?)
+}
+
+fn generate(a: &GenerateArgs) -> CliResult<Output> {
+    check_output(&a.out)?;
+    for (name, v) in [("--length-m", a.length_m), ("--speed-mps", a.speed_mps), ("--rate-hz", a.rate_hz)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(usage(format!("{name} {v}: must be a positive number")));
+        }
+    }
+    let step = a.speed_mps / a.rate_hz;
+    let (profile, description) = if let Some(shape) = &a.shape {
+        let shape = match shape.as_str() {
+            "bump" => Shape::Bump { height_m: a.height_m, length_m: a.shape_length_m, start_m: a.start_m },
+            "ramp" => Shape::Ramp { height_m: a.height_m, length_m: a.shape_length_m, start_m: a.start_m },
+            "sine" => Shape::Sine { amplitude_m: a.height_m, wavelength_m: a.wavelength_m, start_m: a.start_m },
+            "planks" => Shape::Planks { height_m: a.height_m, length_m: a.shape_length_m, pitch_m: a.pitch_m, start_m: a.start_m, count: a.count },
+            other => return Err(usage(format!("--shape {other}: unknown shape; choose bump, ramp, sine or planks"))),
+        };
+        (shape.generate(a.length_m, step)?, json!({ "shape": format!("{shape:?}") }))
+    } else {
+        let gd = match (&a.class, a.gd_n0_m3) {
+            (Some(class), _) => RoadClass::parse(class)?.gd_n0_m3(),
+            (None, Some(gd)) => gd,
+            (None, None) => return Err(usage("give --class, --gd-n0-m3 or --shape")),
+        };
+        let mut generator = IsoRoad::for_gd_n0(gd, a.seed);
+        generator.waviness = a.waviness;
+        (generator.generate(a.length_m, step)?, json!({ "gd_n0_m3": gd, "waviness": a.waviness, "seed": a.seed }))
+    };
+    let road = profile.on_time_grid(a.speed_mps, a.rate_hz)?;
+    write_road_csv(&a.out, &road)?;
+    let (min, max) = road.elevation_m.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &z| (lo.min(z), hi.max(z)));
+    Ok(Output {
+        text: format!("wrote {} samples ({:.1} m, {:.2} s) to {}\n", road.time_s.len(), profile.length_m(), road.time_s[road.time_s.len() - 1], a.out.display()),
+        json: json!({ "out": a.out, "samples": road.time_s.len(), "length_m": profile.length_m(), "duration_s": road.time_s[road.time_s.len() - 1], "min_elevation_m": min, "max_elevation_m": max, "road": description }),
+    })
+}
+
+fn import_file(a: &ImportArgs) -> CliResult<Output> {
+    check_output(&a.out)?;
+    let options = ImportOptions { speed_mps: Some(a.speed_mps), lateral_m: a.lateral_m, channel: a.channel };
+    let mut profile = import(&a.file, &options)?;
+    if a.detrend {
+        profile = profile.detrended();
+    }
+    let road = profile.on_time_grid(a.speed_mps, a.rate_hz)?;
+    write_road_csv(&a.out, &road)?;
+    Ok(Output {
+        text: format!("wrote {} samples ({:.2} m) to {}\n", road.time_s.len(), profile.length_m(), a.out.display()),
+        json: json!({ "out": a.out, "samples": road.time_s.len(), "length_m": profile.length_m(), "start_m": profile.distance_m[0] }),
+    })
+}
+
+/// A road file on a time grid: the file's own grid when it has `time_s` (it must be
+/// uniform), else the profile driven at `speed_mps` and sampled at `rate_hz`.
+pub struct TimedInput {
+    pub time_s: Vec<f64>,
+    pub rate_hz: f64,
+    pub speed_mps: f64,
+    pub profile: Profile,
+}
+
+pub fn timed_road(path: &Path, speed_mps: Option<f64>, rate_hz: f64) -> CliResult<TimedInput> {
+    let format = roadrec_road::io::detect(path)?;
+    if format == roadrec_road::io::Format::RoadCsv {
+        let file = read_road_csv(path, speed_mps)?;
+        if let Some(time) = file.time_s {
+            let table = roadrec_road::io::read_table(path)?;
+            let step = table.check_uniform("time_s", &time, roadrec::files::RATE_TOLERANCE)?;
+            let duration = time[time.len() - 1] - time[0];
+            let speed = speed_mps.unwrap_or(file.profile.length_m() / duration);
+            // the profile in time: distance from the file, so elevations match samples exactly
+            return Ok(TimedInput { time_s: time.iter().map(|t| t - time[0]).collect(), rate_hz: 1.0 / step, speed_mps: speed, profile: file.profile });
+        }
+        let speed = speed_mps.ok_or_else(|| usage(format!("{}: distance-only road: give --speed-mps", path.display())))?;
+        let road = file.profile.on_time_grid(speed, rate_hz)?;
+        return Ok(TimedInput { time_s: road.time_s, rate_hz, speed_mps: speed, profile: file.profile });
+    }
+    let speed = speed_mps.ok_or_else(|| usage(format!("{}: a profile file without time: give --speed-mps", path.display())))?;
+    let profile = import(path, &ImportOptions { speed_mps: Some(speed), ..Default::default() })?;
+    let road = profile.on_time_grid(speed, rate_hz)?;
+    Ok(TimedInput { time_s: road.time_s, rate_hz, speed_mps: speed, profile })
+}

@@ -1,0 +1,18 @@
+//! roadrec: road profile recovery from vertical body and wheel accelerations.
+//!
+//! The binary `roadrec` is the user-facing contract (see `README.md` and `docs/`); this
+//! library is its thin facade: model selection by name, acceleration and output CSV files.
+//! The work happens in the crates it re-exports:
+//!
+//! - [`signal`]: holds, Butterworth filters, zero-phase filtering, Welch PSD;
+//! - [`road`]: profiles, ISO 8608, shapes, classification, IRI, road files;
+//! - [`linear`]: linear vehicle models and the recovery system of thesis eq. 4.9;
+//! - [`study`]: the default study, its report and plots.
+
+pub use roadrec_linear as linear;
+pub use roadrec_road as road;
+pub use roadrec_signal as signal;
+pub use roadrec_study as study;
+
+pub mod files;
+pub mod model_choice;

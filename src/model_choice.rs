@@ -1,0 +1,81 @@
+//! Models by name: `quarter-car`, `half-car-pitch`, `half-car-roll`, `full-car`, with
+//! `key=value` parameter overrides checked against each model's parameter struct.
+
+use roadrec_linear::VehicleModel;
+use roadrec_linear::models::{FullCarParams, HalfCarPitchParams, HalfCarRollParams, QuarterCarParams};
+
+/// The linear model names.
+pub const LINEAR_MODELS: [&str; 4] = ["quarter-car", "half-car-pitch", "half-car-roll", "full-car"];
+
+/// Why a model could not be chosen.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelChoiceError {
+    /// An unknown model name.
+    #[error("unknown model '{0}': choose one of quarter-car, half-car-pitch, half-car-roll, full-car (the multibody models double-wishbone and macpherson, and model files, come with the multibody engine, which this build does not have yet)")]
+    Unknown(String),
+    /// A multibody model that this build does not have yet.
+    #[error("model '{0}' needs the multibody engine, which this build does not have yet: use quarter-car, half-car-pitch, half-car-roll or full-car")]
+    NotBuilt(String),
+    /// A malformed or unknown `--params` entry.
+    #[error("--params: {0}")]
+    Params(String),
+    /// A parameter value the model rejects.
+    #[error(transparent)]
+    Model(#[from] roadrec_linear::LinearError),
+}
+
+/// Parses `key=value,key=value` into pairs.
+///
+/// # Errors
+/// An entry without `=` or with a value that is not a number.
+pub fn parse_params(text: &str) -> Result<Vec<(String, f64)>, ModelChoiceError> {
+    text.split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|entry| {
+            let (key, value) = entry.split_once('=').ok_or_else(|| ModelChoiceError::Params(format!("'{entry}' is not key=value")))?;
+            let v: f64 = value.trim().parse().map_err(|_| ModelChoiceError::Params(format!("'{}' in '{entry}' is not a number", value.trim())))?;
+            Ok((key.trim().to_string(), v))
+        })
+        .collect()
+}
+
+fn apply<T: serde::Serialize + serde::de::DeserializeOwned>(base: T, params: &[(String, f64)]) -> Result<T, ModelChoiceError> {
+    let mut value = serde_json::to_value(base).map_err(|e| ModelChoiceError::Params(e.to_string()))?;
+    let map = value.as_object_mut().ok_or_else(|| ModelChoiceError::Params("parameters are not a map".into()))?;
+    for (key, v) in params {
+        if !map.contains_key(key) {
+            let known: Vec<&String> = map.keys().collect();
+            return Err(ModelChoiceError::Params(format!("unknown key '{key}': this model takes {}", known.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "))));
+        }
+        if !v.is_finite() {
+            return Err(ModelChoiceError::Params(format!("{key} = {v} is not finite")));
+        }
+        map.insert(key.clone(), serde_json::json!(v));
+    }
+    serde_json::from_value(value).map_err(|e| ModelChoiceError::Params(e.to_string()))
+}
+
+/// The quarter-car parameters after overrides (for commands that need them).
+///
+/// # Errors
+/// Unknown keys or bad values.
+pub fn quarter_car_params(params: &[(String, f64)]) -> Result<QuarterCarParams, ModelChoiceError> {
+    apply(QuarterCarParams::default(), params)
+}
+
+/// Builds the named model with overrides.
+///
+/// # Errors
+/// Unknown model; a multibody model; bad parameters.
+pub fn resolve(name: &str, params: &[(String, f64)]) -> Result<VehicleModel, ModelChoiceError> {
+    Ok(match name {
+        "quarter-car" => quarter_car_params(params)?.model()?,
+        "half-car-pitch" => apply(HalfCarPitchParams::default(), params)?.model()?,
+        "half-car-roll" => apply(HalfCarRollParams::default(), params)?.model()?,
+        "full-car" => apply(FullCarParams::default(), params)?.model()?,
+        "double-wishbone" | "macpherson" => return Err(ModelChoiceError::NotBuilt(name.to_string())),
+        other if other.ends_with(".urdf") || other.contains('/') => return Err(ModelChoiceError::NotBuilt(other.to_string())),
+        other => return Err(ModelChoiceError::Unknown(other.to_string())),
+    })
+}
