@@ -114,7 +114,7 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &mut dyn FnMut(usize, &st
     let highpass = digital(config.highpass_order, config.highpass_hz, config.rate_hz, Pass::High)?;
     let bode: Vec<(f64, f64, f64)> = (0..=120)
         .map(|i| {
-            let f = 0.01 * 10f64.powf(i as f64 / 30.0);
+            let f = 1e-4 * 10f64.powf(i as f64 / 20.0);
             let t = system.overall_response(&ss, f)[(0, 0)];
             (f, t.norm(), t.arg().to_degrees())
         })
