@@ -29,7 +29,11 @@ pub struct Recording {
 pub fn read_recording(path: &Path, channels: &[String]) -> Result<Recording, RoadError> {
     let table = read_table(path)?;
     let name = path.display().to_string();
-    let time = table.column("time_s").ok_or_else(|| RoadError::File { path: name.clone(), line: Some(1), message: format!("no time_s column (found: {})", table.headers.join(",")) })?;
+    let time = table.column("time_s").ok_or_else(|| RoadError::File {
+        path: name.clone(),
+        line: Some(1),
+        message: format!("no time_s column (found: {})", table.headers.join(",")),
+    })?;
     let mut columns = Vec::with_capacity(channels.len());
     for channel in channels {
         let column = table.column(channel).ok_or_else(|| RoadError::File {

@@ -11,10 +11,14 @@ pub const LINEAR_MODELS: [&str; 4] = ["quarter-car", "half-car-pitch", "half-car
 #[derive(Debug, thiserror::Error)]
 pub enum ModelChoiceError {
     /// An unknown model name.
-    #[error("unknown model '{0}': choose one of quarter-car, half-car-pitch, half-car-roll, full-car (the multibody models double-wishbone and macpherson, and model files, come with the multibody engine, which this build does not have yet)")]
+    #[error(
+        "unknown model '{0}': choose one of quarter-car, half-car-pitch, half-car-roll, full-car (the multibody models double-wishbone and macpherson, and model files, come with the multibody engine, which this build does not have yet)"
+    )]
     Unknown(String),
     /// A multibody model that this build does not have yet.
-    #[error("model '{0}' needs the multibody engine, which this build does not have yet: use quarter-car, half-car-pitch, half-car-roll or full-car")]
+    #[error(
+        "model '{0}' needs the multibody engine, which this build does not have yet: use quarter-car, half-car-pitch, half-car-roll or full-car"
+    )]
     NotBuilt(String),
     /// A malformed or unknown `--params` entry.
     #[error("--params: {0}")]
@@ -34,7 +38,8 @@ pub fn parse_params(text: &str) -> Result<Vec<(String, f64)>, ModelChoiceError> 
         .filter(|s| !s.is_empty())
         .map(|entry| {
             let (key, value) = entry.split_once('=').ok_or_else(|| ModelChoiceError::Params(format!("'{entry}' is not key=value")))?;
-            let v: f64 = value.trim().parse().map_err(|_| ModelChoiceError::Params(format!("'{}' in '{entry}' is not a number", value.trim())))?;
+            let v: f64 =
+                value.trim().parse().map_err(|_| ModelChoiceError::Params(format!("'{}' in '{entry}' is not a number", value.trim())))?;
             Ok((key.trim().to_string(), v))
         })
         .collect()
@@ -46,7 +51,10 @@ fn apply<T: serde::Serialize + serde::de::DeserializeOwned>(base: T, params: &[(
     for (key, v) in params {
         if !map.contains_key(key) {
             let known: Vec<&String> = map.keys().collect();
-            return Err(ModelChoiceError::Params(format!("unknown key '{key}': this model takes {}", known.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "))));
+            return Err(ModelChoiceError::Params(format!(
+                "unknown key '{key}': this model takes {}",
+                known.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ")
+            )));
         }
         if !v.is_finite() {
             return Err(ModelChoiceError::Params(format!("{key} = {v} is not finite")));
@@ -74,8 +82,12 @@ pub fn resolve(name: &str, params: &[(String, f64)]) -> Result<VehicleModel, Mod
         "half-car-pitch" => apply(HalfCarPitchParams::default(), params)?.model()?,
         "half-car-roll" => apply(HalfCarRollParams::default(), params)?.model()?,
         "full-car" => apply(FullCarParams::default(), params)?.model()?,
-        "double-wishbone" | "macpherson" => return Err(ModelChoiceError::NotBuilt(name.to_string())),
-        other if other.ends_with(".urdf") || other.contains('/') => return Err(ModelChoiceError::NotBuilt(other.to_string())),
+        "double-wishbone" | "macpherson" => {
+            return Err(ModelChoiceError::NotBuilt(name.to_string()));
+        }
+        other if other.ends_with(".urdf") || other.contains('/') => {
+            return Err(ModelChoiceError::NotBuilt(other.to_string()));
+        }
         other => return Err(ModelChoiceError::Unknown(other.to_string())),
     })
 }

@@ -162,7 +162,10 @@ fn poly(c: &[f64]) -> String {
 
 pub fn equivalent(a: &ModelArgs) -> CliResult<Output> {
     if a.model != "quarter-car" {
-        return Err(usage(format!("equivalent: model '{}' has no single corner; use --model quarter-car (the multibody corners come with the multibody engine)", a.model)));
+        return Err(usage(format!(
+            "equivalent: model '{}' has no single corner; use --model quarter-car (the multibody corners come with the multibody engine)",
+            a.model
+        )));
     }
     let params = roadrec::model_choice::quarter_car_params(&roadrec::model_choice::parse_params(a.params.as_deref().unwrap_or(""))?)?;
     let model = params.model()?;
@@ -170,11 +173,19 @@ pub fn equivalent(a: &ModelArgs) -> CliResult<Output> {
     if m.len() != 2 || m.iter().any(|x| x.damping_ratio >= 1.0) {
         return Err(usage("equivalent: the model does not have an oscillatory body and wheel mode"));
     }
-    let f = Frequencies { body_frequency_hz: m[0].frequency_hz, wheel_frequency_hz: m[1].frequency_hz, body_damping_ratio: m[0].damping_ratio };
+    let f =
+        Frequencies { body_frequency_hz: m[0].frequency_hz, wheel_frequency_hz: m[1].frequency_hz, body_damping_ratio: m[0].damping_ratio };
     let eq = from_frequencies(&f, params.sprung_mass_kg, params.tire_stiffness_n_per_m)?;
     let text = format!(
         "body {:.5} Hz (damping {:.4}), wheel {:.5} Hz\nsprung_mass_kg {:.4}\nunsprung_mass_kg {:.4}\nspring_stiffness_n_per_m {:.4}\ndamping_ns_per_m {:.4}\ntire_stiffness_n_per_m {:.4}\n",
-        f.body_frequency_hz, f.body_damping_ratio, f.wheel_frequency_hz, eq.sprung_mass_kg, eq.unsprung_mass_kg, eq.spring_stiffness_n_per_m, eq.damping_ns_per_m, eq.tire_stiffness_n_per_m
+        f.body_frequency_hz,
+        f.body_damping_ratio,
+        f.wheel_frequency_hz,
+        eq.sprung_mass_kg,
+        eq.unsprung_mass_kg,
+        eq.spring_stiffness_n_per_m,
+        eq.damping_ns_per_m,
+        eq.tire_stiffness_n_per_m
     );
     Ok(Output {
         text,
@@ -203,7 +214,13 @@ pub fn fit_eigen(a: &FitEigenArgs) -> CliResult<Output> {
     Ok(Output {
         text: format!(
             "ks {:.4} N/m, mu {:.4} kg, cs {:.4} N s/m, ms {:.4} kg (kt {} N/m fixed); penalty {:.3e} Hz^2 after {} iterations\n",
-            p.spring_stiffness_n_per_m, p.unsprung_mass_kg, p.damping_ns_per_m, p.sprung_mass_kg, p.tire_stiffness_n_per_m, fit.penalty, fit.iterations
+            p.spring_stiffness_n_per_m,
+            p.unsprung_mass_kg,
+            p.damping_ns_per_m,
+            p.sprung_mass_kg,
+            p.tire_stiffness_n_per_m,
+            fit.penalty,
+            fit.iterations
         ),
         json: json!({
             "spring_stiffness_n_per_m": p.spring_stiffness_n_per_m, "unsprung_mass_kg": p.unsprung_mass_kg, "damping_ns_per_m": p.damping_ns_per_m,
@@ -217,7 +234,9 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
     let method = match a.method.as_str() {
         "nelder-mead" => Method::NelderMead,
         "genetic" => Method::Genetic,
-        other => return Err(usage(format!("--method {other}: choose nelder-mead or genetic"))),
+        other => {
+            return Err(usage(format!("--method {other}: choose nelder-mead or genetic")));
+        }
     };
     let road = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
     let d0 = road.profile.distance_m[0];
@@ -231,12 +250,25 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
     if start.len() != 2 {
         return Err(usage("tune: --h-per-s takes the two corner gains body,wheel as the start"));
     }
-    let config = TuneConfig { g_per_s: a.gains.g_per_s, start_h_per_s: [start[0], start[1]], seed: a.seed, rate_hz: road.rate_hz, ..Default::default() };
+    let config = TuneConfig {
+        g_per_s: a.gains.g_per_s,
+        start_h_per_s: [start[0], start[1]],
+        seed: a.seed,
+        rate_hz: road.rate_hz,
+        ..Default::default()
+    };
     let result = tuning::tune(&model, &inputs, method, &config)?;
     Ok(Output {
         text: format!(
             "G {} 1/s, H [{:.6e}, {:.6e}] 1/s, penalty {:.6e} (time {:.3e}, stability {:.3e}, flatness {:.3e}) after {} evaluations\n",
-            result.g_per_s, result.h_per_s[0], result.h_per_s[1], result.penalty, result.components[0], result.components[1], result.components[2], result.evaluations
+            result.g_per_s,
+            result.h_per_s[0],
+            result.h_per_s[1],
+            result.penalty,
+            result.components[0],
+            result.components[1],
+            result.components[2],
+            result.evaluations
         ),
         json: json!({ "model": model.name, "method": a.method, "g_per_s": result.g_per_s, "h_per_s": result.h_per_s, "penalty": result.penalty,
             "penalty_time": result.components[0], "penalty_stability": result.components[1], "penalty_flatness": result.components[2], "evaluations": result.evaluations }),
@@ -251,11 +283,17 @@ pub fn study(a: &StudyArgs, json_output: bool) -> CliResult<Output> {
     std::fs::create_dir_all(&a.out).map_err(|e| usage(format!("{}: cannot create the output directory: {e}", a.out.display())))?;
     let show = !json_output && std::io::IsTerminal::is_terminal(&std::io::stderr()) && std::env::var_os("CI").is_none();
     let bar = if show { indicatif::ProgressBar::new(config.roads.len() as u64) } else { indicatif::ProgressBar::hidden() };
-    bar.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed}]").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed}]")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     let report = roadrec_study::run(&config, &a.out, &mut |done, name| {
         bar.set_position(done as u64);
         bar.set_message(name.to_string());
     })?;
     bar.finish_and_clear();
-    Ok(Output { text: format!("{}\nwrote {}\n", report.markdown_table(), a.out.join("report.md").display()), json: serde_json::to_value(&report).unwrap_or_default() })
+    Ok(Output {
+        text: format!("{}\nwrote {}\n", report.markdown_table(), a.out.join("report.md").display()),
+        json: serde_json::to_value(&report).unwrap_or_default(),
+    })
 }

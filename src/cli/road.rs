@@ -132,7 +132,10 @@ pub fn run(command: &RoadCommand) -> CliResult<Output> {
             for s in &result.segments {
                 text.push_str(&format!("  {:>10.2} .. {:>10.2} m  {:.4} m/km\n", s.start_m, s.end_m, s.iri_m_per_km));
             }
-            Ok(Output { text, json: json!({ "iri_m_per_km": result.iri_m_per_km, "evaluated_length_m": result.evaluated_length_m, "segments": result.segments }) })
+            Ok(Output {
+                text,
+                json: json!({ "iri_m_per_km": result.iri_m_per_km, "evaluated_length_m": result.evaluated_length_m, "segments": result.segments }),
+            })
         }
         RoadCommand::Import(a) => import_file(a),
     }
@@ -157,8 +160,12 @@ fn generate(a: &GenerateArgs) -> CliResult<Output> {
             "bump" => Shape::Bump { height_m: a.height_m, length_m: a.shape_length_m, start_m: a.start_m },
             "ramp" => Shape::Ramp { height_m: a.height_m, length_m: a.shape_length_m, start_m: a.start_m },
             "sine" => Shape::Sine { amplitude_m: a.height_m, wavelength_m: a.wavelength_m, start_m: a.start_m },
-            "planks" => Shape::Planks { height_m: a.height_m, length_m: a.shape_length_m, pitch_m: a.pitch_m, start_m: a.start_m, count: a.count },
-            other => return Err(usage(format!("--shape {other}: unknown shape; choose bump, ramp, sine or planks"))),
+            "planks" => {
+                Shape::Planks { height_m: a.height_m, length_m: a.shape_length_m, pitch_m: a.pitch_m, start_m: a.start_m, count: a.count }
+            }
+            other => {
+                return Err(usage(format!("--shape {other}: unknown shape; choose bump, ramp, sine or planks")));
+            }
         };
         (shape.generate(a.length_m, step)?, json!({ "shape": format!("{shape:?}") }))
     } else {
@@ -175,7 +182,13 @@ fn generate(a: &GenerateArgs) -> CliResult<Output> {
     write_road_csv(&a.out, &road)?;
     let (min, max) = road.elevation_m.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &z| (lo.min(z), hi.max(z)));
     Ok(Output {
-        text: format!("wrote {} samples ({:.1} m, {:.2} s) to {}\n", road.time_s.len(), profile.length_m(), road.time_s[road.time_s.len() - 1], a.out.display()),
+        text: format!(
+            "wrote {} samples ({:.1} m, {:.2} s) to {}\n",
+            road.time_s.len(),
+            profile.length_m(),
+            road.time_s[road.time_s.len() - 1],
+            a.out.display()
+        ),
         json: json!({ "out": a.out, "samples": road.time_s.len(), "length_m": profile.length_m(), "duration_s": road.time_s[road.time_s.len() - 1], "min_elevation_m": min, "max_elevation_m": max, "road": description }),
     })
 }
@@ -214,7 +227,12 @@ pub fn timed_road(path: &Path, speed_mps: Option<f64>, rate_hz: f64) -> CliResul
             let duration = time[time.len() - 1] - time[0];
             let speed = speed_mps.unwrap_or(file.profile.length_m() / duration);
             // the profile in time: distance from the file, so elevations match samples exactly
-            return Ok(TimedInput { time_s: time.iter().map(|t| t - time[0]).collect(), rate_hz: 1.0 / step, speed_mps: speed, profile: file.profile });
+            return Ok(TimedInput {
+                time_s: time.iter().map(|t| t - time[0]).collect(),
+                rate_hz: 1.0 / step,
+                speed_mps: speed,
+                profile: file.profile,
+            });
         }
         let speed = speed_mps.ok_or_else(|| usage(format!("{}: distance-only road: give --speed-mps", path.display())))?;
         let road = file.profile.on_time_grid(speed, rate_hz)?;

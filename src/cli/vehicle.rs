@@ -76,7 +76,15 @@ fn road_inputs(model: &VehicleModel, left: &TimedInput, right: &roadrec_road::Pr
 
 fn state_names(model: &VehicleModel) -> Vec<String> {
     let mut names = model.coordinates.clone();
-    names.extend(model.coordinates.iter().map(|c| if let Some(base) = c.strip_suffix("_m") { format!("{base}_rate_mps") } else if let Some(base) = c.strip_suffix("_rad") { format!("{base}_rate_rad_per_s") } else { format!("{c}_rate") }));
+    names.extend(model.coordinates.iter().map(|c| {
+        if let Some(base) = c.strip_suffix("_m") {
+            format!("{base}_rate_mps")
+        } else if let Some(base) = c.strip_suffix("_rad") {
+            format!("{base}_rate_rad_per_s")
+        } else {
+            format!("{c}_rate")
+        }
+    }));
     names
 }
 
@@ -121,7 +129,10 @@ pub fn simulate(a: &SimulateArgs) -> CliResult<Output> {
         sensors.insert(format!("{key}_peak_mps2"), json!(peak));
         sensors.insert(format!("{key}_rms_mps2"), json!(rms));
     }
-    Ok(Output { text, json: json!({ "out": a.out, "model": model.name, "samples": left.time_s.len(), "rate_hz": left.rate_hz, "speed_mps": left.speed_mps, "accelerations": sensors }) })
+    Ok(Output {
+        text,
+        json: json!({ "out": a.out, "model": model.name, "samples": left.time_s.len(), "rate_hz": left.rate_hz, "speed_mps": left.speed_mps, "accelerations": sensors }),
+    })
 }
 
 fn parse_hold(text: &str) -> CliResult<Hold> {
@@ -147,7 +158,10 @@ pub fn recover(a: &RecoverArgs) -> CliResult<Output> {
     let recovered_columns: Vec<Vec<f64>> = (0..roads).map(|i| column(&recovered, roads, i)).collect();
     if let Some(bad) = recovered.iter().position(|v| !v.is_finite()) {
         let k = bad / roads;
-        return Err(super::CliError { kind: super::Kind::Computation, message: format!("recovery diverged at t = {:.6} s (sample {k}): the recovered road is not finite", recording.time_s[k]) });
+        return Err(super::CliError {
+            kind: super::Kind::Computation,
+            message: format!("recovery diverged at t = {:.6} s (sample {k}): the recovered road is not finite", recording.time_s[k]),
+        });
     }
     let highpass = match a.highpass_hz {
         Some(fc) => Some(digital(a.highpass_order, fc, recording.rate_hz, Pass::High)?),
@@ -167,7 +181,11 @@ pub fn recover(a: &RecoverArgs) -> CliResult<Output> {
         let mut diffs = Vec::new();
         let mut diffs_filtered = Vec::new();
         for i in (0..roads).filter(|&i| model.road_track[i] == 0) {
-            let true_road: Vec<f64> = recording.time_s.iter().map(|t| truth.profile.elevation_at(d0 + truth.speed_mps * (t - t0) + model.road_offsets_m[i])).collect();
+            let true_road: Vec<f64> = recording
+                .time_s
+                .iter()
+                .map(|t| truth.profile.elevation_at(d0 + truth.speed_mps * (t - t0) + model.road_offsets_m[i]))
+                .collect();
             diffs.extend(recovered_columns[i].iter().zip(&true_road).map(|(u, w)| u - w));
             if let (Some(sos), Some(f)) = (&highpass, &filtered) {
                 let true_filtered = filtfilt_default(sos, &true_road)?;

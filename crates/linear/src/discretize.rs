@@ -11,8 +11,8 @@
 //! is exact for inputs that really are held that way; the tests check it against closed-form
 //! solutions.
 
-use roadrec_signal::Hold;
 use nalgebra::DMatrix;
+use roadrec_signal::Hold;
 
 /// `x_{k+1} = phi x_k + gamma_now u_k + gamma_next u_{k+1}`.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,7 +64,11 @@ mod tests {
             let phi = (-x).exp();
             let g1 = -b * (-x).exp_m1() / a;
             // x - 1 + e^-x without cancellation: its series x^2/2 - x^3/6 + ... for small x
-            let tail = if x < 0.1 { (2..20).map(|k| (-x).powi(k) / (1..=k).map(|i| i as f64).product::<f64>()).sum::<f64>() } else { x - 1.0 + phi };
+            let tail = if x < 0.1 {
+                (2..20).map(|k| (-x).powi(k) / (1..=k).map(|i| i as f64).product::<f64>()).sum::<f64>()
+            } else {
+                x - 1.0 + phi
+            };
             let g2 = b * tail / (a * a * dt);
             let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * y.abs().max(1e-300);
             assert!(close(d.phi[(0, 0)], phi) || (phi < 1e-300 && d.phi[(0, 0)].abs() < 1e-200), "a {a}: phi {} vs {phi}", d.phi[(0, 0)]);

@@ -53,7 +53,11 @@ pub fn from_frequencies(f: &Frequencies, sprung_mass_kg: f64, tire_stiffness_n_p
     check_positive("tire_stiffness_n_per_m", tire_stiffness_n_per_m)?;
     let keq = sprung_mass_kg * (2.0 * PI * f.body_frequency_hz).powi(2);
     if keq >= tire_stiffness_n_per_m {
-        return Err(LinearError::InvalidParameter { name: "body_frequency_hz".into(), value: f.body_frequency_hz, expected: "low enough that ms (2 pi f)^2 stays below the tire stiffness" });
+        return Err(LinearError::InvalidParameter {
+            name: "body_frequency_hz".into(),
+            value: f.body_frequency_hz,
+            expected: "low enough that ms (2 pi f)^2 stays below the tire stiffness",
+        });
     }
     let ks = keq * tire_stiffness_n_per_m / (tire_stiffness_n_per_m - keq);
     let mu = (ks + tire_stiffness_n_per_m) / (2.0 * PI * f.wheel_frequency_hz).powi(2);
@@ -127,13 +131,22 @@ impl CostFunction for EigenProblem {
 ///
 /// # Errors
 /// Non-positive start values or tire stiffness; an optimiser failure.
-pub fn fit_eigenvalues(body_hz: Complex<f64>, wheel_hz: Complex<f64>, tire_stiffness_n_per_m: f64, start: [f64; 4]) -> Result<EigenFit, LinearError> {
+pub fn fit_eigenvalues(
+    body_hz: Complex<f64>,
+    wheel_hz: Complex<f64>,
+    tire_stiffness_n_per_m: f64,
+    start: [f64; 4],
+) -> Result<EigenFit, LinearError> {
     check_positive("tire_stiffness_n_per_m", tire_stiffness_n_per_m)?;
     for (name, v) in ["spring_stiffness_n_per_m", "unsprung_mass_kg", "damping_ns_per_m", "sprung_mass_kg"].iter().zip(start) {
         check_positive(name, v)?;
     }
     if !(body_hz.re.is_finite() && body_hz.im.is_finite() && wheel_hz.re.is_finite() && wheel_hz.im.is_finite()) {
-        return Err(LinearError::InvalidParameter { name: "eigenvalue".into(), value: f64::NAN, expected: "finite real and imaginary parts" });
+        return Err(LinearError::InvalidParameter {
+            name: "eigenvalue".into(),
+            value: f64::NAN,
+            expected: "finite real and imaginary parts",
+        });
     }
     let problem = EigenProblem { body_hz, wheel_hz, tire_stiffness_n_per_m, start };
     // initial simplex: the start and a 10 % step in each log-parameter
@@ -203,7 +216,13 @@ mod tests {
     /// simplex tolerance stops earlier).
     #[test]
     fn fit_recovers_a_known_quarter_car() {
-        let truth = QuarterCarParams { sprung_mass_kg: 420.0, unsprung_mass_kg: 55.0, spring_stiffness_n_per_m: 16000.0, damping_ns_per_m: 1200.0, tire_stiffness_n_per_m: 180000.0 };
+        let truth = QuarterCarParams {
+            sprung_mass_kg: 420.0,
+            unsprung_mass_kg: 55.0,
+            spring_stiffness_n_per_m: 16000.0,
+            damping_ns_per_m: 1200.0,
+            tire_stiffness_n_per_m: 180000.0,
+        };
         let (b, w) = body_and_wheel_eigenvalues_hz(&truth).unwrap();
         let fit = fit_eigenvalues(b, w, 180000.0, [15000.0, 50.0, 1000.0, 500.0]).unwrap();
         for (name, (a, t)) in ["ms", "mu", "ks", "cs"].iter().zip(fit.params.values().iter().zip(truth.values())) {

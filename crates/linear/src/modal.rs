@@ -80,7 +80,8 @@ pub fn eigenvalues(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, LinearError> {
     }
     let mut balanced = a.clone();
     balance(&mut balanced);
-    let schur = nalgebra::linalg::Schur::try_new(balanced, f64::EPSILON, 10_000).ok_or(LinearError::Singular("the Schur iteration did not converge"))?;
+    let schur = nalgebra::linalg::Schur::try_new(balanced, f64::EPSILON, 10_000)
+        .ok_or(LinearError::Singular("the Schur iteration did not converge"))?;
     let mut values: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
     values.sort_by(|x, y| x.norm().total_cmp(&y.norm()).then(x.im.total_cmp(&y.im)));
     Ok(values)
@@ -123,7 +124,8 @@ mod tests {
     fn quarter_car_eigenvalues_solve_the_characteristic_polynomial() {
         let p = QuarterCarParams::default();
         let ss = p.model().unwrap().state_space();
-        let (ms, mu, ks, cs, kt) = (p.sprung_mass_kg, p.unsprung_mass_kg, p.spring_stiffness_n_per_m, p.damping_ns_per_m, p.tire_stiffness_n_per_m);
+        let (ms, mu, ks, cs, kt) =
+            (p.sprung_mass_kg, p.unsprung_mass_kg, p.spring_stiffness_n_per_m, p.damping_ns_per_m, p.tire_stiffness_n_per_m);
         let coefficients = [ms * mu, cs * (ms + mu), ks * (ms + mu) + kt * ms, cs * kt, ks * kt];
         for s in eigenvalues(&ss.a).unwrap() {
             let mut value = Complex::new(0.0, 0.0);

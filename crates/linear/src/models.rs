@@ -115,7 +115,14 @@ impl Builder {
         Self::add_outer(&mut self.k, &v, stiffness);
     }
 
-    fn finish(self, name: &'static str, coordinates: &[&str], road_names: Vec<String>, road_offsets_m: Vec<f64>, road_track: Vec<usize>) -> VehicleModel {
+    fn finish(
+        self,
+        name: &'static str,
+        coordinates: &[&str],
+        road_names: Vec<String>,
+        road_offsets_m: Vec<f64>,
+        road_track: Vec<usize>,
+    ) -> VehicleModel {
         let corners = self.corners;
         let count = corners.len();
         let mut sensors = DMatrix::zeros(2 * count, self.n);
@@ -126,7 +133,9 @@ impl Builder {
             }
             sensors[(count + i, corner.wheel)] = 1.0;
         }
-        let suffix = |c: &Corner| if c.name.is_empty() { String::new() } else { format!("_{}", c.name) };
+        let suffix = |c: &Corner| {
+            if c.name.is_empty() { String::new() } else { format!("_{}", c.name) }
+        };
         sensor_names.extend(corners.iter().map(|c| format!("body{}_acc_mps2", suffix(c))));
         sensor_names.extend(corners.iter().map(|c| format!("wheel{}_acc_mps2", suffix(c))));
         VehicleModel {
@@ -164,12 +173,19 @@ pub struct QuarterCarParams {
 
 impl Default for QuarterCarParams {
     fn default() -> Self {
-        QuarterCarParams { sprung_mass_kg: 500.0, unsprung_mass_kg: 50.0, spring_stiffness_n_per_m: 18000.0, damping_ns_per_m: 1500.0, tire_stiffness_n_per_m: 150000.0 }
+        QuarterCarParams {
+            sprung_mass_kg: 500.0,
+            unsprung_mass_kg: 50.0,
+            spring_stiffness_n_per_m: 18000.0,
+            damping_ns_per_m: 1500.0,
+            tire_stiffness_n_per_m: 150000.0,
+        }
     }
 }
 
 /// The parameter keys accepted by `--params`, in the order of the design contract.
-pub const QUARTER_CAR_KEYS: [&str; 5] = ["sprung_mass_kg", "unsprung_mass_kg", "spring_stiffness_n_per_m", "damping_ns_per_m", "tire_stiffness_n_per_m"];
+pub const QUARTER_CAR_KEYS: [&str; 5] =
+    ["sprung_mass_kg", "unsprung_mass_kg", "spring_stiffness_n_per_m", "damping_ns_per_m", "tire_stiffness_n_per_m"];
 
 impl QuarterCarParams {
     /// Sets one parameter by its key.
@@ -184,7 +200,11 @@ impl QuarterCarParams {
             "damping_ns_per_m" => self.damping_ns_per_m = value,
             "tire_stiffness_n_per_m" => self.tire_stiffness_n_per_m = value,
             _ => {
-                return Err(LinearError::InvalidParameter { name: key.to_string(), value, expected: "a known key: sprung_mass_kg, unsprung_mass_kg, spring_stiffness_n_per_m, damping_ns_per_m, tire_stiffness_n_per_m" });
+                return Err(LinearError::InvalidParameter {
+                    name: key.to_string(),
+                    value,
+                    expected: "a known key: sprung_mass_kg, unsprung_mass_kg, spring_stiffness_n_per_m, damping_ns_per_m, tire_stiffness_n_per_m",
+                });
             }
         }
         Ok(())
@@ -206,7 +226,17 @@ impl QuarterCarParams {
         check_non_negative("damping_ns_per_m", self.damping_ns_per_m)?;
         check_positive("tire_stiffness_n_per_m", self.tire_stiffness_n_per_m)?;
         let mut b = Builder::new(&[self.sprung_mass_kg, self.unsprung_mass_kg], 1);
-        b.corner(Corner { name: "", body_point: vec![1.0], wheel: 1, spring_n_per_m: self.spring_stiffness_n_per_m, damping_ns_per_m: self.damping_ns_per_m, tire_n_per_m: self.tire_stiffness_n_per_m }, 0);
+        b.corner(
+            Corner {
+                name: "",
+                body_point: vec![1.0],
+                wheel: 1,
+                spring_n_per_m: self.spring_stiffness_n_per_m,
+                damping_ns_per_m: self.damping_ns_per_m,
+                tire_n_per_m: self.tire_stiffness_n_per_m,
+            },
+            0,
+        );
         Ok(b.finish("quarter-car", &["body_z_m", "wheel_z_m"], vec!["road_m".into()], vec![0.0], vec![0]))
     }
 }
@@ -286,10 +316,37 @@ impl HalfCarPitchParams {
         check_non_negative("front_damping_ns_per_m", self.front_damping_ns_per_m)?;
         check_non_negative("rear_damping_ns_per_m", self.rear_damping_ns_per_m)?;
         let (a1, a2) = (self.front_distance_m, self.rear_distance_m);
-        let mut b = Builder::new(&[self.body_mass_kg, self.pitch_inertia_kg_m2, self.front_unsprung_mass_kg, self.rear_unsprung_mass_kg], 2);
-        b.corner(Corner { name: "front", body_point: vec![1.0, -a1], wheel: 2, spring_n_per_m: self.front_spring_stiffness_n_per_m, damping_ns_per_m: self.front_damping_ns_per_m, tire_n_per_m: self.front_tire_stiffness_n_per_m }, 0);
-        b.corner(Corner { name: "rear", body_point: vec![1.0, a2], wheel: 3, spring_n_per_m: self.rear_spring_stiffness_n_per_m, damping_ns_per_m: self.rear_damping_ns_per_m, tire_n_per_m: self.rear_tire_stiffness_n_per_m }, 1);
-        Ok(b.finish("half-car-pitch", &["body_z_m", "pitch_rad", "wheel_front_z_m", "wheel_rear_z_m"], vec!["road_front_m".into(), "road_rear_m".into()], vec![0.0, -(a1 + a2)], vec![0, 0]))
+        let mut b =
+            Builder::new(&[self.body_mass_kg, self.pitch_inertia_kg_m2, self.front_unsprung_mass_kg, self.rear_unsprung_mass_kg], 2);
+        b.corner(
+            Corner {
+                name: "front",
+                body_point: vec![1.0, -a1],
+                wheel: 2,
+                spring_n_per_m: self.front_spring_stiffness_n_per_m,
+                damping_ns_per_m: self.front_damping_ns_per_m,
+                tire_n_per_m: self.front_tire_stiffness_n_per_m,
+            },
+            0,
+        );
+        b.corner(
+            Corner {
+                name: "rear",
+                body_point: vec![1.0, a2],
+                wheel: 3,
+                spring_n_per_m: self.rear_spring_stiffness_n_per_m,
+                damping_ns_per_m: self.rear_damping_ns_per_m,
+                tire_n_per_m: self.rear_tire_stiffness_n_per_m,
+            },
+            1,
+        );
+        Ok(b.finish(
+            "half-car-pitch",
+            &["body_z_m", "pitch_rad", "wheel_front_z_m", "wheel_rear_z_m"],
+            vec!["road_front_m".into(), "road_rear_m".into()],
+            vec![0.0, -(a1 + a2)],
+            vec![0, 0],
+        ))
     }
 }
 
@@ -361,9 +418,18 @@ impl HalfCarRollParams {
         let (k, c, kt) = (self.spring_stiffness_n_per_m, self.damping_ns_per_m, self.tire_stiffness_n_per_m);
         let mut b = Builder::new(&[self.body_mass_kg, self.roll_inertia_kg_m2, self.left_unsprung_mass_kg, self.right_unsprung_mass_kg], 2);
         b.corner(Corner { name: "left", body_point: vec![1.0, b1], wheel: 2, spring_n_per_m: k, damping_ns_per_m: c, tire_n_per_m: kt }, 0);
-        b.corner(Corner { name: "right", body_point: vec![1.0, -b2], wheel: 3, spring_n_per_m: k, damping_ns_per_m: c, tire_n_per_m: kt }, 1);
+        b.corner(
+            Corner { name: "right", body_point: vec![1.0, -b2], wheel: 3, spring_n_per_m: k, damping_ns_per_m: c, tire_n_per_m: kt },
+            1,
+        );
         b.anti_roll_bar(1, 2, 3, b1 + b2, self.anti_roll_stiffness_nm_per_rad);
-        Ok(b.finish("half-car-roll", &["body_z_m", "roll_rad", "wheel_left_z_m", "wheel_right_z_m"], vec!["road_left_m".into(), "road_right_m".into()], vec![0.0, 0.0], vec![0, 1]))
+        Ok(b.finish(
+            "half-car-roll",
+            &["body_z_m", "roll_rad", "wheel_left_z_m", "wheel_right_z_m"],
+            vec!["road_left_m".into(), "road_right_m".into()],
+            vec![0.0, 0.0],
+            vec![0, 1],
+        ))
     }
 }
 
@@ -466,10 +532,22 @@ impl FullCarParams {
         let mut b = Builder::new(&[self.body_mass_kg, self.roll_inertia_kg_m2, self.pitch_inertia_kg_m2, mu, mu, mr, mr], 4);
         let (kf, cf, ktf) = (self.front_spring_stiffness_n_per_m, self.front_damping_ns_per_m, self.front_tire_stiffness_n_per_m);
         let (kr, cr, ktr) = (self.rear_spring_stiffness_n_per_m, self.rear_damping_ns_per_m, self.rear_tire_stiffness_n_per_m);
-        b.corner(Corner { name: "fl", body_point: vec![1.0, b1, -a1], wheel: 3, spring_n_per_m: kf, damping_ns_per_m: cf, tire_n_per_m: ktf }, 0);
-        b.corner(Corner { name: "fr", body_point: vec![1.0, -b2, -a1], wheel: 4, spring_n_per_m: kf, damping_ns_per_m: cf, tire_n_per_m: ktf }, 1);
-        b.corner(Corner { name: "rl", body_point: vec![1.0, b1, a2], wheel: 5, spring_n_per_m: kr, damping_ns_per_m: cr, tire_n_per_m: ktr }, 2);
-        b.corner(Corner { name: "rr", body_point: vec![1.0, -b2, a2], wheel: 6, spring_n_per_m: kr, damping_ns_per_m: cr, tire_n_per_m: ktr }, 3);
+        b.corner(
+            Corner { name: "fl", body_point: vec![1.0, b1, -a1], wheel: 3, spring_n_per_m: kf, damping_ns_per_m: cf, tire_n_per_m: ktf },
+            0,
+        );
+        b.corner(
+            Corner { name: "fr", body_point: vec![1.0, -b2, -a1], wheel: 4, spring_n_per_m: kf, damping_ns_per_m: cf, tire_n_per_m: ktf },
+            1,
+        );
+        b.corner(
+            Corner { name: "rl", body_point: vec![1.0, b1, a2], wheel: 5, spring_n_per_m: kr, damping_ns_per_m: cr, tire_n_per_m: ktr },
+            2,
+        );
+        b.corner(
+            Corner { name: "rr", body_point: vec![1.0, -b2, a2], wheel: 6, spring_n_per_m: kr, damping_ns_per_m: cr, tire_n_per_m: ktr },
+            3,
+        );
         b.anti_roll_bar(1, 3, 4, b1 + b2, self.front_anti_roll_stiffness_nm_per_rad);
         b.anti_roll_bar(1, 5, 6, b1 + b2, self.rear_anti_roll_stiffness_nm_per_rad);
         Ok(b.finish(
@@ -528,7 +606,17 @@ mod tests {
     /// Thesis eqs. 3.21-3.23 verbatim, with unequal front and rear values.
     #[test]
     fn half_car_pitch_matches_eqs_3_21_to_3_23() {
-        let p = HalfCarPitchParams { front_distance_m: 1.1, rear_distance_m: 1.6, front_spring_stiffness_n_per_m: 17000.0, rear_spring_stiffness_n_per_m: 21000.0, front_damping_ns_per_m: 1300.0, rear_damping_ns_per_m: 1700.0, front_tire_stiffness_n_per_m: 160000.0, rear_tire_stiffness_n_per_m: 170000.0, ..Default::default() };
+        let p = HalfCarPitchParams {
+            front_distance_m: 1.1,
+            rear_distance_m: 1.6,
+            front_spring_stiffness_n_per_m: 17000.0,
+            rear_spring_stiffness_n_per_m: 21000.0,
+            front_damping_ns_per_m: 1300.0,
+            rear_damping_ns_per_m: 1700.0,
+            front_tire_stiffness_n_per_m: 160000.0,
+            rear_tire_stiffness_n_per_m: 170000.0,
+            ..Default::default()
+        };
         let model = p.model().unwrap();
         let (a1, a2, k1, k2, c1, c2, kt1, kt2) = (1.1, 1.6, 17000.0, 21000.0, 1300.0, 1700.0, 160000.0, 170000.0);
         #[rustfmt::skip]
@@ -578,7 +666,17 @@ mod tests {
     /// The rear anti-roll bar is off, as in the thesis.
     #[test]
     fn full_car_matches_equations_of_motion_3_34_to_3_40() {
-        let p = FullCarParams { front_distance_m: 1.2, rear_distance_m: 1.5, left_distance_m: 0.8, right_distance_m: 0.8, front_spring_stiffness_n_per_m: 17000.0, rear_spring_stiffness_n_per_m: 19000.0, front_damping_ns_per_m: 1400.0, rear_damping_ns_per_m: 1600.0, ..Default::default() };
+        let p = FullCarParams {
+            front_distance_m: 1.2,
+            rear_distance_m: 1.5,
+            left_distance_m: 0.8,
+            right_distance_m: 0.8,
+            front_spring_stiffness_n_per_m: 17000.0,
+            rear_spring_stiffness_n_per_m: 19000.0,
+            front_damping_ns_per_m: 1400.0,
+            rear_damping_ns_per_m: 1600.0,
+            ..Default::default()
+        };
         let model = p.model().unwrap();
         let (a1, a2, b1, b2) = (1.2, 1.5, 0.8, 0.8);
         let (kf, kr, cf, cr, ktf, ktr, k_r) = (17000.0, 19000.0, 1400.0, 1600.0, 150000.0, 150000.0, 25000.0);

@@ -92,7 +92,14 @@ pub struct RecoverySystem {
     pub roads: usize,
     /// Sensors `l`.
     pub sensors: usize,
+    /// The recovery model, kept to refine the slow poles.
+    plant: StateSpace,
+    /// The gains.
+    gains: Gains,
 }
+
+/// Poles smaller than this fraction of the largest are refined (see [`RecoverySystem::poles`]).
+const REFINE_BELOW: f64 = 1e-3;
 
 impl RecoverySystem {
     /// Builds eq. 4.9 from the recovery model's state space and the gains.
@@ -113,12 +120,64 @@ impl RecoverySystem {
         a.view_mut((n, n), (m, m)).copy_from(&uu);
         let mut b = DMatrix::zeros(n + m, l);
         b.view_mut((n, 0), (m, l)).copy_from(h);
-        Ok(RecoverySystem { a, b, model_states: n, roads: m, sensors: l })
+        Ok(RecoverySystem { a, b, model_states: n, roads: m, sensors: l, plant: model.clone(), gains: gains.clone() })
+    }
+
+    /// `g(s) = det((s + G) I + H P(s))`, `P(s) = C (sI - A)^-1 B + D`: the recovery poles are its
+    /// zeros (`det(sI - A') = det(sI - A) g(s)`). Evaluated on the plant alone, it keeps full
+    /// relative accuracy where `A'` (norm ~3e9) cannot.
+    fn characteristic(&self, s: Complex<f64>) -> Complex<f64> {
+        let plant = &self.plant;
+        let c = plant.c.map(|v| Complex::new(v, 0.0));
+        let p = transfer_at(&plant.a, &plant.b, &c, Some(&plant.d), s);
+        let h = self.gains.h_per_s.map(|v| Complex::new(v, 0.0));
+        let mut m = h * p;
+        for i in 0..self.roads {
+            m[(i, i)] += s + self.gains.g_per_s;
+        }
+        m.determinant()
     }
 
     /// Poles of eq. 4.9 (eigenvalues of `A'`), rad/s, ascending magnitude.
+    ///
+    /// The eigenvalues of `A'` are accurate to about `eps ||A'||` ~ 1e-6 rad/s in absolute
+    /// terms, which is not enough for the slow drift pair near `+-i sqrt(G / sum H)` (4.5e-4
+    /// rad/s for the thesis gains) whose real part is `-1 / (2 sum H)` ~ -5e-8 rad/s. Poles
+    /// below 1e-3 of the largest are therefore refined by Newton's method on the
+    /// characteristic function `g(s)` of the plant (see `characteristic`), which converges to
+    /// full relative accuracy; a refinement that does not converge keeps the Schur value.
     pub fn poles(&self) -> Vec<Complex<f64>> {
-        crate::modal::eigenvalues(&self.a).unwrap_or_default()
+        let mut poles = crate::modal::eigenvalues(&self.a).unwrap_or_default();
+        let largest = poles.iter().map(|p| p.norm()).fold(0.0, f64::max);
+        for p in poles.iter_mut() {
+            if p.norm() < REFINE_BELOW * largest && p.norm() > 0.0 {
+                if let Some(refined) = self.refine(*p) {
+                    *p = refined;
+                }
+            }
+        }
+        poles.sort_by(|x, y| x.norm().total_cmp(&y.norm()).then(x.im.total_cmp(&y.im)));
+        poles
+    }
+
+    fn refine(&self, start: Complex<f64>) -> Option<Complex<f64>> {
+        let mut s = start;
+        for _ in 0..60 {
+            let g = self.characteristic(s);
+            let step = 1e-7 * s.norm();
+            let dg = (self.characteristic(s + step) - self.characteristic(s - step)) / (2.0 * step);
+            if !(g.re.is_finite() && g.im.is_finite()) || dg.norm() == 0.0 {
+                return None;
+            }
+            let delta = g / dg;
+            s -= delta;
+            if delta.norm() <= 1e-13 * s.norm() {
+                break;
+            }
+        }
+        // stay near the estimate; a real estimate stays real
+        let close = (s - start).norm() <= 0.5 * start.norm();
+        (close && s.re.is_finite() && s.im.is_finite()).then(|| if start.im == 0.0 { Complex::new(s.re, 0.0) } else { s })
     }
 
     /// Refuses gains with any pole at or right of the imaginary axis.
@@ -151,12 +210,28 @@ impl RecoverySystem {
 }
 
 /// `C (j w I - A)^-1 B + D` by an LU solve.
-fn transfer(a: &DMatrix<f64>, b: &DMatrix<f64>, c: &DMatrix<Complex<f64>>, d: Option<&DMatrix<f64>>, frequency_hz: f64) -> DMatrix<Complex<f64>> {
-    let w = 2.0 * std::f64::consts::PI * frequency_hz;
+fn transfer(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    c: &DMatrix<Complex<f64>>,
+    d: Option<&DMatrix<f64>>,
+    frequency_hz: f64,
+) -> DMatrix<Complex<f64>> {
+    transfer_at(a, b, c, d, Complex::new(0.0, 2.0 * std::f64::consts::PI * frequency_hz))
+}
+
+/// `C (s I - A)^-1 B + D` at a complex `s`.
+fn transfer_at(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    c: &DMatrix<Complex<f64>>,
+    d: Option<&DMatrix<f64>>,
+    s: Complex<f64>,
+) -> DMatrix<Complex<f64>> {
     let n = a.nrows();
     let mut system: DMatrix<Complex<f64>> = a.map(|v| Complex::new(-v, 0.0));
     for i in 0..n {
-        system[(i, i)] += Complex::new(0.0, w);
+        system[(i, i)] += s;
     }
     let rhs = b.map(|v| Complex::new(v, 0.0));
     let x = system.lu().solve(&rhs).unwrap_or_else(|| DMatrix::from_element(n, b.ncols(), Complex::new(f64::NAN, f64::NAN)));
@@ -256,8 +331,11 @@ impl LinearRecovery {
     /// # Errors
     /// A sensor count that does not match.
     pub fn recover_into(&self, accelerations: &[f64], sensors: usize, roads_out: &mut Vec<f64>) -> Result<(), LinearError> {
-        if sensors != self.system.sensors || accelerations.len() % sensors != 0 {
-            return Err(LinearError::Dimension(format!("{sensors} acceleration channels given, the model has {} sensors", self.system.sensors)));
+        if sensors != self.system.sensors || !accelerations.len().is_multiple_of(sensors) {
+            return Err(LinearError::Dimension(format!(
+                "{sensors} acceleration channels given, the model has {} sensors",
+                self.system.sensors
+            )));
         }
         let samples = accelerations.len() / sensors;
         let (n, m) = (self.system.model_states, self.system.roads);
@@ -289,7 +367,7 @@ pub struct Simulation {
 /// A road count that does not match; a non-positive rate.
 pub fn simulate(model: &StateSpace, roads: &[f64], road_count: usize, rate_hz: f64, hold: Hold) -> Result<Simulation, LinearError> {
     check_positive("rate_hz", rate_hz)?;
-    if road_count != model.inputs() || roads.len() % road_count != 0 {
+    if road_count != model.inputs() || !roads.len().is_multiple_of(road_count) {
         return Err(LinearError::Dimension(format!("{road_count} road inputs given, the model has {}", model.inputs())));
     }
     let discrete = discretize(&model.a, &model.b, 1.0 / rate_hz, hold);
@@ -332,6 +410,24 @@ mod tests {
         assert!((fastest / -3.225e9 - 1.0).abs() < 1e-3, "fastest pole {fastest}");
         system.check_stable().unwrap();
         assert_eq!(poles.len(), 5);
+    }
+
+    /// The slow drift pair: `K s^2 + s + G ~ 0` with `K = h_body + h_wheel` at low frequency
+    /// (accelerations ~ s^2 times the road), so `s ~ -1/(2K) +- i sqrt(G/K)`; the refined poles
+    /// match to 1e-3 relative (the approximation neglects O(s^3) terms, ~1e-4 relative here).
+    #[test]
+    fn slow_drift_pair_matches_its_asymptotic_form() {
+        let model = QuarterCarParams::default().model().unwrap();
+        let system = RecoverySystem::new(&model.state_space(), &Gains::thesis_quarter_car()).unwrap();
+        let k = THESIS_H_PER_S[0] + THESIS_H_PER_S[1];
+        let want = Complex::new(-1.0 / (2.0 * k), (THESIS_G_PER_S / k).sqrt());
+        let slow = system.poles()[1];
+        assert!((slow.im - want.im).abs() < 1e-3 * want.im, "{slow} vs {want}");
+        assert!((slow.re / want.re - 1.0).abs() < 1e-2, "{slow} vs {want}");
+        // the decoupled half car (dynamic index 1) has the same pair twice, and is stable
+        let half = HalfCarPitchParams::default().model().unwrap();
+        let system = RecoverySystem::new(&half.state_space(), &Gains::per_corner(&half, 2.0, THESIS_H_PER_S)).unwrap();
+        system.check_stable().unwrap();
     }
 
     /// Law: the recovery system's DC gain from a road the test model generated is zero (the

@@ -126,7 +126,16 @@ impl<'a> Penalty<'a> {
         let [lo, hi] = config.band_hz;
         let points = config.band_points.max(2);
         let frequencies = (0..points).map(|i| lo * (hi / lo).powf(i as f64 / (points - 1) as f64)).collect();
-        Ok(Penalty { model, state_space, road: road.to_vec(), accelerations: sim.outputs, road_power, config, frequencies, evaluations: std::cell::Cell::new(0) })
+        Ok(Penalty {
+            model,
+            state_space,
+            road: road.to_vec(),
+            accelerations: sim.outputs,
+            road_power,
+            config,
+            frequencies,
+            evaluations: std::cell::Cell::new(0),
+        })
     }
 
     /// The three unweighted terms for gains `h`, or `None` when the gains are unstable.
@@ -201,7 +210,10 @@ pub fn tune(model: &VehicleModel, road: &[f64], method: Method, config: &TuneCon
             let y0 = config.start_h_per_s.map(f64::ln);
             let simplex = vec![y0.to_vec(), vec![y0[0] + 0.5, y0[1]], vec![y0[0], y0[1] + 0.5]];
             let solver = NelderMead::new(simplex).with_sd_tolerance(1e-10).map_err(|e| LinearError::Optimisation(e.to_string()))?;
-            let result = Executor::new(Problem(&penalty), solver).configure(|s| s.max_iters(config.max_iterations)).run().map_err(|e| LinearError::Optimisation(e.to_string()))?;
+            let result = Executor::new(Problem(&penalty), solver)
+                .configure(|s| s.max_iters(config.max_iterations))
+                .run()
+                .map_err(|e| LinearError::Optimisation(e.to_string()))?;
             result.state().best_param.clone().ok_or_else(|| LinearError::Optimisation("no parameter found".into()))?
         }
         Method::Genetic => genetic(&penalty, config),

@@ -70,10 +70,22 @@ pub struct Iri {
 /// The golden car's continuous state matrix and input vector.
 pub fn golden_car() -> (Matrix4<f64>, Vector4<f64>) {
     let a = Matrix4::new(
-        0.0, 1.0, 0.0, 0.0, //
-        -K2, -C, K2, C, //
-        0.0, 0.0, 0.0, 1.0, //
-        K2 / MU, C / MU, -(K1 + K2) / MU, -C / MU,
+        0.0,
+        1.0,
+        0.0,
+        0.0, //
+        -K2,
+        -C,
+        K2,
+        C, //
+        0.0,
+        0.0,
+        0.0,
+        1.0, //
+        K2 / MU,
+        C / MU,
+        -(K1 + K2) / MU,
+        -C / MU,
     );
     (a, Vector4::new(0.0, 0.0, 0.0, K1 / MU))
 }
@@ -116,7 +128,10 @@ pub fn iri(profile: &Profile, segment_m: Option<f64>) -> Result<Iri, RoadError> 
         None => {
             let end = x[n - 1] - BASE_LENGTH_M;
             let usable = x.partition_point(|&d| d <= end);
-            ((0..usable).map(|i| (profile.elevation_at(x[i] + BASE_LENGTH_M) - profile.elevation_at(x[i])) / BASE_LENGTH_M).collect(), usable)
+            (
+                (0..usable).map(|i| (profile.elevation_at(x[i] + BASE_LENGTH_M) - profile.elevation_at(x[i])) / BASE_LENGTH_M).collect(),
+                usable,
+            )
         }
     };
     let x0 = x[0];
@@ -206,7 +221,9 @@ mod tests {
         for wavelength in [1.0, 2.5, 5.0, 10.0, 20.0, 25.0] {
             let dx = 0.005;
             let a = 0.002;
-            let profile = Profile::uniform(0.0, dx, (0..=(400.0 / dx) as usize).map(|k| a * (2.0 * PI * k as f64 * dx / wavelength).sin()).collect()).unwrap();
+            let profile =
+                Profile::uniform(0.0, dx, (0..=(400.0 / dx) as usize).map(|k| a * (2.0 * PI * k as f64 * dx / wavelength).sin()).collect())
+                    .unwrap();
             let result = iri(&profile, Some(100.0)).unwrap();
             let want = analytic_iri(a, wavelength, 0.25);
             for segment in &result.segments[1..3] {

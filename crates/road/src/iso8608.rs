@@ -114,14 +114,7 @@ impl IsoRoad {
 
     /// Generator for any `G_d(n0)` with the ISO defaults.
     pub fn for_gd_n0(gd_n0_m3: f64, seed: u64) -> Self {
-        IsoRoad {
-            gd_n0_m3,
-            waviness: 2.0,
-            n_min_cycles_per_m: DEFAULT_N_MIN,
-            n_max_cycles_per_m: DEFAULT_N_MAX,
-            harmonics: None,
-            seed,
-        }
+        IsoRoad { gd_n0_m3, waviness: 2.0, n_min_cycles_per_m: DEFAULT_N_MIN, n_max_cycles_per_m: DEFAULT_N_MAX, harmonics: None, seed }
     }
 
     /// `G_d(n)` of this road, m^3.
@@ -142,11 +135,19 @@ impl IsoRoad {
         if !self.waviness.is_finite() {
             return Err(RoadError::InvalidParameter { name: "waviness", value: self.waviness, expected: "a finite number" });
         }
-        if !(self.n_max_cycles_per_m > self.n_min_cycles_per_m) {
-            return Err(RoadError::InvalidParameter { name: "n_max_cycles_per_m", value: self.n_max_cycles_per_m, expected: "above n_min_cycles_per_m" });
+        if self.n_max_cycles_per_m.is_nan() || self.n_max_cycles_per_m <= self.n_min_cycles_per_m {
+            return Err(RoadError::InvalidParameter {
+                name: "n_max_cycles_per_m",
+                value: self.n_max_cycles_per_m,
+                expected: "above n_min_cycles_per_m",
+            });
         }
         if self.n_max_cycles_per_m >= 0.5 / step_m {
-            return Err(RoadError::InvalidParameter { name: "step_m", value: step_m, expected: "below 1 / (2 n_max): the grid must resolve the band" });
+            return Err(RoadError::InvalidParameter {
+                name: "step_m",
+                value: step_m,
+                expected: "below 1 / (2 n_max): the grid must resolve the band",
+            });
         }
         let samples = (length_m / step_m * (1.0 + 1e-12)).floor() as usize + 1;
         if samples < 2 {

@@ -93,7 +93,11 @@ impl Shape {
             }
             Shape::Ramp { height_m, length_m, start_m } => height_m * ((x - start_m) / length_m).clamp(0.0, 1.0),
             Shape::Sine { amplitude_m, wavelength_m, start_m } => {
-                if x < start_m { 0.0 } else { amplitude_m * (2.0 * PI * (x - start_m) / wavelength_m).sin() }
+                if x < start_m {
+                    0.0
+                } else {
+                    amplitude_m * (2.0 * PI * (x - start_m) / wavelength_m).sin()
+                }
             }
             Shape::Planks { height_m, length_m, pitch_m, start_m, count } => {
                 let s = x - start_m;

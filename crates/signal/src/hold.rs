@@ -37,7 +37,9 @@ const NODE_SNAP: f64 = 1e-9;
 /// Value at `t` of a series sampled at `t0 + k dt`, continued with `hold`; clamped to the
 /// first and last samples outside the record. Empty series give 0.
 pub fn sample_at(values: &[f64], t0: f64, dt: f64, t: f64, hold: Hold) -> f64 {
-    let Some(&last) = values.last() else { return 0.0 };
+    let Some(&last) = values.last() else {
+        return 0.0;
+    };
     let position = (t - t0) / dt;
     if position <= 0.0 {
         return values[0];

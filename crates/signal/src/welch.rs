@@ -35,9 +35,8 @@ pub fn welch(x: &[f64], step: f64, segment_len: usize) -> Result<Spectrum, Signa
         return Err(SignalError::TooShort { len: x.len(), needed: 8 });
     }
     let hop = segment_len / 2;
-    let window: Vec<f64> = (0..segment_len)
-        .map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / segment_len as f64).cos())
-        .collect();
+    let window: Vec<f64> =
+        (0..segment_len).map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / segment_len as f64).cos()).collect();
     let window_power: f64 = window.iter().map(|w| w * w).sum();
     let rate = 1.0 / step;
     let mut planner = RealFftPlanner::<f64>::new();
@@ -63,7 +62,7 @@ pub fn welch(x: &[f64], step: f64, segment_len: usize) -> Result<Spectrum, Signa
     }
     let last = density.len() - 1;
     for (k, d) in density.iter_mut().enumerate() {
-        let one_sided = if k == 0 || (segment_len % 2 == 0 && k == last) { 1.0 } else { 2.0 };
+        let one_sided = if k == 0 || (segment_len.is_multiple_of(2) && k == last) { 1.0 } else { 2.0 };
         *d *= one_sided / (rate * window_power * segments as f64);
     }
     let df = rate / segment_len as f64;

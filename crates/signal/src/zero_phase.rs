@@ -20,7 +20,6 @@
 use crate::SignalError;
 use crate::butterworth::{Section, Sos};
 
-
 /// Time constants of the slowest pole in the default padding.
 pub const PADDING_TIME_CONSTANTS: f64 = 10.0;
 

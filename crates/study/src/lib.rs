@@ -97,7 +97,10 @@ pub struct StudyConfig {
 
 impl Default for StudyConfig {
     fn default() -> Self {
-        let iso = |name: &str, length_m: f64, seed: u64| StudyRoad { name: name.to_string(), source: RoadSource::Iso { class: name.to_string(), length_m, seed } };
+        let iso = |name: &str, length_m: f64, seed: u64| StudyRoad {
+            name: name.to_string(),
+            source: RoadSource::Iso { class: name.to_string(), length_m, seed },
+        };
         StudyConfig {
             speed_mps: 10.0,
             rate_hz: 512.0,
@@ -125,7 +128,8 @@ impl StudyConfig {
     /// Unreadable file or invalid JSON, naming the file, line and column.
     pub fn read(path: &Path) -> Result<Self, StudyError> {
         let text = std::fs::read_to_string(path).map_err(|e| StudyError::Config(format!("{}: cannot read: {e}", path.display())))?;
-        serde_json::from_str(&text).map_err(|e| StudyError::Config(format!("{}, line {}, column {}: {e}", path.display(), e.line(), e.column())))
+        serde_json::from_str(&text)
+            .map_err(|e| StudyError::Config(format!("{}, line {}, column {}: {e}", path.display(), e.line(), e.column())))
     }
 }
 

@@ -26,7 +26,11 @@ fn fail(path: &Path, e: impl std::fmt::Debug) -> StudyError {
 }
 
 /// Draws into a temporary file beside `path`, then renames it into place.
-fn with_png(path: &Path, size: (u32, u32), draw: impl FnOnce(&DrawingArea<BitMapBackend, plotters::coord::Shift>) -> Result<(), StudyError>) -> Result<(), StudyError> {
+fn with_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<BitMapBackend, plotters::coord::Shift>) -> Result<(), StudyError>,
+) -> Result<(), StudyError> {
     register_font();
     // the encoder picks the format from the extension, so the temporary ends in .png too
     let tmp = path.with_file_name(format!(".{}.tmp.png", path.file_stem().and_then(|s| s.to_str()).unwrap_or("plot")));
@@ -46,7 +50,8 @@ fn decimate(x: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
     let bucket = x.len().div_ceil(MAX_POINTS / 2);
     let mut out = Vec::with_capacity(MAX_POINTS + 2);
     for (xs, ys) in x.chunks(bucket).zip(y.chunks(bucket)) {
-        let (imin, imax) = ys.iter().enumerate().fold((0, 0), |(a, b), (i, v)| (if *v < ys[a] { i } else { a }, if *v > ys[b] { i } else { b }));
+        let (imin, imax) =
+            ys.iter().enumerate().fold((0, 0), |(a, b), (i, v)| (if *v < ys[a] { i } else { a }, if *v > ys[b] { i } else { b }));
         let (first, second) = if imin < imax { (imin, imax) } else { (imax, imin) };
         out.push((xs[first], ys[first]));
         out.push((xs[second], ys[second]));
@@ -78,8 +83,16 @@ pub fn profile(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recov
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(|e| fail(path, e))?;
         chart.configure_mesh().x_desc("distance (m)").y_desc("elevation (m)").draw().map_err(|e| fail(path, e))?;
-        chart.draw_series(LineSeries::new(decimate(distance_m, truth), BLUE.stroke_width(2))).map_err(|e| fail(path, e))?.label("true").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
-        chart.draw_series(LineSeries::new(decimate(distance_m, recovered), RED)).map_err(|e| fail(path, e))?.label("recovered").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        chart
+            .draw_series(LineSeries::new(decimate(distance_m, truth), BLUE.stroke_width(2)))
+            .map_err(|e| fail(path, e))?
+            .label("true")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+        chart
+            .draw_series(LineSeries::new(decimate(distance_m, recovered), RED))
+            .map_err(|e| fail(path, e))?
+            .label("recovered")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
         chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.85)).draw().map_err(|e| fail(path, e))?;
         let diff: Vec<f64> = recovered.iter().zip(truth).map(|(u, w)| 1e3 * (u - w)).collect();
         let (d0, d1) = range(&diff);
@@ -112,7 +125,14 @@ pub fn psd(path: &Path, name: &str, truth: &Spectrum, recovered: &Spectrum) -> R
             .y_label_area_size(90)
             .build_cartesian_2d((n0..n1).log_scale(), (g0..g1).log_scale())
             .map_err(|e| fail(path, e))?;
-        chart.configure_mesh().x_desc("spatial frequency n (cycles/m)").y_desc("Gd(n) (m^3)").x_label_formatter(&|v| format!("{v:.2}")).y_label_formatter(&|v| format!("{v:.0e}")).draw().map_err(|e| fail(path, e))?;
+        chart
+            .configure_mesh()
+            .x_desc("spatial frequency n (cycles/m)")
+            .y_desc("Gd(n) (m^3)")
+            .x_label_formatter(&|v| format!("{v:.2}"))
+            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .draw()
+            .map_err(|e| fail(path, e))?;
         // class boundaries A/B .. G/H and the class letters between them
         let letters = ["A", "B", "C", "D", "E", "F", "G", "H"];
         for k in 0..7 {
@@ -123,12 +143,24 @@ pub fn psd(path: &Path, name: &str, truth: &Spectrum, recovered: &Spectrum) -> R
         for (k, letter) in letters.iter().enumerate() {
             let gd = 16e-6 * 4f64.powi(k as i32) * (0.03f64 / 0.1).powi(-2);
             if gd < g1 && gd > g0 {
-                chart.draw_series([Text::new(letter.to_string(), (0.03, gd), ("sans-serif", 20).into_font().color(&BLACK.mix(0.6)))]).map_err(|e| fail(path, e))?;
+                chart
+                    .draw_series([Text::new(letter.to_string(), (0.03, gd), ("sans-serif", 20).into_font().color(&BLACK.mix(0.6)))])
+                    .map_err(|e| fail(path, e))?;
             }
         }
-        let points = |s: &Spectrum| -> Vec<(f64, f64)> { s.frequency.iter().zip(&s.density).filter(|(f, d)| **f >= n0 && **f <= n1 && **d > g0).map(|(f, d)| (*f, *d)).collect() };
-        chart.draw_series(LineSeries::new(points(truth), BLUE.stroke_width(2))).map_err(|e| fail(path, e))?.label("true").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
-        chart.draw_series(LineSeries::new(points(recovered), RED)).map_err(|e| fail(path, e))?.label("recovered").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        let points = |s: &Spectrum| -> Vec<(f64, f64)> {
+            s.frequency.iter().zip(&s.density).filter(|(f, d)| **f >= n0 && **f <= n1 && **d > g0).map(|(f, d)| (*f, *d)).collect()
+        };
+        chart
+            .draw_series(LineSeries::new(points(truth), BLUE.stroke_width(2)))
+            .map_err(|e| fail(path, e))?
+            .label("true")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+        chart
+            .draw_series(LineSeries::new(points(recovered), RED))
+            .map_err(|e| fail(path, e))?
+            .label("recovered")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
         chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.85)).draw().map_err(|e| fail(path, e))?;
         Ok(())
     })
@@ -152,8 +184,16 @@ pub fn bode(path: &Path, points: &[(f64, f64, f64)]) -> Result<(), StudyError> {
             .y_label_area_size(80)
             .build_cartesian_2d((f0..f1).log_scale(), d0.min(-1.0)..d1.max(1.0))
             .map_err(|e| fail(path, e))?;
-        chart.configure_mesh().x_desc("frequency (Hz)").y_desc("magnitude (dB)").x_label_formatter(&|v| format!("{v:.2}")).draw().map_err(|e| fail(path, e))?;
-        chart.draw_series(LineSeries::new(points.iter().zip(&db).map(|(p, d)| (p.0, *d)), BLUE.stroke_width(2))).map_err(|e| fail(path, e))?;
+        chart
+            .configure_mesh()
+            .x_desc("frequency (Hz)")
+            .y_desc("magnitude (dB)")
+            .x_label_formatter(&|v| format!("{v:.2}"))
+            .draw()
+            .map_err(|e| fail(path, e))?;
+        chart
+            .draw_series(LineSeries::new(points.iter().zip(&db).map(|(p, d)| (p.0, *d)), BLUE.stroke_width(2)))
+            .map_err(|e| fail(path, e))?;
         let phase: Vec<f64> = points.iter().map(|p| p.2).collect();
         let (p0, p1) = range(&phase);
         let mut chart = ChartBuilder::on(&bottom)
@@ -162,7 +202,13 @@ pub fn bode(path: &Path, points: &[(f64, f64, f64)]) -> Result<(), StudyError> {
             .y_label_area_size(80)
             .build_cartesian_2d((f0..f1).log_scale(), p0.min(-5.0)..p1.max(5.0))
             .map_err(|e| fail(path, e))?;
-        chart.configure_mesh().x_desc("frequency (Hz)").y_desc("phase (deg)").x_label_formatter(&|v| format!("{v:.2}")).draw().map_err(|e| fail(path, e))?;
+        chart
+            .configure_mesh()
+            .x_desc("frequency (Hz)")
+            .y_desc("phase (deg)")
+            .x_label_formatter(&|v| format!("{v:.2}"))
+            .draw()
+            .map_err(|e| fail(path, e))?;
         chart.draw_series(LineSeries::new(points.iter().map(|p| (p.0, p.2)), RED.stroke_width(2))).map_err(|e| fail(path, e))?;
         Ok(())
     })

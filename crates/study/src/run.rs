@@ -145,18 +145,29 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &mut dyn FnMut(usize, &st
         let recovered_profile = Profile::new(timed.distance_m.clone(), recovered.clone())?;
         let iri_true = iri::iri(&true_profile, Some(config.iri_segment_m))?;
         let iri_recovered = iri::iri(&recovered_profile, Some(config.iri_segment_m))?;
-        let segment_difference = iri_true.segments.iter().zip(&iri_recovered.segments).map(|(a, b)| (a.iri_m_per_km - b.iri_m_per_km).abs()).fold(0.0, f64::max);
+        let segment_difference =
+            iri_true.segments.iter().zip(&iri_recovered.segments).map(|(a, b)| (a.iri_m_per_km - b.iri_m_per_km).abs()).fold(0.0, f64::max);
         let class_true = classify::classify(&true_profile)?;
         let class_recovered = classify::classify(&recovered_profile)?;
         let body: Vec<f64> = sim.outputs.iter().step_by(2).copied().collect();
         let wheel: Vec<f64> = sim.outputs.iter().skip(1).step_by(2).copied().collect();
         // files
         let stem = road_config.name.replace(['/', ' '], "_");
-        let mut csv = String::from("time_s,distance_m,road_true_m,road_m,difference_m,road_true_filtered_m,road_filtered_m,body_acc_mps2,wheel_acc_mps2\n");
+        let mut csv = String::from(
+            "time_s,distance_m,road_true_m,road_m,difference_m,road_true_filtered_m,road_filtered_m,body_acc_mps2,wheel_acc_mps2\n",
+        );
         for k in 0..truth.len() {
             csv.push_str(&format!(
                 "{:.9},{:.9},{:.12e},{:.12e},{:.6e},{:.12e},{:.12e},{:.9e},{:.9e}\n",
-                timed.time_s[k], timed.distance_m[k], truth[k], recovered[k], diff[k], truth_filtered[k], recovered_filtered[k], body[k], wheel[k]
+                timed.time_s[k],
+                timed.distance_m[k],
+                truth[k],
+                recovered[k],
+                diff[k],
+                truth_filtered[k],
+                recovered_filtered[k],
+                body[k],
+                wheel[k]
             ));
         }
         write_atomic(&out.join(format!("{stem}.csv")), csv.as_bytes())?;
@@ -204,11 +215,24 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &mut dyn FnMut(usize, &st
 impl Report {
     /// The per-road results table in Markdown.
     pub fn markdown_table(&self) -> String {
-        let mut s = String::from("| road | length m | max error mm | RMS error mm | max filtered mm | max zero-hold mm | IRI true m/km | IRI recovered m/km | Gd(n0) true m^3 | Gd(n0) recovered m^3 | class true / recovered |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+        let mut s = String::from(
+            "| road | length m | max error mm | RMS error mm | max filtered mm | max zero-hold mm | IRI true m/km | IRI recovered m/km | Gd(n0) true m^3 | Gd(n0) recovered m^3 | class true / recovered |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        );
         for r in &self.roads {
             s.push_str(&format!(
                 "| {} | {:.1} | {:.4} | {:.4} | {:.4} | {:.3} | {:.4} | {:.4} | {:.3e} | {:.3e} | {} / {} |\n",
-                r.name, r.length_m, r.max_error_mm, r.rms_error_mm, r.max_error_filtered_mm, r.max_error_zero_hold_mm, r.iri_true_m_per_km, r.iri_recovered_m_per_km, r.gd_n0_true_m3, r.gd_n0_recovered_m3, r.class_true, r.class_recovered
+                r.name,
+                r.length_m,
+                r.max_error_mm,
+                r.rms_error_mm,
+                r.max_error_filtered_mm,
+                r.max_error_zero_hold_mm,
+                r.iri_true_m_per_km,
+                r.iri_recovered_m_per_km,
+                r.gd_n0_true_m3,
+                r.gd_n0_recovered_m3,
+                r.class_true,
+                r.class_recovered
             ));
         }
         s

@@ -8,7 +8,8 @@
 //! record, `*` placeholders for NaN; or big-endian IEEE binary, 4 (KRBI) or 8 (KDBI) bytes, rows
 //! packed back to back and the last 80-byte record padded.
 //!
-//! Channels: `reference line slope` (m/m) is integrated along u (trapezoidal) and added to
+//! Channels: `reference line slope` (m/m; row `r` holds over `(u_{r-1}, u_r]`, row 0 unused)
+//! is integrated along u and added to
 //! every section; `reference line banking` (m/m) adds `b v`; `reference line phi` (heading) only
 //! bends the path in x-y and is ignored for elevation. A long section named `at v = X` sits at
 //! `v = X`; unnamed sections `long section N` at `v_right + (N - 1) v_increment`, with `v_right`
@@ -65,7 +66,14 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
         }
         header_lines.push((line_number, line));
     }
-    let (data_start, separator_line) = data_start.ok_or_else(|| err(None, "no $$$$ separator line before the data: not an OpenCRG file".into()))?;
+    if let Some((line_no, _)) = header_lines.iter().find(|(_, l)| l.trim_start().to_ascii_uppercase().starts_with("$ROAD_CRG_FILE")) {
+        return Err(err(
+            Some(*line_no),
+            "this file only references another CRG file ($ROAD_CRG_FILE): import the referenced file itself".into(),
+        ));
+    }
+    let (data_start, separator_line) =
+        data_start.ok_or_else(|| err(None, "no $$$$ separator line before the data: not an OpenCRG file".into()))?;
     let mut block = String::new();
     let mut values: HashMap<String, (f64, usize)> = HashMap::new();
     let mut format = DataFormat::Krbi;
@@ -76,7 +84,10 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
         if line.starts_with('$') {
             block = line.trim_start_matches('$').split_whitespace().next().unwrap_or("").to_ascii_uppercase();
             if block == "ROAD_CRG_FILE" {
-                return Err(err(Some(*line_no), "this file only references another CRG file ($ROAD_CRG_FILE): import the referenced file itself".into()));
+                return Err(err(
+                    Some(*line_no),
+                    "this file only references another CRG file ($ROAD_CRG_FILE): import the referenced file itself".into(),
+                ));
             }
             continue;
         }
@@ -86,7 +97,10 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
         match block.as_str() {
             "ROAD_CRG" => {
                 if let Some((key, value)) = line.split_once('=') {
-                    let v: f64 = value.trim().parse().map_err(|_| err(Some(*line_no), format!("{}: '{}' is not a number", key.trim(), value.trim())))?;
+                    let v: f64 = value
+                        .trim()
+                        .parse()
+                        .map_err(|_| err(Some(*line_no), format!("{}: '{}' is not a number", key.trim(), value.trim())))?;
                     values.insert(key.trim().to_ascii_lowercase(), (v, *line_no));
                 }
             }
@@ -98,7 +112,12 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
                         "LDFI" => DataFormat::Ldfi,
                         "KRBI" => DataFormat::Krbi,
                         "KDBI" => DataFormat::Kdbi,
-                        other => return Err(err(Some(*line_no), format!("unknown data format #:{other}: OpenCRG defines LRFI, LDFI, KRBI, KDBI"))),
+                        other => {
+                            return Err(err(
+                                Some(*line_no),
+                                format!("unknown data format #:{other}: OpenCRG defines LRFI, LDFI, KRBI, KDBI"),
+                            ));
+                        }
                     };
                 } else if let Some(def) = line.strip_prefix("U:").or_else(|| line.strip_prefix("u:")) {
                     let parts: Vec<&str> = def.split(',').map(str::trim).collect();
@@ -130,9 +149,14 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
         return Err(err(None, "no long-section channels (D:long section ...) in $KD_DEFINITION".into()));
     }
     let get = |key: &str| values.get(key).map(|v| v.0);
-    let u_step = get("reference_line_increment").or(u_definition.map(|u| u.1)).ok_or_else(|| err(None, "REFERENCE_LINE_INCREMENT is missing".into()))?;
+    let u_step = get("reference_line_increment")
+        .or(u_definition.map(|u| u.1))
+        .ok_or_else(|| err(None, "REFERENCE_LINE_INCREMENT is missing".into()))?;
     if !(u_step.is_finite() && u_step > 0.0) {
-        return Err(err(values.get("reference_line_increment").map(|v| v.1), format!("REFERENCE_LINE_INCREMENT = {u_step} must be positive")));
+        return Err(err(
+            values.get("reference_line_increment").map(|v| v.1),
+            format!("REFERENCE_LINE_INCREMENT = {u_step} must be positive"),
+        ));
     }
     let u_start = get("reference_line_start_u").or(u_definition.map(|u| u.0)).unwrap_or(0.0);
     let v_increment = get("long_section_v_increment");
@@ -143,7 +167,13 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
         DataFormat::Krbi | DataFormat::Kdbi => {
             let size = if format == DataFormat::Krbi { 4 } else { 8 };
             data.chunks_exact(size)
-                .map(|c| if size == 4 { f32::from_be_bytes([c[0], c[1], c[2], c[3]]) as f64 } else { f64::from_be_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) })
+                .map(|c| {
+                    if size == 4 {
+                        f32::from_be_bytes([c[0], c[1], c[2], c[3]]) as f64
+                    } else {
+                        f64::from_be_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])
+                    }
+                })
                 .collect()
         }
         DataFormat::Lrfi | DataFormat::Ldfi => {
@@ -164,7 +194,12 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
                         let v = if cell.starts_with('*') {
                             f64::NAN
                         } else {
-                            cell.parse::<f64>().map_err(|_| err(Some(separator_line + 1 + r * records_per_row + k), format!("'{cell}' is not a number ({field}-character fields)")))?
+                            cell.parse::<f64>().map_err(|_| {
+                                err(
+                                    Some(separator_line + 1 + r * records_per_row + k),
+                                    format!("'{cell}' is not a number ({field}-character fields)"),
+                                )
+                            })?
                         };
                         out.push(v);
                         taken += 1;
@@ -183,7 +218,12 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
                 (Some(end), _) => {
                     let expected = ((end - u_start) / u_step).round() as usize + 1;
                     if expected > available {
-                        return Err(err(None, format!("truncated data: the header's u range needs {expected} rows of {width} channels, the file holds {available}")));
+                        return Err(err(
+                            None,
+                            format!(
+                                "truncated data: the header's u range needs {expected} rows of {width} channels, the file holds {available}"
+                            ),
+                        ));
                     }
                     expected
                 }
@@ -206,7 +246,12 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
                 (Some(v), _, _) => *v,
                 (None, Some(right), Some(inc)) => right + section_number as f64 * inc,
                 (None, _, _) if sections == 1 => 0.0,
-                _ => return Err(err(None, "long sections have no lateral positions: give LONG_SECTION_V_RIGHT and LONG_SECTION_V_INCREMENT".into())),
+                _ => {
+                    return Err(err(
+                        None,
+                        "long sections have no lateral positions: give LONG_SECTION_V_RIGHT and LONG_SECTION_V_INCREMENT".into(),
+                    ));
+                }
             };
             section_columns.push((v, column));
             section_number += 1;
@@ -216,10 +261,16 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
     let (v_min, v_max) = (section_columns[0].0, section_columns[section_columns.len() - 1].0);
     let tolerance = 1e-9 * (1.0 + v_max.abs().max(v_min.abs()));
     if !(lateral_m >= v_min - tolerance && lateral_m <= v_max + tolerance) {
-        return Err(err(None, format!("lateral offset {lateral_m} m is outside the surface's long sections ({v_min} .. {v_max} m): choose --lateral-m inside")));
+        return Err(err(
+            None,
+            format!(
+                "lateral offset {lateral_m} m is outside the surface's long sections ({v_min} .. {v_max} m): choose --lateral-m inside"
+            ),
+        ));
     }
     let upper = section_columns.partition_point(|s| s.0 < lateral_m - tolerance).min(section_columns.len() - 1);
-    let (lo, hi) = if upper == 0 || (section_columns[upper].0 - lateral_m).abs() <= tolerance { (upper, upper) } else { (upper - 1, upper) };
+    let (lo, hi) =
+        if upper == 0 || (section_columns[upper].0 - lateral_m).abs() <= tolerance { (upper, upper) } else { (upper - 1, upper) };
     let weight = if lo == hi { 0.0 } else { (lateral_m - section_columns[lo].0) / (section_columns[hi].0 - section_columns[lo].0) };
     let slope_column = channels.iter().position(|c| *c == Channel::Slope);
     let banking_column = channels.iter().position(|c| *c == Channel::Banking);
@@ -232,8 +283,9 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
         let b = row[section_columns[hi].1];
         let mut z = (1.0 - weight) * a + weight * b;
         if let Some(c) = slope_column {
+            // OpenCRG: the slope of row r holds over the interval (r - 1, r]; row 0's is unused
             if r > 0 {
-                reference_z += 0.5 * (row[c] + raw[(r - 1) * width + c]) * u_step;
+                reference_z += row[c] * u_step;
             }
             z += reference_z;
         } else {
@@ -243,7 +295,13 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
             z += row[c] * lateral_m;
         }
         if !z.is_finite() {
-            return Err(err(None, format!("the long section at v = {lateral_m} m is off-road (NaN) at u = {:.3} m: choose another --lateral-m", u_start + r as f64 * u_step)));
+            return Err(err(
+                None,
+                format!(
+                    "the long section at v = {lateral_m} m is off-road (NaN) at u = {:.3} m: choose another --lateral-m",
+                    u_start + r as f64 * u_step
+                ),
+            ));
         }
         elevation.push(z);
     }

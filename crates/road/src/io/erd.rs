@@ -40,14 +40,26 @@ pub fn read_erd(path: &Path, channel: usize) -> Result<Profile, RoadError> {
     if fields.len() < 6 {
         return Err(RoadError::file(&name, Some(2), "expected at least 6 comma-separated fields: NCHAN, NSCAN, KEY, ..., DX"));
     }
-    let int = |i: usize| fields[i].parse::<i64>().map_err(|_| RoadError::file(&name, Some(2), format!("field {}: '{}' is not an integer", i + 1, fields[i])));
+    let int = |i: usize| {
+        fields[i].parse::<i64>().map_err(|_| RoadError::file(&name, Some(2), format!("field {}: '{}' is not an integer", i + 1, fields[i])))
+    };
     let (channels, scans, key) = (int(0)?, int(1)?, int(2)?);
-    let dx: f64 = fields[5].parse().map_err(|_| RoadError::file(&name, Some(2), format!("field 6 (sample interval): '{}' is not a number", fields[5])))?;
+    let dx: f64 = fields[5]
+        .parse()
+        .map_err(|_| RoadError::file(&name, Some(2), format!("field 6 (sample interval): '{}' is not a number", fields[5])))?;
     if channels < 1 || scans < 2 || !(dx.is_finite() && dx > 0.0) {
-        return Err(RoadError::file(&name, Some(2), format!("need NCHAN >= 1, NSCAN >= 2 and a positive interval; found {channels}, {scans}, {dx}")));
+        return Err(RoadError::file(
+            &name,
+            Some(2),
+            format!("need NCHAN >= 1, NSCAN >= 2 and a positive interval; found {channels}, {scans}, {dx}"),
+        ));
     }
     if key != -1 && key != 1 {
-        return Err(RoadError::file(&name, Some(2), format!("data format key {key} means binary data in a .bin file, which roadrec does not read: export the ERD as text")));
+        return Err(RoadError::file(
+            &name,
+            Some(2),
+            format!("data format key {key} means binary data in a .bin file, which roadrec does not read: export the ERD as text"),
+        ));
     }
     if channel == 0 || channel as i64 > channels {
         return Err(RoadError::file(&name, Some(2), format!("channel {channel} does not exist: the file has {channels} (1-based)")));
@@ -70,8 +82,11 @@ pub fn read_erd(path: &Path, channel: usize) -> Result<Profile, RoadError> {
     }
     let end_line = end_line.ok_or_else(|| RoadError::file(&name, None, "no END line closes the header"))?;
     let channel_unit = units.get(channel - 1).map(String::as_str).unwrap_or("m");
-    let scale = unit_to_m(channel_unit).ok_or_else(|| RoadError::file(&name, None, format!("unknown unit '{channel_unit}' of channel {channel}: use m, mm, cm, in or ft")))?;
-    let x_scale = unit_to_m(&x_units).ok_or_else(|| RoadError::file(&name, None, format!("unknown XUNITS '{x_units}': use m, mm or ft")))?;
+    let scale = unit_to_m(channel_unit).ok_or_else(|| {
+        RoadError::file(&name, None, format!("unknown unit '{channel_unit}' of channel {channel}: use m, mm, cm, in or ft"))
+    })?;
+    let x_scale =
+        unit_to_m(&x_units).ok_or_else(|| RoadError::file(&name, None, format!("unknown XUNITS '{x_units}': use m, mm or ft")))?;
     let mut values = Vec::with_capacity((channels * scans) as usize);
     for (i, line) in lines.iter().enumerate().skip(end_line + 1) {
         for token in line.split(|c: char| c.is_whitespace() || c == ',').filter(|t| !t.is_empty()) {
@@ -84,7 +99,11 @@ pub fn read_erd(path: &Path, channel: usize) -> Result<Profile, RoadError> {
     }
     let needed = (channels * scans) as usize;
     if values.len() < needed {
-        return Err(RoadError::file(&name, None, format!("the header promises {scans} scans of {channels} channels ({needed} numbers) but the data holds {}", values.len())));
+        return Err(RoadError::file(
+            &name,
+            None,
+            format!("the header promises {scans} scans of {channels} channels ({needed} numbers) but the data holds {}", values.len()),
+        ));
     }
     let elevation = (0..scans as usize).map(|s| scale * values[s * channels as usize + channel - 1]).collect();
     Profile::uniform(0.0, dx * x_scale, elevation).map_err(|e| RoadError::file(&name, None, e.to_string()))
@@ -98,7 +117,11 @@ mod tests {
     fn reads_text_erd_in_millimetres() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("p.erd");
-        std::fs::write(&path, "ERDFILEV2.00\n 2, 4, -1, 1, 5, 0.25, -1,\nTITLE test\nUNITSNAMmm      mm\nXUNITS  m\nEND\n1 10\n2 20\n3 30\n4 40\n").unwrap();
+        std::fs::write(
+            &path,
+            "ERDFILEV2.00\n 2, 4, -1, 1, 5, 0.25, -1,\nTITLE test\nUNITSNAMmm      mm\nXUNITS  m\nEND\n1 10\n2 20\n3 30\n4 40\n",
+        )
+        .unwrap();
         let p = read_erd(&path, 2).unwrap();
         assert_eq!(p.elevation_m, vec![0.01, 0.02, 0.03, 0.04]);
         assert!((p.distance_m[3] - 0.75).abs() < 1e-15);

@@ -42,11 +42,14 @@ pub fn read_road_csv(path: &Path, speed_mps: Option<f64>) -> Result<RoadFile, Ro
     let distance = match (table.column("distance_m"), time) {
         (Some(d), _) => d.to_vec(),
         (None, Some(t)) => {
-            let speed = speed_mps.ok_or_else(|| RoadError::file(&name, Some(1), "the file has time_s but no distance_m: give --speed-mps"))?;
+            let speed =
+                speed_mps.ok_or_else(|| RoadError::file(&name, Some(1), "the file has time_s but no distance_m: give --speed-mps"))?;
             crate::check_positive("speed_mps", speed)?;
             t.iter().map(|v| (v - t[0]) * speed).collect()
         }
-        (None, None) => return Err(RoadError::file(&name, Some(1), "no distance_m or time_s column: a road CSV has time_s,distance_m,elevation_m")),
+        (None, None) => {
+            return Err(RoadError::file(&name, Some(1), "no distance_m or time_s column: a road CSV has time_s,distance_m,elevation_m"));
+        }
     };
     if let Some(t) = time {
         table.check_strictly_increasing("time_s", t)?;

@@ -24,7 +24,8 @@ pub struct Table {
 pub fn read_table(path: &Path) -> Result<Table, RoadError> {
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| RoadError::file(&name, None, format!("cannot read: {e}")))?;
-    let mut reader = csv::ReaderBuilder::new().has_headers(true).trim(csv::Trim::All).flexible(true).comment(Some(b'#')).from_reader(bytes.as_slice());
+    let mut reader =
+        csv::ReaderBuilder::new().has_headers(true).trim(csv::Trim::All).flexible(true).comment(Some(b'#')).from_reader(bytes.as_slice());
     let headers: Vec<String> = reader
         .headers()
         .map_err(|e| RoadError::file(&name, Some(1), format!("not a CSV file: {e}")))?
@@ -46,7 +47,8 @@ pub fn read_table(path: &Path) -> Result<Table, RoadError> {
             return Err(RoadError::file(&name, Some(line), format!("{} cells but the header has {}", record.len(), headers.len())));
         }
         for (i, cell) in record.iter().enumerate() {
-            let value: f64 = cell.parse().map_err(|_| RoadError::file(&name, Some(line), format!("column {}: '{cell}' is not a number", headers[i])))?;
+            let value: f64 =
+                cell.parse().map_err(|_| RoadError::file(&name, Some(line), format!("column {}: '{cell}' is not a number", headers[i])))?;
             if !value.is_finite() {
                 return Err(RoadError::file(&name, Some(line), format!("column {}: {cell} is not finite", headers[i])));
             }
@@ -78,7 +80,11 @@ impl Table {
     pub fn check_strictly_increasing(&self, name: &str, values: &[f64]) -> Result<(), RoadError> {
         for i in 1..values.len() {
             if values[i] <= values[i - 1] {
-                return Err(RoadError::file(&self.path, Some(self.lines[i]), format!("{name} is not strictly increasing ({} then {})", values[i - 1], values[i])));
+                return Err(RoadError::file(
+                    &self.path,
+                    Some(self.lines[i]),
+                    format!("{name} is not strictly increasing ({} then {})", values[i - 1], values[i]),
+                ));
             }
         }
         Ok(())

@@ -1,0 +1,256 @@
+//! End-to-end tests of the `roadrec` command line: the contract of docs/cli.md.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn roadrec(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_roadrec")).args(args).env("CI", "true").output().expect("run roadrec")
+}
+
+fn json_ok(args: &[&str]) -> Value {
+    let mut all = vec!["--json"];
+    all.extend_from_slice(args);
+    let out = roadrec(&all);
+    assert!(out.status.success(), "roadrec {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("roadrec {args:?}: stdout is not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout)))
+}
+
+/// Asserts exit code 2, a one-line message on stderr containing `needle`, and no output file.
+fn assert_bad_input(args: &[&str], needle: &str, out_file: Option<&Path>) {
+    let out = roadrec(args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "roadrec {args:?}: expected exit 2, got {:?}; stderr: {stderr}", out.status.code());
+    assert!(stderr.contains(needle), "roadrec {args:?}: stderr lacks '{needle}': {stderr}");
+    assert!(!stderr.contains("panicked"), "roadrec {args:?} panicked: {stderr}");
+    if let Some(path) = out_file {
+        assert!(!path.exists(), "roadrec {args:?} left {} behind", path.display());
+    }
+}
+
+fn data(path: &str) -> String {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(path).display().to_string()
+}
+
+struct Dir(tempfile::TempDir);
+
+impl Dir {
+    fn new() -> Self {
+        Dir(tempfile::tempdir().expect("temp dir"))
+    }
+    fn file(&self, name: &str) -> String {
+        self.0.path().join(name).display().to_string()
+    }
+    fn write(&self, name: &str, text: &str) -> String {
+        let path = self.file(name);
+        std::fs::write(&path, text).expect("write");
+        path
+    }
+}
+
+#[test]
+fn generate_classify_simulate_recover_round_trip() {
+    let dir = Dir::new();
+    let road = dir.file("road.csv");
+    let generated = json_ok(&[
+        "road",
+        "generate",
+        "--class",
+        "C",
+        "--length-m",
+        "250",
+        "--speed-mps",
+        "10",
+        "--rate-hz",
+        "512",
+        "--seed",
+        "1",
+        "--out",
+        &road,
+    ]);
+    assert_eq!(generated["samples"], 12801);
+    let header = std::fs::read_to_string(&road).unwrap();
+    assert!(header.starts_with("time_s,distance_m,elevation_m\n"));
+    let class = json_ok(&["road", "classify", &road]);
+    assert_eq!(class["class"], "C", "{class}");
+    let accel = dir.file("accel.csv");
+    let sim = json_ok(&["simulate", "--model", "quarter-car", "--road", &road, "--out", &accel]);
+    assert_eq!(sim["samples"], 12801);
+    assert!(std::fs::read_to_string(&accel).unwrap().starts_with("time_s,body_acc_mps2,wheel_acc_mps2,road_m"));
+    let rec = dir.file("rec.csv");
+    let result = json_ok(&[
+        "recover",
+        "--model",
+        "quarter-car",
+        "--accel",
+        &accel,
+        "--out",
+        &rec,
+        "--truth",
+        &road,
+        "--highpass-hz",
+        "0.3",
+        "--highpass-order",
+        "9",
+    ]);
+    assert_eq!(result["samples"], 12801);
+    // exact linear data, linear hold: the target is 0.05 mm max (see iso_recovery.rs)
+    assert!(result["max_error_m"].as_f64().unwrap() < 5e-5, "{result}");
+    assert!(result["max_error_filtered_m"].as_f64().unwrap() < 5e-5, "{result}");
+    assert!(std::fs::read_to_string(&rec).unwrap().starts_with("time_s,road_m,road_filtered_m\n"));
+}
+
+#[test]
+fn half_and_full_car_recover_their_own_accelerations() {
+    let dir = Dir::new();
+    let road = dir.file("road.csv");
+    json_ok(&["road", "generate", "--class", "B", "--length-m", "80", "--out", &road]);
+    for model in ["half-car-pitch", "half-car-roll", "full-car"] {
+        let accel = dir.file(&format!("{model}.csv"));
+        json_ok(&["simulate", "--model", model, "--road", &road, "--out", &accel]);
+        let rec = dir.file(&format!("{model}-rec.csv"));
+        let result = json_ok(&["recover", "--model", model, "--accel", &accel, "--out", &rec, "--truth", &road]);
+        // same tolerance as the quarter car: exact data, linear hold
+        assert!(result["max_error_m"].as_f64().unwrap() < 5e-5, "{model}: {result}");
+    }
+}
+
+#[test]
+fn modal_poles_bode_filter_equivalent_fit() {
+    let modal = json_ok(&["modal", "--model", "quarter-car"]);
+    let modes = modal["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 2);
+    assert!(modes[0]["frequency_hz"].as_f64().unwrap() < modes[1]["frequency_hz"].as_f64().unwrap());
+    assert_eq!(modal["eigenvalues"].as_array().unwrap().len(), 4);
+    let poles = json_ok(&["poles", "--model", "quarter-car"]);
+    let fastest = poles["poles"].as_array().unwrap().iter().map(|p| p["re"].as_f64().unwrap()).fold(0.0, f64::min);
+    assert!((fastest / -3.225e9 - 1.0).abs() < 1e-3, "{fastest}");
+    let bode = json_ok(&["bode", "--model", "quarter-car", "--frequencies-hz", "0.015,1,10"]);
+    let points = bode["points"].as_array().unwrap();
+    assert_eq!(points.len(), 3);
+    assert!((points[1]["magnitude"].as_f64().unwrap() - 1.0).abs() < 1e-3);
+    let filter = json_ok(&["filter", "design", "--order", "9", "--highpass-hz", "0.3"]);
+    let den: Vec<f64> = filter["denominator"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert_eq!(den.len(), 10);
+    assert!((den[9] - 300.4).abs() < 0.05, "thesis eq. 6.1: {den:?}");
+    let eq = json_ok(&["equivalent", "--model", "quarter-car"]);
+    for key in [
+        "sprung_mass_kg",
+        "unsprung_mass_kg",
+        "spring_stiffness_n_per_m",
+        "damping_ns_per_m",
+        "tire_stiffness_n_per_m",
+        "body_frequency_hz",
+        "wheel_frequency_hz",
+    ] {
+        assert!(eq[key].is_number(), "{key} missing: {eq}");
+    }
+    let fit = json_ok(&[
+        "fit-eigen",
+        "--body-hz=-0.12225104,0.84442185",
+        "--wheel-hz=-1.0712943,8.1388394",
+        "--tire-stiffness-n-per-m",
+        "308570",
+        "--start",
+        "15000,50,1000,500",
+    ]);
+    assert!(fit["penalty"].as_f64().unwrap() < 1e-12, "{fit}");
+    assert_eq!(fit["tire_stiffness_n_per_m"], 308570.0);
+}
+
+#[test]
+fn iri_of_the_measured_profile_per_segment() {
+    let profile = data("roads/iri_example_profile_1.txt");
+    let r20 = json_ok(&["road", "iri", &profile, "--segment-m", "20"]);
+    let r100 = json_ok(&["road", "iri", &profile, "--segment-m", "100"]);
+    let s20 = r20["segments"].as_array().unwrap();
+    let s100 = r100["segments"].as_array().unwrap();
+    assert_eq!(s20[0]["start_m"], 478.0);
+    assert!(s20.len() >= 27 && s100.len() >= 5, "{} {}", s20.len(), s100.len());
+    // segment IRI weighted by length averages to the overall IRI (same continuous filter)
+    let weighted: f64 = s20
+        .iter()
+        .map(|s| s["iri_m_per_km"].as_f64().unwrap() * (s["end_m"].as_f64().unwrap() - s["start_m"].as_f64().unwrap()))
+        .sum::<f64>()
+        / r20["evaluated_length_m"].as_f64().unwrap();
+    assert!((weighted - r20["iri_m_per_km"].as_f64().unwrap()).abs() < 1e-9, "{weighted} vs {}", r20["iri_m_per_km"]);
+}
+
+#[test]
+fn imports_opencrg_text_and_binary() {
+    let dir = Dir::new();
+    let out = dir.file("crg.csv");
+    let result = json_ok(&["road", "import", &data("crg/halfround_4in.crg"), "--out", &out]);
+    assert_eq!(result["length_m"], 100.0);
+    let text = std::fs::read_to_string(&out).unwrap();
+    let peak = text.lines().skip(1).map(|l| l.split(',').nth(2).unwrap().parse::<f64>().unwrap()).fold(0.0, f64::max);
+    // a 4 inch half-round bump: the 0.01 m grid and 4-byte floats keep it within 0.5 mm
+    assert!((peak - 0.1016).abs() < 5e-4, "peak {peak}");
+    json_ok(&["road", "import", &data("crg/handmade_straight.crg"), "--lateral-m=-1.0", "--out", &out]);
+    assert_bad_input(
+        &["road", "import", &data("crg/handmade_straight.crg"), "--lateral-m", "4", "--out", &dir.file("no.csv")],
+        "outside",
+        Some(Path::new(&dir.file("no.csv"))),
+    );
+}
+
+#[test]
+fn study_writes_report_summary_csvs_and_plots() {
+    let dir = Dir::new();
+    let out = dir.file("study");
+    let summary = json_ok(&["study", "--out", &out]);
+    let roads = summary["roads"].as_array().unwrap();
+    assert_eq!(roads.len(), 6);
+    for name in ["report.md", "summary.json", "bode.png", "A.csv", "A_profile.png", "A_psd.png", "G-1560m.csv", "measured_profile.png"] {
+        assert!(Path::new(&out).join(name).exists(), "{name} missing");
+    }
+    for r in roads.iter().take(4) {
+        assert!(r["max_error_mm"].as_f64().unwrap() < 0.05, "{r}");
+    }
+}
+
+#[test]
+fn bad_inputs_exit_2_with_a_message_and_no_file() {
+    let dir = Dir::new();
+    let out = dir.file("out.csv");
+    let outp = Some(Path::new(&out));
+    let missing = dir.file("missing.csv");
+    assert_bad_input(&["road", "classify", &missing], "cannot read", None);
+    let empty = dir.write("empty.csv", "");
+    assert_bad_input(&["simulate", "--road", &empty, "--out", &out], "empty", outp);
+    let binary = dir.write("bin.csv", "\u{1}\u{2}garbage,\u{3}\n\u{4}");
+    assert_bad_input(&["simulate", "--road", &binary, "--out", &out], "", outp);
+    let nan = dir.write("nan.csv", "time_s,distance_m,elevation_m\n0,0,0\n0.1,1,NaN\n");
+    assert_bad_input(&["simulate", "--road", &nan, "--out", &out], "line 3", outp);
+    let nocol = dir.write("nocol.csv", "time_s,height\n0,0\n0.1,0.01\n");
+    assert_bad_input(&["simulate", "--road", &nocol, "--out", &out], "elevation_m", outp);
+    let decreasing = dir.write("dec.csv", "time_s,distance_m,elevation_m\n0,0,0\n0.2,2,0\n0.1,1,0\n");
+    assert_bad_input(&["simulate", "--road", &decreasing, "--out", &out], "strictly increasing", outp);
+    let uneven = dir.write("uneven.csv", "time_s,distance_m,elevation_m\n0,0,0\n0.1,1,0\n0.3,3,0\n0.4,4,0\n");
+    assert_bad_input(&["simulate", "--road", &uneven, "--out", &out], "uniformly", outp);
+    let accel_nan = dir.write("acc.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,inf,0\n");
+    assert_bad_input(&["recover", "--accel", &accel_nan, "--out", &out], "not finite", outp);
+    let accel_short = dir.write("acc2.csv", "time_s,body_acc_mps2\n0,0\n0.001953125,0\n");
+    assert_bad_input(&["recover", "--accel", &accel_short, "--out", &out], "wheel_acc_mps2", outp);
+    assert_bad_input(&["road", "generate", "--class", "Q", "--out", &out], "unknown road class", outp);
+    assert_bad_input(&["road", "generate", "--class", "C", "--length-m=-5", "--out", &out], "length", outp);
+    assert_bad_input(&["road", "generate", "--class", "C", "--speed-mps", "0", "--out", &out], "speed", outp);
+    assert_bad_input(&["road", "generate", "--class", "C", "--rate-hz", "0", "--out", &out], "rate", outp);
+    assert_bad_input(&["modal", "--model", "hovercraft"], "unknown model", None);
+    assert_bad_input(&["modal", "--params", "sprung_mass_kg=-500"], "sprung_mass_kg", None);
+    assert_bad_input(&["modal", "--params", "tire_stiffness_n_per_m=0"], "tire_stiffness_n_per_m", None);
+    assert_bad_input(&["modal", "--params", "mass=3"], "unknown key", None);
+    let road = dir.file("road.csv");
+    json_ok(&["road", "generate", "--class", "A", "--length-m", "30", "--out", &road]);
+    let accel = dir.file("a.csv");
+    json_ok(&["simulate", "--road", &road, "--out", &accel]);
+    assert_bad_input(&["recover", "--accel", &accel, "--out", &out, "--h-per-s=-8.998e6,-1.075e6"], "unstable", outp);
+    assert_bad_input(&["poles", "--h-per-s", "1,2,3"], "H values", None);
+    assert_bad_input(&["bode", "--frequencies-hz", "1,abc"], "abc", None);
+    assert_bad_input(&["bode", "--frequencies-hz=-1"], "positive", None);
+    assert_bad_input(&["filter", "design", "--order", "0", "--highpass-hz", "0.3"], "order", None);
+    assert_bad_input(&["fit-eigen", "--body-hz", "1", "--wheel-hz=-1,8", "--tire-stiffness-n-per-m", "1e5"], "RE,IM", None);
+    assert_bad_input(&["road", "iri", &road, "--segment-m", "0"], "segment_m", None);
+    assert_bad_input(&["simulate", "--road", &road, "--out", &dir.file("nodir/out.csv")], "does not exist", None);
+}
