@@ -4,7 +4,9 @@
 //! Welch PSD ([`roadrec_signal::welch`]) with segments long enough to resolve the lower band
 //! edge (`1 / (n_min dx)` samples, rounded up to a power of two, at most the profile). Bins in
 //! `[n_lo, n_hi]` (the ISO band 0.011-2.83 cycles/m, raised to two bin widths when the record
-//! is short) are averaged in one-third-octave bands centred on `n0 2^(k/3)`. Two fits follow:
+//! is short, and capped at half the Nyquist frequency so that a coarsely sampled profile is not
+//! fitted where its own sampling filters it: 1 cycle/m for 0.25 m data) are averaged in
+//! one-third-octave bands centred on `n0 2^(k/3)`. Two fits follow:
 //! - ISO (`w = 2` fixed): `G_d(n0) = exp(mean_b log(P_b / M_b))`, weighted by the bins per band,
 //!   where `P_b` is the band's mean PSD and `M_b` the band mean of `(n / n0)^-2` over the same
 //!   bins (so an exact power law comes back exactly).
