@@ -8,6 +8,12 @@
 //! - [`road`]: profiles, ISO 8608, shapes, classification, IRI, road files;
 //! - [`linear`]: linear vehicle models and the recovery system of thesis eq. 4.9;
 //! - [`study`]: the default study, its report and plots.
+//!
+//! ```
+//! let params = roadrec::model_choice::parse_params("sprung_mass_kg=450").unwrap();
+//! let model = roadrec::model_choice::resolve("quarter-car", &params).unwrap();
+//! assert_eq!(model.m[(0, 0)], 450.0);
+//! ```
 
 pub use roadrec_linear as linear;
 pub use roadrec_road as road;

@@ -6,6 +6,12 @@
 //! recovers it from the accelerations with the recovery system of eq. 4.9, and measures
 //! errors, IRI and ISO class of both. The result is a [`Report`] (data first), written as
 //! `report.md`, `summary.json`, CSVs and PNG plots ([`plots`]).
+//!
+//! ```
+//! let config = roadrec_study::StudyConfig::default();
+//! assert_eq!(config.roads.len(), 6);
+//! assert_eq!((config.speed_mps, config.rate_hz), (10.0, 512.0));
+//! ```
 
 pub mod plots;
 mod run;
