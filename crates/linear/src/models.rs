@@ -65,6 +65,32 @@ pub struct VehicleModel {
     pub road_track: Vec<usize>,
 }
 
+/// Checks every field of a parameter struct by its unit: damping (`_ns_per_m`) and anti-roll
+/// bars (`anti_roll_`) must be finite and non-negative, every other field (masses, inertias,
+/// distances, stiffnesses) finite and positive. Reading the fields through serde keeps the rule
+/// in one place for all models.
+///
+/// # Errors
+/// [`LinearError::InvalidParameter`] naming the first offending field.
+fn check_params<T: Serialize>(params: &T) -> Result<(), LinearError> {
+    let value = serde_json::to_value(params).map_err(|e| LinearError::InvalidParameter {
+        name: e.to_string(),
+        value: f64::NAN,
+        expected: "a serialisable parameter set",
+    })?;
+    let Some(fields) = value.as_object() else { return Ok(()) };
+    for (name, v) in fields {
+        // serde_json writes non-finite floats as null
+        let v = v.as_f64().unwrap_or(f64::NAN);
+        if name.ends_with("_ns_per_m") || name.contains("anti_roll_") {
+            check_non_negative(name, v)?;
+        } else {
+            check_positive(name, v)?;
+        }
+    }
+    Ok(())
+}
+
 struct Builder {
     n: usize,
     m: DMatrix<f64>,
@@ -220,11 +246,7 @@ impl QuarterCarParams {
     /// # Errors
     /// Non-positive masses or stiffnesses, negative damping.
     pub fn model(&self) -> Result<VehicleModel, LinearError> {
-        check_positive("sprung_mass_kg", self.sprung_mass_kg)?;
-        check_positive("unsprung_mass_kg", self.unsprung_mass_kg)?;
-        check_positive("spring_stiffness_n_per_m", self.spring_stiffness_n_per_m)?;
-        check_non_negative("damping_ns_per_m", self.damping_ns_per_m)?;
-        check_positive("tire_stiffness_n_per_m", self.tire_stiffness_n_per_m)?;
+        check_params(self)?;
         let mut b = Builder::new(&[self.sprung_mass_kg, self.unsprung_mass_kg], 1);
         b.corner(
             Corner {
@@ -299,22 +321,7 @@ impl HalfCarPitchParams {
     /// # Errors
     /// Non-positive masses, inertias, distances or stiffnesses; negative damping.
     pub fn model(&self) -> Result<VehicleModel, LinearError> {
-        for (name, v) in [
-            ("body_mass_kg", self.body_mass_kg),
-            ("pitch_inertia_kg_m2", self.pitch_inertia_kg_m2),
-            ("front_distance_m", self.front_distance_m),
-            ("rear_distance_m", self.rear_distance_m),
-            ("front_unsprung_mass_kg", self.front_unsprung_mass_kg),
-            ("rear_unsprung_mass_kg", self.rear_unsprung_mass_kg),
-            ("front_spring_stiffness_n_per_m", self.front_spring_stiffness_n_per_m),
-            ("rear_spring_stiffness_n_per_m", self.rear_spring_stiffness_n_per_m),
-            ("front_tire_stiffness_n_per_m", self.front_tire_stiffness_n_per_m),
-            ("rear_tire_stiffness_n_per_m", self.rear_tire_stiffness_n_per_m),
-        ] {
-            check_positive(name, v)?;
-        }
-        check_non_negative("front_damping_ns_per_m", self.front_damping_ns_per_m)?;
-        check_non_negative("rear_damping_ns_per_m", self.rear_damping_ns_per_m)?;
+        check_params(self)?;
         let (a1, a2) = (self.front_distance_m, self.rear_distance_m);
         let mut b =
             Builder::new(&[self.body_mass_kg, self.pitch_inertia_kg_m2, self.front_unsprung_mass_kg, self.rear_unsprung_mass_kg], 2);
@@ -400,20 +407,7 @@ impl HalfCarRollParams {
     /// # Errors
     /// Non-positive masses, inertias, distances or stiffnesses; negative damping or bar.
     pub fn model(&self) -> Result<VehicleModel, LinearError> {
-        for (name, v) in [
-            ("body_mass_kg", self.body_mass_kg),
-            ("roll_inertia_kg_m2", self.roll_inertia_kg_m2),
-            ("left_distance_m", self.left_distance_m),
-            ("right_distance_m", self.right_distance_m),
-            ("left_unsprung_mass_kg", self.left_unsprung_mass_kg),
-            ("right_unsprung_mass_kg", self.right_unsprung_mass_kg),
-            ("spring_stiffness_n_per_m", self.spring_stiffness_n_per_m),
-            ("tire_stiffness_n_per_m", self.tire_stiffness_n_per_m),
-        ] {
-            check_positive(name, v)?;
-        }
-        check_non_negative("damping_ns_per_m", self.damping_ns_per_m)?;
-        check_non_negative("anti_roll_stiffness_nm_per_rad", self.anti_roll_stiffness_nm_per_rad)?;
+        check_params(self)?;
         let (b1, b2) = (self.left_distance_m, self.right_distance_m);
         let (k, c, kt) = (self.spring_stiffness_n_per_m, self.damping_ns_per_m, self.tire_stiffness_n_per_m);
         let mut b = Builder::new(&[self.body_mass_kg, self.roll_inertia_kg_m2, self.left_unsprung_mass_kg, self.right_unsprung_mass_kg], 2);
@@ -505,27 +499,7 @@ impl FullCarParams {
     /// # Errors
     /// Non-positive masses, inertias, distances or stiffnesses; negative damping or bars.
     pub fn model(&self) -> Result<VehicleModel, LinearError> {
-        for (name, v) in [
-            ("body_mass_kg", self.body_mass_kg),
-            ("roll_inertia_kg_m2", self.roll_inertia_kg_m2),
-            ("pitch_inertia_kg_m2", self.pitch_inertia_kg_m2),
-            ("front_distance_m", self.front_distance_m),
-            ("rear_distance_m", self.rear_distance_m),
-            ("left_distance_m", self.left_distance_m),
-            ("right_distance_m", self.right_distance_m),
-            ("front_unsprung_mass_kg", self.front_unsprung_mass_kg),
-            ("rear_unsprung_mass_kg", self.rear_unsprung_mass_kg),
-            ("front_spring_stiffness_n_per_m", self.front_spring_stiffness_n_per_m),
-            ("rear_spring_stiffness_n_per_m", self.rear_spring_stiffness_n_per_m),
-            ("front_tire_stiffness_n_per_m", self.front_tire_stiffness_n_per_m),
-            ("rear_tire_stiffness_n_per_m", self.rear_tire_stiffness_n_per_m),
-        ] {
-            check_positive(name, v)?;
-        }
-        check_non_negative("front_damping_ns_per_m", self.front_damping_ns_per_m)?;
-        check_non_negative("rear_damping_ns_per_m", self.rear_damping_ns_per_m)?;
-        check_non_negative("front_anti_roll_stiffness_nm_per_rad", self.front_anti_roll_stiffness_nm_per_rad)?;
-        check_non_negative("rear_anti_roll_stiffness_nm_per_rad", self.rear_anti_roll_stiffness_nm_per_rad)?;
+        check_params(self)?;
         let (a1, a2, b1, b2) = (self.front_distance_m, self.rear_distance_m, self.left_distance_m, self.right_distance_m);
         let mu = self.front_unsprung_mass_kg;
         let mr = self.rear_unsprung_mass_kg;
@@ -721,6 +695,21 @@ mod tests {
             assert!((cmapped[i] - ceom[i]).abs() <= 1e-9 * (1.0 + ceom[i].abs()), "row {i}: C q' = {} vs EoM {}", cmapped[i], ceom[i]);
         }
         assert_eq!(model.k.transpose(), model.k);
+    }
+
+    /// Every default assembles, and the unit-based check names the offending field of any model.
+    #[test]
+    fn defaults_assemble_and_checks_name_the_field() {
+        QuarterCarParams::default().model().unwrap();
+        HalfCarPitchParams::default().model().unwrap();
+        HalfCarRollParams::default().model().unwrap();
+        FullCarParams::default().model().unwrap();
+        let p = FullCarParams { rear_tire_stiffness_n_per_m: 0.0, ..Default::default() };
+        assert!(p.model().unwrap_err().to_string().contains("rear_tire_stiffness_n_per_m"));
+        let p = HalfCarRollParams { anti_roll_stiffness_nm_per_rad: -1.0, ..Default::default() };
+        assert!(p.model().unwrap_err().to_string().contains("anti_roll_stiffness_nm_per_rad"));
+        // zero damping and zero bars are admissible
+        FullCarParams { front_damping_ns_per_m: 0.0, front_anti_roll_stiffness_nm_per_rad: 0.0, ..Default::default() }.model().unwrap();
     }
 
     #[test]

@@ -25,6 +25,19 @@ pub struct RoadFile {
     pub profile: Profile,
     /// Time of each sample, s, when the file gave it.
     pub time_s: Option<Vec<f64>>,
+    /// The table read, for line numbers in later checks.
+    pub table: Table,
+}
+
+impl RoadFile {
+    /// The sample interval of the time column, checked uniform within `relative_tolerance`.
+    ///
+    /// # Errors
+    /// No time column; time not uniform (naming the line).
+    pub fn uniform_time_step_s(&self, relative_tolerance: f64) -> Result<f64, RoadError> {
+        let time = self.time_s.as_deref().ok_or_else(|| RoadError::file(&self.table.path, Some(1), "no time_s column"))?;
+        self.table.check_uniform("time_s", time, relative_tolerance)
+    }
 }
 
 /// Reads a road CSV in any of its three forms. `speed_mps` is required for `time_s,elevation_m`.
@@ -56,7 +69,8 @@ pub fn read_road_csv(path: &Path, speed_mps: Option<f64>) -> Result<RoadFile, Ro
     }
     table.check_strictly_increasing("distance_m", &distance)?;
     let profile = Profile::new(distance, elevation.to_vec()).map_err(|e| RoadError::file(&name, None, e.to_string()))?;
-    Ok(RoadFile { profile, time_s: time.map(|t| t.to_vec()) })
+    let time_s = time.map(|t| t.to_vec());
+    Ok(RoadFile { profile, time_s, table })
 }
 
 /// Writes a road CSV `time_s,distance_m,elevation_m` atomically (temporary file, then rename).
