@@ -1,0 +1,23 @@
+//! Multibody suspension models for roadrec.
+//!
+//! This first stage reads model files: standard URDF (links, inertias, tree joints; read with
+//! urdf-rs) plus roadrec extension elements in the `roadrec` XML namespace (joints URDF lacks,
+//! springs, tabulated dampers, bushings, the tire, gravity, sensors), into a checked
+//! [`Description`]: plain data, exactly what the file says, with the line of every element for
+//! error messages. The format is documented in `models/README.md`.
+//!
+//! Not built yet (issue 3): the `Mechanism` (assembly, equilibrium, kinematics, linearisation,
+//! dynamics with diffsol), the rapier cross-check and parry enveloping.
+//!
+//! ```
+//! let model = roadrec_multibody::parse(roadrec_multibody::models::DOUBLE_WISHBONE, "double_wishbone.urdf").unwrap();
+//! assert_eq!(model.links.len(), 6);
+//! assert_eq!(model.degrees_of_freedom_estimate(), 2);
+//! ```
+
+mod description;
+pub mod models;
+mod parse;
+
+pub use description::{Bushing, Damper, Description, Joint, JointKind, Link, Sensor, Spring, Tire};
+pub use parse::{ParseError, parse, read};

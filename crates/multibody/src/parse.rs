@@ -1,0 +1,504 @@
+//! Reading model files: URDF through urdf-rs, line numbers and roadrec extension elements
+//! through roxmltree, then one pass of checks. See `models/README.md` for the format.
+
+use crate::description::{Bushing, Damper, Description, Joint, JointKind, Link, Sensor, Spring, Tire};
+use nalgebra::{Matrix3, Rotation3, Vector3};
+use std::collections::{HashMap, HashSet};
+use std::path::Path;
+
+/// The XML namespace of roadrec's extension elements.
+pub const NAMESPACE: &str = "https://github.com/roadrec/roadrec/model";
+
+/// Why a model file was rejected.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ParseError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {message}")]
+    Io {
+        /// File.
+        path: String,
+        /// Reason.
+        message: String,
+    },
+    /// Malformed XML.
+    #[error("{path}, line {line}: malformed XML: {message}")]
+    Xml {
+        /// File.
+        path: String,
+        /// Line.
+        line: usize,
+        /// Parser message.
+        message: String,
+    },
+    /// An element that is wrong, with what to do about it.
+    #[error("{path}, line {line}, {element}: {message}")]
+    Element {
+        /// File.
+        path: String,
+        /// Line.
+        line: usize,
+        /// Element, e.g. `joint 'lca_pivot'`.
+        element: String,
+        /// What is wrong and the fix.
+        message: String,
+    },
+    /// urdf-rs refused the standard part.
+    #[error("{path}: not valid URDF: {message}")]
+    Urdf {
+        /// File.
+        path: String,
+        /// urdf-rs's message.
+        message: String,
+    },
+}
+
+/// Reads and checks a model file.
+///
+/// # Errors
+/// See [`parse`].
+pub fn read(path: &Path) -> Result<Description, ParseError> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| ParseError::Io { path: name.clone(), message: e.to_string() })?;
+    parse(&text, &name)
+}
+
+struct Context<'a> {
+    path: &'a str,
+    doc: &'a roxmltree::Document<'a>,
+}
+
+impl<'a> Context<'a> {
+    fn line(&self, node: roxmltree::Node) -> usize {
+        self.doc.text_pos_at(node.range().start).row as usize
+    }
+
+    fn error(&self, node: roxmltree::Node, message: impl Into<String>) -> ParseError {
+        let element = match node.attribute("name") {
+            Some(n) => format!("{} '{n}'", node.tag_name().name()),
+            None => node.tag_name().name().to_string(),
+        };
+        ParseError::Element { path: self.path.to_string(), line: self.line(node), element, message: message.into() }
+    }
+
+    fn attribute(&self, node: roxmltree::Node<'a, 'a>, name: &str) -> Result<&'a str, ParseError> {
+        node.attribute(name).ok_or_else(|| self.error(node, format!("missing attribute {name}")))
+    }
+
+    fn number(&self, node: roxmltree::Node<'a, 'a>, name: &str) -> Result<f64, ParseError> {
+        let text = self.attribute(node, name)?;
+        let v: f64 = text.trim().parse().map_err(|_| self.error(node, format!("{name}=\"{text}\" is not a number")))?;
+        if v.is_finite() { Ok(v) } else { Err(self.error(node, format!("{name}={text} is not finite"))) }
+    }
+
+    fn number_or(&self, node: roxmltree::Node<'a, 'a>, name: &str, default: f64) -> Result<f64, ParseError> {
+        if node.attribute(name).is_some() { self.number(node, name) } else { Ok(default) }
+    }
+
+    fn numbers(&self, node: roxmltree::Node<'a, 'a>, name: &str, count: usize) -> Result<Vec<f64>, ParseError> {
+        let text = self.attribute(node, name)?;
+        let values: Result<Vec<f64>, _> = text.split_whitespace().map(str::parse::<f64>).collect();
+        match values {
+            Ok(v) if v.len() == count && v.iter().all(|x| x.is_finite()) => Ok(v),
+            _ => Err(self.error(node, format!("{name}=\"{text}\": expected {count} finite numbers separated by spaces"))),
+        }
+    }
+
+    fn vec3(&self, node: roxmltree::Node<'a, 'a>, name: &str) -> Result<Vector3<f64>, ParseError> {
+        let v = self.numbers(node, name, 3)?;
+        Ok(Vector3::new(v[0], v[1], v[2]))
+    }
+
+    fn unit(&self, node: roxmltree::Node<'a, 'a>, name: &str) -> Result<Vector3<f64>, ParseError> {
+        let v = self.vec3(node, name)?;
+        let norm = v.norm();
+        if norm < 1e-12 {
+            return Err(self.error(node, format!("{name} is the zero vector: give a direction")));
+        }
+        Ok(v / norm)
+    }
+
+    fn non_negative(&self, node: roxmltree::Node<'a, 'a>, name: &str, value: f64) -> Result<f64, ParseError> {
+        if value >= 0.0 {
+            Ok(value)
+        } else {
+            Err(self.error(node, format!("{name} = {value} is negative: stiffness and damping must be >= 0")))
+        }
+    }
+}
+
+fn is_roadrec(node: &roxmltree::Node) -> bool {
+    node.tag_name().namespace() == Some(NAMESPACE)
+}
+
+/// URDF joint types roadrec reads from standard `<joint>` elements.
+const URDF_JOINT_TYPES: [&str; 6] = ["fixed", "revolute", "continuous", "prismatic", "spherical", "floating"];
+
+/// Parses and checks a model file's text; `path` names it in messages.
+///
+/// # Errors
+/// Malformed XML; an unknown element in the roadrec namespace or an unknown joint type; a joint
+/// or force element naming a missing link; a link not connected to the ground; non-positive
+/// mass or inertia; a joint origin with a rotation (link frames must coincide with the vehicle
+/// frame); negative stiffness or damping; a damper table that is not strictly increasing in
+/// velocity; a bushing frame that is not orthonormal. Each names the file, line and element.
+pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
+    let doc = roxmltree::Document::parse(text).map_err(|e| ParseError::Xml {
+        path: path.to_string(),
+        line: e.pos().row as usize,
+        message: e.to_string(),
+    })?;
+    let cx = Context { path, doc: &doc };
+    let root = doc.root_element();
+    if root.tag_name().name() != "robot" {
+        return Err(cx.error(root, "the root element must be <robot>"));
+    }
+    // Pass 1 (roxmltree): lines of standard elements, joint types, extension elements.
+    let mut link_lines: HashMap<String, usize> = HashMap::new();
+    let mut urdf_joints: Vec<roxmltree::Node> = Vec::new();
+    let mut extensions: Vec<roxmltree::Node> = Vec::new();
+    for node in root.children().filter(|n| n.is_element()) {
+        if is_roadrec(&node) {
+            extensions.push(node);
+            continue;
+        }
+        match node.tag_name().name() {
+            "link" => {
+                let name = cx.attribute(node, "name")?.to_string();
+                if link_lines.insert(name.clone(), cx.line(node)).is_some() {
+                    return Err(cx.error(node, "a link of this name already exists: link names must be unique"));
+                }
+            }
+            "joint" => {
+                let kind = cx.attribute(node, "type")?;
+                if !URDF_JOINT_TYPES.contains(&kind) {
+                    return Err(cx.error(node, format!("unknown URDF joint type '{kind}': use fixed, revolute, continuous, prismatic, spherical or floating, or a <roadrec:joint> for universal, cylindrical, constant-velocity and distance joints")));
+                }
+                for origin in node.children().filter(|c| c.has_tag_name("origin")) {
+                    if let Some(rpy) = origin.attribute("rpy") {
+                        let v = cx.numbers(origin, "rpy", 3)?;
+                        if v.iter().any(|x| x.abs() > 0.0) {
+                            return Err(cx.error(node, format!("origin rpy=\"{rpy}\": roadrec link frames coincide with the vehicle frame at design position, so joint origins carry no rotation; give rpy=\"0 0 0\" and the axis in vehicle coordinates")));
+                        }
+                    }
+                }
+                urdf_joints.push(node);
+            }
+            // standard URDF elements roadrec does not use
+            "material" | "transmission" | "gazebo" => {}
+            other => {
+                return Err(cx
+                    .error(node, format!("unknown element <{other}>: roadrec reads <link>, <joint> and <roadrec:...> extension elements")));
+            }
+        }
+    }
+    let ground_name = root
+        .children()
+        .find(|n| n.has_tag_name("link"))
+        .and_then(|n| n.attribute("name"))
+        .ok_or_else(|| cx.error(root, "no <link>: the first link is the ground"))?
+        .to_string();
+    // Pass 2 (urdf-rs): links and standard joints.
+    // urdf-rs matches elements by local name and would read <roadrec:joint> as a URDF joint:
+    // hand it the text with the extension elements blanked out (newlines kept)
+    let mut urdf_text = text.as_bytes().to_vec();
+    for node in &extensions {
+        for byte in &mut urdf_text[node.range()] {
+            if *byte != b'\n' {
+                *byte = b' ';
+            }
+        }
+    }
+    let urdf_text = String::from_utf8(urdf_text).map_err(|e| ParseError::Urdf { path: path.to_string(), message: e.to_string() })?;
+    let robot = urdf_rs::read_from_string(&urdf_text).map_err(|e| ParseError::Urdf { path: path.to_string(), message: e.to_string() })?;
+    let mut links = Vec::new();
+    for link in &robot.links {
+        let line = link_lines.get(&link.name).copied().unwrap_or(0);
+        let node = root.children().find(|n| n.has_tag_name("link") && n.attribute("name") == Some(link.name.as_str())).unwrap_or(root);
+        let i = &link.inertial;
+        let rpy = i.origin.rpy.0;
+        let rotation = Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]);
+        let local = Matrix3::new(
+            i.inertia.ixx,
+            i.inertia.ixy,
+            i.inertia.ixz,
+            i.inertia.ixy,
+            i.inertia.iyy,
+            i.inertia.iyz,
+            i.inertia.ixz,
+            i.inertia.iyz,
+            i.inertia.izz,
+        );
+        let inertia = rotation.matrix() * local * rotation.matrix().transpose();
+        let com = Vector3::from(i.origin.xyz.0);
+        let is_ground = link.name == ground_name;
+        if !is_ground {
+            if !(i.mass.value > 0.0) {
+                return Err(cx.error(
+                    node,
+                    format!("mass {} kg: every moving link needs a positive mass in <inertial><mass value=.../>", i.mass.value),
+                ));
+            }
+            let eigen = inertia.symmetric_eigenvalues();
+            let (a, b, c) = (eigen[0], eigen[1], eigen[2]);
+            if !(a > 0.0 && b > 0.0 && c > 0.0) || a + b < c * (1.0 - 1e-9) || a + c < b * (1.0 - 1e-9) || b + c < a * (1.0 - 1e-9) {
+                return Err(cx.error(node, format!("inertia with principal moments {a:.6}, {b:.6}, {c:.6} kg m^2 is not physical: all must be positive and each at most the sum of the other two")));
+            }
+        }
+        links.push(Link { name: link.name.clone(), mass_kg: i.mass.value, com_m: com, inertia_kg_m2: inertia, line });
+    }
+    // ground first
+    if let Some(index) = links.iter().position(|l| l.name == ground_name) {
+        let ground = links.remove(index);
+        links.insert(0, ground);
+    }
+    let mut joints = Vec::new();
+    for joint in &robot.joints {
+        let node = urdf_joints.iter().copied().find(|n| n.attribute("name") == Some(joint.name.as_str())).unwrap_or(root);
+        let axis = Vector3::from(joint.axis.xyz.0);
+        let unit = || -> Result<Vector3<f64>, ParseError> {
+            let n = axis.norm();
+            if n < 1e-12 { Err(cx.error(node, "<axis xyz> is the zero vector: give the joint axis")) } else { Ok(axis / n) }
+        };
+        let kind = match joint.joint_type {
+            urdf_rs::JointType::Fixed => JointKind::Fixed,
+            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute { axis: unit()? },
+            urdf_rs::JointType::Prismatic => JointKind::Prismatic { axis: unit()? },
+            urdf_rs::JointType::Spherical => JointKind::Spherical,
+            urdf_rs::JointType::Floating => JointKind::Floating,
+            urdf_rs::JointType::Planar => return Err(cx.error(node, "planar joints are not supported")),
+        };
+        joints.push(Joint {
+            name: joint.name.clone(),
+            kind,
+            parent: joint.parent.link.clone(),
+            child: joint.child.link.clone(),
+            origin_m: Vector3::from(joint.origin.xyz.0),
+            line: cx.line(node),
+        });
+    }
+    // Pass 3: extension elements.
+    let mut springs = Vec::new();
+    let mut dampers = Vec::new();
+    let mut bushings = Vec::new();
+    let mut tire = None;
+    let mut sensors = Vec::new();
+    let mut gravity = Vector3::new(0.0, 0.0, -9.81);
+    for node in extensions {
+        let line = cx.line(node);
+        match node.tag_name().name() {
+            "joint" => {
+                let kind = match cx.attribute(node, "type")? {
+                    "universal" => JointKind::Universal { axis1: cx.unit(node, "axis1")?, axis2: cx.unit(node, "axis2")? },
+                    "constant-velocity" => JointKind::ConstantVelocity { axis1: cx.unit(node, "axis1")?, axis2: cx.unit(node, "axis2")? },
+                    "cylindrical" => JointKind::Cylindrical { axis: cx.unit(node, "axis")? },
+                    "revolute" => JointKind::Revolute { axis: cx.unit(node, "axis")? },
+                    "prismatic" => JointKind::Prismatic { axis: cx.unit(node, "axis")? },
+                    "spherical" => JointKind::Spherical,
+                    "fixed" => JointKind::Fixed,
+                    "distance" => JointKind::Distance { point1: cx.vec3(node, "point1")?, point2: cx.vec3(node, "point2")? },
+                    other => return Err(cx.error(node, format!("unknown joint type '{other}': use universal, constant-velocity, cylindrical, revolute, prismatic, spherical, fixed or distance"))),
+                };
+                let origin_m = match &kind {
+                    JointKind::Distance { point1, .. } => *point1,
+                    _ => cx.vec3(node, "xyz")?,
+                };
+                joints.push(Joint {
+                    name: cx.attribute(node, "name")?.to_string(),
+                    kind,
+                    parent: cx.attribute(node, "parent")?.to_string(),
+                    child: cx.attribute(node, "child")?.to_string(),
+                    origin_m,
+                    line,
+                });
+            }
+            "spring" => {
+                let stiffness = cx.non_negative(node, "stiffness_n_per_m", cx.number(node, "stiffness_n_per_m")?)?;
+                let free_length = cx.number(node, "free_length_m")?;
+                if !(free_length > 0.0) {
+                    return Err(cx.error(node, format!("free_length_m = {free_length} must be positive")));
+                }
+                springs.push(Spring {
+                    name: cx.attribute(node, "name")?.to_string(),
+                    body1: cx.attribute(node, "body1")?.to_string(),
+                    point1_m: cx.vec3(node, "point1")?,
+                    body2: cx.attribute(node, "body2")?.to_string(),
+                    point2_m: cx.vec3(node, "point2")?,
+                    stiffness_n_per_m: stiffness,
+                    free_length_m: free_length,
+                    line,
+                });
+            }
+            "damper" => {
+                let (mut velocity, mut force) = (Vec::new(), Vec::new());
+                for point in node.children().filter(|c| c.is_element()) {
+                    if !(is_roadrec(&point) && point.tag_name().name() == "point") {
+                        return Err(cx.error(point, "a damper holds only <roadrec:point velocity_mps=... force_n=.../> rows"));
+                    }
+                    let v = cx.number(point, "velocity_mps")?;
+                    if let Some(&last) = velocity.last() {
+                        if v <= last {
+                            return Err(cx.error(point, format!("velocity_mps {v} does not increase (previous {last}): the damper table must be strictly increasing in velocity")));
+                        }
+                    }
+                    velocity.push(v);
+                    force.push(cx.number(point, "force_n")?);
+                }
+                if velocity.len() < 2 {
+                    return Err(cx.error(node, "a damper table needs at least two <roadrec:point> rows"));
+                }
+                dampers.push(Damper {
+                    name: cx.attribute(node, "name")?.to_string(),
+                    body1: cx.attribute(node, "body1")?.to_string(),
+                    point1_m: cx.vec3(node, "point1")?,
+                    body2: cx.attribute(node, "body2")?.to_string(),
+                    point2_m: cx.vec3(node, "point2")?,
+                    velocity_mps: velocity,
+                    force_n: force,
+                    line,
+                });
+            }
+            "bushing" => {
+                let f = cx.numbers(node, "frame", 9)?;
+                let frame = Matrix3::from_row_slice(&f);
+                if (frame * frame.transpose() - Matrix3::identity()).amax() > 1e-6 {
+                    return Err(cx.error(node, "frame is not orthonormal (rows x, y, z of the bushing axes, to 1e-6)"));
+                }
+                let stiffness = cx.numbers(node, "stiffness", 6)?;
+                let damping = cx.numbers(node, "damping", 6)?;
+                for (i, v) in stiffness.iter().chain(&damping).enumerate() {
+                    cx.non_negative(node, if i < 6 { "stiffness" } else { "damping" }, *v)?;
+                }
+                bushings.push(Bushing {
+                    name: cx.attribute(node, "name")?.to_string(),
+                    body1: cx.attribute(node, "body1")?.to_string(),
+                    body2: cx.attribute(node, "body2")?.to_string(),
+                    location_m: cx.vec3(node, "xyz")?,
+                    frame,
+                    stiffness: [stiffness[0], stiffness[1], stiffness[2], stiffness[3], stiffness[4], stiffness[5]],
+                    damping: [damping[0], damping[1], damping[2], damping[3], damping[4], damping[5]],
+                    line,
+                });
+            }
+            "tire" => {
+                if tire.is_some() {
+                    return Err(cx.error(node, "a second tire: a corner model has one"));
+                }
+                let stiffness = cx.number(node, "stiffness_n_per_m")?;
+                let radius = cx.number(node, "unloaded_radius_m")?;
+                if !(stiffness > 0.0 && radius > 0.0) {
+                    return Err(cx.error(node, "stiffness_n_per_m and unloaded_radius_m must be positive"));
+                }
+                let lift_off = match node.attribute("lift_off") {
+                    None | Some("false") => false,
+                    Some("true") => true,
+                    Some(other) => return Err(cx.error(node, format!("lift_off=\"{other}\": use true or false"))),
+                };
+                tire = Some(Tire {
+                    body: cx.attribute(node, "body")?.to_string(),
+                    centre_m: cx.vec3(node, "centre")?,
+                    stiffness_n_per_m: stiffness,
+                    damping_ns_per_m: cx.non_negative(node, "damping_ns_per_m", cx.number_or(node, "damping_ns_per_m", 0.0)?)?,
+                    unloaded_radius_m: radius,
+                    road_point_m: cx.vec3(node, "road_point")?,
+                    lift_off,
+                    line,
+                });
+            }
+            "sensor" => sensors.push(Sensor {
+                name: cx.attribute(node, "name")?.to_string(),
+                link: cx.attribute(node, "link")?.to_string(),
+                point_m: cx.vec3(node, "xyz")?,
+                line,
+            }),
+            "gravity" => gravity = cx.vec3(node, "xyz")?,
+            other => {
+                return Err(cx.error(
+                    node,
+                    format!("unknown roadrec element <roadrec:{other}>: see models/README.md for the elements roadrec knows"),
+                ));
+            }
+        }
+    }
+    let description = Description {
+        name: robot.name.clone(),
+        path: path.to_string(),
+        links,
+        joints,
+        springs,
+        dampers,
+        bushings,
+        tire,
+        sensors,
+        gravity_mps2: gravity,
+    };
+    check_references(&description)?;
+    Ok(description)
+}
+
+/// Every named link exists, names are unique, and every link reaches the ground through joints.
+fn check_references(d: &Description) -> Result<(), ParseError> {
+    let names: HashSet<&str> = d.links.iter().map(|l| l.name.as_str()).collect();
+    let fail = |line: usize, element: String, message: String| ParseError::Element { path: d.path.clone(), line, element, message };
+    let known = || d.links.iter().map(|l| l.name.as_str()).collect::<Vec<_>>().join(", ");
+    let mut joint_names = HashSet::new();
+    for j in &d.joints {
+        if !joint_names.insert(j.name.as_str()) {
+            return Err(fail(
+                j.line,
+                format!("joint '{}'", j.name),
+                "a joint of this name already exists: joint names must be unique".into(),
+            ));
+        }
+        for link in [&j.parent, &j.child] {
+            if !names.contains(link.as_str()) {
+                return Err(fail(
+                    j.line,
+                    format!("joint '{}'", j.name),
+                    format!("names link '{link}', which does not exist (links: {})", known()),
+                ));
+            }
+        }
+        if j.parent == j.child {
+            return Err(fail(j.line, format!("joint '{}'", j.name), "joins a link to itself".into()));
+        }
+    }
+    let mut pairs: Vec<(usize, String, [&str; 2])> = Vec::new();
+    pairs.extend(d.springs.iter().map(|s| (s.line, format!("spring '{}'", s.name), [s.body1.as_str(), s.body2.as_str()])));
+    pairs.extend(d.dampers.iter().map(|s| (s.line, format!("damper '{}'", s.name), [s.body1.as_str(), s.body2.as_str()])));
+    pairs.extend(d.bushings.iter().map(|s| (s.line, format!("bushing '{}'", s.name), [s.body1.as_str(), s.body2.as_str()])));
+    pairs.extend(d.tire.iter().map(|t| (t.line, "tire".to_string(), [t.body.as_str(), t.body.as_str()])));
+    pairs.extend(d.sensors.iter().map(|s| (s.line, format!("sensor '{}'", s.name), [s.link.as_str(), s.link.as_str()])));
+    for (line, element, bodies) in pairs {
+        for b in bodies {
+            if !names.contains(b) {
+                return Err(fail(line, element.clone(), format!("names link '{b}', which does not exist (links: {})", known())));
+            }
+        }
+    }
+    // connectivity from the ground through joints (force elements do not hold a link: a link on
+    // bushings only needs a floating joint)
+    let mut reached: HashSet<&str> = HashSet::from([d.links[0].name.as_str()]);
+    loop {
+        let before = reached.len();
+        for j in &d.joints {
+            if reached.contains(j.parent.as_str()) || reached.contains(j.child.as_str()) {
+                reached.insert(j.parent.as_str());
+                reached.insert(j.child.as_str());
+            }
+        }
+        if reached.len() == before {
+            break;
+        }
+    }
+    if let Some(link) = d.links.iter().find(|l| !reached.contains(l.name.as_str())) {
+        return Err(fail(
+            link.line,
+            format!("link '{}'", link.name),
+            format!(
+                "is not connected to the ground '{}' by any chain of joints: add a joint (a floating joint for a link held by bushings only)",
+                d.links[0].name
+            ),
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,203 @@
+//! The model files in `models/` against the vehicle data they encode, and the parser's errors.
+
+use nalgebra::Vector3;
+use roadrec_multibody::{JointKind, ParseError, models, parse};
+use serde_json::Value;
+
+fn vehicle(name: &str) -> Value {
+    let path = format!("{}/../../tests/data/vehicles/{name}.json", env!("CARGO_MANIFEST_DIR"));
+    serde_json::from_str(&std::fs::read_to_string(&path).expect("vehicle file")).expect("json")
+}
+
+fn v3(value: &Value) -> Vector3<f64> {
+    let a: Vec<f64> = value.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect();
+    Vector3::new(a[0], a[1], a[2])
+}
+
+/// Values are copied from the JSON with full precision: the tolerance is 1e-12 (exact up to
+/// decimal round trip), axes are compared after normalisation (1e-8: the files print 9 digits).
+fn check_encodes(text: &str, name: &str) {
+    let d = parse(text, name).unwrap();
+    let json = vehicle(name);
+    let close = |a: Vector3<f64>, b: Vector3<f64>, tol: f64, what: &str| assert!((a - b).amax() <= tol, "{name} {what}: {a:?} vs {b:?}");
+    // bodies
+    for body in json["bodies"].as_array().unwrap() {
+        let link = d.link(body["name"].as_str().unwrap()).unwrap_or_else(|| panic!("{name}: link {} missing", body["name"]));
+        assert_eq!(link.mass_kg, body["mass"].as_f64().unwrap());
+        close(link.com_m, v3(&body["com"]), 1e-12, "com");
+        let principal = v3(&body["inertia_principal_at_com"]);
+        close(link.inertia_kg_m2.diagonal(), principal, 1e-12, "inertia");
+    }
+    assert_eq!(d.links.len(), json["bodies"].as_array().unwrap().len() + 1, "{name}: links = bodies + ground");
+    // joints: every JSON joint with its type, bodies, location and axes
+    for joint in json["joints"].as_array().unwrap() {
+        let j = d
+            .joints
+            .iter()
+            .find(|j| j.name == joint["name"].as_str().unwrap())
+            .unwrap_or_else(|| panic!("{name}: joint {} missing", joint["name"]));
+        assert_eq!(j.parent, joint["body1"].as_str().unwrap(), "{name} {}", j.name);
+        assert_eq!(j.child, joint["body2"].as_str().unwrap(), "{name} {}", j.name);
+        let want = match joint["type"].as_str().unwrap() {
+            "translational" => "prismatic",
+            other => other,
+        };
+        assert_eq!(j.kind.name(), want, "{name} {}", j.name);
+        if let Some(location) = joint.get("location") {
+            close(j.origin_m, v3(location), 1e-12, &j.name);
+        }
+        match &j.kind {
+            JointKind::Revolute { axis } | JointKind::Prismatic { axis } | JointKind::Cylindrical { axis } => {
+                close(*axis, v3(&joint["axis"]).normalize(), 1e-8, &j.name)
+            }
+            JointKind::Universal { axis1, axis2 } => {
+                close(*axis1, v3(&joint["axis1"]).normalize(), 1e-8, &j.name);
+                close(*axis2, v3(&joint["axis2"]).normalize(), 1e-8, &j.name);
+            }
+            JointKind::Distance { point1, point2 } => {
+                close(*point1, v3(&joint["point1"]), 1e-12, &j.name);
+                close(*point2, v3(&joint["point2"]), 1e-12, &j.name);
+            }
+            _ => {}
+        }
+    }
+    // spring, damper, bushings, tire, gravity
+    let spring = &d.springs[0];
+    assert_eq!(spring.stiffness_n_per_m, json["spring"]["stiffness"].as_f64().unwrap());
+    assert_eq!(spring.free_length_m, json["spring"]["free_length"].as_f64().unwrap());
+    close(spring.point1_m, v3(&json["spring"]["point1"]), 1e-12, "spring point1");
+    close(spring.point2_m, v3(&json["spring"]["point2"]), 1e-12, "spring point2");
+    let damper = &d.dampers[0];
+    let table = json["damper"]["table_velocity_force"].as_array().unwrap();
+    assert_eq!(damper.velocity_mps.len(), table.len());
+    for (k, row) in table.iter().enumerate() {
+        assert_eq!(damper.velocity_mps[k], row[0].as_f64().unwrap());
+        assert_eq!(damper.force_n[k], row[1].as_f64().unwrap());
+    }
+    let bushings = json["bushings"].as_array().unwrap();
+    assert_eq!(d.bushings.len(), bushings.len());
+    for (b, want) in d.bushings.iter().zip(bushings) {
+        assert_eq!(b.name, want["name"].as_str().unwrap());
+        close(b.location_m, v3(&want["location"]), 1e-12, &b.name);
+        for k in 0..6 {
+            assert_eq!(b.stiffness[k], want["stiffness_diag"][k].as_f64().unwrap());
+            assert_eq!(b.damping[k], want["damping_diag"][k].as_f64().unwrap());
+        }
+    }
+    let tire = d.tire.as_ref().unwrap();
+    assert_eq!(tire.stiffness_n_per_m, json["tire"]["vertical_stiffness"].as_f64().unwrap());
+    assert_eq!(tire.unloaded_radius_m, json["tire"]["unloaded_radius"].as_f64().unwrap());
+    close(tire.centre_m, v3(&json["tire"]["wheel_centre"]), 1e-12, "tire centre");
+    close(tire.road_point_m, v3(&json["road_input"]["point"]), 1e-12, "road point");
+    assert!(!tire.lift_off);
+    close(d.gravity_mps2, v3(&json["gravity"]), 1e-12, "gravity");
+}
+
+#[test]
+fn double_wishbone_file_encodes_the_vehicle_data() {
+    check_encodes(models::DOUBLE_WISHBONE, "double_wishbone");
+    // 4 moving groups (wheel fixed to upright) x 6 - (5 + 5 + 5 + 3 + 3 + 1) = 2: heave and wheel travel
+    assert_eq!(parse(models::DOUBLE_WISHBONE, "dw").unwrap().degrees_of_freedom_estimate(), 2);
+}
+
+#[test]
+fn macpherson_file_encodes_the_vehicle_data() {
+    check_encodes(models::MACPHERSON, "macpherson");
+    // 24 - (5 + 4 + 4 + 3 + 1) = 7: heave and the lower arm's six bushing-held DOF
+    assert_eq!(parse(models::MACPHERSON, "mp").unwrap().degrees_of_freedom_estimate(), 7);
+}
+
+#[test]
+fn quarter_car_file_has_table_4_1() {
+    let d = parse(models::QUARTER_CAR, "quarter_car.urdf").unwrap();
+    assert_eq!(d.link("body").unwrap().mass_kg, 500.0);
+    assert_eq!(d.link("wheel").unwrap().mass_kg, 50.0);
+    assert_eq!(d.springs[0].stiffness_n_per_m, 18000.0);
+    assert_eq!(d.tire.as_ref().unwrap().stiffness_n_per_m, 150000.0);
+    // the two-point damper table is the 1500 N s/m line
+    assert_eq!(d.dampers[0].force_n[1] / d.dampers[0].velocity_mps[1], 1500.0);
+    assert_eq!(d.degrees_of_freedom_estimate(), 2);
+}
+
+const HEAD: &str = r#"<robot name="t" xmlns:roadrec="https://github.com/roadrec/roadrec/model">
+  <link name="ground"/>
+  <link name="a"><inertial><origin xyz="0 0 0"/><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>
+"#;
+
+fn error_of(body: &str) -> ParseError {
+    let text = format!("{HEAD}{body}\n</robot>\n");
+    parse(&text, "t.urdf").expect_err("must be rejected")
+}
+
+fn assert_error(body: &str, line: usize, needle: &str) {
+    let e = error_of(body);
+    let message = e.to_string();
+    assert!(message.contains(needle), "message lacks '{needle}': {message}");
+    match e {
+        ParseError::Element { line: l, .. } | ParseError::Xml { line: l, .. } => assert_eq!(l, line, "{message}"),
+        other => panic!("expected an error with a line: {other}"),
+    }
+}
+
+const JOINT: &str = r#"  <joint name="j" type="prismatic"><parent link="ground"/><child link="a"/><origin xyz="0 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="0" velocity="0"/></joint>"#;
+
+#[test]
+fn errors_name_file_line_and_element() {
+    assert!(parse(&format!("{HEAD}{JOINT}\n</robot>"), "ok.urdf").is_ok());
+    // the XML parser notices the unclosed <link> where </robot> appears, on the next line
+    assert_error("  <link name=\"b\">", 5, "malformed XML");
+    assert_error(&format!("{JOINT}\n  <roadrec:wishbone name=\"w\"/>"), 5, "unknown roadrec element");
+    assert_error("  <joint name=\"j\" type=\"ball\"><parent link=\"ground\"/><child link=\"a\"/></joint>", 4, "unknown URDF joint type");
+    assert_error(
+        &format!("{JOINT}\n  <roadrec:joint name=\"k\" type=\"hinge\" parent=\"a\" child=\"ground\" xyz=\"0 0 0\"/>"),
+        5,
+        "unknown joint type",
+    );
+    assert_error(
+        "  <joint name=\"j\" type=\"fixed\"><parent link=\"ground\"/><child link=\"nowhere\"/></joint>",
+        4,
+        "'nowhere', which does not exist",
+    );
+    assert_error("", 3, "not connected to the ground");
+    assert_error(
+        &format!(
+            "  <link name=\"m\"><inertial><mass value=\"0\"/><inertia ixx=\"1\" ixy=\"0\" ixz=\"0\" iyy=\"1\" iyz=\"0\" izz=\"1\"/></inertial></link>\n{JOINT}"
+        ),
+        4,
+        "positive mass",
+    );
+    assert_error(
+        &format!(
+            "  <link name=\"m\"><inertial><mass value=\"1\"/><inertia ixx=\"1\" ixy=\"0\" ixz=\"0\" iyy=\"1\" iyz=\"0\" izz=\"5\"/></inertial></link>\n{JOINT}"
+        ),
+        4,
+        "not physical",
+    );
+    assert_error(
+        &format!(
+            "{JOINT}\n  <roadrec:spring name=\"s\" body1=\"ground\" point1=\"0 0 1\" body2=\"a\" point2=\"0 0 0\" stiffness_n_per_m=\"-5\" free_length_m=\"1\"/>"
+        ),
+        5,
+        "negative",
+    );
+    assert_error(
+        &format!(
+            "{JOINT}\n  <roadrec:damper name=\"d\" body1=\"ground\" point1=\"0 0 1\" body2=\"a\" point2=\"0 0 0\">\n    <roadrec:point velocity_mps=\"0\" force_n=\"0\"/>\n    <roadrec:point velocity_mps=\"0\" force_n=\"1\"/>\n  </roadrec:damper>"
+        ),
+        7,
+        "strictly increasing",
+    );
+    assert_error(
+        "  <joint name=\"j\" type=\"fixed\"><parent link=\"ground\"/><child link=\"a\"/><origin xyz=\"0 0 0\" rpy=\"0 0.1 0\"/></joint>",
+        4,
+        "rpy",
+    );
+    assert_error(
+        &format!(
+            "{JOINT}\n  <roadrec:spring name=\"s\" body1=\"ghost\" point1=\"0 0 1\" body2=\"a\" point2=\"0 0 0\" stiffness_n_per_m=\"5\" free_length_m=\"1\"/>"
+        ),
+        5,
+        "'ghost'",
+    );
+    assert_error(&format!("{JOINT}\n  <roadrec:sensor name=\"s\" link=\"a\" xyz=\"0 0\"/>"), 5, "3 finite numbers");
+}
