@@ -16,6 +16,7 @@
 //! ```
 
 pub use roadrec_linear as linear;
+pub use roadrec_multibody as multibody;
 pub use roadrec_road as road;
 pub use roadrec_signal as signal;
 pub use roadrec_study as study;

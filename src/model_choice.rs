@@ -12,12 +12,12 @@ pub const LINEAR_MODELS: [&str; 4] = ["quarter-car", "half-car-pitch", "half-car
 pub enum ModelChoiceError {
     /// An unknown model name.
     #[error(
-        "unknown model '{0}': choose one of quarter-car, half-car-pitch, half-car-roll, full-car (the multibody models double-wishbone and macpherson, and model files, come with the multibody engine, which this build does not have yet)"
+        "unknown model '{0}': choose quarter-car, half-car-pitch, half-car-roll, full-car, double-wishbone, macpherson or a model file (.urdf)"
     )]
     Unknown(String),
     /// A multibody model that this build does not have yet.
     #[error(
-        "model '{0}' needs the multibody engine, which this build does not have yet: use quarter-car, half-car-pitch, half-car-roll or full-car"
+        "model '{0}' is a multibody model: equilibrium, kinematics, modal and equivalent work for it, but simulate, recover, poles, bode and tune need its dynamics, which this build does not have yet: use quarter-car, half-car-pitch, half-car-roll or full-car"
     )]
     NotBuilt(String),
     /// A malformed or unknown `--params` entry.
@@ -26,6 +26,26 @@ pub enum ModelChoiceError {
     /// A parameter value the model rejects.
     #[error(transparent)]
     Model(#[from] roadrec_linear::LinearError),
+}
+
+/// A multibody model by name (`double-wishbone`, `macpherson`; `quarter-car` maps to
+/// `models/quarter_car.urdf`, Table 4.1's values, for commands that need geometry) or by path.
+/// `None` for the linear-only names.
+///
+/// # Errors
+/// A model file that cannot be read, parsed or assembled.
+pub fn mechanism(name: &str) -> Option<Result<roadrec_multibody::Mechanism, String>> {
+    use roadrec_multibody::{Mechanism, models, parse, read};
+    let description = match name {
+        "double-wishbone" | "macpherson" | "quarter-car" => {
+            let key = if name == "quarter-car" { "quarter-car-urdf" } else { name };
+            let (text, path) = models::builtin(key)?;
+            parse(text, path)
+        }
+        other if other.ends_with(".urdf") || std::path::Path::new(other).is_file() => read(std::path::Path::new(other)),
+        _ => return None,
+    };
+    Some(description.map_err(|e| e.to_string()).and_then(|d| Mechanism::assemble(&d).map_err(|e| e.to_string())))
 }
 
 /// Parses `key=value,key=value` into pairs.

@@ -254,3 +254,33 @@ fn bad_inputs_exit_2_with_a_message_and_no_file() {
     assert_bad_input(&["road", "iri", &road, "--segment-m", "0"], "segment_m", None);
     assert_bad_input(&["simulate", "--road", &road, "--out", &dir.file("nodir/out.csv")], "does not exist", None);
 }
+
+#[test]
+fn multibody_statics_kinematics_modes_and_equivalent() {
+    for model in ["double-wishbone", "macpherson"] {
+        let eq = json_ok(&["equilibrium", "--model", model]);
+        for key in ["body_com_z_m", "wheel_centre_z_m", "spring_length_m", "damper_length_m", "tire_deflection_m", "tire_force_n"] {
+            assert!(eq[key].is_number(), "{model}: {key} missing: {eq}");
+        }
+        // the tire carries the whole corner's weight: 514 kg (double wishbone), 513 kg (MacPherson)
+        let total: f64 = if model == "double-wishbone" { 514.0 } else { 513.0 };
+        assert!((eq["tire_force_n"].as_f64().unwrap() - total * 9.81).abs() < 1e-3, "{model}: {eq}");
+        let kin = json_ok(&["kinematics", "--model", model, "--travel-m=-0.08:0.08:0.005"]);
+        assert_eq!(kin["points"].as_array().unwrap().len(), 33);
+        assert!(kin["motion_ratio_spring"].as_f64().unwrap() > 0.0);
+        let modal = json_ok(&["modal", "--model", model]);
+        let first = modal["modes"][0]["frequency_hz"].as_f64().unwrap();
+        // the vehicle files are designed for a body mode near 0.85 Hz
+        assert!((first - 0.85).abs() < 0.05, "{model}: {first}");
+        let equivalent = json_ok(&["equivalent", "--model", model]);
+        assert_eq!(equivalent["sprung_mass_kg"], 450.0);
+        assert_eq!(equivalent["tire_stiffness_n_per_m"], 150000.0);
+    }
+    let quarter = json_ok(&["equilibrium", "--model", "quarter-car"]);
+    assert!((quarter["tire_force_n"].as_f64().unwrap() - 550.0 * 9.81).abs() < 1e-6);
+    assert_bad_input(&["kinematics", "--model", "double-wishbone", "--travel-m", "0.1:-0.1:0.01"], "MIN:MAX:STEP", None);
+    assert_bad_input(&["simulate", "--model", "macpherson", "--road", "x.csv", "--out", "y.csv"], "dynamics", None);
+    let dir = Dir::new();
+    let broken = dir.write("broken.urdf", "<robot name=\"b\"><link name=\"ground\"/><joint name=\"j\" type=\"fixed\"><parent link=\"ground\"/><child link=\"ghost\"/></joint></robot>");
+    assert_bad_input(&["equilibrium", "--model", &broken], "line 1", None);
+}

@@ -1,6 +1,7 @@
 //! Command definitions, dispatch and the error -> exit code mapping.
 
 mod analysis;
+mod multibody;
 mod road;
 mod vehicle;
 
@@ -41,6 +42,10 @@ pub enum Command {
     Equivalent(ModelArgs),
     /// Appendix A fit: quarter-car parameters from body and wheel eigenvalues (Hz).
     FitEigen(analysis::FitEigenArgs),
+    /// Static equilibrium under gravity (multibody models; quarter-car uses models/quarter_car.urdf).
+    Equilibrium(ModelArgs),
+    /// Wheel-travel sweep: camber, toe, track change, spring and damper length, motion ratios.
+    Kinematics(multibody::KinematicsArgs),
     /// Gain tuning by Nelder-Mead or a genetic algorithm.
     Tune(analysis::TuneArgs),
     /// The main job: the built-in default study (report, CSVs, plots).
@@ -169,15 +174,23 @@ pub fn check_output(path: &std::path::Path) -> CliResult<()> {
     Ok(())
 }
 
+fn is_linear(model: &str) -> bool {
+    roadrec::model_choice::LINEAR_MODELS.contains(&model)
+}
+
 pub fn run(cli: &Cli) -> CliResult<Output> {
     match &cli.command {
         Command::Road(c) => road::run(c),
         Command::Simulate(a) => vehicle::simulate(a),
         Command::Recover(a) => vehicle::recover(a),
+        Command::Modal(a) if !is_linear(&a.model) => multibody::modal(a),
         Command::Modal(a) => analysis::modal(a),
+        Command::Equilibrium(a) => multibody::equilibrium(a),
+        Command::Kinematics(a) => multibody::kinematics(a),
         Command::Poles(a) => analysis::poles(a),
         Command::Bode(a) => analysis::bode(a),
         Command::Filter(c) => analysis::filter(c),
+        Command::Equivalent(a) if !is_linear(&a.model) => multibody::equivalent(a),
         Command::Equivalent(a) => analysis::equivalent(a),
         Command::FitEigen(a) => analysis::fit_eigen(a),
         Command::Tune(a) => analysis::tune(a),

@@ -15,9 +15,16 @@
 //! assert_eq!(model.degrees_of_freedom_estimate(), 2);
 //! ```
 
+mod constraints;
 mod description;
+pub mod forces;
+pub mod kinematics;
+mod mechanism;
 pub mod models;
 mod parse;
+pub mod statics;
 
+pub use constraints::Row;
 pub use description::{Bushing, Damper, Description, Joint, JointKind, Link, Sensor, Spring, Tire};
+pub use mechanism::{AssemblyError, Attachment, Configuration, Element, Group, Mechanism, TireElement};
 pub use parse::{ParseError, parse, read};

@@ -186,8 +186,10 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
             // standard URDF elements roadrec does not use
             "material" | "transmission" | "gazebo" => {}
             other => {
-                return Err(cx
-                    .error(node, format!("unknown element <{other}>: roadrec reads <link>, <joint> and <roadrec:...> extension elements")));
+                return Err(cx.error(
+                    node,
+                    format!("unknown element <{other}>: roadrec reads <link>, <joint> and <roadrec:...> extension elements"),
+                ));
             }
         }
     }

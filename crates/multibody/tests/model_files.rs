@@ -201,3 +201,84 @@ fn errors_name_file_line_and_element() {
     );
     assert_error(&format!("{JOINT}\n  <roadrec:sensor name=\"s\" link=\"a\" xyz=\"0 0\"/>"), 5, "3 finite numbers");
 }
+
+mod mechanics {
+    use roadrec_multibody::statics::{Problem, equilibrium, linearise};
+    use roadrec_multibody::{Mechanism, models, parse};
+
+    fn mechanism(text: &str) -> Mechanism {
+        Mechanism::assemble(&parse(text, "model").unwrap()).unwrap()
+    }
+
+    /// The URDF quarter car against crates/linear's quarter car: its design position is the
+    /// static equilibrium (free lengths chosen so), and its modes match the linear model's to
+    /// 1e-9 relative (the central-difference tangent is exact for this linear model up to
+    /// rounding of ~1e-11).
+    #[test]
+    fn quarter_car_urdf_reproduces_the_linear_quarter_car() {
+        let m = mechanism(models::QUARTER_CAR);
+        let s = equilibrium(&m, 0.0).unwrap();
+        let design = m.design();
+        for (a, b) in s.configuration.position_m.iter().zip(&design.position_m) {
+            assert!((a - b).norm() < 1e-6, "equilibrium {a:?} vs design {b:?}");
+        }
+        let lin = linearise(&m, &Problem::default(), &s).unwrap();
+        let mb = roadrec_linear::modal::modes(&lin.state_matrix).unwrap();
+        let linear = roadrec_linear::models::QuarterCarParams::default().model().unwrap();
+        let want = roadrec_linear::modal::modes(&linear.state_space().a).unwrap();
+        assert_eq!(mb.len(), want.len(), "{mb:?}");
+        for (a, b) in mb.iter().zip(&want) {
+            assert!((a.frequency_hz / b.frequency_hz - 1.0).abs() < 1e-9, "{a:?} vs {b:?}");
+            assert!((a.damping_ratio / b.damping_ratio - 1.0).abs() < 1e-9, "{a:?} vs {b:?}");
+        }
+    }
+
+    #[test]
+    fn vehicle_corners_assemble_and_find_equilibrium() {
+        for (text, dof) in [(models::DOUBLE_WISHBONE, 2), (models::MACPHERSON, 7)] {
+            let m = mechanism(text);
+            let s = equilibrium(&m, 0.0).unwrap();
+            let lin = linearise(&m, &Problem::default(), &s).unwrap();
+            assert_eq!(lin.basis.ncols(), dof, "{}", m.name);
+        }
+    }
+}
+
+mod sweeps {
+    use roadrec_multibody::kinematics::{static_report, sweep};
+    use roadrec_multibody::{Mechanism, models, parse};
+
+    /// The quarter car's "suspension" is a vertical slider: camber, toe and track stay 0, the
+    /// spring shortens one for one (motion ratio 1), and the static report is Table 4.1's
+    /// (tire force (500 + 50) 9.81 N). Tolerances: 1e-9 (exact geometry, Newton to 1e-12).
+    #[test]
+    fn quarter_car_sweep_and_statics_are_trivially_right() {
+        let m = Mechanism::assemble(&parse(models::QUARTER_CAR, "q").unwrap()).unwrap();
+        let s = sweep(&m, &[-0.05, 0.0, 0.05], 0.3).unwrap();
+        assert!((s.motion_ratio_spring - 1.0).abs() < 1e-9, "{s:?}");
+        for p in &s.points {
+            assert!(p.camber_deg.abs() < 1e-9 && p.toe_deg.abs() < 1e-9 && p.track_change_m.abs() < 1e-9, "{p:?}");
+            assert!((p.spring_length_m - (0.3 - p.wheel_travel_m)).abs() < 1e-9, "{p:?}");
+        }
+        let (r, _) = static_report(&m).unwrap();
+        assert!((r.tire_force_n - 550.0 * 9.81).abs() < 1e-6, "{r:?}");
+    }
+
+    /// Both corners sweep +-80 mm and the spring compresses in bump (motion ratio in (0, 1]).
+    /// At zero travel the double wishbone (no compliance) is exactly at design, zero camber
+    /// and toe (1e-6 deg). The MacPherson arm sits on bushings and its spring is preloaded
+    /// (free length 0.728 m at 0.340 m): with gravity and tire off the preload deflects the
+    /// bushings, so zero travel is near, not at, design (within 0.2 deg).
+    #[test]
+    fn corners_sweep_80_mm() {
+        for text in [models::DOUBLE_WISHBONE, models::MACPHERSON] {
+            let m = Mechanism::assemble(&parse(text, "c").unwrap()).unwrap();
+            let travels: Vec<f64> = (-16..=16).map(|k| k as f64 * 0.005).collect();
+            let s = sweep(&m, &travels, 0.3).unwrap();
+            let design = &s.points[16];
+            let tolerance = if m.name == "double_wishbone" { 1e-6 } else { 0.2 };
+            assert!(design.camber_deg.abs() < tolerance && design.toe_deg.abs() < tolerance, "{}: {design:?}", m.name);
+            assert!(s.motion_ratio_spring > 0.0 && s.motion_ratio_spring <= 1.0, "{}: {}", m.name, s.motion_ratio_spring);
+        }
+    }
+}

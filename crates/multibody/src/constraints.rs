@@ -1,0 +1,279 @@
+//! Constraint rows of the joints, each a scalar function of the configuration with its
+//! gradient with respect to the group twists (world frame, `R <- exp(dtheta) R`).
+//!
+//! Row laws (points `P = p + R s`, vectors `U = R u` fixed in a group, `e = P2 - P1`):
+//! - `Point { axis k }`: `e_k = 0`; gradient `+-[e_k, r x e_k]` for the ends (`r = R s`).
+//! - `Dot`: `U . W = 0`; rotational gradient `U x W` for U's group, `W x U` for W's.
+//! - `Line`: `e . D = 0`, `D` fixed in the first end's group; gradient `+-[D, r x D]` for the
+//!   ends plus `D x e` on the rotation of D's group.
+//! - `Distance`: `|e| - L = 0`; gradient `+-[n, r x n]`, `n = e / |e|`.
+//! - `Twist`: the relative rotation `R1^T R2` has no component about the bisector `b` of the
+//!   two shafts (constant-velocity joint): `vec(q_rel) . b = 0`; its gradient is taken by
+//!   central differences (the one row without an analytic gradient).
+//!
+//! Joint -> rows: spherical 3 Point; revolute 3 Point + 2 Dot (perpendiculars of the axis in the
+//! parent against the axis in the child); prismatic 3 Dot (relative rotation locked) + 2 Line;
+//! cylindrical 2 Dot + 2 Line; universal 3 Point + 1 Dot; constant velocity 3 Point + 1 Twist;
+//! distance 1 Distance; floating none.
+
+use crate::description::JointKind;
+use crate::mechanism::{Attachment, Configuration};
+use nalgebra::{DMatrix, UnitQuaternion, Vector3};
+
+/// A vector fixed in a group (design coordinates).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fixed {
+    /// Group (0 = ground).
+    pub group: usize,
+    /// The vector at design.
+    pub vector: Vector3<f64>,
+}
+
+/// One scalar constraint.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Row {
+    /// Coordinate `axis` of `P2 - P1`.
+    Point {
+        /// Ends.
+        ends: [Attachment; 2],
+        /// 0, 1, 2 for x, y, z.
+        axis: usize,
+    },
+    /// `U . W`.
+    Dot {
+        /// First vector.
+        u: Fixed,
+        /// Second vector.
+        w: Fixed,
+    },
+    /// `(P2 - P1) . D`.
+    Line {
+        /// Ends.
+        ends: [Attachment; 2],
+        /// Direction fixed in the first end's group.
+        direction: Fixed,
+    },
+    /// `|P2 - P1| - L`.
+    Distance {
+        /// Ends.
+        ends: [Attachment; 2],
+        /// Design length, m.
+        length_m: f64,
+    },
+    /// No relative spin about the bisector of a constant-velocity joint.
+    Twist {
+        /// Groups 1 and 2.
+        groups: [usize; 2],
+        /// Bisector, design coordinates.
+        bisector: Vector3<f64>,
+    },
+}
+
+fn rotation(c: &Configuration, group: usize) -> UnitQuaternion<f64> {
+    if group == 0 { UnitQuaternion::identity() } else { c.rotation[group - 1] }
+}
+
+fn world_point(c: &Configuration, a: &Attachment, ground_com: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    if a.group == 0 {
+        (ground_com + a.offset_m, Vector3::zeros())
+    } else {
+        let arm = c.rotation[a.group - 1] * a.offset_m;
+        (c.position_m[a.group - 1] + arm, arm)
+    }
+}
+
+fn add(j: &mut DMatrix<f64>, row: usize, group: usize, translation: Vector3<f64>, rotation: Vector3<f64>, sign: f64) {
+    if group == 0 {
+        return;
+    }
+    let base = 6 * (group - 1);
+    for k in 0..3 {
+        j[(row, base + k)] += sign * translation[k];
+        j[(row, base + 3 + k)] += sign * rotation[k];
+    }
+}
+
+impl Row {
+    /// The row's value (m or dimensionless).
+    pub fn value(&self, c: &Configuration) -> f64 {
+        // the ground's points are stored as offsets from the origin
+        let origin = Vector3::zeros();
+        match self {
+            Row::Point { ends, axis } => (world_point(c, &ends[1], origin).0 - world_point(c, &ends[0], origin).0)[*axis],
+            Row::Dot { u, w } => (rotation(c, u.group) * u.vector).dot(&(rotation(c, w.group) * w.vector)),
+            Row::Line { ends, direction } => {
+                let e = world_point(c, &ends[1], origin).0 - world_point(c, &ends[0], origin).0;
+                e.dot(&(rotation(c, direction.group) * direction.vector))
+            }
+            Row::Distance { ends, length_m } => (world_point(c, &ends[1], origin).0 - world_point(c, &ends[0], origin).0).norm() - length_m,
+            Row::Twist { groups, bisector } => {
+                let relative = rotation(c, groups[0]).inverse() * rotation(c, groups[1]);
+                relative.as_ref().imag().dot(bisector)
+            }
+        }
+    }
+
+    /// Writes the gradient into row `row` of `j`.
+    pub fn gradient_into(&self, c: &Configuration, j: &mut DMatrix<f64>, row: usize) {
+        let origin = Vector3::zeros();
+        match self {
+            Row::Point { ends, axis } => {
+                let mut e = Vector3::zeros();
+                e[*axis] = 1.0;
+                for (end, sign) in ends.iter().zip([-1.0, 1.0]) {
+                    let (_, arm) = world_point(c, end, origin);
+                    add(j, row, end.group, e, arm.cross(&e), sign);
+                }
+            }
+            Row::Dot { u, w } => {
+                let (uu, ww) = (rotation(c, u.group) * u.vector, rotation(c, w.group) * w.vector);
+                add(j, row, u.group, Vector3::zeros(), uu.cross(&ww), 1.0);
+                add(j, row, w.group, Vector3::zeros(), ww.cross(&uu), 1.0);
+            }
+            Row::Line { ends, direction } => {
+                let d = rotation(c, direction.group) * direction.vector;
+                let (p1, a1) = world_point(c, &ends[0], origin);
+                let (p2, a2) = world_point(c, &ends[1], origin);
+                add(j, row, ends[0].group, d, a1.cross(&d), -1.0);
+                add(j, row, ends[1].group, d, a2.cross(&d), 1.0);
+                add(j, row, direction.group, Vector3::zeros(), d.cross(&(p2 - p1)), 1.0);
+            }
+            Row::Distance { ends, .. } => {
+                let (p1, a1) = world_point(c, &ends[0], origin);
+                let (p2, a2) = world_point(c, &ends[1], origin);
+                let n = (p2 - p1).normalize();
+                add(j, row, ends[0].group, n, a1.cross(&n), -1.0);
+                add(j, row, ends[1].group, n, a2.cross(&n), 1.0);
+            }
+            Row::Twist { groups, .. } => {
+                // central differences over the two groups' rotations (h = 1e-6 rad: error ~h^2)
+                let h = 1e-6;
+                for &g in groups.iter().filter(|g| **g != 0) {
+                    for k in 0..3 {
+                        let mut delta = vec![0.0; 6 * c.position_m.len()];
+                        delta[6 * (g - 1) + 3 + k] = h;
+                        let plus = self.value(&c.perturbed(&delta));
+                        delta[6 * (g - 1) + 3 + k] = -h;
+                        let minus = self.value(&c.perturbed(&delta));
+                        j[(row, 6 * (g - 1) + 3 + k)] += (plus - minus) / (2.0 * h);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Two unit vectors perpendicular to `axis` and to each other.
+pub fn perpendiculars(axis: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let a = axis.normalize();
+    let least = if a.x.abs() <= a.y.abs() && a.x.abs() <= a.z.abs() {
+        Vector3::x()
+    } else if a.y.abs() <= a.z.abs() {
+        Vector3::y()
+    } else {
+        Vector3::z()
+    };
+    let b = a.cross(&least).normalize();
+    (b, a.cross(&b))
+}
+
+/// The rows of one joint. `parent`/`child` give the attachment of a design point to each side.
+pub fn rows_for(
+    kind: &JointKind,
+    origin: Vector3<f64>,
+    parent: &dyn Fn(Vector3<f64>) -> Attachment,
+    child: &dyn Fn(Vector3<f64>) -> Attachment,
+) -> Vec<Row> {
+    let ends = [parent(origin), child(origin)];
+    let (ga, gb) = (ends[0].group, ends[1].group);
+    let points = || (0..3).map(|axis| Row::Point { ends, axis }).collect::<Vec<_>>();
+    let fixed = |group: usize, vector: Vector3<f64>| Fixed { group, vector };
+    match kind {
+        JointKind::Fixed | JointKind::Floating => Vec::new(),
+        JointKind::Spherical => points(),
+        JointKind::Revolute { axis } => {
+            let (b, c) = perpendiculars(*axis);
+            let mut rows = points();
+            rows.push(Row::Dot { u: fixed(ga, b), w: fixed(gb, *axis) });
+            rows.push(Row::Dot { u: fixed(ga, c), w: fixed(gb, *axis) });
+            rows
+        }
+        JointKind::Prismatic { axis } => {
+            let (b, c) = perpendiculars(*axis);
+            vec![
+                Row::Dot { u: fixed(ga, Vector3::x()), w: fixed(gb, Vector3::y()) },
+                Row::Dot { u: fixed(ga, Vector3::y()), w: fixed(gb, Vector3::z()) },
+                Row::Dot { u: fixed(ga, Vector3::z()), w: fixed(gb, Vector3::x()) },
+                Row::Line { ends, direction: fixed(ga, b) },
+                Row::Line { ends, direction: fixed(ga, c) },
+            ]
+        }
+        JointKind::Cylindrical { axis } => {
+            let (b, c) = perpendiculars(*axis);
+            vec![
+                Row::Dot { u: fixed(ga, b), w: fixed(gb, *axis) },
+                Row::Dot { u: fixed(ga, c), w: fixed(gb, *axis) },
+                Row::Line { ends, direction: fixed(ga, b) },
+                Row::Line { ends, direction: fixed(ga, c) },
+            ]
+        }
+        JointKind::Universal { axis1, axis2 } => {
+            let mut rows = points();
+            rows.push(Row::Dot { u: fixed(ga, *axis1), w: fixed(gb, *axis2) });
+            rows
+        }
+        JointKind::ConstantVelocity { axis1, axis2 } => {
+            let mut rows = points();
+            rows.push(Row::Twist { groups: [ga, gb], bisector: (axis1 + axis2).normalize() });
+            rows
+        }
+        JointKind::Distance { point1, point2 } => {
+            vec![Row::Distance { ends: [parent(*point1), child(*point2)], length_m: (point2 - point1).norm() }]
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every analytic gradient matches central differences of its value at a random
+    /// configuration (tolerance 1e-7: h = 1e-6 gives truncation ~h^2 and rounding ~eps/h).
+    #[test]
+    fn gradients_match_finite_differences() {
+        let a = Attachment { group: 1, offset_m: Vector3::new(0.1, -0.2, 0.3) };
+        let b = Attachment { group: 2, offset_m: Vector3::new(-0.3, 0.1, 0.05) };
+        let g = Attachment { group: 0, offset_m: Vector3::new(0.2, 0.0, 0.4) };
+        let rows = [
+            Row::Point { ends: [a, b], axis: 0 },
+            Row::Point { ends: [g, b], axis: 2 },
+            Row::Dot {
+                u: Fixed { group: 1, vector: Vector3::new(0.0, 1.0, 0.0) },
+                w: Fixed { group: 2, vector: Vector3::new(0.6, 0.0, 0.8) },
+            },
+            Row::Line { ends: [a, b], direction: Fixed { group: 1, vector: Vector3::new(0.0, 0.6, 0.8) } },
+            Row::Distance { ends: [a, b], length_m: 0.3 },
+        ];
+        let c = Configuration {
+            position_m: vec![Vector3::new(0.01, 0.02, -0.03), Vector3::new(0.5, 0.1, 0.2)],
+            rotation: vec![
+                UnitQuaternion::from_scaled_axis(Vector3::new(0.1, -0.05, 0.2)),
+                UnitQuaternion::from_scaled_axis(Vector3::new(-0.2, 0.1, 0.05)),
+            ],
+        };
+        let h = 1e-6;
+        for (r, row) in rows.iter().enumerate() {
+            let mut j = DMatrix::zeros(1, 12);
+            row.gradient_into(&c, &mut j, 0);
+            for k in 0..12 {
+                let mut d = vec![0.0; 12];
+                d[k] = h;
+                let plus = row.value(&c.perturbed(&d));
+                d[k] = -h;
+                let minus = row.value(&c.perturbed(&d));
+                let fd = (plus - minus) / (2.0 * h);
+                assert!((j[(0, k)] - fd).abs() < 1e-7, "row {r} column {k}: analytic {} vs fd {fd}", j[(0, k)]);
+            }
+        }
+    }
+}

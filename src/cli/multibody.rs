@@ -1,0 +1,148 @@
+//! `equilibrium`, `kinematics`, and the multibody side of `modal` and `equivalent`.
+
+use super::{CliError, CliResult, Kind, ModelArgs, Output, usage};
+use clap::Args;
+use roadrec_linear::equivalent::{Frequencies, from_frequencies};
+use roadrec_linear::modal::{eigenvalues, modes};
+use roadrec_multibody::Mechanism;
+use roadrec_multibody::kinematics::{QueryError, static_report, sweep};
+use roadrec_multibody::statics::{Problem, linearise};
+use serde_json::json;
+
+#[derive(Debug, Args)]
+pub struct KinematicsArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// Wheel travel range MIN:MAX:STEP, m (+ bump).
+    #[arg(long = "travel-m", default_value = "-0.08:0.08:0.005", allow_hyphen_values = true)]
+    travel_m: String,
+    /// Contact radius for the track change, m.
+    #[arg(long = "contact-radius-m", default_value_t = 0.3)]
+    contact_radius_m: f64,
+}
+
+fn failed(e: QueryError) -> CliError {
+    match e {
+        QueryError::Missing(m) => usage(m),
+        QueryError::Solve(s) => CliError { kind: Kind::Computation, message: s.to_string() },
+    }
+}
+
+/// The mechanism for `--model`, refusing `--params` (they are quarter-car overrides).
+pub fn mechanism(a: &ModelArgs) -> CliResult<Mechanism> {
+    if a.params.is_some() {
+        return Err(usage(format!("--params applies to the linear models; edit the model file to change '{}'", a.model)));
+    }
+    match roadrec::model_choice::mechanism(&a.model) {
+        Some(result) => result.map_err(usage),
+        None if roadrec::model_choice::LINEAR_MODELS.contains(&a.model.as_str()) => {
+            Err(usage(format!("model '{}' has no geometry: use quarter-car, double-wishbone, macpherson or a model file", a.model)))
+        }
+        None => Err(roadrec::model_choice::ModelChoiceError::Unknown(a.model.clone()).into()),
+    }
+}
+
+pub fn equilibrium(a: &ModelArgs) -> CliResult<Output> {
+    let m = mechanism(a)?;
+    let (r, _) = static_report(&m).map_err(failed)?;
+    Ok(Output {
+        text: format!(
+            "{}: body CoM z {:.6} m, wheel centre z {:.6} m, spring {:.6} m, damper {:.6} m, tire deflection {:.6} m ({:.2} N)\n",
+            m.name, r.body_com_z_m, r.wheel_centre_z_m, r.spring_length_m, r.damper_length_m, r.tire_deflection_m, r.tire_force_n
+        ),
+        json: json!({ "model": m.name, "body_com_z_m": r.body_com_z_m, "wheel_centre_z_m": r.wheel_centre_z_m, "spring_length_m": r.spring_length_m,
+            "damper_length_m": r.damper_length_m, "tire_deflection_m": r.tire_deflection_m, "tire_force_n": r.tire_force_n, "newton_iterations": r.iterations }),
+    })
+}
+
+fn parse_range(text: &str) -> CliResult<Vec<f64>> {
+    let parts: Vec<&str> = text.split(':').collect();
+    let bad = || usage(format!("--travel-m {text}: expected MIN:MAX:STEP in metres with MIN <= MAX and STEP > 0, e.g. -0.08:0.08:0.005"));
+    if parts.len() != 3 {
+        return Err(bad());
+    }
+    let v: Vec<f64> = parts.iter().map(|p| p.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| bad())?;
+    let (lo, hi, step) = (v[0], v[1], v[2]);
+    if !(lo.is_finite() && hi.is_finite() && step > 0.0 && lo <= hi) || (hi - lo) / step > 10_000.0 {
+        return Err(bad());
+    }
+    let count = ((hi - lo) / step + 1e-9).floor() as usize;
+    Ok((0..=count).map(|k| lo + k as f64 * step).collect())
+}
+
+pub fn kinematics(a: &KinematicsArgs) -> CliResult<Output> {
+    let travels = parse_range(&a.travel_m)?;
+    let m = mechanism(&a.model)?;
+    let s = sweep(&m, &travels, a.contact_radius_m).map_err(failed)?;
+    let mut text = format!(
+        "{}: motion ratio spring {:.5}, damper {:.5}\ntravel_m camber_deg toe_deg track_change_m spring_length_m damper_length_m\n",
+        m.name, s.motion_ratio_spring, s.motion_ratio_damper
+    );
+    let points: Vec<_> = s
+        .points
+        .iter()
+        .map(|p| {
+            text.push_str(&format!("{:+.4} {:+.5} {:+.5} {:+.6} {:.6} {:.6}\n", p.wheel_travel_m, p.camber_deg, p.toe_deg, p.track_change_m, p.spring_length_m, p.damper_length_m));
+            json!({ "wheel_travel_m": p.wheel_travel_m, "camber_deg": p.camber_deg, "toe_deg": p.toe_deg, "track_change_m": p.track_change_m, "spring_length_m": p.spring_length_m, "damper_length_m": p.damper_length_m })
+        })
+        .collect();
+    Ok(Output {
+        text,
+        json: json!({ "model": m.name, "points": points, "motion_ratio_spring": s.motion_ratio_spring, "motion_ratio_damper": s.motion_ratio_damper }),
+    })
+}
+
+fn linear_modes(m: &Mechanism) -> CliResult<(Vec<roadrec_linear::modal::Mode>, Vec<roadrec_linear::Complex<f64>>)> {
+    let (_, solution) = static_report(m).map_err(failed)?;
+    let lin = linearise(m, &Problem::default(), &solution).map_err(|e| failed(e.into()))?;
+    Ok((modes(&lin.state_matrix)?, eigenvalues(&lin.state_matrix)?))
+}
+
+pub fn modal(a: &ModelArgs) -> CliResult<Output> {
+    let m = mechanism(a)?;
+    let (modes, values) = linear_modes(&m)?;
+    let mut text = format!("{} modes of {} about static equilibrium:\n", modes.len(), m.name);
+    for mode in &modes {
+        text.push_str(&format!("  {:>10.5} Hz  damping ratio {:.5}\n", mode.frequency_hz, mode.damping_ratio));
+    }
+    Ok(Output {
+        text,
+        json: json!({ "model": m.name, "modes": modes, "eigenvalues": values.iter().map(|v| json!({ "re": v.re, "im": v.im })).collect::<Vec<_>>() }),
+    })
+}
+
+pub fn equivalent(a: &ModelArgs) -> CliResult<Output> {
+    let m = mechanism(a)?;
+    let (modes, _) = linear_modes(&m)?;
+    let oscillatory: Vec<_> = modes.iter().filter(|x| x.damping_ratio < 1.0).collect();
+    if oscillatory.len() < 2 {
+        return Err(usage(format!("{}: fewer than two oscillatory modes, no body and wheel mode to match", m.name)));
+    }
+    let (body, wheel) = (oscillatory[0], oscillatory[1]);
+    let (body_group, _) = roadrec_multibody::kinematics::corner(&m).map_err(failed)?;
+    let sprung = m.groups[body_group].mass_kg;
+    let tire = m.tire.as_ref().ok_or_else(|| usage(format!("{}: no tire", m.name)))?.stiffness_n_per_m;
+    let f = Frequencies {
+        body_frequency_hz: body.frequency_hz,
+        wheel_frequency_hz: wheel.frequency_hz,
+        body_damping_ratio: body.damping_ratio,
+    };
+    let eq = from_frequencies(&f, sprung, tire)?;
+    Ok(Output {
+        text: format!(
+            "{}: body {:.5} Hz (damping {:.4}), wheel {:.5} Hz -> ms {:.3} kg, mu {:.4} kg, ks {:.3} N/m, cs {:.3} N s/m, kt {:.1} N/m\n",
+            m.name,
+            f.body_frequency_hz,
+            f.body_damping_ratio,
+            f.wheel_frequency_hz,
+            eq.sprung_mass_kg,
+            eq.unsprung_mass_kg,
+            eq.spring_stiffness_n_per_m,
+            eq.damping_ns_per_m,
+            eq.tire_stiffness_n_per_m
+        ),
+        json: json!({ "model": m.name, "sprung_mass_kg": eq.sprung_mass_kg, "unsprung_mass_kg": eq.unsprung_mass_kg, "spring_stiffness_n_per_m": eq.spring_stiffness_n_per_m,
+            "damping_ns_per_m": eq.damping_ns_per_m, "tire_stiffness_n_per_m": eq.tire_stiffness_n_per_m, "body_frequency_hz": f.body_frequency_hz,
+            "wheel_frequency_hz": f.wheel_frequency_hz, "body_damping_ratio": f.body_damping_ratio }),
+    })
+}
