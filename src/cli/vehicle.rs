@@ -30,6 +30,12 @@ pub struct SimulateArgs {
     /// Output acceleration CSV.
     #[arg(long)]
     out: Path,
+    /// Integrator for multibody models: bdf, esdirk34 or tr-bdf2.
+    #[arg(long, default_value = "bdf")]
+    method: String,
+    /// Relative tolerance for multibody models.
+    #[arg(long, default_value_t = 1e-6)]
+    rtol: f64,
 }
 
 #[derive(Debug, Args)]
@@ -100,6 +106,9 @@ fn peak_rms(values: &[f64]) -> (f64, f64) {
 
 pub fn simulate(a: &SimulateArgs) -> CliResult<Output> {
     check_output(&a.out)?;
+    if !roadrec::model_choice::LINEAR_MODELS.contains(&a.model.model.as_str()) {
+        return simulate_mechanism(a);
+    }
     let model = a.model.build()?;
     let left = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
     let right = match &a.road_right {
@@ -221,4 +230,64 @@ pub fn recover(a: &RecoverArgs) -> CliResult<Output> {
         map.extend(json_errors);
     }
     Ok(Output { text, json })
+}
+
+fn simulate_mechanism(a: &SimulateArgs) -> CliResult<Output> {
+    use roadrec_multibody::dynamics::{Method, SolverConfig, simulate as simulate_mb};
+    let method = match a.method.as_str() {
+        "bdf" => Method::Bdf,
+        "esdirk34" => Method::Esdirk34,
+        "tr-bdf2" => Method::TrBdf2,
+        other => return Err(usage(format!("--method {other}: choose bdf, esdirk34 or tr-bdf2"))),
+    };
+    if !(a.rtol > 0.0 && a.rtol < 1.0) {
+        return Err(usage(format!("--rtol {}: must lie in (0, 1)", a.rtol)));
+    }
+    let m = super::multibody::mechanism(&a.model)?;
+    let road = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
+    let d0 = road.profile.distance_m[0];
+    let elevation: Vec<f64> = road.time_s.iter().map(|t| road.profile.elevation_at(d0 + road.speed_mps * t)).collect();
+    let config = SolverConfig { method, rtol: a.rtol, atol: 1e-2 * a.rtol, ..Default::default() };
+    let clock = std::time::Instant::now();
+    let rec = simulate_mb(&m, &elevation, road.rate_hz, &config)
+        .map_err(|e| super::CliError { kind: super::Kind::Computation, message: e.to_string() })?;
+    let wall = clock.elapsed().as_secs_f64();
+    let sensors = rec.sensor_names.len();
+    let mut headers = vec!["time_s".to_string()];
+    let mut columns: Vec<Vec<f64>> = vec![rec.time_s.clone()];
+    for (i, name) in rec.sensor_names.iter().enumerate() {
+        headers.push(format!("{name}_acc_mps2"));
+        columns.push(column(&rec.accelerations_mps2, sensors, i));
+    }
+    headers.push("road_m".into());
+    columns.push(elevation.clone());
+    for (i, name) in rec.sensor_names.iter().enumerate() {
+        headers.push(format!("{name}_z_m"));
+        columns.push(column(&rec.heights_m, sensors, i));
+    }
+    let refs: Vec<&[f64]> = columns.iter().map(|c| c.as_slice()).collect();
+    write_columns(&a.out, &headers, &refs)?;
+    let mut json_sensors = serde_json::Map::new();
+    let mut text = format!(
+        "wrote {} samples of {} to {} in {wall:.2} s ({:.1} x real time)\n",
+        rec.time_s.len(),
+        m.name,
+        a.out.display(),
+        rec.time_s[rec.time_s.len() - 1] / wall
+    );
+    for (i, name) in rec.sensor_names.iter().enumerate() {
+        let (peak, rms) = peak_rms(&columns[1 + i]);
+        text.push_str(&format!("  {name}_acc_mps2: peak {peak:.4} rms {rms:.4}\n"));
+        json_sensors.insert(format!("{name}_acc_peak_mps2"), json!(peak));
+        json_sensors.insert(format!("{name}_acc_rms_mps2"), json!(rms));
+    }
+    let s = rec.statistics;
+    Ok(Output {
+        text,
+        json: json!({ "out": a.out, "model": m.name, "samples": rec.time_s.len(), "rate_hz": road.rate_hz, "accelerations": json_sensors,
+            "max_constraint_residual": rec.max_constraint_residual, "wall_time_s": wall, "method": a.method, "rtol": a.rtol,
+            "statistics": { "number_of_steps": s.number_of_steps, "number_of_error_test_failures": s.number_of_error_test_failures,
+                "number_of_nonlinear_solver_iterations": s.number_of_nonlinear_solver_iterations, "number_of_linear_solver_setups": s.number_of_linear_solver_setups,
+                "number_of_rhs_evaluations": s.number_of_rhs_evaluations } }),
+    })
 }

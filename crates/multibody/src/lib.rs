@@ -17,6 +17,7 @@
 
 mod constraints;
 mod description;
+pub mod dynamics;
 pub mod forces;
 pub mod kinematics;
 mod mechanism;
