@@ -279,8 +279,33 @@ fn multibody_statics_kinematics_modes_and_equivalent() {
     let quarter = json_ok(&["equilibrium", "--model", "quarter-car"]);
     assert!((quarter["tire_force_n"].as_f64().unwrap() - 550.0 * 9.81).abs() < 1e-6);
     assert_bad_input(&["kinematics", "--model", "double-wishbone", "--travel-m", "0.1:-0.1:0.01"], "MIN:MAX:STEP", None);
-    assert_bad_input(&["simulate", "--model", "macpherson", "--road", "x.csv", "--out", "y.csv"], "dynamics", None);
     let dir = Dir::new();
+    let accel = dir.write("a.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,0,0\n");
+    assert_bad_input(&["recover", "--model", "macpherson", "--accel", &accel, "--out", &dir.file("r.csv")], "dynamics", None);
+    // a short bump through the double wishbone: exit 0, both sensors, statistics reported
+    let road = dir.file("bump.csv");
+    json_ok(&[
+        "road",
+        "generate",
+        "--shape",
+        "bump",
+        "--height-m",
+        "0.05",
+        "--shape-length-m",
+        "0.5",
+        "--start-m",
+        "1",
+        "--length-m",
+        "5",
+        "--out",
+        &road,
+    ]);
+    let out = dir.file("dw.csv");
+    let sim = json_ok(&["simulate", "--model", "double-wishbone", "--road", &road, "--out", &out]);
+    assert_eq!(sim["samples"], 257);
+    assert!(sim["statistics"]["number_of_steps"].as_u64().unwrap() > 0);
+    assert!(sim["max_constraint_residual"].as_f64().unwrap() < 1e-6, "{sim}");
+    assert!(std::fs::read_to_string(&out).unwrap().starts_with("time_s,body_acc_mps2,wheel_acc_mps2,road_m"));
     let broken = dir.write("broken.urdf", "<robot name=\"b\"><link name=\"ground\"/><joint name=\"j\" type=\"fixed\"><parent link=\"ground\"/><child link=\"ghost\"/></joint></robot>");
     assert_bad_input(&["equilibrium", "--model", &broken], "line 1", None);
 }
