@@ -16,6 +16,7 @@
 //! ```
 
 mod constraints;
+pub mod decay;
 mod description;
 pub mod dynamics;
 pub mod forces;

@@ -45,3 +45,34 @@ fn quarter_car_urdf_matches_linear_quarter_car_response() {
         assert!(rec.max_constraint_residual < 1e-9, "drift {}", rec.max_constraint_residual);
     }
 }
+
+/// The check: linearised frequencies (which include the stiffness of the preloaded
+/// constraint forces) agree with a free-decay fit of the nonlinear model's own response to
+/// better than 0.5 %. Excitation: a 1 mm road step; fit (matrix pencil) of the body and wheel
+/// heights from 0.05 s on, at rtol 1e-9. The frequency compared is |s| / 2 pi of the fitted pole
+/// nearest each linearised body and wheel pole.
+#[test]
+fn linearised_modes_match_free_decay_fit() {
+    use roadrec_multibody::decay::fit_poles;
+    use roadrec_multibody::statics::{Problem, equilibrium, linearise};
+    let rate = 512.0;
+    for (text, name) in [(models::DOUBLE_WISHBONE, "double_wishbone"), (models::MACPHERSON, "macpherson")] {
+        let m = Mechanism::assemble(&parse(text, name).unwrap()).unwrap();
+        let s = equilibrium(&m, 0.0).unwrap();
+        let lin = linearise(&m, &Problem::default(), &s).unwrap();
+        let linear = roadrec_linear::modal::modes(&lin.state_matrix).unwrap();
+        let road: Vec<f64> = (0..(4.0 * rate) as usize).map(|k| if k == 0 { 0.0 } else { 0.001 }).collect();
+        let rec = simulate(&m, &road, rate, &SolverConfig { rtol: 1e-9, atol: 1e-12, ..Default::default() }).unwrap();
+        let skip = (0.05 * rate) as usize;
+        let sensors = rec.sensor_names.len();
+        for (mode, channel, samples, rank) in [(0usize, 0usize, 2048usize, 3usize), (1, 1, 200, 5)] {
+            let y: Vec<f64> = rec.heights_m.iter().skip(channel).step_by(sensors).skip(skip).take(samples).copied().collect();
+            let poles = fit_poles(&y, 1.0 / rate, rank);
+            let want = linear[mode].eigenvalue;
+            let best = poles.iter().min_by(|a, b| (*a - want).norm().total_cmp(&(*b - want).norm())).copied().unwrap();
+            let (f_fit, f_lin) = (best.norm() / (2.0 * std::f64::consts::PI), linear[mode].frequency_hz);
+            eprintln!("{name} mode {mode}: linearised {f_lin:.5} Hz zeta {:.4}, free decay {f_fit:.5} Hz zeta {:.4}", linear[mode].damping_ratio, -best.re / best.norm());
+            assert!((f_fit / f_lin - 1.0).abs() < 5e-3, "{name} mode {mode}: fit {f_fit} vs linearised {f_lin}");
+        }
+    }
+}
