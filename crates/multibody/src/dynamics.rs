@@ -96,6 +96,8 @@ pub struct Recording {
     pub accelerations_mps2: Vec<f64>,
     /// Vertical position per sensor, m (row-major).
     pub heights_m: Vec<f64>,
+    /// Total mechanical energy at each sample, J ([`crate::forces::energy`]).
+    pub energy_j: Vec<f64>,
     /// Largest constraint violation seen, m or rad.
     pub max_constraint_residual: f64,
     /// Integrator statistics.
@@ -260,6 +262,7 @@ pub fn simulate(m: &Mechanism, road: &[f64], rate_hz: f64, config: &SolverConfig
         sensor_names: m.sensors.iter().map(|(s, _)| s.clone()).collect(),
         accelerations_mps2: Vec::with_capacity(samples * m.sensors.len()),
         heights_m: Vec::with_capacity(samples * m.sensors.len()),
+        energy_j: Vec::with_capacity(samples),
         max_constraint_residual: 0.0,
         statistics: Statistics::default(),
     };
@@ -267,6 +270,7 @@ pub fn simulate(m: &Mechanism, road: &[f64], rate_hz: f64, config: &SolverConfig
         let (c, v, acc, residual) = model.accelerations(y, t);
         recording.max_constraint_residual = recording.max_constraint_residual.max(residual);
         recording.time_s.push(t);
+        recording.energy_j.push(crate::forces::energy(m, &c, &v, model.road_at(t)));
         for (_, a) in &m.sensors {
             let point = m.point(&c, a);
             let (vertical_acc, height) = if a.group == 0 {

@@ -150,3 +150,60 @@ mod tests {
         assert_eq!(table_force(&v, &f, -3.0), -300.0);
     }
 }
+
+/// Total mechanical energy, J: kinetic `v^T M v / 2`, gravity `-m g . p`, springs
+/// `k (L0 - L)^2 / 2`, bushings `sum k d^2 / 2 + sum k_theta theta^2 / 2`, tire
+/// `kt (R0 - (z_wc - road))^2 / 2`. Dampers store none. With every damping coefficient zero and
+/// a constant road it is conserved: the energy-balance test of the integrator.
+pub fn energy(m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64) -> f64 {
+    let mass = m.mass_matrix(c);
+    let v = nalgebra::DVector::from_column_slice(velocity);
+    let mut e = 0.5 * v.dot(&(&mass * &v));
+    for i in 0..m.moving() {
+        e -= m.groups[i + 1].mass_kg * m.gravity_mps2.dot(&c.position_m[i]);
+    }
+    for element in &m.elements {
+        match element {
+            Element::Spring { ends, stiffness_n_per_m, free_length_m, .. } => {
+                let length = (m.point(c, &ends[1]) - m.point(c, &ends[0])).norm();
+                e += 0.5 * stiffness_n_per_m * (free_length_m - length).powi(2);
+            }
+            Element::Damper { .. } => {}
+            Element::Bushing { ends, frame, stiffness, .. } => {
+                let q1 = if ends[0].group == 0 { nalgebra::UnitQuaternion::identity() } else { c.rotation[ends[0].group - 1] };
+                let q2 = if ends[1].group == 0 { nalgebra::UnitQuaternion::identity() } else { c.rotation[ends[1].group - 1] };
+                let r1 = *q1.to_rotation_matrix().matrix();
+                let d = frame * r1.transpose() * (m.point(c, &ends[1]) - m.point(c, &ends[0]));
+                let theta = frame * (q1.inverse() * q2).scaled_axis();
+                for k in 0..3 {
+                    e += 0.5 * stiffness[k] * d[k] * d[k] + 0.5 * stiffness[3 + k] * theta[k] * theta[k];
+                }
+            }
+        }
+    }
+    if let Some(tire) = &m.tire {
+        let deflection = tire.unloaded_radius_m - (m.point(c, &tire.centre).z - road_m);
+        if !tire.lift_off || deflection > 0.0 {
+            e += 0.5 * tire.stiffness_n_per_m * deflection * deflection;
+        }
+    }
+    e
+}
+
+impl Mechanism {
+    /// The same mechanism with every damper removed and every bushing's and the tire's damping
+    /// set to zero (for energy-balance checks).
+    pub fn without_damping(&self) -> Mechanism {
+        let mut m = self.clone();
+        m.elements.retain(|e| !matches!(e, Element::Damper { .. }));
+        for e in &mut m.elements {
+            if let Element::Bushing { damping, .. } = e {
+                *damping = [0.0; 6];
+            }
+        }
+        if let Some(t) = &mut m.tire {
+            t.damping_ns_per_m = 0.0;
+        }
+        m
+    }
+}

@@ -71,8 +71,31 @@ fn linearised_modes_match_free_decay_fit() {
             let want = linear[mode].eigenvalue;
             let best = poles.iter().min_by(|a, b| (*a - want).norm().total_cmp(&(*b - want).norm())).copied().unwrap();
             let (f_fit, f_lin) = (best.norm() / (2.0 * std::f64::consts::PI), linear[mode].frequency_hz);
-            eprintln!("{name} mode {mode}: linearised {f_lin:.5} Hz zeta {:.4}, free decay {f_fit:.5} Hz zeta {:.4}", linear[mode].damping_ratio, -best.re / best.norm());
+            eprintln!(
+                "{name} mode {mode}: linearised {f_lin:.5} Hz zeta {:.4}, free decay {f_fit:.5} Hz zeta {:.4}",
+                linear[mode].damping_ratio,
+                -best.re / best.norm()
+            );
             assert!((f_fit / f_lin - 1.0).abs() < 5e-3, "{name} mode {mode}: fit {f_fit} vs linearised {f_lin}");
         }
+    }
+}
+
+/// Energy balance with damping off: after a 10 mm road step (the road does work only during
+/// the first sample), the total mechanical energy stays constant. Measured drift over 2 s at
+/// rtol 1e-9: 2e-8 (double wishbone), 1.7e-8 (MacPherson), 1.2e-7 (quarter car) of the energy
+/// the step put in. Tolerance 1e-5: integrator error plus the little Baumgarte dissipates.
+#[test]
+fn energy_is_conserved_without_damping() {
+    let rate = 512.0;
+    for text in [models::DOUBLE_WISHBONE, models::MACPHERSON, models::QUARTER_CAR] {
+        let m = Mechanism::assemble(&parse(text, "e").unwrap()).unwrap().without_damping();
+        let road: Vec<f64> = (0..(2.0 * rate) as usize).map(|k| if k == 0 { 0.0 } else { 0.01 }).collect();
+        let rec = simulate(&m, &road, rate, &SolverConfig { rtol: 1e-9, atol: 1e-12, ..Default::default() }).unwrap();
+        let after = &rec.energy_j[1..];
+        let input = (after[0] - rec.energy_j[0]).abs();
+        let drift = after.iter().map(|e| (e - after[0]).abs()).fold(0.0, f64::max);
+        eprintln!("{}: energy input {input:.4e} J, drift {drift:.3e} J ({:.2e} relative)", m.name, drift / input);
+        assert!(drift < 1e-5 * input, "{}: drift {drift} J of {input} J", m.name);
     }
 }
