@@ -136,21 +136,6 @@ pub fn applied_into(m: &Mechanism, c: &Configuration, velocity: &[f64], inputs: 
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn damper_table_interpolates_and_extrapolates_linearly() {
-        let v = [-1.0, 0.0, 1.0];
-        let f = [-100.0, 0.0, 300.0];
-        assert_eq!(table_force(&v, &f, 0.5), 150.0);
-        assert_eq!(table_force(&v, &f, -0.5), -50.0);
-        assert_eq!(table_force(&v, &f, 2.0), 600.0);
-        assert_eq!(table_force(&v, &f, -3.0), -300.0);
-    }
-}
-
 /// Total mechanical energy, J: kinetic `v^T M v / 2`, gravity `-m g . p`, springs
 /// `k (L0 - L)^2 / 2`, bushings `sum k d^2 / 2 + sum k_theta theta^2 / 2`, tire
 /// `kt (R0 - (z_wc - road))^2 / 2`. Dampers store none. With every damping coefficient zero and
@@ -205,5 +190,20 @@ impl Mechanism {
             t.damping_ns_per_m = 0.0;
         }
         m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn damper_table_interpolates_and_extrapolates_linearly() {
+        let v = [-1.0, 0.0, 1.0];
+        let f = [-100.0, 0.0, 300.0];
+        assert_eq!(table_force(&v, &f, 0.5), 150.0);
+        assert_eq!(table_force(&v, &f, -0.5), -50.0);
+        assert_eq!(table_force(&v, &f, 2.0), 600.0);
+        assert_eq!(table_force(&v, &f, -3.0), -300.0);
     }
 }
