@@ -36,6 +36,9 @@ pub struct SimulateArgs {
     /// Relative tolerance for multibody models.
     #[arg(long, default_value_t = 1e-6)]
     rtol: f64,
+    /// Absolute tolerance for multibody models (m, rad, m/s, rad/s).
+    #[arg(long, default_value_t = 1e-6)]
+    atol: f64,
 }
 
 #[derive(Debug, Args)]
@@ -240,14 +243,14 @@ fn simulate_mechanism(a: &SimulateArgs) -> CliResult<Output> {
         "tr-bdf2" => Method::TrBdf2,
         other => return Err(usage(format!("--method {other}: choose bdf, esdirk34 or tr-bdf2"))),
     };
-    if !(a.rtol > 0.0 && a.rtol < 1.0) {
-        return Err(usage(format!("--rtol {}: must lie in (0, 1)", a.rtol)));
+    if !(a.rtol > 0.0 && a.rtol < 1.0) || !(a.atol > 0.0 && a.atol.is_finite()) {
+        return Err(usage(format!("--rtol {} --atol {}: rtol must lie in (0, 1), atol be positive", a.rtol, a.atol)));
     }
     let m = super::multibody::mechanism(&a.model)?;
     let road = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
     let d0 = road.profile.distance_m[0];
     let elevation: Vec<f64> = road.time_s.iter().map(|t| road.profile.elevation_at(d0 + road.speed_mps * t)).collect();
-    let config = SolverConfig { method, rtol: a.rtol, atol: 1e-2 * a.rtol, ..Default::default() };
+    let config = SolverConfig { method, rtol: a.rtol, atol: a.atol, ..Default::default() };
     let clock = std::time::Instant::now();
     let rec = simulate_mb(&m, &elevation, road.rate_hz, &config)
         .map_err(|e| super::CliError { kind: super::Kind::Computation, message: e.to_string() })?;
@@ -285,7 +288,7 @@ fn simulate_mechanism(a: &SimulateArgs) -> CliResult<Output> {
     Ok(Output {
         text,
         json: json!({ "out": a.out, "model": m.name, "samples": rec.time_s.len(), "rate_hz": road.rate_hz, "accelerations": json_sensors,
-            "max_constraint_residual": rec.max_constraint_residual, "wall_time_s": wall, "method": a.method, "rtol": a.rtol,
+            "max_constraint_residual": rec.max_constraint_residual, "wall_time_s": wall, "method": a.method, "rtol": a.rtol, "atol": a.atol,
             "statistics": { "number_of_steps": s.number_of_steps, "number_of_error_test_failures": s.number_of_error_test_failures,
                 "number_of_nonlinear_solver_iterations": s.number_of_nonlinear_solver_iterations, "number_of_linear_solver_setups": s.number_of_linear_solver_setups,
                 "number_of_rhs_evaluations": s.number_of_rhs_evaluations } }),

@@ -40,17 +40,20 @@ pub struct SolverConfig {
     pub method: Method,
     /// (default: 1e-6) relative tolerance of diffsol's weighted RMS error norm.
     pub rtol: f64,
-    /// (default: 1e-8, m, rad, m/s, rad/s) absolute tolerance, every state.
+    /// (default: 1e-6: 1 um, 1 urad, 1 um/s, 1 urad/s) absolute tolerance, every state.
     pub atol: f64,
     /// (default: 60 1/s) Baumgarte rate: constraint violations decay like `t e^{-alpha t}`.
     pub baumgarte_per_s: f64,
     /// (default: 10_000_000) step budget.
     pub max_steps: usize,
+    /// (default: true) stop the integrator at every road sample (each kink of the linearly
+    /// held road is then a step boundary); false: step freely and interpolate the outputs.
+    pub stop_at_samples: bool,
 }
 
 impl Default for SolverConfig {
     fn default() -> Self {
-        SolverConfig { method: Method::Bdf, rtol: 1e-6, atol: 1e-8, baumgarte_per_s: 60.0, max_steps: 10_000_000 }
+        SolverConfig { method: Method::Bdf, rtol: 1e-6, atol: 1e-6, baumgarte_per_s: 60.0, max_steps: 10_000_000, stop_at_samples: true }
     }
 }
 
@@ -105,6 +108,9 @@ pub struct Recording {
 }
 
 struct Model<'a> {
+    /// The last right-hand side evaluated for the Jacobian-vector product: diffsol asks for
+    /// `J v` column by column at one `(y, t)`, so `f(y)` is computed once per Jacobian.
+    cache: std::cell::RefCell<(Vec<f64>, f64, Vec<f64>)>,
     m: &'a Mechanism,
     road: &'a [f64],
     rate_hz: f64,
@@ -162,20 +168,28 @@ impl Model<'_> {
         let jdot_v = (m.constraint_jacobian(&c.perturbed(&scaled)) * &vv - m.constraint_jacobian(&c.perturbed(&minus)) * &vv) / (2.0 * h);
         let phi = DVector::from_vec(m.constraint_values(&c));
         let residual = phi.amax();
-        let size = 6 * n + rows;
-        let mut a = DMatrix::zeros(size, size);
-        a.view_mut((0, 0), (6 * n, 6 * n)).copy_from(&mass);
-        a.view_mut((0, 6 * n), (6 * n, rows)).copy_from(&j.transpose());
-        a.view_mut((6 * n, 0), (rows, 6 * n)).copy_from(&j);
-        let mut b = DVector::zeros(size);
-        for k in 0..6 * n {
-            b[k] = f[k];
-        }
+        // Schur complement of the block-diagonal mass matrix: S = J M^-1 J^T (rows x rows),
+        // lambda = S^-1 (J M^-1 f - c), a = M^-1 (f - J^T lambda); a 46x46 LU becomes 6x6 block
+        // inverses and a 22x22 Cholesky for the MacPherson corner
         let alpha = self.alpha;
-        let rhs = -jdot_v - &jv * (2.0 * alpha) - &phi * (alpha * alpha);
-        b.rows_mut(6 * n, rows).copy_from(&rhs);
-        let solution = a.lu().solve(&b).unwrap_or_else(|| DVector::from_element(size, f64::NAN));
-        (c, v, solution.rows(0, 6 * n).into_owned(), residual)
+        let c_rhs = -jdot_v - &jv * (2.0 * alpha) - &phi * (alpha * alpha);
+        let mut m_inv = DMatrix::zeros(6 * n, 6 * n);
+        for i in 0..n {
+            let block = mass.fixed_view::<6, 6>(6 * i, 6 * i).into_owned();
+            let inverse = block.try_inverse().unwrap_or_else(nalgebra::Matrix6::zeros);
+            m_inv.fixed_view_mut::<6, 6>(6 * i, 6 * i).copy_from(&inverse);
+        }
+        let f = DVector::from_vec(f);
+        let m_inv_f = &m_inv * &f;
+        let m_inv_jt = &m_inv * j.transpose();
+        let s = &j * &m_inv_jt;
+        let b = &j * &m_inv_f - c_rhs;
+        let lambda = match s.clone().cholesky() {
+            Some(ch) => ch.solve(&b),
+            None => s.svd(true, true).solve(&b, 1e-12).unwrap_or_else(|_| DVector::from_element(rows, f64::NAN)),
+        };
+        let solution = m_inv_f - m_inv_jt * lambda;
+        (c, v, solution, residual)
     }
 
     fn rhs(&self, y: &[f64], t: f64, dy: &mut [f64]) {
@@ -227,7 +241,14 @@ pub fn simulate(m: &Mechanism, road: &[f64], rate_hz: f64, config: &SolverConfig
         y0[3 * i..3 * i + 3].copy_from_slice(&[p.x, p.y, p.z]);
         y0[3 * n + 4 * i..3 * n + 4 * i + 4].copy_from_slice(&[q.w, q.i, q.j, q.k]);
     }
-    let model = Model { m, road, rate_hz, alpha: config.baumgarte_per_s, evaluations: std::cell::Cell::new(0) };
+    let model = Model {
+        cache: std::cell::RefCell::new((Vec::new(), f64::NAN, Vec::new())),
+        m,
+        road,
+        rate_hz,
+        alpha: config.baumgarte_per_s,
+        evaluations: std::cell::Cell::new(0),
+    };
     let y_init = y0.clone();
     let problem = OdeBuilder::<NalgebraMat<f64>>::new()
         .rtol(config.rtol)
@@ -244,12 +265,16 @@ pub fn simulate(m: &Mechanism, road: &[f64], rate_hz: f64, config: &SolverConfig
                 let y_norm = y.iter().map(|x| x * x).sum::<f64>().sqrt();
                 let eps = 1e-7 * (1.0 + y_norm) / norm;
                 let shifted: Vec<f64> = y.iter().zip(v).map(|(a, b)| a + eps * b).collect();
-                let mut f0 = vec![0.0; y.len()];
+                let mut cache = model.cache.borrow_mut();
+                if cache.1 != t || cache.0.as_slice() != y {
+                    let mut f0 = vec![0.0; y.len()];
+                    model.rhs(y, t, &mut f0);
+                    *cache = (y.to_vec(), t, f0);
+                }
                 let mut f1 = vec![0.0; y.len()];
-                model.rhs(y, t, &mut f0);
                 model.rhs(&shifted, t, &mut f1);
                 for k in 0..y.len() {
-                    jv[k] = (f1[k] - f0[k]) / eps;
+                    jv[k] = (f1[k] - cache.2[k]) / eps;
                 }
             },
         )
@@ -292,18 +317,44 @@ pub fn simulate(m: &Mechanism, road: &[f64], rate_hz: f64, config: &SolverConfig
             let mut solver = $solver.map_err(|e| DynamicsError::Integrator { time_s: 0.0, reason: e.to_string() })?;
             *solver.config_mut().as_base_mut().maximum_number_timesteps = config.max_steps;
             record(0.0, &solver.state().y.inner().as_slice().to_vec(), &mut recording);
-            for k in 1..samples {
+            let t_end = (samples - 1) as f64 / rate_hz;
+            if !config.stop_at_samples && samples > 1 {
+                solver.set_stop_time(t_end).map_err(|e| DynamicsError::Integrator { time_s: solver.state().t, reason: e.to_string() })?;
+            }
+            let mut k = 1;
+            while k < samples {
                 let t_stop = k as f64 / rate_hz;
-                solver.set_stop_time(t_stop).map_err(|e| DynamicsError::Integrator { time_s: solver.state().t, reason: e.to_string() })?;
-                loop {
+                if config.stop_at_samples {
+                    solver
+                        .set_stop_time(t_stop)
+                        .map_err(|e| DynamicsError::Integrator { time_s: solver.state().t, reason: e.to_string() })?;
+                }
+                let reached = loop {
+                    if !config.stop_at_samples && solver.state().t >= t_stop {
+                        break false;
+                    }
                     match solver.step() {
-                        Ok(OdeSolverStopReason::TstopReached) => break,
+                        Ok(OdeSolverStopReason::TstopReached) => break true,
                         Ok(_) => {}
                         Err(e) => return Err(DynamicsError::Integrator { time_s: solver.state().t, reason: e.to_string() }),
                     }
+                };
+                // record every sample the last step passed
+                while k < samples && (k as f64 / rate_hz) <= solver.state().t + 1e-12 {
+                    let t = k as f64 / rate_hz;
+                    let y = if reached && (t - solver.state().t).abs() <= 1e-12 {
+                        solver.state().y.inner().as_slice().to_vec()
+                    } else {
+                        solver
+                            .interpolate(t)
+                            .map_err(|e| DynamicsError::Integrator { time_s: t, reason: e.to_string() })?
+                            .inner()
+                            .as_slice()
+                            .to_vec()
+                    };
+                    record(t, &y, &mut recording);
+                    k += 1;
                 }
-                let y = solver.state().y.inner().as_slice().to_vec();
-                record(t_stop, &y, &mut recording);
             }
             let s = solver.get_statistics();
             recording.statistics = Statistics {
