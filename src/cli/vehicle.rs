@@ -243,7 +243,7 @@ fn simulate_mechanism(a: &SimulateArgs) -> CliResult<Output> {
         "tr-bdf2" => Method::TrBdf2,
         other => return Err(usage(format!("--method {other}: choose bdf, esdirk34 or tr-bdf2"))),
     };
-    if !(a.rtol > 0.0 && a.rtol < 1.0) || !(a.atol > 0.0 && a.atol.is_finite()) {
+    if !(a.rtol > 0.0 && a.rtol < 1.0 && a.atol > 0.0 && a.atol.is_finite()) {
         return Err(usage(format!("--rtol {} --atol {}: rtol must lie in (0, 1), atol be positive", a.rtol, a.atol)));
     }
     let m = super::multibody::mechanism(&a.model)?;
