@@ -309,3 +309,54 @@ fn multibody_statics_kinematics_modes_and_equivalent() {
     let broken = dir.write("broken.urdf", "<robot name=\"b\"><link name=\"ground\"/><joint name=\"j\" type=\"fixed\"><parent link=\"ground\"/><child link=\"ghost\"/></joint></robot>");
     assert_bad_input(&["equilibrium", "--model", &broken], "line 1", None);
 }
+
+/// Tire enveloping (parry3d) on a 1-cos bump: the rigid tire bridges the bump's foot, so the
+/// effective road starts rising earlier, and it never lies below the road (a rigid tire cannot
+/// sink into it); its peak stays within 1 mm of the bump's (R = 0.3 m rolls over a 0.5 m bump
+/// whose crest radius of curvature, L^2 / (2 pi^2 h) = 0.25 m, is close to R).
+#[test]
+fn enveloping_bridges_a_bump() {
+    let dir = Dir::new();
+    let road = dir.file("bump.csv");
+    json_ok(&[
+        "road",
+        "generate",
+        "--shape",
+        "bump",
+        "--height-m",
+        "0.05",
+        "--shape-length-m",
+        "0.5",
+        "--start-m",
+        "2",
+        "--length-m",
+        "4",
+        "--out",
+        &road,
+    ]);
+    let out = dir.file("env.csv");
+    json_ok(&["road", "import", &road, "--envelope-radius-m", "0.3", "--envelope-width-m", "0.2", "--out", &out]);
+    let read = |p: &str| -> Vec<(f64, f64)> {
+        std::fs::read_to_string(p)
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+                (f[1], f[2])
+            })
+            .collect()
+    };
+    let (raw, env) = (read(&road), read(&out));
+    // distances are absolute in both files (the enveloped road starts at the tire radius)
+    let first_rise = |p: &[(f64, f64)]| p.iter().find(|(_, z)| *z > 1e-3).map(|(d, _)| *d).unwrap();
+    // the smooth 1-cos foot is bridged by about 2 cm at the 1 mm level
+    assert!(first_rise(&env) < first_rise(&raw) - 0.01, "no bridging: {} vs {}", first_rise(&env), first_rise(&raw));
+    // never below the road
+    for &(d, z) in &env {
+        let under = raw.iter().min_by(|a, b| (a.0 - d).abs().total_cmp(&(b.0 - d).abs())).unwrap().1;
+        assert!(z >= under - 1e-6, "at {d}: enveloped {z} below the road {under}");
+    }
+    let peak = |p: &[(f64, f64)]| p.iter().map(|(_, z)| *z).fold(f64::MIN, f64::max);
+    assert!((peak(&env) - peak(&raw)).abs() < 1e-3);
+}

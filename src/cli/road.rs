@@ -109,6 +109,12 @@ pub struct ImportArgs {
     /// Remove the least-squares line (grade) before writing.
     #[arg(long)]
     detrend: bool,
+    /// Envelope with a rigid tire of this radius, m (parry3d; with --envelope-width-m).
+    #[arg(long = "envelope-radius-m")]
+    envelope_radius_m: Option<f64>,
+    /// Tire width for enveloping, m.
+    #[arg(long = "envelope-width-m", default_value_t = 0.2)]
+    envelope_width_m: f64,
     /// Output road CSV.
     #[arg(long)]
     out: Path,
@@ -196,7 +202,19 @@ fn generate(a: &GenerateArgs) -> CliResult<Output> {
 fn import_file(a: &ImportArgs) -> CliResult<Output> {
     check_output(&a.out)?;
     let options = ImportOptions { speed_mps: Some(a.speed_mps), lateral_m: a.lateral_m, channel: a.channel };
-    let mut profile = import(&a.file, &options)?;
+    let mut profile = match a.envelope_radius_m {
+        None => import(&a.file, &options)?,
+        Some(radius) => {
+            use roadrec_multibody::envelope::{envelope, surface_of_profile};
+            let surface = if roadrec_road::io::detect(&a.file)? == roadrec_road::io::Format::Crg {
+                roadrec_road::io::crg::read_crg_surface(&a.file)?
+            } else {
+                surface_of_profile(&import(&a.file, &options)?, 2.0 * a.envelope_width_m)
+            };
+            let lateral = if surface.v_m.len() == 2 && surface.path == "profile" { 0.0 } else { a.lateral_m.unwrap_or(0.0) };
+            envelope(&surface, radius, a.envelope_width_m, lateral).map_err(|e| usage(format!("{}: {e}", a.file.display())))?
+        }
+    };
     if a.detrend {
         profile = profile.detrended();
     }

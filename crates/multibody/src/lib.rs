@@ -19,6 +19,7 @@ mod constraints;
 pub mod decay;
 mod description;
 pub mod dynamics;
+pub mod envelope;
 pub mod forces;
 pub mod kinematics;
 mod mechanism;

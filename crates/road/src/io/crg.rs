@@ -47,6 +47,14 @@ enum Channel {
 /// # Errors
 /// See the module documentation.
 pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
+    read_crg_surface(path)?.long_section(lateral_m)
+}
+
+/// Reads the whole surface of an OpenCRG file.
+///
+/// # Errors
+/// See the module documentation.
+pub fn read_crg_surface(path: &Path) -> Result<CrgSurface, RoadError> {
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| RoadError::file(&name, None, format!("cannot read: {e}")))?;
     let err = |line: Option<usize>, msg: String| RoadError::file(&name, line, msg);
@@ -258,52 +266,78 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
         }
     }
     section_columns.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let (v_min, v_max) = (section_columns[0].0, section_columns[section_columns.len() - 1].0);
-    let tolerance = 1e-9 * (1.0 + v_max.abs().max(v_min.abs()));
-    if !(lateral_m >= v_min - tolerance && lateral_m <= v_max + tolerance) {
-        return Err(err(
-            None,
-            format!(
-                "lateral offset {lateral_m} m is outside the surface's long sections ({v_min} .. {v_max} m): choose --lateral-m inside"
-            ),
-        ));
-    }
-    let upper = section_columns.partition_point(|s| s.0 < lateral_m - tolerance).min(section_columns.len() - 1);
-    let (lo, hi) =
-        if upper == 0 || (section_columns[upper].0 - lateral_m).abs() <= tolerance { (upper, upper) } else { (upper - 1, upper) };
-    let weight = if lo == hi { 0.0 } else { (lateral_m - section_columns[lo].0) / (section_columns[hi].0 - section_columns[lo].0) };
     let slope_column = channels.iter().position(|c| *c == Channel::Slope);
     let banking_column = channels.iter().position(|c| *c == Channel::Banking);
     let z0 = get("reference_line_start_z").unwrap_or(0.0);
-    let mut elevation = Vec::with_capacity(rows);
+    let mut z = Vec::with_capacity(rows * section_columns.len());
     let mut reference_z = z0;
     for r in 0..rows {
         let row = &raw[r * width..(r + 1) * width];
-        let a = row[section_columns[lo].1];
-        let b = row[section_columns[hi].1];
-        let mut z = (1.0 - weight) * a + weight * b;
+        // OpenCRG: the slope of row r holds over the interval (r - 1, r]; row 0's is unused
         if let Some(c) = slope_column {
-            // OpenCRG: the slope of row r holds over the interval (r - 1, r]; row 0's is unused
             if r > 0 {
                 reference_z += row[c] * u_step;
             }
-            z += reference_z;
-        } else {
-            z += z0;
         }
-        if let Some(c) = banking_column {
-            z += row[c] * lateral_m;
+        let banking = banking_column.map(|c| row[c]).unwrap_or(0.0);
+        for &(v, column) in &section_columns {
+            z.push(row[column] + reference_z + banking * v);
         }
-        if !z.is_finite() {
-            return Err(err(
-                None,
-                format!(
-                    "the long section at v = {lateral_m} m is off-road (NaN) at u = {:.3} m: choose another --lateral-m",
-                    u_start + r as f64 * u_step
-                ),
-            ));
-        }
-        elevation.push(z);
     }
-    Profile::uniform(u_start, u_step, elevation).map_err(|e| err(None, e.to_string()))
+    Ok(CrgSurface { path: name.clone(), u_start_m: u_start, u_step_m: u_step, v_m: section_columns.iter().map(|s| s.0).collect(), z_m: z })
+}
+
+/// An OpenCRG surface on its grid: elevation (reference line, slope and banking applied) at
+/// `u_start + i u_step` along and at the sorted lateral positions `v_m` across; NaN off-road.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CrgSurface {
+    /// File, for messages.
+    pub path: String,
+    /// First u, m.
+    pub u_start_m: f64,
+    /// u increment, m.
+    pub u_step_m: f64,
+    /// Lateral positions of the long sections, ascending, m (left positive).
+    pub v_m: Vec<f64>,
+    /// Elevation, rows along u, row-major (`rows x v_m.len()`), m.
+    pub z_m: Vec<f64>,
+}
+
+impl CrgSurface {
+    /// Number of rows along u.
+    pub fn rows(&self) -> usize {
+        self.z_m.len() / self.v_m.len().max(1)
+    }
+
+    /// The long section at lateral offset `lateral_m`, interpolated linearly between the two
+    /// nearest sections.
+    ///
+    /// # Errors
+    /// An offset outside the grid; NaN (off-road) samples on the section.
+    pub fn long_section(&self, lateral_m: f64) -> Result<Profile, RoadError> {
+        let err = |msg: String| RoadError::file(&self.path, None, msg);
+        let (v_min, v_max) = (self.v_m[0], self.v_m[self.v_m.len() - 1]);
+        let tolerance = 1e-9 * (1.0 + v_max.abs().max(v_min.abs()));
+        if !(lateral_m >= v_min - tolerance && lateral_m <= v_max + tolerance) {
+            return Err(err(format!(
+                "lateral offset {lateral_m} m is outside the surface's long sections ({v_min} .. {v_max} m): choose --lateral-m inside"
+            )));
+        }
+        let upper = self.v_m.partition_point(|&v| v < lateral_m - tolerance).min(self.v_m.len() - 1);
+        let (lo, hi) = if upper == 0 || (self.v_m[upper] - lateral_m).abs() <= tolerance { (upper, upper) } else { (upper - 1, upper) };
+        let weight = if lo == hi { 0.0 } else { (lateral_m - self.v_m[lo]) / (self.v_m[hi] - self.v_m[lo]) };
+        let n = self.v_m.len();
+        let mut elevation = Vec::with_capacity(self.rows());
+        for r in 0..self.rows() {
+            let z = (1.0 - weight) * self.z_m[r * n + lo] + weight * self.z_m[r * n + hi];
+            if !z.is_finite() {
+                return Err(err(format!(
+                    "the long section at v = {lateral_m} m is off-road (NaN) at u = {:.3} m: choose another --lateral-m",
+                    self.u_start_m + r as f64 * self.u_step_m
+                )));
+            }
+            elevation.push(z);
+        }
+        Profile::uniform(self.u_start_m, self.u_step_m, elevation).map_err(|e| err(e.to_string()))
+    }
 }
