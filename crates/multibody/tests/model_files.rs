@@ -282,3 +282,26 @@ mod sweeps {
         }
     }
 }
+
+/// A joint that does not close at design position is refused, naming the joint, its line and
+/// the residual. With every point given at design in the vehicle frame, a point joint always
+/// closes; what can fail is an inconsistent definition, here a universal joint whose cross axes
+/// are not perpendicular (residual: the cosine between them).
+#[test]
+fn a_loop_that_does_not_close_is_reported() {
+    use roadrec_multibody::{AssemblyError, Mechanism};
+    let text = r#"<robot name="u" xmlns:roadrec="https://github.com/roadrec/roadrec/model">
+  <link name="ground"/>
+  <link name="a"><inertial><origin xyz="0 0 0"/><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>
+  <roadrec:joint name="cross" type="universal" parent="ground" child="a" xyz="0 0 0" axis1="1 0 0" axis2="1 0.2 0"/>
+</robot>"#;
+    let d = parse(text, "u.urdf").unwrap();
+    match Mechanism::assemble(&d) {
+        Err(AssemblyError::LoopDoesNotClose { joint, line, residual, .. }) => {
+            assert_eq!(joint, "cross");
+            assert_eq!(line, 4);
+            assert!(residual > 0.9, "{residual}");
+        }
+        other => panic!("expected LoopDoesNotClose, got {other:?}"),
+    }
+}
