@@ -276,4 +276,25 @@ mod tests {
             }
         }
     }
+
+    /// The constant-velocity row: spinning the child about the bisector violates it at first
+    /// order, bending about an axis perpendicular to the bisector does not.
+    #[test]
+    fn constant_velocity_row_blocks_spin_only() {
+        let row = rows_for(
+            &JointKind::ConstantVelocity { axis1: Vector3::z(), axis2: Vector3::new(0.0, 0.6, 0.8) },
+            Vector3::zeros(),
+            &|p| Attachment { group: 0, offset_m: p },
+            &|p| Attachment { group: 1, offset_m: p },
+        )
+        .pop()
+        .unwrap();
+        let bisector = (Vector3::z() + Vector3::new(0.0, 0.6, 0.8)).normalize();
+        let spin = Configuration { position_m: vec![Vector3::zeros()], rotation: vec![UnitQuaternion::from_scaled_axis(bisector * 1e-3)] };
+        let bend =
+            Configuration { position_m: vec![Vector3::zeros()], rotation: vec![UnitQuaternion::from_scaled_axis(Vector3::x() * 1e-3)] };
+        // vec(q) . b = sin(angle / 2) for a pure spin: 5e-4
+        assert!((row.value(&spin) - 5e-4).abs() < 1e-9, "{}", row.value(&spin));
+        assert!(row.value(&bend).abs() < 1e-12, "{}", row.value(&bend));
+    }
 }
