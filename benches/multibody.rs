@@ -1,11 +1,19 @@
 //! Multibody stages: assembly, one right-hand-side-sized evaluation (forces, constraint
-//! Jacobian), and 25 s of ISO 8608 class C road with the MacPherson corner at rtol 1e-6 (the
-//! issue's benchmark; simulated seconds per wall second = 25 / reported time).
+//! Jacobian), one full derivative of the equations of motion, 25 s of ISO 8608 class C road with
+//! the MacPherson corner at rtol 1e-6 (simulated seconds per wall second = 25 / reported time),
+//! and the MacPherson/MacPherson co-simulation over the 1560 m G-class road at 10 m/s (156 s,
+//! 512 Hz output; simulated seconds per wall second = 156 / reported time). Solver statistics
+//! of each run are printed once.
 //!
 //! `cargo bench --bench multibody`
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use roadrec::multibody::dynamics::{SolverConfig, simulate};
+use roadrec::coupling::Measurement;
+use roadrec::coupling::cosim::{Formulation, cosim, simulate};
+use roadrec::coupling::integrate::SolverConfig;
+use roadrec::coupling::plant::MechanismPlant;
+use roadrec::linear::recovery::Gains;
+use roadrec::multibody::dynamics::Dynamics;
 use roadrec::multibody::forces::{Inputs, applied_into};
 use roadrec::multibody::{Mechanism, models, parse};
 use roadrec::road::iso8608::{IsoRoad, RoadClass};
@@ -26,14 +34,52 @@ fn multibody(c: &mut Criterion) {
             black_box(m.constraint_jacobian(&design))
         })
     });
+    let dynamics = Dynamics::new(&m).expect("dynamics");
+    let y = dynamics.equilibrium_state(0.0).expect("equilibrium");
+    let mut dy = vec![0.0; y.len()];
+    let mut acc = vec![0.0; 2];
+    c.bench_function("multibody/derivative_macpherson", |b| b.iter(|| dynamics.derivative(black_box(&y), 0.001, &mut dy, &mut acc)));
     let rate = 512.0;
     let road =
         IsoRoad::for_class(RoadClass::Class(2), 8608).generate(250.0, 10.0 / rate).expect("road").on_time_grid(10.0, rate).expect("grid");
+    let plant = MechanismPlant::new(&m).expect("plant");
+    let once = simulate(&plant, &road.elevation_m, rate, &SolverConfig::default(), &mut |_| {}).expect("simulate");
+    eprintln!("macpherson ISO C 25 s: {:?}, {:.3} s wall", once.statistics, once.wall_time_s);
     let mut group = c.benchmark_group("multibody_simulation");
     group.sample_size(10);
     group.bench_function("macpherson_iso_c_25s_rtol_1e-6", |b| {
-        b.iter(|| simulate(&m, black_box(&road.elevation_m), rate, &SolverConfig::default()).expect("simulate"))
+        b.iter(|| simulate(&plant, black_box(&road.elevation_m), rate, &SolverConfig::default(), &mut |_| {}).expect("simulate"))
     });
+    group.finish();
+    let g_road =
+        IsoRoad::for_class(RoadClass::Class(6), 8608).generate(1560.0, 10.0 / rate).expect("road").on_time_grid(10.0, rate).expect("grid");
+    let recovery = MechanismPlant::new(&m).expect("plant");
+    let gains = Gains::thesis_quarter_car();
+    let run = || {
+        cosim(
+            &plant,
+            &recovery,
+            &gains,
+            &g_road.elevation_m,
+            rate,
+            Formulation::Ode,
+            &Measurement::default(),
+            &SolverConfig::default(),
+            &mut |_| {},
+        )
+        .expect("cosim")
+    };
+    let once = run();
+    eprintln!(
+        "macpherson pair G 156 s: {:?}, {:.3} s wall ({:.1} x real time)",
+        once.statistics,
+        once.wall_time_s,
+        156.0 / once.wall_time_s
+    );
+    let mut group = c.benchmark_group("cosimulation");
+    group.sample_size(10);
+    group.measurement_time(std::time::Duration::from_secs(60));
+    group.bench_function("macpherson_pair_g_156s_rtol_1e-6", |b| b.iter(run));
     group.finish();
 }
 

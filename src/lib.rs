@@ -15,6 +15,7 @@
 //! assert_eq!(model.m[(0, 0)], 450.0);
 //! ```
 
+pub use roadrec_coupling as coupling;
 pub use roadrec_linear as linear;
 pub use roadrec_multibody as multibody;
 pub use roadrec_road as road;

@@ -1,5 +1,7 @@
 //! Models by name: `quarter-car`, `half-car-pitch`, `half-car-roll`, `full-car`, with
-//! `key=value` parameter overrides checked against each model's parameter struct.
+//! `key=value` parameter overrides checked against each model's parameter struct; the multibody
+//! corners `double-wishbone`, `macpherson` or a model file; and `equivalent:M`, the equivalent
+//! linear quarter car of mechanism `M` (thesis Table 6.1).
 
 use roadrec_linear::VehicleModel;
 use roadrec_linear::models::{FullCarParams, HalfCarPitchParams, HalfCarRollParams, QuarterCarParams};
@@ -17,7 +19,7 @@ pub enum ModelChoiceError {
     Unknown(String),
     /// A multibody model that this build does not have yet.
     #[error(
-        "model '{0}' is a multibody model: equilibrium, kinematics, modal and equivalent work for it, but simulate, recover, poles, bode and tune need its dynamics, which this build does not have yet: use quarter-car, half-car-pitch, half-car-roll or full-car"
+        "model '{0}' is a multibody model and this path takes a linear model: use quarter-car, half-car-pitch, half-car-roll or full-car"
     )]
     NotBuilt(String),
     /// A malformed or unknown `--params` entry.
@@ -110,4 +112,82 @@ pub fn resolve(name: &str, params: &[(String, f64)]) -> Result<VehicleModel, Mod
         }
         other => return Err(ModelChoiceError::Unknown(other.to_string())),
     })
+}
+
+/// A model for the commands that run dynamics: linear or multibody.
+#[allow(clippy::large_enum_variant)] // one per command run
+pub enum Chosen {
+    /// A linear model.
+    Linear(VehicleModel),
+    /// A multibody mechanism.
+    Mechanism(roadrec_multibody::Mechanism),
+}
+
+impl Chosen {
+    /// Resolves a model name (see the module documentation) with `--params` overrides, which
+    /// only linear models take.
+    ///
+    /// # Errors
+    /// Unknown names, bad parameters, unreadable model files, mechanisms without an equivalent.
+    pub fn resolve(name: &str, params: &[(String, f64)]) -> Result<Chosen, ModelChoiceError> {
+        if LINEAR_MODELS.contains(&name) {
+            return Ok(Chosen::Linear(resolve(name, params)?));
+        }
+        let no_params = || {
+            if params.is_empty() {
+                Ok(())
+            } else {
+                Err(ModelChoiceError::Params(format!("'{name}' takes no parameter overrides: edit its model file (or use quarter-car)")))
+            }
+        };
+        if let Some(base) = name.strip_prefix("equivalent:") {
+            no_params()?;
+            let m = mechanism(base).ok_or_else(|| ModelChoiceError::Unknown(base.to_string()))?.map_err(ModelChoiceError::Params)?;
+            let (p, _) = roadrec_coupling::plant::equivalent_quarter_car(&m).map_err(|e| ModelChoiceError::Params(e.to_string()))?;
+            let mut model = p.model()?;
+            model.name = "equivalent-quarter-car";
+            return Ok(Chosen::Linear(model));
+        }
+        match name {
+            "double-wishbone" | "macpherson" => {}
+            other if other.ends_with(".urdf") || std::path::Path::new(other).is_file() => {}
+            other => return Err(ModelChoiceError::Unknown(other.to_string())),
+        }
+        no_params()?;
+        let m = mechanism(name).ok_or_else(|| ModelChoiceError::Unknown(name.to_string()))?.map_err(ModelChoiceError::Params)?;
+        Ok(Chosen::Mechanism(m))
+    }
+
+    /// The model as a plant.
+    ///
+    /// # Errors
+    /// A mechanism without `body` and `wheel` sensors.
+    pub fn plant(&self) -> Result<Box<dyn roadrec_coupling::plant::Plant + '_>, roadrec_coupling::CouplingError> {
+        Ok(match self {
+            Chosen::Linear(model) => Box::new(roadrec_coupling::plant::LinearPlant::new(model)),
+            Chosen::Mechanism(m) => Box::new(roadrec_coupling::plant::MechanismPlant::new(m)?),
+        })
+    }
+
+    /// Default gains for this model: the thesis's `G = 2`, `H = [8.998e6, 1.075e6]` per corner.
+    ///
+    /// # Errors
+    /// `h` of a length the model cannot take.
+    pub fn gains(&self, g_per_s: f64, h: &[f64]) -> Result<roadrec_linear::recovery::Gains, ModelChoiceError> {
+        match self {
+            Chosen::Linear(model) => Ok(roadrec_linear::recovery::Gains::from_list(model, g_per_s, h)?),
+            Chosen::Mechanism(_) => {
+                if h.len() != 2 {
+                    return Err(ModelChoiceError::Params(format!(
+                        "--h-per-s: a single corner takes two gains (body,wheel), found {}",
+                        h.len()
+                    )));
+                }
+                if !(g_per_s > 0.0 && g_per_s.is_finite()) || h.iter().any(|v| !v.is_finite()) {
+                    return Err(ModelChoiceError::Params(format!("--g-per-s {g_per_s} --h-per-s {h:?}: G must be positive, H finite")));
+                }
+                Ok(roadrec_linear::recovery::Gains::per_corner_sized(1, 2, 1, g_per_s, [h[0], h[1]]))
+            }
+        }
+    }
 }

@@ -281,7 +281,7 @@ fn multibody_statics_kinematics_modes_and_equivalent() {
     assert_bad_input(&["kinematics", "--model", "double-wishbone", "--travel-m", "0.1:-0.1:0.01"], "MIN:MAX:STEP", None);
     let dir = Dir::new();
     let accel = dir.write("a.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,0,0\n");
-    assert_bad_input(&["recover", "--model", "macpherson", "--accel", &accel, "--out", &dir.file("r.csv")], "dynamics", None);
+    assert_bad_input(&["recover", "--model", "macpherson", "--accel", &accel, "--out", &dir.file("r.csv")], "settling time", None);
     // a short bump through the double wishbone: exit 0, both sensors, statistics reported
     let road = dir.file("bump.csv");
     json_ok(&[

@@ -105,22 +105,36 @@ pub fn modal(a: &ModelArgs) -> CliResult<Output> {
     Ok(Output { text, json: json!({ "model": model.name, "modes": m, "eigenvalues": complex_json(&values) }) })
 }
 
+/// The model's linearised state space (exact for linear models, about static equilibrium for
+/// mechanisms), its gains and its name.
+fn linearised(a: &GainArgs) -> CliResult<(roadrec_linear::StateSpace, roadrec_linear::recovery::Gains, String, String)> {
+    let params = roadrec::model_choice::parse_params(a.model.params.as_deref().unwrap_or(""))?;
+    let chosen = roadrec::model_choice::Chosen::resolve(&a.model.model, &params)?;
+    let h = a.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
+    let gains = chosen.gains(a.g_per_s, &h)?;
+    let plant = chosen.plant()?;
+    let road = match &chosen {
+        roadrec::model_choice::Chosen::Linear(m) => m.road_names[0].clone(),
+        roadrec::model_choice::Chosen::Mechanism(_) => "road_m".to_string(),
+    };
+    Ok((plant.linearised()?, gains, plant.name(), road))
+}
+
 pub fn poles(a: &GainArgs) -> CliResult<Output> {
-    let model = a.model.build()?;
-    let system = RecoverySystem::new(&model.state_space(), &a.gains(&model)?)?;
+    let (ss, gains, name, _) = linearised(a)?;
+    let system = RecoverySystem::new(&ss, &gains)?;
     let poles = system.poles();
     let stable = poles.iter().all(|p| p.re < 0.0);
     let mut text = format!("{} poles of the recovery system ({}):\n", poles.len(), if stable { "stable" } else { "UNSTABLE" });
     for p in &poles {
         text.push_str(&format!("  {:+.6e} {:+.6e}i rad/s\n", p.re, p.im));
     }
-    Ok(Output { text, json: json!({ "model": model.name, "stable": stable, "poles": complex_json(&poles) }) })
+    Ok(Output { text, json: json!({ "model": name, "stable": stable, "poles": complex_json(&poles) }) })
 }
 
 pub fn bode(a: &BodeArgs) -> CliResult<Output> {
-    let model = a.gains.model.build()?;
-    let ss = model.state_space();
-    let system = RecoverySystem::new(&ss, &a.gains.gains(&model)?)?;
+    let (ss, gains, name, road) = linearised(&a.gains)?;
+    let system = RecoverySystem::new(&ss, &gains)?;
     if let Some(bad) = a.frequencies_hz.iter().find(|f| !(f.is_finite() && **f > 0.0)) {
         return Err(usage(format!("--frequencies-hz: {bad} is not a positive frequency")));
     }
@@ -133,7 +147,7 @@ pub fn bode(a: &BodeArgs) -> CliResult<Output> {
         text.push_str(&format!("{f} {magnitude:.8} {db:.6} {phase:.6}\n"));
         points.push(json!({ "frequency_hz": f, "magnitude": magnitude, "magnitude_db": db, "phase_deg": phase }));
     }
-    Ok(Output { text, json: json!({ "model": model.name, "road": model.road_names[0], "points": points }) })
+    Ok(Output { text, json: json!({ "model": name, "road": road, "points": points }) })
 }
 
 pub fn filter(c: &FilterCommand) -> CliResult<Output> {
@@ -230,7 +244,6 @@ pub fn fit_eigen(a: &FitEigenArgs) -> CliResult<Output> {
 }
 
 pub fn tune(a: &TuneArgs) -> CliResult<Output> {
-    let model = a.gains.model.build()?;
     let method = match a.method.as_str() {
         "nelder-mead" => Method::NelderMead,
         "genetic" => Method::Genetic,
@@ -238,14 +251,10 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
             return Err(usage(format!("--method {other}: choose nelder-mead or genetic")));
         }
     };
+    let params = roadrec::model_choice::parse_params(a.gains.model.params.as_deref().unwrap_or(""))?;
+    let chosen = roadrec::model_choice::Chosen::resolve(&a.gains.model.model, &params)?;
     let road = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
     let d0 = road.profile.distance_m[0];
-    let mut inputs = Vec::with_capacity(road.time_s.len() * model.roads());
-    for &t in &road.time_s {
-        for i in 0..model.roads() {
-            inputs.push(road.profile.elevation_at(d0 + road.speed_mps * t + model.road_offsets_m[i]));
-        }
-    }
     let start = a.gains.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
     if start.len() != 2 {
         return Err(usage("tune: --h-per-s takes the two corner gains body,wheel as the start"));
@@ -257,7 +266,29 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
         rate_hz: road.rate_hz,
         ..Default::default()
     };
-    let result = tuning::tune(&model, &inputs, method, &config)?;
+    let (result, name) = match &chosen {
+        roadrec::model_choice::Chosen::Linear(model) => {
+            let mut inputs = Vec::with_capacity(road.time_s.len() * model.roads());
+            for &t in &road.time_s {
+                for i in 0..model.roads() {
+                    inputs.push(road.profile.elevation_at(d0 + road.speed_mps * t + model.road_offsets_m[i]));
+                }
+            }
+            (tuning::tune(model, &inputs, method, &config)?, model.name.to_string())
+        }
+        roadrec::model_choice::Chosen::Mechanism(m) => {
+            // the nonlinear mechanism's own accelerations on the road; the recovery it is tuned
+            // for runs on its linearisation (exact discretisation), so one evaluation is cheap
+            let plant = roadrec_coupling::plant::MechanismPlant::new(m)?;
+            let start_height = road.profile.elevation_at(d0);
+            let inputs: Vec<f64> = road.time_s.iter().map(|t| road.profile.elevation_at(d0 + road.speed_mps * t) - start_height).collect();
+            let run = roadrec_coupling::cosim::simulate(&plant, &inputs, road.rate_hz, &Default::default(), &mut |_| {})?;
+            let accelerations: Vec<f64> = run.values.chunks(run.width).flat_map(|r| [r[0], r[1]]).collect();
+            let ss = roadrec_coupling::plant::Plant::linearised(&plant)?;
+            let penalty = roadrec_linear::tune::Penalty::with_accelerations(ss, (1, 2, 1), &inputs, accelerations, &config)?;
+            (roadrec_linear::tune::tune_penalty(&penalty, method, &config)?, m.name.clone())
+        }
+    };
     Ok(Output {
         text: format!(
             "G {} 1/s, H [{:.6e}, {:.6e}] 1/s, penalty {:.6e} (time {:.3e}, stability {:.3e}, flatness {:.3e}) after {} evaluations\n",
@@ -270,7 +301,7 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
             result.components[2],
             result.evaluations
         ),
-        json: json!({ "model": model.name, "method": a.method, "g_per_s": result.g_per_s, "h_per_s": result.h_per_s, "penalty": result.penalty,
+        json: json!({ "model": name, "method": a.method, "g_per_s": result.g_per_s, "h_per_s": result.h_per_s, "penalty": result.penalty,
             "penalty_time": result.components[0], "penalty_stability": result.components[1], "penalty_flatness": result.components[2], "evaluations": result.evaluations }),
     })
 }

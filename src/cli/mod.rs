@@ -1,6 +1,7 @@
 //! Command definitions, dispatch and the error -> exit code mapping.
 
 mod analysis;
+mod coupled;
 mod multibody;
 mod road;
 mod vehicle;
@@ -27,8 +28,10 @@ pub enum Command {
     Road(road::RoadCommand),
     /// Drive a model over a road from static equilibrium; write its accelerations.
     Simulate(vehicle::SimulateArgs),
-    /// Recover the road from measured accelerations (offline, linear models).
+    /// Recover the road from measured accelerations (offline; any model).
     Recover(vehicle::RecoverArgs),
+    /// Test and recovery model through the controller in one integrator.
+    Cosim(coupled::CosimArgs),
     /// Linearised modes of a model, ascending frequency.
     Modal(ModelArgs),
     /// Poles of the recovery system (thesis eq. 4.9).
@@ -55,7 +58,8 @@ pub enum Command {
 /// A model and its parameter overrides.
 #[derive(Debug, Args, Clone)]
 pub struct ModelArgs {
-    /// quarter-car, half-car-pitch, half-car-roll or full-car.
+    /// quarter-car, half-car-pitch, half-car-roll, full-car, double-wishbone, macpherson, a model
+    /// file, or equivalent:M (the equivalent linear quarter car of a multibody model M).
     #[arg(long, default_value = "quarter-car")]
     pub model: String,
     /// Parameter overrides, key=value,... (quarter-car: sprung_mass_kg, unsprung_mass_kg,
@@ -155,13 +159,6 @@ impl ModelArgs {
     }
 }
 
-impl GainArgs {
-    pub fn gains(&self, model: &roadrec_linear::VehicleModel) -> CliResult<roadrec_linear::recovery::Gains> {
-        let h = self.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
-        Ok(roadrec_linear::recovery::Gains::from_list(model, self.g_per_s, &h)?)
-    }
-}
-
 /// Checks a path for an output file before any work: its directory must exist.
 pub fn check_output(path: &std::path::Path) -> CliResult<()> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
@@ -181,8 +178,9 @@ fn is_linear(model: &str) -> bool {
 pub fn run(cli: &Cli) -> CliResult<Output> {
     match &cli.command {
         Command::Road(c) => road::run(c),
-        Command::Simulate(a) => vehicle::simulate(a),
-        Command::Recover(a) => vehicle::recover(a),
+        Command::Simulate(a) => vehicle::simulate(a, cli.json),
+        Command::Recover(a) => vehicle::recover(a, cli.json),
+        Command::Cosim(a) => coupled::cosim_command(a, cli.json),
         Command::Modal(a) if !is_linear(&a.model) => multibody::modal(a),
         Command::Modal(a) => analysis::modal(a),
         Command::Equilibrium(a) => multibody::equilibrium(a),

@@ -2,7 +2,6 @@
 
 use super::{CliError, CliResult, Kind, ModelArgs, Output, usage};
 use clap::Args;
-use roadrec_linear::equivalent::{Frequencies, from_frequencies};
 use roadrec_linear::modal::{eigenvalues, modes};
 use roadrec_multibody::Mechanism;
 use roadrec_multibody::kinematics::{QueryError, static_report, sweep};
@@ -113,21 +112,7 @@ pub fn modal(a: &ModelArgs) -> CliResult<Output> {
 
 pub fn equivalent(a: &ModelArgs) -> CliResult<Output> {
     let m = mechanism(a)?;
-    let (modes, _) = linear_modes(&m)?;
-    let oscillatory: Vec<_> = modes.iter().filter(|x| x.damping_ratio < 1.0).collect();
-    if oscillatory.len() < 2 {
-        return Err(usage(format!("{}: fewer than two oscillatory modes, no body and wheel mode to match", m.name)));
-    }
-    let (body, wheel) = (oscillatory[0], oscillatory[1]);
-    let (body_group, _) = roadrec_multibody::kinematics::corner(&m).map_err(failed)?;
-    let sprung = m.groups[body_group].mass_kg;
-    let tire = m.tire.as_ref().ok_or_else(|| usage(format!("{}: no tire", m.name)))?.stiffness_n_per_m;
-    let f = Frequencies {
-        body_frequency_hz: body.frequency_hz,
-        wheel_frequency_hz: wheel.frequency_hz,
-        body_damping_ratio: body.damping_ratio,
-    };
-    let eq = from_frequencies(&f, sprung, tire)?;
+    let (eq, f) = roadrec_coupling::plant::equivalent_quarter_car(&m).map_err(|e| usage(e.to_string()))?;
     Ok(Output {
         text: format!(
             "{}: body {:.5} Hz (damping {:.4}), wheel {:.5} Hz -> ms {:.3} kg, mu {:.4} kg, ks {:.3} N/m, cs {:.3} N s/m, kt {:.1} N/m\n",

@@ -1,5 +1,6 @@
 //! `roadrec simulate` and `roadrec recover`.
 
+use super::coupled::{IntegratorArgs, MeasurementArgs, recover_with_plant, settling_time_s, simulate_mechanism};
 use super::road::{TimedInput, timed_road};
 use super::{CliResult, GainArgs, ModelArgs, Output, Path, check_output, usage};
 use clap::Args;
@@ -30,15 +31,9 @@ pub struct SimulateArgs {
     /// Output acceleration CSV.
     #[arg(long)]
     out: Path,
-    /// Integrator for multibody models: bdf, esdirk34 or tr-bdf2.
-    #[arg(long, default_value = "bdf")]
-    method: String,
-    /// Relative tolerance for multibody models.
-    #[arg(long, default_value_t = 1e-6)]
-    rtol: f64,
-    /// Absolute tolerance for multibody models (m, rad, m/s, rad/s).
-    #[arg(long, default_value_t = 1e-6)]
-    atol: f64,
+    /// Integrator for multibody models.
+    #[command(flatten)]
+    integrator: IntegratorArgs,
 }
 
 #[derive(Debug, Args)]
@@ -63,9 +58,19 @@ pub struct RecoverArgs {
     /// High-pass order.
     #[arg(long = "highpass-order", default_value_t = 9)]
     highpass_order: usize,
-    /// How the accelerations are held between samples: linear or zero.
+    /// How the accelerations are held between samples: linear or zero (linear models; the
+    /// integrator path of multibody models uses the linear hold).
     #[arg(long, default_value = "linear")]
     hold: String,
+    /// Multibody recovery models: ode or dae (the controller's high-gain limit).
+    #[arg(long, default_value = "ode")]
+    formulation: String,
+    /// Integrator for multibody recovery models.
+    #[command(flatten)]
+    integrator: IntegratorArgs,
+    /// Accelerometer noise and bias added to the file's accelerations before recovery.
+    #[command(flatten)]
+    measurement: MeasurementArgs,
 }
 
 /// The road inputs of `model` on the time grid: input `i` sees the profile at
@@ -107,10 +112,12 @@ fn peak_rms(values: &[f64]) -> (f64, f64) {
     (peak, rms)
 }
 
-pub fn simulate(a: &SimulateArgs) -> CliResult<Output> {
+pub fn simulate(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {
     check_output(&a.out)?;
     if !roadrec::model_choice::LINEAR_MODELS.contains(&a.model.model.as_str()) {
-        return simulate_mechanism(a);
+        let m = super::multibody::mechanism(&a.model)?;
+        let road = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
+        return simulate_mechanism(&m, &road, &a.out, &a.integrator, quiet);
     }
     let model = a.model.build()?;
     let left = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
@@ -155,26 +162,56 @@ fn parse_hold(text: &str) -> CliResult<Hold> {
     }
 }
 
-pub fn recover(a: &RecoverArgs) -> CliResult<Output> {
+pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     check_output(&a.out)?;
     let hold = parse_hold(&a.hold)?;
-    let model = a.gains.model.build()?;
-    let gains = a.gains.gains(&model)?;
-    let recording = read_recording(&a.accel, &model.sensor_names)?;
+    let params = roadrec::model_choice::parse_params(a.gains.model.params.as_deref().unwrap_or(""))?;
+    let chosen = roadrec::model_choice::Chosen::resolve(&a.gains.model.model, &params)?;
+    let h = a.gains.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
+    let gains = chosen.gains(a.gains.g_per_s, &h)?;
+    let plant = chosen.plant()?;
+    let recording = read_recording(&a.accel, &plant.sensor_names())?;
     let samples = recording.time_s.len();
-    let ss = model.state_space();
-    let recovery = LinearRecovery::new(&ss, &gains, recording.rate_hz, hold)?;
-    let mut recovered = Vec::new();
-    recovery.recover_into(&recording.data, model.outputs(), &mut recovered)?;
-    let roads = model.roads();
-    let recovered_columns: Vec<Vec<f64>> = (0..roads).map(|i| column(&recovered, roads, i)).collect();
-    if let Some(bad) = recovered.iter().position(|v| !v.is_finite()) {
-        let k = bad / roads;
-        return Err(super::CliError {
-            kind: super::Kind::Computation,
-            message: format!("recovery diverged at t = {:.6} s (sample {k}): the recovered road is not finite", recording.time_s[k]),
-        });
+    let duration = recording.time_s[samples - 1] - recording.time_s[0];
+    let settling = settling_time_s(plant.as_ref(), &gains)?;
+    if duration < settling {
+        return Err(usage(format!(
+            "{}: {duration:.3} s of accelerations is shorter than the recovery's settling time {settling:.3} s (4 time constants of its slowest non-drift pole): record longer",
+            a.accel.display()
+        )));
     }
+    let measured = a.measurement.measurement().apply(&recording.data, plant.sensors())?;
+    let (roads, road_names, road_track, road_offsets, extra) = match &chosen {
+        roadrec::model_choice::Chosen::Linear(model) => {
+            let ss = model.state_space();
+            let recovery = LinearRecovery::new(&ss, &gains, recording.rate_hz, hold)?;
+            let mut recovered = Vec::new();
+            recovery.recover_into(&measured, model.outputs(), &mut recovered)?;
+            let roads = model.roads();
+            if let Some(bad) = recovered.iter().position(|v| !v.is_finite()) {
+                let k = bad / roads;
+                return Err(super::CliError {
+                    kind: super::Kind::Computation,
+                    message: format!(
+                        "recovery diverged at t = {:.6} s (sample {k}): the recovered road is not finite",
+                        recording.time_s[k]
+                    ),
+                });
+            }
+            let columns: Vec<Vec<f64>> = (0..roads).map(|i| column(&recovered, roads, i)).collect();
+            (columns, model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone(), json!({ "hold": hold.name() }))
+        }
+        roadrec::model_choice::Chosen::Mechanism(_) => {
+            let formulation = roadrec_coupling::cosim::Formulation::parse(&a.formulation)
+                .ok_or_else(|| usage(format!("--formulation {}: choose ode or dae", a.formulation)))?;
+            let (roads, info) =
+                recover_with_plant(&chosen, &gains, &measured, recording.rate_hz, formulation, &a.integrator, &a.out, quiet)?;
+            (roads, vec!["road_m".to_string()], vec![0], vec![0.0], info)
+        }
+    };
+    let recovered_columns = roads;
+    let roads = recovered_columns.len();
+    let model_name = plant.name();
     let highpass = match a.highpass_hz {
         Some(fc) => Some(digital(a.highpass_order, fc, recording.rate_hz, Pass::High)?),
         None => None,
@@ -192,11 +229,13 @@ pub fn recover(a: &RecoverArgs) -> CliResult<Output> {
         let d0 = truth.profile.distance_m[0];
         let mut diffs = Vec::new();
         let mut diffs_filtered = Vec::new();
-        for i in (0..roads).filter(|&i| model.road_track[i] == 0) {
+        for i in (0..roads).filter(|&i| road_track[i] == 0) {
+            // heights relative to the first sample: the datum accelerations cannot carry
+            let start = truth.profile.elevation_at(d0 + road_offsets[i]);
             let true_road: Vec<f64> = recording
                 .time_s
                 .iter()
-                .map(|t| truth.profile.elevation_at(d0 + truth.speed_mps * (t - t0) + model.road_offsets_m[i]))
+                .map(|t| truth.profile.elevation_at(d0 + truth.speed_mps * (t - t0) + road_offsets[i]) - start)
                 .collect();
             diffs.extend(recovered_columns[i].iter().zip(&true_road).map(|(u, w)| u - w));
             if let (Some(sos), Some(f)) = (&highpass, &filtered) {
@@ -217,80 +256,24 @@ pub fn recover(a: &RecoverArgs) -> CliResult<Output> {
     }
     let mut headers = vec!["time_s".to_string()];
     let mut columns: Vec<&[f64]> = vec![&recording.time_s];
-    for (i, name) in model.road_names.iter().enumerate() {
+    for (i, name) in road_names.iter().enumerate() {
         headers.push(name.clone());
         columns.push(&recovered_columns[i]);
     }
     if let Some(f) = &filtered {
-        for (i, name) in model.road_names.iter().enumerate() {
+        for (i, name) in road_names.iter().enumerate() {
             headers.push(format!("{}_filtered_m", name.trim_end_matches("_m")));
             columns.push(&f[i]);
         }
     }
     write_columns(&a.out, &headers, &columns)?;
-    let mut json = json!({ "out": a.out, "model": model.name, "samples": samples, "rate_hz": recording.rate_hz, "hold": hold.name(), "g_per_s": gains.g_per_s });
+    let mut json = json!({ "out": a.out, "model": model_name, "samples": samples, "rate_hz": recording.rate_hz, "g_per_s": gains.g_per_s,
+        "h_per_s": gains.h_per_s.as_slice(), "settling_time_s": settling });
     if let Some(map) = json.as_object_mut() {
         map.extend(json_errors);
+        if let Some(extra) = extra.as_object() {
+            map.extend(extra.clone());
+        }
     }
     Ok(Output { text, json })
-}
-
-fn simulate_mechanism(a: &SimulateArgs) -> CliResult<Output> {
-    use roadrec_multibody::dynamics::{Method, SolverConfig, simulate as simulate_mb};
-    let method = match a.method.as_str() {
-        "bdf" => Method::Bdf,
-        "esdirk34" => Method::Esdirk34,
-        "tr-bdf2" => Method::TrBdf2,
-        other => return Err(usage(format!("--method {other}: choose bdf, esdirk34 or tr-bdf2"))),
-    };
-    if !(a.rtol > 0.0 && a.rtol < 1.0 && a.atol > 0.0 && a.atol.is_finite()) {
-        return Err(usage(format!("--rtol {} --atol {}: rtol must lie in (0, 1), atol be positive", a.rtol, a.atol)));
-    }
-    let m = super::multibody::mechanism(&a.model)?;
-    let road = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
-    let d0 = road.profile.distance_m[0];
-    let elevation: Vec<f64> = road.time_s.iter().map(|t| road.profile.elevation_at(d0 + road.speed_mps * t)).collect();
-    let config = SolverConfig { method, rtol: a.rtol, atol: a.atol, ..Default::default() };
-    let clock = std::time::Instant::now();
-    let rec = simulate_mb(&m, &elevation, road.rate_hz, &config)
-        .map_err(|e| super::CliError { kind: super::Kind::Computation, message: e.to_string() })?;
-    let wall = clock.elapsed().as_secs_f64();
-    let sensors = rec.sensor_names.len();
-    let mut headers = vec!["time_s".to_string()];
-    let mut columns: Vec<Vec<f64>> = vec![rec.time_s.clone()];
-    for (i, name) in rec.sensor_names.iter().enumerate() {
-        headers.push(format!("{name}_acc_mps2"));
-        columns.push(column(&rec.accelerations_mps2, sensors, i));
-    }
-    headers.push("road_m".into());
-    columns.push(elevation.clone());
-    for (i, name) in rec.sensor_names.iter().enumerate() {
-        headers.push(format!("{name}_z_m"));
-        columns.push(column(&rec.heights_m, sensors, i));
-    }
-    let refs: Vec<&[f64]> = columns.iter().map(|c| c.as_slice()).collect();
-    write_columns(&a.out, &headers, &refs)?;
-    let mut json_sensors = serde_json::Map::new();
-    let mut text = format!(
-        "wrote {} samples of {} to {} in {wall:.2} s ({:.1} x real time)\n",
-        rec.time_s.len(),
-        m.name,
-        a.out.display(),
-        rec.time_s[rec.time_s.len() - 1] / wall
-    );
-    for (i, name) in rec.sensor_names.iter().enumerate() {
-        let (peak, rms) = peak_rms(&columns[1 + i]);
-        text.push_str(&format!("  {name}_acc_mps2: peak {peak:.4} rms {rms:.4}\n"));
-        json_sensors.insert(format!("{name}_acc_peak_mps2"), json!(peak));
-        json_sensors.insert(format!("{name}_acc_rms_mps2"), json!(rms));
-    }
-    let s = rec.statistics;
-    Ok(Output {
-        text,
-        json: json!({ "out": a.out, "model": m.name, "samples": rec.time_s.len(), "rate_hz": road.rate_hz, "accelerations": json_sensors,
-            "max_constraint_residual": rec.max_constraint_residual, "wall_time_s": wall, "method": a.method, "rtol": a.rtol, "atol": a.atol,
-            "statistics": { "number_of_steps": s.number_of_steps, "number_of_error_test_failures": s.number_of_error_test_failures,
-                "number_of_nonlinear_solver_iterations": s.number_of_nonlinear_solver_iterations, "number_of_linear_solver_setups": s.number_of_linear_solver_setups,
-                "number_of_rhs_evaluations": s.number_of_rhs_evaluations } }),
-    })
 }

@@ -44,8 +44,13 @@ impl Gains {
     /// Per-corner gains for any model: road `i` is driven by corner `i`'s body-point and wheel
     /// errors with `[h_body, h_wheel]`, as in the quarter car.
     pub fn per_corner(model: &VehicleModel, g_per_s: f64, h_body_wheel: [f64; 2]) -> Self {
-        let corners = model.corners.len();
-        let mut h = DMatrix::zeros(model.roads(), model.outputs());
+        Self::per_corner_sized(model.roads(), model.outputs(), model.corners.len(), g_per_s, h_body_wheel)
+    }
+
+    /// [`Gains::per_corner`] for a model of `roads` inputs and `sensors` outputs ordered body
+    /// points of the `corners`, then wheels.
+    pub fn per_corner_sized(roads: usize, sensors: usize, corners: usize, g_per_s: f64, h_body_wheel: [f64; 2]) -> Self {
+        let mut h = DMatrix::zeros(roads, sensors);
         for i in 0..corners {
             h[(i, i)] = h_body_wheel[0];
             h[(i, corners + i)] = h_body_wheel[1];

@@ -100,7 +100,8 @@ pub struct TuneResult {
 
 /// The penalty of section 5.1 for one model and road.
 pub struct Penalty<'a> {
-    model: &'a VehicleModel,
+    /// (roads, sensors, corners) of the recovery model.
+    shape: (usize, usize, usize),
     state_space: StateSpace,
     road: Vec<f64>,
     accelerations: Vec<f64>,
@@ -115,10 +116,34 @@ impl<'a> Penalty<'a> {
     ///
     /// # Errors
     /// A road of the wrong width; a zero road.
-    pub fn new(model: &'a VehicleModel, road: &[f64], config: &'a TuneConfig) -> Result<Self, LinearError> {
-        check_positive("g_per_s", config.g_per_s)?;
+    pub fn new(model: &VehicleModel, road: &[f64], config: &'a TuneConfig) -> Result<Self, LinearError> {
         let state_space = model.state_space();
         let sim = simulate(&state_space, road, model.roads(), config.rate_hz, Hold::Linear)?;
+        Self::with_accelerations(state_space, (model.roads(), model.outputs(), model.corners.len()), road, sim.outputs, config)
+    }
+
+    /// The penalty for a recovery model given as a state space (e.g. the linearisation of a
+    /// mechanism) of `shape = (roads, sensors, corners)`, with the accelerations a test model
+    /// (possibly nonlinear) produced on `road` (both row-major at `config.rate_hz`).
+    ///
+    /// # Errors
+    /// Sizes that do not fit; a zero road.
+    pub fn with_accelerations(
+        state_space: StateSpace,
+        shape: (usize, usize, usize),
+        road: &[f64],
+        accelerations: Vec<f64>,
+        config: &'a TuneConfig,
+    ) -> Result<Self, LinearError> {
+        check_positive("g_per_s", config.g_per_s)?;
+        let (roads, sensors, _) = shape;
+        if roads == 0 || sensors == 0 || !road.len().is_multiple_of(roads) || accelerations.len() != road.len() / roads * sensors {
+            return Err(LinearError::Dimension(format!(
+                "{} road values for {roads} roads and {} accelerations for {sensors} sensors",
+                road.len(),
+                accelerations.len()
+            )));
+        }
         let road_power: f64 = road.iter().map(|w| w * w).sum();
         if road_power == 0.0 {
             return Err(LinearError::InvalidParameter { name: "road".into(), value: 0.0, expected: "a road that is not flat" });
@@ -127,10 +152,10 @@ impl<'a> Penalty<'a> {
         let points = config.band_points.max(2);
         let frequencies = (0..points).map(|i| lo * (hi / lo).powf(i as f64 / (points - 1) as f64)).collect();
         Ok(Penalty {
-            model,
+            shape,
             state_space,
             road: road.to_vec(),
-            accelerations: sim.outputs,
+            accelerations,
             road_power,
             config,
             frequencies,
@@ -141,7 +166,8 @@ impl<'a> Penalty<'a> {
     /// The three unweighted terms for gains `h`, or `None` when the gains are unstable.
     pub fn components(&self, h: [f64; 2]) -> Option<[f64; 3]> {
         self.evaluations.set(self.evaluations.get() + 1);
-        let gains = Gains::per_corner(self.model, self.config.g_per_s, h);
+        let (roads, sensors, corners) = self.shape;
+        let gains = Gains::per_corner_sized(roads, sensors, corners, self.config.g_per_s, h);
         let system = RecoverySystem::new(&self.state_space, &gains).ok()?;
         let poles = system.poles();
         if poles.iter().any(|p| p.re >= 0.0) {
@@ -151,7 +177,7 @@ impl<'a> Penalty<'a> {
         let stability: f64 = poles.iter().map(|p| ((p.re + margin).max(0.0) / margin).powi(2)).sum();
         let recovery = LinearRecovery::new(&self.state_space, &gains, self.config.rate_hz, Hold::Linear).ok()?;
         let mut recovered = Vec::new();
-        recovery.recover_into(&self.accelerations, self.model.outputs(), &mut recovered).ok()?;
+        recovery.recover_into(&self.accelerations, sensors, &mut recovered).ok()?;
         let time = recovered.iter().zip(&self.road).map(|(u, w)| (u - w).powi(2)).sum::<f64>() / self.road_power;
         let one = Complex::new(1.0, 0.0);
         let flatness = self
@@ -159,7 +185,7 @@ impl<'a> Penalty<'a> {
             .iter()
             .map(|&f| {
                 let t = system.overall_response(&self.state_space, f);
-                (0..self.model.roads()).map(|i| (t[(i, i)] - one).norm_sqr()).sum::<f64>() / self.model.roads() as f64
+                (0..roads).map(|i| (t[(i, i)] - one).norm_sqr()).sum::<f64>() / roads as f64
             })
             .sum::<f64>()
             / self.frequencies.len() as f64;
@@ -204,19 +230,26 @@ fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
 /// # Errors
 /// Invalid settings; no stable gains found.
 pub fn tune(model: &VehicleModel, road: &[f64], method: Method, config: &TuneConfig) -> Result<TuneResult, LinearError> {
-    let penalty = Penalty::new(model, road, config)?;
+    tune_penalty(&Penalty::new(model, road, config)?, method, config)
+}
+
+/// Minimises a prepared penalty (see [`Penalty::with_accelerations`]).
+///
+/// # Errors
+/// No stable gains found; optimiser failure.
+pub fn tune_penalty(penalty: &Penalty, method: Method, config: &TuneConfig) -> Result<TuneResult, LinearError> {
     let best: Vec<f64> = match method {
         Method::NelderMead => {
             let y0 = config.start_h_per_s.map(f64::ln);
             let simplex = vec![y0.to_vec(), vec![y0[0] + 0.5, y0[1]], vec![y0[0], y0[1] + 0.5]];
             let solver = NelderMead::new(simplex).with_sd_tolerance(1e-10).map_err(|e| LinearError::Optimisation(e.to_string()))?;
-            let result = Executor::new(Problem(&penalty), solver)
+            let result = Executor::new(Problem(penalty), solver)
                 .configure(|s| s.max_iters(config.max_iterations))
                 .run()
                 .map_err(|e| LinearError::Optimisation(e.to_string()))?;
             result.state().best_param.clone().ok_or_else(|| LinearError::Optimisation("no parameter found".into()))?
         }
-        Method::Genetic => genetic(&penalty, config),
+        Method::Genetic => genetic(penalty, config),
     };
     let [lo, hi] = config.bounds_h_per_s.map(f64::ln);
     let h = [best[0].clamp(lo, hi).exp(), best[1].clamp(lo, hi).exp()];

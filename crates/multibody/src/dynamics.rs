@@ -1,4 +1,5 @@
-//! Forward dynamics over a road with diffsol (the only module that names diffsol's types).
+//! The equations of motion as a first-order system for an integrator (`roadrec-coupling` runs
+//! them with diffsol): state layout, derivative, sensor accelerations, energy, constraint drift.
 //!
 //! Formulation: state `y = [p (3 per group), quaternion (4 per group), twist (6 per group)]`,
 //! `p' = v`, `q' = 1/2 [0, omega] q` (world-frame angular velocity), and the accelerations from
@@ -9,367 +10,434 @@
 //! [ J  0   ] [ lambda ] = [ -Jdot v - 2 alpha J v - alpha^2 Phi           ]
 //! ```
 //!
-//! `Jdot v` by central differences of `J v` along the motion (step 1e-6 s), `alpha`
-//! ([`SolverConfig::baumgarte_per_s`]) keeps the position and velocity drift of the constraints
-//! bounded; the drift is reported. Quaternions are normalised when read. The road is linear
-//! between its samples (the hold of `docs/conventions.md`); the integrator stops at every sample
-//! time (`set_stop_time`), where the outputs are taken, so each kink of the road input is a step
-//! boundary. The Jacobian-vector product diffsol needs is a forward difference of the right-hand
-//! side.
+//! solved through the Schur complement of the block-diagonal mass matrix: `M^-1` per group is
+//! `[I/m, R I^-1 R^T]` (no inversion at run time), `S = J M^-1 J^T` is factorised by an in-place
+//! Cholesky (SVD fallback for redundant rows), `a = M^-1 (f - J^T lambda)`. `Jdot v` is a central
+//! difference of `J v` along the motion (step 1e-6 s). `alpha` ([`Dynamics::baumgarte_per_s`])
+//! keeps the position and velocity drift of the constraints bounded. Quaternions are normalised
+//! when read. Every buffer lives in a workspace allocated once: an evaluation allocates nothing.
 
 use crate::forces::{Inputs, applied_into};
 use crate::mechanism::{Configuration, Mechanism};
-use diffsol::{NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
-use nalgebra::{DMatrix, DVector, Quaternion, UnitQuaternion, Vector3};
+use crate::statics::SolveError;
+use nalgebra::{DMatrix, DVector, Matrix3, Quaternion, UnitQuaternion, Vector3};
+use std::cell::RefCell;
 
-/// Integration method.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Method {
-    /// Variable-order BDF.
-    Bdf,
-    /// ESDIRK3(4).
-    Esdirk34,
-    /// TR-BDF2.
-    TrBdf2,
+/// Baumgarte rate used unless set otherwise, 1/s: constraint violations decay like `t e^{-60 t}`.
+pub const DEFAULT_BAUMGARTE_PER_S: f64 = 60.0;
+
+/// Step along the motion for `Jdot v`, s.
+const JDOT_STEP_S: f64 = 1e-6;
+
+struct Work {
+    c: Configuration,
+    plus: Configuration,
+    minus: Configuration,
+    forces: Vec<f64>,
+    j: DMatrix<f64>,
+    j_shift: DMatrix<f64>,
+    /// `M^-1 J^T`, 6 moving x rows.
+    w: DMatrix<f64>,
+    s: DMatrix<f64>,
+    rhs: DVector<f64>,
+    jv: DVector<f64>,
+    velocity: DVector<f64>,
+    acc: DVector<f64>,
+    /// Rotated inverse inertias, world frame, per moving group.
+    inertia_inv: Vec<Matrix3<f64>>,
+    inertia: Vec<Matrix3<f64>>,
 }
 
-/// Integrator settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SolverConfig {
-    /// (default: BDF) method.
-    pub method: Method,
-    /// (default: 1e-6) relative tolerance of diffsol's weighted RMS error norm.
-    pub rtol: f64,
-    /// (default: 1e-6: 1 um, 1 urad, 1 um/s, 1 urad/s) absolute tolerance, every state.
-    pub atol: f64,
-    /// (default: 60 1/s) Baumgarte rate: constraint violations decay like `t e^{-alpha t}`.
+/// The equations of motion of a mechanism with a workspace; see the module documentation.
+pub struct Dynamics<'a> {
+    /// The mechanism.
+    pub mechanism: &'a Mechanism,
+    /// Baumgarte rate, 1/s.
     pub baumgarte_per_s: f64,
-    /// (default: 10_000_000) step budget.
-    pub max_steps: usize,
-    /// (default: true) stop the integrator at every road sample (each kink of the linearly
-    /// held road is then a step boundary); false: step freely and interpolate the outputs.
-    pub stop_at_samples: bool,
+    inverse_inertia_body: Vec<Matrix3<f64>>,
+    work: RefCell<Work>,
+    /// Sensors reported as accelerations, indices into `mechanism.sensors`.
+    sensors: Vec<usize>,
 }
 
-impl Default for SolverConfig {
-    fn default() -> Self {
-        SolverConfig { method: Method::Bdf, rtol: 1e-6, atol: 1e-6, baumgarte_per_s: 60.0, max_steps: 10_000_000, stop_at_samples: true }
-    }
-}
-
-/// Why a simulation failed.
-#[derive(Debug, thiserror::Error)]
+/// Why a mechanism cannot be run as dynamics.
+#[derive(Debug, thiserror::Error, PartialEq)]
 pub enum DynamicsError {
-    /// The integrator failed.
-    #[error("integration failed at t = {time_s:.6} s: {reason}")]
-    Integrator {
-        /// Simulation time reached, s.
-        time_s: f64,
-        /// diffsol's message.
-        reason: String,
-    },
     /// The static start could not be found.
     #[error(transparent)]
-    Statics(#[from] crate::statics::SolveError),
+    Statics(#[from] SolveError),
+    /// A group with a singular inertia.
+    #[error("group of link '{0}' has a singular inertia tensor: it cannot move freely")]
+    SingularInertia(String),
+    /// A sensor that the model does not have.
+    #[error("model '{model}' has no sensor '{sensor}': add <roadrec:sensor name=\"{sensor}\" .../> (it has: {known})")]
+    MissingSensor {
+        /// Model.
+        model: String,
+        /// Sensor asked for.
+        sensor: String,
+        /// Sensors present.
+        known: String,
+    },
 }
 
-/// Integrator statistics.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Statistics {
-    /// Accepted steps.
-    pub number_of_steps: usize,
-    /// Rejected steps (error test).
-    pub number_of_error_test_failures: usize,
-    /// Newton iterations.
-    pub number_of_nonlinear_solver_iterations: usize,
-    /// Jacobian / LU setups.
-    pub number_of_linear_solver_setups: usize,
-    /// Right-hand-side evaluations (including those for Jacobians).
-    pub number_of_rhs_evaluations: usize,
-}
+impl<'a> Dynamics<'a> {
+    /// The dynamics of `m`, reporting every sensor in file order.
+    ///
+    /// # Errors
+    /// A moving group with a singular inertia.
+    pub fn new(m: &'a Mechanism) -> Result<Self, DynamicsError> {
+        Self::with_sensors(m, &m.sensors.iter().map(|(s, _)| s.as_str()).collect::<Vec<_>>())
+    }
 
-/// A simulation's outputs at the road's sample times.
-#[derive(Debug, Clone)]
-pub struct Recording {
-    /// Time, s.
-    pub time_s: Vec<f64>,
-    /// Sensor names.
-    pub sensor_names: Vec<String>,
-    /// Vertical kinematic accelerations per sensor, m/s^2 (row-major samples x sensors).
-    pub accelerations_mps2: Vec<f64>,
-    /// Vertical position per sensor, m (row-major).
-    pub heights_m: Vec<f64>,
-    /// Total mechanical energy at each sample, J ([`crate::forces::energy`]).
-    pub energy_j: Vec<f64>,
-    /// Largest constraint violation seen, m or rad.
-    pub max_constraint_residual: f64,
-    /// Integrator statistics.
-    pub statistics: Statistics,
-}
-
-struct Model<'a> {
-    /// The last right-hand side evaluated for the Jacobian-vector product: diffsol asks for
-    /// `J v` column by column at one `(y, t)`, so `f(y)` is computed once per Jacobian.
-    cache: std::cell::RefCell<(Vec<f64>, f64, Vec<f64>)>,
-    m: &'a Mechanism,
-    road: &'a [f64],
-    rate_hz: f64,
-    alpha: f64,
-    evaluations: std::cell::Cell<usize>,
-}
-
-fn configuration(m: &Mechanism, y: &[f64]) -> Configuration {
-    let n = m.moving();
-    Configuration {
-        position_m: (0..n).map(|i| Vector3::new(y[3 * i], y[3 * i + 1], y[3 * i + 2])).collect(),
-        rotation: (0..n)
-            .map(|i| {
-                UnitQuaternion::from_quaternion(Quaternion::new(
-                    y[3 * n + 4 * i],
-                    y[3 * n + 4 * i + 1],
-                    y[3 * n + 4 * i + 2],
-                    y[3 * n + 4 * i + 3],
-                ))
+    /// The dynamics of `m`, reporting the named sensors in the order given.
+    ///
+    /// # Errors
+    /// A sensor the model does not have; a singular inertia.
+    pub fn with_sensors(m: &'a Mechanism, names: &[&str]) -> Result<Self, DynamicsError> {
+        let sensors = names
+            .iter()
+            .map(|name| {
+                m.sensors.iter().position(|(s, _)| s == name).ok_or_else(|| DynamicsError::MissingSensor {
+                    model: m.name.clone(),
+                    sensor: name.to_string(),
+                    known: m.sensors.iter().map(|(s, _)| s.as_str()).collect::<Vec<_>>().join(", "),
+                })
             })
-            .collect(),
+            .collect::<Result<Vec<_>, _>>()?;
+        let n = m.moving();
+        let rows = m.rows.len();
+        let mut inverse_inertia_body = Vec::with_capacity(n);
+        for g in &m.groups[1..] {
+            let inverse = g.inertia_kg_m2.try_inverse().ok_or_else(|| DynamicsError::SingularInertia(g.links[0].clone()))?;
+            inverse_inertia_body.push(inverse);
+        }
+        let design = m.design();
+        let work = Work {
+            c: design.clone(),
+            plus: design.clone(),
+            minus: design,
+            forces: vec![0.0; 6 * n],
+            j: DMatrix::zeros(rows, 6 * n),
+            j_shift: DMatrix::zeros(rows, 6 * n),
+            w: DMatrix::zeros(6 * n, rows),
+            s: DMatrix::zeros(rows, rows),
+            rhs: DVector::zeros(rows),
+            jv: DVector::zeros(rows),
+            velocity: DVector::zeros(6 * n),
+            acc: DVector::zeros(6 * n),
+            inertia_inv: vec![Matrix3::zeros(); n],
+            inertia: vec![Matrix3::zeros(); n],
+        };
+        Ok(Dynamics { mechanism: m, baumgarte_per_s: DEFAULT_BAUMGARTE_PER_S, inverse_inertia_body, work: RefCell::new(work), sensors })
+    }
+
+    /// State size: 13 per moving group.
+    pub fn states(&self) -> usize {
+        13 * self.mechanism.moving()
+    }
+
+    /// Names of the reported sensors.
+    pub fn sensor_names(&self) -> Vec<String> {
+        self.sensors.iter().map(|&k| self.mechanism.sensors[k].0.clone()).collect()
+    }
+
+    /// Names of the states, unit-suffixed (`group0_x_m`, `group0_qw`, `group0_vx_mps`, ...):
+    /// groups are named by their first link.
+    pub fn state_names(&self) -> Vec<String> {
+        let groups = &self.mechanism.groups[1..];
+        let mut names = Vec::with_capacity(self.states());
+        for g in groups {
+            names.extend(["x_m", "y_m", "z_m"].iter().map(|s| format!("{}_{s}", g.links[0])));
+        }
+        for g in groups {
+            names.extend(["qw", "qx", "qy", "qz"].iter().map(|s| format!("{}_{s}", g.links[0])));
+        }
+        for g in groups {
+            names.extend(
+                ["vx_mps", "vy_mps", "vz_mps", "wx_rad_per_s", "wy_rad_per_s", "wz_rad_per_s"]
+                    .iter()
+                    .map(|s| format!("{}_{s}", g.links[0])),
+            );
+        }
+        names
+    }
+
+    /// The state at static equilibrium with the road at `road_m` (at rest).
+    ///
+    /// # Errors
+    /// The static solve fails.
+    pub fn equilibrium_state(&self, road_m: f64) -> Result<Vec<f64>, DynamicsError> {
+        let start = crate::statics::equilibrium(self.mechanism, road_m)?;
+        let n = self.mechanism.moving();
+        let mut y = vec![0.0; self.states()];
+        for i in 0..n {
+            let p = start.configuration.position_m[i];
+            let q = start.configuration.rotation[i].quaternion();
+            y[3 * i..3 * i + 3].copy_from_slice(&[p.x, p.y, p.z]);
+            y[3 * n + 4 * i..3 * n + 4 * i + 4].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+        }
+        Ok(y)
+    }
+
+    fn read(&self, y: &[f64], c: &mut Configuration) {
+        let n = self.mechanism.moving();
+        for i in 0..n {
+            c.position_m[i] = Vector3::new(y[3 * i], y[3 * i + 1], y[3 * i + 2]);
+            let o = 3 * n + 4 * i;
+            c.rotation[i] = UnitQuaternion::from_quaternion(Quaternion::new(y[o], y[o + 1], y[o + 2], y[o + 3]));
+        }
+    }
+
+    /// Evaluates the derivative `dy` of state `y` with the road at `road_m`, the vertical
+    /// kinematic accelerations of the reported sensors (`sensor_acc_mps2`, m/s^2, gravity
+    /// removed) and returns the largest constraint violation (m or rad).
+    pub fn derivative(&self, y: &[f64], road_m: f64, dy: &mut [f64], sensor_acc_mps2: &mut [f64]) -> f64 {
+        let m = self.mechanism;
+        let n = m.moving();
+        let rows = m.rows.len();
+        let mut guard = self.work.borrow_mut();
+        let w = &mut *guard;
+        self.read(y, &mut w.c);
+        let v = &y[7 * n..13 * n];
+        w.velocity.as_mut_slice().copy_from_slice(v);
+        applied_into(m, &w.c, v, &Inputs { road_m, gravity: true, tire: true }, &mut w.forces);
+        for i in 0..n {
+            let r = w.c.rotation[i].to_rotation_matrix();
+            let r = r.matrix();
+            w.inertia[i] = r * m.groups[i + 1].inertia_kg_m2 * r.transpose();
+            w.inertia_inv[i] = r * self.inverse_inertia_body[i] * r.transpose();
+            let omega = Vector3::new(v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
+            let gyro = omega.cross(&(w.inertia[i] * omega));
+            for k in 0..3 {
+                w.forces[6 * i + 3 + k] -= gyro[k];
+            }
+        }
+        let mut residual = 0.0f64;
+        if rows > 0 {
+            w.j.fill(0.0);
+            for (k, (row, _)) in m.rows.iter().enumerate() {
+                row.gradient_into(&w.c, &mut w.j, k);
+                let value = row.value(&w.c);
+                residual = residual.max(value.abs());
+                w.rhs[k] = -self.baumgarte_per_s * self.baumgarte_per_s * value;
+            }
+            // Jdot v by central differences along the motion
+            perturb_into(&w.c, v, JDOT_STEP_S, &mut w.plus);
+            perturb_into(&w.c, v, -JDOT_STEP_S, &mut w.minus);
+            w.j_shift.fill(0.0);
+            for (k, (row, _)) in m.rows.iter().enumerate() {
+                row.gradient_into(&w.plus, &mut w.j_shift, k);
+            }
+            w.jv.gemv(-1.0 / (2.0 * JDOT_STEP_S), &w.j_shift, &w.velocity, 0.0);
+            w.j_shift.fill(0.0);
+            for (k, (row, _)) in m.rows.iter().enumerate() {
+                row.gradient_into(&w.minus, &mut w.j_shift, k);
+            }
+            w.jv.gemv(1.0 / (2.0 * JDOT_STEP_S), &w.j_shift, &w.velocity, 1.0);
+            w.rhs += &w.jv;
+            w.rhs.gemv(-2.0 * self.baumgarte_per_s, &w.j, &w.velocity, 1.0);
+            // W = M^-1 J^T by blocks
+            for i in 0..n {
+                let mass_inv = 1.0 / m.groups[i + 1].mass_kg;
+                for k in 0..rows {
+                    let t = Vector3::new(w.j[(k, 6 * i)], w.j[(k, 6 * i + 1)], w.j[(k, 6 * i + 2)]);
+                    let rr = w.inertia_inv[i] * Vector3::new(w.j[(k, 6 * i + 3)], w.j[(k, 6 * i + 4)], w.j[(k, 6 * i + 5)]);
+                    for a in 0..3 {
+                        w.w[(6 * i + a, k)] = t[a] * mass_inv;
+                        w.w[(6 * i + 3 + a, k)] = rr[a];
+                    }
+                }
+            }
+        }
+        // a0 = M^-1 f
+        for i in 0..n {
+            let mass_inv = 1.0 / m.groups[i + 1].mass_kg;
+            let torque = Vector3::new(w.forces[6 * i + 3], w.forces[6 * i + 4], w.forces[6 * i + 5]);
+            let alpha = w.inertia_inv[i] * torque;
+            for a in 0..3 {
+                w.acc[6 * i + a] = w.forces[6 * i + a] * mass_inv;
+                w.acc[6 * i + 3 + a] = alpha[a];
+            }
+        }
+        if rows > 0 {
+            w.s.gemm(1.0, &w.j, &w.w, 0.0);
+            // b = J a0 - rhs  ->  lambda = S^-1 b
+            let mut b = std::mem::replace(&mut w.rhs, DVector::zeros(0));
+            b.gemv(1.0, &w.j, &w.acc, -1.0);
+            if !cholesky_solve_in_place(&mut w.s, &mut b) {
+                // redundant constraint rows: least squares (rare; allocates)
+                let s = &w.j * &w.w;
+                b = s.svd(true, true).solve(&b, 1e-12).unwrap_or_else(|_| DVector::from_element(rows, f64::NAN));
+            }
+            w.acc.gemv(-1.0, &w.w, &b, 1.0);
+            w.rhs = b;
+        }
+        for i in 0..n {
+            dy[3 * i..3 * i + 3].copy_from_slice(&v[6 * i..6 * i + 3]);
+            let q = w.c.rotation[i].quaternion();
+            let omega = Quaternion::new(0.0, v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
+            let dq = (omega * q) * 0.5;
+            dy[3 * n + 4 * i..3 * n + 4 * i + 4].copy_from_slice(&[dq.w, dq.i, dq.j, dq.k]);
+        }
+        dy[7 * n..13 * n].copy_from_slice(w.acc.as_slice());
+        for (out, &s) in sensor_acc_mps2.iter_mut().zip(&self.sensors) {
+            let a = &m.sensors[s].1;
+            *out = if a.group == 0 {
+                0.0
+            } else {
+                let i = a.group - 1;
+                let arm = w.c.rotation[i] * a.offset_m;
+                let omega = Vector3::new(v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
+                let alpha = Vector3::new(w.acc[6 * i + 3], w.acc[6 * i + 4], w.acc[6 * i + 5]);
+                let lin = Vector3::new(w.acc[6 * i], w.acc[6 * i + 1], w.acc[6 * i + 2]);
+                (lin + alpha.cross(&arm) + omega.cross(&omega.cross(&arm))).z
+            };
+        }
+        residual
+    }
+
+    /// Vertical positions of the reported sensors at state `y`, m.
+    pub fn sensor_heights(&self, y: &[f64], out: &mut [f64]) {
+        let mut w = self.work.borrow_mut();
+        self.read(y, &mut w.c);
+        for (o, &s) in out.iter_mut().zip(&self.sensors) {
+            *o = self.mechanism.point(&w.c, &self.mechanism.sensors[s].1).z;
+        }
+    }
+
+    /// Total mechanical energy at state `y` with the road at `road_m`, J
+    /// ([`crate::forces::energy`]).
+    pub fn energy(&self, y: &[f64], road_m: f64) -> f64 {
+        let n = self.mechanism.moving();
+        let mut w = self.work.borrow_mut();
+        self.read(y, &mut w.c);
+        crate::forces::energy(self.mechanism, &w.c, &y[7 * n..13 * n], road_m)
+    }
+
+    /// Which states are quaternion components (scale 1, not m): for absolute tolerances.
+    pub fn is_rotation_state(&self, k: usize) -> bool {
+        let n = self.mechanism.moving();
+        (3 * n..7 * n).contains(&k)
     }
 }
 
-impl Model<'_> {
-    fn road_at(&self, t: f64) -> f64 {
-        roadrec_road_sample(self.road, self.rate_hz, t)
+/// `out = c` moved by the twist `v` for `dt` (positions and rotations).
+fn perturb_into(c: &Configuration, v: &[f64], dt: f64, out: &mut Configuration) {
+    for i in 0..c.position_m.len() {
+        let d = &v[6 * i..6 * i + 6];
+        out.position_m[i] = c.position_m[i] + Vector3::new(d[0], d[1], d[2]) * dt;
+        out.rotation[i] = UnitQuaternion::from_scaled_axis(Vector3::new(d[3], d[4], d[5]) * dt) * c.rotation[i];
+    }
+}
+
+/// Solves `S x = b` in place for a symmetric positive definite `S` (overwritten by its Cholesky
+/// factor); false when `S` is not positive definite (within `1e-14` of its diagonal).
+fn cholesky_solve_in_place(s: &mut DMatrix<f64>, b: &mut DVector<f64>) -> bool {
+    let n = s.nrows();
+    let scale = (0..n).map(|i| s[(i, i)].abs()).fold(0.0, f64::max);
+    for j in 0..n {
+        let mut d = s[(j, j)];
+        for k in 0..j {
+            d -= s[(j, k)] * s[(j, k)];
+        }
+        if d <= 1e-14 * scale || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        s[(j, j)] = d;
+        for i in j + 1..n {
+            let mut x = s[(i, j)];
+            for k in 0..j {
+                x -= s[(i, k)] * s[(j, k)];
+            }
+            s[(i, j)] = x / d;
+        }
+    }
+    for i in 0..n {
+        let mut x = b[i];
+        for k in 0..i {
+            x -= s[(i, k)] * b[k];
+        }
+        b[i] = x / s[(i, i)];
+    }
+    for i in (0..n).rev() {
+        let mut x = b[i];
+        for k in i + 1..n {
+            x -= s[(k, i)] * b[k];
+        }
+        b[i] = x / s[(i, i)];
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cholesky_solves_and_refuses_indefinite() {
+        let a = DMatrix::from_row_slice(3, 3, &[4.0, 2.0, 0.4, 2.0, 5.0, 1.0, 0.4, 1.0, 3.0]);
+        let x = DVector::from_vec(vec![1.0, -2.0, 0.5]);
+        let mut b = &a * &x;
+        let mut s = a.clone();
+        assert!(cholesky_solve_in_place(&mut s, &mut b));
+        assert!((b - x).amax() < 1e-14);
+        let mut singular = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
+        assert!(!cholesky_solve_in_place(&mut singular, &mut DVector::from_vec(vec![1.0, 2.0])));
     }
 
-    /// Accelerations (twist rates) at state `y`, time `t`.
-    fn accelerations(&self, y: &[f64], t: f64) -> (Configuration, Vec<f64>, DVector<f64>, f64) {
-        self.evaluations.set(self.evaluations.get() + 1);
-        let m = self.m;
+    /// The derivative agrees with a direct dense solve of the index-1 saddle-point system.
+    #[test]
+    fn derivative_matches_dense_saddle_point_solve() {
+        let m = Mechanism::assemble(&crate::parse(crate::models::MACPHERSON, "m").unwrap()).unwrap();
+        let d = Dynamics::new(&m).unwrap();
+        let mut y = d.equilibrium_state(0.01).unwrap();
         let n = m.moving();
-        let c = configuration(m, y);
-        let v: Vec<f64> = y[7 * n..13 * n].to_vec();
+        for (k, v) in y[7 * n..].iter_mut().enumerate() {
+            *v = 0.01 * ((k as f64) * 0.7).sin();
+        }
+        let mut dy = vec![0.0; d.states()];
+        let mut acc = vec![0.0; 2];
+        d.derivative(&y, 0.0, &mut dy, &mut acc);
+        // dense reference
+        let mut c = m.design();
+        d.read(&y, &mut c);
+        let v = &y[7 * n..];
         let mut f = Vec::new();
-        applied_into(m, &c, &v, &Inputs { road_m: self.road_at(t), gravity: true, tire: true }, &mut f);
+        applied_into(&m, &c, v, &Inputs { road_m: 0.0, gravity: true, tire: true }, &mut f);
         let mass = m.mass_matrix(&c);
         for i in 0..n {
-            let w = Vector3::new(v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
+            let omega = Vector3::new(v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
             let inertia = mass.fixed_view::<3, 3>(6 * i + 3, 6 * i + 3).into_owned();
-            let gyro = w.cross(&(inertia * w));
+            let g = omega.cross(&(inertia * omega));
             for k in 0..3 {
-                f[6 * i + 3 + k] -= gyro[k];
+                f[6 * i + 3 + k] -= g[k];
             }
         }
         let j = m.constraint_jacobian(&c);
         let rows = j.nrows();
-        let vv = DVector::from_column_slice(&v);
-        let jv = &j * &vv;
+        let vv = DVector::from_column_slice(v);
         let h = 1e-6;
-        let scaled: Vec<f64> = v.iter().map(|x| x * h).collect();
-        let minus: Vec<f64> = v.iter().map(|x| -x * h).collect();
-        let jdot_v = (m.constraint_jacobian(&c.perturbed(&scaled)) * &vv - m.constraint_jacobian(&c.perturbed(&minus)) * &vv) / (2.0 * h);
+        let mut cp = c.clone();
+        let mut cm = c.clone();
+        perturb_into(&c, v, h, &mut cp);
+        perturb_into(&c, v, -h, &mut cm);
+        let jdot_v = (m.constraint_jacobian(&cp) * &vv - m.constraint_jacobian(&cm) * &vv) / (2.0 * h);
         let phi = DVector::from_vec(m.constraint_values(&c));
-        let residual = phi.amax();
-        // Schur complement of the block-diagonal mass matrix: S = J M^-1 J^T (rows x rows),
-        // lambda = S^-1 (J M^-1 f - c), a = M^-1 (f - J^T lambda); a 46x46 LU becomes 6x6 block
-        // inverses and a 22x22 Cholesky for the MacPherson corner
-        let alpha = self.alpha;
-        let c_rhs = -jdot_v - &jv * (2.0 * alpha) - &phi * (alpha * alpha);
-        let mut m_inv = DMatrix::zeros(6 * n, 6 * n);
-        for i in 0..n {
-            let block = mass.fixed_view::<6, 6>(6 * i, 6 * i).into_owned();
-            let inverse = block.try_inverse().unwrap_or_else(nalgebra::Matrix6::zeros);
-            m_inv.fixed_view_mut::<6, 6>(6 * i, 6 * i).copy_from(&inverse);
-        }
-        let f = DVector::from_vec(f);
-        let m_inv_f = &m_inv * &f;
-        let m_inv_jt = &m_inv * j.transpose();
-        let s = &j * &m_inv_jt;
-        let b = &j * &m_inv_f - c_rhs;
-        let lambda = match s.clone().cholesky() {
-            Some(ch) => ch.solve(&b),
-            None => s.svd(true, true).solve(&b, 1e-12).unwrap_or_else(|_| DVector::from_element(rows, f64::NAN)),
-        };
-        let solution = m_inv_f - m_inv_jt * lambda;
-        (c, v, solution, residual)
-    }
-
-    fn rhs(&self, y: &[f64], t: f64, dy: &mut [f64]) {
-        let n = self.m.moving();
-        let (c, v, acc, _) = self.accelerations(y, t);
-        for i in 0..n {
-            dy[3 * i..3 * i + 3].copy_from_slice(&v[6 * i..6 * i + 3]);
-            let q = c.rotation[i].quaternion();
-            let w = Quaternion::new(0.0, v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
-            let dq = (w * q) * 0.5;
-            dy[3 * n + 4 * i] = dq.w;
-            dy[3 * n + 4 * i + 1] = dq.i;
-            dy[3 * n + 4 * i + 2] = dq.j;
-            dy[3 * n + 4 * i + 3] = dq.k;
-        }
+        let alpha = DEFAULT_BAUMGARTE_PER_S;
+        let mut a = DMatrix::zeros(6 * n + rows, 6 * n + rows);
+        a.view_mut((0, 0), (6 * n, 6 * n)).copy_from(&mass);
+        a.view_mut((0, 6 * n), (6 * n, rows)).copy_from(&j.transpose());
+        a.view_mut((6 * n, 0), (rows, 6 * n)).copy_from(&j);
+        let mut b = DVector::zeros(6 * n + rows);
+        b.rows_mut(0, 6 * n).copy_from(&DVector::from_vec(f));
+        b.rows_mut(6 * n, rows).copy_from(&(-jdot_v - &j * &vv * (2.0 * alpha) - phi * (alpha * alpha)));
+        let x = a.lu().solve(&b).unwrap();
+        let scale = x.rows(0, 6 * n).amax();
         for k in 0..6 * n {
-            dy[7 * n + k] = acc[k];
+            // both solve the same well-conditioned system: agreement to ~1e-10 of the largest
+            assert!((dy[7 * n + k] - x[k]).abs() <= 1e-9 * scale, "acceleration {k}: {} vs {}", dy[7 * n + k], x[k]);
         }
     }
-}
-
-/// The road height at `t` with the linear hold, clamped at the ends.
-fn roadrec_road_sample(road: &[f64], rate_hz: f64, t: f64) -> f64 {
-    let x = t * rate_hz;
-    if x <= 0.0 {
-        return road.first().copied().unwrap_or(0.0);
-    }
-    let k = (x + 1e-9).floor() as usize;
-    if k + 1 >= road.len() {
-        return road.last().copied().unwrap_or(0.0);
-    }
-    let fraction = (x - k as f64).max(0.0);
-    road[k] + fraction * (road[k + 1] - road[k])
-}
-
-/// Simulates `m` from static equilibrium (road at its first sample) over `road` sampled at
-/// `rate_hz`, recording the sensors at every sample.
-///
-/// # Errors
-/// The static start fails; the integrator fails (with the time reached).
-pub fn simulate(m: &Mechanism, road: &[f64], rate_hz: f64, config: &SolverConfig) -> Result<Recording, DynamicsError> {
-    let start = crate::statics::equilibrium(m, road.first().copied().unwrap_or(0.0))?;
-    let n = m.moving();
-    let states = 13 * n;
-    let mut y0 = vec![0.0; states];
-    for i in 0..n {
-        let p = start.configuration.position_m[i];
-        let q = start.configuration.rotation[i].quaternion();
-        y0[3 * i..3 * i + 3].copy_from_slice(&[p.x, p.y, p.z]);
-        y0[3 * n + 4 * i..3 * n + 4 * i + 4].copy_from_slice(&[q.w, q.i, q.j, q.k]);
-    }
-    let model = Model {
-        cache: std::cell::RefCell::new((Vec::new(), f64::NAN, Vec::new())),
-        m,
-        road,
-        rate_hz,
-        alpha: config.baumgarte_per_s,
-        evaluations: std::cell::Cell::new(0),
-    };
-    let y_init = y0.clone();
-    let problem = OdeBuilder::<NalgebraMat<f64>>::new()
-        .rtol(config.rtol)
-        .atol(vec![config.atol; states])
-        .rhs_implicit(
-            |y, _p, t, dy| model.rhs(y, t, dy),
-            |y, _p, t, v, jv| {
-                // forward difference of the right-hand side along v
-                let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-                if norm == 0.0 {
-                    jv.iter_mut().for_each(|x| *x = 0.0);
-                    return;
-                }
-                let y_norm = y.iter().map(|x| x * x).sum::<f64>().sqrt();
-                let eps = 1e-7 * (1.0 + y_norm) / norm;
-                let shifted: Vec<f64> = y.iter().zip(v).map(|(a, b)| a + eps * b).collect();
-                let mut cache = model.cache.borrow_mut();
-                if cache.1 != t || cache.0.as_slice() != y {
-                    let mut f0 = vec![0.0; y.len()];
-                    model.rhs(y, t, &mut f0);
-                    *cache = (y.to_vec(), t, f0);
-                }
-                let mut f1 = vec![0.0; y.len()];
-                model.rhs(&shifted, t, &mut f1);
-                for k in 0..y.len() {
-                    jv[k] = (f1[k] - cache.2[k]) / eps;
-                }
-            },
-        )
-        .init(move |_p, _t, y| y.copy_from_slice(&y_init), states)
-        .build()
-        .map_err(|e| DynamicsError::Integrator { time_s: 0.0, reason: e.to_string() })?;
-    let samples = road.len();
-    let mut recording = Recording {
-        time_s: Vec::with_capacity(samples),
-        sensor_names: m.sensors.iter().map(|(s, _)| s.clone()).collect(),
-        accelerations_mps2: Vec::with_capacity(samples * m.sensors.len()),
-        heights_m: Vec::with_capacity(samples * m.sensors.len()),
-        energy_j: Vec::with_capacity(samples),
-        max_constraint_residual: 0.0,
-        statistics: Statistics::default(),
-    };
-    let record = |t: f64, y: &[f64], recording: &mut Recording| {
-        let (c, v, acc, residual) = model.accelerations(y, t);
-        recording.max_constraint_residual = recording.max_constraint_residual.max(residual);
-        recording.time_s.push(t);
-        recording.energy_j.push(crate::forces::energy(m, &c, &v, model.road_at(t)));
-        for (_, a) in &m.sensors {
-            let point = m.point(&c, a);
-            let (vertical_acc, height) = if a.group == 0 {
-                (0.0, point.z)
-            } else {
-                let i = a.group - 1;
-                let arm = c.rotation[i] * a.offset_m;
-                let w = Vector3::new(v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
-                let alpha = Vector3::new(acc[6 * i + 3], acc[6 * i + 4], acc[6 * i + 5]);
-                let lin = Vector3::new(acc[6 * i], acc[6 * i + 1], acc[6 * i + 2]);
-                ((lin + alpha.cross(&arm) + w.cross(&w.cross(&arm))).z, point.z)
-            };
-            recording.accelerations_mps2.push(vertical_acc);
-            recording.heights_m.push(height);
-        }
-    };
-    macro_rules! run {
-        ($solver:expr) => {{
-            let mut solver = $solver.map_err(|e| DynamicsError::Integrator { time_s: 0.0, reason: e.to_string() })?;
-            *solver.config_mut().as_base_mut().maximum_number_timesteps = config.max_steps;
-            record(0.0, &solver.state().y.inner().as_slice().to_vec(), &mut recording);
-            let t_end = (samples - 1) as f64 / rate_hz;
-            if !config.stop_at_samples && samples > 1 {
-                solver.set_stop_time(t_end).map_err(|e| DynamicsError::Integrator { time_s: solver.state().t, reason: e.to_string() })?;
-            }
-            let mut k = 1;
-            while k < samples {
-                let t_stop = k as f64 / rate_hz;
-                if config.stop_at_samples {
-                    solver
-                        .set_stop_time(t_stop)
-                        .map_err(|e| DynamicsError::Integrator { time_s: solver.state().t, reason: e.to_string() })?;
-                }
-                let reached = loop {
-                    if !config.stop_at_samples && solver.state().t >= t_stop {
-                        break false;
-                    }
-                    match solver.step() {
-                        Ok(OdeSolverStopReason::TstopReached) => break true,
-                        Ok(_) => {}
-                        Err(e) => return Err(DynamicsError::Integrator { time_s: solver.state().t, reason: e.to_string() }),
-                    }
-                };
-                // record every sample the last step passed
-                while k < samples && (k as f64 / rate_hz) <= solver.state().t + 1e-12 {
-                    let t = k as f64 / rate_hz;
-                    let y = if reached && (t - solver.state().t).abs() <= 1e-12 {
-                        solver.state().y.inner().as_slice().to_vec()
-                    } else {
-                        solver
-                            .interpolate(t)
-                            .map_err(|e| DynamicsError::Integrator { time_s: t, reason: e.to_string() })?
-                            .inner()
-                            .as_slice()
-                            .to_vec()
-                    };
-                    record(t, &y, &mut recording);
-                    k += 1;
-                }
-            }
-            let s = solver.get_statistics();
-            recording.statistics = Statistics {
-                number_of_steps: s.number_of_steps,
-                number_of_error_test_failures: s.number_of_error_test_failures,
-                number_of_nonlinear_solver_iterations: s.number_of_nonlinear_solver_iterations,
-                number_of_linear_solver_setups: s.number_of_linear_solver_setups,
-                number_of_rhs_evaluations: model.evaluations.get(),
-            };
-        }};
-    }
-    match config.method {
-        Method::Bdf => run!(problem.bdf::<NalgebraLU<f64>>()),
-        Method::Esdirk34 => run!(problem.esdirk34::<NalgebraLU<f64>>()),
-        Method::TrBdf2 => run!(problem.tr_bdf2::<NalgebraLU<f64>>()),
-    }
-    Ok(recording)
 }

@@ -6,8 +6,10 @@
 //! [`Description`]: plain data, exactly what the file says, with the line of every element for
 //! error messages. The format is documented in `models/README.md`.
 //!
-//! Not built yet (issue 3): the `Mechanism` (assembly, equilibrium, kinematics, linearisation,
-//! dynamics with diffsol), the rapier cross-check and parry enveloping.
+//! A [`Mechanism`] is assembled from it (loops closed, fixed joints merged); [`statics`] finds
+//! static equilibrium, prescribed-travel kinematics and the linearisation; [`dynamics`] gives the
+//! equations of motion as a first-order system (integrated by `roadrec-coupling` with diffsol);
+//! [`envelope`] computes a tire-enveloped effective road with parry3d.
 //!
 //! ```
 //! let model = roadrec_multibody::parse(roadrec_multibody::models::DOUBLE_WISHBONE, "double_wishbone.urdf").unwrap();

@@ -8,8 +8,11 @@
 //! (the check is of kinematics, constraints and integration, not of the force laws). Rapier's
 //! fixed-step, soft-constraint solver has no error control: it runs at 1/8192 s.
 
+mod common;
+
 use nalgebra::{UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::*;
+use roadrec_coupling::integrate::SolverConfig;
 use roadrec_multibody::forces::{Inputs, applied_into};
 use roadrec_multibody::{Configuration, JointKind, Mechanism, models, parse};
 
@@ -207,18 +210,10 @@ fn rapier_agrees_on_equilibrium_and_bump_response() {
         let drift = settled.iter().map(|(w, _)| (w - design_wheel).abs()).fold(0.0, f64::max);
         let (m2, mut world2) = build(text);
         let rapier = run(&m2, &mut world2, &road, rate);
-        let ours = roadrec_multibody::dynamics::simulate(
-            &m,
-            &road,
-            rate,
-            &roadrec_multibody::dynamics::SolverConfig { rtol: 1e-8, atol: 1e-9, ..Default::default() },
-        )
-        .unwrap();
-        let sensors = ours.sensor_names.len();
-        let wheel_index = ours.sensor_names.iter().position(|n| n == "wheel").unwrap();
-        let body_index = ours.sensor_names.iter().position(|n| n == "body").unwrap();
+        let ours = common::run_mechanism(&m, &road, rate, &SolverConfig { rtol: 1e-8, atol: 1e-9, ..Default::default() });
+        let (body_index, wheel_index) = (0, 1);
         let compare = |index: usize, pick: &dyn Fn(&(f64, f64)) -> f64| {
-            let a: Vec<f64> = ours.heights_m.iter().skip(index).step_by(sensors).copied().collect();
+            let a: Vec<f64> = ours.heights_m.iter().map(|h| h[index]).collect();
             let b: Vec<f64> = rapier.iter().map(pick).collect();
             let excursion = a.iter().map(|x| (x - a[0]).abs()).fold(0.0, f64::max);
             let rms = (a.iter().zip(&b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len() as f64).sqrt();

@@ -1,6 +1,9 @@
 //! Dynamics against independent references.
 
-use roadrec_multibody::dynamics::{Method, SolverConfig, simulate};
+mod common;
+
+use common::run_mechanism as simulate;
+use roadrec_coupling::integrate::{Method, SolverConfig};
 use roadrec_multibody::{Mechanism, models, parse};
 
 fn bump(samples: usize, rate_hz: f64) -> Vec<f64> {
@@ -25,11 +28,11 @@ fn quarter_car_urdf_matches_linear_quarter_car_response() {
     let m = Mechanism::assemble(&parse(models::QUARTER_CAR, "q").unwrap()).unwrap();
     for method in [Method::Bdf, Method::Esdirk34] {
         let config = SolverConfig { method, rtol: 1e-8, atol: 1e-10, ..Default::default() };
-        let rec = simulate(&m, &road, rate, &config).unwrap();
+        let rec = simulate(&m, &road, rate, &config);
         let ss = roadrec_linear::models::QuarterCarParams::default().model().unwrap().state_space();
         let linear = roadrec_linear::recovery::simulate(&ss, &road, 1, rate, roadrec_signal::Hold::Linear).unwrap();
         for channel in 0..2 {
-            let a: Vec<f64> = rec.accelerations_mps2.iter().skip(channel).step_by(2).copied().collect();
+            let a: Vec<f64> = rec.accelerations_mps2.iter().map(|a| a[channel]).collect();
             let b: Vec<f64> = linear.outputs.iter().skip(channel).step_by(2).copied().collect();
             let rms = |x: &[f64]| (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt();
             let diff: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x - y).collect();
@@ -62,11 +65,10 @@ fn linearised_modes_match_free_decay_fit() {
         let lin = linearise(&m, &Problem::default(), &s).unwrap();
         let linear = roadrec_linear::modal::modes(&lin.state_matrix).unwrap();
         let road: Vec<f64> = (0..(4.0 * rate) as usize).map(|k| if k == 0 { 0.0 } else { 0.001 }).collect();
-        let rec = simulate(&m, &road, rate, &SolverConfig { rtol: 1e-9, atol: 1e-12, ..Default::default() }).unwrap();
+        let rec = simulate(&m, &road, rate, &SolverConfig { rtol: 1e-9, atol: 1e-12, ..Default::default() });
         let skip = (0.05 * rate) as usize;
-        let sensors = rec.sensor_names.len();
         for (mode, channel, samples, rank) in [(0usize, 0usize, 2048usize, 3usize), (1, 1, 200, 5)] {
-            let y: Vec<f64> = rec.heights_m.iter().skip(channel).step_by(sensors).skip(skip).take(samples).copied().collect();
+            let y: Vec<f64> = rec.heights_m.iter().map(|h| h[channel]).skip(skip).take(samples).collect();
             let poles = fit_poles(&y, 1.0 / rate, rank);
             let want = linear[mode].eigenvalue;
             let best = poles.iter().min_by(|a, b| (*a - want).norm().total_cmp(&(*b - want).norm())).copied().unwrap();
@@ -91,7 +93,7 @@ fn energy_is_conserved_without_damping() {
     for text in [models::DOUBLE_WISHBONE, models::MACPHERSON, models::QUARTER_CAR] {
         let m = Mechanism::assemble(&parse(text, "e").unwrap()).unwrap().without_damping();
         let road: Vec<f64> = (0..(2.0 * rate) as usize).map(|k| if k == 0 { 0.0 } else { 0.01 }).collect();
-        let rec = simulate(&m, &road, rate, &SolverConfig { rtol: 1e-9, atol: 1e-12, ..Default::default() }).unwrap();
+        let rec = simulate(&m, &road, rate, &SolverConfig { rtol: 1e-9, atol: 1e-12, ..Default::default() });
         let after = &rec.energy_j[1..];
         let input = (after[0] - rec.energy_j[0]).abs();
         let drift = after.iter().map(|e| (e - after[0]).abs()).fold(0.0, f64::max);

@@ -1,0 +1,497 @@
+//! Simulation, offline recovery and co-simulation as [`System`]s for the one integrator.
+//!
+//! * [`simulate`]: a plant over a road, from static equilibrium.
+//! * [`recover`]: a recovery plant driven by the controller `u' = -G u + H (r - y)` from recorded
+//!   accelerations `r` (the thesis's section 6.2.2 "pre-calculated accelerations").
+//! * [`cosim`]: test plant (driven by the road), recovery plant (driven by `u`) and controller in
+//!   one state vector (thesis Figs. 5.5-5.7): `z = [x_test, x_recovery, u]`.
+//!
+//! Inputs between samples follow the linear hold of `docs/conventions.md` (road heights in
+//! [`simulate`] and [`cosim`], recorded accelerations in [`recover`]), the hold for which the
+//! linear recovery is exact. [`Formulation::HighGainDae`] replaces the controller ODE by its
+//! high-gain limit, the algebraic equation `0 = -G u + H (r - y)` (an index-1 DAE: the wheel
+//! acceleration depends directly on `u` through the tire), with `u` an algebraic state.
+//!
+//! The recovery starts at rest in static equilibrium on `u = 0`: accelerations carry no datum, so
+//! roads are compared relative to their first sample.
+
+use crate::integrate::{Failure, Run, SolverConfig, System, integrate};
+use crate::plant::Plant;
+use crate::{CouplingError, Measurement};
+use roadrec_linear::recovery::{Gains, RecoverySystem};
+use std::cell::RefCell;
+
+/// How the controller enters the integrator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Formulation {
+    /// `u' = -G u + H (r - y)`: an ODE (thesis eq. 4.6).
+    Ode,
+    /// `0 = -G u + H (r - y)`: the high-gain limit, `u` algebraic (index-1 DAE).
+    HighGainDae,
+}
+
+impl Formulation {
+    /// Parses `ode`, `dae`.
+    pub fn parse(text: &str) -> Option<Self> {
+        match text {
+            "ode" => Some(Formulation::Ode),
+            "dae" | "high-gain-dae" => Some(Formulation::HighGainDae),
+            _ => None,
+        }
+    }
+}
+
+/// Linear interpolation of row-major samples (`width` per sample) at `t`, clamped at the ends.
+fn hold_linear(values: &[f64], width: usize, rate_hz: f64, t: f64, out: &mut [f64]) {
+    let samples = values.len() / width;
+    let x = (t * rate_hz).max(0.0);
+    let k = ((x + 1e-9).floor() as usize).min(samples.saturating_sub(1));
+    if k + 1 >= samples {
+        out.copy_from_slice(&values[k * width..(k + 1) * width]);
+        return;
+    }
+    let f = (x - k as f64).clamp(0.0, 1.0);
+    for i in 0..width {
+        let (a, b) = (values[k * width + i], values[(k + 1) * width + i]);
+        out[i] = a + f * (b - a);
+    }
+}
+
+/// The last evaluation of a plant, reused when the same state and input come again (diffsol's
+/// Jacobian columns perturb one state at a time, so the other plant's evaluation repeats).
+struct Memo<'p> {
+    plant: &'p dyn Plant,
+    key: RefCell<Remembered>,
+}
+
+/// Key (state and input), `dx`, accelerations, residual, whether set.
+type Remembered = (Vec<f64>, Vec<f64>, Vec<f64>, f64, bool);
+
+impl<'p> Memo<'p> {
+    fn new(plant: &'p dyn Plant) -> Self {
+        let (n, s) = (plant.states(), plant.sensors());
+        Memo { plant, key: RefCell::new((Vec::with_capacity(n + plant.inputs()), vec![0.0; n], vec![0.0; s], 0.0, false)) }
+    }
+
+    /// `dx` and accelerations into the slices; returns the constraint residual.
+    fn evaluate(&self, x: &[f64], input: &[f64], dx: &mut [f64], acc: &mut [f64]) -> f64 {
+        let mut memo = self.key.borrow_mut();
+        let (key, mdx, macc, residual, valid) = &mut *memo;
+        let same = *valid && key.len() == x.len() + input.len() && key[..x.len()] == *x && key[x.len()..] == *input;
+        if !same {
+            *residual = self.plant.evaluate(x, input, mdx, macc);
+            key.clear();
+            key.extend_from_slice(x);
+            key.extend_from_slice(input);
+            *valid = true;
+        }
+        dx.copy_from_slice(mdx);
+        acc.copy_from_slice(macc);
+        *residual
+    }
+}
+
+/// Checks the gains against a plant's linearisation: `H` must be roads x sensors and every pole
+/// of eq. 4.9 in the open left half plane.
+///
+/// # Errors
+/// [`CouplingError::Gains`] with the offending poles or the shape.
+pub fn check_gains(plant: &dyn Plant, gains: &Gains) -> Result<RecoverySystem, CouplingError> {
+    if gains.h_per_s.nrows() != plant.inputs() || gains.h_per_s.ncols() != plant.sensors() {
+        return Err(CouplingError::Gains(format!(
+            "H is {}x{}, the recovery model '{}' needs {}x{} (roads x sensors)",
+            gains.h_per_s.nrows(),
+            gains.h_per_s.ncols(),
+            plant.name(),
+            plant.inputs(),
+            plant.sensors()
+        )));
+    }
+    if !(gains.g_per_s > 0.0 && gains.g_per_s.is_finite()) {
+        return Err(CouplingError::Gains(format!("G = {} 1/s: it must be positive", gains.g_per_s)));
+    }
+    let system = RecoverySystem::new(&plant.linearised()?, gains).map_err(|e| CouplingError::Gains(e.to_string()))?;
+    system.check_stable().map_err(|e| CouplingError::Gains(format!("{e} (recovery model '{}')", plant.name())))?;
+    Ok(system)
+}
+
+/// A plant over a road.
+struct Driven<'p> {
+    plant: &'p dyn Plant,
+    road: &'p [f64],
+    rate_hz: f64,
+    start: Vec<f64>,
+    scratch: RefCell<(Vec<f64>, Vec<f64>)>,
+}
+
+impl System for Driven<'_> {
+    fn states(&self) -> usize {
+        self.plant.states()
+    }
+    fn initial(&self) -> Vec<f64> {
+        self.start.clone()
+    }
+    fn absolute_tolerances(&self, atol: f64) -> Vec<f64> {
+        self.plant.absolute_tolerances(atol)
+    }
+    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
+        let mut s = self.scratch.borrow_mut();
+        let (input, acc) = &mut *s;
+        hold_linear(self.road, self.plant.inputs(), self.rate_hz, t, input);
+        self.plant.evaluate(y, input, dy, acc);
+    }
+    fn record_width(&self) -> usize {
+        self.plant.sensors() + self.plant.inputs() + 1 + self.plant.states()
+    }
+    fn record(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        let (s, m) = (self.plant.sensors(), self.plant.inputs());
+        let mut dy = vec![0.0; y.len()];
+        let (acc, rest) = out.split_at_mut(s);
+        let (input, rest) = rest.split_at_mut(m);
+        hold_linear(self.road, m, self.rate_hz, t, input);
+        rest[0] = self.plant.evaluate(y, input, &mut dy, acc);
+        rest[1..].copy_from_slice(y);
+    }
+}
+
+/// Layout of [`simulate`]'s records: sensors, road inputs, constraint residual, states.
+pub fn simulation_columns(plant: &dyn Plant) -> Vec<String> {
+    let mut names = plant.sensor_names();
+    names.extend((0..plant.inputs()).map(|i| if plant.inputs() == 1 { "road_m".to_string() } else { format!("road{i}_m") }));
+    names.push("constraint_residual".into());
+    names.extend(plant.state_names());
+    names
+}
+
+/// Drives `plant` from static equilibrium (on the first road sample) over `road` (row-major,
+/// `plant.inputs()` per sample) sampled at `rate_hz`; records per [`simulation_columns`].
+///
+/// # Errors
+/// The static start fails; the integrator fails (with the partial records).
+pub fn simulate(
+    plant: &dyn Plant,
+    road: &[f64],
+    rate_hz: f64,
+    config: &SolverConfig,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Run, CouplingError> {
+    config.check()?;
+    let m = plant.inputs();
+    if road.len() < m || !road.len().is_multiple_of(m) {
+        return Err(CouplingError::Config(format!("{} road values for {m} inputs", road.len())));
+    }
+    let start = plant.equilibrium(&road[..m])?;
+    let system = Driven { plant, road, rate_hz, start, scratch: RefCell::new((vec![0.0; m], vec![0.0; plant.sensors()])) };
+    Ok(integrate(&system, road.len() / m, rate_hz, config, progress)?)
+}
+
+/// A recovery plant and its controller driven by recorded accelerations.
+struct Offline<'p> {
+    plant: &'p dyn Plant,
+    gains: &'p Gains,
+    measured: &'p [f64],
+    rate_hz: f64,
+    formulation: Formulation,
+    start: Vec<f64>,
+    scratch: RefCell<(Vec<f64>, Vec<f64>)>,
+}
+
+/// `du = -G u + H (r - y)`.
+fn controller(gains: &Gains, u: &[f64], r: &[f64], y: &[f64], du: &mut [f64]) {
+    let h = &gains.h_per_s;
+    for i in 0..u.len() {
+        let mut s = -gains.g_per_s * u[i];
+        for j in 0..r.len() {
+            s += h[(i, j)] * (r[j] - y[j]);
+        }
+        du[i] = s;
+    }
+}
+
+impl System for Offline<'_> {
+    fn states(&self) -> usize {
+        self.plant.states() + self.plant.inputs()
+    }
+    fn algebraic(&self) -> Vec<usize> {
+        match self.formulation {
+            Formulation::Ode => Vec::new(),
+            Formulation::HighGainDae => (self.plant.states()..self.states()).collect(),
+        }
+    }
+    fn initial(&self) -> Vec<f64> {
+        self.start.clone()
+    }
+    fn absolute_tolerances(&self, atol: f64) -> Vec<f64> {
+        let mut a = self.plant.absolute_tolerances(atol);
+        a.extend(std::iter::repeat_n(atol, self.plant.inputs()));
+        a
+    }
+    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
+        let n = self.plant.states();
+        let mut s = self.scratch.borrow_mut();
+        let (r, acc) = &mut *s;
+        hold_linear(self.measured, self.plant.sensors(), self.rate_hz, t, r);
+        let (x, u) = y.split_at(n);
+        let (dx, du) = dy.split_at_mut(n);
+        self.plant.evaluate(x, u, dx, acc);
+        controller(self.gains, u, r, acc, du);
+    }
+    fn record_width(&self) -> usize {
+        self.plant.inputs() + self.plant.sensors() + 1
+    }
+    fn record(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        let n = self.plant.states();
+        let m = self.plant.inputs();
+        let (x, u) = y.split_at(n);
+        let mut dx = vec![0.0; n];
+        out[..m].copy_from_slice(u);
+        let (acc, rest) = out[m..].split_at_mut(self.plant.sensors());
+        rest[0] = self.plant.evaluate(x, u, &mut dx, acc);
+        let _ = t;
+    }
+}
+
+/// Layout of [`recover`]'s records: recovered roads, the recovery model's accelerations, its
+/// constraint residual.
+pub fn recovery_columns(plant: &dyn Plant) -> Vec<String> {
+    let mut names: Vec<String> =
+        (0..plant.inputs()).map(|i| if plant.inputs() == 1 { "road_m".to_string() } else { format!("road{i}_m") }).collect();
+    names.extend(plant.sensor_names().iter().map(|s| format!("model_{s}")));
+    names.push("constraint_residual".into());
+    names
+}
+
+/// Recovers the road from recorded accelerations `measured_mps2` (row-major, the plant's
+/// sensors per sample, at `rate_hz`) with a recovery plant and gains (checked for stability
+/// first); records per [`recovery_columns`].
+///
+/// # Errors
+/// Unstable gains, a failed static start, integrator failure (with the partial records).
+pub fn recover(
+    plant: &dyn Plant,
+    gains: &Gains,
+    measured_mps2: &[f64],
+    rate_hz: f64,
+    formulation: Formulation,
+    config: &SolverConfig,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Run, CouplingError> {
+    config.check()?;
+    check_gains(plant, gains)?;
+    let s = plant.sensors();
+    if measured_mps2.len() < 2 * s || !measured_mps2.len().is_multiple_of(s) {
+        return Err(CouplingError::Config(format!(
+            "{} acceleration values for {s} sensors: need at least two samples",
+            measured_mps2.len()
+        )));
+    }
+    let mut start = plant.equilibrium(&vec![0.0; plant.inputs()])?;
+    start.extend(std::iter::repeat_n(0.0, plant.inputs()));
+    let system =
+        Offline { plant, gains, measured: measured_mps2, rate_hz, formulation, start, scratch: RefCell::new((vec![0.0; s], vec![0.0; s])) };
+    Ok(integrate(&system, measured_mps2.len() / s, rate_hz, config, progress)?)
+}
+
+/// Test plant, recovery plant and controller in one state vector.
+struct Coupled<'p> {
+    test: Memo<'p>,
+    recovery: Memo<'p>,
+    gains: &'p Gains,
+    road: &'p [f64],
+    rate_hz: f64,
+    formulation: Formulation,
+    noise: Option<&'p [f64]>,
+    bias: Vec<f64>,
+    start: Vec<f64>,
+    scratch: RefCell<Vec<Vec<f64>>>,
+}
+
+impl Coupled<'_> {
+    fn sizes(&self) -> (usize, usize, usize) {
+        (self.test.plant.states(), self.recovery.plant.states(), self.recovery.plant.inputs())
+    }
+
+    /// Measured accelerations: the test plant's, plus bias and held noise.
+    fn measured(&self, t: f64, r: &mut [f64], noise: &mut [f64]) {
+        if let Some(samples) = self.noise {
+            hold_linear(samples, r.len(), self.rate_hz, t, noise);
+            for (a, b) in r.iter_mut().zip(noise.iter()) {
+                *a += b;
+            }
+        }
+        for (a, b) in r.iter_mut().zip(&self.bias) {
+            *a += b;
+        }
+    }
+
+    /// Evaluates everything; returns the two constraint residuals.
+    fn evaluate(
+        &self,
+        t: f64,
+        y: &[f64],
+        dy: &mut [f64],
+        r: &mut [f64],
+        acc: &mut [f64],
+        road: &mut [f64],
+        noise: &mut [f64],
+    ) -> (f64, f64) {
+        let (nt, nr, _) = self.sizes();
+        hold_linear(self.road, self.test.plant.inputs(), self.rate_hz, t, road);
+        let (xt, rest) = y.split_at(nt);
+        let (xr, u) = rest.split_at(nr);
+        let (dxt, rest) = dy.split_at_mut(nt);
+        let (dxr, du) = rest.split_at_mut(nr);
+        let test_residual = self.test.evaluate(xt, road, dxt, r);
+        self.measured(t, r, noise);
+        let recovery_residual = self.recovery.evaluate(xr, u, dxr, acc);
+        controller(self.gains, u, r, acc, du);
+        (test_residual, recovery_residual)
+    }
+}
+
+impl System for Coupled<'_> {
+    fn states(&self) -> usize {
+        let (nt, nr, m) = self.sizes();
+        nt + nr + m
+    }
+    fn algebraic(&self) -> Vec<usize> {
+        let (nt, nr, m) = self.sizes();
+        match self.formulation {
+            Formulation::Ode => Vec::new(),
+            Formulation::HighGainDae => (nt + nr..nt + nr + m).collect(),
+        }
+    }
+    fn initial(&self) -> Vec<f64> {
+        self.start.clone()
+    }
+    fn absolute_tolerances(&self, atol: f64) -> Vec<f64> {
+        let mut a = self.test.plant.absolute_tolerances(atol);
+        a.extend(self.recovery.plant.absolute_tolerances(atol));
+        a.extend(std::iter::repeat_n(atol, self.recovery.plant.inputs()));
+        a
+    }
+    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
+        let mut s = self.scratch.borrow_mut();
+        let [r, acc, road, noise] = &mut s[..] else { unreachable!("four scratch vectors") };
+        self.evaluate(t, y, dy, r, acc, road, noise);
+    }
+    fn record_width(&self) -> usize {
+        let m = self.recovery.plant.inputs();
+        let s = self.recovery.plant.sensors();
+        2 * m + 2 * s + 2
+    }
+    fn record(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        let m = self.recovery.plant.inputs();
+        let s = self.recovery.plant.sensors();
+        let mut dy = vec![0.0; y.len()];
+        let mut noise = vec![0.0; s];
+        let (road, rest) = out.split_at_mut(m);
+        let (u, rest) = rest.split_at_mut(m);
+        let (r, rest) = rest.split_at_mut(s);
+        let (acc, rest) = rest.split_at_mut(s);
+        let (test_residual, recovery_residual) = self.evaluate(t, y, &mut dy, r, acc, road, &mut noise);
+        let (nt, nr, _) = self.sizes();
+        u.copy_from_slice(&y[nt + nr..]);
+        rest[0] = test_residual;
+        rest[1] = recovery_residual;
+    }
+}
+
+/// Layout of [`cosim`]'s records: true roads, recovered roads, measured (test) accelerations,
+/// recovery-model accelerations, test and recovery constraint residuals.
+pub fn cosim_columns(recovery: &dyn Plant) -> Vec<String> {
+    let m = recovery.inputs();
+    let road = |prefix: &str, i: usize| if m == 1 { format!("road{prefix}_m") } else { format!("road{i}{prefix}_m") };
+    let mut names: Vec<String> = (0..m).map(|i| road("_true", i)).collect();
+    names.extend((0..m).map(|i| road("", i)));
+    names.extend(recovery.sensor_names().iter().map(|s| format!("test_{s}")));
+    names.extend(recovery.sensor_names().iter().map(|s| format!("recovery_{s}")));
+    names.push("test_constraint_residual".into());
+    names.push("recovery_constraint_residual".into());
+    names
+}
+
+/// Co-simulates a test plant driven by `road` (row-major, `test.inputs()` per sample; heights
+/// are taken relative to the first sample, which is what the records hold as true roads) and a recovery plant driven by the controller, in one integrator; records per
+/// [`cosim_columns`]. `measurement` adds accelerometer bias and noise to the test plant's
+/// accelerations.
+///
+/// # Errors
+/// Plants that do not fit (inputs, sensors), unstable gains, a failed static start, integrator
+/// failure (with the partial records).
+pub fn cosim(
+    test: &dyn Plant,
+    recovery: &dyn Plant,
+    gains: &Gains,
+    road: &[f64],
+    rate_hz: f64,
+    formulation: Formulation,
+    measurement: &Measurement,
+    config: &SolverConfig,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Run, CouplingError> {
+    config.check()?;
+    if test.inputs() != recovery.inputs() || test.sensors() != recovery.sensors() {
+        return Err(CouplingError::Config(format!(
+            "test model '{}' has {} road inputs and {} sensors, recovery model '{}' {} and {}: they must match",
+            test.name(),
+            test.inputs(),
+            test.sensors(),
+            recovery.name(),
+            recovery.inputs(),
+            recovery.sensors()
+        )));
+    }
+    check_gains(recovery, gains)?;
+    let m = test.inputs();
+    let s = test.sensors();
+    if road.len() < 2 * m || !road.len().is_multiple_of(m) {
+        return Err(CouplingError::Config(format!("{} road values for {m} inputs: need at least two samples", road.len())));
+    }
+    let samples = road.len() / m;
+    // heights relative to the first sample: the datum accelerations cannot carry
+    let road: Vec<f64> = road.iter().enumerate().map(|(k, h)| h - road[k % m]).collect();
+    let road = road.as_slice();
+    let noise = measurement.noise_samples(samples, s)?;
+    let bias = measurement.bias_for(s)?;
+    let mut start = test.equilibrium(&road[..m])?;
+    start.extend(recovery.equilibrium(&vec![0.0; m])?);
+    start.extend(std::iter::repeat_n(0.0, m));
+    let system = Coupled {
+        test: Memo::new(test),
+        recovery: Memo::new(recovery),
+        gains,
+        road,
+        rate_hz,
+        formulation,
+        noise: noise.as_deref(),
+        bias,
+        start,
+        scratch: RefCell::new(vec![vec![0.0; s], vec![0.0; s], vec![0.0; m], vec![0.0; s]]),
+    };
+    Ok(integrate(&system, samples, rate_hz, config, progress)?)
+}
+
+impl From<Failure> for CouplingError {
+    fn from(f: Failure) -> Self {
+        CouplingError::Integration(f)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn linear_hold_interpolates_and_clamps() {
+        let v = [0.0, 10.0, 1.0, 20.0, 2.0, 40.0];
+        let mut out = [0.0; 2];
+        hold_linear(&v, 2, 2.0, 0.25, &mut out);
+        assert_eq!(out, [0.5, 15.0]);
+        hold_linear(&v, 2, 2.0, 5.0, &mut out);
+        assert_eq!(out, [2.0, 40.0]);
+        hold_linear(&v, 2, 2.0, -1.0, &mut out);
+        assert_eq!(out, [0.0, 10.0]);
+    }
+}

@@ -1,0 +1,270 @@
+//! The `Plant` seam: road input in, sensor accelerations out, as a first-order system.
+//!
+//! Linear models ([`LinearPlant`], thesis eq. 4.4) and multibody mechanisms ([`MechanismPlant`])
+//! implement it; the co-simulation and the offline recovery see only this trait. Sensors are
+//! vertical kinematic accelerations (gravity removed), body first, then wheel, per corner: the
+//! order of the acceleration CSV and of the controller's `H` columns.
+
+use crate::CouplingError;
+use nalgebra::{DMatrix, DVector, Vector3};
+use roadrec_linear::{StateSpace, VehicleModel};
+use roadrec_multibody::Mechanism;
+use roadrec_multibody::dynamics::Dynamics;
+use roadrec_multibody::forces::{Inputs, applied_into};
+use roadrec_multibody::statics::{FD_STEP, Problem, equilibrium, linearise};
+
+/// A vehicle model driven by road heights, observed through accelerometers.
+pub trait Plant {
+    /// Model name.
+    fn name(&self) -> String;
+    /// State size.
+    fn states(&self) -> usize;
+    /// Road inputs (one per wheel).
+    fn inputs(&self) -> usize;
+    /// Sensor column names (`body_acc_mps2`, `wheel_acc_mps2`, ...).
+    fn sensor_names(&self) -> Vec<String>;
+    /// Number of sensors.
+    fn sensors(&self) -> usize {
+        self.sensor_names().len()
+    }
+    /// State names with units.
+    fn state_names(&self) -> Vec<String>;
+    /// The state at rest in static equilibrium on constant road heights `road_m`.
+    ///
+    /// # Errors
+    /// The static solve fails.
+    fn equilibrium(&self, road_m: &[f64]) -> Result<Vec<f64>, CouplingError>;
+    /// `dx` and the sensor accelerations at state `x` with road heights `road_m`; returns the
+    /// largest constraint violation (0 for plants without constraints).
+    fn evaluate(&self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64;
+    /// Absolute tolerance of each state for an error-controlled integrator given a base `atol`
+    /// (m, m/s, rad, rad/s and dimensionless quaternion components all at `atol`).
+    fn absolute_tolerances(&self, atol: f64) -> Vec<f64> {
+        vec![atol; self.states()]
+    }
+    /// The linearisation about static equilibrium on a flat road (states, road inputs, sensors):
+    /// for gain stability checks, poles and frequency responses.
+    ///
+    /// # Errors
+    /// The linearisation fails.
+    fn linearised(&self) -> Result<StateSpace, CouplingError>;
+}
+
+/// A linear model (thesis eq. 4.4): `x' = A x + B w`, `y = C x + D w`, `x` measured from static
+/// equilibrium.
+pub struct LinearPlant {
+    name: String,
+    ss: StateSpace,
+    sensor_names: Vec<String>,
+    state_names: Vec<String>,
+}
+
+impl LinearPlant {
+    /// The plant of a linear vehicle model.
+    pub fn new(model: &VehicleModel) -> Self {
+        let mut state_names = model.coordinates.clone();
+        state_names.extend(model.coordinates.iter().map(|c| match c.strip_suffix("_m") {
+            Some(base) => format!("{base}_rate_mps"),
+            None => format!("{}_rate_per_s", c.trim_end_matches("_rad")),
+        }));
+        LinearPlant { name: model.name.to_string(), ss: model.state_space(), sensor_names: model.sensor_names.clone(), state_names }
+    }
+
+    /// The state-space matrices.
+    pub fn state_space(&self) -> &StateSpace {
+        &self.ss
+    }
+}
+
+impl Plant for LinearPlant {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+    fn states(&self) -> usize {
+        self.ss.states()
+    }
+    fn inputs(&self) -> usize {
+        self.ss.inputs()
+    }
+    fn sensor_names(&self) -> Vec<String> {
+        self.sensor_names.clone()
+    }
+    fn state_names(&self) -> Vec<String> {
+        self.state_names.clone()
+    }
+    fn equilibrium(&self, road_m: &[f64]) -> Result<Vec<f64>, CouplingError> {
+        // A x + B w = 0
+        let w = DVector::from_column_slice(road_m);
+        let rhs = -(&self.ss.b * w);
+        let x = self
+            .ss
+            .a
+            .clone()
+            .lu()
+            .solve(&rhs)
+            .ok_or_else(|| CouplingError::Plant("the linear model has no static equilibrium (A singular)".into()))?;
+        Ok(x.as_slice().to_vec())
+    }
+    fn evaluate(&self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64 {
+        let (a, b, c, d) = (&self.ss.a, &self.ss.b, &self.ss.c, &self.ss.d);
+        for i in 0..a.nrows() {
+            let mut s = 0.0;
+            for j in 0..a.ncols() {
+                s += a[(i, j)] * x[j];
+            }
+            for j in 0..b.ncols() {
+                s += b[(i, j)] * road_m[j];
+            }
+            dx[i] = s;
+        }
+        for i in 0..c.nrows() {
+            let mut s = 0.0;
+            for j in 0..c.ncols() {
+                s += c[(i, j)] * x[j];
+            }
+            for j in 0..d.ncols() {
+                s += d[(i, j)] * road_m[j];
+            }
+            acc_mps2[i] = s;
+        }
+        0.0
+    }
+    fn linearised(&self) -> Result<StateSpace, CouplingError> {
+        Ok(self.ss.clone())
+    }
+}
+
+/// A multibody mechanism with its `body` and `wheel` sensors.
+pub struct MechanismPlant<'a> {
+    dynamics: Dynamics<'a>,
+}
+
+impl<'a> MechanismPlant<'a> {
+    /// The plant of a mechanism; it needs sensors named `body` and `wheel`.
+    ///
+    /// # Errors
+    /// A missing sensor; a singular inertia.
+    pub fn new(m: &'a Mechanism) -> Result<Self, CouplingError> {
+        Ok(MechanismPlant { dynamics: Dynamics::with_sensors(m, &["body", "wheel"])? })
+    }
+
+    /// The equations of motion.
+    pub fn dynamics(&self) -> &Dynamics<'a> {
+        &self.dynamics
+    }
+}
+
+impl Plant for MechanismPlant<'_> {
+    fn name(&self) -> String {
+        self.dynamics.mechanism.name.clone()
+    }
+    fn states(&self) -> usize {
+        self.dynamics.states()
+    }
+    fn inputs(&self) -> usize {
+        1
+    }
+    fn sensor_names(&self) -> Vec<String> {
+        vec!["body_acc_mps2".into(), "wheel_acc_mps2".into()]
+    }
+    fn state_names(&self) -> Vec<String> {
+        self.dynamics.state_names()
+    }
+    fn equilibrium(&self, road_m: &[f64]) -> Result<Vec<f64>, CouplingError> {
+        Ok(self.dynamics.equilibrium_state(road_m[0])?)
+    }
+    fn evaluate(&self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64 {
+        self.dynamics.derivative(x, road_m[0], dx, acc_mps2)
+    }
+    fn linearised(&self) -> Result<StateSpace, CouplingError> {
+        mechanism_state_space(self.dynamics.mechanism)
+    }
+}
+
+/// The linearisation of a mechanism about static equilibrium in the independent coordinates
+/// `q` of the constraint null space `N` (twists `= N q`, [`linearise`]): `x = [q, q']`,
+/// `M q'' + C q' + K q = F w` with `F = N^T df/dw` (central difference in the road height),
+/// outputs the body and wheel vertical accelerations `g^T N q''` (`g`: gradient of the sensor
+/// point's height; second-order velocity terms vanish at rest).
+///
+/// # Errors
+/// A failed static solve or a singular reduced mass matrix.
+pub fn mechanism_state_space(m: &Mechanism) -> Result<StateSpace, CouplingError> {
+    let problem = Problem::default();
+    let start = equilibrium(m, 0.0)?;
+    let lin = linearise(m, &problem, &start)?;
+    let n = m.moving();
+    let dof = lin.basis.ncols();
+    let zero = vec![0.0; 6 * n];
+    let mut plus = Vec::new();
+    let mut minus = Vec::new();
+    applied_into(m, &start.configuration, &zero, &Inputs { road_m: FD_STEP, ..Default::default() }, &mut plus);
+    applied_into(m, &start.configuration, &zero, &Inputs { road_m: -FD_STEP, ..Default::default() }, &mut minus);
+    let df = DVector::from_iterator(6 * n, plus.iter().zip(&minus).map(|(p, q)| (p - q) / (2.0 * FD_STEP)));
+    let f = lin.basis.transpose() * df;
+    let m_inv = lin.mass.clone().try_inverse().ok_or_else(|| CouplingError::Plant(format!("{}: singular reduced mass matrix", m.name)))?;
+    let mut a = DMatrix::zeros(2 * dof, 2 * dof);
+    a.view_mut((0, dof), (dof, dof)).fill_with_identity();
+    let mk = -(&m_inv * &lin.stiffness);
+    let mc = -(&m_inv * &lin.damping);
+    a.view_mut((dof, 0), (dof, dof)).copy_from(&mk);
+    a.view_mut((dof, dof), (dof, dof)).copy_from(&mc);
+    let mf = &m_inv * &f;
+    let mut b = DMatrix::zeros(2 * dof, 1);
+    b.view_mut((dof, 0), (dof, 1)).copy_from(&mf);
+    let mut c = DMatrix::zeros(2, 2 * dof);
+    let mut d = DMatrix::zeros(2, 1);
+    for (row, name) in ["body", "wheel"].iter().enumerate() {
+        let (_, at) = m.sensors.iter().find(|(s, _)| s == name).ok_or_else(|| {
+            CouplingError::Plant(format!("model '{}' has no sensor '{name}': add <roadrec:sensor name=\"{name}\" .../>", m.name))
+        })?;
+        let mut g = DVector::zeros(6 * n);
+        if at.group > 0 {
+            let i = at.group - 1;
+            let arm = start.configuration.rotation[i] * at.offset_m;
+            g[6 * i + 2] = 1.0;
+            let r = arm.cross(&Vector3::z());
+            for k in 0..3 {
+                g[6 * i + 3 + k] = r[k];
+            }
+        }
+        let gn = lin.basis.transpose() * g;
+        for j in 0..dof {
+            c[(row, j)] = (gn.transpose() * mk.column(j))[0];
+            c[(row, dof + j)] = (gn.transpose() * mc.column(j))[0];
+        }
+        d[(row, 0)] = gn.dot(&mf);
+    }
+    Ok(StateSpace { a, b, c, d })
+}
+
+/// The equivalent linear quarter car of a mechanism (thesis Table 6.1 logic, eqs. 5.2-5.4): the
+/// sprung mass of the body group and the tire stiffness kept, spring, damper and unsprung mass
+/// chosen so the quarter car has the mechanism's linearised body and wheel frequencies and body
+/// damping ratio (its two lowest oscillatory modes).
+///
+/// # Errors
+/// No tire, no body corner, fewer than two oscillatory modes, a failed static solve.
+pub fn equivalent_quarter_car(
+    m: &Mechanism,
+) -> Result<(roadrec_linear::models::QuarterCarParams, roadrec_linear::equivalent::Frequencies), CouplingError> {
+    use roadrec_linear::equivalent::{Frequencies, from_frequencies};
+    let start = equilibrium(m, 0.0)?;
+    let lin = linearise(m, &Problem::default(), &start)?;
+    let modes = roadrec_linear::modal::modes(&lin.state_matrix).map_err(|e| CouplingError::Plant(e.to_string()))?;
+    let oscillatory: Vec<_> = modes.iter().filter(|x| x.damping_ratio < 1.0).collect();
+    if oscillatory.len() < 2 {
+        return Err(CouplingError::Plant(format!("{}: fewer than two oscillatory modes, no body and wheel mode to match", m.name)));
+    }
+    let (body, wheel) = (oscillatory[0], oscillatory[1]);
+    let (body_group, _) = roadrec_multibody::kinematics::corner(m).map_err(|e| CouplingError::Plant(e.to_string()))?;
+    let sprung = m.groups[body_group].mass_kg;
+    let tire = m.tire.as_ref().ok_or_else(|| CouplingError::Plant(format!("{}: no tire", m.name)))?.stiffness_n_per_m;
+    let f = Frequencies {
+        body_frequency_hz: body.frequency_hz,
+        wheel_frequency_hz: wheel.frequency_hz,
+        body_damping_ratio: body.damping_ratio,
+    };
+    let params = from_frequencies(&f, sprung, tire).map_err(|e| CouplingError::Plant(e.to_string()))?;
+    Ok((params, f))
+}

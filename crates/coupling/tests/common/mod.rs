@@ -1,0 +1,42 @@
+//! Shared test helpers: a mechanism run through the coupling driver, with the multibody
+//! quantities the tests compare (sensor heights, energy) recovered from the recorded states.
+
+#![allow(dead_code)]
+
+use roadrec_coupling::cosim::simulate;
+use roadrec_coupling::integrate::{SolverConfig, Statistics};
+use roadrec_coupling::plant::{MechanismPlant, Plant};
+use roadrec_multibody::Mechanism;
+
+/// What a mechanism run gives per sample (body then wheel).
+pub struct Sim {
+    pub accelerations_mps2: Vec<[f64; 2]>,
+    pub heights_m: Vec<[f64; 2]>,
+    pub energy_j: Vec<f64>,
+    pub max_constraint_residual: f64,
+    pub statistics: Statistics,
+}
+
+pub fn run_mechanism(m: &Mechanism, road: &[f64], rate_hz: f64, config: &SolverConfig) -> Sim {
+    let plant = MechanismPlant::new(m).unwrap();
+    let run = simulate(&plant, road, rate_hz, config, &mut |_| {}).unwrap();
+    let n = plant.states();
+    let mut sim = Sim {
+        accelerations_mps2: Vec::new(),
+        heights_m: Vec::new(),
+        energy_j: Vec::new(),
+        max_constraint_residual: 0.0,
+        statistics: run.statistics,
+    };
+    for row in run.values.chunks(run.width) {
+        // sensors (2), road, residual, states
+        let state = &row[4..4 + n];
+        let mut h = [0.0; 2];
+        plant.dynamics().sensor_heights(state, &mut h);
+        sim.accelerations_mps2.push([row[0], row[1]]);
+        sim.heights_m.push(h);
+        sim.energy_j.push(plant.dynamics().energy(state, row[2]));
+        sim.max_constraint_residual = sim.max_constraint_residual.max(row[3]);
+    }
+    sim
+}

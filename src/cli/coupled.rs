@@ -1,0 +1,431 @@
+//! The integrator-driven commands: `cosim`, and `simulate` / `recover` with multibody models.
+
+use super::road::{TimedInput, timed_road};
+use super::{CliError, CliResult, Kind, Output, Path, usage};
+use clap::Args;
+use roadrec::files::write_columns;
+use roadrec::model_choice::{Chosen, parse_params};
+use roadrec_coupling::CouplingError;
+use roadrec_coupling::Measurement;
+use roadrec_coupling::cosim::{Formulation, check_gains, cosim, cosim_columns, recover, recovery_columns, simulate, simulation_columns};
+use roadrec_coupling::integrate::{Method, Run, SolverConfig, Statistics};
+use roadrec_coupling::metrics::{Highpass, compare};
+use roadrec_coupling::plant::Plant;
+use serde_json::{Value, json};
+
+/// Integrator settings on the command line.
+#[derive(Debug, Args, Clone)]
+pub struct IntegratorArgs {
+    /// Integrator: bdf, esdirk34 or tr-bdf2.
+    #[arg(long, default_value = "bdf")]
+    pub method: String,
+    /// Relative tolerance.
+    #[arg(long, default_value_t = 1e-6)]
+    pub rtol: f64,
+    /// Absolute tolerance (m, rad, m/s, rad/s).
+    #[arg(long, default_value_t = 1e-6)]
+    pub atol: f64,
+    /// Step freely and interpolate the outputs instead of stopping at every sample.
+    #[arg(long = "free-steps")]
+    pub free_steps: bool,
+    /// Step budget: the integration fails (exit 1, partial records kept) beyond it.
+    #[arg(long = "max-steps", default_value_t = 10_000_000)]
+    pub max_steps: usize,
+}
+
+impl IntegratorArgs {
+    pub fn config(&self) -> CliResult<SolverConfig> {
+        let method =
+            Method::parse(&self.method).ok_or_else(|| usage(format!("--method {}: choose bdf, esdirk34 or tr-bdf2", self.method)))?;
+        let config =
+            SolverConfig { method, rtol: self.rtol, atol: self.atol, stop_at_samples: !self.free_steps, max_steps: self.max_steps };
+        config.check().map_err(|e| usage(format!("--rtol/--atol: {e}")))?;
+        Ok(config)
+    }
+}
+
+/// Controller settings on the command line.
+#[derive(Debug, Args, Clone)]
+pub struct ControllerArgs {
+    /// Controller G, 1/s.
+    #[arg(long = "g-per-s", default_value_t = roadrec_linear::recovery::THESIS_G_PER_S)]
+    pub g_per_s: f64,
+    /// Controller H, 1/s: body,wheel (every corner) or the full roads x sensors matrix.
+    #[arg(long = "h-per-s", value_delimiter = ',', allow_hyphen_values = true)]
+    pub h_per_s: Option<Vec<f64>>,
+    /// ode (u' = -G u + H (r - y)) or dae (its high-gain limit 0 = -G u + H (r - y)).
+    #[arg(long, default_value = "ode")]
+    pub formulation: String,
+}
+
+impl ControllerArgs {
+    pub fn gains(&self, model: &Chosen) -> CliResult<roadrec_linear::recovery::Gains> {
+        let h = self.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
+        Ok(model.gains(self.g_per_s, &h)?)
+    }
+
+    pub fn formulation(&self) -> CliResult<Formulation> {
+        Formulation::parse(&self.formulation).ok_or_else(|| usage(format!("--formulation {}: choose ode or dae", self.formulation)))
+    }
+}
+
+/// Accelerometer imperfections and the drift filter.
+#[derive(Debug, Args, Clone)]
+pub struct MeasurementArgs {
+    /// Accelerometer noise standard deviation, m/s^2: one value or one per sensor.
+    #[arg(long = "noise-rms-mps2", value_delimiter = ',')]
+    pub noise_rms_mps2: Vec<f64>,
+    /// Accelerometer bias, m/s^2: one value or one per sensor.
+    #[arg(long = "bias-mps2", value_delimiter = ',', allow_hyphen_values = true)]
+    pub bias_mps2: Vec<f64>,
+    /// Noise seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+impl MeasurementArgs {
+    pub fn measurement(&self) -> Measurement {
+        Measurement { noise_rms_mps2: self.noise_rms_mps2.clone(), bias_mps2: self.bias_mps2.clone(), seed: self.seed }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct CosimArgs {
+    /// Test model (drives the measured accelerations).
+    #[arg(long = "test-model", default_value = "quarter-car")]
+    test_model: String,
+    /// Test model --params (linear models).
+    #[arg(long = "test-params")]
+    test_params: Option<String>,
+    /// Recovery model: any model, or equivalent:M (the equivalent linear quarter car of M).
+    #[arg(long = "recovery-model", default_value = "quarter-car")]
+    recovery_model: String,
+    /// Recovery model --params (linear models).
+    #[arg(long = "recovery-params")]
+    recovery_params: Option<String>,
+    /// Road file; with time_s its grid is used, otherwise --speed-mps and --rate-hz.
+    #[arg(long)]
+    road: Path,
+    /// Speed, m/s (needed for distance-only roads).
+    #[arg(long = "speed-mps")]
+    speed_mps: Option<f64>,
+    /// Sample rate for distance-only roads, Hz.
+    #[arg(long = "rate-hz", default_value_t = 512.0)]
+    rate_hz: f64,
+    /// Output directory (created if missing; its parent must exist).
+    #[arg(long)]
+    out: Path,
+    /// High-pass cut-off applied to true and recovered roads, Hz.
+    #[arg(long = "highpass-hz")]
+    highpass_hz: Option<f64>,
+    /// High-pass order.
+    #[arg(long = "highpass-order", default_value_t = 9)]
+    highpass_order: usize,
+    #[command(flatten)]
+    controller: ControllerArgs,
+    #[command(flatten)]
+    integrator: IntegratorArgs,
+    #[command(flatten)]
+    measurement: MeasurementArgs,
+}
+
+impl From<CouplingError> for CliError {
+    fn from(e: CouplingError) -> Self {
+        let kind = match e {
+            CouplingError::Config(_) | CouplingError::Gains(_) | CouplingError::Plant(_) | CouplingError::Signal(_) => Kind::Usage,
+            CouplingError::Dynamics(roadrec_multibody::dynamics::DynamicsError::MissingSensor { .. }) => Kind::Usage,
+            _ => Kind::Computation,
+        };
+        CliError { kind, message: e.to_string() }
+    }
+}
+
+pub fn statistics_json(s: &Statistics) -> Value {
+    serde_json::to_value(s).unwrap_or_default()
+}
+
+/// A progress bar on stderr when it is a terminal (not for --json or CI).
+pub fn progress_bar(len: usize, quiet: bool) -> indicatif::ProgressBar {
+    let show = !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()) && std::env::var_os("CI").is_none();
+    let bar = if show { indicatif::ProgressBar::new(len as u64) } else { indicatif::ProgressBar::hidden() };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {percent}% simulated [{elapsed} / ~{duration}]")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+/// Runs an integration; on failure writes the partial records to `partial` (marked incomplete
+/// by its name) and reports the time and reason (exit 1).
+fn finish(result: Result<Run, CouplingError>, partial: &std::path::Path, headers: &[String]) -> CliResult<Run> {
+    match result {
+        Ok(run) => Ok(run),
+        Err(CouplingError::Integration(f)) => {
+            let mut columns: Vec<Vec<f64>> = vec![f.partial.time_s.clone()];
+            columns.extend((0..f.partial.width).map(|k| f.partial.column(k)));
+            let mut names = vec!["time_s".to_string()];
+            names.extend(headers.iter().cloned());
+            let refs: Vec<&[f64]> = columns.iter().map(|c| c.as_slice()).collect();
+            let kept = if f.partial.time_s.len() > 1 && write_columns(partial, &names, &refs).is_ok() {
+                format!("; the {} samples up to there are kept, marked incomplete, in {}", f.partial.time_s.len(), partial.display())
+            } else {
+                String::new()
+            };
+            Err(CliError { kind: Kind::Computation, message: format!("{f}{kept}") })
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+fn partial_path(out: &std::path::Path) -> std::path::PathBuf {
+    let stem = out.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "out".into());
+    out.with_file_name(format!("{stem}.incomplete.csv"))
+}
+
+/// Road inputs of a model on the time grid (one per wheel; rear wheels later by their offset).
+fn road_inputs(model: &Chosen, road: &TimedInput) -> Vec<f64> {
+    let d0 = road.profile.distance_m[0];
+    match model {
+        Chosen::Linear(m) => {
+            let mut out = Vec::with_capacity(road.time_s.len() * m.roads());
+            for &t in &road.time_s {
+                for i in 0..m.roads() {
+                    out.push(road.profile.elevation_at(d0 + road.speed_mps * t + m.road_offsets_m[i]));
+                }
+            }
+            out
+        }
+        Chosen::Mechanism(_) => road.time_s.iter().map(|t| road.profile.elevation_at(d0 + road.speed_mps * t)).collect(),
+    }
+}
+
+fn recovery_poles_json(plant: &dyn Plant, gains: &roadrec_linear::recovery::Gains) -> CliResult<(Value, Vec<(f64, f64)>)> {
+    let system = check_gains(plant, gains)?;
+    let poles = system.poles();
+    let slow: Vec<(f64, f64)> = poles.iter().filter(|p| p.norm() < gains.g_per_s).map(|p| (p.re, p.im)).collect();
+    Ok((json!(poles.iter().map(|p| json!({ "re": p.re, "im": p.im })).collect::<Vec<_>>()), slow))
+}
+
+pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
+    let parent = a.out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    if !parent.is_dir() {
+        return Err(usage(format!("--out {}: its parent directory {} does not exist", a.out.display(), parent.display())));
+    }
+    if a.out.is_file() {
+        return Err(usage(format!("--out {}: is a file: give a directory", a.out.display())));
+    }
+    let test_model = Chosen::resolve(&a.test_model, &parse_params(a.test_params.as_deref().unwrap_or(""))?)?;
+    let recovery_model = Chosen::resolve(&a.recovery_model, &parse_params(a.recovery_params.as_deref().unwrap_or(""))?)?;
+    let gains = a.controller.gains(&recovery_model)?;
+    let formulation = a.controller.formulation()?;
+    let config = a.integrator.config()?;
+    let measurement = a.measurement.measurement();
+    let highpass = a.highpass_hz.map(|cutoff_hz| Highpass { order: a.highpass_order, cutoff_hz });
+    let road = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
+    if let Some(h) = highpass {
+        h.design(road.rate_hz)?;
+    }
+    let inputs = road_inputs(&test_model, &road);
+    let test = test_model.plant()?;
+    let recovery = recovery_model.plant()?;
+    let (poles, slow) = recovery_poles_json(recovery.as_ref(), &gains)?;
+    std::fs::create_dir_all(&a.out).map_err(|e| usage(format!("--out {}: cannot create it: {e}", a.out.display())))?;
+    let samples = road.time_s.len();
+    let bar = progress_bar(samples, quiet);
+    let columns = cosim_columns(recovery.as_ref());
+    let result = cosim(test.as_ref(), recovery.as_ref(), &gains, &inputs, road.rate_hz, formulation, &measurement, &config, &mut |k| {
+        if k % 256 == 0 {
+            bar.set_position(k as u64)
+        }
+    });
+    bar.finish_and_clear();
+    let run = finish(result, &a.out.join("recovered.incomplete.csv"), &columns)?;
+    let m = recovery.inputs();
+    let s = recovery.sensors();
+    let mut rec_headers = vec!["time_s".to_string()];
+    let mut rec_columns: Vec<Vec<f64>> = vec![run.time_s.clone()];
+    let mut errors = serde_json::Map::new();
+    let mut text = format!(
+        "{} samples: test '{}', recovery '{}' ({:?}, {}) in {:.2} s ({:.1} x real time)\n",
+        samples,
+        test.name(),
+        recovery.name(),
+        formulation,
+        config.method.name(),
+        run.wall_time_s,
+        run.time_s.last().copied().unwrap_or(0.0) / run.wall_time_s.max(1e-12)
+    );
+    let mut filtered_columns = Vec::new();
+    for i in 0..m {
+        let (truth, recovered) = (run.column(i), run.column(m + i));
+        let c = compare(&truth, &recovered, road.rate_hz, highpass)?;
+        let suffix = if m == 1 { String::new() } else { format!("_{i}") };
+        errors.insert(format!("max_error{suffix}_m"), json!(c.raw.max_error_m));
+        errors.insert(format!("rms_error{suffix}_m"), json!(c.raw.rms_error_m));
+        text.push_str(&format!("  road {i}: error max {:.4} mm, rms {:.4} mm\n", c.raw.max_error_m * 1e3, c.raw.rms_error_m * 1e3));
+        if let (Some(f), Some(tf), Some(rf)) = (c.filtered, c.truth_filtered, c.recovered_filtered) {
+            errors.insert(format!("max_error_filtered{suffix}_m"), json!(f.max_error_m));
+            errors.insert(format!("rms_error_filtered{suffix}_m"), json!(f.rms_error_m));
+            text.push_str(&format!("  road {i} filtered: error max {:.4} mm, rms {:.4} mm\n", f.max_error_m * 1e3, f.rms_error_m * 1e3));
+            filtered_columns.push((columns[i].replace("_m", "_filtered_m"), tf));
+            filtered_columns.push((columns[m + i].replace("_m", "_filtered_m"), rf));
+        }
+        rec_headers.push(columns[i].clone());
+        rec_columns.push(truth);
+        rec_headers.push(columns[m + i].clone());
+        rec_columns.push(recovered);
+    }
+    for (name, column) in filtered_columns {
+        rec_headers.push(name);
+        rec_columns.push(column);
+    }
+    let refs: Vec<&[f64]> = rec_columns.iter().map(|c| c.as_slice()).collect();
+    let recovered_path = a.out.join("recovered.csv");
+    write_columns(&recovered_path, &rec_headers, &refs)?;
+    let mut acc_headers = vec!["time_s".to_string()];
+    let mut acc_columns: Vec<Vec<f64>> = vec![run.time_s.clone()];
+    for k in 2 * m..2 * m + 2 * s + 2 {
+        acc_headers.push(columns[k].clone());
+        acc_columns.push(run.column(k));
+    }
+    let refs: Vec<&[f64]> = acc_columns.iter().map(|c| c.as_slice()).collect();
+    write_columns(&a.out.join("accelerations.csv"), &acc_headers, &refs)?;
+    let max_residual = |k: usize| acc_columns[k].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let mut json = json!({
+        "out": a.out, "recovered": recovered_path, "test_model": test.name(), "recovery_model": recovery.name(), "samples": samples,
+        "rate_hz": road.rate_hz, "speed_mps": road.speed_mps, "formulation": formulation, "method": config.method.name(), "rtol": config.rtol,
+        "atol": config.atol, "g_per_s": gains.g_per_s, "h_per_s": gains.h_per_s.as_slice(), "wall_time_s": run.wall_time_s,
+        "real_time_factor": run.time_s.last().copied().unwrap_or(0.0) / run.wall_time_s.max(1e-12),
+        "statistics": statistics_json(&run.statistics), "recovery_poles": poles,
+        "slow_poles": slow.iter().map(|(re, im)| json!({ "re": re, "im": im })).collect::<Vec<_>>(),
+        "max_test_constraint_residual": max_residual(2 * s + 1), "max_recovery_constraint_residual": max_residual(2 * s + 2),
+        "highpass_hz": a.highpass_hz, "highpass_order": a.highpass_order, "noise_rms_mps2": measurement.noise_rms_mps2, "bias_mps2": measurement.bias_mps2,
+    });
+    if let Some(map) = json.as_object_mut() {
+        map.extend(errors);
+    }
+    let st = run.statistics;
+    text.push_str(&format!(
+        "  {} steps, {} rhs evaluations, {} Jacobians, {} LU setups; wrote {} and accelerations.csv\n",
+        st.number_of_steps,
+        st.number_of_rhs_evaluations,
+        st.number_of_jacobian_evaluations,
+        st.number_of_linear_solver_setups,
+        recovered_path.display()
+    ));
+    Ok(Output { text, json })
+}
+
+/// `simulate` for a multibody model: accelerations, road, constraint residual, sensor heights
+/// and every state.
+pub fn simulate_mechanism(
+    m: &roadrec_multibody::Mechanism,
+    road: &TimedInput,
+    out: &std::path::Path,
+    integrator: &IntegratorArgs,
+    quiet: bool,
+) -> CliResult<Output> {
+    let config = integrator.config()?;
+    let plant = roadrec_coupling::plant::MechanismPlant::new(m)?;
+    let chosen_inputs: Vec<f64> = {
+        let d0 = road.profile.distance_m[0];
+        road.time_s.iter().map(|t| road.profile.elevation_at(d0 + road.speed_mps * t)).collect()
+    };
+    let columns = simulation_columns(&plant);
+    let bar = progress_bar(road.time_s.len(), quiet);
+    let result = simulate(&plant, &chosen_inputs, road.rate_hz, &config, &mut |k| {
+        if k % 256 == 0 {
+            bar.set_position(k as u64)
+        }
+    });
+    bar.finish_and_clear();
+    let run = finish(result, &partial_path(out), &columns)?;
+    let n = plant.states();
+    let mut heights = [Vec::new(), Vec::new()];
+    for row in run.values.chunks(run.width) {
+        let mut h = [0.0; 2];
+        plant.dynamics().sensor_heights(&row[4..4 + n], &mut h);
+        heights[0].push(h[0]);
+        heights[1].push(h[1]);
+    }
+    let mut headers = vec!["time_s".to_string()];
+    let mut data: Vec<Vec<f64>> = vec![run.time_s.clone()];
+    for k in 0..4 {
+        headers.push(columns[k].clone());
+        data.push(run.column(k));
+    }
+    headers.push("body_z_m".into());
+    data.push(heights[0].clone());
+    headers.push("wheel_z_m".into());
+    data.push(heights[1].clone());
+    for k in 4..run.width {
+        headers.push(columns[k].clone());
+        data.push(run.column(k));
+    }
+    let refs: Vec<&[f64]> = data.iter().map(|c| c.as_slice()).collect();
+    write_columns(out, &headers, &refs)?;
+    let peak_rms = |v: &[f64]| {
+        let peak = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        (peak, (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt())
+    };
+    let mut sensors = serde_json::Map::new();
+    let t_end = run.time_s.last().copied().unwrap_or(0.0);
+    let mut text = format!(
+        "wrote {} samples of {} to {} in {:.2} s ({:.1} x real time)\n",
+        run.time_s.len(),
+        m.name,
+        out.display(),
+        run.wall_time_s,
+        t_end / run.wall_time_s.max(1e-12)
+    );
+    for (k, name) in ["body", "wheel"].iter().enumerate() {
+        let (peak, rms) = peak_rms(&data[1 + k]);
+        text.push_str(&format!("  {name}_acc_mps2: peak {peak:.4} rms {rms:.4}\n"));
+        sensors.insert(format!("{name}_acc_peak_mps2"), json!(peak));
+        sensors.insert(format!("{name}_acc_rms_mps2"), json!(rms));
+    }
+    let residual = data[4].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    Ok(Output {
+        text,
+        json: json!({ "out": out, "model": m.name, "samples": run.time_s.len(), "rate_hz": road.rate_hz, "accelerations": sensors,
+            "max_constraint_residual": residual, "wall_time_s": run.wall_time_s, "real_time_factor": t_end / run.wall_time_s.max(1e-12),
+            "method": config.method.name(), "rtol": config.rtol, "atol": config.atol, "statistics": statistics_json(&run.statistics) }),
+    })
+}
+
+/// Offline recovery with any plant through the integrator (multibody recovery models).
+pub fn recover_with_plant(
+    model: &Chosen,
+    gains: &roadrec_linear::recovery::Gains,
+    measured: &[f64],
+    rate_hz: f64,
+    formulation: Formulation,
+    integrator: &IntegratorArgs,
+    out: &std::path::Path,
+    quiet: bool,
+) -> CliResult<(Vec<Vec<f64>>, Value)> {
+    let config = integrator.config()?;
+    let plant = model.plant()?;
+    let columns = recovery_columns(plant.as_ref());
+    let samples = measured.len() / plant.sensors();
+    let bar = progress_bar(samples, quiet);
+    let result = recover(plant.as_ref(), gains, measured, rate_hz, formulation, &config, &mut |k| {
+        if k % 256 == 0 {
+            bar.set_position(k as u64)
+        }
+    });
+    bar.finish_and_clear();
+    let run = finish(result, &partial_path(out), &columns)?;
+    let roads = (0..plant.inputs()).map(|i| run.column(i)).collect();
+    let info = json!({ "method": config.method.name(), "rtol": config.rtol, "atol": config.atol, "formulation": formulation,
+        "wall_time_s": run.wall_time_s, "statistics": statistics_json(&run.statistics) });
+    Ok((roads, info))
+}
+
+/// The settling time of a recovery (4 time constants of its slowest pole that is not a drift
+/// pole, i.e. of magnitude at least `G`), s.
+pub fn settling_time_s(plant: &dyn Plant, gains: &roadrec_linear::recovery::Gains) -> CliResult<f64> {
+    let system = check_gains(plant, gains)?;
+    let slowest = system.poles().iter().filter(|p| p.norm() >= gains.g_per_s).map(|p| -p.re).fold(f64::INFINITY, f64::min);
+    Ok(if slowest.is_finite() && slowest > 0.0 { 4.0 / slowest } else { 0.0 })
+}

@@ -1,0 +1,129 @@
+//! End-to-end tests of the integrator-driven commands: `cosim`, and `simulate` / `recover` with
+//! multibody models, including their bad-input and failure paths.
+
+use serde_json::Value;
+use std::process::{Command, Output};
+
+fn roadrec(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_roadrec")).args(args).env("CI", "true").output().expect("run roadrec")
+}
+
+fn json_ok(args: &[&str]) -> Value {
+    let mut all = vec!["--json"];
+    all.extend_from_slice(args);
+    let out = roadrec(&all);
+    assert!(out.status.success(), "roadrec {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}
+
+fn exit_code(args: &[&str], code: i32, needle: &str) -> String {
+    let out = roadrec(args);
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(out.status.code(), Some(code), "roadrec {args:?}: stderr {stderr}");
+    assert!(stderr.contains(needle), "roadrec {args:?}: stderr lacks '{needle}': {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
+fn generate(dir: &std::path::Path, class: &str, length_m: &str) -> String {
+    let road = dir.join(format!("road_{class}.csv")).display().to_string();
+    json_ok(&[
+        "road",
+        "generate",
+        "--class",
+        class,
+        "--length-m",
+        length_m,
+        "--speed-mps",
+        "10",
+        "--rate-hz",
+        "512",
+        "--seed",
+        "4",
+        "--out",
+        &road,
+    ]);
+    road
+}
+
+/// Linear pair: the contract's files and keys; identical models recover the road to within
+/// 1e-4 m (measured 2e-6 m on D-E over 25 s; here 5 s of C-D).
+#[test]
+fn cosim_linear_pair_writes_the_contract_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let road = generate(dir.path(), "C-D", "50");
+    let out = dir.path().join("run").display().to_string();
+    let v = json_ok(&[
+        "cosim",
+        "--test-model",
+        "quarter-car",
+        "--recovery-model",
+        "quarter-car",
+        "--road",
+        &road,
+        "--out",
+        &out,
+        "--highpass-hz",
+        "0.3",
+    ]);
+    assert!(v["max_error_m"].as_f64().unwrap() < 1e-4, "{v}");
+    assert!(v["max_error_filtered_m"].as_f64().is_some());
+    assert!(v["statistics"]["number_of_steps"].as_u64().unwrap() > 0);
+    assert_eq!(v["slow_poles"].as_array().unwrap().len(), 2, "the drift pair: {v}");
+    let text = std::fs::read_to_string(dir.path().join("run/recovered.csv")).unwrap();
+    assert!(text.starts_with("time_s,road_true_m,road_m,road_true_filtered_m,road_filtered_m\n"), "{}", &text[..80]);
+    assert_eq!(text.lines().count(), 2562, "header and 5 s at 512 Hz");
+    let acc = std::fs::read_to_string(dir.path().join("run/accelerations.csv")).unwrap();
+    assert!(acc.starts_with("time_s,test_body_acc_mps2,test_wheel_acc_mps2,recovery_body_acc_mps2,recovery_wheel_acc_mps2"));
+    // the DAE formulation agrees
+    let dae = json_ok(&["cosim", "--road", &road, "--out", &out, "--formulation", "dae"]);
+    assert!(dae["max_error_m"].as_f64().unwrap() < 1e-4, "{dae}");
+}
+
+/// The thesis's failed case, section 6.2.2: MacPherson accelerations recorded by `simulate`,
+/// recovered offline by the MacPherson model. 3 s of D-E: max error within 1 mm (the issue's
+/// target; measured 0.01 mm).
+#[test]
+fn macpherson_offline_recovery_from_recorded_accelerations() {
+    let dir = tempfile::tempdir().unwrap();
+    let road = generate(dir.path(), "D-E", "30");
+    let accel = dir.path().join("acc.csv").display().to_string();
+    let sim = json_ok(&["simulate", "--model", "macpherson", "--road", &road, "--out", &accel]);
+    assert!(sim["statistics"]["number_of_rhs_evaluations"].as_u64().unwrap() > 0);
+    let rec = dir.path().join("rec.csv").display().to_string();
+    let v = json_ok(&["recover", "--model", "macpherson", "--accel", &accel, "--out", &rec, "--truth", &road]);
+    assert!(v["max_error_m"].as_f64().unwrap() < 1e-3, "{v}");
+    assert!(std::fs::read_to_string(&rec).unwrap().starts_with("time_s,road_m\n"));
+}
+
+#[test]
+fn bad_input_and_failures_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |name: &str| dir.path().join(name).display().to_string();
+    let road = generate(dir.path(), "C", "20");
+    // unstable gains: refused with the poles
+    exit_code(&["cosim", "--road", &road, "--out", &d("x"), "--h-per-s=-8.998e6,1.075e6"], 2, "unstable");
+    exit_code(&["cosim", "--road", &road, "--out", &d("x"), "--formulation", "index3"], 2, "ode or dae");
+    exit_code(&["cosim", "--road", &road, "--out", &d("x"), "--rtol", "0"], 2, "rtol");
+    exit_code(&["cosim", "--road", &road, "--out", &d("no/such/dir"), "--rtol", "1e-6"], 2, "does not exist");
+    // acceleration files: NaN, a gap, too short
+    let write = |name: &str, text: &str| {
+        std::fs::write(d(name), text).unwrap();
+        d(name)
+    };
+    let nan = write("nan.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,NaN,0\n");
+    exit_code(&["recover", "--model", "macpherson", "--accel", &nan, "--out", &d("r.csv")], 2, "nan.csv");
+    let gap = write("gap.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,0,0\n0.01,0,0\n");
+    exit_code(&["recover", "--model", "quarter-car", "--accel", &gap, "--out", &d("r.csv")], 2, "gap.csv");
+    assert!(!std::path::Path::new(&d("r.csv")).exists());
+    // integrator failure: exit 1 with the time and reason; the partial records are kept, marked
+    let out = d("fail");
+    let stderr = exit_code(
+        &["cosim", "--test-model", "macpherson", "--recovery-model", "macpherson", "--road", &road, "--out", &out, "--max-steps", "50"],
+        1,
+        "integration failed at t =",
+    );
+    assert!(stderr.contains("incomplete"), "{stderr}");
+    assert!(std::path::Path::new(&out).join("recovered.incomplete.csv").exists());
+    assert!(!std::path::Path::new(&out).join("recovered.csv").exists());
+}
