@@ -197,17 +197,49 @@ fn imports_opencrg_text_and_binary() {
 
 #[test]
 fn study_writes_report_summary_csvs_and_plots() {
+    // the default study's structure on short roads (the full default runs in release:
+    // `cargo run --release -- study`, about four minutes): every case, the accuracy study
     let dir = Dir::new();
     let out = dir.file("study");
-    let summary = json_ok(&["study", "--out", &out]);
+    let config = dir.write(
+        "study.json",
+        r#"{"roads": [{"name": "A", "kind": "iso", "class": "A", "length_m": 30, "seed": 1},
+                      {"name": "D-E", "kind": "iso", "class": "D-E", "length_m": 30, "seed": 4},
+                      {"name": "G", "kind": "iso", "class": "G", "length_m": 30, "seed": 5}],
+            "accuracy": {"case": "linear-pair", "road": "D-E", "duration_s": 1.0, "rtols": [1e-4, 1e-6]}}"#,
+    );
+    let summary = json_ok(&["study", "--config", &config, "--out", &out]);
     let roads = summary["roads"].as_array().unwrap();
-    assert_eq!(roads.len(), 6);
-    for name in ["report.md", "summary.json", "bode.png", "A.csv", "A_profile.png", "A_psd.png", "G-1560m.csv", "measured_profile.png"] {
+    assert_eq!(roads.len(), 3);
+    for name in [
+        "report.md",
+        "summary.json",
+        "bode.png",
+        "A.csv",
+        "A_profile.png",
+        "A_psd.png",
+        "work_precision.png",
+        "macpherson-pair_D-E_profile.png",
+    ] {
         assert!(Path::new(&out).join(name).exists(), "{name} missing");
     }
-    for r in roads.iter().take(4) {
+    for r in roads.iter().take(2) {
         assert!(r["max_error_mm"].as_f64().unwrap() < 0.05, "{r}");
     }
+    let cases = summary["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 15, "five cases on three roads");
+    for c in cases {
+        let failure = c["failure"].as_str();
+        if c["road"] == "G" && c["case"] != "linear-pair" {
+            // the class-G road needs far more travel than the corners have
+            assert!(failure.unwrap().contains("travel"), "{c}");
+        } else if c["case"] != "double-wishbone-equivalent-linear" {
+            assert!(failure.is_none(), "{c}");
+            // identical models: the issue's 1 mm target on D-E (measured: hundredths of a mm)
+            assert!(c["max_error_mm"].as_f64().unwrap() < 1.0, "{c}");
+        }
+    }
+    assert_eq!(summary["accuracy"].as_array().unwrap().len(), 6);
 }
 
 #[test]

@@ -18,6 +18,10 @@ pub struct BodeArgs {
     /// Frequencies, Hz, comma separated.
     #[arg(long = "frequencies-hz", value_delimiter = ',', default_value = "0.01,0.015,0.1,1,10,100")]
     frequencies_hz: Vec<f64>,
+    /// Test model, when it differs from the recovery model --model (its linearisation; e.g.
+    /// double-wishbone under --model equivalent:double-wishbone).
+    #[arg(long = "test-model")]
+    test_model: Option<String>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -135,13 +139,24 @@ pub fn poles(a: &GainArgs) -> CliResult<Output> {
 pub fn bode(a: &BodeArgs) -> CliResult<Output> {
     let (ss, gains, name, road) = linearised(&a.gains)?;
     let system = RecoverySystem::new(&ss, &gains)?;
+    let test = match &a.test_model {
+        None => ss.clone(),
+        Some(t) => {
+            let chosen = roadrec::model_choice::Chosen::resolve(t, &[])?;
+            let test = chosen.plant()?.linearised()?;
+            if test.inputs() != ss.inputs() || test.outputs() != ss.outputs() {
+                return Err(usage(format!("--test-model {t}: its inputs and sensors do not match the recovery model's")));
+            }
+            test
+        }
+    };
     if let Some(bad) = a.frequencies_hz.iter().find(|f| !(f.is_finite() && **f > 0.0)) {
         return Err(usage(format!("--frequencies-hz: {bad} is not a positive frequency")));
     }
     let mut points = Vec::new();
     let mut text = String::from("frequency_hz magnitude magnitude_db phase_deg\n");
     for &f in &a.frequencies_hz {
-        let t = system.overall_response(&ss, f)[(0, 0)];
+        let t = system.overall_response(&test, f)[(0, 0)];
         let magnitude = t.norm();
         let (db, phase) = (20.0 * magnitude.log10(), t.arg().to_degrees());
         text.push_str(&format!("{f} {magnitude:.8} {db:.6} {phase:.6}\n"));
@@ -313,18 +328,19 @@ pub fn study(a: &StudyArgs, json_output: bool) -> CliResult<Output> {
     };
     std::fs::create_dir_all(&a.out).map_err(|e| usage(format!("{}: cannot create the output directory: {e}", a.out.display())))?;
     let show = !json_output && std::io::IsTerminal::is_terminal(&std::io::stderr()) && std::env::var_os("CI").is_none();
-    let bar = if show { indicatif::ProgressBar::new(config.roads.len() as u64) } else { indicatif::ProgressBar::hidden() };
+    let bar = if show { indicatif::ProgressBar::new(1) } else { indicatif::ProgressBar::hidden() };
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed}]")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let report = roadrec_study::run(&config, &a.out, &mut |done, name| {
+    let report = roadrec_study::run(&config, &a.out, &|done, total, name| {
+        bar.set_length(total as u64);
         bar.set_position(done as u64);
         bar.set_message(name.to_string());
     })?;
     bar.finish_and_clear();
     Ok(Output {
-        text: format!("{}\nwrote {}\n", report.markdown_table(), a.out.join("report.md").display()),
+        text: format!("{}\n{}\nwrote {}\n", report.markdown_table(), report.markdown_cases(), a.out.join("report.md").display()),
         json: serde_json::to_value(&report).unwrap_or_default(),
     })
 }

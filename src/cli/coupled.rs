@@ -342,11 +342,20 @@ pub fn simulate_mechanism(
     let run = finish(result, &partial_path(out), &columns)?;
     let n = plant.states();
     let mut heights = [Vec::new(), Vec::new()];
+    let mut forces: Vec<(String, Vec<f64>)> = Vec::new();
+    let mut scratch = Vec::new();
     for row in run.values.chunks(run.width) {
         let mut h = [0.0; 2];
         plant.dynamics().sensor_heights(&row[4..4 + n], &mut h);
         heights[0].push(h[0]);
         heights[1].push(h[1]);
+        plant.dynamics().element_forces(&row[4..4 + n], row[2], &mut scratch);
+        if forces.is_empty() {
+            forces = scratch.iter().map(|(name, _)| (name.clone(), Vec::with_capacity(run.time_s.len()))).collect();
+        }
+        for ((_, column), (_, value)) in forces.iter_mut().zip(&scratch) {
+            column.push(*value);
+        }
     }
     let mut headers = vec!["time_s".to_string()];
     let mut data: Vec<Vec<f64>> = vec![run.time_s.clone()];
@@ -358,6 +367,10 @@ pub fn simulate_mechanism(
     data.push(heights[0].clone());
     headers.push("wheel_z_m".into());
     data.push(heights[1].clone());
+    for (name, column) in forces {
+        headers.push(name);
+        data.push(column);
+    }
     for k in 4..run.width {
         headers.push(columns[k].clone());
         data.push(run.column(k));

@@ -315,6 +315,14 @@ impl<'a> Dynamics<'a> {
         crate::forces::energy(self.mechanism, &w.c, &y[7 * n..13 * n], road_m)
     }
 
+    /// Element forces at state `y` with the road at `road_m` ([`crate::forces::element_forces`]).
+    pub fn element_forces(&self, y: &[f64], road_m: f64, out: &mut Vec<(String, f64)>) {
+        let n = self.mechanism.moving();
+        let mut w = self.work.borrow_mut();
+        self.read(y, &mut w.c);
+        crate::forces::element_forces(self.mechanism, &w.c, &y[7 * n..13 * n], road_m, out);
+    }
+
     /// Which states are quaternion components (scale 1, not m): for absolute tolerances.
     pub fn is_rotation_state(&self, k: usize) -> bool {
         let n = self.mechanism.moving();

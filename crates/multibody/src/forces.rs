@@ -58,6 +58,47 @@ pub fn length_and_rate(m: &Mechanism, c: &Configuration, velocity: &[f64], ends:
     (length, rate, n)
 }
 
+/// A bushing's force and moment on body 2 at its point (world frame): `[F; M] = -K [d; theta] -
+/// D [v; omega]` in the bushing frame fixed in body 1.
+fn bushing_wrench(
+    m: &Mechanism,
+    c: &Configuration,
+    velocity: &[f64],
+    ends: &[Attachment; 2],
+    frame: &Matrix3<f64>,
+    stiffness: &[f64; 6],
+    damping: &[f64; 6],
+) -> (Vector3<f64>, Vector3<f64>) {
+    let r1 = if ends[0].group == 0 { Matrix3::identity() } else { *c.rotation[ends[0].group - 1].to_rotation_matrix().matrix() };
+    let q1 = if ends[0].group == 0 { nalgebra::UnitQuaternion::identity() } else { c.rotation[ends[0].group - 1] };
+    let q2 = if ends[1].group == 0 { nalgebra::UnitQuaternion::identity() } else { c.rotation[ends[1].group - 1] };
+    // bushing axes in the world: rows of frame are axes in body-1 design coordinates
+    let to_bushing = frame * r1.transpose();
+    let d = to_bushing * (m.point(c, &ends[1]) - m.point(c, &ends[0]));
+    let theta = frame * (q1.inverse() * q2).scaled_axis();
+    let v = to_bushing * (m.point_velocity(c, velocity, &ends[1]) - m.point_velocity(c, velocity, &ends[0]));
+    let omega_of = |g: usize| {
+        if g == 0 {
+            Vector3::zeros()
+        } else {
+            Vector3::new(velocity[6 * (g - 1) + 3], velocity[6 * (g - 1) + 4], velocity[6 * (g - 1) + 5])
+        }
+    };
+    let w = to_bushing * (omega_of(ends[1].group) - omega_of(ends[0].group));
+    let f_local = Vector3::new(
+        -stiffness[0] * d[0] - damping[0] * v[0],
+        -stiffness[1] * d[1] - damping[1] * v[1],
+        -stiffness[2] * d[2] - damping[2] * v[2],
+    );
+    let m_local = Vector3::new(
+        -stiffness[3] * theta[0] - damping[3] * w[0],
+        -stiffness[4] * theta[1] - damping[4] * w[1],
+        -stiffness[5] * theta[2] - damping[5] * w[2],
+    );
+    let back = to_bushing.transpose();
+    (back * f_local, back * m_local)
+}
+
 /// The applied wrenches into `out` (resized to 6 per moving group).
 pub fn applied_into(m: &Mechanism, c: &Configuration, velocity: &[f64], inputs: &Inputs, out: &mut Vec<f64>) {
     out.clear();
@@ -85,35 +126,7 @@ pub fn applied_into(m: &Mechanism, c: &Configuration, velocity: &[f64], inputs: 
                 apply(m, c, out, &ends[0], tension * n, Vector3::zeros());
             }
             Element::Bushing { ends, frame, stiffness, damping, .. } => {
-                let r1 =
-                    if ends[0].group == 0 { Matrix3::identity() } else { *c.rotation[ends[0].group - 1].to_rotation_matrix().matrix() };
-                let q1 = if ends[0].group == 0 { nalgebra::UnitQuaternion::identity() } else { c.rotation[ends[0].group - 1] };
-                let q2 = if ends[1].group == 0 { nalgebra::UnitQuaternion::identity() } else { c.rotation[ends[1].group - 1] };
-                // bushing axes in the world: rows of frame are axes in body-1 design coordinates
-                let to_bushing = frame * r1.transpose();
-                let d = to_bushing * (m.point(c, &ends[1]) - m.point(c, &ends[0]));
-                let theta = frame * (q1.inverse() * q2).scaled_axis();
-                let v = to_bushing * (m.point_velocity(c, velocity, &ends[1]) - m.point_velocity(c, velocity, &ends[0]));
-                let omega_of = |g: usize| {
-                    if g == 0 {
-                        Vector3::zeros()
-                    } else {
-                        Vector3::new(velocity[6 * (g - 1) + 3], velocity[6 * (g - 1) + 4], velocity[6 * (g - 1) + 5])
-                    }
-                };
-                let w = to_bushing * (omega_of(ends[1].group) - omega_of(ends[0].group));
-                let f_local = Vector3::new(
-                    -stiffness[0] * d[0] - damping[0] * v[0],
-                    -stiffness[1] * d[1] - damping[1] * v[1],
-                    -stiffness[2] * d[2] - damping[2] * v[2],
-                );
-                let m_local = Vector3::new(
-                    -stiffness[3] * theta[0] - damping[3] * w[0],
-                    -stiffness[4] * theta[1] - damping[4] * w[1],
-                    -stiffness[5] * theta[2] - damping[5] * w[2],
-                );
-                let back = to_bushing.transpose();
-                let (f, t) = (back * f_local, back * m_local);
+                let (f, t) = bushing_wrench(m, c, velocity, ends, frame, stiffness, damping);
                 // both act at the body-2 point; the reaction on body 1 is equal and opposite
                 let at = m.point(c, &ends[1]);
                 let on_one = Attachment { group: ends[0].group, offset_m: ends[0].offset_m };
@@ -133,6 +146,40 @@ pub fn applied_into(m: &Mechanism, c: &Configuration, velocity: &[f64], inputs: 
             }
             apply(m, c, out, &tire.centre, Vector3::new(0.0, 0.0, fz), Vector3::zeros());
         }
+    }
+}
+
+/// Element forces for output, with unit-suffixed names: per spring its compression force
+/// (`{name}_force_n`, positive compressing), per damper its tension force (positive in rebound),
+/// per bushing the magnitudes of its force and moment (`{name}_force_n`, `{name}_moment_nm`), and
+/// the tire's vertical force (`tire_force_n`, positive pushing the wheel up).
+pub fn element_forces(m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64, out: &mut Vec<(String, f64)>) {
+    out.clear();
+    for element in &m.elements {
+        match element {
+            Element::Spring { name, ends, stiffness_n_per_m, free_length_m } => {
+                let (length, _, _) = length_and_rate(m, c, velocity, ends);
+                out.push((format!("{name}_force_n"), stiffness_n_per_m * (free_length_m - length)));
+            }
+            Element::Damper { name, ends, velocity_mps, force_n } => {
+                let (_, rate, _) = length_and_rate(m, c, velocity, ends);
+                out.push((format!("{name}_force_n"), table_force(velocity_mps, force_n, rate)));
+            }
+            Element::Bushing { name, ends, frame, stiffness, damping } => {
+                let (f, t) = bushing_wrench(m, c, velocity, ends, frame, stiffness, damping);
+                out.push((format!("{name}_force_n"), f.norm()));
+                out.push((format!("{name}_moment_nm"), t.norm()));
+            }
+        }
+    }
+    if let Some(tire) = &m.tire {
+        let centre = m.point(c, &tire.centre);
+        let rate = m.point_velocity(c, velocity, &tire.centre).z;
+        let mut fz = tire.stiffness_n_per_m * (tire.unloaded_radius_m - (centre.z - road_m)) - tire.damping_ns_per_m * rate;
+        if tire.lift_off {
+            fz = fz.max(0.0);
+        }
+        out.push(("tire_force_n".into(), fz));
     }
 }
 

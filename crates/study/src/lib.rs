@@ -4,8 +4,11 @@
 //! 1560 m G-class road and the real measured profile, 10 m/s, 512 Hz), and for each road
 //! generates or reads it, drives the linear quarter car over it (exact, linear hold),
 //! recovers it from the accelerations with the recovery system of eq. 4.9, and measures
-//! errors, IRI and ISO class of both. The result is a [`Report`] (data first), written as
-//! `report.md`, `summary.json`, CSVs and PNG plots ([`plots`]).
+//! errors, IRI and ISO class of both (section 6.2.1). Then every [`nonlinear::Case`] of section
+//! 6.2 (linear pair, double wishbone with its equivalent linear recovery, double-wishbone pair,
+//! MacPherson pair, MacPherson offline) runs on every road through the one integrator, and an
+//! integrator accuracy study compares BDF, ESDIRK34 and TR-BDF2. The result is a [`Report`]
+//! (data first), written as `report.md`, `summary.json`, CSVs and PNG plots ([`plots`]).
 //!
 //! ```
 //! let config = roadrec_study::StudyConfig::default();
@@ -13,6 +16,7 @@
 //! assert_eq!((config.speed_mps, config.rate_hz), (10.0, 512.0));
 //! ```
 
+pub mod nonlinear;
 pub mod plots;
 mod run;
 
@@ -36,6 +40,9 @@ pub enum StudyError {
     /// A signal-processing failure.
     #[error(transparent)]
     Signal(#[from] roadrec_signal::SignalError),
+    /// A co-simulation failure.
+    #[error("co-simulation: {0}")]
+    Coupling(String),
     /// An output that could not be written.
     #[error("{path}: {message}")]
     Output {
@@ -68,15 +75,46 @@ pub enum RoadSource {
     },
 }
 
-/// One road of a study.
+/// One road of a study. In a configuration file: `{"name": "C", "kind": "iso", "class": "C",
+/// "length_m": 250, "seed": 1}`, `{"name": "m", "kind": "measured-profile"}` or
+/// `{"name": "f", "kind": "file", "path": "road.csv"}`; unknown keys are refused.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "RawRoad")]
 pub struct StudyRoad {
     /// Name used in the report and file names.
     pub name: String,
     /// Source.
     #[serde(flatten)]
     pub source: RoadSource,
+}
+
+/// A road as written in a configuration (serde's `flatten` cannot refuse unknown keys).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRoad {
+    name: String,
+    kind: String,
+    class: Option<String>,
+    length_m: Option<f64>,
+    seed: Option<u64>,
+    path: Option<String>,
+}
+
+impl TryFrom<RawRoad> for StudyRoad {
+    type Error = String;
+    fn try_from(r: RawRoad) -> Result<Self, String> {
+        let source = match r.kind.as_str() {
+            "iso" => RoadSource::Iso {
+                class: r.class.ok_or_else(|| format!("road '{}': kind iso needs class", r.name))?,
+                length_m: r.length_m.ok_or_else(|| format!("road '{}': kind iso needs length_m", r.name))?,
+                seed: r.seed.unwrap_or(1),
+            },
+            "measured-profile" => RoadSource::MeasuredProfile,
+            "file" => RoadSource::File { path: r.path.ok_or_else(|| format!("road '{}': kind file needs path", r.name))? },
+            other => return Err(format!("road '{}': kind '{other}': choose iso, measured-profile or file", r.name)),
+        };
+        Ok(StudyRoad { name: r.name, source })
+    }
 }
 
 /// A study's settings.
@@ -99,6 +137,45 @@ pub struct StudyConfig {
     pub iri_segment_m: f64,
     /// The roads.
     pub roads: Vec<StudyRoad>,
+    /// (default: all five) section 6.2 cases run on every road through the integrator.
+    pub cases: Vec<nonlinear::Case>,
+    /// (default: the MacPherson pair on 4 s of the D-E road) the integrator accuracy study;
+    /// `null` skips it.
+    pub accuracy: Option<AccuracySettings>,
+    /// (default: 0 = one per core) worker threads for the cases.
+    pub threads: usize,
+    /// (default: bdf) integrator of the cases: bdf, esdirk34 or tr-bdf2.
+    pub method: String,
+    /// (default: 1e-6) its relative and absolute tolerance.
+    pub rtol: f64,
+    /// (default: true) stop at every sample (true: each kink of the held inputs is a step
+    /// boundary, consistent with the hold; the offline case needs it: with free steps its
+    /// recording's interpolation error turns into drift, 2.1 mm instead of 0.7 mm on D-E) or step
+    /// freely and interpolate (false).
+    pub stop_at_samples: bool,
+    /// (default: 20) step budget per sample of each case: drivable roads take 2 to 8 steps per
+    /// sample; a case that needs more is stopped and reported as failed instead of running for
+    /// minutes.
+    pub max_steps_per_sample: usize,
+    /// (default: 0.16 m, twice the vehicle files' +-0.08 m kinematics sweep) largest suspension
+    /// travel, estimated with the double wishbone's equivalent linear quarter car, for which the
+    /// multibody cases run on a road; beyond it (no bump stops are modelled) they are reported
+    /// as not run.
+    pub max_travel_m: f64,
+}
+
+/// The integrator accuracy (work-precision) study's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AccuracySettings {
+    /// Case.
+    pub case: nonlinear::Case,
+    /// Name of one of the study's roads.
+    pub road: String,
+    /// Seconds of it used.
+    pub duration_s: f64,
+    /// Relative (and absolute) tolerances tried.
+    pub rtols: Vec<f64>,
 }
 
 impl Default for StudyConfig {
@@ -123,11 +200,53 @@ impl Default for StudyConfig {
                 StudyRoad { name: "G-1560m".into(), source: RoadSource::Iso { class: "G".into(), length_m: 1560.0, seed: 5 } },
                 StudyRoad { name: "measured".into(), source: RoadSource::MeasuredProfile },
             ],
+            cases: nonlinear::Case::ALL.to_vec(),
+            accuracy: Some(AccuracySettings {
+                case: nonlinear::Case::MacphersonPair,
+                road: "D-E".into(),
+                duration_s: 4.0,
+                rtols: vec![1e-4, 1e-5, 1e-6, 1e-7, 1e-8],
+            }),
+            threads: 0,
+            method: "bdf".into(),
+            rtol: 1e-6,
+            stop_at_samples: true,
+            max_steps_per_sample: 20,
+            max_travel_m: 0.16,
         }
     }
 }
 
 impl StudyConfig {
+    /// The integrator settings of the cases (an unknown method falls back to BDF; checked by
+    /// [`StudyConfig::check`]).
+    pub fn solver(&self, samples: usize) -> roadrec_coupling::integrate::SolverConfig {
+        roadrec_coupling::integrate::SolverConfig {
+            max_steps: self.max_steps_per_sample.max(1) * samples.max(1),
+            method: roadrec_coupling::integrate::Method::parse(&self.method).unwrap_or(roadrec_coupling::integrate::Method::Bdf),
+            rtol: self.rtol,
+            atol: self.rtol,
+            stop_at_samples: self.stop_at_samples,
+        }
+    }
+
+    /// Checks the settings that reading alone does not.
+    ///
+    /// # Errors
+    /// Non-positive speed or rate, an unknown method, a tolerance outside (0, 1).
+    pub fn check(&self) -> Result<(), StudyError> {
+        if !(self.speed_mps > 0.0 && self.rate_hz > 0.0) {
+            return Err(StudyError::Config("speed_mps and rate_hz must be positive".into()));
+        }
+        if roadrec_coupling::integrate::Method::parse(&self.method).is_none() {
+            return Err(StudyError::Config(format!("method '{}': choose bdf, esdirk34 or tr-bdf2", self.method)));
+        }
+        if !(self.rtol > 0.0 && self.rtol < 1.0) {
+            return Err(StudyError::Config(format!("rtol {}: it must lie in (0, 1)", self.rtol)));
+        }
+        Ok(())
+    }
+
     /// Reads a JSON configuration (unknown keys rejected, missing keys default).
     ///
     /// # Errors
@@ -142,3 +261,23 @@ impl StudyConfig {
 /// The real measured profile (F. Sroubek, M. Sorel, J. Zak 2021; michalsorel/iri, MIT; see
 /// `data/roads/`), built into the binary so the default study runs anywhere.
 pub const MEASURED_PROFILE: &str = include_str!("../../../data/roads/iri_example_profile_1.txt");
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn configuration_roads_parse_and_unknown_keys_are_refused() {
+        let ok: StudyConfig = serde_json::from_str(
+            r#"{"roads": [{"name": "C", "kind": "iso", "class": "C", "length_m": 50}, {"name": "m", "kind": "measured-profile"}]}"#,
+        )
+        .unwrap();
+        assert_eq!(ok.roads[0].source, RoadSource::Iso { class: "C".into(), length_m: 50.0, seed: 1 });
+        assert_eq!(ok.roads[1].source, RoadSource::MeasuredProfile);
+        let typo = serde_json::from_str::<StudyConfig>(r#"{"roads": [{"name": "C", "kind": "iso", "class": "C", "length": 50}]}"#);
+        assert!(typo.unwrap_err().to_string().contains("length"));
+        let missing = serde_json::from_str::<StudyConfig>(r#"{"roads": [{"name": "C", "kind": "iso", "class": "C"}]}"#);
+        assert!(missing.unwrap_err().to_string().contains("length_m"));
+        assert!(serde_json::from_str::<StudyConfig>(r#"{"speed": 3}"#).is_err());
+    }
+}

@@ -217,3 +217,48 @@ pub fn bode(path: &Path, points: &[(f64, f64, f64)]) -> Result<(), StudyError> {
 fn png_path(path: &Path) -> std::path::PathBuf {
     path.with_extension("png")
 }
+
+/// Work-precision diagram: max difference from the reference (mm) against wall time (s), one
+/// series per method, log-log.
+///
+/// # Errors
+/// Drawing or file failures.
+pub fn work_precision(path: &Path, title: &str, series: &[(String, Vec<(f64, f64)>)]) -> Result<(), StudyError> {
+    let png = png_path(path);
+    let all: Vec<(f64, f64)> = series.iter().flat_map(|(_, p)| p.iter().copied()).filter(|(t, e)| *t > 0.0 && *e > 0.0).collect();
+    if all.is_empty() {
+        return Ok(());
+    }
+    let (t0, t1) = all.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.0), b.max(p.0)));
+    let (e0, e1) = all.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.1), b.max(p.1)));
+    with_png(&png, (1200, 900), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 26))
+            .margin(12)
+            .x_label_area_size(50)
+            .y_label_area_size(90)
+            .build_cartesian_2d((t0 / 1.5..t1 * 1.5).log_scale(), (e0 / 3.0..e1 * 3.0).log_scale())
+            .map_err(|e| fail(path, e))?;
+        chart
+            .configure_mesh()
+            .x_desc("wall time (s)")
+            .y_desc("max |u - u_reference| (mm)")
+            .x_label_formatter(&|v| format!("{v:.2}"))
+            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .draw()
+            .map_err(|e| fail(path, e))?;
+        let colours = [BLUE, RED, GREEN, MAGENTA];
+        for (k, (name, points)) in series.iter().enumerate() {
+            let colour = colours[k % colours.len()];
+            let points: Vec<(f64, f64)> = points.iter().copied().filter(|(t, e)| *t > 0.0 && *e > 0.0).collect();
+            chart
+                .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
+                .map_err(|e| fail(path, e))?
+                .label(name.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+            chart.draw_series(points.iter().map(|p| Circle::new(*p, 5, colour.filled()))).map_err(|e| fail(path, e))?;
+        }
+        chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.85)).draw().map_err(|e| fail(path, e))?;
+        Ok(())
+    })
+}

@@ -68,6 +68,10 @@ pub struct Report {
     pub bode: Vec<(f64, f64, f64)>,
     /// Per-road results.
     pub roads: Vec<RoadResult>,
+    /// Section 6.2 cases through the integrator, per road.
+    pub cases: Vec<crate::nonlinear::CaseResult>,
+    /// The integrator accuracy study.
+    pub accuracy: Vec<crate::nonlinear::AccuracyPoint>,
     /// Total wall time, s.
     pub wall_time_s: f64,
 }
@@ -95,15 +99,14 @@ fn build_profile(source: &RoadSource, step_m: f64) -> Result<Profile, StudyError
     })
 }
 
-/// Runs the study, writing into `out`; `progress(done, name)` is called before each road.
+/// Runs the study, writing into `out`; `progress(done, total, what)` is called as work units
+/// (roads of the linear section, cases, the accuracy study) finish, from worker threads.
 ///
 /// # Errors
 /// Bad roads or gains; output files that cannot be written.
-pub fn run(config: &StudyConfig, out: &Path, progress: &mut dyn FnMut(usize, &str)) -> Result<Report, StudyError> {
+pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &str) + Sync)) -> Result<Report, StudyError> {
     let start = std::time::Instant::now();
-    if !(config.speed_mps > 0.0 && config.rate_hz > 0.0) {
-        return Err(StudyError::Config("speed_mps and rate_hz must be positive".into()));
-    }
+    config.check()?;
     let model = QuarterCarParams::default().model()?;
     let ss = model.state_space();
     let gains = Gains::per_corner(&model, config.g_per_s, config.h_per_s);
@@ -121,10 +124,13 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &mut dyn FnMut(usize, &st
         .collect();
     plots::bode(&out.join("bode.png"), &bode)?;
     let mut roads = Vec::new();
+    let mut timed_roads = Vec::new();
+    let total = config.roads.len() + config.roads.len() * config.cases.len() + usize::from(config.accuracy.is_some());
     for (index, road_config) in config.roads.iter().enumerate() {
-        progress(index, &road_config.name);
+        progress(index, total, &road_config.name);
         let profile = build_profile(&road_config.source, config.speed_mps / config.rate_hz)?;
         let timed = profile.on_time_grid(config.speed_mps, config.rate_hz)?;
+        timed_roads.push(timed.clone());
         let truth = &timed.elevation_m;
         let sim = simulate(&ss, truth, 1, config.rate_hz, Hold::Linear)?;
         let clock = std::time::Instant::now();
@@ -197,7 +203,7 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &mut dyn FnMut(usize, &st
             recovery_time_s,
         });
     }
-    progress(config.roads.len(), "done");
+    let (cases, accuracy) = run_cases(config, out, &timed_roads, total, progress)?;
     let magnitude_at_0_015_hz = system.overall_response(&ss, 0.015)[(0, 0)].norm();
     let report = Report {
         config: config.clone(),
@@ -205,11 +211,124 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &mut dyn FnMut(usize, &st
         magnitude_at_0_015_hz,
         bode,
         roads,
+        cases,
+        accuracy,
         wall_time_s: start.elapsed().as_secs_f64(),
     };
     write_atomic(&out.join("summary.json"), serde_json::to_string_pretty(&report).unwrap_or_default().as_bytes())?;
     write_atomic(&out.join("report.md"), report.markdown().as_bytes())?;
     Ok(report)
+}
+
+type CaseOutcome = Result<crate::nonlinear::CaseResult, StudyError>;
+
+/// The section 6.2 cases and the accuracy study on worker threads (each builds its own models).
+fn run_cases(
+    config: &StudyConfig,
+    out: &Path,
+    timed: &[roadrec_road::TimedRoad],
+    total: usize,
+    progress: &(dyn Fn(usize, usize, &str) + Sync),
+) -> Result<(Vec<crate::nonlinear::CaseResult>, Vec<crate::nonlinear::AccuracyPoint>), StudyError> {
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let mut jobs: Vec<(usize, crate::nonlinear::Case)> = Vec::new();
+    let travel = crate::nonlinear::travel_estimates(timed, config.rate_hz)?;
+    let mut skipped = Vec::new();
+    // longest first so the two workers finish together
+    let mut order: Vec<usize> = (0..timed.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(timed[i].elevation_m.len()));
+    for &r in &order {
+        for &case in &config.cases {
+            if case != crate::nonlinear::Case::LinearPair && travel[r] > config.max_travel_m {
+                skipped.push(crate::nonlinear::CaseResult::not_run(
+                    case,
+                    &config.roads[r].name,
+                    timed[r].elevation_m.len(),
+                    format!(
+                        "not run: the road needs {:.3} m of suspension travel (equivalent linear estimate), beyond max_travel_m {} m; the corners have no bump stops",
+                        travel[r], config.max_travel_m
+                    ),
+                ));
+                continue;
+            }
+            jobs.push((r, case));
+        }
+    }
+    let accuracy_job = match &config.accuracy {
+        Some(a) => {
+            let r = config
+                .roads
+                .iter()
+                .position(|x| x.name == a.road)
+                .ok_or_else(|| StudyError::Config(format!("accuracy.road '{}' is not one of the study's roads", a.road)))?;
+            if !(a.duration_s > 0.0) || a.rtols.iter().any(|t| !(*t > 0.0 && *t < 1.0)) {
+                return Err(StudyError::Config("accuracy: duration_s must be positive and every rtol in (0, 1)".into()));
+            }
+            Some((r, a.clone()))
+        }
+        None => None,
+    };
+    let threads = if config.threads == 0 { std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) } else { config.threads };
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(config.roads.len());
+    let results: Mutex<Vec<Option<CaseOutcome>>> = Mutex::new((0..jobs.len()).map(|_| None).collect());
+    let accuracy: Mutex<Option<Result<Vec<crate::nonlinear::AccuracyPoint>, StudyError>>> = Mutex::new(None);
+    let units = jobs.len() + usize::from(accuracy_job.is_some());
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, Ordering::SeqCst);
+                    if k >= units {
+                        break;
+                    }
+                    if k == jobs.len() {
+                        if let Some((r, a)) = &accuracy_job {
+                            let n = ((a.duration_s * config.rate_hz) as usize + 1).min(timed[*r].elevation_m.len());
+                            let points = crate::nonlinear::accuracy(a.case, &timed[*r].elevation_m[..n], config, &a.rtols);
+                            *accuracy.lock().unwrap_or_else(|e| e.into_inner()) = Some(points);
+                            progress(done.fetch_add(1, Ordering::SeqCst) + 1, total, "accuracy study");
+                        }
+                        continue;
+                    }
+                    let (r, case) = jobs[k];
+                    let road = &timed[r];
+                    let outcome = crate::nonlinear::run_case(case, &config.roads[r].name, &road.distance_m, &road.elevation_m, config, out);
+                    results.lock().unwrap_or_else(|e| e.into_inner())[k] = Some(outcome);
+                    progress(done.fetch_add(1, Ordering::SeqCst) + 1, total, &format!("{} on {}", case.name(), config.roads[r].name));
+                }
+            });
+        }
+    });
+    let mut cases = skipped;
+    for outcome in results.into_inner().unwrap_or_else(|e| e.into_inner()).into_iter().flatten() {
+        cases.push(outcome?);
+    }
+    // table order: case, then road as configured
+    let road_index = |name: &str| config.roads.iter().position(|r| r.name == name).unwrap_or(0);
+    let case_index = |c: crate::nonlinear::Case| config.cases.iter().position(|x| *x == c).unwrap_or(0);
+    cases.sort_by_key(|c| (case_index(c.case), road_index(&c.road)));
+    let points = match accuracy.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        Some(p) => p?,
+        None => Vec::new(),
+    };
+    if let Some((_, a)) = &accuracy_job {
+        let series: Vec<(String, Vec<(f64, f64)>)> = [
+            roadrec_coupling::integrate::Method::Bdf,
+            roadrec_coupling::integrate::Method::Esdirk34,
+            roadrec_coupling::integrate::Method::TrBdf2,
+        ]
+        .iter()
+        .map(|m| (m.name().to_string(), points.iter().filter(|p| p.method == *m).map(|p| (p.wall_time_s, p.max_difference_mm)).collect()))
+        .collect();
+        plots::work_precision(
+            &out.join("work_precision.png"),
+            &format!("{} on {} s of {}: error vs work", a.case.name(), a.duration_s, a.road),
+            &series,
+        )?;
+    }
+    Ok((cases, points))
 }
 
 impl Report {
@@ -234,6 +353,69 @@ impl Report {
                 r.class_true,
                 r.class_recovered
             ));
+        }
+        s
+    }
+
+    /// Section 6.2 cases and the accuracy study in Markdown.
+    pub fn markdown_cases(&self) -> String {
+        let mut s = String::new();
+        if !self.cases.is_empty() {
+            s.push_str(&format!(
+                "## Section 6.2: test and recovery models in one integrator\n\n{}, rtol = atol = {}, {}; errors unfiltered and after the {}th-order zero-phase high pass at {} Hz on both roads; roads relative to their first sample.\n\n\
+                 | case | road | max mm | RMS mm | max filtered mm | RMS filtered mm | IRI true | IRI recovered | steps | RHS | Jacobians | LU setups | wall s | x real time |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+                self.config.method,
+                self.config.rtol,
+                if self.config.stop_at_samples { "stopping at every sample" } else { "free steps, outputs interpolated" },
+                self.config.highpass_order,
+                self.config.highpass_hz
+            ));
+            for c in &self.cases {
+                let st = c.statistics;
+                if let Some(f) = &c.failure {
+                    s.push_str(&format!("| {} | {} | failed: {} |||||||||||| \n", c.case.name(), c.road, f.replace('|', "/")));
+                    continue;
+                }
+                s.push_str(&format!(
+                    "| {} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} | {:.3} | {} | {} | {} | {} | {:.2} | {:.1} |\n",
+                    c.case.name(),
+                    c.road,
+                    c.max_error_mm,
+                    c.rms_error_mm,
+                    c.max_error_filtered_mm,
+                    c.rms_error_filtered_mm,
+                    c.iri_true_m_per_km,
+                    c.iri_recovered_m_per_km,
+                    st.number_of_steps,
+                    st.number_of_rhs_evaluations,
+                    st.number_of_jacobian_evaluations,
+                    st.number_of_linear_solver_setups,
+                    c.wall_time_s,
+                    c.real_time_factor
+                ));
+            }
+            s.push('\n');
+            for c in self.cases.iter().filter(|c| c.failure.is_none()) {
+                let stem = format!("{}_{}", c.case.name(), c.road.replace(['/', ' '], "_"));
+                s.push_str(&format!("![{stem}]({stem}_profile.png) "));
+            }
+            s.push_str("\n\n");
+        }
+        if !self.accuracy.is_empty() {
+            s.push_str("## Integrator accuracy (work against precision)\n\nReference: BDF at rtol 1e-10, atol 1e-12; atol = rtol for every point.\n\n| method | rtol | max diff mm | steps | RHS | LU setups | wall s |\n|---|---|---|---|---|---|---|\n");
+            for p in &self.accuracy {
+                s.push_str(&format!(
+                    "| {} | {:.0e} | {:.3e} | {} | {} | {} | {:.3} |\n",
+                    p.method.name(),
+                    p.rtol,
+                    p.max_difference_mm,
+                    p.statistics.number_of_steps,
+                    p.statistics.number_of_rhs_evaluations,
+                    p.statistics.number_of_linear_solver_setups,
+                    p.wall_time_s
+                ));
+            }
+            s.push_str("\n![work-precision](work_precision.png)\n\n");
         }
         s
     }
@@ -264,6 +446,7 @@ impl Report {
             let stem = r.name.replace(['/', ' '], "_");
             s.push_str(&format!("### {}\n\n![profile]({stem}_profile.png)\n![psd]({stem}_psd.png)\n\n", r.name));
         }
+        s.push_str(&self.markdown_cases());
         s.push_str(&format!("Wall time {:.2} s.\n", self.wall_time_s));
         s
     }

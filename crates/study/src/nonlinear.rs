@@ -1,0 +1,296 @@
+//! The thesis's section 6.2 with nonlinear corners: test and recovery models through the
+//! controller in one integrator (`roadrec-coupling`), per case and road; and the integrator
+//! accuracy study (work against precision for BDF, ESDIRK34 and TR-BDF2).
+
+use crate::{StudyConfig, StudyError, plots};
+use roadrec_coupling::Measurement;
+use roadrec_coupling::cosim::{Formulation, cosim, recover, simulate};
+use roadrec_coupling::integrate::{Method, Run, SolverConfig, Statistics};
+use roadrec_coupling::metrics::{Highpass, compare};
+use roadrec_coupling::plant::{LinearPlant, MechanismPlant, Plant, equivalent_quarter_car};
+use roadrec_linear::models::QuarterCarParams;
+use roadrec_linear::recovery::Gains;
+use roadrec_multibody::{Mechanism, models, parse};
+use roadrec_road::io::write_atomic;
+use roadrec_road::{Profile, classify, iri};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A row of the section 6.2 table: which test and recovery models.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Case {
+    /// Linear quarter car (Table 4.1) as both, through the integrator.
+    LinearPair,
+    /// Double-wishbone test corner, its equivalent linear quarter car recovering (Fig. 5.7).
+    DoubleWishboneEquivalentLinear,
+    /// Double wishbone as both.
+    DoubleWishbonePair,
+    /// MacPherson as both.
+    MacphersonPair,
+    /// MacPherson accelerations recorded first, then recovered offline by the MacPherson model
+    /// (section 6.2.2's "pre-calculated accelerations").
+    MacphersonOffline,
+}
+
+impl Case {
+    /// Every case, in table order.
+    pub const ALL: [Case; 5] =
+        [Case::LinearPair, Case::DoubleWishboneEquivalentLinear, Case::DoubleWishbonePair, Case::MacphersonPair, Case::MacphersonOffline];
+
+    /// Name used in files and tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Case::LinearPair => "linear-pair",
+            Case::DoubleWishboneEquivalentLinear => "double-wishbone-equivalent-linear",
+            Case::DoubleWishbonePair => "double-wishbone-pair",
+            Case::MacphersonPair => "macpherson-pair",
+            Case::MacphersonOffline => "macpherson-offline",
+        }
+    }
+}
+
+/// One case on one road.
+#[derive(Debug, Clone, Serialize)]
+pub struct CaseResult {
+    /// Case.
+    pub case: Case,
+    /// Road name.
+    pub road: String,
+    /// Samples.
+    pub samples: usize,
+    /// Unfiltered max error, mm.
+    pub max_error_mm: f64,
+    /// Unfiltered RMS error, mm.
+    pub rms_error_mm: f64,
+    /// Max error after the high pass on both roads, mm.
+    pub max_error_filtered_mm: f64,
+    /// RMS error after the high pass, mm.
+    pub rms_error_filtered_mm: f64,
+    /// IRI of the true road, m/km.
+    pub iri_true_m_per_km: f64,
+    /// IRI of the recovered road, m/km.
+    pub iri_recovered_m_per_km: f64,
+    /// Integrator statistics (the offline case: the recording's and the recovery's, summed).
+    pub statistics: Statistics,
+    /// Wall time, s.
+    pub wall_time_s: f64,
+    /// Simulated seconds per wall second.
+    pub real_time_factor: f64,
+    /// Why the case failed (metrics are NaN then).
+    pub failure: Option<String>,
+}
+
+impl CaseResult {
+    /// A case that did not run or failed, with the reason (metrics NaN).
+    pub fn not_run(case: Case, road: &str, samples: usize, reason: String) -> Self {
+        let nan = f64::NAN;
+        CaseResult {
+            case,
+            road: road.to_string(),
+            samples,
+            max_error_mm: nan,
+            rms_error_mm: nan,
+            max_error_filtered_mm: nan,
+            rms_error_filtered_mm: nan,
+            iri_true_m_per_km: nan,
+            iri_recovered_m_per_km: nan,
+            statistics: Statistics::default(),
+            wall_time_s: 0.0,
+            real_time_factor: nan,
+            failure: Some(reason),
+        }
+    }
+}
+
+/// Largest suspension travel `|z_body - z_wheel|` per road, m, of the double wishbone's
+/// equivalent linear quarter car driven exactly over it (about a millisecond per road).
+///
+/// # Errors
+/// The equivalent cannot be built.
+pub fn travel_estimates(roads: &[roadrec_road::TimedRoad], rate_hz: f64) -> Result<Vec<f64>, StudyError> {
+    let m = mechanism("double-wishbone")?;
+    let (params, _) = equivalent_quarter_car(&m).map_err(coupling)?;
+    let ss = params.model()?.state_space();
+    roads
+        .iter()
+        .map(|r| {
+            let sim = roadrec_linear::recovery::simulate(&ss, &r.elevation_m, 1, rate_hz, roadrec_signal::Hold::Linear)?;
+            Ok(sim.states.chunks(sim.state_count).map(|x| (x[0] - x[1]).abs()).fold(0.0, f64::max))
+        })
+        .collect()
+}
+
+/// One point of the work-precision study.
+#[derive(Debug, Clone, Serialize)]
+pub struct AccuracyPoint {
+    /// Method.
+    pub method: Method,
+    /// Relative tolerance (absolute: `rtol`, m or rad).
+    pub rtol: f64,
+    /// Max |u - u_reference|, mm.
+    pub max_difference_mm: f64,
+    /// Statistics.
+    pub statistics: Statistics,
+    /// Wall time, s.
+    pub wall_time_s: f64,
+}
+
+fn mechanism(name: &str) -> Result<Mechanism, StudyError> {
+    let (text, path) = models::builtin(name).ok_or_else(|| StudyError::Config(format!("no built-in model {name}")))?;
+    let d = parse(text, path).map_err(|e| StudyError::Config(e.to_string()))?;
+    Mechanism::assemble(&d).map_err(|e| StudyError::Config(e.to_string()))
+}
+
+fn coupling(e: roadrec_coupling::CouplingError) -> StudyError {
+    StudyError::Coupling(e.to_string())
+}
+
+fn sum(a: Statistics, b: Statistics) -> Statistics {
+    Statistics {
+        number_of_steps: a.number_of_steps + b.number_of_steps,
+        number_of_error_test_failures: a.number_of_error_test_failures + b.number_of_error_test_failures,
+        number_of_nonlinear_solver_iterations: a.number_of_nonlinear_solver_iterations + b.number_of_nonlinear_solver_iterations,
+        number_of_nonlinear_solver_fails: a.number_of_nonlinear_solver_fails + b.number_of_nonlinear_solver_fails,
+        number_of_linear_solver_setups: a.number_of_linear_solver_setups + b.number_of_linear_solver_setups,
+        number_of_jacobian_evaluations: a.number_of_jacobian_evaluations + b.number_of_jacobian_evaluations,
+        number_of_rhs_evaluations: a.number_of_rhs_evaluations + b.number_of_rhs_evaluations,
+    }
+}
+
+/// Runs one case over `truth` (starting at 0) sampled at `rate_hz`: the recovered road and the
+/// integrator statistics.
+///
+/// # Errors
+/// Model, gain or integrator failures.
+pub fn recover_case(
+    case: Case,
+    truth: &[f64],
+    rate_hz: f64,
+    gains: &Gains,
+    solver: &SolverConfig,
+) -> Result<(Vec<f64>, Statistics), StudyError> {
+    let quarter = QuarterCarParams::default().model()?;
+    let pair = |test: &dyn Plant, recovery: &dyn Plant| -> Result<(Vec<f64>, Statistics), StudyError> {
+        let run = cosim(test, recovery, gains, truth, rate_hz, Formulation::Ode, &Measurement::default(), solver, &mut |_| {})
+            .map_err(coupling)?;
+        Ok((run.column(1), run.statistics))
+    };
+    match case {
+        Case::LinearPair => pair(&LinearPlant::new(&quarter), &LinearPlant::new(&quarter)),
+        Case::DoubleWishboneEquivalentLinear => {
+            let m = mechanism("double-wishbone")?;
+            let (params, _) = equivalent_quarter_car(&m).map_err(coupling)?;
+            pair(&MechanismPlant::new(&m).map_err(coupling)?, &LinearPlant::new(&params.model()?))
+        }
+        Case::DoubleWishbonePair | Case::MacphersonPair => {
+            let m = mechanism(if case == Case::DoubleWishbonePair { "double-wishbone" } else { "macpherson" })?;
+            pair(&MechanismPlant::new(&m).map_err(coupling)?, &MechanismPlant::new(&m).map_err(coupling)?)
+        }
+        Case::MacphersonOffline => {
+            let m = mechanism("macpherson")?;
+            let test = MechanismPlant::new(&m).map_err(coupling)?;
+            // the recording plays the measurement: taken 100 times tighter than the recovery, so
+            // the figures are the recovery's (at the recovery's own tolerance the recording's
+            // error turns into drift: 0.70 mm instead of 0.47 mm on a D-E road)
+            let recording = SolverConfig { rtol: solver.rtol * 1e-2, atol: solver.atol * 1e-2, ..*solver };
+            let recorded: Run = simulate(&test, truth, rate_hz, &recording, &mut |_| {}).map_err(coupling)?;
+            let accelerations: Vec<f64> = recorded.values.chunks(recorded.width).flat_map(|r| [r[0], r[1]]).collect();
+            let recovery = MechanismPlant::new(&m).map_err(coupling)?;
+            let run = recover(&recovery, gains, &accelerations, rate_hz, Formulation::Ode, solver, &mut |_| {}).map_err(coupling)?;
+            Ok((run.column(0), sum(recorded.statistics, run.statistics)))
+        }
+    }
+}
+
+/// Runs a case on a road and writes its CSV and plots into `out`.
+///
+/// # Errors
+/// As [`recover_case`]; output files.
+pub fn run_case(
+    case: Case,
+    road: &str,
+    distance_m: &[f64],
+    truth: &[f64],
+    config: &StudyConfig,
+    out: &Path,
+) -> Result<CaseResult, StudyError> {
+    let gains = Gains::per_corner_sized(1, 2, 1, config.g_per_s, config.h_per_s);
+    let clock = std::time::Instant::now();
+    let (recovered, statistics) = match recover_case(case, truth, config.rate_hz, &gains, &config.solver(truth.len())) {
+        Ok(r) => r,
+        Err(e) => {
+            // reported in the table, not fatal for the study
+            let mut r = CaseResult::not_run(case, road, truth.len(), e.to_string());
+            r.wall_time_s = clock.elapsed().as_secs_f64();
+            return Ok(r);
+        }
+    };
+    let wall_time_s = clock.elapsed().as_secs_f64();
+    let c = compare(truth, &recovered, config.rate_hz, Some(Highpass { order: config.highpass_order, cutoff_hz: config.highpass_hz }))?;
+    let filtered = c.filtered.unwrap_or_default();
+    let (tf, rf) = (c.truth_filtered.unwrap_or_default(), c.recovered_filtered.unwrap_or_default());
+    let true_profile = Profile::new(distance_m.to_vec(), truth.to_vec())?;
+    let recovered_profile = Profile::new(distance_m.to_vec(), recovered.clone())?;
+    let stem = format!("{}_{}", case.name(), road.replace(['/', ' '], "_"));
+    let mut csv = String::from("time_s,distance_m,road_true_m,road_m,road_true_filtered_m,road_filtered_m\n");
+    for k in 0..truth.len() {
+        csv.push_str(&format!(
+            "{:.9},{:.9},{:.12e},{:.12e},{:.12e},{:.12e}\n",
+            k as f64 / config.rate_hz,
+            distance_m[k],
+            truth[k],
+            recovered[k],
+            tf[k],
+            rf[k]
+        ));
+    }
+    write_atomic(&out.join(format!("{stem}.csv")), csv.as_bytes())?;
+    let title = format!("{} on {road}", case.name());
+    plots::profile(&out.join(format!("{stem}_profile.png")), &title, distance_m, truth, &recovered)?;
+    plots::psd(
+        &out.join(format!("{stem}_psd.png")),
+        &title,
+        &classify::profile_psd(&true_profile)?,
+        &classify::profile_psd(&recovered_profile)?,
+    )?;
+    let duration = truth.len().saturating_sub(1) as f64 / config.rate_hz;
+    Ok(CaseResult {
+        case,
+        road: road.to_string(),
+        samples: truth.len(),
+        max_error_mm: c.raw.max_error_m * 1e3,
+        rms_error_mm: c.raw.rms_error_m * 1e3,
+        max_error_filtered_mm: filtered.max_error_m * 1e3,
+        rms_error_filtered_mm: filtered.rms_error_m * 1e3,
+        iri_true_m_per_km: iri::iri(&true_profile, None)?.iri_m_per_km,
+        iri_recovered_m_per_km: iri::iri(&recovered_profile, None)?.iri_m_per_km,
+        statistics,
+        wall_time_s,
+        real_time_factor: duration / wall_time_s.max(1e-12),
+        failure: None,
+    })
+}
+
+/// The work-precision study: `case` on `truth` with each method at each tolerance, against a
+/// BDF reference at rtol 1e-10 (atol 1e-12).
+///
+/// # Errors
+/// As [`recover_case`].
+pub fn accuracy(case: Case, truth: &[f64], config: &StudyConfig, rtols: &[f64]) -> Result<Vec<AccuracyPoint>, StudyError> {
+    let gains = Gains::per_corner_sized(1, 2, 1, config.g_per_s, config.h_per_s);
+    let reference_config = SolverConfig { rtol: 1e-10, atol: 1e-12, ..Default::default() };
+    let (reference, _) = recover_case(case, truth, config.rate_hz, &gains, &reference_config)?;
+    let mut points = Vec::new();
+    for method in [Method::Bdf, Method::Esdirk34, Method::TrBdf2] {
+        for &rtol in rtols {
+            let solver = SolverConfig { method, rtol, atol: rtol, ..Default::default() };
+            let clock = std::time::Instant::now();
+            let (u, statistics) = recover_case(case, truth, config.rate_hz, &gains, &solver)?;
+            let wall_time_s = clock.elapsed().as_secs_f64();
+            let max_difference_mm = u.iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) * 1e3;
+            points.push(AccuracyPoint { method, rtol, max_difference_mm, statistics, wall_time_s });
+        }
+    }
+    Ok(points)
+}
