@@ -1,9 +1,10 @@
 //! Multibody stages: assembly, one right-hand-side-sized evaluation (forces, constraint
 //! Jacobian), one full derivative of the equations of motion, 25 s of ISO 8608 class C road with
 //! the MacPherson corner at rtol 1e-6 (simulated seconds per wall second = 25 / reported time),
-//! and the MacPherson/MacPherson co-simulation over the 1560 m G-class road at 10 m/s (156 s,
+//! and the MacPherson/MacPherson co-simulation over 1560 m of ISO C-D road at 10 m/s (156 s,
 //! 512 Hz output; simulated seconds per wall second = 156 / reported time). Solver statistics
-//! of each run are printed once.
+//! of each run are printed once. (The class-G road needs 0.8 m of suspension travel, far beyond
+//! the corner's range: not a benchmark of anything useful.)
 //!
 //! `cargo bench --bench multibody`
 
@@ -51,8 +52,11 @@ fn multibody(c: &mut Criterion) {
         b.iter(|| simulate(&plant, black_box(&road.elevation_m), rate, &SolverConfig::default(), &mut |_| {}).expect("simulate"))
     });
     group.finish();
-    let g_road =
-        IsoRoad::for_class(RoadClass::Class(6), 8608).generate(1560.0, 10.0 / rate).expect("road").on_time_grid(10.0, rate).expect("grid");
+    let long_road = IsoRoad::for_class(RoadClass::parse("C-D").expect("class"), 8608)
+        .generate(1560.0, 10.0 / rate)
+        .expect("road")
+        .on_time_grid(10.0, rate)
+        .expect("grid");
     let recovery = MechanismPlant::new(&m).expect("plant");
     let gains = Gains::thesis_quarter_car();
     let run = || {
@@ -60,7 +64,7 @@ fn multibody(c: &mut Criterion) {
             &plant,
             &recovery,
             &gains,
-            &g_road.elevation_m,
+            &long_road.elevation_m,
             rate,
             Formulation::Ode,
             &Measurement::default(),
@@ -71,7 +75,7 @@ fn multibody(c: &mut Criterion) {
     };
     let once = run();
     eprintln!(
-        "macpherson pair G 156 s: {:?}, {:.3} s wall ({:.1} x real time)",
+        "macpherson pair C-D 156 s: {:?}, {:.3} s wall ({:.1} x real time)",
         once.statistics,
         once.wall_time_s,
         156.0 / once.wall_time_s
@@ -79,7 +83,7 @@ fn multibody(c: &mut Criterion) {
     let mut group = c.benchmark_group("cosimulation");
     group.sample_size(10);
     group.measurement_time(std::time::Duration::from_secs(60));
-    group.bench_function("macpherson_pair_g_156s_rtol_1e-6", |b| b.iter(run));
+    group.bench_function("macpherson_pair_c-d_156s_rtol_1e-6", |b| b.iter(run));
     group.finish();
 }
 
