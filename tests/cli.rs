@@ -198,7 +198,7 @@ fn imports_opencrg_text_and_binary() {
 #[test]
 fn study_writes_report_summary_csvs_and_plots() {
     // the default study's structure on short roads (the full default runs in release:
-    // `cargo run --release -- study`, about four minutes): every case, the accuracy study
+    // `cargo run --release -- study`, about two minutes): every case, the accuracy study
     let dir = Dir::new();
     let out = dir.file("study");
     let config = dir.write(
@@ -227,7 +227,7 @@ fn study_writes_report_summary_csvs_and_plots() {
         assert!(r["max_error_mm"].as_f64().unwrap() < 0.05, "{r}");
     }
     let cases = summary["cases"].as_array().unwrap();
-    assert_eq!(cases.len(), 15, "five cases on three roads");
+    assert_eq!(cases.len(), 18, "six cases on three roads");
     for c in cases {
         let failure = c["failure"].as_str();
         if c["road"] == "G" && c["case"] != "linear-pair" {
@@ -240,6 +240,11 @@ fn study_writes_report_summary_csvs_and_plots() {
         }
     }
     assert_eq!(summary["accuracy"].as_array().unwrap().len(), 6);
+    let noise = summary["noise"].as_array().unwrap();
+    assert_eq!(noise.len(), 6);
+    // noise costs accuracy, monotonically in its level (the same seed: the same sequence scaled)
+    let max = |k: usize| noise[k]["max_error_mm"].as_f64().unwrap();
+    assert!(max(0) < max(2) && max(2) < max(3), "{noise:?}");
 }
 
 #[test]

@@ -142,6 +142,9 @@ pub struct StudyConfig {
     /// (default: the MacPherson pair on 4 s of the D-E road) the integrator accuracy study;
     /// `null` skips it.
     pub accuracy: Option<AccuracySettings>,
+    /// (default: the linear pair on the D-E road, noise 0 to 0.1 m/s^2, bias 0 and 0.01 m/s^2)
+    /// the measurement-realism study; `null` skips it.
+    pub noise: Option<NoiseSettings>,
     /// (default: 0 = one per core) worker threads for the cases.
     pub threads: usize,
     /// (default: bdf) integrator of the cases: bdf, esdirk34 or tr-bdf2.
@@ -162,6 +165,20 @@ pub struct StudyConfig {
     /// multibody cases run on a road; beyond it (no bump stops are modelled) they are reported
     /// as not run.
     pub max_travel_m: f64,
+}
+
+/// The measurement-realism study's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSettings {
+    /// Case.
+    pub case: nonlinear::Case,
+    /// Name of one of the study's roads.
+    pub road: String,
+    /// `[noise standard deviation, bias]` pairs, m/s^2, on both sensors.
+    pub levels: Vec<[f64; 2]>,
+    /// Noise seed.
+    pub seed: u64,
 }
 
 /// The integrator accuracy (work-precision) study's settings.
@@ -206,6 +223,12 @@ impl Default for StudyConfig {
                 road: "D-E".into(),
                 duration_s: 4.0,
                 rtols: vec![1e-4, 1e-5, 1e-6, 1e-7, 1e-8],
+            }),
+            noise: Some(NoiseSettings {
+                case: nonlinear::Case::LinearPair,
+                road: "D-E".into(),
+                levels: vec![[0.0, 0.0], [0.001, 0.0], [0.01, 0.0], [0.1, 0.0], [0.0, 0.01], [0.01, 0.01]],
+                seed: 1,
             }),
             threads: 0,
             method: "bdf".into(),

@@ -28,6 +28,8 @@ pub enum Case {
     DoubleWishbonePair,
     /// MacPherson as both.
     MacphersonPair,
+    /// MacPherson as both, the controller in its high-gain limit (index-1 DAE, `u` algebraic).
+    MacphersonPairDae,
     /// MacPherson accelerations recorded first, then recovered offline by the MacPherson model
     /// (section 6.2.2's "pre-calculated accelerations").
     MacphersonOffline,
@@ -35,8 +37,14 @@ pub enum Case {
 
 impl Case {
     /// Every case, in table order.
-    pub const ALL: [Case; 5] =
-        [Case::LinearPair, Case::DoubleWishboneEquivalentLinear, Case::DoubleWishbonePair, Case::MacphersonPair, Case::MacphersonOffline];
+    pub const ALL: [Case; 6] = [
+        Case::LinearPair,
+        Case::DoubleWishboneEquivalentLinear,
+        Case::DoubleWishbonePair,
+        Case::MacphersonPair,
+        Case::MacphersonPairDae,
+        Case::MacphersonOffline,
+    ];
 
     /// Name used in files and tables.
     pub fn name(self) -> &'static str {
@@ -45,6 +53,7 @@ impl Case {
             Case::DoubleWishboneEquivalentLinear => "double-wishbone-equivalent-linear",
             Case::DoubleWishbonePair => "double-wishbone-pair",
             Case::MacphersonPair => "macpherson-pair",
+            Case::MacphersonPairDae => "macpherson-pair-dae",
             Case::MacphersonOffline => "macpherson-offline",
         }
     }
@@ -170,10 +179,25 @@ pub fn recover_case(
     gains: &Gains,
     solver: &SolverConfig,
 ) -> Result<(Vec<f64>, Statistics), StudyError> {
+    recover_case_measured(case, truth, rate_hz, gains, solver, &Measurement::default())
+}
+
+/// [`recover_case`] with accelerometer imperfections on the measured accelerations.
+///
+/// # Errors
+/// As [`recover_case`].
+pub fn recover_case_measured(
+    case: Case,
+    truth: &[f64],
+    rate_hz: f64,
+    gains: &Gains,
+    solver: &SolverConfig,
+    measurement: &Measurement,
+) -> Result<(Vec<f64>, Statistics), StudyError> {
     let quarter = QuarterCarParams::default().model()?;
+    let formulation = if case == Case::MacphersonPairDae { Formulation::HighGainDae } else { Formulation::Ode };
     let pair = |test: &dyn Plant, recovery: &dyn Plant| -> Result<(Vec<f64>, Statistics), StudyError> {
-        let run = cosim(test, recovery, gains, truth, rate_hz, Formulation::Ode, &Measurement::default(), solver, &mut |_| {})
-            .map_err(coupling)?;
+        let run = cosim(test, recovery, gains, truth, rate_hz, formulation, measurement, solver, &mut |_| {}).map_err(coupling)?;
         Ok((run.column(1), run.statistics))
     };
     match case {
@@ -183,7 +207,7 @@ pub fn recover_case(
             let (params, _) = equivalent_quarter_car(&m).map_err(coupling)?;
             pair(&MechanismPlant::new(&m).map_err(coupling)?, &LinearPlant::new(&params.model()?))
         }
-        Case::DoubleWishbonePair | Case::MacphersonPair => {
+        Case::DoubleWishbonePair | Case::MacphersonPair | Case::MacphersonPairDae => {
             let m = mechanism(if case == Case::DoubleWishbonePair { "double-wishbone" } else { "macpherson" })?;
             pair(&MechanismPlant::new(&m).map_err(coupling)?, &MechanismPlant::new(&m).map_err(coupling)?)
         }
@@ -195,7 +219,8 @@ pub fn recover_case(
             // error turns into drift: 0.70 mm instead of 0.47 mm on a D-E road)
             let recording = SolverConfig { rtol: solver.rtol * 1e-2, atol: solver.atol * 1e-2, ..*solver };
             let recorded: Run = simulate(&test, truth, rate_hz, &recording, &mut |_| {}).map_err(coupling)?;
-            let accelerations: Vec<f64> = recorded.values.chunks(recorded.width).flat_map(|r| [r[0], r[1]]).collect();
+            let clean: Vec<f64> = recorded.values.chunks(recorded.width).flat_map(|r| [r[0], r[1]]).collect();
+            let accelerations = measurement.apply(&clean, 2).map_err(coupling)?;
             let recovery = MechanismPlant::new(&m).map_err(coupling)?;
             let run = recover(&recovery, gains, &accelerations, rate_hz, Formulation::Ode, solver, &mut |_| {}).map_err(coupling)?;
             Ok((run.column(0), sum(recorded.statistics, run.statistics)))
@@ -293,4 +318,57 @@ pub fn accuracy(case: Case, truth: &[f64], config: &StudyConfig, rtols: &[f64]) 
         }
     }
     Ok(points)
+}
+
+/// One point of the measurement-realism study.
+#[derive(Debug, Clone, Serialize)]
+pub struct NoisePoint {
+    /// Case.
+    pub case: Case,
+    /// Noise standard deviation on both sensors, m/s^2.
+    pub noise_rms_mps2: f64,
+    /// Bias on both sensors, m/s^2.
+    pub bias_mps2: f64,
+    /// Unfiltered max error, mm.
+    pub max_error_mm: f64,
+    /// Unfiltered RMS error, mm.
+    pub rms_error_mm: f64,
+    /// Max error after the high pass, mm.
+    pub max_error_filtered_mm: f64,
+    /// RMS error after the high pass, mm.
+    pub rms_error_filtered_mm: f64,
+}
+
+/// The effect of accelerometer noise and bias: `case` on `truth` for each (noise, bias) pair,
+/// noise seeded with `seed`.
+///
+/// # Errors
+/// As [`recover_case`].
+pub fn noise_study(
+    case: Case,
+    truth: &[f64],
+    config: &StudyConfig,
+    levels: &[(f64, f64)],
+    seed: u64,
+) -> Result<Vec<NoisePoint>, StudyError> {
+    let gains = Gains::per_corner_sized(1, 2, 1, config.g_per_s, config.h_per_s);
+    let highpass = Some(Highpass { order: config.highpass_order, cutoff_hz: config.highpass_hz });
+    levels
+        .iter()
+        .map(|&(noise, bias)| {
+            let measurement = Measurement { noise_rms_mps2: vec![noise], bias_mps2: vec![bias], seed };
+            let (u, _) = recover_case_measured(case, truth, config.rate_hz, &gains, &config.solver(truth.len()), &measurement)?;
+            let c = compare(truth, &u, config.rate_hz, highpass)?;
+            let f = c.filtered.unwrap_or_default();
+            Ok(NoisePoint {
+                case,
+                noise_rms_mps2: noise,
+                bias_mps2: bias,
+                max_error_mm: c.raw.max_error_m * 1e3,
+                rms_error_mm: c.raw.rms_error_m * 1e3,
+                max_error_filtered_mm: f.max_error_m * 1e3,
+                rms_error_filtered_mm: f.rms_error_m * 1e3,
+            })
+        })
+        .collect()
 }

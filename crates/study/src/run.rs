@@ -72,6 +72,8 @@ pub struct Report {
     pub cases: Vec<crate::nonlinear::CaseResult>,
     /// The integrator accuracy study.
     pub accuracy: Vec<crate::nonlinear::AccuracyPoint>,
+    /// The measurement-realism study.
+    pub noise: Vec<crate::nonlinear::NoisePoint>,
     /// Total wall time, s.
     pub wall_time_s: f64,
 }
@@ -204,6 +206,18 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
         });
     }
     let (cases, accuracy) = run_cases(config, out, &timed_roads, total, progress)?;
+    let noise = match &config.noise {
+        Some(n) => {
+            let r = config
+                .roads
+                .iter()
+                .position(|x| x.name == n.road)
+                .ok_or_else(|| StudyError::Config(format!("noise.road '{}' is not one of the study's roads", n.road)))?;
+            let levels: Vec<(f64, f64)> = n.levels.iter().map(|l| (l[0], l[1])).collect();
+            crate::nonlinear::noise_study(n.case, &timed_roads[r].elevation_m, config, &levels, n.seed)?
+        }
+        None => Vec::new(),
+    };
     let magnitude_at_0_015_hz = system.overall_response(&ss, 0.015)[(0, 0)].norm();
     let report = Report {
         config: config.clone(),
@@ -213,6 +227,7 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
         roads,
         cases,
         accuracy,
+        noise,
         wall_time_s: start.elapsed().as_secs_f64(),
     };
     write_atomic(&out.join("summary.json"), serde_json::to_string_pretty(&report).unwrap_or_default().as_bytes())?;
@@ -416,6 +431,22 @@ impl Report {
                 ));
             }
             s.push_str("\n![work-precision](work_precision.png)\n\n");
+        }
+        if !self.noise.is_empty() {
+            s.push_str("## Accelerometer noise and bias\n\nWhite Gaussian noise (per sample, held linearly) and a constant bias on both measured accelerations.\n\n| case | noise m/s^2 | bias m/s^2 | max mm | RMS mm | max filtered mm | RMS filtered mm |\n|---|---|---|---|---|---|---|\n");
+            for p in &self.noise {
+                s.push_str(&format!(
+                    "| {} | {} | {} | {:.4} | {:.4} | {:.4} | {:.4} |\n",
+                    p.case.name(),
+                    p.noise_rms_mps2,
+                    p.bias_mps2,
+                    p.max_error_mm,
+                    p.rms_error_mm,
+                    p.max_error_filtered_mm,
+                    p.rms_error_filtered_mm
+                ));
+            }
+            s.push('\n');
         }
         s
     }
