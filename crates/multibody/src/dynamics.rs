@@ -58,6 +58,10 @@ pub struct Dynamics<'a> {
     work: RefCell<Work>,
     /// Sensors reported as accelerations, indices into `mechanism.sensors`.
     sensors: Vec<usize>,
+    /// Per constraint row, the moving groups (0-based) it involves, deduplicated.
+    row_groups: Vec<Vec<usize>>,
+    /// Per pair of rows `(k, l)` with `k <= l`, the moving groups they share.
+    shared: Vec<(usize, usize, Vec<usize>)>,
 }
 
 /// Why a mechanism cannot be run as dynamics.
@@ -129,7 +133,34 @@ impl<'a> Dynamics<'a> {
             inertia_inv: vec![Matrix3::zeros(); n],
             inertia: vec![Matrix3::zeros(); n],
         };
-        Ok(Dynamics { mechanism: m, baumgarte_per_s: DEFAULT_BAUMGARTE_PER_S, inverse_inertia_body, work: RefCell::new(work), sensors })
+        let row_groups: Vec<Vec<usize>> = m
+            .rows
+            .iter()
+            .map(|(row, _)| {
+                let mut g: Vec<usize> = row.groups().iter().filter(|&&g| g > 0).map(|g| g - 1).collect();
+                g.sort_unstable();
+                g.dedup();
+                g
+            })
+            .collect();
+        let mut shared = Vec::new();
+        for k in 0..rows {
+            for l in k..rows {
+                let common: Vec<usize> = row_groups[k].iter().filter(|g| row_groups[l].contains(g)).copied().collect();
+                if !common.is_empty() {
+                    shared.push((k, l, common));
+                }
+            }
+        }
+        Ok(Dynamics {
+            mechanism: m,
+            baumgarte_per_s: DEFAULT_BAUMGARTE_PER_S,
+            inverse_inertia_body,
+            work: RefCell::new(work),
+            sensors,
+            row_groups,
+            shared,
+        })
     }
 
     /// State size: 13 per moving group.
@@ -215,7 +246,7 @@ impl<'a> Dynamics<'a> {
         }
         let mut residual = 0.0f64;
         if rows > 0 {
-            w.j.fill(0.0);
+            w.j.as_mut_slice().fill(0.0);
             for (k, (row, _)) in m.rows.iter().enumerate() {
                 row.gradient_into(&w.c, &mut w.j, k);
                 let value = row.value(&w.c);
@@ -225,26 +256,26 @@ impl<'a> Dynamics<'a> {
             // Jdot v by central differences along the motion
             perturb_into(&w.c, v, JDOT_STEP_S, &mut w.plus);
             perturb_into(&w.c, v, -JDOT_STEP_S, &mut w.minus);
-            w.j_shift.fill(0.0);
+            w.j_shift.as_mut_slice().fill(0.0);
             for (k, (row, _)) in m.rows.iter().enumerate() {
                 row.gradient_into(&w.plus, &mut w.j_shift, k);
             }
             w.jv.gemv(-1.0 / (2.0 * JDOT_STEP_S), &w.j_shift, &w.velocity, 0.0);
-            w.j_shift.fill(0.0);
+            w.j_shift.as_mut_slice().fill(0.0);
             for (k, (row, _)) in m.rows.iter().enumerate() {
                 row.gradient_into(&w.minus, &mut w.j_shift, k);
             }
             w.jv.gemv(1.0 / (2.0 * JDOT_STEP_S), &w.j_shift, &w.velocity, 1.0);
             w.rhs += &w.jv;
             w.rhs.gemv(-2.0 * self.baumgarte_per_s, &w.j, &w.velocity, 1.0);
-            // W = M^-1 J^T by blocks
-            for i in 0..n {
-                let mass_inv = 1.0 / m.groups[i + 1].mass_kg;
-                for k in 0..rows {
-                    let t = Vector3::new(w.j[(k, 6 * i)], w.j[(k, 6 * i + 1)], w.j[(k, 6 * i + 2)]);
+            // W = M^-1 J^T by blocks: column k is non-zero only in the blocks of row k's groups
+            w.w.as_mut_slice().fill(0.0);
+            for (k, groups) in self.row_groups.iter().enumerate() {
+                for &i in groups {
+                    let mass_inv = 1.0 / m.groups[i + 1].mass_kg;
                     let rr = w.inertia_inv[i] * Vector3::new(w.j[(k, 6 * i + 3)], w.j[(k, 6 * i + 4)], w.j[(k, 6 * i + 5)]);
                     for a in 0..3 {
-                        w.w[(6 * i + a, k)] = t[a] * mass_inv;
+                        w.w[(6 * i + a, k)] = w.j[(k, 6 * i + a)] * mass_inv;
                         w.w[(6 * i + 3 + a, k)] = rr[a];
                     }
                 }
@@ -261,7 +292,18 @@ impl<'a> Dynamics<'a> {
             }
         }
         if rows > 0 {
-            w.s.gemm(1.0, &w.j, &w.w, 0.0);
+            // S = J W over the groups each pair of rows shares (rows touch at most two groups)
+            w.s.as_mut_slice().fill(0.0);
+            for (k, l, groups) in &self.shared {
+                let mut x = 0.0;
+                for &i in groups {
+                    for a in 0..6 {
+                        x += w.j[(*k, 6 * i + a)] * w.w[(6 * i + a, *l)];
+                    }
+                }
+                w.s[(*k, *l)] = x;
+                w.s[(*l, *k)] = x;
+            }
             // b = J a0 - rhs  ->  lambda = S^-1 b
             let mut b = std::mem::replace(&mut w.rhs, DVector::zeros(0));
             b.gemv(1.0, &w.j, &w.acc, -1.0);
