@@ -1,4 +1,4 @@
-//! The `roadrec` command line. Contract: `docs/cli.md` and the design document.
+//! The `roadrec` command line. Contract: the design document (`shared/design.md`) and README.md.
 
 mod cli;
 

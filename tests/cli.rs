@@ -1,4 +1,4 @@
-//! End-to-end tests of the `roadrec` command line: the contract of docs/cli.md.
+//! End-to-end tests of the `roadrec` command line: the contract of the design document and README.md.
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
