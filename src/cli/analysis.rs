@@ -205,26 +205,30 @@ pub fn equivalent(a: &ModelArgs) -> CliResult<Output> {
     let f =
         Frequencies { body_frequency_hz: m[0].frequency_hz, wheel_frequency_hz: m[1].frequency_hz, body_damping_ratio: m[0].damping_ratio };
     let eq = from_frequencies(&f, params.sprung_mass_kg, params.tire_stiffness_n_per_m)?;
-    let text = format!(
-        "body {:.5} Hz (damping {:.4}), wheel {:.5} Hz\nsprung_mass_kg {:.4}\nunsprung_mass_kg {:.4}\nspring_stiffness_n_per_m {:.4}\ndamping_ns_per_m {:.4}\ntire_stiffness_n_per_m {:.4}\n",
-        f.body_frequency_hz,
-        f.body_damping_ratio,
-        f.wheel_frequency_hz,
-        eq.sprung_mass_kg,
-        eq.unsprung_mass_kg,
-        eq.spring_stiffness_n_per_m,
-        eq.damping_ns_per_m,
-        eq.tire_stiffness_n_per_m
-    );
-    Ok(Output {
-        text,
+    Ok(equivalent_output(model.name, &eq, &f))
+}
+
+/// The `equivalent` command's output for any model.
+pub fn equivalent_output(name: &str, eq: &roadrec_linear::models::QuarterCarParams, f: &Frequencies) -> Output {
+    Output {
+        text: format!(
+            "{name}: body {:.5} Hz (damping {:.4}), wheel {:.5} Hz -> ms {:.4} kg, mu {:.4} kg, ks {:.4} N/m, cs {:.4} N s/m, kt {:.1} N/m\n",
+            f.body_frequency_hz,
+            f.body_damping_ratio,
+            f.wheel_frequency_hz,
+            eq.sprung_mass_kg,
+            eq.unsprung_mass_kg,
+            eq.spring_stiffness_n_per_m,
+            eq.damping_ns_per_m,
+            eq.tire_stiffness_n_per_m
+        ),
         json: json!({
-            "model": model.name,
+            "model": name,
             "sprung_mass_kg": eq.sprung_mass_kg, "unsprung_mass_kg": eq.unsprung_mass_kg, "spring_stiffness_n_per_m": eq.spring_stiffness_n_per_m,
             "damping_ns_per_m": eq.damping_ns_per_m, "tire_stiffness_n_per_m": eq.tire_stiffness_n_per_m,
             "body_frequency_hz": f.body_frequency_hz, "wheel_frequency_hz": f.wheel_frequency_hz, "body_damping_ratio": f.body_damping_ratio,
         }),
-    })
+    }
 }
 
 pub fn fit_eigen(a: &FitEigenArgs) -> CliResult<Output> {

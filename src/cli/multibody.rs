@@ -113,21 +113,5 @@ pub fn modal(a: &ModelArgs) -> CliResult<Output> {
 pub fn equivalent(a: &ModelArgs) -> CliResult<Output> {
     let m = mechanism(a)?;
     let (eq, f) = roadrec_coupling::plant::equivalent_quarter_car(&m).map_err(|e| usage(e.to_string()))?;
-    Ok(Output {
-        text: format!(
-            "{}: body {:.5} Hz (damping {:.4}), wheel {:.5} Hz -> ms {:.3} kg, mu {:.4} kg, ks {:.3} N/m, cs {:.3} N s/m, kt {:.1} N/m\n",
-            m.name,
-            f.body_frequency_hz,
-            f.body_damping_ratio,
-            f.wheel_frequency_hz,
-            eq.sprung_mass_kg,
-            eq.unsprung_mass_kg,
-            eq.spring_stiffness_n_per_m,
-            eq.damping_ns_per_m,
-            eq.tire_stiffness_n_per_m
-        ),
-        json: json!({ "model": m.name, "sprung_mass_kg": eq.sprung_mass_kg, "unsprung_mass_kg": eq.unsprung_mass_kg, "spring_stiffness_n_per_m": eq.spring_stiffness_n_per_m,
-            "damping_ns_per_m": eq.damping_ns_per_m, "tire_stiffness_n_per_m": eq.tire_stiffness_n_per_m, "body_frequency_hz": f.body_frequency_hz,
-            "wheel_frequency_hz": f.wheel_frequency_hz, "body_damping_ratio": f.body_damping_ratio }),
-    })
+    Ok(super::analysis::equivalent_output(&m.name, &eq, &f))
 }
