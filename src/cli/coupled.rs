@@ -22,9 +22,12 @@ pub struct IntegratorArgs {
     /// Relative tolerance.
     #[arg(long, default_value_t = 1e-6)]
     pub rtol: f64,
-    /// Absolute tolerance (m, rad, m/s, rad/s).
+    /// Absolute tolerance of positions, rotations and road inputs (m, rad).
     #[arg(long, default_value_t = 1e-6)]
     pub atol: f64,
+    /// Absolute tolerance of velocities as a multiple of --atol, 1/s (velocities: atol x this, m/s, rad/s).
+    #[arg(long = "velocity-atol-scale-per-s", default_value_t = roadrec::coupling::integrate::DEFAULT_VELOCITY_ATOL_SCALE_PER_S)]
+    pub velocity_atol_scale_per_s: f64,
     /// Step freely and interpolate the outputs instead of stopping at every sample.
     #[arg(long = "free-steps")]
     pub free_steps: bool,
@@ -37,9 +40,15 @@ impl IntegratorArgs {
     pub fn config(&self) -> CliResult<SolverConfig> {
         let method =
             Method::parse(&self.method).ok_or_else(|| usage(format!("--method {}: choose bdf, esdirk34 or tr-bdf2", self.method)))?;
-        let config =
-            SolverConfig { method, rtol: self.rtol, atol: self.atol, stop_at_samples: !self.free_steps, max_steps: self.max_steps };
-        config.check().map_err(|e| usage(format!("--rtol/--atol: {e}")))?;
+        let config = SolverConfig {
+            method,
+            rtol: self.rtol,
+            atol: self.atol,
+            velocity_atol_scale_per_s: self.velocity_atol_scale_per_s,
+            stop_at_samples: !self.free_steps,
+            max_steps: self.max_steps,
+        };
+        config.check().map_err(|e| usage(format!("--rtol/--atol/--velocity-atol-scale-per-s: {e}")))?;
         Ok(config)
     }
 }
@@ -294,7 +303,7 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
     let mut json = json!({
         "out": a.out, "recovered": recovered_path, "test_model": test.name(), "recovery_model": recovery.name(), "samples": samples,
         "rate_hz": road.rate_hz, "speed_mps": road.speed_mps, "formulation": formulation, "method": config.method.name(), "rtol": config.rtol,
-        "atol": config.atol, "g_per_s": gains.g_per_s, "h_per_s": gains.h_per_s.as_slice(), "wall_time_s": run.wall_time_s,
+        "atol": config.atol, "atol_velocity": config.atol_velocity(), "g_per_s": gains.g_per_s, "h_per_s": gains.h_per_s.as_slice(), "wall_time_s": run.wall_time_s,
         "real_time_factor": run.time_s.last().copied().unwrap_or(0.0) / run.wall_time_s.max(1e-12),
         "statistics": statistics_json(&run.statistics), "recovery_poles": poles,
         "slow_poles": slow.iter().map(|(re, im)| json!({ "re": re, "im": im })).collect::<Vec<_>>(),
@@ -402,7 +411,7 @@ pub fn simulate_mechanism(
         text,
         json: json!({ "out": out, "model": m.name, "samples": run.time_s.len(), "rate_hz": road.rate_hz, "accelerations": sensors,
             "max_constraint_residual": residual, "wall_time_s": run.wall_time_s, "real_time_factor": t_end / run.wall_time_s.max(1e-12),
-            "method": config.method.name(), "rtol": config.rtol, "atol": config.atol, "statistics": statistics_json(&run.statistics) }),
+            "method": config.method.name(), "rtol": config.rtol, "atol": config.atol, "atol_velocity": config.atol_velocity(), "statistics": statistics_json(&run.statistics) }),
     })
 }
 
@@ -430,7 +439,7 @@ pub fn recover_with_plant(
     bar.finish_and_clear();
     let run = finish(result, &partial_path(out), &columns)?;
     let roads = (0..plant.inputs()).map(|i| run.column(i)).collect();
-    let info = json!({ "method": config.method.name(), "rtol": config.rtol, "atol": config.atol, "formulation": formulation,
+    let info = json!({ "method": config.method.name(), "rtol": config.rtol, "atol": config.atol, "atol_velocity": config.atol_velocity(), "formulation": formulation,
         "wall_time_s": run.wall_time_s, "statistics": statistics_json(&run.statistics) });
     Ok((roads, info))
 }

@@ -132,8 +132,8 @@ impl System for Driven<'_> {
     fn initial(&self) -> Vec<f64> {
         self.start.clone()
     }
-    fn absolute_tolerances(&self, atol: f64) -> Vec<f64> {
-        self.plant.absolute_tolerances(atol)
+    fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64> {
+        self.plant.absolute_tolerances(config)
     }
     fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
         let mut s = self.scratch.borrow_mut();
@@ -222,9 +222,9 @@ impl System for Offline<'_> {
     fn initial(&self) -> Vec<f64> {
         self.start.clone()
     }
-    fn absolute_tolerances(&self, atol: f64) -> Vec<f64> {
-        let mut a = self.plant.absolute_tolerances(atol);
-        a.extend(std::iter::repeat_n(atol, self.plant.inputs()));
+    fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64> {
+        let mut a = self.plant.absolute_tolerances(config);
+        a.extend(std::iter::repeat_n(config.atol, self.plant.inputs()));
         a
     }
     fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
@@ -365,10 +365,10 @@ impl System for Coupled<'_> {
     fn initial(&self) -> Vec<f64> {
         self.start.clone()
     }
-    fn absolute_tolerances(&self, atol: f64) -> Vec<f64> {
-        let mut a = self.test.plant.absolute_tolerances(atol);
-        a.extend(self.recovery.plant.absolute_tolerances(atol));
-        a.extend(std::iter::repeat_n(atol, self.recovery.plant.inputs()));
+    fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64> {
+        let mut a = self.test.plant.absolute_tolerances(config);
+        a.extend(self.recovery.plant.absolute_tolerances(config));
+        a.extend(std::iter::repeat_n(config.atol, self.recovery.plant.inputs()));
         a
     }
     fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {

@@ -7,7 +7,8 @@
 //! The Jacobian diffsol needs is built from forward-difference Jacobian-vector products; `f(y)`
 //! is computed once per Jacobian (diffsol asks column by column at one `(t, y)`).
 
-use diffsol::{NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
+use crate::block_lu::BlockTriangularLu;
+use diffsol::{NalgebraMat, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
 use serde::Serialize;
 use std::cell::{Cell, RefCell};
 
@@ -44,6 +45,9 @@ impl Method {
     }
 }
 
+/// Default [`SolverConfig::velocity_atol_scale_per_s`], 1/s.
+pub const DEFAULT_VELOCITY_ATOL_SCALE_PER_S: f64 = 100.0;
+
 /// Integrator settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverConfig {
@@ -51,8 +55,16 @@ pub struct SolverConfig {
     pub method: Method,
     /// (default: 1e-6) relative tolerance of diffsol's weighted RMS error norm.
     pub rtol: f64,
-    /// (default: 1e-6: 1 um, 1 urad, 1 um/s, 1 urad/s) absolute tolerance, every state.
+    /// (default: 1e-6: 1 um, 1 urad) absolute tolerance of positions, rotations (quaternion
+    /// components) and road inputs.
     pub atol: f64,
+    /// (default: 100 1/s) absolute tolerance of velocities and angular velocities as a multiple
+    /// of `atol`: `atol * velocity_atol_scale_per_s` (m/s, rad/s). An oscillation of amplitude
+    /// `atol` at 100 rad/s (16 Hz, above both corners' wheel hop) has velocity amplitude
+    /// `100 atol`: position and velocity errors then weigh alike over the ride band. A velocity
+    /// tolerance equal to `atol` (scale 1) costs the MacPherson corner 3.6 times the steps for no
+    /// gain in recovered-road accuracy (`docs/conventions.md`).
+    pub velocity_atol_scale_per_s: f64,
     /// (default: 10_000_000) step budget.
     pub max_steps: usize,
     /// (default: true) stop the integrator at every sample (each kink of a linearly held input
@@ -62,7 +74,14 @@ pub struct SolverConfig {
 
 impl Default for SolverConfig {
     fn default() -> Self {
-        SolverConfig { method: Method::Bdf, rtol: 1e-6, atol: 1e-6, max_steps: 10_000_000, stop_at_samples: true }
+        SolverConfig {
+            method: Method::Bdf,
+            rtol: 1e-6,
+            atol: 1e-6,
+            velocity_atol_scale_per_s: DEFAULT_VELOCITY_ATOL_SCALE_PER_S,
+            max_steps: 10_000_000,
+            stop_at_samples: true,
+        }
     }
 }
 
@@ -70,15 +89,22 @@ impl SolverConfig {
     /// Checks the tolerances.
     ///
     /// # Errors
-    /// `rtol` outside (0, 1), `atol` not positive and finite, no step budget.
+    /// `rtol` outside (0, 1), `atol` or the velocity scale not positive and finite, no step
+    /// budget.
     pub fn check(&self) -> Result<(), crate::CouplingError> {
-        if !(self.rtol > 0.0 && self.rtol < 1.0 && self.atol > 0.0 && self.atol.is_finite() && self.max_steps > 0) {
+        let positive = |x: f64| x > 0.0 && x.is_finite();
+        if !(self.rtol > 0.0 && self.rtol < 1.0 && positive(self.atol) && positive(self.velocity_atol_scale_per_s) && self.max_steps > 0) {
             return Err(crate::CouplingError::Config(format!(
-                "rtol {} atol {} max_steps {}: rtol must lie in (0, 1), atol be positive and the step budget at least 1",
-                self.rtol, self.atol, self.max_steps
+                "rtol {} atol {} velocity atol scale {} 1/s max_steps {}: rtol must lie in (0, 1), atol and the velocity scale be positive and the step budget at least 1",
+                self.rtol, self.atol, self.velocity_atol_scale_per_s, self.max_steps
             )));
         }
         Ok(())
+    }
+
+    /// The absolute tolerance of velocity states (m/s, rad/s).
+    pub fn atol_velocity(&self) -> f64 {
+        self.atol * self.velocity_atol_scale_per_s
     }
 }
 
@@ -112,7 +138,7 @@ pub trait System {
     /// The initial state (algebraic states are made consistent by diffsol).
     fn initial(&self) -> Vec<f64>;
     /// Absolute tolerances per state.
-    fn absolute_tolerances(&self, atol: f64) -> Vec<f64>;
+    fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64>;
     /// `f(t, y)`.
     fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]);
     /// Values recorded per sample.
@@ -219,7 +245,7 @@ pub fn integrate<S: System>(
     let fail = |time_s: f64, reason: String, run: &Run| Failure { time_s, reason, partial: Box::new(run.clone()) };
     let builder = OdeBuilder::<NalgebraMat<f64>>::new()
         .rtol(config.rtol)
-        .atol(system.absolute_tolerances(config.atol))
+        .atol(system.absolute_tolerances(config))
         .rhs_implicit(|y, _p, t, dy| rhs(y, t, dy), |y, _p, t, v, out| jv(y, t, v, out))
         .init(move |_p, _t, y| y.copy_from_slice(&y0), states);
     let mass_diagonal: Vec<f64> = (0..states).map(|k| if algebraic.contains(&k) { 0.0 } else { 1.0 }).collect();
@@ -285,9 +311,9 @@ pub fn integrate<S: System>(
     if algebraic.is_empty() {
         let problem = builder.build().map_err(|e| fail(0.0, e.to_string(), &run))?;
         match config.method {
-            Method::Bdf => run!(problem.bdf::<NalgebraLU<f64>>()),
-            Method::Esdirk34 => run!(problem.esdirk34::<NalgebraLU<f64>>()),
-            Method::TrBdf2 => run!(problem.tr_bdf2::<NalgebraLU<f64>>()),
+            Method::Bdf => run!(problem.bdf::<BlockTriangularLu>()),
+            Method::Esdirk34 => run!(problem.esdirk34::<BlockTriangularLu>()),
+            Method::TrBdf2 => run!(problem.tr_bdf2::<BlockTriangularLu>()),
         }
     } else {
         let problem = builder
@@ -299,9 +325,9 @@ pub fn integrate<S: System>(
             .build()
             .map_err(|e| fail(0.0, e.to_string(), &run))?;
         match config.method {
-            Method::Bdf => run!(problem.bdf::<NalgebraLU<f64>>()),
-            Method::Esdirk34 => run!(problem.esdirk34::<NalgebraLU<f64>>()),
-            Method::TrBdf2 => run!(problem.tr_bdf2::<NalgebraLU<f64>>()),
+            Method::Bdf => run!(problem.bdf::<BlockTriangularLu>()),
+            Method::Esdirk34 => run!(problem.esdirk34::<BlockTriangularLu>()),
+            Method::TrBdf2 => run!(problem.tr_bdf2::<BlockTriangularLu>()),
         }
     }
     run.wall_time_s = clock.elapsed().as_secs_f64();

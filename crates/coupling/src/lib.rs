@@ -19,6 +19,7 @@
 //! assert!(error < 1e-4);
 //! ```
 
+pub mod block_lu;
 pub mod cosim;
 pub mod integrate;
 pub mod metrics;

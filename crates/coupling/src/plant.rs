@@ -6,12 +6,14 @@
 //! order of the acceleration CSV and of the controller's `H` columns.
 
 use crate::CouplingError;
+use crate::integrate::SolverConfig;
 use nalgebra::{DMatrix, DVector, Vector3};
 use roadrec_linear::{StateSpace, VehicleModel};
 use roadrec_multibody::Mechanism;
 use roadrec_multibody::dynamics::Dynamics;
 use roadrec_multibody::forces::{Inputs, applied_into};
 use roadrec_multibody::statics::{FD_STEP, Problem, equilibrium, linearise};
+use std::ops::Range;
 
 /// A vehicle model driven by road heights, observed through accelerometers.
 pub trait Plant {
@@ -37,10 +39,14 @@ pub trait Plant {
     /// `dx` and the sensor accelerations at state `x` with road heights `road_m`; returns the
     /// largest constraint violation (0 for plants without constraints).
     fn evaluate(&self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64;
-    /// Absolute tolerance of each state for an error-controlled integrator given a base `atol`
-    /// (m, m/s, rad, rad/s and dimensionless quaternion components all at `atol`).
-    fn absolute_tolerances(&self, atol: f64) -> Vec<f64> {
-        vec![atol; self.states()]
+    /// The states that are velocities (m/s, rad/s); the others are positions, rotations or
+    /// quaternion components.
+    fn velocity_states(&self) -> Range<usize>;
+    /// Absolute tolerance of each state for an error-controlled integrator: `config.atol` for
+    /// positions, [`SolverConfig::atol_velocity`] for [`Plant::velocity_states`].
+    fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64> {
+        let velocities = self.velocity_states();
+        (0..self.states()).map(|k| if velocities.contains(&k) { config.atol_velocity() } else { config.atol }).collect()
     }
     /// The linearisation about static equilibrium on a flat road (states, road inputs, sensors):
     /// for gain stability checks, poles and frequency responses.
@@ -91,6 +97,10 @@ impl Plant for LinearPlant {
     }
     fn state_names(&self) -> Vec<String> {
         self.state_names.clone()
+    }
+    fn velocity_states(&self) -> Range<usize> {
+        // x = [coordinates, rates] (eq. 4.4)
+        self.ss.states() / 2..self.ss.states()
     }
     fn equilibrium(&self, road_m: &[f64]) -> Result<Vec<f64>, CouplingError> {
         // A x + B w = 0
@@ -169,6 +179,9 @@ impl Plant for MechanismPlant<'_> {
     }
     fn state_names(&self) -> Vec<String> {
         self.dynamics.state_names()
+    }
+    fn velocity_states(&self) -> Range<usize> {
+        self.dynamics.velocity_states()
     }
     fn equilibrium(&self, road_m: &[f64]) -> Result<Vec<f64>, CouplingError> {
         Ok(self.dynamics.equilibrium_state(road_m[0])?)

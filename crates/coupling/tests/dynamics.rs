@@ -20,14 +20,16 @@ fn bump(samples: usize, rate_hz: f64) -> Vec<f64> {
 /// (matrix-exponential) quarter car on the same linearly held road: body and wheel
 /// accelerations agree per channel to the integrator tolerance. At rtol 1e-8 the relative RMS
 /// difference measured 3e-7 (BDF) and 6e-7 (ESDIRK34): the local tolerance accumulates over 2 s
-/// of lightly damped response. Tolerance 2e-6, i.e. 200 rtol.
+/// of lightly damped response. Tolerance 2e-6, i.e. 200 rtol. Velocities are held to the same
+/// absolute tolerance as positions here (scale 1 instead of the default 100 1/s, with which the
+/// differences are 1.5e-6 and 2.3e-6): this checks the model, not the integrator's economy.
 #[test]
 fn quarter_car_urdf_matches_linear_quarter_car_response() {
     let rate = 512.0;
     let road = bump(1024, rate);
     let m = Mechanism::assemble(&parse(models::QUARTER_CAR, "q").unwrap()).unwrap();
     for method in [Method::Bdf, Method::Esdirk34] {
-        let config = SolverConfig { method, rtol: 1e-8, atol: 1e-10, ..Default::default() };
+        let config = SolverConfig { method, rtol: 1e-8, atol: 1e-10, velocity_atol_scale_per_s: 1.0, ..Default::default() };
         let rec = simulate(&m, &road, rate, &config);
         let ss = roadrec_linear::models::QuarterCarParams::default().model().unwrap().state_space();
         let linear = roadrec_linear::recovery::simulate(&ss, &road, 1, rate, roadrec_signal::Hold::Linear).unwrap();

@@ -82,6 +82,32 @@ fn world_point(c: &Configuration, a: &Attachment, ground_com: Vector3<f64>) -> (
     }
 }
 
+/// A group's twist `(v, omega)` from the stacked twists of the moving groups (zero for ground).
+fn twist(v: &[f64], group: usize) -> (Vector3<f64>, Vector3<f64>) {
+    if group == 0 {
+        return (Vector3::zeros(), Vector3::zeros());
+    }
+    let t = &v[6 * (group - 1)..6 * group];
+    (Vector3::new(t[0], t[1], t[2]), Vector3::new(t[3], t[4], t[5]))
+}
+
+/// A point's position, velocity and acceleration at zero group accelerations:
+/// `P = p + r`, `P' = v + omega x r`, `P''_0 = omega x (omega x r)`.
+fn point_motion(c: &Configuration, a: &Attachment, v: &[f64]) -> [Vector3<f64>; 3] {
+    let (p, r) = world_point(c, a, Vector3::zeros());
+    let (lin, omega) = twist(v, a.group);
+    [p, lin + omega.cross(&r), omega.cross(&omega.cross(&r))]
+}
+
+/// A fixed vector's value, rate and second rate at zero angular acceleration:
+/// `U = R u`, `U' = omega x U`, `U''_0 = omega x (omega x U)`.
+fn vector_motion(c: &Configuration, f: &Fixed, v: &[f64]) -> [Vector3<f64>; 3] {
+    let u = rotation(c, f.group) * f.vector;
+    let (_, omega) = twist(v, f.group);
+    let rate = omega.cross(&u);
+    [u, rate, omega.cross(&rate)]
+}
+
 fn add(j: &mut DMatrix<f64>, row: usize, group: usize, translation: Vector3<f64>, rotation: Vector3<f64>, sign: f64) {
     if group == 0 {
         return;
@@ -119,6 +145,47 @@ impl Row {
             Row::Twist { groups, bisector } => {
                 let relative = rotation(c, groups[0]).inverse() * rotation(c, groups[1]);
                 relative.as_ref().imag().dot(bisector)
+            }
+        }
+    }
+
+    /// The row's second time derivative along twists `v` (6 per moving group) with zero group
+    /// accelerations: `Jdot v`, the velocity term of the acceleration-level constraint
+    /// `J a + Jdot v = 0`. Analytic for every row but `Twist` (a central difference of its
+    /// gradient along the motion, step 1e-6 s).
+    pub fn acceleration_bias(&self, c: &Configuration, v: &[f64]) -> f64 {
+        let ends_motion = |ends: &[Attachment; 2]| {
+            let ([p1, v1, a1], [p2, v2, a2]) = (point_motion(c, &ends[0], v), point_motion(c, &ends[1], v));
+            (p2 - p1, v2 - v1, a2 - a1)
+        };
+        match self {
+            Row::Point { ends, axis } => ends_motion(ends).2[*axis],
+            Row::Dot { u, w } => {
+                let ([u0, u1, u2], [w0, w1, w2]) = (vector_motion(c, u, v), vector_motion(c, w, v));
+                u2.dot(&w0) + 2.0 * u1.dot(&w1) + u0.dot(&w2)
+            }
+            Row::Line { ends, direction } => {
+                let (e0, e1, e2) = ends_motion(ends);
+                let [d0, d1, d2] = vector_motion(c, direction, v);
+                e2.dot(&d0) + 2.0 * e1.dot(&d1) + e0.dot(&d2)
+            }
+            Row::Distance { ends, .. } => {
+                // d/dt |e| = n . e',  d2/dt2 |e| = n . e'' + (|e'|^2 - (n . e')^2) / |e|
+                let (e0, e1, e2) = ends_motion(ends);
+                let length = e0.norm();
+                let n = e0 / length;
+                n.dot(&e2) + (e1.norm_squared() - n.dot(&e1).powi(2)) / length
+            }
+            Row::Twist { .. } => {
+                let h = 1e-6;
+                let moving = c.position_m.len();
+                let along = |dt: f64| {
+                    let delta: Vec<f64> = v.iter().map(|x| x * dt).collect();
+                    let mut j = DMatrix::zeros(1, 6 * moving);
+                    self.gradient_into(&c.perturbed(&delta), &mut j, 0);
+                    j.row(0).iter().zip(v).map(|(a, b)| a * b).sum::<f64>()
+                };
+                (along(h) - along(-h)) / (2.0 * h)
             }
         }
     }

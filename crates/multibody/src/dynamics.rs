@@ -12,8 +12,9 @@
 //!
 //! solved through the Schur complement of the block-diagonal mass matrix: `M^-1` per group is
 //! `[I/m, R I^-1 R^T]` (no inversion at run time), `S = J M^-1 J^T` is factorised by an in-place
-//! Cholesky (SVD fallback for redundant rows), `a = M^-1 (f - J^T lambda)`. `Jdot v` is a central
-//! difference of `J v` along the motion (step 1e-6 s). `alpha` ([`Dynamics::baumgarte_per_s`])
+//! Cholesky (SVD fallback for redundant rows), `a = M^-1 (f - J^T lambda)`. `Jdot v` is each
+//! row's analytic second derivative along the motion ([`crate::constraints::Row::acceleration_bias`]).
+//! `alpha` ([`Dynamics::baumgarte_per_s`])
 //! keeps the position and velocity drift of the constraints bounded. Quaternions are normalised
 //! when read. Every buffer lives in a workspace allocated once: an evaluation allocates nothing.
 
@@ -26,26 +27,28 @@ use std::cell::RefCell;
 /// Baumgarte rate used unless set otherwise, 1/s: constraint violations decay like `t e^{-60 t}`.
 pub const DEFAULT_BAUMGARTE_PER_S: f64 = 60.0;
 
-/// Step along the motion for `Jdot v`, s.
-const JDOT_STEP_S: f64 = 1e-6;
-
 struct Work {
     c: Configuration,
-    plus: Configuration,
-    minus: Configuration,
     forces: Vec<f64>,
     j: DMatrix<f64>,
-    j_shift: DMatrix<f64>,
     /// `M^-1 J^T`, 6 moving x rows.
     w: DMatrix<f64>,
     s: DMatrix<f64>,
     rhs: DVector<f64>,
-    jv: DVector<f64>,
     velocity: DVector<f64>,
     acc: DVector<f64>,
     /// Rotated inverse inertias, world frame, per moving group.
     inertia_inv: Vec<Matrix3<f64>>,
     inertia: Vec<Matrix3<f64>>,
+    /// `-alpha^2 Phi` per row.
+    position_rhs: DVector<f64>,
+    /// Largest `|Phi|`.
+    residual: f64,
+    /// `s` holds the Cholesky factor of `S` (false: redundant rows, least squares).
+    factored: bool,
+    /// Positions and quaternions the position terms belong to, and whether they are current.
+    position_key: Vec<f64>,
+    position_valid: bool,
 }
 
 /// The equations of motion of a mechanism with a workspace; see the module documentation.
@@ -118,20 +121,21 @@ impl<'a> Dynamics<'a> {
         }
         let design = m.design();
         let work = Work {
-            c: design.clone(),
-            plus: design.clone(),
-            minus: design,
+            c: design,
             forces: vec![0.0; 6 * n],
             j: DMatrix::zeros(rows, 6 * n),
-            j_shift: DMatrix::zeros(rows, 6 * n),
             w: DMatrix::zeros(6 * n, rows),
             s: DMatrix::zeros(rows, rows),
             rhs: DVector::zeros(rows),
-            jv: DVector::zeros(rows),
             velocity: DVector::zeros(6 * n),
             acc: DVector::zeros(6 * n),
             inertia_inv: vec![Matrix3::zeros(); n],
             inertia: vec![Matrix3::zeros(); n],
+            position_rhs: DVector::zeros(rows),
+            residual: 0.0,
+            factored: false,
+            position_key: Vec::with_capacity(7 * n),
+            position_valid: false,
         };
         let row_groups: Vec<Vec<usize>> = m
             .rows
@@ -211,6 +215,61 @@ impl<'a> Dynamics<'a> {
         Ok(y)
     }
 
+    /// Everything that depends on positions and rotations alone: the configuration, world
+    /// inertias, `J`, `-alpha^2 Phi`, `W = M^-1 J^T` and the Cholesky factor of `S = J W`.
+    /// Kept until the positions change: the velocity columns of a finite-difference Jacobian
+    /// reuse it.
+    fn position_terms(&self, y: &[f64], w: &mut Work) {
+        let m = self.mechanism;
+        let n = m.moving();
+        self.read(y, &mut w.c);
+        for i in 0..n {
+            let r = w.c.rotation[i].to_rotation_matrix();
+            let r = r.matrix();
+            w.inertia[i] = r * m.groups[i + 1].inertia_kg_m2 * r.transpose();
+            w.inertia_inv[i] = r * self.inverse_inertia_body[i] * r.transpose();
+        }
+        w.residual = 0.0;
+        w.factored = true;
+        if !m.rows.is_empty() {
+            w.j.as_mut_slice().fill(0.0);
+            for (k, (row, _)) in m.rows.iter().enumerate() {
+                row.gradient_into(&w.c, &mut w.j, k);
+                let value = row.value(&w.c);
+                w.residual = w.residual.max(value.abs());
+                w.position_rhs[k] = -self.baumgarte_per_s * self.baumgarte_per_s * value;
+            }
+            // W = M^-1 J^T by blocks: column k is non-zero only in the blocks of row k's groups
+            w.w.as_mut_slice().fill(0.0);
+            for (k, groups) in self.row_groups.iter().enumerate() {
+                for &i in groups {
+                    let mass_inv = 1.0 / m.groups[i + 1].mass_kg;
+                    let rr = w.inertia_inv[i] * Vector3::new(w.j[(k, 6 * i + 3)], w.j[(k, 6 * i + 4)], w.j[(k, 6 * i + 5)]);
+                    for a in 0..3 {
+                        w.w[(6 * i + a, k)] = w.j[(k, 6 * i + a)] * mass_inv;
+                        w.w[(6 * i + 3 + a, k)] = rr[a];
+                    }
+                }
+            }
+            // S = J W over the groups each pair of rows shares (rows touch at most two groups)
+            w.s.as_mut_slice().fill(0.0);
+            for (k, l, groups) in &self.shared {
+                let mut x = 0.0;
+                for &i in groups {
+                    for a in 0..6 {
+                        x += w.j[(*k, 6 * i + a)] * w.w[(6 * i + a, *l)];
+                    }
+                }
+                w.s[(*k, *l)] = x;
+                w.s[(*l, *k)] = x;
+            }
+            w.factored = cholesky_factor_in_place(&mut w.s);
+        }
+        w.position_key.clear();
+        w.position_key.extend_from_slice(&y[..7 * n]);
+        w.position_valid = true;
+    }
+
     fn read(&self, y: &[f64], c: &mut Configuration) {
         let n = self.mechanism.moving();
         for i in 0..n {
@@ -229,56 +288,17 @@ impl<'a> Dynamics<'a> {
         let rows = m.rows.len();
         let mut guard = self.work.borrow_mut();
         let w = &mut *guard;
-        self.read(y, &mut w.c);
         let v = &y[7 * n..13 * n];
+        if !(w.position_valid && w.position_key.as_slice() == &y[..7 * n]) {
+            self.position_terms(y, w);
+        }
         w.velocity.as_mut_slice().copy_from_slice(v);
         applied_into(m, &w.c, v, &Inputs { road_m, gravity: true, tire: true }, &mut w.forces);
         for i in 0..n {
-            let r = w.c.rotation[i].to_rotation_matrix();
-            let r = r.matrix();
-            w.inertia[i] = r * m.groups[i + 1].inertia_kg_m2 * r.transpose();
-            w.inertia_inv[i] = r * self.inverse_inertia_body[i] * r.transpose();
             let omega = Vector3::new(v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
             let gyro = omega.cross(&(w.inertia[i] * omega));
             for k in 0..3 {
                 w.forces[6 * i + 3 + k] -= gyro[k];
-            }
-        }
-        let mut residual = 0.0f64;
-        if rows > 0 {
-            w.j.as_mut_slice().fill(0.0);
-            for (k, (row, _)) in m.rows.iter().enumerate() {
-                row.gradient_into(&w.c, &mut w.j, k);
-                let value = row.value(&w.c);
-                residual = residual.max(value.abs());
-                w.rhs[k] = -self.baumgarte_per_s * self.baumgarte_per_s * value;
-            }
-            // Jdot v by central differences along the motion
-            perturb_into(&w.c, v, JDOT_STEP_S, &mut w.plus);
-            perturb_into(&w.c, v, -JDOT_STEP_S, &mut w.minus);
-            w.j_shift.as_mut_slice().fill(0.0);
-            for (k, (row, _)) in m.rows.iter().enumerate() {
-                row.gradient_into(&w.plus, &mut w.j_shift, k);
-            }
-            w.jv.gemv(-1.0 / (2.0 * JDOT_STEP_S), &w.j_shift, &w.velocity, 0.0);
-            w.j_shift.as_mut_slice().fill(0.0);
-            for (k, (row, _)) in m.rows.iter().enumerate() {
-                row.gradient_into(&w.minus, &mut w.j_shift, k);
-            }
-            w.jv.gemv(1.0 / (2.0 * JDOT_STEP_S), &w.j_shift, &w.velocity, 1.0);
-            w.rhs += &w.jv;
-            w.rhs.gemv(-2.0 * self.baumgarte_per_s, &w.j, &w.velocity, 1.0);
-            // W = M^-1 J^T by blocks: column k is non-zero only in the blocks of row k's groups
-            w.w.as_mut_slice().fill(0.0);
-            for (k, groups) in self.row_groups.iter().enumerate() {
-                for &i in groups {
-                    let mass_inv = 1.0 / m.groups[i + 1].mass_kg;
-                    let rr = w.inertia_inv[i] * Vector3::new(w.j[(k, 6 * i + 3)], w.j[(k, 6 * i + 4)], w.j[(k, 6 * i + 5)]);
-                    for a in 0..3 {
-                        w.w[(6 * i + a, k)] = w.j[(k, 6 * i + a)] * mass_inv;
-                        w.w[(6 * i + 3 + a, k)] = rr[a];
-                    }
-                }
             }
         }
         // a0 = M^-1 f
@@ -292,22 +312,16 @@ impl<'a> Dynamics<'a> {
             }
         }
         if rows > 0 {
-            // S = J W over the groups each pair of rows shares (rows touch at most two groups)
-            w.s.as_mut_slice().fill(0.0);
-            for (k, l, groups) in &self.shared {
-                let mut x = 0.0;
-                for &i in groups {
-                    for a in 0..6 {
-                        x += w.j[(*k, 6 * i + a)] * w.w[(6 * i + a, *l)];
-                    }
-                }
-                w.s[(*k, *l)] = x;
-                w.s[(*l, *k)] = x;
+            // rhs = -alpha^2 Phi - Jdot v - 2 alpha J v;  b = J a0 - rhs  ->  lambda = S^-1 b
+            for (k, (row, _)) in m.rows.iter().enumerate() {
+                w.rhs[k] = w.position_rhs[k] - row.acceleration_bias(&w.c, v);
             }
-            // b = J a0 - rhs  ->  lambda = S^-1 b
+            w.rhs.gemv(-2.0 * self.baumgarte_per_s, &w.j, &w.velocity, 1.0);
             let mut b = std::mem::replace(&mut w.rhs, DVector::zeros(0));
             b.gemv(1.0, &w.j, &w.acc, -1.0);
-            if !cholesky_solve_in_place(&mut w.s, &mut b) {
+            if w.factored {
+                cholesky_solve_factored(&w.s, &mut b);
+            } else {
                 // redundant constraint rows: least squares (rare; allocates)
                 let s = &w.j * &w.w;
                 b = s.svd(true, true).solve(&b, 1e-12).unwrap_or_else(|_| DVector::from_element(rows, f64::NAN));
@@ -315,6 +329,7 @@ impl<'a> Dynamics<'a> {
             w.acc.gemv(-1.0, &w.w, &b, 1.0);
             w.rhs = b;
         }
+        let residual = w.residual;
         for i in 0..n {
             dy[3 * i..3 * i + 3].copy_from_slice(&v[6 * i..6 * i + 3]);
             let q = w.c.rotation[i].quaternion();
@@ -342,6 +357,7 @@ impl<'a> Dynamics<'a> {
     /// Vertical positions of the reported sensors at state `y`, m.
     pub fn sensor_heights(&self, y: &[f64], out: &mut [f64]) {
         let mut w = self.work.borrow_mut();
+        w.position_valid = false;
         self.read(y, &mut w.c);
         for (o, &s) in out.iter_mut().zip(&self.sensors) {
             *o = self.mechanism.point(&w.c, &self.mechanism.sensors[s].1).z;
@@ -353,6 +369,7 @@ impl<'a> Dynamics<'a> {
     pub fn energy(&self, y: &[f64], road_m: f64) -> f64 {
         let n = self.mechanism.moving();
         let mut w = self.work.borrow_mut();
+        w.position_valid = false;
         self.read(y, &mut w.c);
         crate::forces::energy(self.mechanism, &w.c, &y[7 * n..13 * n], road_m)
     }
@@ -361,29 +378,22 @@ impl<'a> Dynamics<'a> {
     pub fn element_forces(&self, y: &[f64], road_m: f64, out: &mut Vec<(String, f64)>) {
         let n = self.mechanism.moving();
         let mut w = self.work.borrow_mut();
+        w.position_valid = false;
         self.read(y, &mut w.c);
         crate::forces::element_forces(self.mechanism, &w.c, &y[7 * n..13 * n], road_m, out);
     }
 
-    /// Which states are quaternion components (scale 1, not m): for absolute tolerances.
-    pub fn is_rotation_state(&self, k: usize) -> bool {
+    /// The states that are twists (m/s, rad/s): for absolute tolerances.
+    pub fn velocity_states(&self) -> std::ops::Range<usize> {
         let n = self.mechanism.moving();
-        (3 * n..7 * n).contains(&k)
+        7 * n..13 * n
     }
 }
 
-/// `out = c` moved by the twist `v` for `dt` (positions and rotations).
-fn perturb_into(c: &Configuration, v: &[f64], dt: f64, out: &mut Configuration) {
-    for i in 0..c.position_m.len() {
-        let d = &v[6 * i..6 * i + 6];
-        out.position_m[i] = c.position_m[i] + Vector3::new(d[0], d[1], d[2]) * dt;
-        out.rotation[i] = UnitQuaternion::from_scaled_axis(Vector3::new(d[3], d[4], d[5]) * dt) * c.rotation[i];
-    }
-}
-
-/// Solves `S x = b` in place for a symmetric positive definite `S` (overwritten by its Cholesky
-/// factor); false when `S` is not positive definite (within `1e-14` of its diagonal).
-fn cholesky_solve_in_place(s: &mut DMatrix<f64>, b: &mut DVector<f64>) -> bool {
+/// Overwrites the lower triangle of a symmetric positive definite `S` by its Cholesky factor
+/// `L` (`S = L L^T`); false when `S` is not positive definite (a pivot within `1e-14` of its
+/// largest diagonal entry).
+fn cholesky_factor_in_place(s: &mut DMatrix<f64>) -> bool {
     let n = s.nrows();
     let scale = (0..n).map(|i| s[(i, i)].abs()).fold(0.0, f64::max);
     for j in 0..n {
@@ -404,26 +414,75 @@ fn cholesky_solve_in_place(s: &mut DMatrix<f64>, b: &mut DVector<f64>) -> bool {
             s[(i, j)] = x / d;
         }
     }
+    true
+}
+
+/// Solves `L L^T x = b` in place with the factor of [`cholesky_factor_in_place`].
+fn cholesky_solve_factored(l: &DMatrix<f64>, b: &mut DVector<f64>) {
+    let n = l.nrows();
     for i in 0..n {
         let mut x = b[i];
         for k in 0..i {
-            x -= s[(i, k)] * b[k];
+            x -= l[(i, k)] * b[k];
         }
-        b[i] = x / s[(i, i)];
+        b[i] = x / l[(i, i)];
     }
     for i in (0..n).rev() {
         let mut x = b[i];
         for k in i + 1..n {
-            x -= s[(k, i)] * b[k];
+            x -= l[(k, i)] * b[k];
         }
-        b[i] = x / s[(i, i)];
+        b[i] = x / l[(i, i)];
     }
-    true
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `out = c` moved by the twist `v` for `dt` (positions and rotations).
+    fn perturb_into(c: &Configuration, v: &[f64], dt: f64, out: &mut Configuration) {
+        for i in 0..c.position_m.len() {
+            let d = &v[6 * i..6 * i + 6];
+            out.position_m[i] = c.position_m[i] + Vector3::new(d[0], d[1], d[2]) * dt;
+            out.rotation[i] = UnitQuaternion::from_scaled_axis(Vector3::new(d[3], d[4], d[5]) * dt) * c.rotation[i];
+        }
+    }
+
+    /// Each row's analytic `Jdot v` agrees with a central difference of `J v` along the motion
+    /// (step 1e-5 s: truncation ~h^2 |v|^3, rounding ~1e-16 / h; both below 1e-6 here) at
+    /// twists of order 1 m/s and 3 rad/s, for every row of both corners and of the reference
+    /// quarter car.
+    #[test]
+    fn analytic_acceleration_bias_matches_difference_of_the_jacobian() {
+        for (text, name) in [
+            (crate::models::MACPHERSON, "macpherson"),
+            (crate::models::DOUBLE_WISHBONE, "double-wishbone"),
+            (crate::models::QUARTER_CAR, "quarter-car"),
+        ] {
+            let m = Mechanism::assemble(&crate::parse(text, name).unwrap()).unwrap();
+            let d = Dynamics::new(&m).unwrap();
+            let y = d.equilibrium_state(0.02).unwrap();
+            let n = m.moving();
+            let mut c = m.design();
+            d.read(&y, &mut c);
+            let v: Vec<f64> = (0..6 * n).map(|k| if k % 6 < 3 { (k as f64 * 0.9).sin() } else { 3.0 * (k as f64 * 1.3).cos() }).collect();
+            let h = 1e-5;
+            let (mut cp, mut cm) = (c.clone(), c.clone());
+            perturb_into(&c, &v, h, &mut cp);
+            perturb_into(&c, &v, -h, &mut cm);
+            let vv = DVector::from_column_slice(&v);
+            let reference = (m.constraint_jacobian(&cp) * &vv - m.constraint_jacobian(&cm) * &vv) / (2.0 * h);
+            for (k, (row, _)) in m.rows.iter().enumerate() {
+                let analytic = row.acceleration_bias(&c, &v);
+                assert!(
+                    (analytic - reference[k]).abs() <= 1e-6 * (1.0 + reference[k].abs()),
+                    "{name} row {k} ({row:?}): {analytic} vs {}",
+                    reference[k]
+                );
+            }
+        }
+    }
 
     #[test]
     fn cholesky_solves_and_refuses_indefinite() {
@@ -431,10 +490,44 @@ mod tests {
         let x = DVector::from_vec(vec![1.0, -2.0, 0.5]);
         let mut b = &a * &x;
         let mut s = a.clone();
-        assert!(cholesky_solve_in_place(&mut s, &mut b));
+        assert!(cholesky_factor_in_place(&mut s));
+        cholesky_solve_factored(&s, &mut b);
         assert!((b - x).amax() < 1e-14);
         let mut singular = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
-        assert!(!cholesky_solve_in_place(&mut singular, &mut DVector::from_vec(vec![1.0, 2.0])));
+        assert!(!cholesky_factor_in_place(&mut singular));
+    }
+
+    /// The position terms kept between evaluations give exactly what a fresh workspace gives,
+    /// when only velocities change (reuse), when positions change (recompute) and after another
+    /// method used the workspace (invalidated).
+    #[test]
+    fn kept_position_terms_equal_a_fresh_evaluation() {
+        let m = Mechanism::assemble(&crate::parse(crate::models::MACPHERSON, "m").unwrap()).unwrap();
+        let kept = Dynamics::new(&m).unwrap();
+        let n = m.moving();
+        let mut y = kept.equilibrium_state(0.01).unwrap();
+        let fresh = |y: &[f64]| {
+            let d = Dynamics::new(&m).unwrap();
+            let (mut dy, mut acc) = (vec![0.0; y.len()], vec![0.0; 2]);
+            let r = d.derivative(y, 0.003, &mut dy, &mut acc);
+            (dy, acc, r)
+        };
+        let check = |y: &[f64]| {
+            let (mut dy, mut acc) = (vec![0.0; y.len()], vec![0.0; 2]);
+            let r = kept.derivative(y, 0.003, &mut dy, &mut acc);
+            assert_eq!((dy, acc, r), fresh(y));
+        };
+        check(&y);
+        y[7 * n + 2] += 0.3;
+        y[7 * n + 9] -= 1.1;
+        check(&y);
+        y[2] += 1e-4;
+        check(&y);
+        kept.energy(&y, 0.0);
+        y[3 * n + 1] += 1e-5;
+        kept.sensor_heights(&y, &mut [0.0; 2]);
+        y[3 * n + 1] -= 1e-5;
+        check(&y);
     }
 
     /// The derivative agrees with a direct dense solve of the index-1 saddle-point system.

@@ -149,8 +149,11 @@ pub struct StudyConfig {
     pub threads: usize,
     /// (default: bdf) integrator of the cases: bdf, esdirk34 or tr-bdf2.
     pub method: String,
-    /// (default: 1e-6) its relative and absolute tolerance.
+    /// (default: 1e-6) its relative and absolute tolerance (m, rad).
     pub rtol: f64,
+    /// (default: 100 1/s) velocity tolerance as a multiple of the absolute tolerance
+    /// (`SolverConfig::velocity_atol_scale_per_s`).
+    pub velocity_atol_scale_per_s: f64,
     /// (default: true) stop at every sample (true: each kink of the held inputs is a step
     /// boundary, consistent with the hold; the offline case needs it: with free steps its
     /// recording's interpolation error turns into drift, 2.1 mm instead of 0.7 mm on D-E) or step
@@ -233,6 +236,7 @@ impl Default for StudyConfig {
             threads: 0,
             method: "bdf".into(),
             rtol: 1e-6,
+            velocity_atol_scale_per_s: roadrec_coupling::integrate::DEFAULT_VELOCITY_ATOL_SCALE_PER_S,
             stop_at_samples: true,
             max_steps_per_sample: 20,
             max_travel_m: 0.16,
@@ -249,6 +253,7 @@ impl StudyConfig {
             method: roadrec_coupling::integrate::Method::parse(&self.method).unwrap_or(roadrec_coupling::integrate::Method::Bdf),
             rtol: self.rtol,
             atol: self.rtol,
+            velocity_atol_scale_per_s: self.velocity_atol_scale_per_s,
             stop_at_samples: self.stop_at_samples,
         }
     }
@@ -256,7 +261,8 @@ impl StudyConfig {
     /// Checks the settings that reading alone does not.
     ///
     /// # Errors
-    /// Non-positive speed or rate, an unknown method, a tolerance outside (0, 1).
+    /// Non-positive speed or rate, an unknown method, a tolerance outside (0, 1), a
+    /// non-positive velocity tolerance scale.
     pub fn check(&self) -> Result<(), StudyError> {
         if !(self.speed_mps > 0.0 && self.rate_hz > 0.0) {
             return Err(StudyError::Config("speed_mps and rate_hz must be positive".into()));
@@ -266,6 +272,12 @@ impl StudyConfig {
         }
         if !(self.rtol > 0.0 && self.rtol < 1.0) {
             return Err(StudyError::Config(format!("rtol {}: it must lie in (0, 1)", self.rtol)));
+        }
+        if !(self.velocity_atol_scale_per_s > 0.0 && self.velocity_atol_scale_per_s.is_finite()) {
+            return Err(StudyError::Config(format!(
+                "velocity_atol_scale_per_s {}: it must be positive (default 100)",
+                self.velocity_atol_scale_per_s
+            )));
         }
         Ok(())
     }

@@ -1,0 +1,283 @@
+//! A dense LU linear solver for diffsol that factorises a block lower-triangular iteration
+//! matrix block by block.
+//!
+//! The co-simulation's state is `[x_test, x_recovery, u]`, and the test model does not see the
+//! recovery model or the controller: the top-right block of the Newton matrix `M - c J` is
+//! exactly zero (a Jacobian column of a recovery state leaves every test row untouched, bit for
+//! bit). Factorising the two diagonal blocks (65 and 66 states for a MacPherson pair) costs a
+//! quarter of one 131-state LU and a solve half of one. The blocks are found from the matrix
+//! itself at every factorisation: the finest partition into leading diagonal blocks, in the
+//! given order, whose rows have no entry to the right of their block. A matrix without such
+//! structure is one block, factorised exactly as a plain partial-pivoting LU.
+
+use diffsol::{
+    Context, LaError, LaLinearOp as LinearOp, Matrix, MatrixCommon, NalgebraContext, NalgebraMat, NalgebraVec, Vector, VectorCommon,
+};
+use diffsol_la::LinearSolver;
+
+/// Block-by-block partial-pivoting LU (see the module documentation).
+#[derive(Default)]
+pub struct BlockTriangularLu {
+    /// The iteration matrix; diagonal blocks overwritten by their `L` (unit diagonal) and `U`.
+    a: Option<NalgebraMat<f64>>,
+    /// Block boundaries `0 = b_0 < b_1 < ... < b_k = n`.
+    bounds: Vec<usize>,
+    /// Row swaps `(i, p)` per block, in the order applied (indices into the whole matrix).
+    swaps: Vec<(usize, usize)>,
+    /// A zero pivot was met: solves fail.
+    singular: bool,
+}
+
+impl BlockTriangularLu {
+    /// The diagonal blocks of the last factorisation, as `[start, end)` ranges.
+    pub fn blocks(&self) -> Vec<(usize, usize)> {
+        self.bounds.windows(2).map(|w| (w[0], w[1])).collect()
+    }
+
+    /// Finds the blocks of the column-major `n x n` matrix `a` and factorises their diagonal
+    /// blocks in place.
+    fn factor(&mut self, a: &mut [f64], n: usize) {
+        // last[i]: the largest column with a non-zero entry in row i
+        let mut last = vec![0usize; n];
+        for c in 0..n {
+            for (r, l) in last.iter_mut().enumerate() {
+                if a[c * n + r] != 0.0 {
+                    *l = c;
+                }
+            }
+        }
+        self.bounds.clear();
+        self.bounds.push(0);
+        let mut reach = 0;
+        for (k, l) in last.iter().enumerate() {
+            reach = reach.max(*l);
+            if reach <= k {
+                self.bounds.push(k + 1);
+            }
+        }
+        self.swaps.clear();
+        self.singular = false;
+        for w in 1..self.bounds.len() {
+            let (s, e) = (self.bounds[w - 1], self.bounds[w]);
+            for i in s..e {
+                let mut p = i;
+                for r in i + 1..e {
+                    if a[i * n + r].abs() > a[i * n + p].abs() {
+                        p = r;
+                    }
+                }
+                let pivot = a[i * n + p];
+                if pivot == 0.0 || !pivot.is_finite() {
+                    self.singular = true;
+                    return;
+                }
+                if p != i {
+                    self.swaps.push((i, p));
+                    for c in s..e {
+                        a.swap(c * n + i, c * n + p);
+                    }
+                }
+                for r in i + 1..e {
+                    a[i * n + r] /= pivot;
+                }
+                for c in i + 1..e {
+                    let f = a[c * n + i];
+                    if f != 0.0 {
+                        let (left, right) = a.split_at_mut(c * n);
+                        let l = &left[i * n + i + 1..i * n + e];
+                        for (x, m) in right[i + 1..e].iter_mut().zip(l) {
+                            *x -= f * m;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Solves `A x = b` in place: block forward substitution.
+    fn solve_slice(&self, a: &[f64], n: usize, x: &mut [f64]) {
+        let mut swaps = self.swaps.iter().peekable();
+        for w in 1..self.bounds.len() {
+            let (s, e) = (self.bounds[w - 1], self.bounds[w]);
+            // x_b -= A[b, <s] x_<s  (original row order)
+            for c in 0..s {
+                let xc = x[c];
+                if xc != 0.0 {
+                    for (r, m) in (s..e).zip(&a[c * n + s..c * n + e]) {
+                        x[r] -= m * xc;
+                    }
+                }
+            }
+            while let Some(&&(i, p)) = swaps.peek() {
+                if i >= e {
+                    break;
+                }
+                x.swap(i, p);
+                swaps.next();
+            }
+            // L (unit diagonal), column-oriented
+            for c in s..e {
+                let xc = x[c];
+                if xc != 0.0 {
+                    for (r, m) in (c + 1..e).zip(&a[c * n + c + 1..c * n + e]) {
+                        x[r] -= m * xc;
+                    }
+                }
+            }
+            // U, column-oriented
+            for c in (s..e).rev() {
+                x[c] /= a[c * n + c];
+                let xc = x[c];
+                if xc != 0.0 {
+                    for (r, m) in (s..c).zip(&a[c * n + s..c * n + c]) {
+                        x[r] -= m * xc;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Solves `A^T x = b` in place: block backward substitution.
+    fn solve_transpose_slice(&self, a: &[f64], n: usize, x: &mut [f64]) {
+        for w in (1..self.bounds.len()).rev() {
+            let (s, e) = (self.bounds[w - 1], self.bounds[w]);
+            // x_b -= A[>=e, b]^T x_>=e
+            for c in s..e {
+                let dot: f64 = a[c * n + e..c * n + n].iter().zip(&x[e..n]).map(|(m, y)| m * y).sum();
+                x[c] -= dot;
+            }
+            // U^T z = y (forward)
+            for c in s..e {
+                let dot: f64 = a[c * n + s..c * n + c].iter().zip(&x[s..c]).map(|(m, y)| m * y).sum();
+                x[c] = (x[c] - dot) / a[c * n + c];
+            }
+            // L^T w = z (backward, unit diagonal)
+            for c in (s..e).rev() {
+                let dot: f64 = a[c * n + c + 1..c * n + e].iter().zip(&x[c + 1..e]).map(|(m, y)| m * y).sum();
+                x[c] -= dot;
+            }
+            for &(i, p) in self.swaps.iter().rev().filter(|(i, _)| (s..e).contains(i)) {
+                x.swap(i, p);
+            }
+        }
+    }
+
+    fn checked(&self, b: &NalgebraVec<f64>) -> Result<(&NalgebraMat<f64>, usize), LaError> {
+        let a = self.a.as_ref().ok_or_else(|| LaError::Other("block LU: not factorised".into()))?;
+        let n = a.inner().nrows();
+        if self.singular {
+            return Err(LaError::Other("block LU: singular iteration matrix (zero pivot)".into()));
+        }
+        if b.len() != n || b.inner().ncols() != 1 {
+            return Err(LaError::Other(format!("block LU: a right-hand side of {} for {n} states", b.len())));
+        }
+        Ok((a, n))
+    }
+}
+
+impl LinearSolver<NalgebraMat<f64>> for BlockTriangularLu {
+    fn set_linearisation<C: LinearOp<T = f64, V = NalgebraVec<f64>, M = NalgebraMat<f64>, C = NalgebraContext>>(&mut self, op: &C) {
+        let mut a = self.a.take().expect("block LU: set_sparsity comes first");
+        op.matrix_inplace(&mut a);
+        let n = a.inner().nrows();
+        self.factor(a.inner_mut().as_mut_slice(), n);
+        self.a = Some(a);
+    }
+
+    fn set_sparsity<C: LinearOp<T = f64, V = NalgebraVec<f64>, M = NalgebraMat<f64>, C = NalgebraContext>>(&mut self, op: &C) {
+        assert_eq!(op.context().nbatch(), 1, "block LU: one system, not a batch");
+        self.a = Some(NalgebraMat::new_from_sparsity(op.nrows(), op.ncols(), op.sparsity(), *op.context()));
+    }
+
+    fn solve_in_place(&self, b: &mut NalgebraVec<f64>) -> Result<(), LaError> {
+        let (a, n) = self.checked(b)?;
+        self.solve_slice(a.inner().as_slice(), n, b.inner_mut().as_mut_slice());
+        Ok(())
+    }
+
+    fn solve_transpose_in_place(&self, b: &mut NalgebraVec<f64>) -> Result<(), LaError> {
+        let (a, n) = self.checked(b)?;
+        self.solve_transpose_slice(a.inner().as_slice(), n, b.inner_mut().as_mut_slice());
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{DMatrix, DVector};
+
+    /// A deterministic pseudo-random matrix with zero blocks above the diagonal blocks `sizes`
+    /// and, when `zero_pivot_start`, a leading zero entry that forces a row swap.
+    fn structured(sizes: &[usize], seed: u64) -> DMatrix<f64> {
+        let n: usize = sizes.iter().sum();
+        let mut state = seed;
+        let mut next = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let mut a = DMatrix::from_fn(n, n, |_, _| next());
+        let mut start = 0;
+        for &size in sizes {
+            for r in start..start + size {
+                for c in start + size..n {
+                    a[(r, c)] = 0.0;
+                }
+            }
+            start += size;
+        }
+        a[(0, 0)] = 0.0;
+        a
+    }
+
+    fn solve(a: &DMatrix<f64>, b: &DVector<f64>, transpose: bool) -> (DVector<f64>, Vec<(usize, usize)>) {
+        let mut lu = BlockTriangularLu::default();
+        let n = a.nrows();
+        let mut factored = a.clone();
+        lu.factor(factored.as_mut_slice(), n);
+        assert!(!lu.singular);
+        let mut x = b.clone();
+        if transpose {
+            lu.solve_transpose_slice(factored.as_slice(), n, x.as_mut_slice());
+        } else {
+            lu.solve_slice(factored.as_slice(), n, x.as_mut_slice());
+        }
+        (x, lu.blocks())
+    }
+
+    /// Block and plain solves agree with nalgebra's LU to rounding (1e-10 relative: these
+    /// random matrices have condition numbers of 1e2 to 1e4), and the blocks found are the ones
+    /// built in.
+    #[test]
+    fn block_solves_match_a_dense_lu_and_find_the_blocks() {
+        for (sizes, seed) in [(vec![7usize], 1u64), (vec![5, 6], 2), (vec![3, 1, 4, 2], 3), (vec![65, 66], 4)] {
+            let a = structured(&sizes, seed);
+            let n = a.nrows();
+            let b = DVector::from_fn(n, |i, _| (i as f64 * 0.37).sin());
+            let reference = a.clone().lu().solve(&b).unwrap();
+            let reference_t = a.transpose().lu().solve(&b).unwrap();
+            let (x, blocks) = solve(&a, &b, false);
+            let (xt, _) = solve(&a, &b, true);
+            let scale = reference.amax().max(reference_t.amax());
+            assert!((&x - &reference).amax() <= 1e-10 * scale, "{sizes:?}: {}", (&x - &reference).amax());
+            assert!((&xt - &reference_t).amax() <= 1e-10 * scale, "{sizes:?} transposed: {}", (&xt - &reference_t).amax());
+            let mut expected = Vec::new();
+            let mut start = 0;
+            for s in &sizes {
+                expected.push((start, start + s));
+                start += s;
+            }
+            assert_eq!(blocks, expected);
+        }
+    }
+
+    /// A zero pivot makes the solve an error, not a NaN.
+    #[test]
+    fn singular_matrix_is_reported() {
+        let a = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 2.0, 0.0]);
+        let mut lu = BlockTriangularLu::default();
+        let mut f = a.clone();
+        lu.factor(f.as_mut_slice(), 2);
+        assert!(lu.singular);
+    }
+}
