@@ -39,7 +39,27 @@ fn multibody(c: &mut Criterion) {
     let y = dynamics.equilibrium_state(0.0).expect("equilibrium");
     let mut dy = vec![0.0; y.len()];
     let mut acc = vec![0.0; 2];
-    c.bench_function("multibody/derivative_macpherson", |b| b.iter(|| dynamics.derivative(black_box(&y), 0.001, &mut dy, &mut acc)));
+    // two states a micrometre apart, alternated: every evaluation recomputes the position terms
+    // (as in a Newton iteration); the velocity-only variant reuses them (as in the velocity
+    // columns of a finite-difference Jacobian)
+    let mut y_moved = y.clone();
+    y_moved[2] += 1e-6;
+    let mut flip = false;
+    c.bench_function("multibody/derivative_macpherson", |b| {
+        b.iter(|| {
+            flip = !flip;
+            dynamics.derivative(black_box(if flip { &y } else { &y_moved }), 0.001, &mut dy, &mut acc)
+        })
+    });
+    let n = m.moving();
+    let mut y_faster = y.clone();
+    y_faster[7 * n + 2] += 1e-3;
+    c.bench_function("multibody/derivative_macpherson_velocity_change_only", |b| {
+        b.iter(|| {
+            flip = !flip;
+            dynamics.derivative(black_box(if flip { &y } else { &y_faster }), 0.001, &mut dy, &mut acc)
+        })
+    });
     let rate = 512.0;
     let road =
         IsoRoad::for_class(RoadClass::Class(2), 8608).generate(250.0, 10.0 / rate).expect("road").on_time_grid(10.0, rate).expect("grid");

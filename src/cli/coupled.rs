@@ -8,7 +8,9 @@ use roadrec::model_choice::{Chosen, parse_params};
 use roadrec_coupling::CouplingError;
 use roadrec_coupling::Measurement;
 use roadrec_coupling::cosim::{Formulation, check_gains, cosim, cosim_columns, recover, recovery_columns, simulate, simulation_columns};
-use roadrec_coupling::integrate::{Method, Run, SolverConfig, Statistics};
+use roadrec_coupling::integrate::{
+    DEFAULT_VELOCITY_ATOL_SCALE_PER_S, Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, Run, SolverConfig, Statistics,
+};
 use roadrec_coupling::metrics::{Highpass, compare};
 use roadrec_coupling::plant::Plant;
 use serde_json::{Value, json};
@@ -25,9 +27,9 @@ pub struct IntegratorArgs {
     /// Absolute tolerance of positions, rotations and road inputs (m, rad).
     #[arg(long, default_value_t = 1e-6)]
     pub atol: f64,
-    /// Absolute tolerance of velocities as a multiple of --atol, 1/s (velocities: atol x this, m/s, rad/s).
-    #[arg(long = "velocity-atol-scale-per-s", default_value_t = roadrec::coupling::integrate::DEFAULT_VELOCITY_ATOL_SCALE_PER_S)]
-    pub velocity_atol_scale_per_s: f64,
+    /// Absolute tolerance of velocities as a multiple of --atol, 1/s (velocities: atol x this, m/s, rad/s) [default: 100 for simulate and cosim, 1 for recover, whose integration error turns into drift]
+    #[arg(long = "velocity-atol-scale-per-s")]
+    pub velocity_atol_scale_per_s: Option<f64>,
     /// Step freely and interpolate the outputs instead of stopping at every sample.
     #[arg(long = "free-steps")]
     pub free_steps: bool,
@@ -37,14 +39,15 @@ pub struct IntegratorArgs {
 }
 
 impl IntegratorArgs {
-    pub fn config(&self) -> CliResult<SolverConfig> {
+    /// The settings, with `velocity_scale_per_s` unless --velocity-atol-scale-per-s is given.
+    pub fn config(&self, velocity_scale_per_s: f64) -> CliResult<SolverConfig> {
         let method =
             Method::parse(&self.method).ok_or_else(|| usage(format!("--method {}: choose bdf, esdirk34 or tr-bdf2", self.method)))?;
         let config = SolverConfig {
             method,
             rtol: self.rtol,
             atol: self.atol,
-            velocity_atol_scale_per_s: self.velocity_atol_scale_per_s,
+            velocity_atol_scale_per_s: self.velocity_atol_scale_per_s.unwrap_or(velocity_scale_per_s),
             stop_at_samples: !self.free_steps,
             max_steps: self.max_steps,
         };
@@ -227,7 +230,7 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
     let recovery_model = Chosen::resolve(&a.recovery_model, &parse_params(a.recovery_params.as_deref().unwrap_or(""))?)?;
     let gains = a.controller.gains(&recovery_model)?;
     let formulation = a.controller.formulation()?;
-    let config = a.integrator.config()?;
+    let config = a.integrator.config(DEFAULT_VELOCITY_ATOL_SCALE_PER_S)?;
     let measurement = a.measurement.measurement();
     let highpass = a.highpass_hz.map(|cutoff_hz| Highpass { order: a.highpass_order, cutoff_hz });
     let road = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
@@ -334,7 +337,7 @@ pub fn simulate_mechanism(
     integrator: &IntegratorArgs,
     quiet: bool,
 ) -> CliResult<Output> {
-    let config = integrator.config()?;
+    let config = integrator.config(DEFAULT_VELOCITY_ATOL_SCALE_PER_S)?;
     let plant = roadrec_coupling::plant::MechanismPlant::new(m)?;
     let chosen_inputs: Vec<f64> = {
         let d0 = road.profile.distance_m[0];
@@ -426,7 +429,7 @@ pub fn recover_with_plant(
     out: &std::path::Path,
     quiet: bool,
 ) -> CliResult<(Vec<Vec<f64>>, Value)> {
-    let config = integrator.config()?;
+    let config = integrator.config(OFFLINE_VELOCITY_ATOL_SCALE_PER_S)?;
     let plant = model.plant()?;
     let columns = recovery_columns(plant.as_ref());
     let samples = measured.len() / plant.sensors();

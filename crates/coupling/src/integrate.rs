@@ -48,6 +48,13 @@ impl Method {
 /// Default [`SolverConfig::velocity_atol_scale_per_s`], 1/s.
 pub const DEFAULT_VELOCITY_ATOL_SCALE_PER_S: f64 = 100.0;
 
+/// The velocity tolerance scale for offline recovery ([`crate::cosim::recover`]), 1/s. A
+/// recovery model alone has no twin whose identical integration error cancels its own: the
+/// error of its accelerations is integrated twice into drift. MacPherson corner, 25 s of D-E
+/// recorded at rtol 1e-8, recovered at rtol = atol = 1e-6 with scale 100 / 10 / 1 / 0.1: max
+/// error 7.6 / 2.3 / 0.66 / 0.36 mm (0.23 / 0.11 / 0.074 / 0.076 mm filtered at 0.1 Hz).
+pub const OFFLINE_VELOCITY_ATOL_SCALE_PER_S: f64 = 1.0;
+
 /// Integrator settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverConfig {

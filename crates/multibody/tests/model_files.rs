@@ -305,3 +305,64 @@ fn a_loop_that_does_not_close_is_reported() {
         other => panic!("expected LoopDoesNotClose, got {other:?}"),
     }
 }
+
+/// Two shafts on bearings to ground, 30 degrees apart, coupled at the point where their axes
+/// meet by the `joint` element (the coupling's point rows are then redundant: this checks
+/// positions, not dynamics).
+fn shafts(joint: &str) -> roadrec_multibody::Mechanism {
+    let text = format!(
+        r#"<robot name="shafts" xmlns:roadrec="https://github.com/roadrec/roadrec/model">
+  <link name="ground"/>
+  <link name="input"><inertial><origin xyz="0 0 0.25"/><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
+  <link name="output"><inertial><origin xyz="0 0.125 0.7165063509461097"/><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
+  <joint name="input_bearing" type="revolute"><parent link="ground"/><child link="input"/>
+    <origin xyz="0 0 0"/><axis xyz="0 0 1"/></joint>
+  <joint name="output_bearing" type="revolute"><parent link="ground"/><child link="output"/>
+    <origin xyz="0 0.25 0.9330127018922193"/><axis xyz="0 0.5 0.8660254037844386"/></joint>
+  {joint}
+</robot>"#
+    );
+    roadrec_multibody::Mechanism::assemble(&parse(&text, "shafts.urdf").unwrap()).unwrap()
+}
+
+/// The shafts with the input turned by `input_rad` and the output by `output_rad`, each about
+/// its own bearing axis: the largest constraint violation.
+fn violation(m: &roadrec_multibody::Mechanism, input_rad: f64, output_rad: f64) -> f64 {
+    use nalgebra::{Unit, UnitQuaternion};
+    let mut c = m.design();
+    let axis_out = Vector3::new(0.0, 0.5, 0.8660254037844386);
+    for (link, axis, pivot, angle) in [
+        ("input", Vector3::z(), Vector3::zeros(), input_rad),
+        ("output", axis_out, Vector3::new(0.0, 0.25, 0.9330127018922193), output_rad),
+    ] {
+        let g = m.group_of(link).unwrap() - 1;
+        let r = UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), angle);
+        c.position_m[g] = pivot + r * (c.position_m[g] - pivot);
+        c.rotation[g] = r * c.rotation[g];
+    }
+    m.constraint_values(&c).iter().fold(0.0, |a, v| a.max(v.abs()))
+}
+
+/// A `constant-velocity` joint in a model file turns the output shaft by exactly the input's
+/// angle at every angle (to rounding, 1e-12); a `universal` (Cardan) joint between the same
+/// shafts does not: its output follows `tan(out) = cos(30 deg) tan(in)` (input measured from
+/// the yoke perpendicular to the shafts' plane; from `U . W = 0` of the two yoke axes), off the
+/// equal angle by up to 4.1 degrees.
+#[test]
+fn constant_velocity_joint_keeps_equal_angles_and_a_cardan_joint_does_not() {
+    let cv = shafts(
+        r#"<roadrec:joint name="cv" type="constant-velocity" parent="input" child="output" xyz="0 0 0.5" axis1="0 0 1" axis2="0 0.5 0.8660254037844386"/>"#,
+    );
+    let cardan = shafts(
+        r#"<roadrec:joint name="cardan" type="universal" parent="input" child="output" xyz="0 0 0.5" axis1="1 0 0" axis2="0 0.8660254037844386 -0.5"/>"#,
+    );
+    let beta = 30f64.to_radians();
+    for input in [0.3, 0.7, 1.0, 2.0, 2.6, 4.0, 5.5] {
+        assert!(violation(&cv, input, input) < 1e-12, "cv at {input} rad: {}", violation(&cv, input, input));
+        let cardan_out = (input.sin() * beta.cos()).atan2(input.cos());
+        assert!(violation(&cardan, input, cardan_out) < 1e-12, "cardan at {input} rad: {}", violation(&cardan, input, cardan_out));
+        assert!(violation(&cardan, input, input) > 1e-3, "cardan at {input} rad holds equal angles");
+    }
+}

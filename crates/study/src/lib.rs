@@ -1,7 +1,8 @@
 //! roadrec studies: the thesis's section 6.2.1 (linear recovery) reproduced and extended.
 //!
 //! [`run`] takes a [`StudyConfig`] (the built-in default: ISO A, B-C, C-D, D-E over 250 m, a
-//! 1560 m G-class road and the real measured profile, 10 m/s, 512 Hz), and for each road
+//! 1560 m G-class road, a 1560 m D-E road and the real measured profile, 10 m/s, 512 Hz; the
+//! multibody corners cannot drive the G-class road, see [`StudyConfig::max_travel_m`]), and for each road
 //! generates or reads it, drives the linear quarter car over it (exact, linear hold),
 //! recovers it from the accelerations with the recovery system of eq. 4.9, and measures
 //! errors, IRI and ISO class of both (section 6.2.1). Then every [`nonlinear::Case`] of section
@@ -12,7 +13,7 @@
 //!
 //! ```
 //! let config = roadrec_study::StudyConfig::default();
-//! assert_eq!(config.roads.len(), 6);
+//! assert_eq!(config.roads.len(), 7);
 //! assert_eq!((config.speed_mps, config.rate_hz), (10.0, 512.0));
 //! ```
 
@@ -152,7 +153,9 @@ pub struct StudyConfig {
     /// (default: 1e-6) its relative and absolute tolerance (m, rad).
     pub rtol: f64,
     /// (default: 100 1/s) velocity tolerance as a multiple of the absolute tolerance
-    /// (`SolverConfig::velocity_atol_scale_per_s`).
+    /// (`SolverConfig::velocity_atol_scale_per_s`) for the pairs; the offline case always holds
+    /// velocities to the position tolerance (`OFFLINE_VELOCITY_ATOL_SCALE_PER_S`: its
+    /// integration error turns into drift).
     pub velocity_atol_scale_per_s: f64,
     /// (default: true) stop at every sample (true: each kink of the held inputs is a step
     /// boundary, consistent with the hold; the offline case needs it: with free steps its
@@ -218,6 +221,9 @@ impl Default for StudyConfig {
                 iso("C-D", 250.0, 3),
                 iso("D-E", 250.0, 4),
                 StudyRoad { name: "G-1560m".into(), source: RoadSource::Iso { class: "G".into(), length_m: 1560.0, seed: 5 } },
+                // the thesis's 156 s at the roughest class the corners can drive (the G-class
+                // road needs 0.8 m of suspension travel): drift over the long run
+                StudyRoad { name: "D-E-1560m".into(), source: RoadSource::Iso { class: "D-E".into(), length_m: 1560.0, seed: 6 } },
                 StudyRoad { name: "measured".into(), source: RoadSource::MeasuredProfile },
             ],
             cases: nonlinear::Case::ALL.to_vec(),

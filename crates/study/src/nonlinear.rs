@@ -5,7 +5,7 @@
 use crate::{StudyConfig, StudyError, plots};
 use roadrec_coupling::Measurement;
 use roadrec_coupling::cosim::{Formulation, cosim, recover, simulate};
-use roadrec_coupling::integrate::{Method, Run, SolverConfig, Statistics};
+use roadrec_coupling::integrate::{Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, Run, SolverConfig, Statistics};
 use roadrec_coupling::metrics::{Highpass, compare};
 use roadrec_coupling::plant::{LinearPlant, MechanismPlant, Plant, equivalent_quarter_car};
 use roadrec_linear::models::QuarterCarParams;
@@ -216,7 +216,9 @@ pub fn recover_case_measured(
             let test = MechanismPlant::new(&m).map_err(coupling)?;
             // the recording plays the measurement: taken 100 times tighter than the recovery, so
             // the figures are the recovery's (at the recovery's own tolerance the recording's
-            // error turns into drift: 0.70 mm instead of 0.47 mm on a D-E road)
+            // error turns into drift: 0.70 mm instead of 0.47 mm on a D-E road); both hold
+            // velocities to the position tolerance (OFFLINE_VELOCITY_ATOL_SCALE_PER_S)
+            let solver = &SolverConfig { velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, ..*solver };
             let recording = SolverConfig { rtol: solver.rtol * 1e-2, atol: solver.atol * 1e-2, ..*solver };
             let recorded: Run = simulate(&test, truth, rate_hz, &recording, &mut |_| {}).map_err(coupling)?;
             let clean: Vec<f64> = recorded.values.chunks(recorded.width).flat_map(|r| [r[0], r[1]]).collect();

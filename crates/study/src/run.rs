@@ -377,10 +377,11 @@ impl Report {
         let mut s = String::new();
         if !self.cases.is_empty() {
             s.push_str(&format!(
-                "## Section 6.2: test and recovery models in one integrator\n\n{}, rtol = atol = {}, {}; errors unfiltered and after the {}th-order zero-phase high pass at {} Hz on both roads; roads relative to their first sample.\n\n\
+                "## Section 6.2: test and recovery models in one integrator\n\n{}, rtol = atol = {} (velocities: atol x {} 1/s; the offline case: atol x 1), {}; errors unfiltered and after the {}th-order zero-phase high pass at {} Hz on both roads; roads relative to their first sample.\n\n\
                  | case | road | max mm | RMS mm | max filtered mm | RMS filtered mm | IRI true | IRI recovered | steps | RHS | Jacobians | LU setups | wall s | x real time |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
                 self.config.method,
                 self.config.rtol,
+                self.config.velocity_atol_scale_per_s,
                 if self.config.stop_at_samples { "stopping at every sample" } else { "free steps, outputs interpolated" },
                 self.config.highpass_order,
                 self.config.highpass_hz
@@ -417,7 +418,7 @@ impl Report {
             s.push_str("\n\n");
         }
         if !self.accuracy.is_empty() {
-            s.push_str("## Integrator accuracy (work against precision)\n\nReference: BDF at rtol 1e-10, atol 1e-12; atol = rtol for every point.\n\n| method | rtol | max diff mm | steps | RHS | LU setups | wall s |\n|---|---|---|---|---|---|---|\n");
+            s.push_str("## Integrator accuracy (work against precision)\n\nReference: BDF at rtol 1e-10, atol 1e-12; atol = rtol for every point (velocities: 100 atol).\n\n| method | rtol | max diff mm | steps | RHS | LU setups | wall s |\n|---|---|---|---|---|---|---|\n");
             for p in &self.accuracy {
                 s.push_str(&format!(
                     "| {} | {:.0e} | {:.3e} | {} | {} | {} | {:.3} |\n",
