@@ -106,7 +106,7 @@ fn bad_input_and_failures_are_reported() {
     exit_code(&["cosim", "--road", &road, "--out", &d("x"), "--formulation", "index3"], 2, "ode or dae");
     exit_code(&["cosim", "--road", &road, "--out", &d("x"), "--rtol", "0"], 2, "rtol");
     exit_code(&["cosim", "--road", &road, "--out", &d("no/such/dir"), "--rtol", "1e-6"], 2, "does not exist");
-    // acceleration files: NaN, a gap, too short
+    // acceleration files: NaN, a gap (a varying rate), a repeated time, too short, a missing sensor
     let write = |name: &str, text: &str| {
         std::fs::write(d(name), text).unwrap();
         d(name)
@@ -115,6 +115,12 @@ fn bad_input_and_failures_are_reported() {
     exit_code(&["recover", "--model", "macpherson", "--accel", &nan, "--out", &d("r.csv")], 2, "nan.csv");
     let gap = write("gap.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,0,0\n0.01,0,0\n");
     exit_code(&["recover", "--model", "quarter-car", "--accel", &gap, "--out", &d("r.csv")], 2, "gap.csv");
+    let repeated = write("repeated.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,0,0\n0.001953125,0,0\n");
+    exit_code(&["recover", "--model", "quarter-car", "--accel", &repeated, "--out", &d("r.csv")], 2, "line 4: time_s is not strictly increasing");
+    let short = write("short.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,0,0\n0.00390625,0,0\n");
+    exit_code(&["recover", "--model", "macpherson", "--accel", &short, "--out", &d("r.csv")], 2, "shorter than the recovery's settling time");
+    let one_sensor = write("one.csv", "time_s,body_acc_mps2\n0,0\n0.001953125,0\n");
+    exit_code(&["recover", "--model", "macpherson", "--accel", &one_sensor, "--out", &d("r.csv")], 2, "no wheel_acc_mps2 column");
     assert!(!std::path::Path::new(&d("r.csv")).exists());
     // integrator failure: exit 1 with the time and reason; the partial records are kept, marked
     let out = d("fail");
