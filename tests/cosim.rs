@@ -116,9 +116,17 @@ fn bad_input_and_failures_are_reported() {
     let gap = write("gap.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,0,0\n0.01,0,0\n");
     exit_code(&["recover", "--model", "quarter-car", "--accel", &gap, "--out", &d("r.csv")], 2, "gap.csv");
     let repeated = write("repeated.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,0,0\n0.001953125,0,0\n");
-    exit_code(&["recover", "--model", "quarter-car", "--accel", &repeated, "--out", &d("r.csv")], 2, "line 4: time_s is not strictly increasing");
+    exit_code(
+        &["recover", "--model", "quarter-car", "--accel", &repeated, "--out", &d("r.csv")],
+        2,
+        "line 4: time_s is not strictly increasing",
+    );
     let short = write("short.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,0,0\n0.00390625,0,0\n");
-    exit_code(&["recover", "--model", "macpherson", "--accel", &short, "--out", &d("r.csv")], 2, "shorter than the recovery's settling time");
+    exit_code(
+        &["recover", "--model", "macpherson", "--accel", &short, "--out", &d("r.csv")],
+        2,
+        "shorter than the recovery's settling time",
+    );
     let one_sensor = write("one.csv", "time_s,body_acc_mps2\n0,0\n0.001953125,0\n");
     exit_code(&["recover", "--model", "macpherson", "--accel", &one_sensor, "--out", &d("r.csv")], 2, "no wheel_acc_mps2 column");
     assert!(!std::path::Path::new(&d("r.csv")).exists());

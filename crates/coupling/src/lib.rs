@@ -24,6 +24,7 @@ pub mod cosim;
 pub mod integrate;
 pub mod metrics;
 pub mod plant;
+pub mod rapier;
 
 use rand_chacha::ChaCha8Rng;
 use rand_core::{Rng, SeedableRng};

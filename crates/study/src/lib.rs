@@ -199,6 +199,14 @@ pub struct AccuracySettings {
     pub duration_s: f64,
     /// Relative (and absolute) tolerances tried.
     pub rtols: Vec<f64>,
+    /// (default: 4, 16, 64) rapier's fixed steps per sample for the test model alone (rapier
+    /// has no controller: it runs the test corner only, against the same reference).
+    #[serde(default = "default_rapier_substeps")]
+    pub rapier_substeps: Vec<usize>,
+}
+
+fn default_rapier_substeps() -> Vec<usize> {
+    vec![4, 16, 64]
 }
 
 impl Default for StudyConfig {
@@ -232,6 +240,7 @@ impl Default for StudyConfig {
                 road: "D-E".into(),
                 duration_s: 4.0,
                 rtols: vec![1e-4, 1e-5, 1e-6, 1e-7, 1e-8],
+                rapier_substeps: default_rapier_substeps(),
             }),
             noise: Some(NoiseSettings {
                 case: nonlinear::Case::LinearPair,

@@ -1,6 +1,7 @@
 //! The thesis's section 6.2 with nonlinear corners: test and recovery models through the
 //! controller in one integrator (`roadrec-coupling`), per case and road; and the integrator
-//! accuracy study (work against precision for BDF, ESDIRK34 and TR-BDF2).
+//! accuracy study (work against precision for BDF, ESDIRK34 and TR-BDF2, with rapier's fixed
+//! steps on the test model alone).
 
 use crate::{StudyConfig, StudyError, plots};
 use roadrec_coupling::Measurement;
@@ -322,6 +323,119 @@ pub fn accuracy(case: Case, truth: &[f64], config: &StudyConfig, rtols: &[f64]) 
     Ok(points)
 }
 
+/// One point of the test-model-alone accuracy study, where rapier's fixed-step integration
+/// applies too (it has no controller, so it cannot run a co-simulation).
+#[derive(Debug, Clone, Serialize)]
+pub struct SimulationPoint {
+    /// `bdf`, `esdirk34`, `tr-bdf2` or `rapier`.
+    pub engine: String,
+    /// Relative tolerance (roadrec's integrators).
+    pub rtol: Option<f64>,
+    /// Fixed step (rapier), s.
+    pub step_s: Option<f64>,
+    /// Max |body sensor height - reference| over the samples, mm (NaN: the run blew up).
+    pub max_body_difference_mm: f64,
+    /// Max |wheel-centre height - reference|, mm.
+    pub max_wheel_difference_mm: f64,
+    /// Integration steps.
+    pub steps: usize,
+    /// Wall time, s.
+    pub wall_time_s: f64,
+}
+
+/// The accuracy of the test model alone on `truth`: the corner of `case` (MacPherson for the
+/// MacPherson cases, double wishbone for its cases, none for the linear pair) with each method
+/// at each tolerance and with rapier at `rapier_substeps` fixed steps per sample, against BDF at
+/// rtol 1e-10 (atol 1e-12): sensor heights. roadrec starts at static equilibrium, rapier at the
+/// design position (the same within 7.5e-5 m for these files, see the rapier cross-check).
+///
+/// # Errors
+/// Model building; a failed roadrec integration.
+pub fn simulation_accuracy(
+    case: Case,
+    truth: &[f64],
+    config: &StudyConfig,
+    rtols: &[f64],
+    rapier_substeps: &[usize],
+) -> Result<Vec<SimulationPoint>, StudyError> {
+    let name = match case {
+        Case::LinearPair => return Ok(Vec::new()),
+        Case::DoubleWishbonePair | Case::DoubleWishboneEquivalentLinear => "double-wishbone",
+        Case::MacphersonPair | Case::MacphersonPairDae | Case::MacphersonOffline => "macpherson",
+    };
+    let (text, path) = models::builtin(name).ok_or_else(|| StudyError::Config(format!("no built-in model {name}")))?;
+    let d = parse(text, path).map_err(|e| StudyError::Config(e.to_string()))?;
+    let m = Mechanism::assemble(&d).map_err(|e| StudyError::Config(e.to_string()))?;
+    let plant = MechanismPlant::new(&m).map_err(coupling)?;
+    let n = plant.states();
+    let heights = |run: &Run| -> Vec<[f64; 2]> {
+        run.values
+            .chunks(run.width)
+            .map(|row| {
+                // sensors (2), road, residual, states
+                let mut h = [0.0; 2];
+                plant.dynamics().sensor_heights(&row[4..4 + n], &mut h);
+                h
+            })
+            .collect()
+    };
+    let reference_config = SolverConfig { rtol: 1e-10, atol: 1e-12, ..Default::default() };
+    let reference = heights(&simulate(&plant, truth, config.rate_hz, &reference_config, &mut |_| {}).map_err(coupling)?);
+    let difference = |h: &[[f64; 2]], k: usize| {
+        let mut worst = 0.0f64;
+        for (a, b) in h.iter().zip(&reference) {
+            let d = (a[k] - b[k]).abs();
+            if !d.is_finite() {
+                return f64::NAN;
+            }
+            worst = worst.max(d);
+        }
+        worst * 1e3
+    };
+    let mut points = Vec::new();
+    for method in [Method::Bdf, Method::Esdirk34, Method::TrBdf2] {
+        for &rtol in rtols {
+            let solver = SolverConfig { method, rtol, atol: rtol, ..Default::default() };
+            let run = simulate(&plant, truth, config.rate_hz, &solver, &mut |_| {}).map_err(coupling)?;
+            let h = heights(&run);
+            points.push(SimulationPoint {
+                engine: method.name().into(),
+                rtol: Some(rtol),
+                step_s: None,
+                max_body_difference_mm: difference(&h, 0),
+                max_wheel_difference_mm: difference(&h, 1),
+                steps: run.statistics.number_of_steps,
+                wall_time_s: run.wall_time_s,
+            });
+        }
+    }
+    let sensor = |name: &str| {
+        m.sensors
+            .iter()
+            .find(|(s, _)| s == name)
+            .map(|(_, a)| *a)
+            .ok_or_else(|| StudyError::Config(format!("{}: no sensor {name}", m.name)))
+    };
+    let (body, wheel) = (sensor("body")?, sensor("wheel")?);
+    for &substeps in rapier_substeps {
+        let mut world = roadrec_coupling::rapier::build(&d, &m).map_err(coupling)?;
+        let clock = std::time::Instant::now();
+        let configurations = roadrec_coupling::rapier::run(&m, &mut world, truth, config.rate_hz, substeps);
+        let wall_time_s = clock.elapsed().as_secs_f64();
+        let h: Vec<[f64; 2]> = configurations.iter().map(|c| [m.point(c, &body).z, m.point(c, &wheel).z]).collect();
+        points.push(SimulationPoint {
+            engine: "rapier".into(),
+            rtol: None,
+            step_s: Some(1.0 / (config.rate_hz * substeps as f64)),
+            max_body_difference_mm: difference(&h, 0),
+            max_wheel_difference_mm: difference(&h, 1),
+            steps: truth.len() * substeps,
+            wall_time_s,
+        });
+    }
+    Ok(points)
+}
+
 /// One point of the measurement-realism study.
 #[derive(Debug, Clone, Serialize)]
 pub struct NoisePoint {
@@ -373,4 +487,37 @@ pub fn noise_study(
             })
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The test-model-alone study on half a second of a bump: every engine lands near the
+    /// reference (within 5 mm: rapier's fixed first-order step at 1/4096 s is the loosest,
+    /// measured about 1 mm on 4 s of D-E at 1/8192 s), and tightening roadrec's tolerance
+    /// from 1e-4 to 1e-8 reduces its wheel error.
+    #[test]
+    fn test_model_accuracy_includes_rapier_and_converges() {
+        let rate = 512.0;
+        let truth: Vec<f64> = (0..257)
+            .map(|k| {
+                let s = 10.0 * k as f64 / rate - 0.5;
+                if (0.0..=0.5).contains(&s) { 0.025 * (1.0 - (2.0 * std::f64::consts::PI * s / 0.5).cos()) } else { 0.0 }
+            })
+            .collect();
+        let config = StudyConfig::default();
+        let points = simulation_accuracy(Case::MacphersonPair, &truth, &config, &[1e-4, 1e-8], &[8]).unwrap();
+        assert_eq!(points.len(), 7);
+        let rapier = points.iter().find(|p| p.engine == "rapier").unwrap();
+        assert_eq!(rapier.step_s, Some(1.0 / 4096.0));
+        for p in &points {
+            assert!(p.max_wheel_difference_mm < 5.0 && p.max_body_difference_mm < 5.0, "{p:?}");
+        }
+        for engine in ["bdf", "esdirk34", "tr-bdf2"] {
+            let e: Vec<f64> = points.iter().filter(|p| p.engine == engine).map(|p| p.max_wheel_difference_mm).collect();
+            assert!(e[1] < e[0], "{engine}: {e:?}");
+        }
+        assert!(simulation_accuracy(Case::LinearPair, &truth, &config, &[1e-4], &[8]).unwrap().is_empty());
+    }
 }

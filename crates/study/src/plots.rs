@@ -223,7 +223,7 @@ fn png_path(path: &Path) -> std::path::PathBuf {
 ///
 /// # Errors
 /// Drawing or file failures.
-pub fn work_precision(path: &Path, title: &str, series: &[(String, Vec<(f64, f64)>)]) -> Result<(), StudyError> {
+pub fn work_precision(path: &Path, title: &str, y_label: &str, series: &[(String, Vec<(f64, f64)>)]) -> Result<(), StudyError> {
     let png = png_path(path);
     let all: Vec<(f64, f64)> = series.iter().flat_map(|(_, p)| p.iter().copied()).filter(|(t, e)| *t > 0.0 && *e > 0.0).collect();
     if all.is_empty() {
@@ -242,7 +242,7 @@ pub fn work_precision(path: &Path, title: &str, series: &[(String, Vec<(f64, f64
         chart
             .configure_mesh()
             .x_desc("wall time (s)")
-            .y_desc("max |u - u_reference| (mm)")
+            .y_desc(y_label)
             .x_label_formatter(&|v| format!("{v:.2}"))
             .y_label_formatter(&|v| format!("{v:.0e}"))
             .draw()

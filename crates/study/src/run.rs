@@ -72,6 +72,8 @@ pub struct Report {
     pub cases: Vec<crate::nonlinear::CaseResult>,
     /// The integrator accuracy study.
     pub accuracy: Vec<crate::nonlinear::AccuracyPoint>,
+    /// Its test-model-alone part, with rapier.
+    pub simulation_accuracy: Vec<crate::nonlinear::SimulationPoint>,
     /// The measurement-realism study.
     pub noise: Vec<crate::nonlinear::NoisePoint>,
     /// Total wall time, s.
@@ -205,7 +207,7 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
             recovery_time_s,
         });
     }
-    let (cases, accuracy) = run_cases(config, out, &timed_roads, total, progress)?;
+    let (cases, accuracy, simulation_accuracy) = run_cases(config, out, &timed_roads, total, progress)?;
     let noise = match &config.noise {
         Some(n) => {
             let r = config
@@ -227,6 +229,7 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
         roads,
         cases,
         accuracy,
+        simulation_accuracy,
         noise,
         wall_time_s: start.elapsed().as_secs_f64(),
     };
@@ -238,13 +241,16 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
 type CaseOutcome = Result<crate::nonlinear::CaseResult, StudyError>;
 
 /// The section 6.2 cases and the accuracy study on worker threads (each builds its own models).
+/// Section 6.2 rows, the work-precision points and their test-model-alone part.
+type Cases = (Vec<crate::nonlinear::CaseResult>, Vec<crate::nonlinear::AccuracyPoint>, Vec<crate::nonlinear::SimulationPoint>);
+
 fn run_cases(
     config: &StudyConfig,
     out: &Path,
     timed: &[roadrec_road::TimedRoad],
     total: usize,
     progress: &(dyn Fn(usize, usize, &str) + Sync),
-) -> Result<(Vec<crate::nonlinear::CaseResult>, Vec<crate::nonlinear::AccuracyPoint>), StudyError> {
+) -> Result<Cases, StudyError> {
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicUsize, Ordering};
     let mut jobs: Vec<(usize, crate::nonlinear::Case)> = Vec::new();
@@ -288,7 +294,8 @@ fn run_cases(
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(config.roads.len());
     let results: Mutex<Vec<Option<CaseOutcome>>> = Mutex::new((0..jobs.len()).map(|_| None).collect());
-    let accuracy: Mutex<Option<Result<Vec<crate::nonlinear::AccuracyPoint>, StudyError>>> = Mutex::new(None);
+    type AccuracyOutcome = Result<(Vec<crate::nonlinear::AccuracyPoint>, Vec<crate::nonlinear::SimulationPoint>), StudyError>;
+    let accuracy: Mutex<Option<AccuracyOutcome>> = Mutex::new(None);
     let units = jobs.len() + usize::from(accuracy_job.is_some());
     std::thread::scope(|scope| {
         for _ in 0..threads.max(1) {
@@ -301,7 +308,10 @@ fn run_cases(
                     if k == jobs.len() {
                         if let Some((r, a)) = &accuracy_job {
                             let n = ((a.duration_s * config.rate_hz) as usize + 1).min(timed[*r].elevation_m.len());
-                            let points = crate::nonlinear::accuracy(a.case, &timed[*r].elevation_m[..n], config, &a.rtols);
+                            let truth = &timed[*r].elevation_m[..n];
+                            let points = crate::nonlinear::accuracy(a.case, truth, config, &a.rtols).and_then(|p| {
+                                Ok((p, crate::nonlinear::simulation_accuracy(a.case, truth, config, &a.rtols, &a.rapier_substeps)?))
+                            });
                             *accuracy.lock().unwrap_or_else(|e| e.into_inner()) = Some(points);
                             progress(done.fetch_add(1, Ordering::SeqCst) + 1, total, "accuracy study");
                         }
@@ -324,9 +334,9 @@ fn run_cases(
     let road_index = |name: &str| config.roads.iter().position(|r| r.name == name).unwrap_or(0);
     let case_index = |c: crate::nonlinear::Case| config.cases.iter().position(|x| *x == c).unwrap_or(0);
     cases.sort_by_key(|c| (case_index(c.case), road_index(&c.road)));
-    let points = match accuracy.into_inner().unwrap_or_else(|e| e.into_inner()) {
+    let (points, simulation_points) = match accuracy.into_inner().unwrap_or_else(|e| e.into_inner()) {
         Some(p) => p?,
-        None => Vec::new(),
+        None => (Vec::new(), Vec::new()),
     };
     if let Some((_, a)) = &accuracy_job {
         let series: Vec<(String, Vec<(f64, f64)>)> = [
@@ -340,10 +350,27 @@ fn run_cases(
         plots::work_precision(
             &out.join("work_precision.png"),
             &format!("{} on {} s of {}: error vs work", a.case.name(), a.duration_s, a.road),
+            "max |u - u_reference| (mm)",
+            &series,
+        )?;
+        let engines = ["bdf", "esdirk34", "tr-bdf2", "rapier"];
+        let series: Vec<(String, Vec<(f64, f64)>)> = engines
+            .iter()
+            .map(|e| {
+                let points =
+                    simulation_points.iter().filter(|p| p.engine == *e).map(|p| (p.wall_time_s, p.max_wheel_difference_mm)).collect();
+                (e.to_string(), points)
+            })
+            .filter(|(_, p): &(String, Vec<(f64, f64)>)| !p.is_empty())
+            .collect();
+        plots::work_precision(
+            &out.join("work_precision_test_model.png"),
+            &format!("test model alone on {} s of {}: error vs work", a.duration_s, a.road),
+            "max |wheel height - reference| (mm)",
             &series,
         )?;
     }
-    Ok((cases, points))
+    Ok((cases, points, simulation_points))
 }
 
 impl Report {
@@ -432,6 +459,21 @@ impl Report {
                 ));
             }
             s.push_str("\n![work-precision](work_precision.png)\n\n");
+            if !self.simulation_accuracy.is_empty() {
+                s.push_str("The test model alone on the same road, where rapier's fixed-step integration applies too (it has no controller): sensor heights against the same BDF reference.\n\n| engine | rtol or step | max body diff mm | max wheel diff mm | steps | wall s |\n|---|---|---|---|---|---|\n");
+                for p in &self.simulation_accuracy {
+                    let setting = match (p.rtol, p.step_s) {
+                        (Some(r), _) => format!("rtol {r:.0e}"),
+                        (None, Some(h)) => format!("dt 1/{:.0} s", 1.0 / h),
+                        _ => String::new(),
+                    };
+                    s.push_str(&format!(
+                        "| {} | {setting} | {:.3e} | {:.3e} | {} | {:.3} |\n",
+                        p.engine, p.max_body_difference_mm, p.max_wheel_difference_mm, p.steps, p.wall_time_s
+                    ));
+                }
+                s.push_str("\n![work-precision, test model](work_precision_test_model.png)\n\n");
+            }
         }
         if !self.noise.is_empty() {
             s.push_str("## Accelerometer noise and bias\n\nWhite Gaussian noise (per sample, held linearly) and a constant bias on both measured accelerations.\n\n| case | noise m/s^2 | bias m/s^2 | max mm | RMS mm | max filtered mm | RMS filtered mm |\n|---|---|---|---|---|---|---|\n");
