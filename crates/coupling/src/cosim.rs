@@ -144,13 +144,12 @@ impl System for Driven<'_> {
     fn record_width(&self) -> usize {
         self.plant.sensors() + self.plant.inputs() + 1 + self.plant.states()
     }
-    fn record(&self, t: f64, y: &[f64], out: &mut [f64]) {
+    fn record(&self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
         let (s, m) = (self.plant.sensors(), self.plant.inputs());
-        let mut dy = vec![0.0; y.len()];
         let (acc, rest) = out.split_at_mut(s);
         let (input, rest) = rest.split_at_mut(m);
         hold_linear(self.road, m, self.rate_hz, t, input);
-        rest[0] = self.plant.evaluate(y, input, &mut dy, acc);
+        rest[0] = self.plant.evaluate(y, input, dy, acc);
         rest[1..].copy_from_slice(y);
     }
 }
@@ -240,15 +239,13 @@ impl System for Offline<'_> {
     fn record_width(&self) -> usize {
         self.plant.inputs() + self.plant.sensors() + 1
     }
-    fn record(&self, t: f64, y: &[f64], out: &mut [f64]) {
+    fn record(&self, _t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
         let n = self.plant.states();
         let m = self.plant.inputs();
         let (x, u) = y.split_at(n);
-        let mut dx = vec![0.0; n];
         out[..m].copy_from_slice(u);
         let (acc, rest) = out[m..].split_at_mut(self.plant.sensors());
-        rest[0] = self.plant.evaluate(x, u, &mut dx, acc);
-        let _ = t;
+        rest[0] = self.plant.evaluate(x, u, &mut dy[..n], acc);
     }
 }
 
@@ -381,16 +378,16 @@ impl System for Coupled<'_> {
         let s = self.recovery.plant.sensors();
         2 * m + 2 * s + 2
     }
-    fn record(&self, t: f64, y: &[f64], out: &mut [f64]) {
+    fn record(&self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
         let m = self.recovery.plant.inputs();
         let s = self.recovery.plant.sensors();
-        let mut dy = vec![0.0; y.len()];
-        let mut noise = vec![0.0; s];
+        let mut scratch = self.scratch.borrow_mut();
+        let noise = &mut scratch[3];
         let (road, rest) = out.split_at_mut(m);
         let (u, rest) = rest.split_at_mut(m);
         let (r, rest) = rest.split_at_mut(s);
         let (acc, rest) = rest.split_at_mut(s);
-        let (test_residual, recovery_residual) = self.evaluate(t, y, &mut dy, r, acc, road, &mut noise);
+        let (test_residual, recovery_residual) = self.evaluate(t, y, dy, r, acc, road, noise);
         let (nt, nr, _) = self.sizes();
         u.copy_from_slice(&y[nt + nr..]);
         rest[0] = test_residual;

@@ -150,8 +150,8 @@ pub trait System {
     fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]);
     /// Values recorded per sample.
     fn record_width(&self) -> usize;
-    /// The record at time `t`, state `y`.
-    fn record(&self, t: f64, y: &[f64], out: &mut [f64]);
+    /// The record at time `t`, state `y`; `dy` is scratch of the state's size.
+    fn record(&self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]);
 }
 
 /// Records on the sample grid and how the run went.
@@ -249,6 +249,9 @@ pub fn integrate<S: System>(
         wall_time_s: 0.0,
     };
     let mut row = vec![0.0; width];
+    // buffers of the record loop, allocated once
+    let mut state = vec![0.0; states];
+    let mut scratch = vec![0.0; states];
     let fail = |time_s: f64, reason: String, run: &Run| Failure { time_s, reason, partial: Box::new(run.clone()) };
     let builder = OdeBuilder::<NalgebraMat<f64>>::new()
         .rtol(config.rtol)
@@ -260,8 +263,9 @@ pub fn integrate<S: System>(
         ($solver:expr) => {{
             let mut solver = $solver.map_err(|e| fail(0.0, e.to_string(), &run))?;
             *solver.config_mut().as_base_mut().maximum_number_timesteps = config.max_steps;
-            let y = solver.state().y.inner().as_slice().to_vec();
-            system.record(0.0, &y, &mut row);
+            let mut interpolated = solver.state().y.clone();
+            state.copy_from_slice(solver.state().y.inner().as_slice());
+            system.record(0.0, &state, &mut scratch, &mut row);
             run.time_s.push(0.0);
             run.values.extend_from_slice(&row);
             progress(0);
@@ -288,12 +292,13 @@ pub fn integrate<S: System>(
                 // record every sample the last step passed
                 while k < samples && (k as f64 / rate_hz) <= solver.state().t + 1e-12 {
                     let t = k as f64 / rate_hz;
-                    let y = if reached && (t - solver.state().t).abs() <= 1e-12 {
-                        solver.state().y.inner().as_slice().to_vec()
+                    if reached && (t - solver.state().t).abs() <= 1e-12 {
+                        state.copy_from_slice(solver.state().y.inner().as_slice());
                     } else {
-                        solver.interpolate(t).map_err(|e| fail(t, e.to_string(), &run))?.inner().as_slice().to_vec()
-                    };
-                    system.record(t, &y, &mut row);
+                        solver.interpolate_inplace(t, &mut interpolated).map_err(|e| fail(t, e.to_string(), &run))?;
+                        state.copy_from_slice(interpolated.inner().as_slice());
+                    }
+                    system.record(t, &state, &mut scratch, &mut row);
                     if row.iter().any(|v| !v.is_finite()) {
                         return Err(fail(t, "the solution is no longer finite".into(), &run));
                     }
