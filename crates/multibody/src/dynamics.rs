@@ -16,7 +16,8 @@
 //! row's analytic second derivative along the motion ([`crate::constraints::Row::acceleration_bias`]).
 //! `alpha` ([`Dynamics::baumgarte_per_s`])
 //! keeps the position and velocity drift of the constraints bounded. Quaternions are normalised
-//! when read. Every buffer lives in a workspace allocated once: an evaluation allocates nothing.
+//! when read. Every buffer lives in a workspace allocated once: an evaluation allocates nothing
+//! (except for a constant-velocity joint, whose twist row is differentiated numerically).
 
 use crate::forces::{Inputs, applied_into};
 use crate::mechanism::{Configuration, Mechanism};
