@@ -1,6 +1,6 @@
 //! `modal`, `poles`, `bode`, `filter design`, `equivalent`, `fit-eigen`, `tune`, `study`.
 
-use super::road::timed_road;
+use super::road::RoadArgs;
 use super::{CliResult, GainArgs, ModelArgs, Output, Path, usage};
 use clap::{Args, Subcommand};
 use roadrec_linear::equivalent::{Frequencies, fit_eigenvalues, from_frequencies};
@@ -66,15 +66,9 @@ pub struct FitEigenArgs {
 pub struct TuneArgs {
     #[command(flatten)]
     gains: GainArgs,
-    /// Road file to recover during tuning.
-    #[arg(long)]
-    road: Path,
-    /// Speed for distance-only roads, m/s.
-    #[arg(long = "speed-mps")]
-    speed_mps: Option<f64>,
-    /// Rate for distance-only roads, Hz.
-    #[arg(long = "rate-hz", default_value_t = 512.0)]
-    rate_hz: f64,
+    /// The road recovered during tuning.
+    #[command(flatten)]
+    road: RoadArgs,
     /// nelder-mead or genetic.
     #[arg(long, default_value = "nelder-mead")]
     method: String,
@@ -272,8 +266,7 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
     };
     let params = roadrec::model_choice::parse_params(a.gains.model.params.as_deref().unwrap_or(""))?;
     let chosen = roadrec::model_choice::Chosen::resolve(&a.gains.model.model, &params)?;
-    let road = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
-    let d0 = road.profile.distance_m[0];
+    let road = a.road.timed()?;
     let start = a.gains.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
     if start.len() != 2 {
         return Err(usage("tune: --h-per-s takes the two corner gains body,wheel as the start"));
@@ -287,20 +280,15 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
     };
     let (result, name) = match &chosen {
         roadrec::model_choice::Chosen::Linear(model) => {
-            let mut inputs = Vec::with_capacity(road.time_s.len() * model.roads());
-            for &t in &road.time_s {
-                for i in 0..model.roads() {
-                    inputs.push(road.profile.elevation_at(d0 + road.speed_mps * t + model.road_offsets_m[i]));
-                }
-            }
+            let inputs = road.model_inputs(model, &road.profile);
             (tuning::tune(model, &inputs, method, &config)?, model.name.to_string())
         }
         roadrec::model_choice::Chosen::Mechanism(m) => {
             // the nonlinear mechanism's own accelerations on the road; the recovery it is tuned
             // for runs on its linearisation (exact discretisation), so one evaluation is cheap
             let plant = roadrec_coupling::plant::MechanismPlant::new(m)?;
-            let start_height = road.profile.elevation_at(d0);
-            let inputs: Vec<f64> = road.time_s.iter().map(|t| road.profile.elevation_at(d0 + road.speed_mps * t) - start_height).collect();
+            let heights = road.heights();
+            let inputs: Vec<f64> = heights.iter().map(|h| h - heights[0]).collect();
             let run = roadrec_coupling::cosim::simulate(&plant, &inputs, road.rate_hz, &Default::default(), &mut |_| {})?;
             let accelerations: Vec<f64> = run.values.chunks(run.width).flat_map(|r| [r[0], r[1]]).collect();
             let ss = roadrec_coupling::plant::Plant::linearised(&plant)?;

@@ -1,6 +1,6 @@
 //! The integrator-driven commands: `cosim`, and `simulate` / `recover` with multibody models.
 
-use super::road::{TimedInput, timed_road};
+use super::road::{RoadArgs, TimedInput};
 use super::{CliError, CliResult, Kind, Output, Path, usage};
 use clap::Args;
 use roadrec::files::write_columns;
@@ -115,15 +115,8 @@ pub struct CosimArgs {
     /// Recovery model --params (linear models).
     #[arg(long = "recovery-params")]
     recovery_params: Option<String>,
-    /// Road file; with time_s its grid is used, otherwise --speed-mps and --rate-hz.
-    #[arg(long)]
-    road: Path,
-    /// Speed, m/s (needed for distance-only roads).
-    #[arg(long = "speed-mps")]
-    speed_mps: Option<f64>,
-    /// Sample rate for distance-only roads, Hz.
-    #[arg(long = "rate-hz", default_value_t = 512.0)]
-    rate_hz: f64,
+    #[command(flatten)]
+    road: RoadArgs,
     /// Output directory (created if missing; its parent must exist).
     #[arg(long)]
     out: Path,
@@ -194,20 +187,12 @@ fn partial_path(out: &std::path::Path) -> std::path::PathBuf {
     out.with_file_name(format!("{stem}.incomplete.csv"))
 }
 
-/// Road inputs of a model on the time grid (one per wheel; rear wheels later by their offset).
+/// Road inputs of a model on the time grid (one per wheel; rear wheels later by their offset,
+/// every track on this road).
 fn road_inputs(model: &Chosen, road: &TimedInput) -> Vec<f64> {
-    let d0 = road.profile.distance_m[0];
     match model {
-        Chosen::Linear(m) => {
-            let mut out = Vec::with_capacity(road.time_s.len() * m.roads());
-            for &t in &road.time_s {
-                for i in 0..m.roads() {
-                    out.push(road.profile.elevation_at(d0 + road.speed_mps * t + m.road_offsets_m[i]));
-                }
-            }
-            out
-        }
-        Chosen::Mechanism(_) => road.time_s.iter().map(|t| road.profile.elevation_at(d0 + road.speed_mps * t)).collect(),
+        Chosen::Linear(m) => road.model_inputs(m, &road.profile),
+        Chosen::Mechanism(_) => road.heights(),
     }
 }
 
@@ -233,7 +218,7 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
     let config = a.integrator.config(DEFAULT_VELOCITY_ATOL_SCALE_PER_S)?;
     let measurement = a.measurement.measurement();
     let highpass = a.highpass_hz.map(|cutoff_hz| Highpass { order: a.highpass_order, cutoff_hz });
-    let road = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
+    let road = a.road.timed()?;
     if let Some(h) = highpass {
         h.design(road.rate_hz)?;
     }
@@ -339,10 +324,7 @@ pub fn simulate_mechanism(
 ) -> CliResult<Output> {
     let config = integrator.config(DEFAULT_VELOCITY_ATOL_SCALE_PER_S)?;
     let plant = roadrec_coupling::plant::MechanismPlant::new(m)?;
-    let chosen_inputs: Vec<f64> = {
-        let d0 = road.profile.distance_m[0];
-        road.time_s.iter().map(|t| road.profile.elevation_at(d0 + road.speed_mps * t)).collect()
-    };
+    let chosen_inputs = road.heights();
     let columns = simulation_columns(&plant);
     let bar = progress_bar(road.time_s.len(), quiet);
     let result = simulate(&plant, &chosen_inputs, road.rate_hz, &config, &mut |k| {

@@ -226,6 +226,27 @@ fn import_file(a: &ImportArgs) -> CliResult<Output> {
     })
 }
 
+/// A road input on the command line.
+#[derive(Debug, Args, Clone)]
+pub struct RoadArgs {
+    /// Road file; with time_s its grid is used, otherwise --speed-mps and --rate-hz.
+    #[arg(long)]
+    pub road: Path,
+    /// Speed, m/s (needed for distance-only roads).
+    #[arg(long = "speed-mps")]
+    pub speed_mps: Option<f64>,
+    /// Sample rate for distance-only roads, Hz.
+    #[arg(long = "rate-hz", default_value_t = 512.0)]
+    pub rate_hz: f64,
+}
+
+impl RoadArgs {
+    /// The road on its time grid ([`timed_road`]).
+    pub fn timed(&self) -> CliResult<TimedInput> {
+        timed_road(&self.road, self.speed_mps, self.rate_hz)
+    }
+}
+
 /// A road file on a time grid: the file's own grid when it has `time_s` (it must be
 /// uniform), else the profile driven at `speed_mps` and sampled at `rate_hz`.
 pub struct TimedInput {
@@ -233,6 +254,30 @@ pub struct TimedInput {
     pub rate_hz: f64,
     pub speed_mps: f64,
     pub profile: Profile,
+}
+
+impl TimedInput {
+    /// The heights under the reference wheel on the time grid (one road input).
+    pub fn heights(&self) -> Vec<f64> {
+        let d0 = self.profile.distance_m[0];
+        self.time_s.iter().map(|t| self.profile.elevation_at(d0 + self.speed_mps * t)).collect()
+    }
+
+    /// The road inputs of a linear `model` on the time grid, row-major: input `i` sees its
+    /// track (this road, or `right` for the right track) at `distance(t) + offset_i` (rear
+    /// wheels later).
+    pub fn model_inputs(&self, model: &roadrec_linear::VehicleModel, right: &Profile) -> Vec<f64> {
+        let roads = model.roads();
+        let d0 = self.profile.distance_m[0];
+        let mut out = Vec::with_capacity(self.time_s.len() * roads);
+        for &t in &self.time_s {
+            for i in 0..roads {
+                let profile = if model.road_track[i] == 0 { &self.profile } else { right };
+                out.push(profile.elevation_at(d0 + self.speed_mps * t + model.road_offsets_m[i]));
+            }
+        }
+        out
+    }
 }
 
 pub fn timed_road(path: &Path, speed_mps: Option<f64>, rate_hz: f64) -> CliResult<TimedInput> {

@@ -1,7 +1,7 @@
 //! `roadrec simulate` and `roadrec recover`.
 
 use super::coupled::{IntegratorArgs, MeasurementArgs, recover_with_plant, settling_time_s, simulate_mechanism};
-use super::road::{TimedInput, timed_road};
+use super::road::{RoadArgs, timed_road};
 use super::{CliResult, GainArgs, ModelArgs, Output, Path, check_output, usage};
 use clap::Args;
 use roadrec::files::{read_recording, write_columns};
@@ -16,18 +16,11 @@ use serde_json::json;
 pub struct SimulateArgs {
     #[command(flatten)]
     model: ModelArgs,
-    /// Road file; with time_s its grid is used, otherwise --speed-mps and --rate-hz.
-    #[arg(long)]
-    road: Path,
+    #[command(flatten)]
+    road: RoadArgs,
     /// Right-track road for half-car-roll and full-car (default: the same as --road).
     #[arg(long = "road-right")]
     road_right: Option<Path>,
-    /// Speed, m/s (needed for distance-only roads).
-    #[arg(long = "speed-mps")]
-    speed_mps: Option<f64>,
-    /// Sample rate for distance-only roads, Hz.
-    #[arg(long = "rate-hz", default_value_t = 512.0)]
-    rate_hz: f64,
     /// Output acceleration CSV.
     #[arg(long)]
     out: Path,
@@ -73,21 +66,6 @@ pub struct RecoverArgs {
     measurement: MeasurementArgs,
 }
 
-/// The road inputs of `model` on the time grid: input `i` sees the profile at
-/// `distance(t) + offset_i` (rear wheels later), from the left or right track.
-fn road_inputs(model: &VehicleModel, left: &TimedInput, right: &roadrec_road::Profile) -> Vec<f64> {
-    let roads = model.roads();
-    let d0 = left.profile.distance_m[0];
-    let mut out = Vec::with_capacity(left.time_s.len() * roads);
-    for &t in &left.time_s {
-        for i in 0..roads {
-            let profile = if model.road_track[i] == 0 { &left.profile } else { right };
-            out.push(profile.elevation_at(d0 + left.speed_mps * t + model.road_offsets_m[i]));
-        }
-    }
-    out
-}
-
 fn state_names(model: &VehicleModel) -> Vec<String> {
     let mut names = model.coordinates.clone();
     names.extend(model.coordinates.iter().map(|c| {
@@ -116,16 +94,16 @@ pub fn simulate(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {
     check_output(&a.out)?;
     if !roadrec::model_choice::LINEAR_MODELS.contains(&a.model.model.as_str()) {
         let m = super::multibody::mechanism(&a.model)?;
-        let road = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
+        let road = a.road.timed()?;
         return simulate_mechanism(&m, &road, &a.out, &a.integrator, quiet);
     }
     let model = a.model.build()?;
-    let left = timed_road(&a.road, a.speed_mps, a.rate_hz)?;
+    let left = a.road.timed()?;
     let right = match &a.road_right {
         Some(path) => timed_road(path, Some(left.speed_mps), left.rate_hz)?.profile,
         None => left.profile.clone(),
     };
-    let roads = road_inputs(&model, &left, &right);
+    let roads = left.model_inputs(&model, &right);
     let ss = model.state_space();
     let sim = simulate_model(&ss, &roads, model.roads(), left.rate_hz, Hold::Linear)?;
     let states = state_names(&model);
