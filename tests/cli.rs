@@ -1,21 +1,9 @@
 //! End-to-end tests of the `roadrec` command line: the contract of the design document and README.md.
 
-use serde_json::Value;
+mod common;
+
+use common::{json_ok, roadrec};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn roadrec(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_roadrec")).args(args).env("CI", "true").output().expect("run roadrec")
-}
-
-fn json_ok(args: &[&str]) -> Value {
-    let mut all = vec!["--json"];
-    all.extend_from_slice(args);
-    let out = roadrec(&all);
-    assert!(out.status.success(), "roadrec {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("roadrec {args:?}: stdout is not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout)))
-}
 
 /// Asserts exit code 2, a one-line message on stderr containing `needle`, and no output file.
 fn assert_bad_input(args: &[&str], needle: &str, out_file: Option<&Path>) {

@@ -1,20 +1,9 @@
 //! End-to-end tests of the integrator-driven commands: `cosim`, and `simulate` / `recover` with
 //! multibody models, including their bad-input and failure paths.
 
-use serde_json::Value;
-use std::process::{Command, Output};
+mod common;
 
-fn roadrec(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_roadrec")).args(args).env("CI", "true").output().expect("run roadrec")
-}
-
-fn json_ok(args: &[&str]) -> Value {
-    let mut all = vec!["--json"];
-    all.extend_from_slice(args);
-    let out = roadrec(&all);
-    assert!(out.status.success(), "roadrec {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
-}
+use common::{json_ok, roadrec};
 
 fn exit_code(args: &[&str], code: i32, needle: &str) -> String {
     let out = roadrec(args);
