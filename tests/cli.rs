@@ -215,7 +215,7 @@ fn study_writes_report_summary_csvs_and_plots() {
         assert!(r["max_error_mm"].as_f64().unwrap() < 0.05, "{r}");
     }
     let cases = summary["cases"].as_array().unwrap();
-    assert_eq!(cases.len(), 18, "six cases on three roads");
+    assert_eq!(cases.len(), 21, "seven cases on three roads");
     for c in cases {
         let failure = c["failure"].as_str();
         if c["road"] == "G" && c["case"] != "linear-pair" {

@@ -70,8 +70,11 @@ fn cosim_linear_pair_writes_the_contract_files() {
 }
 
 /// The thesis's failed case, section 6.2.2: MacPherson accelerations recorded by `simulate`,
-/// recovered offline by the MacPherson model. 3 s of D-E: max error within 1 mm (the issue's
-/// target; measured 0.01 mm).
+/// recovered offline by the MacPherson model, 3 s of D-E. The default, sampled formulation holds
+/// the road as the recording did and matches the samples themselves: measured 0.2 um max error
+/// (the bound, 2 um, leaves room for the integration error at rtol = atol = 1e-8 on other
+/// platforms; the target is 1 mm). The controller ODE, which interpolates the
+/// accelerations between samples, measured 56 um.
 #[test]
 fn macpherson_offline_recovery_from_recorded_accelerations() {
     let dir = tempfile::tempdir().unwrap();
@@ -79,10 +82,17 @@ fn macpherson_offline_recovery_from_recorded_accelerations() {
     let accel = dir.path().join("acc.csv").display().to_string();
     let sim = json_ok(&["simulate", "--model", "macpherson", "--road", &road, "--out", &accel]);
     assert!(sim["statistics"]["number_of_rhs_evaluations"].as_u64().unwrap() > 0);
+    assert_eq!(sim["rtol"], 1e-8, "simulate records at the tight default: {sim}");
     let rec = dir.path().join("rec.csv").display().to_string();
-    let v = json_ok(&["recover", "--model", "macpherson", "--accel", &accel, "--out", &rec, "--truth", &road]);
-    assert!(v["max_error_m"].as_f64().unwrap() < 1e-3, "{v}");
+    let sampled = json_ok(&["recover", "--model", "macpherson", "--accel", &accel, "--out", &rec, "--truth", &road]);
+    assert_eq!(sampled["formulation"], "sampled", "{sampled}");
+    // every interval integrated, most of them again after their correction (measured 2.45 per interval on 156 s)
+    assert!(sampled["statistics"]["number_of_interval_integrations"].as_u64().unwrap() > 1536 * 3 / 2, "{sampled}");
     assert!(std::fs::read_to_string(&rec).unwrap().starts_with("time_s,road_m\n"));
+    let ode = json_ok(&["recover", "--model", "macpherson", "--accel", &accel, "--out", &rec, "--truth", &road, "--formulation", "ode"]);
+    let (sampled, ode) = (sampled["max_error_m"].as_f64().unwrap(), ode["max_error_m"].as_f64().unwrap());
+    assert!(sampled < 2e-6, "sampled: max error {sampled} m");
+    assert!(ode < 1e-3 && ode > 10.0 * sampled, "controller ODE: max error {ode} m against sampled {sampled} m");
 }
 
 #[test]
@@ -93,6 +103,7 @@ fn bad_input_and_failures_are_reported() {
     // unstable gains: refused with the poles
     exit_code(&["cosim", "--road", &road, "--out", &d("x"), "--h-per-s=-8.998e6,1.075e6"], 2, "unstable");
     exit_code(&["cosim", "--road", &road, "--out", &d("x"), "--formulation", "index3"], 2, "ode or dae");
+    exit_code(&["cosim", "--road", &road, "--out", &d("x"), "--formulation", "sampled"], 2, "is for recover");
     exit_code(&["cosim", "--road", &road, "--out", &d("x"), "--rtol", "0"], 2, "rtol");
     exit_code(&["cosim", "--road", &road, "--out", &d("no/such/dir"), "--rtol", "1e-6"], 2, "does not exist");
     // acceleration files: NaN, a gap (a varying rate), a repeated time, too short, a missing sensor

@@ -7,7 +7,9 @@ use roadrec::files::write_columns;
 use roadrec::model_choice::{Chosen, parse_params};
 use roadrec_coupling::CouplingError;
 use roadrec_coupling::Measurement;
-use roadrec_coupling::cosim::{Formulation, check_gains, cosim, cosim_columns, recover, recovery_columns, simulate, simulation_columns};
+use roadrec_coupling::cosim::{
+    Formulation, SAMPLED_INTEGRATION_TOLERANCE, check_gains, cosim, cosim_columns, recover, recovery_columns, simulate, simulation_columns,
+};
 use roadrec_coupling::integrate::{
     DEFAULT_VELOCITY_ATOL_SCALE_PER_S, Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, Run, SolverConfig, Statistics,
 };
@@ -21,13 +23,13 @@ pub struct IntegratorArgs {
     /// Integrator: bdf, esdirk34 or tr-bdf2.
     #[arg(long, default_value = "bdf")]
     pub method: String,
-    /// Relative tolerance.
-    #[arg(long, default_value_t = 1e-6)]
-    pub rtol: f64,
-    /// Absolute tolerance of positions, rotations and road inputs (m, rad).
-    #[arg(long, default_value_t = 1e-6)]
-    pub atol: f64,
-    /// Absolute tolerance of velocities as a multiple of --atol, 1/s (velocities: atol x this, m/s, rad/s) [default: 100 for simulate and cosim, 1 for recover, whose integration error turns into drift]
+    /// Relative tolerance [default: 1e-6 for cosim and recover's ode and dae; 1e-8 for simulate, whose accelerations are the product, and recover's sampled formulation: nothing cancels their integration error]
+    #[arg(long)]
+    pub rtol: Option<f64>,
+    /// Absolute tolerance of positions, rotations and road inputs (m, rad) [default: as --rtol]
+    #[arg(long)]
+    pub atol: Option<f64>,
+    /// Absolute tolerance of velocities as a multiple of --atol, 1/s (velocities: atol x this, m/s, rad/s) [default: 100 for cosim; 1 for simulate and recover, whose integration error an offline recovery turns into drift]
     #[arg(long = "velocity-atol-scale-per-s")]
     pub velocity_atol_scale_per_s: Option<f64>,
     /// Step freely and interpolate the outputs instead of stopping at every sample.
@@ -38,16 +40,37 @@ pub struct IntegratorArgs {
     pub max_steps: usize,
 }
 
+/// A command's defaults for what `IntegratorArgs` leaves open.
+#[derive(Debug, Clone, Copy)]
+pub struct Defaults {
+    pub tolerance: f64,
+    pub velocity_scale_per_s: f64,
+}
+
+/// cosim: the pair's identical integration errors cancel.
+pub const COSIM: Defaults = Defaults { tolerance: 1e-6, velocity_scale_per_s: DEFAULT_VELOCITY_ATOL_SCALE_PER_S };
+/// simulate: the accelerations are the product, and an offline recovery reproduces their
+/// integration error as drift. MacPherson, 60 s of D-E recovered by the sampled formulation:
+/// 4.4 mm max error from a recording at rtol = atol = 1e-6 (velocities at atol), 0.012-0.027 mm
+/// from recordings at 1e-8 to 1e-10; 3 s at 1e-6 with velocities at 100 atol: 1.1 mm.
+pub const RECORDING: Defaults = Defaults { tolerance: 1e-8, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S };
+/// recover with the controller ODE or DAE.
+pub const OFFLINE: Defaults = Defaults { tolerance: 1e-6, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S };
+/// recover with the sampled formulation.
+pub const SAMPLED: Defaults =
+    Defaults { tolerance: SAMPLED_INTEGRATION_TOLERANCE, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S };
+
 impl IntegratorArgs {
-    /// The settings, with `velocity_scale_per_s` unless --velocity-atol-scale-per-s is given.
-    pub fn config(&self, velocity_scale_per_s: f64) -> CliResult<SolverConfig> {
+    /// The settings, with `defaults` for what is not given.
+    pub fn config(&self, defaults: Defaults) -> CliResult<SolverConfig> {
         let method =
             Method::parse(&self.method).ok_or_else(|| usage(format!("--method {}: choose bdf, esdirk34 or tr-bdf2", self.method)))?;
+        let rtol = self.rtol.unwrap_or(defaults.tolerance);
         let config = SolverConfig {
             method,
-            rtol: self.rtol,
-            atol: self.atol,
-            velocity_atol_scale_per_s: self.velocity_atol_scale_per_s.unwrap_or(velocity_scale_per_s),
+            rtol,
+            atol: self.atol.or(self.rtol).unwrap_or(defaults.tolerance),
+            velocity_atol_scale_per_s: self.velocity_atol_scale_per_s.unwrap_or(defaults.velocity_scale_per_s),
             stop_at_samples: !self.free_steps,
             max_steps: self.max_steps,
         };
@@ -77,7 +100,11 @@ impl ControllerArgs {
     }
 
     pub fn formulation(&self) -> CliResult<Formulation> {
-        Formulation::parse(&self.formulation).ok_or_else(|| usage(format!("--formulation {}: choose ode or dae", self.formulation)))
+        match Formulation::parse(&self.formulation) {
+            Some(Formulation::Sampled) => Err(usage("--formulation sampled is for recover (recorded samples); cosim takes ode or dae")),
+            Some(f) => Ok(f),
+            None => Err(usage(format!("--formulation {}: choose ode or dae", self.formulation))),
+        }
     }
 }
 
@@ -215,7 +242,7 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
     let recovery_model = Chosen::resolve(&a.recovery_model, &parse_params(a.recovery_params.as_deref().unwrap_or(""))?)?;
     let gains = a.controller.gains(&recovery_model)?;
     let formulation = a.controller.formulation()?;
-    let config = a.integrator.config(DEFAULT_VELOCITY_ATOL_SCALE_PER_S)?;
+    let config = a.integrator.config(COSIM)?;
     let measurement = a.measurement.measurement();
     let highpass = a.highpass_hz.map(|cutoff_hz| Highpass { order: a.highpass_order, cutoff_hz });
     let road = a.road.timed()?;
@@ -322,7 +349,7 @@ pub fn simulate_mechanism(
     integrator: &IntegratorArgs,
     quiet: bool,
 ) -> CliResult<Output> {
-    let config = integrator.config(DEFAULT_VELOCITY_ATOL_SCALE_PER_S)?;
+    let config = integrator.config(RECORDING)?;
     let plant = roadrec_coupling::plant::MechanismPlant::new(m)?;
     let chosen_inputs = road.heights();
     let columns = simulation_columns(&plant);
@@ -411,7 +438,7 @@ pub fn recover_with_plant(
     out: &std::path::Path,
     quiet: bool,
 ) -> CliResult<(Vec<Vec<f64>>, Value)> {
-    let config = integrator.config(OFFLINE_VELOCITY_ATOL_SCALE_PER_S)?;
+    let config = integrator.config(if formulation == Formulation::Sampled { SAMPLED } else { OFFLINE })?;
     let plant = model.plant()?;
     let columns = recovery_columns(plant.as_ref());
     let samples = measured.len() / plant.sensors();

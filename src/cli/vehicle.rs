@@ -5,6 +5,7 @@ use super::road::{RoadArgs, timed_road};
 use super::{CliResult, GainArgs, ModelArgs, Output, Path, check_output, usage};
 use clap::Args;
 use roadrec::files::{read_recording, write_columns};
+use roadrec_coupling::cosim::Formulation;
 use roadrec_linear::VehicleModel;
 use roadrec_linear::recovery::{LinearRecovery, simulate as simulate_model};
 use roadrec_signal::Hold;
@@ -55,9 +56,13 @@ pub struct RecoverArgs {
     /// integrator path of multibody models uses the linear hold).
     #[arg(long, default_value = "linear")]
     hold: String,
-    /// Multibody recovery models: ode or dae (the controller's high-gain limit).
-    #[arg(long, default_value = "ode")]
-    formulation: String,
+    /// sampled (default for multibody models): the road held linearly between samples, as the
+    /// vehicle drove it, each sample solved so that the controller's high-gain limit
+    /// 0 = -G u + H (r - y) holds at the sample itself; ode (default for linear models, whose ODE
+    /// recovery is the exact discretisation): the controller ODE from linearly interpolated
+    /// accelerations; dae: its high-gain limit from interpolated accelerations.
+    #[arg(long)]
+    formulation: Option<String>,
     /// Integrator for multibody recovery models.
     #[command(flatten)]
     integrator: IntegratorArgs,
@@ -159,7 +164,18 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
         )));
     }
     let measured = a.measurement.measurement().apply(&recording.data, plant.sensors())?;
+    let linear = matches!(chosen, roadrec::model_choice::Chosen::Linear(_));
+    let formulation = match a.formulation.as_deref() {
+        None if linear => Formulation::Ode,
+        None => Formulation::Sampled,
+        Some(text) => Formulation::parse(text).ok_or_else(|| usage(format!("--formulation {text}: choose sampled, ode or dae")))?,
+    };
     let (roads, road_names, road_track, road_offsets, extra) = match &chosen {
+        roadrec::model_choice::Chosen::Linear(model) if formulation != Formulation::Ode => {
+            let (roads, info) =
+                recover_with_plant(&chosen, &gains, &measured, recording.rate_hz, formulation, &a.integrator, &a.out, quiet)?;
+            (roads, model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone(), info)
+        }
         roadrec::model_choice::Chosen::Linear(model) => {
             let ss = model.state_space();
             let recovery = LinearRecovery::new(&ss, &gains, recording.rate_hz, hold)?;
@@ -180,8 +196,6 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
             (columns, model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone(), json!({ "hold": hold.name() }))
         }
         roadrec::model_choice::Chosen::Mechanism(_) => {
-            let formulation = roadrec_coupling::cosim::Formulation::parse(&a.formulation)
-                .ok_or_else(|| usage(format!("--formulation {}: choose ode or dae", a.formulation)))?;
             let (roads, info) =
                 recover_with_plant(&chosen, &gains, &measured, recording.rate_hz, formulation, &a.integrator, &a.out, quiet)?;
             (roads, vec!["road_m".to_string()], vec![0], vec![0.0], info)

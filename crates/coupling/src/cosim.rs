@@ -15,7 +15,7 @@
 //! The recovery starts at rest in static equilibrium on `u = 0`: accelerations carry no datum, so
 //! roads are compared relative to their first sample.
 
-use crate::integrate::{Failure, Run, SolverConfig, System, integrate};
+use crate::integrate::{Failure, Run, Shooting, SolverConfig, System, integrate};
 use crate::plant::Plant;
 use crate::{CouplingError, Measurement};
 use roadrec_linear::recovery::{Gains, RecoverySystem};
@@ -29,6 +29,11 @@ pub enum Formulation {
     Ode,
     /// `0 = -G u + H (r - y)`: the high-gain limit, `u` algebraic (index-1 DAE).
     HighGainDae,
+    /// Offline recovery only ([`recover`]): the road held linearly between samples, as the test
+    /// model drove it, and each sample solved for so that `0 = -G u + H (r - y)` holds at the
+    /// sample times, where `r` is the recorded sample itself (no interpolation of the
+    /// accelerations).
+    Sampled,
 }
 
 impl Formulation {
@@ -37,6 +42,7 @@ impl Formulation {
         match text {
             "ode" => Some(Formulation::Ode),
             "dae" | "high-gain-dae" => Some(Formulation::HighGainDae),
+            "sampled" => Some(Formulation::Sampled),
             _ => None,
         }
     }
@@ -214,7 +220,7 @@ impl System for Offline<'_> {
     }
     fn algebraic(&self) -> Vec<usize> {
         match self.formulation {
-            Formulation::Ode => Vec::new(),
+            Formulation::Ode | Formulation::Sampled => Vec::new(),
             Formulation::HighGainDae => (self.plant.states()..self.states()).collect(),
         }
     }
@@ -246,6 +252,129 @@ impl System for Offline<'_> {
         out[..m].copy_from_slice(u);
         let (acc, rest) = out[m..].split_at_mut(self.plant.sensors());
         rest[0] = self.plant.evaluate(x, u, &mut dy[..n], acc);
+    }
+}
+
+/// The relative and absolute tolerance the sampled recovery is meant to be run at (the CLI's
+/// default). Nothing cancels its integration error, which drifts: MacPherson corner, 60 s of a
+/// D-E road recorded at 1e-8, max error 11.9 / 0.78 / 0.027 mm at rtol = atol = 1e-6 / 1e-7 /
+/// 1e-8 (and 0.012-0.019 mm from recordings at 1e-9 and 1e-10).
+pub const SAMPLED_INTEGRATION_TOLERANCE: f64 = 1e-8;
+
+/// The sampled recovery's largest accepted correction of a road sample, as a fraction of the
+/// integrator's error weight of a position of 1 m, `atol + rtol x 1 m` (the multibody states are
+/// absolute coordinates of that order). The residual comes from an integration no more accurate
+/// than that weight: a tighter target chases its noise (and does not converge), a looser one
+/// leaves the road samples less consistent with the accelerations than the integration is.
+pub const SAMPLED_TOLERANCE: f64 = 0.1;
+
+/// [`Formulation::Sampled`]: a recovery plant driven by a road held linearly between samples
+/// (the hold the test model drove), each sample solved for at its sample time.
+struct Sampled<'p> {
+    plant: &'p dyn Plant,
+    gains: &'p Gains,
+    measured: &'p [f64],
+    tolerance_m: f64,
+    start: Vec<f64>,
+    /// The current interval's start time and its road at start and end.
+    ramp: RefCell<(f64, Vec<f64>, Vec<f64>)>,
+    /// Road, state derivative, accelerations.
+    scratch: RefCell<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+    rate_hz: f64,
+}
+
+impl Sampled<'_> {
+    fn road_at(&self, t: f64, out: &mut [f64]) {
+        let ramp = self.ramp.borrow();
+        let (t0, a, b) = &*ramp;
+        let f = ((t - t0) * self.rate_hz).clamp(0.0, 1.0);
+        for i in 0..out.len() {
+            out[i] = a[i] + f * (b[i] - a[i]);
+        }
+    }
+}
+
+impl System for Sampled<'_> {
+    fn states(&self) -> usize {
+        self.plant.states()
+    }
+    fn initial(&self) -> Vec<f64> {
+        self.start.clone()
+    }
+    fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64> {
+        self.plant.absolute_tolerances(config)
+    }
+    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
+        let mut s = self.scratch.borrow_mut();
+        let (road, _, acc) = &mut *s;
+        self.road_at(t, road);
+        self.plant.evaluate(y, road, dy, acc);
+    }
+    fn record_width(&self) -> usize {
+        self.plant.inputs() + self.plant.sensors() + 1
+    }
+    fn record(&self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
+        let m = self.plant.inputs();
+        let (road, rest) = out.split_at_mut(m);
+        self.road_at(t, road);
+        let (acc, rest) = rest.split_at_mut(self.plant.sensors());
+        rest[0] = self.plant.evaluate(y, road, dy, acc);
+    }
+    fn shooting(&self) -> Option<&dyn Shooting> {
+        Some(self)
+    }
+}
+
+impl Shooting for Sampled<'_> {
+    fn unknowns(&self) -> usize {
+        self.plant.inputs()
+    }
+    fn start(&self) -> Vec<f64> {
+        vec![0.0; self.plant.inputs()]
+    }
+    fn set_ramp(&self, k: usize, start: &[f64], end: &[f64]) {
+        let mut ramp = self.ramp.borrow_mut();
+        ramp.0 = (k - 1) as f64 / self.rate_hz;
+        ramp.1.copy_from_slice(start);
+        ramp.2.copy_from_slice(end);
+    }
+    /// `-G u + H (r_k - y)` at sample `k`.
+    fn residual(&self, k: usize, y: &[f64], end: &[f64], out: &mut [f64]) {
+        let s = self.plant.sensors();
+        let mut scratch = self.scratch.borrow_mut();
+        let (_, dx, acc) = &mut *scratch;
+        self.plant.evaluate(y, end, dx, acc);
+        controller(self.gains, end, &self.measured[k * s..(k + 1) * s], acc, out);
+    }
+    /// `-G - H dy/du` by forward differences; refused when the roads do not act on the
+    /// accelerations (`H dy/du` singular: a wheel off the ground).
+    fn derivative(&self, k: usize, y: &[f64], end: &[f64], residual: &[f64]) -> Result<nalgebra::DMatrix<f64>, String> {
+        let m = end.len();
+        let mut d = nalgebra::DMatrix::zeros(m, m);
+        let mut shifted = end.to_vec();
+        let mut r = vec![0.0; m];
+        for j in 0..m {
+            let step = 1e-7 * (1.0 + end[j].abs());
+            shifted[j] = end[j] + step;
+            self.residual(k, y, &shifted, &mut r);
+            shifted[j] = end[j];
+            for i in 0..m {
+                d[(i, j)] = (r[i] - residual[i]) / step;
+            }
+        }
+        let plant_part = &d + nalgebra::DMatrix::identity(m, m) * self.gains.g_per_s;
+        let scale = plant_part.amax();
+        let singular = !(scale > 0.0) || plant_part.clone().svd(false, false).singular_values.min() <= 1e-9 * scale;
+        if singular {
+            return Err(format!(
+                "the road inputs do not act on the accelerations at t = {:.6} s (a wheel off the ground?): the road there cannot be recovered",
+                k as f64 / self.rate_hz
+            ));
+        }
+        Ok(d)
+    }
+    fn tolerance(&self) -> f64 {
+        self.tolerance_m
     }
 }
 
@@ -284,6 +413,20 @@ pub fn recover(
         )));
     }
     let mut start = plant.equilibrium(&vec![0.0; plant.inputs()])?;
+    if formulation == Formulation::Sampled {
+        let m = plant.inputs();
+        let system = Sampled {
+            plant,
+            gains,
+            measured: measured_mps2,
+            tolerance_m: SAMPLED_TOLERANCE * (config.atol + config.rtol * 1.0),
+            rate_hz,
+            start,
+            ramp: RefCell::new((0.0, vec![0.0; m], vec![0.0; m])),
+            scratch: RefCell::new((vec![0.0; m], vec![0.0; plant.states()], vec![0.0; s])),
+        };
+        return Ok(integrate(&system, measured_mps2.len() / s, rate_hz, config, progress)?);
+    }
     start.extend(std::iter::repeat_n(0.0, plant.inputs()));
     let system =
         Offline { plant, gains, measured: measured_mps2, rate_hz, formulation, start, scratch: RefCell::new((vec![0.0; s], vec![0.0; s])) };
@@ -355,7 +498,8 @@ impl System for Coupled<'_> {
     fn algebraic(&self) -> Vec<usize> {
         let (nt, nr, m) = self.sizes();
         match self.formulation {
-            Formulation::Ode => Vec::new(),
+            // cosim refuses the sampled formulation before it gets here
+            Formulation::Ode | Formulation::Sampled => Vec::new(),
             Formulation::HighGainDae => (nt + nr..nt + nr + m).collect(),
         }
     }
@@ -439,6 +583,11 @@ pub fn cosim(
             recovery.inputs(),
             recovery.sensors()
         )));
+    }
+    if formulation == Formulation::Sampled {
+        return Err(CouplingError::Config(
+            "the sampled formulation is for offline recovery from recorded samples; co-simulation takes ode or dae".into(),
+        ));
     }
     check_gains(recovery, gains)?;
     let m = test.inputs();

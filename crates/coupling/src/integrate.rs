@@ -132,6 +132,14 @@ pub struct Statistics {
     pub number_of_jacobian_evaluations: usize,
     /// Right-hand-side evaluations, those for Jacobians and records included.
     pub number_of_rhs_evaluations: usize,
+    /// Integrations of a sample interval by [`Shooting`] (at least one per interval; each one
+    /// more is a restart from the interval's start); absent for other systems.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub number_of_interval_integrations: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// A first-order system `M y' = f(t, y)` with `M` diagonal, 1 or 0.
@@ -152,6 +160,90 @@ pub trait System {
     fn record_width(&self) -> usize;
     /// The record at time `t`, state `y`; `dy` is scratch of the state's size.
     fn record(&self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]);
+    /// Inputs solved sample by sample ([`Shooting`]); `None` for systems whose inputs are known.
+    fn shooting(&self) -> Option<&dyn Shooting> {
+        None
+    }
+}
+
+/// A system whose inputs ramp linearly over each sample interval, from the values accepted at
+/// its start to unknown end values that make a residual vanish at its end (single shooting per
+/// interval). [`integrate`] integrates the interval, corrects the end values by Broyden's method
+/// (started from [`Shooting::derivative`]) and integrates the interval again from its start
+/// until the correction is at most [`Shooting::tolerance`].
+pub trait Shooting {
+    /// Unknown inputs per sample.
+    fn unknowns(&self) -> usize;
+    /// The inputs at `t = 0`.
+    fn start(&self) -> Vec<f64>;
+    /// Sets the ramp of the interval that ends at sample `k`.
+    fn set_ramp(&self, k: usize, start: &[f64], end: &[f64]);
+    /// The residual at sample `k` for state `y` and end inputs `end`.
+    fn residual(&self, k: usize, y: &[f64], end: &[f64], out: &mut [f64]);
+    /// The residual's derivative in the end inputs with the state held (`residual` is the
+    /// residual at `end`).
+    ///
+    /// # Errors
+    /// The inputs do not determine the residual (a singular derivative), with the reason.
+    fn derivative(&self, k: usize, y: &[f64], end: &[f64], residual: &[f64]) -> Result<nalgebra::DMatrix<f64>, String>;
+    /// Largest accepted correction of an end input (its units).
+    fn tolerance(&self) -> f64;
+}
+
+/// Integrations of one interval before the shooting fails.
+const MAX_SHOOTING_ITERATIONS: usize = 12;
+
+/// Broyden's secant for the end inputs of the interval being integrated; the derivative carries
+/// over from interval to interval (it changes slowly along the run).
+struct Secant {
+    derivative: Option<nalgebra::DMatrix<f64>>,
+    last_end: nalgebra::DVector<f64>,
+    last_residual: nalgebra::DVector<f64>,
+}
+
+impl Secant {
+    fn new(m: usize) -> Self {
+        Secant { derivative: None, last_end: nalgebra::DVector::zeros(m), last_residual: nalgebra::DVector::zeros(m) }
+    }
+
+    /// The correction to subtract from `end`, given its residual; `first`: the interval's first
+    /// integration (no secant through an earlier one yet).
+    fn correction(
+        &mut self,
+        shooting: &dyn Shooting,
+        k: usize,
+        y: &[f64],
+        end: &[f64],
+        residual: &[f64],
+        first: bool,
+    ) -> Result<nalgebra::DVector<f64>, String> {
+        let end_v = nalgebra::DVector::from_column_slice(end);
+        let residual_v = nalgebra::DVector::from_column_slice(residual);
+        if let (Some(d), false) = (&mut self.derivative, first) {
+            let step = &end_v - &self.last_end;
+            let norm2 = step.norm_squared();
+            if norm2 > 0.0 {
+                let change = &residual_v - &self.last_residual;
+                *d += (change - &*d * &step) * step.transpose() / norm2;
+            }
+        }
+        self.last_end = end_v;
+        self.last_residual = residual_v.clone();
+        let solve = |d: &nalgebra::DMatrix<f64>| d.clone().lu().solve(&residual_v).filter(|c| c.iter().all(|x| x.is_finite()));
+        if let Some(c) = self.derivative.as_ref().and_then(solve) {
+            return Ok(c);
+        }
+        // no secant yet, or a singular one: the direct derivative
+        let d = shooting.derivative(k, y, end, residual)?;
+        let c = solve(&d).ok_or_else(|| "the residual's derivative in the inputs is singular".to_string())?;
+        self.derivative = Some(d);
+        Ok(c)
+    }
+
+    /// Forgets the secant (the next correction starts from the direct derivative).
+    fn reset(&mut self) {
+        self.derivative = None;
+    }
 }
 
 /// Records on the sample grid and how the run went.
@@ -208,6 +300,12 @@ pub fn integrate<S: System>(
     let jacobians = Cell::new(0usize);
     let cache: RefCell<(Vec<f64>, f64, Vec<f64>)> = RefCell::new((Vec::new(), f64::NAN, Vec::new()));
     let shifted = RefCell::new((vec![0.0; states], vec![0.0; states]));
+    // The last Jacobian diffsol built (column-major) and how many of its columns are in. A
+    // shooting restart ([`Shooting`]) makes diffsol rebuild its Jacobian at the restored state;
+    // `reuse` hands it this one instead, as diffsol's own modified Newton reuses a Jacobian
+    // between updates (a Newton failure still gets a fresh one).
+    let kept = RefCell::new((vec![0.0; states * states], 0usize));
+    let reuse = Cell::new(false);
     let rhs = |y: &[f64], t: f64, dy: &mut [f64]| {
         evaluations.set(evaluations.get() + 1);
         system.rhs(t, y, dy);
@@ -217,6 +315,15 @@ pub fn integrate<S: System>(
         if norm == 0.0 {
             jv.iter_mut().for_each(|x| *x = 0.0);
             return;
+        }
+        // diffsol builds its Jacobian from the unit vectors in order
+        let unit = if norm == 1.0 { v.iter().position(|&x| x == 1.0) } else { None };
+        if let (true, Some(j)) = (reuse.get(), unit) {
+            let kept = kept.borrow();
+            if kept.1 == states {
+                jv.copy_from_slice(&kept.0[j * states..(j + 1) * states]);
+                return;
+            }
         }
         let y_norm = y.iter().map(|x| x * x).sum::<f64>().sqrt();
         let eps = 1e-7 * (1.0 + y_norm) / norm;
@@ -238,6 +345,12 @@ pub fn integrate<S: System>(
         for k in 0..y.len() {
             jv[k] = (f1[k] - cache.2[k]) / eps;
         }
+        if let Some(j) = unit {
+            let mut kept = kept.borrow_mut();
+            let (columns, filled) = &mut *kept;
+            *filled = if j == *filled % states { j + 1 } else { 0 };
+            columns[j * states..(j + 1) * states].copy_from_slice(jv);
+        }
     };
     let y0 = system.initial();
     let width = system.record_width();
@@ -258,6 +371,89 @@ pub fn integrate<S: System>(
         .atol(system.absolute_tolerances(config))
         .rhs_implicit(|y, _p, t, dy| rhs(y, t, dy), |y, _p, t, v, out| jv(y, t, v, out))
         .init(move |_p, _t, y| y.copy_from_slice(&y0), states);
+    // the record of sample `k` at time `t` from `state`
+    macro_rules! push_record {
+        ($t:expr, $k:expr) => {{
+            system.record($t, &state, &mut scratch, &mut row);
+            if row.iter().any(|v| !v.is_finite()) {
+                return Err(fail($t, "the solution is no longer finite".into(), &run));
+            }
+            run.time_s.push($t);
+            run.values.extend_from_slice(&row);
+            progress($k);
+        }};
+    }
+    let mut interval_integrations = 0usize;
+    // sample by sample: integrate each interval, correct its end inputs, integrate it again
+    macro_rules! shoot {
+        ($solver:expr, $shooting:expr) => {{
+            let shooting: &dyn Shooting = $shooting;
+            let mut secant = Secant::new(shooting.unknowns());
+            let mut previous = shooting.start();
+            let mut start = previous.clone();
+            let mut end = start.clone();
+            let mut residual = vec![0.0; start.len()];
+            for k in 1..samples {
+                let t_stop = k as f64 / rate_hz;
+                let checkpoint = $solver.state_clone();
+                // predicted by the line through the last two samples
+                for i in 0..end.len() {
+                    end[i] = 2.0 * start[i] - previous[i];
+                }
+                let mut iteration = 0;
+                loop {
+                    if iteration > 0 {
+                        reuse.set(true);
+                        $solver.set_state(checkpoint.clone());
+                        reuse.set(false);
+                    }
+                    shooting.set_ramp(k, &start, &end);
+                    interval_integrations += 1;
+                    $solver.set_stop_time(t_stop).map_err(|e| fail($solver.state().t, e.to_string(), &run))?;
+                    loop {
+                        match $solver.step() {
+                            Ok(OdeSolverStopReason::TstopReached) => break,
+                            Ok(_) => {}
+                            Err(e) => return Err(fail($solver.state().t, e.to_string(), &run)),
+                        }
+                    }
+                    state.copy_from_slice($solver.state().y.inner().as_slice());
+                    shooting.residual(k, &state, &end, &mut residual);
+                    if residual.iter().any(|r| !r.is_finite()) {
+                        return Err(fail(t_stop, "the shooting residual is no longer finite".into(), &run));
+                    }
+                    let correction = secant
+                        .correction(shooting, k, &state, &end, &residual, iteration == 0)
+                        .map_err(|reason| fail(t_stop, format!("the inputs at sample {k} cannot be solved for: {reason}"), &run))?;
+                    if correction.amax() <= shooting.tolerance() {
+                        break;
+                    }
+                    iteration += 1;
+                    if iteration >= MAX_SHOOTING_ITERATIONS {
+                        return Err(fail(
+                            t_stop,
+                            format!(
+                                "the inputs at sample {k} did not converge in {MAX_SHOOTING_ITERATIONS} integrations of its interval (last correction {:.3e}, tolerance {:.3e}): the integration is too coarse for the tolerance; tighten rtol/atol",
+                                correction.amax(),
+                                shooting.tolerance()
+                            ),
+                            &run,
+                        ));
+                    }
+                    if iteration == MAX_SHOOTING_ITERATIONS / 2 {
+                        // slow convergence: the secant has gone stale
+                        secant.reset();
+                    }
+                    for (e, c) in end.iter_mut().zip(correction.iter()) {
+                        *e -= c;
+                    }
+                }
+                push_record!(t_stop, k);
+                previous.copy_from_slice(&start);
+                start.copy_from_slice(&end);
+            }
+        }};
+    }
     let mass_diagonal: Vec<f64> = (0..states).map(|k| if algebraic.contains(&k) { 0.0 } else { 1.0 }).collect();
     macro_rules! run {
         ($solver:expr) => {{
@@ -274,6 +470,10 @@ pub fn integrate<S: System>(
                 solver.set_stop_time(t_end).map_err(|e| fail(solver.state().t, e.to_string(), &run))?;
             }
             let mut k = 1;
+            if let Some(shooting) = system.shooting() {
+                shoot!(solver, shooting);
+                k = samples;
+            }
             while k < samples {
                 let t_stop = k as f64 / rate_hz;
                 if config.stop_at_samples {
@@ -298,13 +498,7 @@ pub fn integrate<S: System>(
                         solver.interpolate_inplace(t, &mut interpolated).map_err(|e| fail(t, e.to_string(), &run))?;
                         state.copy_from_slice(interpolated.inner().as_slice());
                     }
-                    system.record(t, &state, &mut scratch, &mut row);
-                    if row.iter().any(|v| !v.is_finite()) {
-                        return Err(fail(t, "the solution is no longer finite".into(), &run));
-                    }
-                    run.time_s.push(t);
-                    run.values.extend_from_slice(&row);
-                    progress(k);
+                    push_record!(t, k);
                     k += 1;
                 }
             }
@@ -317,6 +511,7 @@ pub fn integrate<S: System>(
                 number_of_linear_solver_setups: s.number_of_linear_solver_setups,
                 number_of_jacobian_evaluations: jacobians.get(),
                 number_of_rhs_evaluations: evaluations.get(),
+                number_of_interval_integrations: interval_integrations,
             };
         }};
     }

@@ -138,7 +138,7 @@ pub struct StudyConfig {
     pub iri_segment_m: f64,
     /// The roads.
     pub roads: Vec<StudyRoad>,
-    /// (default: all five) section 6.2 cases run on every road through the integrator.
+    /// (default: all seven) section 6.2 cases run on every road through the integrator.
     pub cases: Vec<nonlinear::Case>,
     /// (default: the MacPherson pair on 4 s of the D-E road) the integrator accuracy study;
     /// `null` skips it.

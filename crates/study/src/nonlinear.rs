@@ -5,7 +5,7 @@
 
 use crate::{StudyConfig, StudyError, plots};
 use roadrec_coupling::Measurement;
-use roadrec_coupling::cosim::{Formulation, cosim, recover, simulate};
+use roadrec_coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, cosim, recover, simulate};
 use roadrec_coupling::integrate::{Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, Run, SolverConfig, Statistics};
 use roadrec_coupling::metrics::{Highpass, compare};
 use roadrec_coupling::plant::{LinearPlant, MechanismPlant, Plant, equivalent_quarter_car};
@@ -32,19 +32,24 @@ pub enum Case {
     /// MacPherson as both, the controller in its high-gain limit (index-1 DAE, `u` algebraic).
     MacphersonPairDae,
     /// MacPherson accelerations recorded first, then recovered offline by the MacPherson model
-    /// (section 6.2.2's "pre-calculated accelerations").
+    /// (section 6.2.2's "pre-calculated accelerations") in the sampled formulation: the road held
+    /// linearly, each sample solved at its sample time.
     MacphersonOffline,
+    /// The same recording recovered by the controller ODE from linearly interpolated
+    /// accelerations (the thesis's form).
+    MacphersonOfflineOde,
 }
 
 impl Case {
     /// Every case, in table order.
-    pub const ALL: [Case; 6] = [
+    pub const ALL: [Case; 7] = [
         Case::LinearPair,
         Case::DoubleWishboneEquivalentLinear,
         Case::DoubleWishbonePair,
         Case::MacphersonPair,
         Case::MacphersonPairDae,
         Case::MacphersonOffline,
+        Case::MacphersonOfflineOde,
     ];
 
     /// Name used in files and tables.
@@ -56,6 +61,7 @@ impl Case {
             Case::MacphersonPair => "macpherson-pair",
             Case::MacphersonPairDae => "macpherson-pair-dae",
             Case::MacphersonOffline => "macpherson-offline",
+            Case::MacphersonOfflineOde => "macpherson-offline-ode",
         }
     }
 }
@@ -165,6 +171,7 @@ fn sum(a: Statistics, b: Statistics) -> Statistics {
         number_of_linear_solver_setups: a.number_of_linear_solver_setups + b.number_of_linear_solver_setups,
         number_of_jacobian_evaluations: a.number_of_jacobian_evaluations + b.number_of_jacobian_evaluations,
         number_of_rhs_evaluations: a.number_of_rhs_evaluations + b.number_of_rhs_evaluations,
+        number_of_interval_integrations: a.number_of_interval_integrations + b.number_of_interval_integrations,
     }
 }
 
@@ -212,24 +219,47 @@ pub fn recover_case_measured(
             let m = mechanism(if case == Case::DoubleWishbonePair { "double-wishbone" } else { "macpherson" })?;
             pair(&MechanismPlant::new(&m).map_err(coupling)?, &MechanismPlant::new(&m).map_err(coupling)?)
         }
-        Case::MacphersonOffline => {
+        Case::MacphersonOffline | Case::MacphersonOfflineOde => {
             let m = mechanism("macpherson")?;
             let test = MechanismPlant::new(&m).map_err(coupling)?;
-            // the recording plays the measurement: taken 100 times tighter than the recovery, so
-            // the figures are the recovery's (at the recovery's own tolerance the recording's
-            // error turns into drift: 0.70 mm instead of 0.47 mm on a D-E road); both hold
-            // velocities to the position tolerance (OFFLINE_VELOCITY_ATOL_SCALE_PER_S)
-            let solver = &SolverConfig { velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, ..*solver };
-            let recording = SolverConfig { rtol: solver.rtol * 1e-2, atol: solver.atol * 1e-2, ..*solver };
+            // both hold velocities to the position tolerance (OFFLINE_VELOCITY_ATOL_SCALE_PER_S):
+            // nothing cancels a recovery's integration error, which drifts
+            let sampled = case == Case::MacphersonOffline;
+            let (recording, solver) = if sampled {
+                // recording and recovery at the sampled formulation's tolerance; a tighter
+                // recording changes nothing (0.012-0.027 mm on 60 s of D-E from recordings at
+                // 1e-8, 1e-9 and 1e-10); its ~30 steps per sample (every interval integrated
+                // about 2.5 times) need their own step budget
+                let t = SAMPLED_INTEGRATION_TOLERANCE;
+                let solver = SolverConfig {
+                    rtol: t,
+                    atol: t,
+                    velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
+                    max_steps: solver.max_steps * SAMPLED_STEP_BUDGET_FACTOR,
+                    ..*solver
+                };
+                (solver, solver)
+            } else {
+                // the recording plays the measurement: taken 100 times tighter than the
+                // recovery, so the figures are the recovery's (at the recovery's own tolerance
+                // the recording's error turns into drift: 0.70 mm instead of 0.47 mm on D-E)
+                let solver = SolverConfig { velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, ..*solver };
+                (SolverConfig { rtol: solver.rtol * 1e-2, atol: solver.atol * 1e-2, ..solver }, solver)
+            };
             let recorded: Run = simulate(&test, truth, rate_hz, &recording, &mut |_| {}).map_err(coupling)?;
             let clean: Vec<f64> = recorded.values.chunks(recorded.width).flat_map(|r| [r[0], r[1]]).collect();
             let accelerations = measurement.apply(&clean, 2).map_err(coupling)?;
             let recovery = MechanismPlant::new(&m).map_err(coupling)?;
-            let run = recover(&recovery, gains, &accelerations, rate_hz, Formulation::Ode, solver, &mut |_| {}).map_err(coupling)?;
+            let formulation = if sampled { Formulation::Sampled } else { Formulation::Ode };
+            let run = recover(&recovery, gains, &accelerations, rate_hz, formulation, &solver, &mut |_| {}).map_err(coupling)?;
             Ok((run.column(0), sum(recorded.statistics, run.statistics)))
         }
     }
 }
+
+/// The sampled offline case's step budget as a multiple of the study's: its tolerance is 100
+/// times tighter and it integrates each interval about 2.5 times.
+pub const SAMPLED_STEP_BUDGET_FACTOR: usize = 5;
 
 /// Runs a case on a road and writes its CSV and plots into `out`.
 ///
@@ -361,7 +391,7 @@ pub fn simulation_accuracy(
     let name = match case {
         Case::LinearPair => return Ok(Vec::new()),
         Case::DoubleWishbonePair | Case::DoubleWishboneEquivalentLinear => "double-wishbone",
-        Case::MacphersonPair | Case::MacphersonPairDae | Case::MacphersonOffline => "macpherson",
+        Case::MacphersonPair | Case::MacphersonPairDae | Case::MacphersonOffline | Case::MacphersonOfflineOde => "macpherson",
     };
     let (text, path) = models::builtin(name).ok_or_else(|| StudyError::Config(format!("no built-in model {name}")))?;
     let d = parse(text, path).map_err(|e| StudyError::Config(e.to_string()))?;

@@ -404,11 +404,12 @@ impl Report {
         let mut s = String::new();
         if !self.cases.is_empty() {
             s.push_str(&format!(
-                "## Section 6.2: test and recovery models in one integrator\n\n{}, rtol = atol = {} (velocities: atol x {} 1/s; the offline case: atol x 1), {}; errors unfiltered and after the {}th-order zero-phase high pass at {} Hz on both roads; roads relative to their first sample.\n\n\
+                "## Section 6.2: test and recovery models in one integrator\n\n{}, rtol = atol = {} (velocities: atol x {} 1/s; the offline cases: atol x 1; macpherson-offline, the sampled formulation, records and recovers at rtol = atol = {}), {}; errors unfiltered and after the {}th-order zero-phase high pass at {} Hz on both roads; roads relative to their first sample.\n\n\
                  | case | road | max mm | RMS mm | max filtered mm | RMS filtered mm | IRI true | IRI recovered | steps | RHS | Jacobians | LU setups | wall s | x real time |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
                 self.config.method,
                 self.config.rtol,
                 self.config.velocity_atol_scale_per_s,
+                roadrec_coupling::cosim::SAMPLED_INTEGRATION_TOLERANCE,
                 if self.config.stop_at_samples { "stopping at every sample" } else { "free steps, outputs interpolated" },
                 self.config.highpass_order,
                 self.config.highpass_hz
