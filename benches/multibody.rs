@@ -2,7 +2,8 @@
 //! Jacobian), one full derivative of the equations of motion, 25 s of ISO 8608 class C road with
 //! the MacPherson corner at rtol 1e-6 (simulated seconds per wall second = 25 / reported time),
 //! and the MacPherson/MacPherson co-simulation over 1560 m of ISO C-D road at 10 m/s (156 s,
-//! 512 Hz output; simulated seconds per wall second = 156 / reported time). Solver statistics
+//! 512 Hz output; simulated seconds per wall second = 156 / reported time), and the sampled
+//! offline recovery of 10 s of it at rtol = atol = 1e-8 (10 / reported time). Solver statistics
 //! of each run are printed once. (The class-G road needs 0.8 m of suspension travel, far beyond
 //! the corner's range: not a benchmark of anything useful.)
 //!
@@ -10,8 +11,8 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use roadrec::coupling::Measurement;
-use roadrec::coupling::cosim::{Formulation, cosim, simulate};
-use roadrec::coupling::integrate::SolverConfig;
+use roadrec::coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, cosim, recover, simulate};
+use roadrec::coupling::integrate::{OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
 use roadrec::coupling::plant::MechanismPlant;
 use roadrec::linear::recovery::Gains;
 use roadrec::multibody::dynamics::Dynamics;
@@ -104,6 +105,32 @@ fn multibody(c: &mut Criterion) {
     group.sample_size(10);
     group.measurement_time(std::time::Duration::from_secs(60));
     group.bench_function("macpherson_pair_c-d_156s_rtol_1e-6", |b| b.iter(run));
+    group.finish();
+    // offline, sampled formulation: 10 s of the same road recorded and recovered at its default
+    // tolerance (simulated seconds per wall second = 10 / reported time)
+    let tight = SolverConfig {
+        rtol: SAMPLED_INTEGRATION_TOLERANCE,
+        atol: SAMPLED_INTEGRATION_TOLERANCE,
+        velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
+        ..SolverConfig::default()
+    };
+    let short = &long_road.elevation_m[..5121];
+    let recorded = simulate(&plant, short, rate, &tight, &mut |_| {}).expect("simulate");
+    let accelerations: Vec<f64> = recorded.values.chunks(recorded.width).flat_map(|r| [r[0], r[1]]).collect();
+    let offline = || recover(&recovery, &gains, &accelerations, rate, Formulation::Sampled, &tight, &mut |_| {}).expect("recover");
+    let once = offline();
+    let error = once.column(0).iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    eprintln!(
+        "macpherson offline sampled C-D 10 s: {:?}, {:.3} s wall ({:.1} x real time), max error {:.2e} m",
+        once.statistics,
+        once.wall_time_s,
+        10.0 / once.wall_time_s,
+        error
+    );
+    let mut group = c.benchmark_group("offline");
+    group.sample_size(10);
+    group.measurement_time(std::time::Duration::from_secs(40));
+    group.bench_function("macpherson_sampled_c-d_10s_rtol_1e-8", |b| b.iter(offline));
     group.finish();
 }
 

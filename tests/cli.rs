@@ -87,6 +87,28 @@ fn generate_classify_simulate_recover_round_trip() {
     assert!(result["max_error_m"].as_f64().unwrap() < 5e-5, "{result}");
     assert!(result["max_error_filtered_m"].as_f64().unwrap() < 5e-5, "{result}");
     assert!(std::fs::read_to_string(&rec).unwrap().starts_with("time_s,road_m,road_filtered_m\n"));
+    // the sampled recovery of the same data: the road held linearly, each sample solved at its
+    // sample time; exact data come back to the G term's slow pull (measured 0.5 um unfiltered,
+    // 0.0005 um filtered, against 12 um and 10 um for the ODE recovery above)
+    let sampled = json_ok(&[
+        "recover",
+        "--model",
+        "quarter-car",
+        "--accel",
+        &accel,
+        "--out",
+        &rec,
+        "--truth",
+        &road,
+        "--formulation",
+        "sampled",
+        "--highpass-hz",
+        "0.3",
+    ]);
+    assert_eq!(sampled["formulation"], "sampled");
+    assert!(sampled["max_error_m"].as_f64().unwrap() < 2e-6, "{sampled}");
+    assert!(sampled["max_error_filtered_m"].as_f64().unwrap() < 1e-8, "{sampled}");
+    assert!(sampled["max_error_filtered_m"].as_f64().unwrap() * 100.0 < result["max_error_filtered_m"].as_f64().unwrap());
 }
 
 #[test]

@@ -7,7 +7,7 @@ use clap::Args;
 use roadrec::files::{read_recording, write_columns};
 use roadrec_coupling::cosim::Formulation;
 use roadrec_linear::VehicleModel;
-use roadrec_linear::recovery::{LinearRecovery, simulate as simulate_model};
+use roadrec_linear::recovery::{LinearRecovery, SampledLinearRecovery, simulate as simulate_model};
 use roadrec_signal::Hold;
 use roadrec_signal::butterworth::{Pass, digital};
 use roadrec_signal::zero_phase::filtfilt_default;
@@ -171,16 +171,22 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
         Some(text) => Formulation::parse(text).ok_or_else(|| usage(format!("--formulation {text}: choose sampled, ode or dae")))?,
     };
     let (roads, road_names, road_track, road_offsets, extra) = match &chosen {
-        roadrec::model_choice::Chosen::Linear(model) if formulation != Formulation::Ode => {
+        roadrec::model_choice::Chosen::Linear(model) if formulation == Formulation::HighGainDae => {
             let (roads, info) =
                 recover_with_plant(&chosen, &gains, &measured, recording.rate_hz, formulation, &a.integrator, &a.out, quiet)?;
             (roads, model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone(), info)
         }
         roadrec::model_choice::Chosen::Linear(model) => {
             let ss = model.state_space();
-            let recovery = LinearRecovery::new(&ss, &gains, recording.rate_hz, hold)?;
             let mut recovered = Vec::new();
-            recovery.recover_into(&measured, model.outputs(), &mut recovered)?;
+            let info = if formulation == Formulation::Sampled {
+                // exact: the plant's first-order-hold discretisation, one solve per sample
+                SampledLinearRecovery::new(&ss, &gains, recording.rate_hz)?.recover_into(&measured, model.outputs(), &mut recovered)?;
+                json!({ "formulation": formulation })
+            } else {
+                LinearRecovery::new(&ss, &gains, recording.rate_hz, hold)?.recover_into(&measured, model.outputs(), &mut recovered)?;
+                json!({ "formulation": formulation, "hold": hold.name() })
+            };
             let roads = model.roads();
             if let Some(bad) = recovered.iter().position(|v| !v.is_finite()) {
                 let k = bad / roads;
@@ -193,7 +199,7 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
                 });
             }
             let columns: Vec<Vec<f64>> = (0..roads).map(|i| column(&recovered, roads, i)).collect();
-            (columns, model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone(), json!({ "hold": hold.name() }))
+            (columns, model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone(), info)
         }
         roadrec::model_choice::Chosen::Mechanism(_) => {
             let (roads, info) =

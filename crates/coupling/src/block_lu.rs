@@ -26,6 +26,8 @@ pub struct BlockTriangularLu {
     swaps: Vec<(usize, usize)>,
     /// A zero pivot was met: solves fail.
     singular: bool,
+    /// `last[i]`: the largest column with a non-zero entry in row `i` (scratch of `factor`).
+    last: Vec<usize>,
 }
 
 impl BlockTriangularLu {
@@ -37,8 +39,9 @@ impl BlockTriangularLu {
     /// Finds the blocks of the column-major `n x n` matrix `a` and factorises their diagonal
     /// blocks in place.
     fn factor(&mut self, a: &mut [f64], n: usize) {
-        // last[i]: the largest column with a non-zero entry in row i
-        let mut last = vec![0usize; n];
+        let last = &mut self.last;
+        last.clear();
+        last.resize(n, 0);
         for c in 0..n {
             for (r, l) in last.iter_mut().enumerate() {
                 if a[c * n + r] != 0.0 {

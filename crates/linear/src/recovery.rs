@@ -351,6 +351,99 @@ impl LinearRecovery {
     }
 }
 
+/// The sampled recovery: the road held linearly between samples, as [`simulate`] drives the
+/// model, and each road sample solved so that the controller's high-gain limit
+/// `0 = -G u_k + H (r_k - y_k)` holds at the sample itself (the linear, exactly discretised
+/// counterpart of `roadrec_coupling`'s sampled formulation). With the plant's first-order-hold
+/// discretisation `x_{k+1} = Phi x_k + Gn u_k + Gx u_{k+1}` and `y = C x + D u`,
+/// `(G I + H (D + C Gx)) u_{k+1} = H (r_{k+1} - C (Phi x_k + Gn u_k))`: one small solve per
+/// sample with a matrix factorised once. Accelerations that really come from a linearly held
+/// road return it to rounding (plus the `G` term's slow pull); the accelerations are never
+/// interpolated between samples.
+#[derive(Debug, Clone)]
+pub struct SampledLinearRecovery {
+    plant: Discrete,
+    /// `H C`, `H` (roads x sensors).
+    hc: DMatrix<f64>,
+    h: DMatrix<f64>,
+    /// LU of `G I + H (D + C Gx)`.
+    solve: nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+    sensors: usize,
+}
+
+impl SampledLinearRecovery {
+    /// Discretises the plant and checks that the per-sample recursion is stable.
+    ///
+    /// # Errors
+    /// `H` of the wrong shape, a non-positive rate, a singular per-sample matrix (the roads do
+    /// not act on the H-weighted accelerations), a recursion with an eigenvalue outside the unit
+    /// circle (beyond the drift pair's rounding, 1e-9).
+    pub fn new(model: &StateSpace, gains: &Gains, rate_hz: f64) -> Result<Self, LinearError> {
+        check_positive("rate_hz", rate_hz)?;
+        let (n, m, l) = (model.states(), model.inputs(), model.outputs());
+        let h = &gains.h_per_s;
+        if h.nrows() != m || h.ncols() != l {
+            return Err(LinearError::Dimension(format!("H is {}x{}, the model needs {m}x{l} (roads x sensors)", h.nrows(), h.ncols())));
+        }
+        let plant = discretize(&model.a, &model.b, 1.0 / rate_hz, Hold::Linear);
+        let direct = DMatrix::identity(m, m) * gains.g_per_s + h * (&model.d + &model.c * &plant.gamma_next);
+        let solve = direct.clone().lu();
+        let k = solve
+            .solve(h)
+            .ok_or(LinearError::Singular("G I + H (D + C Gx): the roads do not act on the H-weighted accelerations at the samples"))?;
+        // the recursion on [x; u]: x' = Phi x + Gn u + Gx u', u' = K (r' - C (Phi x + Gn u))
+        let kc = &k * &model.c;
+        let mut a = DMatrix::zeros(n + m, n + m);
+        let (phi, gn, gx) = (&plant.phi, &plant.gamma_now, &plant.gamma_next);
+        a.view_mut((0, 0), (n, n)).copy_from(&(phi - gx * &kc * phi));
+        a.view_mut((0, n), (n, m)).copy_from(&(gn - gx * &kc * gn));
+        a.view_mut((n, 0), (m, n)).copy_from(&(-(&kc * phi)));
+        a.view_mut((n, n), (m, m)).copy_from(&(-(&kc * gn)));
+        let radius = a.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max);
+        if !(radius <= 1.0 + 1e-9) {
+            return Err(LinearError::InvalidParameter {
+                name: "sampled recursion spectral radius".into(),
+                value: radius,
+                expected: "at most 1: these gains make the per-sample recovery unstable at this rate",
+            });
+        }
+        Ok(SampledLinearRecovery { plant, hc: h * &model.c, h: h.clone(), solve, sensors: l })
+    }
+
+    /// Recovers the roads from accelerations given row-major (`samples x sensors`), writing
+    /// `samples x roads` row-major into `roads_out` (resized). Starts from rest on a road at 0.
+    ///
+    /// # Errors
+    /// A sensor count that does not match.
+    pub fn recover_into(&self, accelerations: &[f64], sensors: usize, roads_out: &mut Vec<f64>) -> Result<(), LinearError> {
+        if sensors != self.sensors || !accelerations.len().is_multiple_of(sensors) {
+            return Err(LinearError::Dimension(format!("{sensors} acceleration channels given, the model has {} sensors", self.sensors)));
+        }
+        let samples = accelerations.len() / sensors;
+        let (n, m) = (self.plant.phi.nrows(), self.h.nrows());
+        roads_out.clear();
+        roads_out.resize(samples * m, 0.0);
+        let mut x = DVector::zeros(n);
+        let mut free = DVector::zeros(n);
+        let mut u = DVector::zeros(m);
+        let mut r = DVector::zeros(sensors);
+        for k in 1..samples {
+            // the state the interval reaches without the new sample's share
+            free.gemv(1.0, &self.plant.phi, &x, 0.0);
+            free.gemv(1.0, &self.plant.gamma_now, &u, 1.0);
+            r.copy_from_slice(&accelerations[k * sensors..(k + 1) * sensors]);
+            u.gemv(1.0, &self.h, &r, 0.0);
+            u.gemv(-1.0, &self.hc, &free, 1.0);
+            // factorised and checked non-singular in `new`
+            self.solve.solve_mut(&mut u);
+            x.copy_from(&free);
+            x.gemv(1.0, &self.plant.gamma_next, &u, 1.0);
+            roads_out[k * m..(k + 1) * m].copy_from_slice(u.as_slice());
+        }
+        Ok(())
+    }
+}
+
 /// Output of [`simulate`]: row-major `samples x sensors` accelerations and `samples x states`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Simulation {
@@ -477,6 +570,55 @@ mod tests {
         for (a, b) in out.iter().zip(&out3) {
             assert!((3.0 * a - b).abs() <= 1e-12 * (1.0 + b.abs()));
         }
+    }
+
+    /// The sampled recovery inverts `simulate` to rounding: quarter, half (pitch) and full car on
+    /// a rough two-frequency road, every road back to 1e-9 m (rounding and the G term's slow
+    /// pull, G/H ~ 2e-7 1/s^2 on centimetres over 8 s: below 1e-9 m), where the ODE recovery
+    /// of the same data, which interpolates the accelerations between samples, is off by
+    /// micrometres.
+    #[test]
+    fn sampled_recovery_inverts_the_linear_hold_simulation() {
+        let models = [
+            QuarterCarParams::default().model().unwrap(),
+            HalfCarPitchParams::default().model().unwrap(),
+            FullCarParams::default().model().unwrap(),
+        ];
+        for model in &models {
+            let ss = model.state_space();
+            let (m, l) = (ss.inputs(), ss.outputs());
+            let samples = 4096;
+            let road: Vec<f64> = (0..samples * m)
+                .map(|i| {
+                    let (k, j) = ((i / m) as f64, (i % m) as f64);
+                    0.01 * (k * (0.011 + 0.002 * j)).sin() * (k * 0.0007).sin() + 0.002 * (k * (0.31 + 0.05 * j)).sin() * (k * 0.001).sin()
+                })
+                .collect();
+            let sim = simulate(&ss, &road, m, 512.0, Hold::Linear).unwrap();
+            let gains = Gains::per_corner(model, 2.0, THESIS_H_PER_S);
+            let sampled = SampledLinearRecovery::new(&ss, &gains, 512.0).unwrap();
+            let mut out = Vec::new();
+            sampled.recover_into(&sim.outputs, l, &mut out).unwrap();
+            let error = out.iter().zip(&road).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let ode = LinearRecovery::new(&ss, &gains, 512.0, Hold::Linear).unwrap();
+            let mut out_ode = Vec::new();
+            ode.recover_into(&sim.outputs, l, &mut out_ode).unwrap();
+            let error_ode = out_ode.iter().zip(&road).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(error < 1e-9, "{}: sampled max error {error:e} m", model.name);
+            assert!(error_ode > 100.0 * error, "{}: ODE {error_ode:e} m, sampled {error:e} m", model.name);
+        }
+    }
+
+    /// A sampled recovery with gains whose high-gain limit does not act on the roads is refused.
+    #[test]
+    fn sampled_recovery_refuses_roads_it_cannot_see() {
+        let ss = QuarterCarParams::default().model().unwrap().state_space();
+        // H weighs body and wheel so that H (D + C Gx) cancels G: a singular per-sample matrix
+        let gx = discretize(&ss.a, &ss.b, 1.0 / 512.0, Hold::Linear).gamma_next;
+        let p = &ss.d + &ss.c * &gx;
+        let gains = Gains { g_per_s: 0.0, h_per_s: DMatrix::from_row_slice(1, 2, &[p[(1, 0)], -p[(0, 0)]]) };
+        let err = SampledLinearRecovery::new(&ss, &gains, 512.0).unwrap_err();
+        assert!(matches!(err, LinearError::Singular(_)), "{err}");
     }
 
     /// The dynamic fallback and the fixed kernels agree (same arithmetic, other order).

@@ -2,7 +2,7 @@
 
 use crate::{MEASURED_PROFILE, RoadSource, StudyConfig, StudyError, plots};
 use roadrec_linear::models::QuarterCarParams;
-use roadrec_linear::recovery::{Gains, LinearRecovery, RecoverySystem, simulate};
+use roadrec_linear::recovery::{Gains, LinearRecovery, RecoverySystem, SampledLinearRecovery, simulate};
 use roadrec_road::io::{ImportOptions, import, write_atomic};
 use roadrec_road::iso8608::{IsoRoad, RoadClass};
 use roadrec_road::{Profile, classify, iri};
@@ -33,6 +33,11 @@ pub struct RoadResult {
     pub max_error_zero_hold_mm: f64,
     /// RMS error with a zero-order hold, mm.
     pub rms_error_zero_hold_mm: f64,
+    /// Max error of the sampled recovery (the road held linearly, each sample solved at its
+    /// sample time; the accelerations never interpolated), mm.
+    pub max_error_sampled_mm: f64,
+    /// Its max error after the high pass, mm.
+    pub max_error_sampled_filtered_mm: f64,
     /// IRI of the true road, m/km.
     pub iri_true_m_per_km: f64,
     /// IRI of the recovered road, m/km.
@@ -118,6 +123,7 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
     system.check_stable()?;
     let recovery = LinearRecovery::new(&ss, &gains, config.rate_hz, Hold::Linear)?;
     let recovery_zero = LinearRecovery::new(&ss, &gains, config.rate_hz, Hold::Zero)?;
+    let recovery_sampled = SampledLinearRecovery::new(&ss, &gains, config.rate_hz)?;
     let highpass = digital(config.highpass_order, config.highpass_hz, config.rate_hz, Pass::High)?;
     let bode: Vec<(f64, f64, f64)> = (0..=120)
         .map(|i| {
@@ -146,6 +152,11 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
         let diff: Vec<f64> = recovered.iter().zip(truth).map(|(u, w)| u - w).collect();
         let diff_zero: Vec<f64> = recovered_zero.iter().zip(truth).map(|(u, w)| u - w).collect();
         let truth_filtered = filtfilt_default(&highpass, truth)?;
+        let mut recovered_sampled = Vec::new();
+        recovery_sampled.recover_into(&sim.outputs, 2, &mut recovered_sampled)?;
+        let diff_sampled: Vec<f64> = recovered_sampled.iter().zip(truth).map(|(u, w)| u - w).collect();
+        let sampled_filtered = filtfilt_default(&highpass, &recovered_sampled)?;
+        let diff_sampled_filtered: Vec<f64> = sampled_filtered.iter().zip(&truth_filtered).map(|(u, w)| u - w).collect();
         let recovered_filtered = filtfilt_default(&highpass, &recovered)?;
         let diff_filtered: Vec<f64> = recovered_filtered.iter().zip(&truth_filtered).map(|(u, w)| u - w).collect();
         let (max, rms) = max_rms(&diff);
@@ -195,6 +206,8 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
             rms_error_filtered_mm: rms_f * 1e3,
             max_error_zero_hold_mm: max_z * 1e3,
             rms_error_zero_hold_mm: rms_z * 1e3,
+            max_error_sampled_mm: max_rms(&diff_sampled).0 * 1e3,
+            max_error_sampled_filtered_mm: max_rms(&diff_sampled_filtered).0 * 1e3,
             iri_true_m_per_km: iri_true.iri_m_per_km,
             iri_recovered_m_per_km: iri_recovered.iri_m_per_km,
             iri_segment_max_difference_m_per_km: segment_difference,
@@ -377,17 +390,19 @@ impl Report {
     /// The per-road results table in Markdown.
     pub fn markdown_table(&self) -> String {
         let mut s = String::from(
-            "| road | length m | max error mm | RMS error mm | max filtered mm | max zero-hold mm | IRI true m/km | IRI recovered m/km | Gd(n0) true m^3 | Gd(n0) recovered m^3 | class true / recovered |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| road | length m | max error mm | RMS error mm | max filtered mm | max zero-hold mm | max sampled mm (filtered) | IRI true m/km | IRI recovered m/km | Gd(n0) true m^3 | Gd(n0) recovered m^3 | class true / recovered |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for r in &self.roads {
             s.push_str(&format!(
-                "| {} | {:.1} | {:.4} | {:.4} | {:.4} | {:.3} | {:.4} | {:.4} | {:.3e} | {:.3e} | {} / {} |\n",
+                "| {} | {:.1} | {:.4} | {:.4} | {:.4} | {:.3} | {:.2e} ({:.1e}) | {:.4} | {:.4} | {:.3e} | {:.3e} | {} / {} |\n",
                 r.name,
                 r.length_m,
                 r.max_error_mm,
                 r.rms_error_mm,
                 r.max_error_filtered_mm,
                 r.max_error_zero_hold_mm,
+                r.max_error_sampled_mm,
+                r.max_error_sampled_filtered_mm,
                 r.iri_true_m_per_km,
                 r.iri_recovered_m_per_km,
                 r.gd_n0_true_m3,
@@ -502,8 +517,9 @@ impl Report {
             "# roadrec study: linear recovery (thesis section 6.2.1)\n\n\
              Linear quarter car of thesis Table 4.1 as both test and recovery model; G = {} 1/s, H = [{:.4e}, {:.4e}] 1/s; \
              {} m/s, {} Hz. The test model's accelerations are exact for the road held linearly between samples; the recovery \
-             holds the accelerations linearly too (`docs/conventions.md`). Filtered errors: 9th-order zero-phase Butterworth high \
-             pass at {} Hz on both roads.\n\n",
+             holds the accelerations linearly too (`docs/conventions.md`); \"max zero-hold\" holds them constant instead, and \"max sampled\" \
+             is the sampled recovery, which holds the road linearly and solves each sample at its sample time (the accelerations \
+             never interpolated). Filtered errors: 9th-order zero-phase Butterworth high pass at {} Hz on both roads.\n\n",
             c.g_per_s, c.h_per_s[0], c.h_per_s[1], c.speed_mps, c.rate_hz, c.highpass_hz
         );
         s.push_str(&self.markdown_table());
