@@ -52,8 +52,9 @@ pub struct RecoverArgs {
     /// High-pass order.
     #[arg(long = "highpass-order", default_value_t = 9)]
     highpass_order: usize,
-    /// How the accelerations are held between samples: linear or zero (linear models; the
-    /// integrator path of multibody models uses the linear hold).
+    /// How the accelerations are held between samples: linear or zero (linear models with
+    /// --formulation ode; ode and dae through the integrator use the linear hold; sampled holds
+    /// nothing: it matches the samples themselves).
     #[arg(long, default_value = "linear")]
     hold: String,
     /// sampled (default for multibody models): the road held linearly between samples, as the
