@@ -140,4 +140,16 @@ fn bad_input_and_failures_are_reported() {
     assert!(stderr.contains("incomplete"), "{stderr}");
     assert!(std::path::Path::new(&out).join("recovered.incomplete.csv").exists());
     assert!(!std::path::Path::new(&out).join("recovered.csv").exists());
+    // the same for the sampled offline recovery: its step budget runs out inside the shooting
+    let accel = d("acc.csv");
+    json_ok(&["simulate", "--model", "macpherson", "--road", &road, "--out", &accel]);
+    let stderr = exit_code(
+        &["recover", "--model", "macpherson", "--accel", &accel, "--out", &d("rec.csv"), "--max-steps", "500"],
+        1,
+        "integration failed at t =",
+    );
+    assert!(stderr.contains("incomplete"), "{stderr}");
+    let partial = std::fs::read_to_string(d("rec.incomplete.csv")).unwrap();
+    assert!(partial.starts_with("time_s,road_m,") && partial.lines().count() > 2, "{partial}");
+    assert!(!std::path::Path::new(&d("rec.csv")).exists());
 }
