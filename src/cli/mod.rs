@@ -2,6 +2,7 @@
 
 mod analysis;
 mod coupled;
+mod estimate;
 mod multibody;
 mod road;
 mod vehicle;

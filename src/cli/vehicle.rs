@@ -1,6 +1,7 @@
 //! `roadrec simulate` and `roadrec recover`.
 
 use super::coupled::{IntegratorArgs, MeasurementArgs, recover_with_plant, settling_time_s, simulate_mechanism};
+use super::estimate::{Estimator, KalmanOptions};
 use super::road::{RoadArgs, timed_road};
 use super::{CliResult, GainArgs, ModelArgs, Output, Path, check_output, usage};
 use clap::Args;
@@ -70,7 +71,28 @@ pub struct RecoverArgs {
     /// Accelerometer noise and bias added to the file's accelerations before recovery.
     #[command(flatten)]
     measurement: MeasurementArgs,
+    /// Sensors to recover from: body, wheel, body,wheel, or per corner (body_fl,wheel_fl); the
+    /// file may lack the others (default: every sensor of the model).
+    #[arg(long)]
+    sensors: Option<String>,
+    /// controller (the thesis's; default with every sensor) or kalman (filter + RTS smoother
+    /// with the road as augmented state; default for a sensor subset).
+    #[arg(long)]
+    estimator: Option<String>,
+    /// Accelerometer noise for the smoother, 1 sigma, m/s^2 (default: estimated from the data).
+    #[arg(long = "sensor-noise-mps2", allow_hyphen_values = true)]
+    sensor_noise_mps2: Option<f64>,
+    /// ISO 8608 class of the road prior for the smoother (default: G_d(n0) estimated).
+    #[arg(long = "road-class")]
+    road_class: Option<String>,
+    /// Give the smoother one accelerometer-bias state per sensor (a constant offset).
+    #[arg(long = "estimate-bias")]
+    estimate_bias: bool,
 }
+
+/// Speed assumed for the smoother's road prior when a recording has no speed channel and no
+/// --speed-mps is given, m/s (the thesis's and the study's speed).
+const DEFAULT_SPEED_MPS: f64 = 10.0;
 
 fn state_names(model: &VehicleModel) -> Vec<String> {
     let mut names = model.coordinates.clone();
@@ -151,62 +173,95 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     let hold = parse_hold(&a.hold)?;
     let params = roadrec::model_choice::parse_params(a.gains.model.params.as_deref().unwrap_or(""))?;
     let chosen = roadrec::model_choice::Chosen::resolve(&a.gains.model.model, &params)?;
-    let h = a.gains.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
-    let gains = chosen.gains(a.gains.g_per_s, &h)?;
     let plant = chosen.plant()?;
-    let recording = read_recording(&a.accel, &plant.sensor_names())?;
+    let all_sensors = plant.sensor_names();
+    let used = super::estimate::resolve_sensors(&all_sensors, a.sensors.as_deref())?;
+    let subset = used.len() < all_sensors.len();
+    let estimator = Estimator::choose(a.estimator.as_deref(), subset)?;
+    let used_names: Vec<String> = used.iter().map(|&i| all_sensors[i].clone()).collect();
+    let recording = read_recording(&a.accel, &used_names)?;
     let samples = recording.time_s.len();
     let duration = recording.time_s[samples - 1] - recording.time_s[0];
-    let settling = settling_time_s(plant.as_ref(), &gains)?;
-    if duration < settling {
-        return Err(usage(format!(
-            "{}: {duration:.3} s of accelerations is shorter than the recovery's settling time {settling:.3} s (4 time constants of its slowest non-drift pole): record longer",
-            a.accel.display()
-        )));
-    }
-    let measured = a.measurement.measurement().apply(&recording.data, plant.sensors())?;
+    let measured = a.measurement.measurement().apply(&recording.data, used.len())?;
     let linear = matches!(chosen, roadrec::model_choice::Chosen::Linear(_));
-    let formulation = match a.formulation.as_deref() {
-        None if linear => Formulation::Ode,
-        None => Formulation::Sampled,
-        Some(text) => Formulation::parse(text).ok_or_else(|| usage(format!("--formulation {text}: choose sampled, ode or dae")))?,
+    let (road_names, road_track, road_offsets) = match &chosen {
+        roadrec::model_choice::Chosen::Linear(model) => (model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone()),
+        roadrec::model_choice::Chosen::Mechanism(_) => (vec!["road_m".to_string()], vec![0], vec![0.0]),
     };
-    let (roads, road_names, road_track, road_offsets, extra) = match &chosen {
-        roadrec::model_choice::Chosen::Linear(model) if formulation == Formulation::HighGainDae => {
-            let (roads, info) =
-                recover_with_plant(&chosen, &gains, &measured, recording.rate_hz, formulation, &a.integrator, &a.out, quiet)?;
-            (roads, model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone(), info)
+    let mut sigma_columns: Option<Vec<Vec<f64>>> = None;
+    let (roads, extra, settling) = if estimator == Estimator::Kalman {
+        let options = KalmanOptions { sensor_noise_mps2: a.sensor_noise_mps2, road_class: a.road_class.clone(), bias: a.estimate_bias };
+        let config = options.config()?;
+        let ss = match &chosen {
+            roadrec::model_choice::Chosen::Linear(model) => model.state_space(),
+            // the corner linearised about its static equilibrium
+            roadrec::model_choice::Chosen::Mechanism(_) => plant.linearised()?,
+        };
+        let speed_assumed = recording.speed_mps.is_none().then(|| a.speed_mps.unwrap_or(DEFAULT_SPEED_MPS));
+        let speed = recording.speed_mps.clone().unwrap_or_else(|| vec![speed_assumed.unwrap_or(DEFAULT_SPEED_MPS); samples]);
+        let s = super::estimate::kalman(&ss, &used, &measured, recording.rate_hz, &speed, &config)?;
+        let m = ss.inputs();
+        sigma_columns = Some((0..m).map(|i| column(&s.road_sigma_m, m, i)).collect());
+        let info = json!({ "estimator": "kalman", "sensor_noise_mps2": s.sensor_noise_mps2, "road_gd_n0_m3": s.road_gd_n0_m3,
+            "estimated": s.estimated, "bias_mps2": s.bias_mps2, "log_likelihood": s.log_likelihood,
+            "likelihood_evaluations": s.likelihood_evaluations, "speed_assumed_mps": speed_assumed,
+            "linearised": !linear });
+        ((0..m).map(|i| column(&s.roads_m, m, i)).collect::<Vec<_>>(), info, None)
+    } else {
+        let h = a.gains.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
+        if subset && a.gains.h_per_s.is_none() {
+            return Err(usage(format!(
+                "--sensors {}: the controller on a sensor subset needs gains chosen for it: give --h-per-s (the values for sensors not used are ignored) or use --estimator kalman",
+                a.sensors.as_deref().unwrap_or("")
+            )));
         }
-        roadrec::model_choice::Chosen::Linear(model) => {
-            let ss = model.state_space();
-            let mut recovered = Vec::new();
-            let info = if formulation == Formulation::Sampled {
-                // exact: the plant's first-order-hold discretisation, one solve per sample
-                SampledLinearRecovery::new(&ss, &gains, recording.rate_hz)?.recover_into(&measured, model.outputs(), &mut recovered)?;
-                json!({ "formulation": formulation })
-            } else {
-                LinearRecovery::new(&ss, &gains, recording.rate_hz, hold)?.recover_into(&measured, model.outputs(), &mut recovered)?;
-                json!({ "formulation": formulation, "hold": hold.name() })
-            };
-            let roads = model.roads();
-            if let Some(bad) = recovered.iter().position(|v| !v.is_finite()) {
-                let k = bad / roads;
-                return Err(super::CliError {
-                    kind: super::Kind::Computation,
-                    message: format!(
-                        "recovery diverged at t = {:.6} s (sample {k}): the recovered road is not finite",
-                        recording.time_s[k]
-                    ),
-                });
+        let gains = super::estimate::subset_gains(&chosen.gains(a.gains.g_per_s, &h)?, &used);
+        let measured = super::estimate::widen(&measured, &used, all_sensors.len());
+        let settling = settling_time_s(plant.as_ref(), &gains)?;
+        if duration < settling {
+            return Err(usage(format!(
+                "{}: {duration:.3} s of accelerations is shorter than the recovery's settling time {settling:.3} s (4 time constants of its slowest non-drift pole): record longer",
+                a.accel.display()
+            )));
+        }
+        let formulation = match a.formulation.as_deref() {
+            None if linear => Formulation::Ode,
+            None => Formulation::Sampled,
+            Some(text) => Formulation::parse(text).ok_or_else(|| usage(format!("--formulation {text}: choose sampled, ode or dae")))?,
+        };
+        let (roads, mut info) = match &chosen {
+            roadrec::model_choice::Chosen::Linear(model) if formulation != Formulation::HighGainDae => {
+                let ss = model.state_space();
+                let mut recovered = Vec::new();
+                let info = if formulation == Formulation::Sampled {
+                    // exact: the plant's first-order-hold discretisation, one solve per sample
+                    SampledLinearRecovery::new(&ss, &gains, recording.rate_hz)?.recover_into(&measured, model.outputs(), &mut recovered)?;
+                    json!({ "formulation": formulation })
+                } else {
+                    LinearRecovery::new(&ss, &gains, recording.rate_hz, hold)?.recover_into(&measured, model.outputs(), &mut recovered)?;
+                    json!({ "formulation": formulation, "hold": hold.name() })
+                };
+                let roads = model.roads();
+                if let Some(bad) = recovered.iter().position(|v| !v.is_finite()) {
+                    let k = bad / roads;
+                    return Err(super::CliError {
+                        kind: super::Kind::Computation,
+                        message: format!(
+                            "recovery diverged at t = {:.6} s (sample {k}): the recovered road is not finite",
+                            recording.time_s[k]
+                        ),
+                    });
+                }
+                ((0..roads).map(|i| column(&recovered, roads, i)).collect(), info)
             }
-            let columns: Vec<Vec<f64>> = (0..roads).map(|i| column(&recovered, roads, i)).collect();
-            (columns, model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone(), info)
+            _ => recover_with_plant(&chosen, &gains, &measured, recording.rate_hz, formulation, &a.integrator, &a.out, quiet)?,
+        };
+        if let Some(map) = info.as_object_mut() {
+            map.insert("estimator".into(), json!("controller"));
+            map.insert("g_per_s".into(), json!(gains.g_per_s));
+            map.insert("h_per_s".into(), json!(gains.h_per_s.as_slice()));
         }
-        roadrec::model_choice::Chosen::Mechanism(_) => {
-            let (roads, info) =
-                recover_with_plant(&chosen, &gains, &measured, recording.rate_hz, formulation, &a.integrator, &a.out, quiet)?;
-            (roads, vec!["road_m".to_string()], vec![0], vec![0.0], info)
-        }
+        (roads, info, Some(settling))
     };
     let recovered_columns = roads;
     let roads = recovered_columns.len();
@@ -224,19 +279,39 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     let mut json_errors = serde_json::Map::new();
     let mut text = format!("recovered {samples} samples at {:.3} Hz to {}\n", recording.rate_hz, a.out.display());
     if let Some(truth_path) = &a.truth {
-        let truth = timed_road(truth_path, a.speed_mps, recording.rate_hz)?;
-        let d0 = truth.profile.distance_m[0];
+        // where each sample was on the road: the drive's own distance, or the truth's speed
+        let (profile, along): (roadrec_road::Profile, Vec<f64>) = match &recording.distance_m {
+            Some(distance) => {
+                let options = roadrec_road::io::ImportOptions { speed_mps: a.speed_mps, ..Default::default() };
+                (roadrec_road::io::import(truth_path, &options)?, distance.clone())
+            }
+            None => {
+                let truth = timed_road(truth_path, a.speed_mps, recording.rate_hz)?;
+                let along = recording.time_s.iter().map(|t| truth.speed_mps * (t - t0)).collect();
+                (truth.profile, along)
+            }
+        };
+        let covered = profile.distance_m[profile.len() - 1] - profile.distance_m[0];
+        if along[along.len() - 1] > covered * (1.0 + 1e-9) + 1e-9 {
+            return Err(usage(format!(
+                "{}: the road covers {covered:.3} m, the recording drives {:.3} m: give a longer road or cut the recording",
+                truth_path.display(),
+                along[along.len() - 1]
+            )));
+        }
+        let d0 = profile.distance_m[0];
         let mut diffs = Vec::new();
         let mut diffs_filtered = Vec::new();
+        let mut inside = 0usize;
         for i in (0..roads).filter(|&i| road_track[i] == 0) {
             // heights relative to the first sample: the datum accelerations cannot carry
-            let start = truth.profile.elevation_at(d0 + road_offsets[i]);
-            let true_road: Vec<f64> = recording
-                .time_s
-                .iter()
-                .map(|t| truth.profile.elevation_at(d0 + truth.speed_mps * (t - t0) + road_offsets[i]) - start)
-                .collect();
+            let start = profile.elevation_at(d0 + road_offsets[i]);
+            let true_road: Vec<f64> = along.iter().map(|x| profile.elevation_at(d0 + x + road_offsets[i]) - start).collect();
             diffs.extend(recovered_columns[i].iter().zip(&true_road).map(|(u, w)| u - w));
+            if let Some(sigma) = &sigma_columns {
+                inside +=
+                    recovered_columns[i].iter().zip(&true_road).zip(&sigma[i]).filter(|((u, w), s)| (*u - *w).abs() <= 2.0 * **s).count();
+            }
             if let (Some(sos), Some(f)) = (&highpass, &filtered) {
                 let true_filtered = filtfilt_default(sos, &true_road)?;
                 diffs_filtered.extend(f[i].iter().zip(&true_filtered).map(|(u, w)| u - w));
@@ -246,6 +321,11 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
         json_errors.insert("max_error_m".into(), json!(max));
         json_errors.insert("rms_error_m".into(), json!(rms));
         text.push_str(&format!("  error: max {:.4} mm, rms {:.4} mm\n", max * 1e3, rms * 1e3));
+        if sigma_columns.is_some() {
+            let share = inside as f64 / diffs.len().max(1) as f64;
+            json_errors.insert("within_2sigma_fraction".into(), json!(share));
+            text.push_str(&format!("  {:.1} % of the error inside the 2-sigma band\n", share * 100.0));
+        }
         if !diffs_filtered.is_empty() {
             let (max, rms) = peak_rms(&diffs_filtered);
             json_errors.insert("max_error_filtered_m".into(), json!(max));
@@ -255,9 +335,19 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     }
     let mut headers = vec!["time_s".to_string()];
     let mut columns: Vec<&[f64]> = vec![&recording.time_s];
+    if let Some(distance) = &recording.distance_m {
+        headers.push("distance_m".into());
+        columns.push(distance);
+    }
     for (i, name) in road_names.iter().enumerate() {
         headers.push(name.clone());
         columns.push(&recovered_columns[i]);
+    }
+    if let Some(sigma) = &sigma_columns {
+        for (i, name) in road_names.iter().enumerate() {
+            headers.push(format!("{}_sigma_m", name.trim_end_matches("_m")));
+            columns.push(&sigma[i]);
+        }
     }
     if let Some(f) = &filtered {
         for (i, name) in road_names.iter().enumerate() {
@@ -266,8 +356,8 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
         }
     }
     write_columns(&a.out, &headers, &columns)?;
-    let mut json = json!({ "out": a.out, "model": model_name, "samples": samples, "rate_hz": recording.rate_hz, "g_per_s": gains.g_per_s,
-        "h_per_s": gains.h_per_s.as_slice(), "settling_time_s": settling });
+    let mut json = json!({ "out": a.out, "model": model_name, "samples": samples, "rate_hz": recording.rate_hz,
+        "sensors": used_names, "settling_time_s": settling });
     if let Some(map) = json.as_object_mut() {
         map.extend(json_errors);
         if let Some(extra) = extra.as_object() {

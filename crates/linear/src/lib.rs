@@ -17,6 +17,7 @@
 
 pub mod discretize;
 pub mod equivalent;
+pub mod kalman;
 pub mod modal;
 pub mod models;
 pub mod recovery;

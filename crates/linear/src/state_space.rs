@@ -53,4 +53,13 @@ impl StateSpace {
     pub fn outputs(&self) -> usize {
         self.c.nrows()
     }
+
+    /// The same system observed through the outputs `rows` only (in that order): a sensor
+    /// subset.
+    ///
+    /// # Panics
+    /// Never for indices below [`StateSpace::outputs`]; callers check names first.
+    pub fn select_outputs(&self, rows: &[usize]) -> StateSpace {
+        StateSpace { a: self.a.clone(), b: self.b.clone(), c: self.c.select_rows(rows), d: self.d.select_rows(rows) }
+    }
 }

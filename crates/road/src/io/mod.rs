@@ -48,8 +48,9 @@ impl RoadFile {
 pub fn read_road_csv(path: &Path, speed_mps: Option<f64>) -> Result<RoadFile, RoadError> {
     let table = read_table(path)?;
     let name = path.display().to_string();
-    let elevation = table.column("elevation_m").ok_or_else(|| {
-        RoadError::file(&name, Some(1), format!("no elevation_m column (found: {}): a road CSV has time_s,distance_m,elevation_m, distance_m,elevation_m or time_s,elevation_m", table.headers.join(",")))
+    // a recovered CSV (`roadrec recover`) carries its elevation as road_m
+    let elevation = table.column("elevation_m").or_else(|| table.column("road_m")).ok_or_else(|| {
+        RoadError::file(&name, Some(1), format!("no elevation_m (or recovered road_m) column (found: {}): a road CSV has time_s,distance_m,elevation_m, distance_m,elevation_m or time_s,elevation_m", table.headers.join(",")))
     })?;
     let time = table.column("time_s");
     let distance = match (table.column("distance_m"), time) {

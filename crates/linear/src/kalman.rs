@@ -1,0 +1,656 @@
+//! Kalman filter and Rauch-Tung-Striebel smoother with the road as augmented state.
+//!
+//! The recovery model `x' = A x + B w`, `y = C x + D w` (any linear model or a linearised
+//! corner, any subset of its sensors) is augmented with
+//! - each road input `w` as a band-limited random process **in distance**, `w = S / (S + alpha)^2
+//!   xi` (`S` = d/dx, `alpha = 2 pi n_min`, two states per road: `w' = -alpha w - alpha s + xi`,
+//!   `s' = -alpha s + xi`), `xi` white with two-sided intensity `q_x = 2 pi^2 G_d(n0) n0^2`. Its
+//!   one-sided PSD `2 q_x k^2 / (k^2 + alpha^2)^2` (`k = 2 pi n`) is ISO 8608's
+//!   `G_d(n0) (n / n0)^-2` (waviness 2) well above `n_min` and falls as `n^2` below it, where ISO
+//!   8608 defines nothing and accelerations carry almost no information (a road offset or grade
+//!   produces none). A flat or `n^-2` prior there would make the road's level a random walk
+//!   that the filter pins down only over thousands of seconds, and would let a slow road curve
+//!   stand in for an accelerometer bias. Driven at speed `v(t)`, `alpha` becomes `alpha v` and
+//!   the time intensity `v q_x` (the road's statistics live on distance, the filter in time);
+//! - one accelerometer bias per sensor, a slow random walk `b' = eta` (`--bias` prior and walk).
+//!
+//! Measurements: `r_k = C x_k + D w_k + b_k + v_k`, `v_k ~ N(0, sigma^2 I)`. The continuous model
+//! is discretised exactly over each sample interval (Van Loan 1978: one matrix exponential gives
+//! `Phi` and the process covariance `Q`), per speed bucket (0.1 % of speed) for a drive at varying
+//! speed. The filter uses the Joseph form; the smoother is the RTS recursion
+//! `C_k = P_k Phi^T (P^-_{k+1})^-1`, `z^s_k = z_k + C_k (z^s_{k+1} - z^-_{k+1})`,
+//! `P^s_k = P_k + C_k (P^s_{k+1} - P^-_{k+1}) C_k^T`.
+//!
+//! At constant speed the Riccati recursion converges (the augmented model is detectable: its
+//! unobservable common mode decays with the road's `alpha v`); once the covariance stops changing
+//! (relative 1e-10) the gains are frozen and each further sample costs a few mat-vec products,
+//! no allocation. Noise and road intensity not given are estimated by maximising the innovation
+//! log-likelihood (a grid over decades, then Nelder-Mead in log space).
+
+use crate::{LinearError, StateSpace, check_positive};
+use argmin::core::{CostFunction, Executor};
+use argmin::solver::neldermead::NelderMead;
+use nalgebra::{DMatrix, DVector};
+use std::collections::HashMap;
+use std::f64::consts::PI;
+
+/// ISO 8608 reference spatial frequency, cycles/m.
+pub const N0_CYCLES_PER_M: f64 = 0.1;
+/// Lowest admissible estimated noise, m/s^2: below it the model, not the sensor, sets the misfit.
+pub const NOISE_FLOOR_MPS2: f64 = 1e-6;
+
+/// Relative change of a covariance below which the gains are frozen: the frozen gains then
+/// differ from the converged ones by about this much, far below any figure reported.
+const FREEZE: f64 = 1e-8;
+/// Speed buckets of the discretisation cache: steps of 0.1 % in speed.
+const SPEED_BUCKET: f64 = 1e-3;
+/// States per road input in the augmented model.
+const ROAD_STATES: usize = 3;
+
+/// Settings of the smoother.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KalmanConfig {
+    /// Sensor noise, 1 sigma, m/s^2 (every sensor); `None`: estimated.
+    pub sensor_noise_mps2: Option<f64>,
+    /// Road intensity `G_d(n0)`, m^3; `None`: estimated.
+    pub road_gd_n0_m3: Option<f64>,
+    /// Low corner of the road model in distance, cycles/m (ISO 8608's lower band end).
+    pub n_min_cycles_per_m: f64,
+    /// High corner of the road model, cycles/m: above it the road (as the tire envelopes it)
+    /// falls off one order faster; ISO 8608's upper band end by default.
+    pub n_max_cycles_per_m: f64,
+    /// Prior 1-sigma of each accelerometer bias, m/s^2 (0: no bias states).
+    pub bias_prior_mps2: f64,
+    /// Random-walk intensity of each bias, m/s^2 per sqrt(s).
+    pub bias_walk_mps2_per_sqrt_s: f64,
+}
+
+impl Default for KalmanConfig {
+    fn default() -> Self {
+        KalmanConfig {
+            sensor_noise_mps2: None,
+            road_gd_n0_m3: None,
+            n_min_cycles_per_m: 0.011,
+            n_max_cycles_per_m: 2.83,
+            bias_prior_mps2: 0.1,
+            bias_walk_mps2_per_sqrt_s: 1e-5,
+        }
+    }
+}
+
+/// What the smoother returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Smoothed {
+    /// Smoothed roads, row-major `samples x roads`, m.
+    pub roads_m: Vec<f64>,
+    /// Their 1-sigma, same layout, m.
+    pub road_sigma_m: Vec<f64>,
+    /// Smoothed bias of each sensor at the first sample, m/s^2 (empty without bias states).
+    pub bias_mps2: Vec<f64>,
+    /// Sensor noise used, m/s^2.
+    pub sensor_noise_mps2: f64,
+    /// Road intensity used, m^3.
+    pub road_gd_n0_m3: f64,
+    /// Innovation log-likelihood at the values used.
+    pub log_likelihood: f64,
+    /// Which of `sensor_noise_mps2`, `road_gd_n0_m3` were estimated.
+    pub estimated: Vec<&'static str>,
+    /// Filter passes spent estimating.
+    pub likelihood_evaluations: usize,
+    /// Samples after which the gains were frozen (`None`: never, e.g. varying speed).
+    pub frozen_after: Option<usize>,
+}
+
+/// The augmented model for one choice of noise and road intensity.
+struct Augmented {
+    /// Continuous augmented `A` at unit speed without the road leak (added per speed).
+    a: DMatrix<f64>,
+    /// Measurement matrix `[C, D, I]`, l x N.
+    h: DMatrix<f64>,
+    /// Measurement noise variance.
+    r: f64,
+    n: usize,
+    m: usize,
+    l: usize,
+    alpha_per_m: f64,
+    beta_per_m: f64,
+    road_intensity_m2_per_m: f64,
+    bias_walk: f64,
+    bias_prior: f64,
+    dt: f64,
+}
+
+struct Discretised {
+    phi: DMatrix<f64>,
+    q: DMatrix<f64>,
+}
+
+/// The filter quantities of one sample (shared by every sample once frozen).
+struct CovSet {
+    /// Predicted covariance `P^-_k`.
+    predicted: DMatrix<f64>,
+    /// `S_k^-1`, the inverse innovation covariance.
+    s_inv: DMatrix<f64>,
+    /// `I - K_k H`.
+    update: DMatrix<f64>,
+    /// Index of the discretisation that predicted this sample (`usize::MAX` for the first).
+    disc: usize,
+}
+
+/// What the forward pass keeps for the smoother: per sample the predicted state, the
+/// innovation and which covariance set applies.
+#[derive(Default)]
+struct Store {
+    predicted: Vec<f64>,
+    innovation: Vec<f64>,
+    cov_of: Vec<u32>,
+    covs: Vec<CovSet>,
+}
+
+impl Augmented {
+    fn new(plant: &StateSpace, rate_hz: f64, noise: f64, gd: f64, config: &KalmanConfig) -> Self {
+        let (n, m, l) = (plant.states(), plant.inputs(), plant.outputs());
+        let nb = if config.bias_prior_mps2 > 0.0 { l } else { 0 };
+        let size = n + ROAD_STATES * m + nb;
+        let mut a = DMatrix::zeros(size, size);
+        a.view_mut((0, 0), (n, n)).copy_from(&plant.a);
+        a.view_mut((0, n), (n, m)).copy_from(&plant.b);
+        let mut h = DMatrix::zeros(l, size);
+        h.view_mut((0, 0), (l, n)).copy_from(&plant.c);
+        h.view_mut((0, n), (l, m)).copy_from(&plant.d);
+        for i in 0..nb {
+            h[(i, n + ROAD_STATES * m + i)] = 1.0;
+        }
+        Augmented {
+            a,
+            h,
+            r: noise * noise,
+            n,
+            m,
+            l: nb,
+            alpha_per_m: 2.0 * PI * config.n_min_cycles_per_m,
+            beta_per_m: 2.0 * PI * config.n_max_cycles_per_m,
+            road_intensity_m2_per_m: 2.0 * PI * PI * gd * N0_CYCLES_PER_M * N0_CYCLES_PER_M,
+            bias_walk: config.bias_walk_mps2_per_sqrt_s,
+            bias_prior: config.bias_prior_mps2,
+            dt: 1.0 / rate_hz,
+        }
+    }
+
+    fn size(&self) -> usize {
+        self.a.nrows()
+    }
+
+    /// `Phi` and `Q` over one interval at speed `v` (Van Loan 1978).
+    fn discretise(&self, v: f64) -> Discretised {
+        let size = self.size();
+        let (n, m) = (self.n, self.m);
+        let mut a = self.a.clone();
+        let mut qc = DMatrix::zeros(size, size);
+        let leak = self.alpha_per_m * v;
+        let corner = self.beta_per_m * v;
+        let q = self.road_intensity_m2_per_m * v;
+        for i in 0..m {
+            // s' = -a s + xi, u' = -a u - a s + xi (u = D / (D + a)^2 xi), w' = -b w + b u
+            let (w, u, s) = (n + i, n + m + i, n + 2 * m + i);
+            a[(w, w)] = -corner;
+            a[(w, u)] = corner;
+            a[(u, u)] = -leak;
+            a[(u, s)] = -leak;
+            a[(s, s)] = -leak;
+            for (r, c) in [(u, u), (u, s), (s, u), (s, s)] {
+                qc[(r, c)] = q;
+            }
+        }
+        for i in 0..self.l {
+            qc[(n + ROAD_STATES * m + i, n + ROAD_STATES * m + i)] = self.bias_walk * self.bias_walk;
+        }
+        let dt = self.dt;
+        let mut big = DMatrix::zeros(2 * size, 2 * size);
+        big.view_mut((0, 0), (size, size)).copy_from(&(-&a * dt));
+        big.view_mut((0, size), (size, size)).copy_from(&(qc * dt));
+        big.view_mut((size, size), (size, size)).copy_from(&(a.transpose() * dt));
+        let e = big.exp();
+        let phi = e.view((size, size), (size, size)).transpose();
+        let q = &phi * e.view((0, size), (size, size));
+        let q = (&q + q.transpose()) * 0.5;
+        Discretised { phi, q }
+    }
+
+    /// Prior covariance at the first sample: the vehicle at rest on the road (1e-5 m, 1e-5
+    /// m/s), the road at 0 (the datum accelerations cannot carry), the road's hidden states (its
+    /// slope and curvature) from the road model's stationary covariance conditioned on `w = 0`,
+    /// the biases unknown. A road that starts on a slope is then no surprise to the filter; a
+    /// prior of slope 0 would turn the true initial slope into a permanent grade error.
+    fn prior(&self, v: f64) -> DMatrix<f64> {
+        let size = self.size();
+        let mut p = DMatrix::identity(size, size) * 1e-10;
+        let (n, m) = (self.n, self.m);
+        let road = self.stationary_road(v);
+        for i in 0..m {
+            let index = [n + i, n + m + i, n + 2 * m + i];
+            for r in 1..3 {
+                for c in 1..3 {
+                    // conditioned on w = 0: P - P[:, w] P[w, w]^-1 P[w, :]
+                    p[(index[r], index[c])] = road[(r, c)] - road[(r, 0)] * road[(0, c)] / road[(0, 0)];
+                }
+            }
+        }
+        for i in 0..self.l {
+            p[(n + ROAD_STATES * m + i, n + ROAD_STATES * m + i)] = self.bias_prior * self.bias_prior;
+        }
+        p
+    }
+
+    /// Stationary covariance of one road's states `[w, u, s]` at speed `v`: the solution of
+    /// `A P + P A^T + Q = 0` (Kronecker form, 9 unknowns).
+    fn stationary_road(&self, v: f64) -> DMatrix<f64> {
+        let (a, b, q) = (self.alpha_per_m * v, self.beta_per_m * v, self.road_intensity_m2_per_m * v);
+        let am = DMatrix::from_row_slice(3, 3, &[-b, b, 0.0, 0.0, -a, -a, 0.0, 0.0, -a]);
+        let qm = DMatrix::from_row_slice(3, 3, &[0.0, 0.0, 0.0, 0.0, q, q, 0.0, q, q]);
+        let i3 = DMatrix::<f64>::identity(3, 3);
+        let lhs = am.kronecker(&i3) + i3.kronecker(&am);
+        let rhs = DVector::from_iterator(9, qm.transpose().iter().map(|v| -v));
+        let x = lhs.lu().solve(&rhs).unwrap_or_else(|| DVector::zeros(9));
+        let p = DMatrix::from_row_slice(3, 3, x.as_slice());
+        (&p + p.transpose()) * 0.5
+    }
+
+    /// Forward pass over `y` (row-major, `sensors` per sample) at speeds `speed` (one per sample);
+    /// returns the innovation log-likelihood, the sample after which the gains froze and the
+    /// discretisations, and with `store` what the smoother needs.
+    fn filter(&self, y: &[f64], sensors: usize, speed: &[f64], mut store: Option<&mut Store>) -> (f64, Option<usize>, Vec<Discretised>) {
+        let size = self.size();
+        let samples = y.len() / sensors;
+        let mut discs: Vec<Discretised> = Vec::new();
+        let mut bucket_of: HashMap<i64, usize> = HashMap::new();
+        let mut z = DVector::zeros(size);
+        let mut zp = DVector::zeros(size);
+        let mut e = DVector::zeros(sensors);
+        let mut weighted = DVector::zeros(sensors);
+        let mut p = self.prior(speed[0]);
+        let mut pp = p.clone();
+        let mut gain = DMatrix::zeros(size, sensors);
+        let mut s_inv = DMatrix::zeros(sensors, sensors);
+        let mut log_det_s = 0.0;
+        let mut frozen = false;
+        let mut frozen_after = None;
+        let mut current_disc = usize::MAX;
+        let mut log_likelihood = 0.0;
+        let constant = sensors as f64 * (2.0 * PI).ln();
+        let identity = DMatrix::<f64>::identity(size, size);
+        for k in 0..samples {
+            let mut disc_index = usize::MAX;
+            let mut changed = true;
+            if k > 0 {
+                let v = 0.5 * (speed[k - 1] + speed[k]);
+                let key = (v.ln() / SPEED_BUCKET).round() as i64;
+                disc_index = *bucket_of.entry(key).or_insert_with(|| {
+                    discs.push(self.discretise((key as f64 * SPEED_BUCKET).exp()));
+                    discs.len() - 1
+                });
+                changed = disc_index != current_disc;
+                if changed {
+                    frozen = false;
+                    current_disc = disc_index;
+                }
+                zp.gemv(1.0, &discs[disc_index].phi, &z, 0.0);
+            } else {
+                zp.copy_from(&z);
+            }
+            if !frozen {
+                if k > 0 {
+                    let d = &discs[disc_index];
+                    pp = &d.phi * &p * d.phi.transpose() + &d.q;
+                    pp = (&pp + pp.transpose()) * 0.5;
+                }
+                let pht = &pp * self.h.transpose();
+                let mut s = &self.h * &pht;
+                for i in 0..sensors {
+                    s[(i, i)] += self.r;
+                }
+                let Some(chol) = s.cholesky() else {
+                    return (f64::NEG_INFINITY, None, discs);
+                };
+                s_inv = chol.inverse();
+                log_det_s = 2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
+                gain = &pht * &s_inv;
+                // Joseph form: symmetric and positive whatever the rounding in the gain
+                let ikh = &identity - &gain * &self.h;
+                let mut next = &ikh * &pp * ikh.transpose() + &gain * gain.transpose() * self.r;
+                next = (&next + next.transpose()) * 0.5;
+                if k > 1 && !changed && (&next - &p).amax() <= FREEZE * next.amax().max(1e-300) {
+                    frozen = true;
+                    frozen_after = Some(k);
+                }
+                p = next;
+                if let Some(st) = store.as_deref_mut() {
+                    st.covs.push(CovSet { predicted: pp.clone(), s_inv: s_inv.clone(), update: ikh.clone(), disc: disc_index });
+                }
+            }
+            e.copy_from_slice(&y[k * sensors..(k + 1) * sensors]);
+            e.gemv(-1.0, &self.h, &zp, 1.0);
+            weighted.gemv(1.0, &s_inv, &e, 0.0);
+            log_likelihood -= 0.5 * (weighted.dot(&e) + log_det_s + constant);
+            z.copy_from(&zp);
+            z.gemv(1.0, &gain, &e, 1.0);
+            if let Some(st) = store.as_deref_mut() {
+                st.predicted.extend_from_slice(zp.as_slice());
+                st.innovation.extend_from_slice(e.as_slice());
+                st.cov_of.push((st.covs.len() - 1) as u32);
+            }
+        }
+        (log_likelihood, frozen_after, discs)
+    }
+
+    /// Backward pass, the modified Bryson-Frazier form of the RTS smoother (Bierman 1973), which
+    /// needs no inverse of `P^-`: with `L_k = I - K_k H`,
+    /// `lambda_k = -H^T S_k^-1 e_k + L_k^T lambda~_k`, `Lambda_k = H^T S_k^-1 H + L_k^T Lambda~_k L_k`,
+    /// `lambda~_{k-1} = Phi^T lambda_k`, `Lambda~_{k-1} = Phi^T Lambda_k Phi`; smoothed
+    /// `z^s_k = z^-_k - P^-_k lambda_k`, `P^s_k = P^-_k - P^-_k Lambda_k P^-_k`. Returns the roads,
+    /// their sigma and the biases at the first sample.
+    fn smooth(&self, store: &Store, discs: &[Discretised], samples: usize, sensors: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let size = self.size();
+        let (n, m) = (self.n, self.m);
+        let mut roads = vec![0.0; samples * m];
+        let mut sigma = vec![0.0; samples * m];
+        let mut lambda_next = DVector::<f64>::zeros(size); // lambda~_k
+        let mut big_next = DMatrix::<f64>::zeros(size, size); // Lambda~_k
+        let mut big = DMatrix::<f64>::zeros(size, size); // Lambda_k
+        let mut ps = DMatrix::<f64>::zeros(size, size); // P^s_k
+        let mut lambda = DVector::<f64>::zeros(size);
+        let mut weighted = DVector::<f64>::zeros(sensors);
+        let mut zs = DVector::<f64>::zeros(size);
+        let mut first_bias = Vec::new();
+        // the covariance set on which the backward recursion has converged
+        let mut frozen_on: Option<u32> = None;
+        for k in (0..samples).rev() {
+            let set_index = store.cov_of[k];
+            let set = &store.covs[set_index as usize];
+            let e = nalgebra::DVectorView::from_slice(&store.innovation[k * sensors..(k + 1) * sensors], sensors);
+            weighted.gemv(1.0, &set.s_inv, &e, 0.0);
+            lambda.gemv_tr(-1.0, &self.h, &weighted, 0.0);
+            lambda.gemv_tr(1.0, &set.update, &lambda_next, 1.0);
+            if frozen_on != Some(set_index) {
+                frozen_on = None;
+                let next = self.h.transpose() * &set.s_inv * &self.h + set.update.transpose() * &big_next * &set.update;
+                let same_set = k + 1 < samples && store.cov_of[k + 1] == set_index;
+                if same_set && (&next - &big).amax() <= FREEZE * next.amax().max(1e-300) {
+                    frozen_on = Some(set_index);
+                }
+                big = next;
+                ps = &set.predicted - &set.predicted * &big * &set.predicted;
+            }
+            zs.copy_from_slice(&store.predicted[k * size..(k + 1) * size]);
+            zs.gemv(-1.0, &set.predicted, &lambda, 1.0);
+            for i in 0..m {
+                roads[k * m + i] = zs[n + i];
+                sigma[k * m + i] = ps[(n + i, n + i)].max(0.0).sqrt();
+            }
+            if k == 0 {
+                first_bias = (0..self.l).map(|i| zs[n + ROAD_STATES * m + i]).collect();
+                break;
+            }
+            let phi = &discs[set.disc].phi;
+            lambda_next.gemv_tr(1.0, phi, &lambda, 0.0);
+            if frozen_on.is_none() {
+                big_next = phi.transpose() * &big * phi;
+            }
+        }
+        (roads, sigma, first_bias)
+    }
+}
+
+/// Checks the inputs shared by every entry point.
+fn check(plant: &StateSpace, y: &[f64], sensors: usize, rate_hz: f64, speed: &[f64]) -> Result<usize, LinearError> {
+    check_positive("rate_hz", rate_hz)?;
+    if sensors != plant.outputs() || sensors == 0 || !y.len().is_multiple_of(sensors) {
+        return Err(LinearError::Dimension(format!("{sensors} acceleration channels given, the model has {} sensors", plant.outputs())));
+    }
+    let samples = y.len() / sensors;
+    if samples < 2 {
+        return Err(LinearError::Dimension(format!("{samples} samples: the smoother needs at least 2")));
+    }
+    if speed.len() != samples {
+        return Err(LinearError::Dimension(format!("{} speeds for {samples} samples", speed.len())));
+    }
+    if let Some(bad) = speed.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+        return Err(LinearError::InvalidParameter {
+            name: "speed_mps".into(),
+            value: *bad,
+            expected: "positive and finite at every sample",
+        });
+    }
+    if let Some(bad) = y.iter().find(|v| !v.is_finite()) {
+        return Err(LinearError::InvalidParameter { name: "acceleration".into(), value: *bad, expected: "finite" });
+    }
+    Ok(samples)
+}
+
+/// Innovation log-likelihood of the recording for a noise level and road intensity.
+///
+/// # Errors
+/// As [`smooth`].
+pub fn log_likelihood(
+    plant: &StateSpace,
+    y: &[f64],
+    sensors: usize,
+    rate_hz: f64,
+    speed: &[f64],
+    noise_mps2: f64,
+    gd_n0_m3: f64,
+    config: &KalmanConfig,
+) -> Result<f64, LinearError> {
+    check(plant, y, sensors, rate_hz, speed)?;
+    check_positive("sensor_noise_mps2", noise_mps2)?;
+    check_positive("road_gd_n0_m3", gd_n0_m3)?;
+    Ok(Augmented::new(plant, rate_hz, noise_mps2, gd_n0_m3, config).filter(y, sensors, speed, None).0)
+}
+
+struct Likelihood<'a> {
+    plant: &'a StateSpace,
+    y: &'a [f64],
+    sensors: usize,
+    rate_hz: f64,
+    speed: &'a [f64],
+    config: &'a KalmanConfig,
+    evaluations: std::cell::Cell<usize>,
+}
+
+/// Bounds of the estimated parameters, log10: noise 1e-6..10 m/s^2, G_d(n0) 1e-9..1 m^3.
+const LOG_NOISE: (f64, f64) = (-6.0, 1.0);
+const LOG_GD: (f64, f64) = (-9.0, 0.0);
+
+impl Likelihood<'_> {
+    /// `(noise, gd)` from the free parameters (log10), the given ones fixed.
+    fn values(&self, p: &[f64]) -> (f64, f64) {
+        let mut it = p.iter();
+        let noise = self.config.sensor_noise_mps2.unwrap_or_else(|| 10f64.powf(*it.next().unwrap_or(&-2.0)));
+        let gd = self.config.road_gd_n0_m3.unwrap_or_else(|| 10f64.powf(*it.next().unwrap_or(&-4.0)));
+        (noise, gd)
+    }
+
+    fn negative(&self, p: &[f64]) -> f64 {
+        self.evaluations.set(self.evaluations.get() + 1);
+        let mut outside = 0.0;
+        let mut it = p.iter();
+        if self.config.sensor_noise_mps2.is_none() {
+            let v = *it.next().unwrap_or(&0.0);
+            outside += (LOG_NOISE.0 - v).max(0.0) + (v - LOG_NOISE.1).max(0.0);
+        }
+        if self.config.road_gd_n0_m3.is_none() {
+            let v = *it.next().unwrap_or(&0.0);
+            outside += (LOG_GD.0 - v).max(0.0) + (v - LOG_GD.1).max(0.0);
+        }
+        if outside > 0.0 {
+            return 1e300;
+        }
+        let (noise, gd) = self.values(p);
+        let value = -Augmented::new(self.plant, self.rate_hz, noise, gd, self.config).filter(self.y, self.sensors, self.speed, None).0;
+        if value.is_finite() { value } else { 1e300 }
+    }
+}
+
+/// The likelihood as argmin's cost (by value, borrowing the problem).
+struct Cost<'a, 'b>(&'a Likelihood<'b>);
+
+impl CostFunction for Cost<'_, '_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, p: &Self::Param) -> Result<f64, argmin::core::Error> {
+        Ok(self.0.negative(p))
+    }
+}
+
+/// Smooths the roads from accelerations (row-major `samples x sensors`, the plant's outputs in
+/// order) recorded at `rate_hz` at speeds `speed_mps` (one per sample).
+///
+/// # Errors
+/// Sizes that do not match; non-positive rate, speed or given noise/intensity; non-finite data;
+/// an estimation that fails.
+pub fn smooth(
+    plant: &StateSpace,
+    y: &[f64],
+    sensors: usize,
+    rate_hz: f64,
+    speed_mps: &[f64],
+    config: &KalmanConfig,
+) -> Result<Smoothed, LinearError> {
+    let samples = check(plant, y, sensors, rate_hz, speed_mps)?;
+    if let Some(v) = config.sensor_noise_mps2 {
+        check_positive("sensor_noise_mps2", v)?;
+    }
+    if let Some(v) = config.road_gd_n0_m3 {
+        check_positive("road_gd_n0_m3", v)?;
+    }
+    check_positive("n_min_cycles_per_m", config.n_min_cycles_per_m)?;
+    crate::check_non_negative("bias_prior_mps2", config.bias_prior_mps2)?;
+    crate::check_non_negative("bias_walk_mps2_per_sqrt_s", config.bias_walk_mps2_per_sqrt_s)?;
+    let problem = Likelihood { plant, y, sensors, rate_hz, speed: speed_mps, config, evaluations: std::cell::Cell::new(0) };
+    let mut estimated = Vec::new();
+    let mut axes: Vec<(f64, f64)> = Vec::new();
+    if config.sensor_noise_mps2.is_none() {
+        estimated.push("sensor_noise_mps2");
+        axes.push(LOG_NOISE);
+    }
+    if config.road_gd_n0_m3.is_none() {
+        estimated.push("road_gd_n0_m3");
+        axes.push(LOG_GD);
+    }
+    let mut best: Vec<f64> = Vec::new();
+    if !axes.is_empty() {
+        // a grid over whole decades, then Nelder-Mead from the best point
+        let mut grid: Vec<Vec<f64>> = vec![Vec::new()];
+        for (lo, hi) in &axes {
+            let points: Vec<f64> = (0..=((hi - lo) as usize)).map(|i| lo + i as f64).collect();
+            grid = grid.into_iter().flat_map(|g| points.iter().map(move |p| [g.clone(), vec![*p]].concat())).collect();
+        }
+        let mut best_value = f64::INFINITY;
+        for point in grid {
+            let value = problem.negative(&point);
+            if value < best_value {
+                best_value = value;
+                best = point;
+            }
+        }
+        if !best_value.is_finite() || best_value >= 1e300 {
+            return Err(LinearError::Optimisation("the innovation likelihood is not finite at any noise and road intensity tried".into()));
+        }
+        let mut simplex = vec![best.clone()];
+        for i in 0..best.len() {
+            let mut v = best.clone();
+            v[i] += 0.5;
+            simplex.push(v);
+        }
+        let solver = NelderMead::new(simplex).with_sd_tolerance(1e-6).map_err(|e| LinearError::Optimisation(e.to_string()))?;
+        let result = Executor::new(Cost(&problem), solver)
+            .configure(|s| s.max_iters(200))
+            .run()
+            .map_err(|e| LinearError::Optimisation(e.to_string()))?;
+        if let Some(p) = result.state.best_param {
+            best = p;
+        }
+    }
+    let (noise, gd) = problem.values(&best);
+    let model = Augmented::new(plant, rate_hz, noise, gd, config);
+    let mut store = Store::default();
+    let (log_likelihood, frozen_after, discs) = model.filter(y, sensors, speed_mps, Some(&mut store));
+    if !log_likelihood.is_finite() {
+        return Err(LinearError::Optimisation(format!(
+            "the Kalman filter broke down (innovation covariance not positive definite) at noise {noise:e} m/s^2, G_d(n0) {gd:e} m^3"
+        )));
+    }
+    let (roads_m, road_sigma_m, bias_mps2) = model.smooth(&store, &discs, samples, sensors);
+    Ok(Smoothed {
+        roads_m,
+        road_sigma_m,
+        bias_mps2,
+        sensor_noise_mps2: noise,
+        road_gd_n0_m3: gd,
+        log_likelihood,
+        estimated,
+        likelihood_evaluations: problem.evaluations.get(),
+        frozen_after,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::QuarterCarParams;
+    use rand_chacha::ChaCha8Rng;
+    use rand_core::{Rng, SeedableRng};
+
+    fn normal(rng: &mut ChaCha8Rng) -> f64 {
+        let mut u = || ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+        let (a, b) = (u(), u());
+        (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos()
+    }
+
+    /// Data drawn from the smoother's own model: the smoothed road errors must be consistent
+    /// with its sigma (about 95 % inside 2 sigma).
+    #[test]
+    fn consistent_on_its_own_model() {
+        let plant = QuarterCarParams::default().model().unwrap().state_space();
+        let config = KalmanConfig { sensor_noise_mps2: Some(1e-2), road_gd_n0_m3: Some(2e-3), ..Default::default() };
+        let model = Augmented::new(&plant, 512.0, 1e-2, 2e-3, &config);
+        let d = model.discretise(10.0);
+        let size = model.size();
+        let chol = d.q.clone().cholesky().map(|c| c.l()).unwrap_or_else(|| DMatrix::zeros(size, size));
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let samples = 6000;
+        let mut z = DVector::zeros(size);
+        for i in 0..model.l {
+            z[model.n + ROAD_STATES * model.m + i] = 0.1 * normal(&mut rng);
+        }
+        let (mut y, mut truth) = (Vec::new(), Vec::new());
+        for k in 0..samples {
+            if k > 0 {
+                let xi = DVector::from_fn(size, |_, _| normal(&mut rng));
+                z = &d.phi * &z + &chol * xi;
+            }
+            let out = &model.h * &z;
+            y.extend(out.iter().map(|v| v + 1e-2 * normal(&mut rng)));
+            truth.push(z[model.n]);
+        }
+        let s = smooth(&plant, &y, 2, 512.0, &vec![10.0; samples], &config).unwrap();
+        let inside = (0..samples).filter(|&k| (s.roads_m[k] - truth[k]).abs() <= 2.0 * s.road_sigma_m[k]).count();
+        let rms = ((0..samples).map(|k| (s.roads_m[k] - truth[k]).powi(2)).sum::<f64>() / samples as f64).sqrt();
+        let sig = (s.road_sigma_m.iter().map(|v| v * v).sum::<f64>() / samples as f64).sqrt();
+        // one realisation of a strongly correlated error: its time average scatters, so the
+        // check is coarse (measured: 100 % inside, error RMS 1.7 mm against a mean sigma of 5.9 mm)
+        assert!(inside as f64 / samples as f64 > 0.8, "{inside} of {samples} inside 2 sigma");
+        assert!(rms < 2.0 * sig, "rms {rms} sigma {sig}");
+    }
+
+    /// The plant block of the augmented transition is the plant's own exact transition
+    /// (an independent computation, `discretize`), to rounding.
+    #[test]
+    fn plant_block_of_the_transition_is_exact() {
+        let plant = QuarterCarParams::default().model().unwrap().state_space();
+        let model = Augmented::new(&plant, 512.0, 1e-2, 2e-3, &KalmanConfig::default());
+        let d = model.discretise(10.0);
+        let reference = crate::discretize::discretize(&plant.a, &plant.b, 1.0 / 512.0, roadrec_signal::Hold::Zero);
+        assert!((d.phi.view((0, 0), (4, 4)) - &reference.phi).amax() < 1e-13);
+    }
+}

@@ -1,0 +1,153 @@
+//! End-to-end: recoveries from real-drive recordings: a sensor subset, the Kalman smoother,
+//! a drive at varying speed, and the bad inputs of each.
+
+mod common;
+
+use common::{json_ok, roadrec};
+use std::path::Path;
+
+fn assert_bad_input(args: &[&str], needle: &str, out_file: &Path) {
+    let out = roadrec(args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "roadrec {args:?}: expected exit 2, got {:?}; stderr: {stderr}", out.status.code());
+    assert!(stderr.contains(needle), "roadrec {args:?}: stderr lacks '{needle}': {stderr}");
+    assert!(!out_file.exists(), "roadrec {args:?} left {}", out_file.display());
+}
+
+/// A body-only recording (the file has no wheel column) recovers through the smoother by
+/// default, with its 1-sigma band; measured on 30 m of ISO C at 10 m/s: 0.02 mm filtered max.
+#[test]
+fn body_only_recording_recovers_with_the_smoother() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    json_ok(&["road", "generate", "--class", "C", "--length-m", "30", "--seed", "2", "--out", &p("road.csv")]);
+    json_ok(&["simulate", "--model", "quarter-car", "--road", &p("road.csv"), "--out", &p("acc.csv")]);
+    // keep time_s and the body column only
+    let text = std::fs::read_to_string(p("acc.csv")).unwrap();
+    let body: String = text.lines().map(|l| l.split(',').take(2).collect::<Vec<_>>().join(",") + "\n").collect();
+    std::fs::write(p("body.csv"), body).unwrap();
+    let v = json_ok(&[
+        "recover",
+        "--model",
+        "quarter-car",
+        "--sensors",
+        "body",
+        "--road-class",
+        "C",
+        "--accel",
+        &p("body.csv"),
+        "--truth",
+        &p("road.csv"),
+        "--highpass-hz",
+        "0.1",
+        "--out",
+        &p("rec.csv"),
+    ]);
+    assert_eq!(v["estimator"], "kalman");
+    assert_eq!(v["sensors"][0], "body_acc_mps2");
+    let filtered = v["max_error_filtered_m"].as_f64().unwrap();
+    assert!(filtered < 1e-4, "filtered max error {filtered} m");
+    let header = std::fs::read_to_string(p("rec.csv")).unwrap().lines().next().unwrap().to_string();
+    assert_eq!(header, "time_s,road_m,road_sigma_m,road_filtered_m");
+    // the controller on a subset needs gains chosen for it
+    assert_bad_input(
+        &[
+            "recover",
+            "--model",
+            "quarter-car",
+            "--sensors",
+            "body",
+            "--estimator",
+            "controller",
+            "--accel",
+            &p("body.csv"),
+            "--out",
+            &p("x.csv"),
+        ],
+        "--h-per-s",
+        &dir.path().join("x.csv"),
+    );
+    for (args, needle) in [
+        (vec!["--sensors", "tyre"], "not a sensor of this model"),
+        (vec!["--sensors", "body,wheel"], "no wheel_acc_mps2 column"),
+        (vec!["--sensor-noise-mps2", "-0.1"], "--sensor-noise-mps2"),
+        (vec!["--sensor-noise-mps2", "nan"], "--sensor-noise-mps2"),
+        (vec!["--estimator", "particle"], "choose controller or kalman"),
+    ] {
+        let (body, out) = (p("body.csv"), p("y.csv"));
+        let mut all = vec!["recover", "--model", "quarter-car", "--accel", &body, "--out", &out];
+        if !args.contains(&"--sensors") {
+            all.extend(["--sensors", "body"]);
+        }
+        all.extend(args.iter().copied());
+        assert_bad_input(&all, needle, &dir.path().join("y.csv"));
+    }
+}
+
+/// A drive at varying speed (8 -> 16 m/s) over a road on distance: the recovered CSV carries
+/// distance_m and `road iri` reads it directly. The recording is made by the linear quarter
+/// car driven on the distance the speed gives (exact first-order hold at 512 Hz).
+#[test]
+fn varying_speed_drive_recovers_on_distance() {
+    use roadrec::linear::models::QuarterCarParams;
+    use roadrec::linear::recovery::simulate;
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    json_ok(&["road", "generate", "--class", "C", "--length-m", "400", "--seed", "3", "--out", &p("road.csv")]);
+    let road = roadrec::road::io::read_road_csv(Path::new(&p("road.csv")), None).unwrap().profile;
+    let rate = 512.0;
+    let samples = (30.0 * rate) as usize;
+    let speed: Vec<f64> = (0..samples).map(|k| 8.0 + 8.0 * k as f64 / (samples - 1) as f64).collect();
+    let mut distance = vec![0.0; samples];
+    for k in 1..samples {
+        distance[k] = distance[k - 1] + 0.5 * (speed[k] + speed[k - 1]) / rate;
+    }
+    let heights: Vec<f64> = distance.iter().map(|d| road.elevation_at(*d)).collect();
+    let ss = QuarterCarParams::default().model().unwrap().state_space();
+    let sim = simulate(&ss, &heights, 1, rate, roadrec::signal::Hold::Linear).unwrap();
+    let mut csv = String::from("time_s,speed_mps,body_acc_mps2,wheel_acc_mps2\n");
+    for k in 0..samples {
+        csv.push_str(&format!("{:.9},{:.12e},{:.12e},{:.12e}\n", k as f64 / rate, speed[k], sim.outputs[2 * k], sim.outputs[2 * k + 1]));
+    }
+    std::fs::write(p("drive.csv"), &csv).unwrap();
+    let v = json_ok(&["recover", "--model", "quarter-car", "--accel", &p("drive.csv"), "--truth", &p("road.csv"), "--out", &p("rec.csv")]);
+    let max = v["max_error_m"].as_f64().unwrap();
+    assert!(max < 1e-4, "max error {max} m");
+    let header = std::fs::read_to_string(p("rec.csv")).unwrap().lines().next().unwrap().to_string();
+    assert!(header.starts_with("time_s,distance_m,road_m"), "{header}");
+    let recovered = json_ok(&["road", "iri", &p("rec.csv")]);
+    // the truth over the same distance
+    let covered = distance[samples - 1];
+    let mut truth = String::from("distance_m,elevation_m\n");
+    let mut d = 0.0;
+    while d <= covered {
+        truth.push_str(&format!("{d:.6},{:.12e}\n", road.elevation_at(d)));
+        d += 0.05;
+    }
+    std::fs::write(p("truth.csv"), truth).unwrap();
+    let reference = json_ok(&["road", "iri", &p("truth.csv")]);
+    let (a, b) = (recovered["iri_m_per_km"].as_f64().unwrap(), reference["iri_m_per_km"].as_f64().unwrap());
+    assert!((a / b - 1.0).abs() < 0.02, "IRI recovered {a} vs true {b} m/km");
+    // a stop, and a jump in the speed channel
+    for (bad, needle) in [("0.000000000000e0", "must be positive"), ("9.000000000000e1", "jumps")] {
+        let broken: String = csv
+            .lines()
+            .enumerate()
+            .map(|(i, l)| {
+                if i == 100 {
+                    let mut f: Vec<String> = l.split(',').map(String::from).collect();
+                    f[1] = bad.into();
+                    f.join(",") + "\n"
+                } else {
+                    l.to_string() + "\n"
+                }
+            })
+            .collect();
+        std::fs::write(p("broken.csv"), broken).unwrap();
+        assert_bad_input(
+            &["recover", "--model", "quarter-car", "--accel", &p("broken.csv"), "--out", &p("z.csv")],
+            needle,
+            &dir.path().join("z.csv"),
+        );
+    }
+}
