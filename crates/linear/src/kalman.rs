@@ -22,15 +22,15 @@
 //! `P^s_k = P_k + C_k (P^s_{k+1} - P^-_{k+1}) C_k^T`.
 //!
 //! At constant speed the Riccati recursion converges (the augmented model is detectable: its
-//! unobservable common mode decays with the road's `alpha v`); once the covariance stops changing
-//! (relative 1e-10) the gains are frozen and each further sample costs a few mat-vec products,
+//! unobservable common mode decays with the road's `alpha v`); once the gain stops changing
+//! (relative 1e-8 per sample) the gains are frozen and each further sample costs a few mat-vec products,
 //! no allocation. Noise and road intensity not given are estimated by maximising the innovation
 //! log-likelihood (a grid over decades, then Nelder-Mead in log space).
 
 use crate::{LinearError, StateSpace, check_positive};
 use argmin::core::{CostFunction, Executor};
 use argmin::solver::neldermead::NelderMead;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DMatrixView, DVector};
 use std::collections::HashMap;
 use std::f64::consts::PI;
 
@@ -39,8 +39,11 @@ pub const N0_CYCLES_PER_M: f64 = 0.1;
 /// Lowest admissible estimated noise, m/s^2: below it the model, not the sensor, sets the misfit.
 pub const NOISE_FLOOR_MPS2: f64 = 1e-6;
 
-/// Relative change of a covariance below which the gains are frozen: the frozen gains then
-/// differ from the converged ones by about this much, far below any figure reported.
+/// Relative change per sample of the gain (forward) and of the information matrix (backward)
+/// below which they are frozen. The Riccati recursion converges at twice the slowest filter
+/// pole, which for acceleration data sits near the plant's double zero at s = 0 (0.08 rad/s for
+/// the quarter car at 10 m/s): a gain then still changing 1e-8 per sample at 512 Hz is within
+/// about 3e-5 of its limit. The quarter car freezes after about 48 s of recording.
 const FREEZE: f64 = 1e-8;
 /// Speed buckets of the discretisation cache: steps of 0.1 % in speed.
 const SPEED_BUCKET: f64 = 1e-3;
@@ -107,6 +110,8 @@ struct Augmented {
     a: DMatrix<f64>,
     /// Measurement matrix `[C, D, I]`, l x N.
     h: DMatrix<f64>,
+    /// Its transpose.
+    h_t: DMatrix<f64>,
     /// Measurement noise variance.
     r: f64,
     n: usize,
@@ -122,29 +127,100 @@ struct Augmented {
 
 struct Discretised {
     phi: DMatrix<f64>,
+    /// `Phi^T`, kept so that products with it need no transposed copy per sample.
+    phi_t: DMatrix<f64>,
     q: DMatrix<f64>,
 }
 
-/// The filter quantities of one sample (shared by every sample once frozen).
-struct CovSet {
+/// The filter quantities of one sample (shared by every sample once frozen), borrowed from
+/// the store's arenas.
+struct CovSet<'a> {
     /// Predicted covariance `P^-_k`.
-    predicted: DMatrix<f64>,
+    predicted: DMatrixView<'a, f64>,
     /// `S_k^-1`, the inverse innovation covariance.
-    s_inv: DMatrix<f64>,
+    s_inv: DMatrixView<'a, f64>,
     /// `I - K_k H`.
-    update: DMatrix<f64>,
+    update: DMatrixView<'a, f64>,
     /// Index of the discretisation that predicted this sample (`usize::MAX` for the first).
     disc: usize,
 }
 
+/// A covariance set copied out of the arenas.
+struct OwnedSet {
+    predicted: DMatrix<f64>,
+    s_inv: DMatrix<f64>,
+    update: DMatrix<f64>,
+    disc: usize,
+}
+
+/// Scratch of the covariance recursions, allocated once per pass.
+struct Work {
+    nn: DMatrix<f64>,
+    ikh_t: DMatrix<f64>,
+    pht: DMatrix<f64>,
+    s: DMatrix<f64>,
+    previous_gain: DMatrix<f64>,
+}
+
+impl Work {
+    fn new(size: usize, sensors: usize) -> Self {
+        Work {
+            nn: DMatrix::zeros(size, size),
+            ikh_t: DMatrix::zeros(size, size),
+            pht: DMatrix::zeros(size, sensors),
+            s: DMatrix::zeros(sensors, sensors),
+            previous_gain: DMatrix::zeros(size, sensors),
+        }
+    }
+}
+
+/// `M = (M + M^T) / 2` in place.
+fn symmetrise(m: &mut DMatrix<f64>) {
+    for r in 0..m.nrows() {
+        for c in r + 1..m.ncols() {
+            let v = 0.5 * (m[(r, c)] + m[(c, r)]);
+            m[(r, c)] = v;
+            m[(c, r)] = v;
+        }
+    }
+}
+
 /// What the forward pass keeps for the smoother: per sample the predicted state, the
 /// innovation and which covariance set applies.
+/// The covariance sets live in flat arenas (column-major blocks, one per set): no allocation
+/// per sample beyond the arenas' amortised growth.
 #[derive(Default)]
 struct Store {
     predicted: Vec<f64>,
     innovation: Vec<f64>,
     cov_of: Vec<u32>,
-    covs: Vec<CovSet>,
+    set_predicted: Vec<f64>,
+    set_s_inv: Vec<f64>,
+    set_update: Vec<f64>,
+    set_disc: Vec<usize>,
+}
+
+impl Store {
+    fn push_set(&mut self, predicted: &DMatrix<f64>, s_inv: &DMatrix<f64>, update: &DMatrix<f64>, disc: usize) {
+        self.set_predicted.extend_from_slice(predicted.as_slice());
+        self.set_s_inv.extend_from_slice(s_inv.as_slice());
+        self.set_update.extend_from_slice(update.as_slice());
+        self.set_disc.push(disc);
+    }
+
+    fn sets(&self) -> usize {
+        self.set_disc.len()
+    }
+
+    fn set(&self, index: usize, size: usize, sensors: usize) -> CovSet<'_> {
+        let (nn, ll) = (size * size, sensors * sensors);
+        CovSet {
+            predicted: DMatrixView::from_slice(&self.set_predicted[index * nn..(index + 1) * nn], size, size),
+            s_inv: DMatrixView::from_slice(&self.set_s_inv[index * ll..(index + 1) * ll], sensors, sensors),
+            update: DMatrixView::from_slice(&self.set_update[index * nn..(index + 1) * nn], size, size),
+            disc: self.set_disc[index],
+        }
+    }
 }
 
 impl Augmented {
@@ -163,6 +239,7 @@ impl Augmented {
         }
         Augmented {
             a,
+            h_t: h.transpose(),
             h,
             r: noise * noise,
             n,
@@ -214,7 +291,7 @@ impl Augmented {
         let phi = e.view((size, size), (size, size)).transpose();
         let q = &phi * e.view((0, size), (size, size));
         let q = (&q + q.transpose()) * 0.5;
-        Discretised { phi, q }
+        Discretised { phi_t: phi.transpose(), phi, q }
     }
 
     /// Prior covariance at the first sample: the vehicle at rest on the road (1e-5 m, 1e-5
@@ -271,6 +348,8 @@ impl Augmented {
         let mut p = self.prior(speed[0]);
         let mut pp = p.clone();
         let mut gain = DMatrix::zeros(size, sensors);
+        let mut ikh = DMatrix::zeros(size, size);
+        let mut work = Work::new(size, sensors);
         let mut s_inv = DMatrix::zeros(sensors, sensors);
         let mut log_det_s = 0.0;
         let mut frozen = false;
@@ -300,32 +379,42 @@ impl Augmented {
             }
             if !frozen {
                 if k > 0 {
+                    // P^- = Phi P Phi^T + Q, into preallocated buffers
                     let d = &discs[disc_index];
-                    pp = &d.phi * &p * d.phi.transpose() + &d.q;
-                    pp = (&pp + pp.transpose()) * 0.5;
+                    work.nn.gemm(1.0, &d.phi, &p, 0.0);
+                    pp.copy_from(&d.q);
+                    pp.gemm(1.0, &work.nn, &d.phi_t, 1.0);
+                    symmetrise(&mut pp);
                 }
-                let pht = &pp * self.h.transpose();
-                let mut s = &self.h * &pht;
+                work.pht.gemm(1.0, &pp, &self.h_t, 0.0);
+                work.s.gemm(1.0, &self.h, &work.pht, 0.0);
                 for i in 0..sensors {
-                    s[(i, i)] += self.r;
+                    work.s[(i, i)] += self.r;
                 }
-                let Some(chol) = s.cholesky() else {
+                let Some(chol) = work.s.clone().cholesky() else {
                     return (f64::NEG_INFINITY, None, discs);
                 };
                 s_inv = chol.inverse();
                 log_det_s = 2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
-                gain = &pht * &s_inv;
-                // Joseph form: symmetric and positive whatever the rounding in the gain
-                let ikh = &identity - &gain * &self.h;
-                let mut next = &ikh * &pp * ikh.transpose() + &gain * gain.transpose() * self.r;
-                next = (&next + next.transpose()) * 0.5;
-                if k > 1 && !changed && (&next - &p).amax() <= FREEZE * next.amax().max(1e-300) {
+                work.previous_gain.copy_from(&gain);
+                gain.gemm(1.0, &work.pht, &s_inv, 0.0);
+                // Joseph form, (I - K H) P^- (I - K H)^T + K R K^T: symmetric and positive
+                // whatever the rounding in the gain
+                ikh.copy_from(&identity);
+                ikh.gemm(-1.0, &gain, &self.h, 1.0);
+                work.ikh_t.tr_copy_from(&ikh);
+                work.nn.gemm(1.0, &ikh, &pp, 0.0);
+                p.gemm(1.0, &work.nn, &work.ikh_t, 0.0);
+                for j in 0..sensors {
+                    p.ger(self.r, &gain.column(j), &gain.column(j), 1.0);
+                }
+                symmetrise(&mut p);
+                if k > 1 && !changed && (&gain - &work.previous_gain).amax() <= FREEZE * gain.amax().max(1e-300) {
                     frozen = true;
                     frozen_after = Some(k);
                 }
-                p = next;
                 if let Some(st) = store.as_deref_mut() {
-                    st.covs.push(CovSet { predicted: pp.clone(), s_inv: s_inv.clone(), update: ikh.clone(), disc: disc_index });
+                    st.push_set(&pp, &s_inv, &ikh, disc_index);
                 }
             }
             e.copy_from_slice(&y[k * sensors..(k + 1) * sensors]);
@@ -337,7 +426,7 @@ impl Augmented {
             if let Some(st) = store.as_deref_mut() {
                 st.predicted.extend_from_slice(zp.as_slice());
                 st.innovation.extend_from_slice(e.as_slice());
-                st.cov_of.push((st.covs.len() - 1) as u32);
+                st.cov_of.push((st.sets() - 1) as u32);
             }
         }
         (log_likelihood, frozen_after, discs)
@@ -357,35 +446,63 @@ impl Augmented {
         let mut lambda_next = DVector::<f64>::zeros(size); // lambda~_k
         let mut big_next = DMatrix::<f64>::zeros(size, size); // Lambda~_k
         let mut big = DMatrix::<f64>::zeros(size, size); // Lambda_k
-        let mut ps = DMatrix::<f64>::zeros(size, size); // P^s_k
+        let mut next = DMatrix::<f64>::zeros(size, size);
+        let mut nn = DMatrix::<f64>::zeros(size, size);
+        let mut hts = DMatrix::<f64>::zeros(size, sensors);
+        let mut road_column = DVector::<f64>::zeros(size);
+        let mut road_variance = vec![0.0; m];
         let mut lambda = DVector::<f64>::zeros(size);
         let mut weighted = DVector::<f64>::zeros(sensors);
         let mut zs = DVector::<f64>::zeros(size);
         let mut first_bias = Vec::new();
         // the covariance set on which the backward recursion has converged
         let mut frozen_on: Option<u32> = None;
+        let mut loaded: Option<u32> = None;
+        let mut set = OwnedSet {
+            predicted: DMatrix::zeros(size, size),
+            s_inv: DMatrix::zeros(sensors, sensors),
+            update: DMatrix::zeros(size, size),
+            disc: usize::MAX,
+        };
         for k in (0..samples).rev() {
             let set_index = store.cov_of[k];
-            let set = &store.covs[set_index as usize];
+            if loaded != Some(set_index) {
+                // the set in owned buffers: a frozen run reuses them sample after sample
+                let view = store.set(set_index as usize, size, sensors);
+                set.predicted.copy_from(&view.predicted);
+                set.s_inv.copy_from(&view.s_inv);
+                set.update.copy_from(&view.update);
+                set.disc = view.disc;
+                loaded = Some(set_index);
+            }
             let e = nalgebra::DVectorView::from_slice(&store.innovation[k * sensors..(k + 1) * sensors], sensors);
             weighted.gemv(1.0, &set.s_inv, &e, 0.0);
             lambda.gemv_tr(-1.0, &self.h, &weighted, 0.0);
             lambda.gemv_tr(1.0, &set.update, &lambda_next, 1.0);
             if frozen_on != Some(set_index) {
                 frozen_on = None;
-                let next = self.h.transpose() * &set.s_inv * &self.h + set.update.transpose() * &big_next * &set.update;
+                // Lambda_k = H^T S^-1 H + L^T Lambda~ L
+                hts.gemm(1.0, &self.h_t, &set.s_inv, 0.0);
+                next.gemm(1.0, &hts, &self.h, 0.0);
+                nn.gemm(1.0, &big_next, &set.update, 0.0);
+                next.gemm_tr(1.0, &set.update, &nn, 1.0);
                 let same_set = k + 1 < samples && store.cov_of[k + 1] == set_index;
                 if same_set && (&next - &big).amax() <= FREEZE * next.amax().max(1e-300) {
                     frozen_on = Some(set_index);
                 }
-                big = next;
-                ps = &set.predicted - &set.predicted * &big * &set.predicted;
+                std::mem::swap(&mut big, &mut next);
+                // the roads' variances only: P^s_ii = P^-_ii - P^-_i. Lambda P^-_.i
+                for i in 0..m {
+                    let column = set.predicted.column(n + i);
+                    road_column.gemv(1.0, &big, &column, 0.0);
+                    road_variance[i] = set.predicted[(n + i, n + i)] - column.dot(&road_column);
+                }
             }
             zs.copy_from_slice(&store.predicted[k * size..(k + 1) * size]);
             zs.gemv(-1.0, &set.predicted, &lambda, 1.0);
             for i in 0..m {
                 roads[k * m + i] = zs[n + i];
-                sigma[k * m + i] = ps[(n + i, n + i)].max(0.0).sqrt();
+                sigma[k * m + i] = road_variance[i].max(0.0).sqrt();
             }
             if k == 0 {
                 first_bias = (0..self.l).map(|i| zs[n + ROAD_STATES * m + i]).collect();
@@ -394,7 +511,8 @@ impl Augmented {
             let phi = &discs[set.disc].phi;
             lambda_next.gemv_tr(1.0, phi, &lambda, 0.0);
             if frozen_on.is_none() {
-                big_next = phi.transpose() * &big * phi;
+                nn.gemm(1.0, &big, phi, 0.0);
+                big_next.gemm_tr(1.0, phi, &nn, 0.0);
             }
         }
         (roads, sigma, first_bias)
