@@ -19,8 +19,8 @@ pub struct Recording {
     pub data: Vec<f64>,
     /// Channel names.
     pub channels: Vec<String>,
-    /// Distance travelled at each sample from the first, m, when the file has `distance_m` or
-    /// `speed_mps` (a drive at varying speed).
+    /// Distance along the road at each sample, m, when the file has `distance_m` (as recorded:
+    /// an odometer reading on the road's own axis) or `speed_mps` (integrated from 0).
     pub distance_m: Option<Vec<f64>>,
     /// Speed at each sample, m/s, with `distance_m`.
     pub speed_mps: Option<Vec<f64>>,
@@ -68,7 +68,7 @@ fn drive(table: &roadrec_road::io::Table, time: &[f64]) -> Result<Option<Drive>,
                     (d[b] - d[a]) / (time[b] - time[a])
                 })
                 .collect();
-            (v, d.iter().map(|x| x - d[0]).collect())
+            (v, d.to_vec())
         }
         (None, None) => return Ok(None),
     };

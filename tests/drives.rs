@@ -49,24 +49,31 @@ fn body_only_recording_recovers_with_the_smoother() {
     assert!(filtered < 1e-4, "filtered max error {filtered} m");
     let header = std::fs::read_to_string(p("rec.csv")).unwrap().lines().next().unwrap().to_string();
     assert_eq!(header, "time_s,road_m,road_sigma_m,road_filtered_m");
-    // the controller on a subset needs gains chosen for it
-    assert_bad_input(
-        &[
-            "recover",
-            "--model",
-            "quarter-car",
-            "--sensors",
-            "body",
-            "--estimator",
-            "controller",
-            "--accel",
-            &p("body.csv"),
-            "--out",
-            &p("x.csv"),
-        ],
-        "--h-per-s",
-        &dir.path().join("x.csv"),
-    );
+    // the controller on a subset without gains tunes them on the recording's misfit
+    let c = json_ok(&[
+        "recover",
+        "--model",
+        "quarter-car",
+        "--sensors",
+        "body",
+        "--estimator",
+        "controller",
+        "--accel",
+        &p("body.csv"),
+        "--truth",
+        &p("road.csv"),
+        "--highpass-hz",
+        "0.1",
+        "--out",
+        &p("c.csv"),
+    ]);
+    assert_eq!(c["estimator"], "controller");
+    let tuned = &c["gains_tuned"];
+    assert!(tuned["evaluations"].as_u64().unwrap() > 5, "{tuned}");
+    assert_eq!(tuned["h_body_wheel_per_s"][1], 0.0);
+    assert_eq!(c["h_per_s"][1], 0.0, "the wheel column of H is zero");
+    let filtered = c["max_error_filtered_m"].as_f64().unwrap();
+    assert!(filtered < 1e-3, "tuned controller filtered max error {filtered} m");
     for (args, needle) in [
         (vec!["--sensors", "tyre"], "not a sensor of this model"),
         (vec!["--sensors", "body,wheel"], "no wheel_acc_mps2 column"),
@@ -149,5 +156,38 @@ fn varying_speed_drive_recovers_on_distance() {
             needle,
             &dir.path().join("z.csv"),
         );
+    }
+}
+
+/// RIVA's case (`data/riva/`, Apache-2.0: asmusskar/RIVA's synthetic events, golden
+/// car, 1000 Hz, body acceleration only). RIVA's own inversion reaches RMS 0.351 mm, max
+/// 4.56 mm, correlation 0.99945; both estimators must do better on all three. Measured: the
+/// smoother 0.044 / 0.82 mm / 0.999991, the tuned controller 0.073 / 0.57 mm / 0.999977.
+#[test]
+fn riva_body_only_case_beats_rivas_own_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    let data = concat!(env!("CARGO_MANIFEST_DIR"), "/data/riva/");
+    let golden = "sprung_mass_kg=1,unsprung_mass_kg=0.15,spring_stiffness_n_per_m=63.3,damping_ns_per_m=6,tire_stiffness_n_per_m=653";
+    for estimator in ["kalman", "controller"] {
+        let v = json_ok(&[
+            "recover",
+            "--model",
+            "quarter-car",
+            "--params",
+            golden,
+            "--sensors",
+            "body",
+            "--estimator",
+            estimator,
+            "--accel",
+            &format!("{data}riva_body_acc.csv"),
+            "--truth",
+            &format!("{data}riva_truth.csv"),
+            "--out",
+            &p("rec.csv"),
+        ]);
+        let (rms, max, r) = (v["rms_error_m"].as_f64().unwrap(), v["max_error_m"].as_f64().unwrap(), v["correlation"].as_f64().unwrap());
+        assert!(rms < 0.351e-3 && max < 4.56e-3 && r > 0.99945, "{estimator}: rms {rms} max {max} correlation {r}");
     }
 }

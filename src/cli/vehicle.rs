@@ -112,6 +112,20 @@ fn column(data: &[f64], width: usize, index: usize) -> Vec<f64> {
     data.iter().skip(index).step_by(width).copied().collect()
 }
 
+/// Pearson correlation of recovered and true heights (`None` for a constant series).
+fn pearson(pairs: &[(f64, f64)]) -> Option<f64> {
+    let n = pairs.len() as f64;
+    let (mx, my) = pairs.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (x, y) in pairs {
+        sxy += (x - mx) * (y - my);
+        sxx += (x - mx) * (x - mx);
+        syy += (y - my) * (y - my);
+    }
+    let r = sxy / (sxx * syy).sqrt();
+    r.is_finite().then_some(r)
+}
+
 fn peak_rms(values: &[f64]) -> (f64, f64) {
     let peak = values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let rms = (values.iter().map(|v| v * v).sum::<f64>() / values.len().max(1) as f64).sqrt();
@@ -208,15 +222,29 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
             "linearised": !linear });
         ((0..m).map(|i| column(&s.roads_m, m, i)).collect::<Vec<_>>(), info, None)
     } else {
-        let h = a.gains.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
-        if subset && a.gains.h_per_s.is_none() {
-            return Err(usage(format!(
-                "--sensors {}: the controller on a sensor subset needs gains chosen for it: give --h-per-s (the values for sensors not used are ignored) or use --estimator kalman",
-                a.sensors.as_deref().unwrap_or("")
-            )));
-        }
-        let gains = super::estimate::subset_gains(&chosen.gains(a.gains.g_per_s, &h)?, &used);
         let measured = super::estimate::widen(&measured, &used, all_sensors.len());
+        let mut tuning = None;
+        let h = match &a.gains.h_per_s {
+            Some(h) => h.clone(),
+            None if subset => {
+                // no thesis gains for a subset: tuned on this recording's acceleration misfit
+                let ss = match &chosen {
+                    roadrec::model_choice::Chosen::Linear(model) => model.state_space(),
+                    roadrec::model_choice::Chosen::Mechanism(_) => plant.linearised()?,
+                };
+                let base = chosen.gains(a.gains.g_per_s, &roadrec_linear::recovery::THESIS_H_PER_S)?;
+                let pattern = |h: [f64; 2]| chosen.gains(a.gains.g_per_s, &h).unwrap_or_else(|_| base.clone());
+                let is_body = |j: usize| all_sensors[j].starts_with("body");
+                let t = roadrec_linear::misfit::tune_on_misfit(&ss, &measured, &used, &is_body, recording.rate_hz, &pattern)
+                    .map_err(|e| super::CliError { kind: super::Kind::Computation, message: format!("tuning gains for --sensors: {e}") })?;
+                let h = t.h_body_wheel_per_s.to_vec();
+                tuning = Some(json!({ "h_body_wheel_per_s": h, "misfit_rms_mps2": t.misfit_rms_mps2, "evaluations": t.evaluations,
+                    "on": if linear { "the model" } else { "the model linearised about static equilibrium" } }));
+                h
+            }
+            None => roadrec_linear::recovery::THESIS_H_PER_S.to_vec(),
+        };
+        let gains = super::estimate::subset_gains(&chosen.gains(a.gains.g_per_s, &h)?, &used);
         let settling = settling_time_s(plant.as_ref(), &gains)?;
         if duration < settling {
             return Err(usage(format!(
@@ -260,6 +288,7 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
             map.insert("estimator".into(), json!("controller"));
             map.insert("g_per_s".into(), json!(gains.g_per_s));
             map.insert("h_per_s".into(), json!(gains.h_per_s.as_slice()));
+            map.insert("gains_tuned".into(), json!(tuning));
         }
         (roads, info, Some(settling))
     };
@@ -291,23 +320,27 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
                 (truth.profile, along)
             }
         };
-        let covered = profile.distance_m[profile.len() - 1] - profile.distance_m[0];
-        if along[along.len() - 1] > covered * (1.0 + 1e-9) + 1e-9 {
+        // a drive's distance is on the truth's own axis (an odometer reading as recorded, or
+        // from 0 when integrated from speed); a timed recording starts where the truth starts
+        let d0 = if recording.distance_m.is_some() { 0.0 } else { profile.distance_m[0] };
+        let (first, last) = (profile.distance_m[0], profile.distance_m[profile.len() - 1]);
+        let (start_at, end_at) = (d0 + along[0], d0 + along[along.len() - 1]);
+        if end_at > last * (1.0 + 1e-9) + 1e-9 || start_at < first - 1e-9 * (1.0 + first.abs()) {
             return Err(usage(format!(
-                "{}: the road covers {covered:.3} m, the recording drives {:.3} m: give a longer road or cut the recording",
-                truth_path.display(),
-                along[along.len() - 1]
+                "{}: the road covers {first:.3} to {last:.3} m, the recording drives {start_at:.3} to {end_at:.3} m: give a road that covers the drive or cut the recording",
+                truth_path.display()
             )));
         }
-        let d0 = profile.distance_m[0];
         let mut diffs = Vec::new();
         let mut diffs_filtered = Vec::new();
+        let mut pairs: Vec<(f64, f64)> = Vec::new();
         let mut inside = 0usize;
         for i in (0..roads).filter(|&i| road_track[i] == 0) {
             // heights relative to the first sample: the datum accelerations cannot carry
-            let start = profile.elevation_at(d0 + road_offsets[i]);
+            let start = profile.elevation_at(d0 + along[0] + road_offsets[i]);
             let true_road: Vec<f64> = along.iter().map(|x| profile.elevation_at(d0 + x + road_offsets[i]) - start).collect();
             diffs.extend(recovered_columns[i].iter().zip(&true_road).map(|(u, w)| u - w));
+            pairs.extend(recovered_columns[i].iter().copied().zip(true_road.iter().copied()));
             if let Some(sigma) = &sigma_columns {
                 inside +=
                     recovered_columns[i].iter().zip(&true_road).zip(&sigma[i]).filter(|((u, w), s)| (*u - *w).abs() <= 2.0 * **s).count();
@@ -320,7 +353,14 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
         let (max, rms) = peak_rms(&diffs);
         json_errors.insert("max_error_m".into(), json!(max));
         json_errors.insert("rms_error_m".into(), json!(rms));
-        text.push_str(&format!("  error: max {:.4} mm, rms {:.4} mm\n", max * 1e3, rms * 1e3));
+        let correlation = pearson(&pairs);
+        json_errors.insert("correlation".into(), json!(correlation));
+        text.push_str(&format!(
+            "  error: max {:.4} mm, rms {:.4} mm, correlation {:.6}\n",
+            max * 1e3,
+            rms * 1e3,
+            correlation.unwrap_or(f64::NAN)
+        ));
         if sigma_columns.is_some() {
             let share = inside as f64 / diffs.len().max(1) as f64;
             json_errors.insert("within_2sigma_fraction".into(), json!(share));

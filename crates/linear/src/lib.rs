@@ -18,6 +18,7 @@
 pub mod discretize;
 pub mod equivalent;
 pub mod kalman;
+pub mod misfit;
 pub mod modal;
 pub mod models;
 pub mod recovery;
