@@ -6,9 +6,14 @@
 //!   xi` (`S` = d/dx, `alpha = 2 pi n_min`, two states per road: `w' = -alpha w - alpha s + xi`,
 //!   `s' = -alpha s + xi`), `xi` white with two-sided intensity `q_x = 2 pi^2 G_d(n0) n0^2`. Its
 //!   one-sided PSD `2 q_x k^2 / (k^2 + alpha^2)^2` (`k = 2 pi n`) is ISO 8608's
-//!   `G_d(n0) (n / n0)^-2` (waviness 2) well above `n_min` and falls as `n^2` below it, where ISO
-//!   8608 defines nothing and accelerations carry almost no information (a road offset or grade
-//!   produces none). A flat or `n^-2` prior there would make the road's level a random walk
+//!   `G_d(n0) (n / n0)^-2` (waviness 2) well above `n_min` and falls as `n^2` below it, where
+//!   accelerations carry almost no information (a road offset or grade produces none). The
+//!   corner `n_min = 0.0025` cycles/m keeps the prior within 10 % of ISO 8608's law over the
+//!   whole ISO band from 0.011 cycles/m up (the ratio is `(1 + (n_min/n)^2)^-2`). A corner at
+//!   ISO's 0.011 itself would give a quarter of ISO's power there, where an ISO road has most of
+//!   it: measured on ISO D-E, 25 s, noise 0.01 m/s^2, body and wheel, the smoother then drifted
+//!   68 mm while claiming a 2 mm sigma (2 % of the error inside 2 sigma); at 0.0025, 99.8 %
+//!   inside. A flat or `n^-2` prior below the corner would make the road's level a random walk
 //!   that the filter pins down only over thousands of seconds, and would let a slow road curve
 //!   stand in for an accelerometer bias. Driven at speed `v(t)`, `alpha` becomes `alpha v` and
 //!   the time intensity `v q_x` (the road's statistics live on distance, the filter in time);
@@ -57,7 +62,8 @@ pub struct KalmanConfig {
     pub sensor_noise_mps2: Option<f64>,
     /// Road intensity `G_d(n0)`, m^3; `None`: estimated.
     pub road_gd_n0_m3: Option<f64>,
-    /// Low corner of the road model in distance, cycles/m (ISO 8608's lower band end).
+    /// Low corner of the road model in distance, cycles/m (0.0025: within 10 % of ISO 8608's
+    /// law from its lower band end, 0.011, up).
     pub n_min_cycles_per_m: f64,
     /// High corner of the road model, cycles/m: above it the road (as the tire envelopes it)
     /// falls off one order faster; ISO 8608's upper band end by default.
@@ -73,7 +79,7 @@ impl Default for KalmanConfig {
         KalmanConfig {
             sensor_noise_mps2: None,
             road_gd_n0_m3: None,
-            n_min_cycles_per_m: 0.011,
+            n_min_cycles_per_m: 0.0025,
             n_max_cycles_per_m: 2.83,
             bias_prior_mps2: 0.1,
             bias_walk_mps2_per_sqrt_s: 1e-5,
