@@ -216,7 +216,9 @@ fn study_writes_report_summary_csvs_and_plots() {
         r#"{"roads": [{"name": "A", "kind": "iso", "class": "A", "length_m": 30, "seed": 1},
                       {"name": "D-E", "kind": "iso", "class": "D-E", "length_m": 30, "seed": 4},
                       {"name": "G", "kind": "iso", "class": "G", "length_m": 30, "seed": 5}],
-            "accuracy": {"case": "linear-pair", "road": "D-E", "duration_s": 1.0, "rtols": [1e-4, 1e-6]}}"#,
+            "accuracy": {"case": "linear-pair", "road": "D-E", "duration_s": 1.0, "rtols": [1e-4, 1e-6]},
+            "drives": {"roads": [{"name": "C", "kind": "iso", "class": "C", "length_m": 30, "seed": 1}],
+                       "levels": [[0, 0], [0.01, 0]], "seed": 1}}"#,
     );
     let summary = json_ok(&["study", "--config", &config, "--out", &out]);
     let roads = summary["roads"].as_array().unwrap();
@@ -230,6 +232,8 @@ fn study_writes_report_summary_csvs_and_plots() {
         "A_psd.png",
         "work_precision.png",
         "macpherson-pair_D-E_profile.png",
+        "drives_C.png",
+        "riva_band.png",
     ] {
         assert!(Path::new(&out).join(name).exists(), "{name} missing");
     }
@@ -238,6 +242,16 @@ fn study_writes_report_summary_csvs_and_plots() {
     }
     let cases = summary["cases"].as_array().unwrap();
     assert_eq!(cases.len(), 21, "seven cases on three roads");
+    // real drives: 2 levels x 2 sensor sets x 2 estimators; RIVA's case beside RIVA's figures
+    let drives = summary["drives"]["points"].as_array().unwrap();
+    assert_eq!(drives.len(), 8);
+    for p in drives.iter().filter(|p| p["noise_rms_mps2"] == 0.0) {
+        assert!(p["max_error_filtered_mm"].as_f64().unwrap() < 0.1, "exact data: {p}");
+    }
+    for p in summary["drives"]["riva"].as_array().unwrap() {
+        let (rms, max, r) = (p["rms_error_mm"].as_f64().unwrap(), p["max_error_mm"].as_f64().unwrap(), p["correlation"].as_f64().unwrap());
+        assert!(rms < 0.351 && max < 4.56 && r > 0.99945, "{p}");
+    }
     for c in cases {
         let failure = c["failure"].as_str();
         if c["road"] == "G" && c["case"] != "linear-pair" {

@@ -17,6 +17,7 @@
 //! assert_eq!((config.speed_mps, config.rate_hz), (10.0, 512.0));
 //! ```
 
+pub mod drives;
 pub mod nonlinear;
 pub mod plots;
 mod run;
@@ -146,6 +147,9 @@ pub struct StudyConfig {
     /// (default: the linear pair on the D-E road, noise 0 to 0.1 m/s^2, bias 0 and 0.01 m/s^2)
     /// the measurement-realism study; `null` skips it.
     pub noise: Option<NoiseSettings>,
+    /// (default: ISO C and D-E, noise 0 to 0.05 m/s^2, bias 0.01 m/s^2, RIVA's case) the real
+    /// drives section; `null` skips it.
+    pub drives: Option<drives::DriveSettings>,
     /// (default: 0 = one per core) worker threads for the cases.
     pub threads: usize,
     /// (default: bdf) integrator of the cases: bdf, esdirk34 or tr-bdf2.
@@ -248,6 +252,7 @@ impl Default for StudyConfig {
                 levels: vec![[0.0, 0.0], [0.001, 0.0], [0.01, 0.0], [0.1, 0.0], [0.0, 0.01], [0.01, 0.01]],
                 seed: 1,
             }),
+            drives: Some(drives::DriveSettings::default()),
             threads: 0,
             method: "bdf".into(),
             rtol: 1e-6,

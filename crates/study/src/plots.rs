@@ -109,6 +109,67 @@ pub fn profile(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recov
     })
 }
 
+/// Recovered road with its 2-sigma band over the true road (top) and the error with the band
+/// (bottom), mm.
+///
+/// # Errors
+/// Drawing or file failures.
+pub fn band(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recovered: &[f64], sigma: &[f64]) -> Result<(), StudyError> {
+    let png = png_path(path);
+    with_png(&png, (1400, 900), |root| {
+        let (top, bottom) = root.split_vertically(560);
+        let (x0, x1) = (distance_m[0], distance_m[distance_m.len() - 1]);
+        let mm = |v: &[f64]| v.iter().map(|x| 1e3 * x).collect::<Vec<_>>();
+        let (truth, recovered, sigma) = (mm(truth), mm(recovered), mm(sigma));
+        let upper: Vec<f64> = recovered.iter().zip(&sigma).map(|(u, s)| u + 2.0 * s).collect();
+        let lower: Vec<f64> = recovered.iter().zip(&sigma).map(|(u, s)| u - 2.0 * s).collect();
+        let (y0, y1) = range(&truth.iter().chain(&upper).chain(&lower).copied().collect::<Vec<_>>());
+        let mut chart = ChartBuilder::on(&top)
+            .caption(name, ("sans-serif", 26))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(80)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(|e| fail(path, e))?;
+        chart.configure_mesh().x_desc("distance (m)").y_desc("elevation (mm)").draw().map_err(|e| fail(path, e))?;
+        let grey = RGBColor(190, 190, 190);
+        for (edge, label) in [(&upper, "recovered +- 2 sigma"), (&lower, "")] {
+            let s = chart.draw_series(LineSeries::new(decimate(distance_m, edge), grey)).map_err(|e| fail(path, e))?;
+            if !label.is_empty() {
+                s.label(label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+            }
+        }
+        chart
+            .draw_series(LineSeries::new(decimate(distance_m, &truth), BLUE.stroke_width(2)))
+            .map_err(|e| fail(path, e))?
+            .label("true")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+        chart
+            .draw_series(LineSeries::new(decimate(distance_m, &recovered), RED))
+            .map_err(|e| fail(path, e))?
+            .label("recovered")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.85)).draw().map_err(|e| fail(path, e))?;
+        let diff: Vec<f64> = recovered.iter().zip(&truth).map(|(u, w)| u - w).collect();
+        let two: Vec<f64> = sigma.iter().map(|s| 2.0 * s).collect();
+        let minus: Vec<f64> = two.iter().map(|s| -s).collect();
+        let (d0, d1) = range(&diff.iter().chain(&two).chain(&minus).copied().collect::<Vec<_>>());
+        let mut chart = ChartBuilder::on(&bottom)
+            .caption("error recovered - true, and +- 2 sigma (mm)", ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(80)
+            .build_cartesian_2d(x0..x1, d0..d1)
+            .map_err(|e| fail(path, e))?;
+        chart.configure_mesh().x_desc("distance (m)").y_desc("mm").draw().map_err(|e| fail(path, e))?;
+        for edge in [&two, &minus] {
+            chart.draw_series(LineSeries::new(decimate(distance_m, edge), grey)).map_err(|e| fail(path, e))?;
+        }
+        chart.draw_series(LineSeries::new(decimate(distance_m, &diff), BLACK)).map_err(|e| fail(path, e))?;
+        Ok(())
+    })
+}
+
 /// Both PSDs on log-log axes in cycles/m, with the ISO 8608 class boundaries.
 ///
 /// # Errors
@@ -224,6 +285,14 @@ fn png_path(path: &Path) -> std::path::PathBuf {
 /// # Errors
 /// Drawing or file failures.
 pub fn work_precision(path: &Path, title: &str, y_label: &str, series: &[(String, Vec<(f64, f64)>)]) -> Result<(), StudyError> {
+    loglog(path, title, "wall time (s)", y_label, series)
+}
+
+/// Named series on log-log axes, markers at the points (non-positive points left out).
+///
+/// # Errors
+/// Drawing or file failures.
+pub fn loglog(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[(String, Vec<(f64, f64)>)]) -> Result<(), StudyError> {
     let png = png_path(path);
     let all: Vec<(f64, f64)> = series.iter().flat_map(|(_, p)| p.iter().copied()).filter(|(t, e)| *t > 0.0 && *e > 0.0).collect();
     if all.is_empty() {
@@ -241,9 +310,9 @@ pub fn work_precision(path: &Path, title: &str, y_label: &str, series: &[(String
             .map_err(|e| fail(path, e))?;
         chart
             .configure_mesh()
-            .x_desc("wall time (s)")
+            .x_desc(x_label)
             .y_desc(y_label)
-            .x_label_formatter(&|v| format!("{v:.2}"))
+            .x_label_formatter(&|v| format!("{v:.0e}"))
             .y_label_formatter(&|v| format!("{v:.0e}"))
             .draw()
             .map_err(|e| fail(path, e))?;

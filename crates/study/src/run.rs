@@ -81,6 +81,8 @@ pub struct Report {
     pub simulation_accuracy: Vec<crate::nonlinear::SimulationPoint>,
     /// The measurement-realism study.
     pub noise: Vec<crate::nonlinear::NoisePoint>,
+    /// The real drives section.
+    pub drives: crate::drives::Drives,
     /// Total wall time, s.
     pub wall_time_s: f64,
 }
@@ -233,6 +235,10 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
         }
         None => Vec::new(),
     };
+    let drives = match &config.drives {
+        Some(d) => run_drives(d, config, out, progress)?,
+        None => crate::drives::Drives::default(),
+    };
     let magnitude_at_0_015_hz = system.overall_response(&ss, 0.015)[(0, 0)].norm();
     let report = Report {
         config: config.clone(),
@@ -244,11 +250,59 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
         accuracy,
         simulation_accuracy,
         noise,
+        drives,
         wall_time_s: start.elapsed().as_secs_f64(),
     };
     write_atomic(&out.join("summary.json"), serde_json::to_string_pretty(&report).unwrap_or_default().as_bytes())?;
     write_atomic(&out.join("report.md"), report.markdown().as_bytes())?;
     Ok(report)
+}
+
+/// The real drives section: its roads, every case, RIVA's case, and their figures.
+fn run_drives(
+    d: &crate::drives::DriveSettings,
+    config: &StudyConfig,
+    out: &Path,
+    progress: &(dyn Fn(usize, usize, &str) + Sync),
+) -> Result<crate::drives::Drives, StudyError> {
+    let mut roads = Vec::new();
+    for road in &d.roads {
+        let timed = build_profile(&road.source, config.speed_mps / config.rate_hz)?.on_time_grid(config.speed_mps, config.rate_hz)?;
+        roads.push((road.name.clone(), timed.distance_m, timed.elevation_m));
+    }
+    let total = d.roads.len() * d.levels.len() * 4;
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let report = |what: &str| progress(done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1, total, what);
+    let points = crate::drives::run_iso(d, &roads, config, &report)?;
+    for (name, _, _) in &roads {
+        let stem = name.replace(['/', ' '], "_");
+        let mut series = Vec::new();
+        for sensors in ["body+wheel", "body"] {
+            for estimator in ["controller", "kalman"] {
+                let line: Vec<(f64, f64)> = points
+                    .iter()
+                    .filter(|p| &p.road == name && p.sensors == sensors && p.estimator == estimator && p.bias_mps2 == 0.0)
+                    .map(|p| (p.noise_rms_mps2, p.rms_error_filtered_mm))
+                    .collect();
+                series.push((format!("{sensors} {estimator}"), line));
+            }
+        }
+        plots::loglog(
+            &out.join(format!("drives_{stem}.png")),
+            &format!("{name}: filtered RMS error against accelerometer noise"),
+            "noise (m/s^2)",
+            "filtered RMS error (mm)",
+            &series,
+        )?;
+    }
+    let riva = if d.riva {
+        let (points, [distance, truth, road, sigma]) = crate::drives::run_riva()?;
+        plots::band(&out.join("riva_band.png"), "RIVA's case, body only: smoother and 2-sigma band", &distance, &truth, &road, &sigma)?;
+        points
+    } else {
+        Vec::new()
+    };
+    Ok(crate::drives::Drives { points, riva })
 }
 
 type CaseOutcome = Result<crate::nonlinear::CaseResult, StudyError>;
@@ -510,6 +564,64 @@ impl Report {
         s
     }
 
+    /// The real drives section in Markdown.
+    pub fn markdown_drives(&self) -> String {
+        let d = &self.drives;
+        if d.points.is_empty() && d.riva.is_empty() {
+            return String::new();
+        }
+        let mut s = String::from(
+            "## Real drives\n\nThe thesis quarter car drives each road; its accelerations get seeded white noise and a bias on every sensor. \
+             The controller uses the study's gains with body and wheel, and with the body alone gains tuned on the recording's acceleration misfit \
+             (what `roadrec recover --sensors body --estimator controller` does without `--h-per-s`). The smoother estimates noise and road \
+             intensity from the recording (innovation likelihood) and has no bias states. Errors in mm; filtered: the study's high pass on both roads; \
+             \"in 2 sigma\": share of the raw error inside the smoother's band; IRI per 100 m, m/km, true / recovered.\n\n\
+             | road | sensors | estimator | noise m/s^2 | bias m/s^2 | max | RMS | max filtered | RMS filtered | in 2 sigma | IRI true / recovered | s |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        );
+        for p in &d.points {
+            let iri: Vec<String> =
+                p.iri_true_m_per_km.iter().zip(&p.iri_recovered_m_per_km).map(|(a, b)| format!("{a:.2}/{b:.2}")).collect();
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {} | {} | {:.2} |\n",
+                p.road,
+                p.sensors,
+                p.estimator,
+                p.noise_rms_mps2,
+                p.bias_mps2,
+                p.max_error_mm,
+                p.rms_error_mm,
+                p.max_error_filtered_mm,
+                p.rms_error_filtered_mm,
+                p.within_2sigma_fraction.map_or("-".to_string(), |f| format!("{:.1} %", 100.0 * f)),
+                iri.join(" "),
+                p.time_s
+            ));
+        }
+        let mut names: Vec<&str> = d.points.iter().map(|p| p.road.as_str()).collect();
+        names.dedup();
+        for name in names {
+            let stem = name.replace(['/', ' '], "_");
+            s.push_str(&format!("\n![{name}: error against noise](drives_{stem}.png)\n"));
+        }
+        if !d.riva.is_empty() {
+            let (rms, max, r, t) = crate::drives::RIVA_OWN;
+            s.push_str(&format!(
+                "\n### RIVA's case\n\nasmusskar/RIVA's synthetic events (`data/riva/`, Apache-2.0): golden car, 1000 Hz, body acceleration only, \
+                 recovered with the same model. RIVA's own inversion (PID gains by Nelder-Mead, GNU Octave): RMS {rms} mm, max {max} mm, \
+                 correlation {r}, {t} s.\n\n| estimator | RMS mm | max mm | correlation | s |\n|---|---|---|---|---|\n"
+            ));
+            for p in &d.riva {
+                s.push_str(&format!(
+                    "| {} | {:.4} | {:.4} | {:.6} | {:.3} |\n",
+                    p.estimator, p.rms_error_mm, p.max_error_mm, p.correlation, p.time_s
+                ));
+            }
+            s.push_str("\n![RIVA's case with the 2-sigma band](riva_band.png)\n\n");
+        }
+        s
+    }
+
     /// The whole report in Markdown.
     pub fn markdown(&self) -> String {
         let c = &self.config;
@@ -538,6 +650,7 @@ impl Report {
             s.push_str(&format!("### {}\n\n![profile]({stem}_profile.png)\n![psd]({stem}_psd.png)\n\n", r.name));
         }
         s.push_str(&self.markdown_cases());
+        s.push_str(&self.markdown_drives());
         s.push_str(&format!("Wall time {:.2} s.\n", self.wall_time_s));
         s
     }
