@@ -191,3 +191,21 @@ fn riva_body_only_case_beats_rivas_own_figures() {
         assert!(rms < 0.351e-3 && max < 4.56e-3 && r > 0.99945, "{estimator}: rms {rms} max {max} correlation {r}");
     }
 }
+
+/// Poles and Bode for a sensor subset: the wheel column of H is zeroed, so the body-only
+/// recovery system has the plant's four states plus the road (5 poles), and its response is
+/// flat across the band the road occupies (measured: |T| - 1 below 5e-5 from 0.1 to 100 Hz
+/// with H_body = 1e6 1/s).
+#[test]
+fn poles_and_bode_for_a_sensor_subset() {
+    let poles = json_ok(&["poles", "--model", "quarter-car", "--sensors", "body", "--h-per-s", "1e6,0"]);
+    assert_eq!(poles["stable"], true);
+    assert_eq!(poles["poles"].as_array().unwrap().len(), 5);
+    let bode = json_ok(&["bode", "--model", "quarter-car", "--sensors", "body", "--h-per-s", "1e6,0", "--frequencies-hz", "0.1,1,10,100"]);
+    for p in bode["points"].as_array().unwrap() {
+        assert!((p["magnitude"].as_f64().unwrap() - 1.0).abs() < 1e-4, "{p}");
+    }
+    let out = roadrec(&["poles", "--model", "quarter-car", "--sensors", "tyre"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a sensor of this model"));
+}

@@ -12,9 +12,23 @@ use roadrec_signal::butterworth::{Pass, analog, digital};
 use serde_json::json;
 
 #[derive(Debug, Args)]
+pub struct PolesArgs {
+    #[command(flatten)]
+    gains: GainArgs,
+    /// Sensors the controller uses: body, wheel, body,wheel or per corner (the columns of H
+    /// for the others are zero; default: every sensor).
+    #[arg(long)]
+    sensors: Option<String>,
+}
+
+#[derive(Debug, Args)]
 pub struct BodeArgs {
     #[command(flatten)]
     gains: GainArgs,
+    /// Sensors the controller uses: body, wheel, body,wheel or per corner (the columns of H
+    /// for the others are zero; default: every sensor).
+    #[arg(long)]
+    sensors: Option<String>,
     /// Frequencies, Hz, comma separated.
     #[arg(long = "frequencies-hz", value_delimiter = ',', default_value = "0.01,0.015,0.1,1,10,100")]
     frequencies_hz: Vec<f64>,
@@ -104,13 +118,18 @@ pub fn modal(a: &ModelArgs) -> CliResult<Output> {
 }
 
 /// The model's linearised state space (exact for linear models, about static equilibrium for
-/// mechanisms), its gains and its name.
-fn linearised(a: &GainArgs) -> CliResult<(roadrec_linear::StateSpace, roadrec_linear::recovery::Gains, String, String)> {
+/// mechanisms), its gains (H's columns zero for sensors not in `sensors`) and its name.
+fn linearised(
+    a: &GainArgs,
+    sensors: Option<&str>,
+) -> CliResult<(roadrec_linear::StateSpace, roadrec_linear::recovery::Gains, String, String)> {
     let params = roadrec::model_choice::parse_params(a.model.params.as_deref().unwrap_or(""))?;
     let chosen = roadrec::model_choice::Chosen::resolve(&a.model.model, &params)?;
     let h = a.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
     let gains = chosen.gains(a.g_per_s, &h)?;
     let plant = chosen.plant()?;
+    let used = super::estimate::resolve_sensors(&plant.sensor_names(), sensors)?;
+    let gains = super::estimate::subset_gains(&gains, &used);
     let road = match &chosen {
         roadrec::model_choice::Chosen::Linear(m) => m.road_names[0].clone(),
         roadrec::model_choice::Chosen::Mechanism(_) => "road_m".to_string(),
@@ -118,8 +137,8 @@ fn linearised(a: &GainArgs) -> CliResult<(roadrec_linear::StateSpace, roadrec_li
     Ok((plant.linearised()?, gains, plant.name(), road))
 }
 
-pub fn poles(a: &GainArgs) -> CliResult<Output> {
-    let (ss, gains, name, _) = linearised(a)?;
+pub fn poles(a: &PolesArgs) -> CliResult<Output> {
+    let (ss, gains, name, _) = linearised(&a.gains, a.sensors.as_deref())?;
     let system = RecoverySystem::new(&ss, &gains)?;
     let poles = system.poles();
     let stable = poles.iter().all(|p| p.re < 0.0);
@@ -131,7 +150,7 @@ pub fn poles(a: &GainArgs) -> CliResult<Output> {
 }
 
 pub fn bode(a: &BodeArgs) -> CliResult<Output> {
-    let (ss, gains, name, road) = linearised(&a.gains)?;
+    let (ss, gains, name, road) = linearised(&a.gains, a.sensors.as_deref())?;
     let system = RecoverySystem::new(&ss, &gains)?;
     let test = match &a.test_model {
         None => ss.clone(),

@@ -36,7 +36,7 @@ pub enum Command {
     /// Linearised modes of a model, ascending frequency.
     Modal(ModelArgs),
     /// Poles of the recovery system (thesis eq. 4.9).
-    Poles(GainArgs),
+    Poles(analysis::PolesArgs),
     /// Road -> recovered road frequency response of the recovery system.
     Bode(analysis::BodeArgs),
     /// Filter design.
