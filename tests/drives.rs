@@ -205,6 +205,20 @@ fn poles_and_bode_for_a_sensor_subset() {
     for p in bode["points"].as_array().unwrap() {
         assert!((p["magnitude"].as_f64().unwrap() - 1.0).abs() < 1e-4, "{p}");
     }
+    // sensors that cannot tell the roads apart: one body sensor of the pitch half car (two
+    // roads), the full car's four body sensors (a rigid body: rank 3 for four roads)
+    let dir = tempfile::tempdir().unwrap();
+    let out_file = dir.path().join("r.csv");
+    for (model, sensors, rank) in
+        [("half-car-pitch", "body_front", "resolve 1 of the model's 2"), ("full-car", "body", "resolve 3 of the model's 4")]
+    {
+        let out_path = out_file.display().to_string();
+        assert_bad_input(
+            &["recover", "--model", model, "--sensors", sensors, "--accel", "missing.csv", "--out", &out_path],
+            rank,
+            &out_file,
+        );
+    }
     let out = roadrec(&["poles", "--model", "quarter-car", "--sensors", "tyre"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a sensor of this model"));

@@ -193,6 +193,17 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     let subset = used.len() < all_sensors.len();
     let estimator = Estimator::choose(a.estimator.as_deref(), subset)?;
     let used_names: Vec<String> = used.iter().map(|&i| all_sensors[i].clone()).collect();
+    if subset {
+        let ss = plant.linearised()?;
+        let (resolved, roads) = (ss.select_outputs(&used).resolved_inputs(), ss.inputs());
+        if resolved < roads {
+            let short: Vec<&str> = used_names.iter().map(|n| n.trim_end_matches("_acc_mps2")).collect();
+            return Err(usage(format!(
+                "--sensors {}: these sensors resolve {resolved} of the model's {roads} road inputs (their response to the roads has rank {resolved}), so the roads cannot be told apart (a rigid body's corner sensors carry at most its heave, pitch and roll): add wheel sensors, each of which sees its own road, up to one independent sensor per road",
+                short.join(",")
+            )));
+        }
+    }
     let recording = read_recording(&a.accel, &used_names)?;
     let samples = recording.time_s.len();
     let duration = recording.time_s[samples - 1] - recording.time_s[0];

@@ -215,7 +215,7 @@ impl RecoverySystem {
 }
 
 /// `C (j w I - A)^-1 B + D` by an LU solve.
-fn transfer(
+pub(crate) fn transfer(
     a: &DMatrix<f64>,
     b: &DMatrix<f64>,
     c: &DMatrix<Complex<f64>>,

@@ -62,4 +62,22 @@ impl StateSpace {
     pub fn select_outputs(&self, rows: &[usize]) -> StateSpace {
         StateSpace { a: self.a.clone(), b: self.b.clone(), c: self.c.select_rows(rows), d: self.d.select_rows(rows) }
     }
+
+    /// How many independent road inputs the outputs resolve: the numerical rank of the
+    /// road -> sensor response `C (j w I - A)^-1 B + D` at 1 and 10 Hz (the band where roads
+    /// excite accelerations), singular values above 1e-9 of the largest. A recovery needs as
+    /// many as the model has roads: one body sensor cannot tell four wheels' roads apart.
+    pub fn resolved_inputs(&self) -> usize {
+        let c = self.c.map(|v| nalgebra::Complex::new(v, 0.0));
+        [1.0, 10.0]
+            .iter()
+            .map(|&f| {
+                let g = crate::recovery::transfer(&self.a, &self.b, &c, Some(&self.d), f);
+                let sv = g.singular_values();
+                let top = sv.iter().fold(0.0f64, |m, v| m.max(*v));
+                sv.iter().filter(|v| top > 0.0 && **v > 1e-9 * top).count()
+            })
+            .max()
+            .unwrap_or(0)
+    }
 }
