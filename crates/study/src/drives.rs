@@ -9,7 +9,9 @@
 //!   tuned on the recording's acceleration misfit ([`roadrec_linear::misfit`], as `roadrec
 //!   recover` does when no gains are given; the tuning's time is counted);
 //! - the smoother ([`roadrec_linear::kalman`]): noise and road intensity estimated from the
-//!   recording by the innovation likelihood, no bias states (bias is what the high pass takes).
+//!   recording by the innovation likelihood, no bias states (`recover`'s default: on bias-free
+//!   data a bias state lets a slow road curve stand in for a bias, 46 mm of raw drift on D-E);
+//!   where a bias is applied, also with bias states (`kalman+bias`, `--estimate-bias`).
 //!
 //! Errors unfiltered and after the study's zero-phase high pass, the share of the raw error
 //! inside the smoother's 2-sigma band, and IRI per 100 m of the true and the recovered road.
@@ -67,7 +69,7 @@ pub struct DrivePoint {
     pub road: String,
     /// `body+wheel` or `body`.
     pub sensors: &'static str,
-    /// `controller` or `kalman`.
+    /// `controller`, `kalman` or `kalman+bias`.
     pub estimator: &'static str,
     /// Noise on every sensor, m/s^2.
     pub noise_rms_mps2: f64,
@@ -149,17 +151,13 @@ fn recover(
 ) -> Result<Recovered, StudyError> {
     let start = Instant::now();
     let samples = measured.len() / 2;
-    if estimator == "kalman" {
+    if estimator.starts_with("kalman") {
         let subset = plant.select_outputs(used);
         let data: Vec<f64> = (0..samples).flat_map(|k| used.iter().map(move |&j| measured[2 * k + j])).collect();
-        let s = smooth(
-            &subset,
-            &data,
-            used.len(),
-            rate_hz,
-            &vec![speed_mps; samples],
-            &KalmanConfig { bias_prior_mps2: 0.0, ..Default::default() },
-        )?;
+        let defaults = KalmanConfig::default();
+        let bias_prior_mps2 = if estimator == "kalman+bias" { defaults.bias_prior_mps2 } else { 0.0 };
+        let config = KalmanConfig { bias_prior_mps2, ..defaults };
+        let s = smooth(&subset, &data, used.len(), rate_hz, &vec![speed_mps; samples], &config)?;
         return Ok(Recovered {
             road: s.roads_m,
             sigma: Some(s.road_sigma_m),
@@ -210,6 +208,9 @@ pub fn run_iso(
             for sensors in ["body+wheel", "body"] {
                 for estimator in ["controller", "kalman"] {
                     jobs.push((r, *level, sensors, estimator));
+                }
+                if level[1] != 0.0 {
+                    jobs.push((r, *level, sensors, "kalman+bias"));
                 }
             }
         }

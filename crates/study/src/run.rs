@@ -574,7 +574,7 @@ impl Report {
             "## Real drives\n\nThe thesis quarter car drives each road; its accelerations get seeded white noise and a bias on every sensor. \
              The controller uses the study's gains with body and wheel, and with the body alone gains tuned on the recording's acceleration misfit \
              (what `roadrec recover --sensors body --estimator controller` does without `--h-per-s`). The smoother estimates noise and road \
-             intensity from the recording (innovation likelihood) and has no bias states. Errors in mm; filtered: the study's high pass on both roads; \
+             intensity from the recording (innovation likelihood) and has no bias states; `kalman+bias` (rows with a bias) adds them (`--estimate-bias`). Errors in mm; filtered: the study's high pass on both roads; \
              \"in 2 sigma\": share of the raw error inside the smoother's band; IRI per 100 m, m/km, true / recovered.\n\n\
              | road | sensors | estimator | noise m/s^2 | bias m/s^2 | max | RMS | max filtered | RMS filtered | in 2 sigma | IRI true / recovered | s |\n\
              |---|---|---|---|---|---|---|---|---|---|---|---|\n",
