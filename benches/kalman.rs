@@ -59,6 +59,8 @@ fn kalman(c: &mut Criterion) {
     // ten minutes of the same road repeated: the frozen gains carry most samples
     let long: Vec<f64> = y.iter().copied().cycle().take(6 * y.len()).collect();
     let long_speed = vec![SPEED_MPS; 6 * SAMPLES];
+    let frozen = smooth(&ss, &long, 2, RATE_HZ, &long_speed, &config).expect("smooth").frozen_after;
+    eprintln!("quarter car over ten minutes: gains frozen after sample {frozen:?} of {}", 6 * SAMPLES);
     group.throughput(Throughput::Elements(6 * SAMPLES as u64));
     group.bench_function("quarter_car_307200_samples", |b| {
         b.iter(|| black_box(smooth(&ss, black_box(&long), 2, RATE_HZ, &long_speed, &config).expect("smooth").roads_m[0]))

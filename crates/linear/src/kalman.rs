@@ -46,9 +46,10 @@ pub const NOISE_FLOOR_MPS2: f64 = 1e-6;
 
 /// Relative change per sample of the gain (forward) and of the information matrix (backward)
 /// below which they are frozen. The Riccati recursion converges at twice the slowest filter
-/// pole, which for acceleration data sits near the plant's double zero at s = 0 (0.08 rad/s for
-/// the quarter car at 10 m/s): a gain then still changing 1e-8 per sample at 512 Hz is within
-/// about 3e-5 of its limit. The quarter car freezes after about 48 s of recording.
+/// pole, which for acceleration data sits near the plant's double zero at s = 0, slower still
+/// with the road model's low corner at 0.0025 cycles/m: the quarter car's gains at 10 m/s still
+/// change by 1e-7 per sample after 100 s and freeze within ten minutes (`benches/kalman.rs`
+/// prints where).
 const FREEZE: f64 = 1e-8;
 /// Speed buckets of the discretisation cache: steps of 0.1 % in speed.
 const SPEED_BUCKET: f64 = 1e-3;
@@ -145,8 +146,8 @@ struct CovSet<'a> {
     predicted: DMatrixView<'a, f64>,
     /// `S_k^-1`, the inverse innovation covariance.
     s_inv: DMatrixView<'a, f64>,
-    /// `I - K_k H`.
-    update: DMatrixView<'a, f64>,
+    /// The gain `K_k`.
+    gain: DMatrixView<'a, f64>,
     /// Index of the discretisation that predicted this sample (`usize::MAX` for the first).
     disc: usize,
 }
@@ -155,14 +156,14 @@ struct CovSet<'a> {
 struct OwnedSet {
     predicted: DMatrix<f64>,
     s_inv: DMatrix<f64>,
-    update: DMatrix<f64>,
+    gain: DMatrix<f64>,
     disc: usize,
 }
 
 /// Scratch of the covariance recursions, allocated once per pass.
 struct Work {
     nn: DMatrix<f64>,
-    ikh_t: DMatrix<f64>,
+    xht: DMatrix<f64>,
     pht: DMatrix<f64>,
     s: DMatrix<f64>,
     previous_gain: DMatrix<f64>,
@@ -172,12 +173,56 @@ impl Work {
     fn new(size: usize, sensors: usize) -> Self {
         Work {
             nn: DMatrix::zeros(size, size),
-            ikh_t: DMatrix::zeros(size, size),
+            xht: DMatrix::zeros(size, sensors),
             pht: DMatrix::zeros(size, sensors),
             s: DMatrix::zeros(sensors, sensors),
             previous_gain: DMatrix::zeros(size, sensors),
         }
     }
+}
+
+/// `S^-1` into `inverse` through the Cholesky factor of `s` (overwritten by it), without
+/// allocating; returns `ln det S`, `None` when `S` is not positive definite.
+fn cholesky_inverse(s: &mut DMatrix<f64>, inverse: &mut DMatrix<f64>) -> Option<f64> {
+    let l = s.nrows();
+    let mut log_det = 0.0;
+    for j in 0..l {
+        let mut d = s[(j, j)];
+        for k in 0..j {
+            d -= s[(j, k)] * s[(j, k)];
+        }
+        if !(d > 0.0) {
+            return None;
+        }
+        let d = d.sqrt();
+        s[(j, j)] = d;
+        log_det += 2.0 * d.ln();
+        for i in j + 1..l {
+            let mut v = s[(i, j)];
+            for k in 0..j {
+                v -= s[(i, k)] * s[(j, k)];
+            }
+            s[(i, j)] = v / d;
+        }
+    }
+    // columns of S^-1: solve L L^T x = e_c
+    for c in 0..l {
+        for i in 0..l {
+            let mut v = if i == c { 1.0 } else { 0.0 };
+            for k in 0..i {
+                v -= s[(i, k)] * inverse[(k, c)];
+            }
+            inverse[(i, c)] = v / s[(i, i)];
+        }
+        for i in (0..l).rev() {
+            let mut v = inverse[(i, c)];
+            for k in i + 1..l {
+                v -= s[(k, i)] * inverse[(k, c)];
+            }
+            inverse[(i, c)] = v / s[(i, i)];
+        }
+    }
+    Some(log_det)
 }
 
 /// `M = (M + M^T) / 2` in place.
@@ -202,15 +247,15 @@ struct Store {
     cov_of: Vec<u32>,
     set_predicted: Vec<f64>,
     set_s_inv: Vec<f64>,
-    set_update: Vec<f64>,
+    set_gain: Vec<f64>,
     set_disc: Vec<usize>,
 }
 
 impl Store {
-    fn push_set(&mut self, predicted: &DMatrix<f64>, s_inv: &DMatrix<f64>, update: &DMatrix<f64>, disc: usize) {
+    fn push_set(&mut self, predicted: &DMatrix<f64>, s_inv: &DMatrix<f64>, gain: &DMatrix<f64>, disc: usize) {
         self.set_predicted.extend_from_slice(predicted.as_slice());
         self.set_s_inv.extend_from_slice(s_inv.as_slice());
-        self.set_update.extend_from_slice(update.as_slice());
+        self.set_gain.extend_from_slice(gain.as_slice());
         self.set_disc.push(disc);
     }
 
@@ -219,11 +264,11 @@ impl Store {
     }
 
     fn set(&self, index: usize, size: usize, sensors: usize) -> CovSet<'_> {
-        let (nn, ll) = (size * size, sensors * sensors);
+        let (nn, nl, ll) = (size * size, size * sensors, sensors * sensors);
         CovSet {
             predicted: DMatrixView::from_slice(&self.set_predicted[index * nn..(index + 1) * nn], size, size),
             s_inv: DMatrixView::from_slice(&self.set_s_inv[index * ll..(index + 1) * ll], sensors, sensors),
-            update: DMatrixView::from_slice(&self.set_update[index * nn..(index + 1) * nn], size, size),
+            gain: DMatrixView::from_slice(&self.set_gain[index * nl..(index + 1) * nl], size, sensors),
             disc: self.set_disc[index],
         }
     }
@@ -347,6 +392,11 @@ impl Augmented {
         let samples = y.len() / sensors;
         let mut discs: Vec<Discretised> = Vec::new();
         let mut bucket_of: HashMap<i64, usize> = HashMap::new();
+        if let Some(st) = store.as_deref_mut() {
+            st.predicted.reserve(samples * size);
+            st.innovation.reserve(samples * sensors);
+            st.cov_of.reserve(samples);
+        }
         let mut z = DVector::zeros(size);
         let mut zp = DVector::zeros(size);
         let mut e = DVector::zeros(sensors);
@@ -354,7 +404,6 @@ impl Augmented {
         let mut p = self.prior(speed[0]);
         let mut pp = p.clone();
         let mut gain = DMatrix::zeros(size, sensors);
-        let mut ikh = DMatrix::zeros(size, size);
         let mut work = Work::new(size, sensors);
         let mut s_inv = DMatrix::zeros(sensors, sensors);
         let mut log_det_s = 0.0;
@@ -363,7 +412,6 @@ impl Augmented {
         let mut current_disc = usize::MAX;
         let mut log_likelihood = 0.0;
         let constant = sensors as f64 * (2.0 * PI).ln();
-        let identity = DMatrix::<f64>::identity(size, size);
         for k in 0..samples {
             let mut disc_index = usize::MAX;
             let mut changed = true;
@@ -397,30 +445,33 @@ impl Augmented {
                 for i in 0..sensors {
                     work.s[(i, i)] += self.r;
                 }
-                let Some(chol) = work.s.clone().cholesky() else {
+                let Some(log_det) = cholesky_inverse(&mut work.s, &mut s_inv) else {
                     return (f64::NEG_INFINITY, None, discs);
                 };
-                s_inv = chol.inverse();
-                log_det_s = 2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
+                log_det_s = log_det;
                 work.previous_gain.copy_from(&gain);
                 gain.gemm(1.0, &work.pht, &s_inv, 0.0);
-                // Joseph form, (I - K H) P^- (I - K H)^T + K R K^T: symmetric and positive
-                // whatever the rounding in the gain
-                ikh.copy_from(&identity);
-                ikh.gemm(-1.0, &gain, &self.h, 1.0);
-                work.ikh_t.tr_copy_from(&ikh);
-                work.nn.gemm(1.0, &ikh, &pp, 0.0);
-                p.gemm(1.0, &work.nn, &work.ikh_t, 0.0);
+                // Joseph form, L P^- L^T + K R K^T with L = I - K H: symmetric and positive
+                // whatever the rounding in the gain; the products with L as rank-l updates
+                // (X = L P^- = P^- - K (P^- H^T)^T, X L^T = X - (X H^T) K^T), O(N^2 l)
+                work.nn.copy_from(&pp);
                 for j in 0..sensors {
+                    work.nn.ger(-1.0, &gain.column(j), &work.pht.column(j), 1.0);
+                }
+                work.xht.gemm(1.0, &work.nn, &self.h_t, 0.0);
+                p.copy_from(&work.nn);
+                for j in 0..sensors {
+                    p.ger(-1.0, &work.xht.column(j), &gain.column(j), 1.0);
                     p.ger(self.r, &gain.column(j), &gain.column(j), 1.0);
                 }
                 symmetrise(&mut p);
-                if k > 1 && !changed && (&gain - &work.previous_gain).amax() <= FREEZE * gain.amax().max(1e-300) {
+                let change = gain.iter().zip(work.previous_gain.iter()).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+                if k > 1 && !changed && change <= FREEZE * gain.amax().max(1e-300) {
                     frozen = true;
                     frozen_after = Some(k);
                 }
                 if let Some(st) = store.as_deref_mut() {
-                    st.push_set(&pp, &s_inv, &ikh, disc_index);
+                    st.push_set(&pp, &s_inv, &gain, disc_index);
                 }
             }
             e.copy_from_slice(&y[k * sensors..(k + 1) * sensors]);
@@ -454,7 +505,9 @@ impl Augmented {
         let mut big = DMatrix::<f64>::zeros(size, size); // Lambda_k
         let mut next = DMatrix::<f64>::zeros(size, size);
         let mut nn = DMatrix::<f64>::zeros(size, size);
-        let mut hts = DMatrix::<f64>::zeros(size, sensors);
+        let mut lk = DMatrix::<f64>::zeros(size, sensors);
+        let mut inner = DMatrix::<f64>::zeros(sensors, sensors);
+        let mut inner_h = DMatrix::<f64>::zeros(sensors, size);
         let mut road_column = DVector::<f64>::zeros(size);
         let mut road_variance = vec![0.0; m];
         let mut lambda = DVector::<f64>::zeros(size);
@@ -467,7 +520,7 @@ impl Augmented {
         let mut set = OwnedSet {
             predicted: DMatrix::zeros(size, size),
             s_inv: DMatrix::zeros(sensors, sensors),
-            update: DMatrix::zeros(size, size),
+            gain: DMatrix::zeros(size, sensors),
             disc: usize::MAX,
         };
         for k in (0..samples).rev() {
@@ -477,21 +530,33 @@ impl Augmented {
                 let view = store.set(set_index as usize, size, sensors);
                 set.predicted.copy_from(&view.predicted);
                 set.s_inv.copy_from(&view.s_inv);
-                set.update.copy_from(&view.update);
+                set.gain.copy_from(&view.gain);
                 set.disc = view.disc;
                 loaded = Some(set_index);
             }
             let e = nalgebra::DVectorView::from_slice(&store.innovation[k * sensors..(k + 1) * sensors], sensors);
+            // lambda_k = lambda~ - H^T (S^-1 e + K^T lambda~), which is L^T lambda~ - H^T S^-1 e
             weighted.gemv(1.0, &set.s_inv, &e, 0.0);
-            lambda.gemv_tr(-1.0, &self.h, &weighted, 0.0);
-            lambda.gemv_tr(1.0, &set.update, &lambda_next, 1.0);
+            weighted.gemv_tr(1.0, &set.gain, &lambda_next, 1.0);
+            lambda.copy_from(&lambda_next);
+            lambda.gemv_tr(-1.0, &self.h, &weighted, 1.0);
             if frozen_on != Some(set_index) {
                 frozen_on = None;
                 // Lambda_k = H^T S^-1 H + L^T Lambda~ L
-                hts.gemm(1.0, &self.h_t, &set.s_inv, 0.0);
-                next.gemm(1.0, &hts, &self.h, 0.0);
-                nn.gemm(1.0, &big_next, &set.update, 0.0);
-                next.gemm_tr(1.0, &set.update, &nn, 1.0);
+                //          = Lambda~ - M H - (M H)^T + H^T (S^-1 + K^T M) H, M = Lambda~ K: O(N^2 l)
+                lk.gemm(1.0, &big_next, &set.gain, 0.0);
+                inner.copy_from(&set.s_inv);
+                inner.gemm_tr(1.0, &set.gain, &lk, 1.0);
+                inner_h.gemm(1.0, &inner, &self.h, 0.0);
+                nn.gemm(1.0, &lk, &self.h, 0.0);
+                next.copy_from(&big_next);
+                next.gemm_tr(1.0, &self.h, &inner_h, 1.0);
+                for r in 0..size {
+                    for c in 0..size {
+                        next[(r, c)] -= nn[(r, c)] + nn[(c, r)];
+                    }
+                }
+                symmetrise(&mut next);
                 let same_set = k + 1 < samples && store.cov_of[k + 1] == set_index;
                 if same_set && (&next - &big).amax() <= FREEZE * next.amax().max(1e-300) {
                     frozen_on = Some(set_index);
@@ -765,6 +830,23 @@ mod tests {
         // check is coarse (measured: 100 % inside, error RMS 1.7 mm against a mean sigma of 5.9 mm)
         assert!(inside as f64 / samples as f64 > 0.8, "{inside} of {samples} inside 2 sigma");
         assert!(rms < 2.0 * sig, "rms {rms} sigma {sig}");
+    }
+
+    /// The allocation-free Cholesky inverse agrees with nalgebra's on a random SPD matrix
+    /// (to 1e-12 relative: both are backward stable on this well-conditioned matrix).
+    #[test]
+    fn cholesky_inverse_matches_nalgebra() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let a = DMatrix::from_fn(5, 5, |_, _| normal(&mut rng));
+        let spd = &a * a.transpose() + DMatrix::<f64>::identity(5, 5);
+        let mut s = spd.clone();
+        let mut inverse = DMatrix::zeros(5, 5);
+        let log_det = cholesky_inverse(&mut s, &mut inverse).unwrap();
+        let reference = spd.clone().cholesky().unwrap();
+        assert!((&inverse - reference.inverse()).amax() <= 1e-12 * inverse.amax());
+        assert!((log_det - spd.determinant().ln()).abs() < 1e-12 * log_det.abs().max(1.0));
+        let mut not_positive = -DMatrix::<f64>::identity(2, 2);
+        assert!(cholesky_inverse(&mut not_positive, &mut DMatrix::zeros(2, 2)).is_none());
     }
 
     /// The plant block of the augmented transition is the plant's own exact transition
