@@ -147,13 +147,36 @@ impl RecoverySystem {
     ///
     /// The eigenvalues of `A'` are accurate to about `eps ||A'||` ~ 1e-6 rad/s in absolute
     /// terms, which is not enough for the slow drift pair near `+-i sqrt(G / sum H)` (4.5e-4
-    /// rad/s for the thesis gains) whose real part is `-1 / (2 sum H)` ~ -5e-8 rad/s. Poles
-    /// below 1e-3 of the largest are therefore refined by Newton's method on the
-    /// characteristic function `g(s)` of the plant (see `characteristic`), which converges to
-    /// full relative accuracy; a refinement that does not converge keeps the Schur value.
+    /// rad/s for the thesis gains) whose real part is `-1 / (2 sum H)` ~ -5e-8 rad/s; at large
+    /// `H` the Schur values of that pair are round-off (two real values of either sign, or
+    /// exactly 0: `[1e8, 1e7]` was once refused as unstable for a pole at `0+0i`). Poles below
+    /// 1e-3 of the largest are therefore taken as reciprocals of the eigenvalues of `A'^-1`,
+    /// where they are the largest and carry full relative accuracy (checked against 50-digit
+    /// arithmetic: the thesis gains' pair `-4.963764467e-8 +- 4.455901448e-4 i`, `[1e8, 1e7]`'s
+    /// `-4.545454541e-9 +- 1.348399724e-4 i`: real parts to ten digits, imaginary parts to 4e-7). When `A'` cannot be
+    /// inverted they are refined by Newton's method on the characteristic function `g(s)` of
+    /// the plant (see `characteristic`); a refinement that does not converge keeps the Schur
+    /// value.
     pub fn poles(&self) -> Vec<Complex<f64>> {
         let mut poles = crate::modal::eigenvalues(&self.a).unwrap_or_default();
         let largest = poles.iter().map(|p| p.norm()).fold(0.0, f64::max);
+        // The slow poles as reciprocals of the largest eigenvalues of A'^-1, which carry full
+        // relative accuracy: at large H the Schur values of the drift pair are round-off (two
+        // real values of either sign, or exactly 0), and Newton from a real start stays real.
+        if let Some(inverse) = self.a.clone().try_inverse() {
+            if let Ok(reciprocal) = crate::modal::eigenvalues(&inverse) {
+                let slow: Vec<Complex<f64>> =
+                    reciprocal.iter().filter(|m| m.norm() > 0.0).map(|m| m.inv()).filter(|p| p.norm() < REFINE_BELOW * largest).collect();
+                let fast: Vec<Complex<f64>> = poles.iter().copied().filter(|p| p.norm() >= REFINE_BELOW * largest).collect();
+                if slow.len() + fast.len() == poles.len() {
+                    // already accurate: Newton on `g`, whose own rounding is larger than its
+                    // value this close to the drift pair, would only move them
+                    let mut poles: Vec<Complex<f64>> = fast.into_iter().chain(slow).collect();
+                    poles.sort_by(|x, y| x.norm().total_cmp(&y.norm()).then(x.im.total_cmp(&y.im)));
+                    return poles;
+                }
+            }
+        }
         for p in poles.iter_mut() {
             if p.norm() < REFINE_BELOW * largest && p.norm() > 0.0 {
                 if let Some(refined) = self.refine(*p) {
@@ -526,6 +549,23 @@ mod tests {
         let half = HalfCarPitchParams::default().model().unwrap();
         let system = RecoverySystem::new(&half.state_space(), &Gains::per_corner(&half, 2.0, THESIS_H_PER_S)).unwrap();
         system.check_stable().unwrap();
+    }
+
+    /// The drift pair stays accurate at large gains, where the Schur values are round-off:
+    /// against 50-digit reference eigenvalues of `A'` (mpmath), `[1e8, 1e7]` has
+    /// `-4.545454541e-9 +- 1.348399724e-4 i` (stable; it was once refused for a pole at `0+0i`)
+    /// and the thesis gains `-4.963764467e-8 +- 4.455901448e-4 i`. Tolerances: 1e-8 relative on
+    /// the real part, 1e-6 on the imaginary part (what the reciprocal eigenvalues reach).
+    #[test]
+    fn drift_pair_is_accurate_at_large_gains() {
+        let ss = QuarterCarParams::default().model().unwrap().state_space();
+        for (h, re, im) in [([1e8, 1e7], -4.545454541e-9, 1.348399724e-4), ([8.998e6, 1.075e6], -4.963764467e-8, 4.455901448e-4)] {
+            let system = RecoverySystem::new(&ss, &Gains { g_per_s: 2.0, h_per_s: DMatrix::from_row_slice(1, 2, &h) }).unwrap();
+            system.check_stable().unwrap();
+            let slow = system.poles()[1];
+            assert!((slow.re / re - 1.0).abs() < 1e-8, "{h:?}: {slow}");
+            assert!((slow.im / im - 1.0).abs() < 1e-6, "{h:?}: {slow}");
+        }
     }
 
     /// Law: the recovery system's DC gain from a road the test model generated is zero (the

@@ -2,11 +2,14 @@
 //! `Delta = sum (f_desired - f_simulated)^2`):
 //! - time domain: the recovery of `road` from the accelerations the recovery model itself
 //!   produces on it, as `sum (w - u)^2 / sum w^2` (0 is perfect);
-//! - stability: `sum max(0, Re(p) + margin)^2 / margin^2` over the poles of eq. 4.9 (0 when
-//!   every pole lies left of `-margin`), plus [`UNSTABLE_PENALTY`] when any pole is in the
-//!   right half plane (such gains are never returned);
+//! - stability: `sum max(0, Re(p) + margin)^2 / margin^2` over the poles of eq. 4.9 without
+//!   the drift pairs ([`drift_excluded`]; 0 when every other pole lies left of `-margin`), plus
+//!   [`UNSTABLE_PENALTY`] when any pole is in the right half plane (such gains are never
+//!   returned);
 //! - frequency-response flatness: mean of `|T(j w) - 1|^2` over log-spaced frequencies of the
 //!   band, `T` the overall road -> recovered road response.
+//!
+//! The total is [`weighted`]: the time and flatness terms in decades.
 //!
 //! `G` stays fixed (the thesis chose `G = 2`, a 0.5 s time constant, and tuned `H`); the two
 //! corner gains `[h_body, h_wheel]` are searched in log space within bounds. Methods:
@@ -174,7 +177,7 @@ impl<'a> Penalty<'a> {
             return None;
         }
         let margin = self.config.margin_per_s;
-        let stability: f64 = poles.iter().map(|p| ((p.re + margin).max(0.0) / margin).powi(2)).sum();
+        let stability: f64 = drift_excluded(&poles, roads).iter().map(|p| ((p.re + margin).max(0.0) / margin).powi(2)).sum();
         let recovery = LinearRecovery::new(&self.state_space, &gains, self.config.rate_hz, Hold::Linear).ok()?;
         let mut recovered = Vec::new();
         recovery.recover_into(&self.accelerations, sensors, &mut recovered).ok()?;
@@ -198,10 +201,29 @@ impl<'a> Penalty<'a> {
         let wall: f64 = y.iter().map(|&v| ((lo - v).max(0.0) + (v - hi).max(0.0)).powi(2)).sum();
         let h = [y[0].clamp(lo, hi).exp(), y[1].clamp(lo, hi).exp()];
         match self.components(h) {
-            Some(c) => c.iter().zip(self.config.weights).map(|(c, w)| c * w).sum::<f64>() + UNSTABLE_PENALTY * wall,
+            Some(c) => weighted(c, self.config.weights) + UNSTABLE_PENALTY * wall,
             None => UNSTABLE_PENALTY * (1.0 + wall),
         }
     }
+}
+
+/// The tuned total: `w_t log10(time) + w_s stability + w_f log10(flatness)`. The time and
+/// flatness terms enter as decades (floored at 1e-16), so that a tenfold better recovery counts
+/// the same whatever its size; as plain sums the time term of good gains (1e-6) was invisible
+/// beside a stability term of order 1 and the tuner returned its lower bound.
+pub fn weighted(c: [f64; 3], w: [f64; 3]) -> f64 {
+    w[0] * c[0].max(1e-16).log10() + w[1] * c[1] + w[2] * c[2].max(1e-16).log10()
+}
+
+/// The poles without the drift pairs: the `2 roads` poles nearest the origin, which the
+/// measured accelerations' double zero at `s = 0` puts at `-G/(2K) +- i sqrt(G/K)` (`K` the
+/// recovery's high-frequency gain, of order `H`). No useful gain moves them left of any margin:
+/// they set the slow drift of the level, which the time term measures and the high pass
+/// removes, so the margin applies to the others only.
+pub fn drift_excluded(poles: &[Complex<f64>], roads: usize) -> Vec<Complex<f64>> {
+    let mut sorted = poles.to_vec();
+    sorted.sort_by(|a, b| a.norm().total_cmp(&b.norm()));
+    sorted.split_off((2 * roads).min(sorted.len()))
 }
 
 /// The penalty by reference, as argmin's problem (so its evaluation count stays readable).
@@ -254,7 +276,7 @@ pub fn tune_penalty(penalty: &Penalty, method: Method, config: &TuneConfig) -> R
     let [lo, hi] = config.bounds_h_per_s.map(f64::ln);
     let h = [best[0].clamp(lo, hi).exp(), best[1].clamp(lo, hi).exp()];
     let components = penalty.components(h).ok_or_else(|| LinearError::Optimisation("no stable gains found within the bounds".into()))?;
-    let total = components.iter().zip(config.weights).map(|(c, w)| c * w).sum();
+    let total = weighted(components, config.weights);
     Ok(TuneResult { g_per_s: config.g_per_s, h_per_s: h, penalty: total, components, evaluations: penalty.evaluations.get() })
 }
 
