@@ -134,6 +134,7 @@ fn varying_speed_drive_recovers_on_distance() {
     std::fs::write(p("truth.csv"), truth).unwrap();
     let reference = json_ok(&["road", "iri", &p("truth.csv")]);
     let (a, b) = (recovered["iri_m_per_km"].as_f64().unwrap(), reference["iri_m_per_km"].as_f64().unwrap());
+    eprintln!("varying-speed drive: IRI recovered {a} vs true {b} m/km, max error {max} m");
     assert!((a / b - 1.0).abs() < 0.02, "IRI recovered {a} vs true {b} m/km");
     // a stop, and a jump in the speed channel
     for (bad, needle) in [("0.000000000000e0", "must be positive"), ("9.000000000000e1", "jumps")] {
