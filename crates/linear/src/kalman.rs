@@ -550,7 +550,7 @@ impl Augmented {
                 inner_h.gemm(1.0, &inner, &self.h, 0.0);
                 nn.gemm(1.0, &lk, &self.h, 0.0);
                 next.copy_from(&big_next);
-                next.gemm_tr(1.0, &self.h, &inner_h, 1.0);
+                next.gemm(1.0, &self.h_t, &inner_h, 1.0);
                 for r in 0..size {
                     for c in 0..size {
                         next[(r, c)] -= nn[(r, c)] + nn[(c, r)];
@@ -558,7 +558,8 @@ impl Augmented {
                 }
                 symmetrise(&mut next);
                 let same_set = k + 1 < samples && store.cov_of[k + 1] == set_index;
-                if same_set && (&next - &big).amax() <= FREEZE * next.amax().max(1e-300) {
+                let change = next.iter().zip(big.iter()).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+                if same_set && change <= FREEZE * next.amax().max(1e-300) {
                     frozen_on = Some(set_index);
                 }
                 std::mem::swap(&mut big, &mut next);
@@ -579,11 +580,11 @@ impl Augmented {
                 first_bias = (0..self.l).map(|i| zs[n + ROAD_STATES * m + i]).collect();
                 break;
             }
-            let phi = &discs[set.disc].phi;
-            lambda_next.gemv_tr(1.0, phi, &lambda, 0.0);
+            let disc = &discs[set.disc];
+            lambda_next.gemv(1.0, &disc.phi_t, &lambda, 0.0);
             if frozen_on.is_none() {
-                nn.gemm(1.0, &big, phi, 0.0);
-                big_next.gemm_tr(1.0, phi, &nn, 0.0);
+                nn.gemm(1.0, &big, &disc.phi, 0.0);
+                big_next.gemm(1.0, &disc.phi_t, &nn, 0.0);
             }
         }
         (roads, sigma, first_bias)
