@@ -3,6 +3,7 @@
 mod analysis;
 mod coupled;
 mod estimate;
+mod gains_check;
 mod multibody;
 mod road;
 mod vehicle;
@@ -52,6 +53,8 @@ pub enum Command {
     Kinematics(multibody::KinematicsArgs),
     /// Gain tuning by Nelder-Mead or a genetic algorithm.
     Tune(analysis::TuneArgs),
+    /// A gain choice on a multibody corner linearised about equilibria over the wheel travel.
+    GainsCheck(gains_check::GainsCheckArgs),
     /// The main job: the built-in default study (report, CSVs, plots).
     Study(analysis::StudyArgs),
 }
@@ -193,6 +196,7 @@ pub fn run(cli: &Cli) -> CliResult<Output> {
         Command::Equivalent(a) => analysis::equivalent(a),
         Command::FitEigen(a) => analysis::fit_eigen(a),
         Command::Tune(a) => analysis::tune(a),
+        Command::GainsCheck(a) => gains_check::gains_check(a),
         Command::Study(a) => analysis::study(a, cli.json),
     }
 }

@@ -54,7 +54,7 @@ pub fn equilibrium(a: &ModelArgs) -> CliResult<Output> {
     })
 }
 
-fn parse_range(text: &str) -> CliResult<Vec<f64>> {
+pub fn parse_range(text: &str) -> CliResult<Vec<f64>> {
     let parts: Vec<&str> = text.split(':').collect();
     let bad = || usage(format!("--travel-m {text}: expected MIN:MAX:STEP in metres with MIN <= MAX and STEP > 0, e.g. -0.08:0.08:0.005"));
     if parts.len() != 3 {

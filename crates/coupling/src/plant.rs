@@ -203,9 +203,24 @@ impl Plant for MechanismPlant<'_> {
 /// # Errors
 /// A failed static solve or a singular reduced mass matrix.
 pub fn mechanism_state_space(m: &Mechanism) -> Result<StateSpace, CouplingError> {
+    state_space_about(m, &equilibrium(m, 0.0)?)
+}
+
+/// As [`mechanism_state_space`], about the equilibrium displaced by `travel_m` of wheel travel
+/// under a dead load ([`roadrec_multibody::kinematics::loaded_equilibrium`]); also returns the
+/// travel reached, m.
+///
+/// # Errors
+/// A failed static solve or a singular reduced mass matrix.
+pub fn mechanism_state_space_at(m: &Mechanism, travel_m: f64) -> Result<(StateSpace, f64), CouplingError> {
+    let (solution, reached) =
+        roadrec_multibody::kinematics::loaded_equilibrium(m, travel_m).map_err(|e| CouplingError::Plant(e.to_string()))?;
+    Ok((state_space_about(m, &solution)?, reached))
+}
+
+fn state_space_about(m: &Mechanism, start: &roadrec_multibody::statics::Solution) -> Result<StateSpace, CouplingError> {
     let problem = Problem::default();
-    let start = equilibrium(m, 0.0)?;
-    let lin = linearise(m, &problem, &start)?;
+    let lin = linearise(m, &problem, start)?;
     let n = m.moving();
     let dof = lin.basis.ncols();
     let zero = vec![0.0; 6 * n];

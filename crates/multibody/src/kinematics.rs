@@ -116,6 +116,62 @@ fn measure(
     }
 }
 
+/// Static equilibrium displaced by `travel_m` of wheel travel (+ bump): the corner on the road
+/// at 0 under gravity, its body sensor point held `travel_m` below its equilibrium height by
+/// one extra row, whose multiplier is the dead vertical load that would hold it there (a
+/// heavier or lighter corner load). Returns the solution with the mechanism's own multipliers
+/// only (the load is a constant force: it adds no stiffness, so the linearisation about this
+/// configuration is the loaded corner's) and the wheel travel reached, body-to-wheel, m: the
+/// body's drop is adjusted by secant steps until it equals `travel_m` to 1e-9 relative (the tire
+/// deflects under the load too).
+///
+/// # Errors
+/// A model without body sensor or wheel; a solve that does not converge.
+pub fn loaded_equilibrium(m: &Mechanism, travel_m: f64) -> Result<(Solution, f64), QueryError> {
+    let (_, wheel) = corner(m)?;
+    let body = m
+        .sensors
+        .iter()
+        .find(|(n, _)| n == "body")
+        .map(|(_, a)| *a)
+        .ok_or_else(|| QueryError::Missing(format!("model '{}' has no sensor named body", m.name)))?;
+    let start = crate::statics::equilibrium(m, 0.0)?;
+    if travel_m == 0.0 {
+        return Ok((start, 0.0));
+    }
+    let z_body = m.point(&start.configuration, &body).z;
+    let gap = |c: &Configuration| m.point(c, &wheel).z - m.point(c, &body).z;
+    // the body's drop that gives `travel_m` body-to-wheel: the tire deflects too, so a few
+    // secant steps on the drop (the relation is smooth and nearly linear)
+    let (mut drop, mut previous): (f64, Option<(f64, f64)>) = (travel_m, None);
+    let mut configuration = start.configuration.clone();
+    let mut last = None;
+    for _ in 0..8 {
+        let problem = Problem {
+            inputs: Inputs::default(),
+            held: vec![],
+            extra: vec![(Row::Point { ends: [ground_origin(), body], axis: 2 }, z_body - drop)],
+        };
+        let mut solution = solve(m, &problem, &configuration)?;
+        let reached = gap(&solution.configuration) - gap(&start.configuration);
+        configuration = solution.configuration.clone();
+        solution.multipliers.truncate(m.rows.len());
+        let done = (reached - travel_m).abs() <= 1e-9 * (1.0 + travel_m.abs());
+        let next = match previous {
+            Some((d0, r0)) if reached != r0 => drop + (travel_m - reached) * (drop - d0) / (reached - r0),
+            _ => drop * travel_m / reached,
+        };
+        previous = Some((drop, reached));
+        last = Some((solution, reached));
+        if done || !next.is_finite() {
+            break;
+        }
+        drop = next;
+    }
+    let (solution, reached) = last.ok_or_else(|| QueryError::Missing("no loaded equilibrium".into()))?;
+    Ok((solution, reached))
+}
+
 /// Sweeps wheel travel over `travels_m` (any order; solved by continuation from design).
 ///
 /// # Errors

@@ -1,0 +1,52 @@
+//! End-to-end: `roadrec gains-check`, the recovery system on a corner linearised about
+//! equilibria displaced over the wheel travel.
+
+mod common;
+
+use common::{json_ok, roadrec};
+
+/// The multibody quarter car (`models/quarter_car.urdf`: vertical sliders, linear spring,
+/// damper and tire) is the same system at every travel, so its recovery poles must equal the
+/// linear quarter car's (Table 4.1, an independent model) at each point: slowest non-drift pole
+/// -14.0554 rad/s (from `roadrec poles --model quarter-car`), to 1e-6 relative (the
+/// linearisation's finite differences).
+#[test]
+fn a_linear_corner_is_the_same_at_every_travel() {
+    let linear = json_ok(&["poles", "--model", "quarter-car"]);
+    let reference = linear["poles"][2]["re"].as_f64().unwrap();
+    let v = json_ok(&["gains-check", "--model", "models/quarter_car.urdf", "--travel-m=-0.08:0.08:0.04"]);
+    let points = v["points"].as_array().unwrap();
+    assert_eq!(points.len(), 5);
+    for p in points {
+        let slowest = p["slowest_pole_re_per_s"].as_f64().unwrap();
+        assert!((slowest / reference - 1.0).abs() < 1e-6, "{p} vs {reference}");
+        assert!((p["reached_travel_m"].as_f64().unwrap() - p["wheel_travel_m"].as_f64().unwrap()).abs() < 1e-9, "{p}");
+    }
+}
+
+/// The MacPherson corner with the thesis gains stays stable over +-80 mm; its least damped
+/// non-drift pole (the plant's 22 Hz mode, damping 0.059) barely moves with travel.
+#[test]
+fn macpherson_with_thesis_gains_is_stable_over_its_travel() {
+    let v = json_ok(&["gains-check", "--model", "macpherson", "--travel-m=-0.08:0.08:0.02"]);
+    assert_eq!(v["stable_everywhere"], true);
+    for p in v["points"].as_array().unwrap() {
+        let damping = p["min_damping_ratio"].as_f64().unwrap();
+        assert!(damping > 0.05 && damping < 0.07, "{p}");
+        assert!(p["max_response_error"].as_f64().unwrap() < 1e-5, "{p}");
+    }
+}
+
+#[test]
+fn gains_check_refuses_bad_input() {
+    for (args, needle) in [
+        (vec!["gains-check", "--model", "quarter-car"], "multibody corner"),
+        (vec!["gains-check", "--model", "macpherson", "--travel-m=-0.3:0.3:0.1"], "outside the corners' modelled range"),
+        (vec!["gains-check", "--model", "macpherson", "--band-hz", "30,0.1"], "--band-hz"),
+        (vec!["gains-check", "--model", "macpherson", "--travel-m", "a:b:c"], "MIN:MAX:STEP"),
+    ] {
+        let out = roadrec(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains(needle), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+}
