@@ -22,6 +22,10 @@ fn a_linear_corner_is_the_same_at_every_travel() {
         assert!((slowest / reference - 1.0).abs() < 1e-6, "{p} vs {reference}");
         assert!((p["reached_travel_m"].as_f64().unwrap() - p["wheel_travel_m"].as_f64().unwrap()).abs() < 1e-9, "{p}");
     }
+    // a linear twin is stable for every positive gain: the whole searched range
+    for axis in ["body_h_per_s", "wheel_h_per_s"] {
+        assert_eq!(v["stable_range"][axis], serde_json::json!([1.0, 1e12]), "{axis}: {}", v["stable_range"]);
+    }
 }
 
 /// The MacPherson corner with the thesis gains stays stable over +-80 mm; its least damped
@@ -35,6 +39,16 @@ fn macpherson_with_thesis_gains_is_stable_over_its_travel() {
         assert!(damping > 0.05 && damping < 0.07, "{p}");
         assert!(p["max_response_error"].as_f64().unwrap() < 1e-5, "{p}");
     }
+    // the body gain has an upper edge (a 190 Hz structural pair crosses over, measured near
+    // 4.9e8 1/s with the wheel gain at the thesis's), the wheel gain a lower one (near 2.1e4)
+    let range = &v["stable_range"];
+    let body_hi = range["body_h_per_s"][1].as_f64().unwrap();
+    let wheel_lo = range["wheel_h_per_s"][0].as_f64().unwrap();
+    assert!(body_hi > 1e8 && body_hi < 1e9, "{range}");
+    assert!(wheel_lo > 1e4 && wheel_lo < 1e5, "{range}");
+    // and just beyond the edge, poles confirms the instability independently of the search
+    let beyond = json_ok(&["poles", "--model", "macpherson", "--h-per-s", &format!("{},1.075e6", body_hi * 1.1)]);
+    assert_eq!(beyond["stable"], false);
 }
 
 #[test]
