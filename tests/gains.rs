@@ -64,3 +64,44 @@ fn gains_check_refuses_bad_input() {
         assert!(String::from_utf8_lossy(&out.stderr).contains(needle), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
     }
 }
+
+/// The tuner no longer runs to its lower bound (it returned [1e3, 1e3] while its stability
+/// term counted the drift pair), writes its convergence, and its gains recover a validation
+/// road (not the tuning road) at least as well as the thesis's: measured 0.023 against
+/// 0.037 mm max on 250 m of ISO D-E.
+#[test]
+fn tuned_gains_beat_the_thesis_gains_on_a_validation_road() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    json_ok(&["road", "generate", "--class", "C", "--length-m", "50", "--seed", "1", "--out", &p("tune.csv")]);
+    let tuned = json_ok(&["tune", "--model", "quarter-car", "--road", &p("tune.csv"), "--history-out", &p("history.csv")]);
+    let h: Vec<f64> = tuned["h_per_s"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!(h.iter().all(|v| *v > 1e4), "at the lower bound: {h:?}");
+    let history = std::fs::read_to_string(p("history.csv")).unwrap();
+    // a header, then every evaluation of the search (the final recomputation of the best's
+    // components is counted in `evaluations` but is not a search step)
+    assert_eq!(history.lines().count() as u64, tuned["evaluations"].as_u64().unwrap());
+    assert!(dir.path().join("history.png").exists());
+    json_ok(&["road", "generate", "--class", "D-E", "--length-m", "250", "--seed", "4", "--out", &p("validation.csv")]);
+    json_ok(&["simulate", "--model", "quarter-car", "--road", &p("validation.csv"), "--out", &p("acc.csv")]);
+    let error = |gains: &str| {
+        let v = json_ok(&[
+            "recover",
+            "--model",
+            "quarter-car",
+            "--accel",
+            &p("acc.csv"),
+            "--h-per-s",
+            gains,
+            "--truth",
+            &p("validation.csv"),
+            "--out",
+            &p("r.csv"),
+        ]);
+        v["max_error_m"].as_f64().unwrap()
+    };
+    let (tuned_error, thesis_error) = (error(&format!("{},{}", h[0], h[1])), error("8.998e6,1.075e6"));
+    assert!(tuned_error <= thesis_error, "tuned {tuned_error} m vs thesis {thesis_error} m");
+    let out = roadrec(&["tune", "--model", "quarter-car", "--road", &p("tune.csv"), "--penalty", "speed"]);
+    assert_eq!(out.status.code(), Some(2));
+}

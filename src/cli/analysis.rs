@@ -89,6 +89,14 @@ pub struct TuneArgs {
     /// GA seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Penalty terms: all (time, stability, flatness), or one of them alone (time is the
+    /// thesis's first type, the recovered road against the input road).
+    #[arg(long, default_value = "all")]
+    penalty: String,
+    /// Write the search's convergence (every evaluation, the best so far) to this CSV, and a
+    /// plot beside it (.png).
+    #[arg(long = "history-out")]
+    history_out: Option<Path>,
 }
 
 #[derive(Debug, Args)]
@@ -290,11 +298,22 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
     if start.len() != 2 {
         return Err(usage("tune: --h-per-s takes the two corner gains body,wheel as the start"));
     }
+    let weights = match a.penalty.as_str() {
+        "all" => [1.0, 1.0, 1.0],
+        "time" => [1.0, 0.0, 0.0],
+        "stability" => [0.0, 1.0, 0.0],
+        "flatness" => [0.0, 0.0, 1.0],
+        other => return Err(usage(format!("--penalty {other}: choose all, time, stability or flatness"))),
+    };
+    if let Some(path) = &a.history_out {
+        super::check_output(path)?;
+    }
     let config = TuneConfig {
         g_per_s: a.gains.g_per_s,
         start_h_per_s: [start[0], start[1]],
         seed: a.seed,
         rate_hz: road.rate_hz,
+        weights,
         ..Default::default()
     };
     let (result, name) = match &chosen {
@@ -315,6 +334,9 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
             (roadrec_linear::tune::tune_penalty(&penalty, method, &config)?, m.name.clone())
         }
     };
+    if let Some(path) = &a.history_out {
+        write_history(path, &result.history, &a.method)?;
+    }
     Ok(Output {
         text: format!(
             "G {} 1/s, H [{:.6e}, {:.6e}] 1/s, penalty {:.6e} (time {:.3e}, stability {:.3e}, flatness {:.3e}) after {} evaluations\n",
@@ -330,6 +352,28 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
         json: json!({ "model": name, "method": a.method, "g_per_s": result.g_per_s, "h_per_s": result.h_per_s, "penalty": result.penalty,
             "penalty_time": result.components[0], "penalty_stability": result.components[1], "penalty_flatness": result.components[2], "evaluations": result.evaluations }),
     })
+}
+
+/// The convergence CSV (`evaluation, h_body_per_s, h_wheel_per_s, penalty, best_penalty`) and
+/// its plot (best penalty against evaluation), both written atomically.
+fn write_history(path: &std::path::Path, history: &[roadrec_linear::tune::Evaluation], method: &str) -> CliResult<()> {
+    let mut best = f64::INFINITY;
+    let mut rows = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (i, e) in history.iter().enumerate() {
+        best = best.min(e.penalty);
+        rows.0.push(i as f64 + 1.0);
+        rows.1.push(e.h_per_s[0]);
+        rows.2.push(e.h_per_s[1]);
+        rows.3.push(e.penalty);
+        rows.4.push(best);
+    }
+    let headers: Vec<String> =
+        ["evaluation", "h_body_per_s", "h_wheel_per_s", "penalty", "best_penalty"].iter().map(|s| s.to_string()).collect();
+    roadrec::files::write_columns(path, &headers, &[&rows.0, &rows.1, &rows.2, &rows.3, &rows.4])?;
+    let points: Vec<(f64, f64)> =
+        rows.0.iter().zip(&rows.4).filter(|(_, b)| **b < roadrec_linear::tune::UNSTABLE_PENALTY).map(|(i, b)| (*i, *b)).collect();
+    roadrec_study::plots::convergence(&path.with_extension("png"), &format!("tune ({method}): best penalty so far"), &points)?;
+    Ok(())
 }
 
 pub fn study(a: &StudyArgs, json_output: bool) -> CliResult<Output> {

@@ -99,6 +99,8 @@ pub struct TuneResult {
     pub components: [f64; 3],
     /// Penalty evaluations.
     pub evaluations: usize,
+    /// Every evaluation of the search, in order.
+    pub history: Vec<Evaluation>,
 }
 
 /// The penalty of section 5.1 for one model and road.
@@ -112,6 +114,16 @@ pub struct Penalty<'a> {
     config: &'a TuneConfig,
     frequencies: Vec<f64>,
     evaluations: std::cell::Cell<usize>,
+    history: std::cell::RefCell<Vec<Evaluation>>,
+}
+
+/// One evaluation of the penalty, in the order the search made them.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Evaluation {
+    /// `[h_body, h_wheel]`, 1/s.
+    pub h_per_s: [f64; 2],
+    /// Weighted total ([`UNSTABLE_PENALTY`] and more for unstable or out-of-bounds gains).
+    pub penalty: f64,
 }
 
 impl<'a> Penalty<'a> {
@@ -163,6 +175,7 @@ impl<'a> Penalty<'a> {
             config,
             frequencies,
             evaluations: std::cell::Cell::new(0),
+            history: std::cell::RefCell::new(Vec::new()),
         })
     }
 
@@ -200,10 +213,17 @@ impl<'a> Penalty<'a> {
         let [lo, hi] = self.config.bounds_h_per_s.map(f64::ln);
         let wall: f64 = y.iter().map(|&v| ((lo - v).max(0.0) + (v - hi).max(0.0)).powi(2)).sum();
         let h = [y[0].clamp(lo, hi).exp(), y[1].clamp(lo, hi).exp()];
-        match self.components(h) {
+        let penalty = match self.components(h) {
             Some(c) => weighted(c, self.config.weights) + UNSTABLE_PENALTY * wall,
             None => UNSTABLE_PENALTY * (1.0 + wall),
-        }
+        };
+        self.history.borrow_mut().push(Evaluation { h_per_s: h, penalty });
+        penalty
+    }
+
+    /// Every evaluation of [`Penalty::total`] so far, in order (the search's convergence).
+    pub fn history(&self) -> Vec<Evaluation> {
+        self.history.borrow().clone()
     }
 }
 
@@ -277,7 +297,14 @@ pub fn tune_penalty(penalty: &Penalty, method: Method, config: &TuneConfig) -> R
     let h = [best[0].clamp(lo, hi).exp(), best[1].clamp(lo, hi).exp()];
     let components = penalty.components(h).ok_or_else(|| LinearError::Optimisation("no stable gains found within the bounds".into()))?;
     let total = weighted(components, config.weights);
-    Ok(TuneResult { g_per_s: config.g_per_s, h_per_s: h, penalty: total, components, evaluations: penalty.evaluations.get() })
+    Ok(TuneResult {
+        g_per_s: config.g_per_s,
+        h_per_s: h,
+        penalty: total,
+        components,
+        evaluations: penalty.evaluations.get(),
+        history: penalty.history(),
+    })
 }
 
 fn genetic(penalty: &Penalty, config: &TuneConfig) -> Vec<f64> {

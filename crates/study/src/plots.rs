@@ -288,6 +288,31 @@ pub fn work_precision(path: &Path, title: &str, y_label: &str, series: &[(String
     loglog(path, title, "wall time (s)", y_label, series)
 }
 
+/// A search's convergence: the best penalty so far against the evaluation (log x, linear y).
+///
+/// # Errors
+/// Drawing or file failures.
+pub fn convergence(path: &Path, title: &str, points: &[(f64, f64)]) -> Result<(), StudyError> {
+    if points.is_empty() {
+        return Ok(());
+    }
+    let png = png_path(path);
+    let x1 = points.iter().map(|p| p.0).fold(1.0, f64::max);
+    let (y0, y1) = range(&points.iter().map(|p| p.1).collect::<Vec<_>>());
+    with_png(&png, (1200, 800), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 26))
+            .margin(12)
+            .x_label_area_size(50)
+            .y_label_area_size(90)
+            .build_cartesian_2d((1.0..x1 * 1.2).log_scale(), y0..y1)
+            .map_err(|e| fail(path, e))?;
+        chart.configure_mesh().x_desc("evaluation").y_desc("best penalty").draw().map_err(|e| fail(path, e))?;
+        chart.draw_series(LineSeries::new(points.to_vec(), BLUE.stroke_width(2))).map_err(|e| fail(path, e))?;
+        Ok(())
+    })
+}
+
 /// Named series on log-log axes, markers at the points (non-positive points left out).
 ///
 /// # Errors
