@@ -183,6 +183,10 @@ pub fn sweep(m: &Mechanism, travels_m: &[f64], contact_radius_m: f64) -> Result<
     let solve_at = |start: &Configuration, travel: f64| -> Result<Solution, SolveError> {
         solve(m, &travel_problem(m, body, wheel, z0 + travel), start)
     };
+    // the reference of the "change" channels: the corner solved at zero travel (the design
+    // hardpoints need not close the loops exactly, so the design itself would give the
+    // MacPherson corner 0.31 mm of track change at zero travel)
+    let reference = solve_at(&design, 0.0)?.configuration;
     let mut order: Vec<usize> = (0..travels_m.len()).collect();
     order.sort_by(|&a, &b| travels_m[a].abs().total_cmp(&travels_m[b].abs()));
     let mut points: Vec<Option<KinematicsPoint>> = vec![None; travels_m.len()];
@@ -191,7 +195,7 @@ pub fn sweep(m: &Mechanism, travels_m: &[f64], contact_radius_m: f64) -> Result<
         let t = travels_m[i];
         let start = if t >= 0.0 { &up } else { &down };
         let s = solve_at(start, t)?;
-        points[i] = Some(measure(m, &s.configuration, wheel, &design, contact_radius_m, t));
+        points[i] = Some(measure(m, &s.configuration, wheel, &reference, contact_radius_m, t));
         if t >= 0.0 { up = s.configuration } else { down = s.configuration }
     }
     let h = 1e-4;

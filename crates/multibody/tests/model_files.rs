@@ -264,6 +264,20 @@ mod sweeps {
         assert!((r.tire_force_n - 550.0 * 9.81).abs() < 1e-6, "{r:?}");
     }
 
+    /// Law: a "change" channel is zero at zero travel by definition. The MacPherson corner's
+    /// design hardpoints do not close its loops exactly on its bushings, and measured from the
+    /// design it reported 0.31 mm of track change at zero travel; it is now measured from the
+    /// corner solved at zero travel. Tolerance 1e-12 m (the same configuration both times).
+    #[test]
+    fn track_change_is_zero_at_zero_travel() {
+        for text in [models::MACPHERSON, models::DOUBLE_WISHBONE] {
+            let m = Mechanism::assemble(&parse(text, "corner").unwrap()).unwrap();
+            let s = sweep(&m, &[-0.04, 0.0, 0.04], 0.3).unwrap();
+            assert!(s.points[1].track_change_m.abs() < 1e-12, "{}: {:?}", m.name, s.points[1]);
+            assert!(s.points[0].track_change_m.abs() > 1e-4, "{}: the sweep still moves the contact point", m.name);
+        }
+    }
+
     /// Both corners sweep +-80 mm and the spring compresses in bump (motion ratio in (0, 1]).
     /// At zero travel the double wishbone (no compliance) is exactly at design, zero camber
     /// and toe (1e-6 deg). The MacPherson arm sits on bushings and its spring is preloaded
