@@ -134,11 +134,6 @@ struct Recovered {
     time_s: f64,
 }
 
-fn max_rms(d: &[f64]) -> (f64, f64) {
-    let max = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    (max, (d.iter().map(|v| v * v).sum::<f64>() / d.len().max(1) as f64).sqrt())
-}
-
 /// Recovers with `estimator` from the sensors `used` of `measured` (row-major, both sensors).
 fn recover(
     plant: &StateSpace,
@@ -196,12 +191,7 @@ pub fn run_iso(
 ) -> Result<Vec<DrivePoint>, StudyError> {
     let plant = QuarterCarParams::default().model()?.state_space();
     let gains = Gains::per_corner_sized(1, 2, 1, config.g_per_s, config.h_per_s);
-    let highpass = roadrec_signal::butterworth::digital(
-        config.highpass_order,
-        config.highpass_hz,
-        config.rate_hz,
-        roadrec_signal::butterworth::Pass::High,
-    )?;
+    let highpass = Some(roadrec_coupling::metrics::Highpass { order: config.highpass_order, cutoff_hz: config.highpass_hz });
     let mut jobs = Vec::new();
     for (r, _) in roads.iter().enumerate() {
         for level in &settings.levels {
@@ -224,11 +214,8 @@ pub fn run_iso(
         let used: &[usize] = if sensors == "body" { &[0] } else { &[0, 1] };
         let out = recover(&plant, &measured, used, estimator, &gains, config.rate_hz, config.speed_mps)?;
         let diff: Vec<f64> = out.road.iter().zip(truth).map(|(u, w)| u - w).collect();
-        let filtered = roadrec_signal::zero_phase::filtfilt_default(&highpass, &out.road)?;
-        let truth_filtered = roadrec_signal::zero_phase::filtfilt_default(&highpass, truth)?;
-        let diff_filtered: Vec<f64> = filtered.iter().zip(&truth_filtered).map(|(u, w)| u - w).collect();
-        let (max, rms) = max_rms(&diff);
-        let (max_f, rms_f) = max_rms(&diff_filtered);
+        let comparison = roadrec_coupling::metrics::compare(truth, &out.road, config.rate_hz, highpass)?;
+        let (raw, filtered) = (comparison.raw, comparison.filtered.unwrap_or_default());
         let within =
             out.sigma.as_ref().map(|s| diff.iter().zip(s).filter(|(d, s)| d.abs() <= 2.0 * **s).count() as f64 / diff.len() as f64);
         progress(&format!("real drives: {name} {sensors} {estimator} noise {} bias {}", level[0], level[1]));
@@ -238,10 +225,10 @@ pub fn run_iso(
             estimator,
             noise_rms_mps2: level[0],
             bias_mps2: level[1],
-            max_error_mm: max * 1e3,
-            rms_error_mm: rms * 1e3,
-            max_error_filtered_mm: max_f * 1e3,
-            rms_error_filtered_mm: rms_f * 1e3,
+            max_error_mm: raw.max_error_m * 1e3,
+            rms_error_mm: raw.rms_error_m * 1e3,
+            max_error_filtered_mm: filtered.max_error_m * 1e3,
+            rms_error_filtered_mm: filtered.rms_error_m * 1e3,
             within_2sigma_fraction: within,
             sensor_noise_estimate_mps2: out.noise,
             h_body_wheel_per_s: out.h,
@@ -312,12 +299,11 @@ pub fn run_riva() -> Result<(Vec<RivaPoint>, [Vec<f64>; 4]), StudyError> {
     let mut band = [distance.clone(), true_road.clone(), Vec::new(), Vec::new()];
     for estimator in ["kalman", "controller"] {
         let out = recover(&plant, &measured, &[0], estimator, &gains, rate_hz, speed_mps)?;
-        let diff: Vec<f64> = out.road.iter().zip(&true_road).map(|(u, w)| u - w).collect();
-        let (max, rms) = max_rms(&diff);
+        let error = roadrec_coupling::metrics::ErrorFigures::of(&true_road, &out.road);
         points.push(RivaPoint {
-            estimator: if estimator == "kalman" { "kalman" } else { "controller" },
-            rms_error_mm: rms * 1e3,
-            max_error_mm: max * 1e3,
+            estimator,
+            rms_error_mm: error.rms_error_m * 1e3,
+            max_error_mm: error.max_error_m * 1e3,
             correlation: correlation(&out.road, &true_road),
             time_s: out.time_s,
         });
