@@ -105,3 +105,80 @@ fn tuned_gains_beat_the_thesis_gains_on_a_validation_road() {
     let out = roadrec(&["tune", "--model", "quarter-car", "--road", &p("tune.csv"), "--penalty", "speed"]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// Gains from the model alone (`tune --method model`, no road) against the tuner's and the
+/// thesis's on a validation road none of them saw (250 m of ISO D-E, seed 4): measured max /
+/// RMS error 0.0242 / 0.0065 mm for the model's, 0.0234 / 0.0063 for the tuned (on 50 m of C),
+/// 0.0374 / 0.0108 for the thesis's. The model's RMS must be within 10 % of the tuned (it is
+/// designed for the road prior's mean, the tuner on one road) and its max below 0.8 of the
+/// thesis's. For the sampled recovery the model method's gains (at the bound: its error falls
+/// with H) recover the road to 1e-6 m (measured 4e-8 m on 1560 m).
+#[test]
+fn model_gains_do_as_well_as_tuned_gains_on_a_validation_road() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    let gains = |v: &serde_json::Value| {
+        let h: Vec<f64> = v["h_per_s"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        format!("{:e},{:e}", h[0], h[1])
+    };
+    let model = json_ok(&["tune", "--model", "quarter-car", "--method", "model", "--history-out", &p("model.csv")]);
+    assert!(dir.path().join("model.png").exists());
+    assert!(model["predicted_error_m"].as_f64().unwrap() < model["start_predicted_error_m"].as_f64().unwrap());
+    json_ok(&["road", "generate", "--class", "C", "--length-m", "50", "--seed", "1", "--out", &p("tune.csv")]);
+    let tuned = json_ok(&["tune", "--model", "quarter-car", "--road", &p("tune.csv")]);
+    json_ok(&["road", "generate", "--class", "D-E", "--length-m", "250", "--seed", "4", "--out", &p("validation.csv")]);
+    json_ok(&["simulate", "--model", "quarter-car", "--road", &p("validation.csv"), "--out", &p("acc.csv")]);
+    let error = |h: &str, formulation: &str| {
+        let v = json_ok(&[
+            "recover",
+            "--model",
+            "quarter-car",
+            "--accel",
+            &p("acc.csv"),
+            "--h-per-s",
+            h,
+            "--formulation",
+            formulation,
+            "--truth",
+            &p("validation.csv"),
+            "--out",
+            &p("r.csv"),
+        ]);
+        (v["max_error_m"].as_f64().unwrap(), v["rms_error_m"].as_f64().unwrap())
+    };
+    let (model_max, model_rms) = error(&gains(&model), "ode");
+    let (_, tuned_rms) = error(&gains(&tuned), "ode");
+    let (thesis_max, _) = error("8.998e6,1.075e6", "ode");
+    assert!(model_rms <= 1.1 * tuned_rms, "model {model_rms} m vs tuned {tuned_rms} m RMS");
+    assert!(model_max < 0.8 * thesis_max, "model {model_max} m vs thesis {thesis_max} m max");
+    let sampled = json_ok(&["tune", "--model", "quarter-car", "--method", "model", "--formulation", "sampled"]);
+    let (sampled_max, _) = error(&gains(&sampled), "sampled");
+    assert!(sampled_max < 1e-6, "sampled: {sampled_max} m");
+}
+
+/// With sensor noise the model method trades tracking for noise: its gains are lower, and on
+/// a noisy recording they beat the thesis's after the same high pass. Without --highpass-hz it
+/// refuses (the raw error is the noise's double integral); bounds without a stable gain name
+/// where the stable range lies.
+#[test]
+fn model_gains_with_noise_and_their_bad_input() {
+    let quiet = json_ok(&["tune", "--model", "quarter-car", "--method", "model", "--highpass-hz", "0.1"]);
+    let noisy = json_ok(&["tune", "--model", "quarter-car", "--method", "model", "--highpass-hz", "0.1", "--sensor-noise-mps2", "0.01"]);
+    assert!(noisy["h_per_s"][0].as_f64().unwrap() < quiet["h_per_s"][0].as_f64().unwrap());
+    assert!(noisy["predicted_noise_error_m"].as_f64().unwrap() > 0.0);
+    assert!(noisy["predicted_error_m"].as_f64().unwrap() < noisy["start_predicted_error_m"].as_f64().unwrap());
+    for (args, code, needle) in [
+        (vec!["tune", "--model", "quarter-car", "--method", "model", "--sensor-noise-mps2", "0.01"], 2, "--highpass-hz"),
+        (vec!["tune", "--model", "quarter-car", "--method", "model", "--road", "x.csv"], 2, "from the model alone"),
+        (vec!["tune", "--model", "quarter-car"], 2, "give --road"),
+        (vec!["tune", "--model", "quarter-car", "--method", "model", "--formulation", "dae"], 2, "ode or sampled"),
+        (vec!["tune", "--model", "quarter-car", "--method", "model", "--duration-s", "0"], 2, "--duration-s"),
+        (vec!["tune", "--model", "quarter-car", "--method", "model", "--bounds-h-per-s", "1e9,1e3"], 2, "--bounds-h-per-s"),
+        (vec!["tune", "--model", "full-car", "--method", "model", "--sensors", "body"], 2, "resolve only 3"),
+        (vec!["tune", "--model", "macpherson", "--method", "model", "--sensors", "body"], 1, "body gain stable from 1.000e0 to 2.6"),
+    ] {
+        let out = roadrec(&args);
+        assert_eq!(out.status.code(), Some(code), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(String::from_utf8_lossy(&out.stderr).contains(needle), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+}

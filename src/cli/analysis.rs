@@ -1,10 +1,10 @@
 //! `modal`, `poles`, `bode`, `filter design`, `equivalent`, `fit-eigen`, `tune`, `study`.
 
-use super::road::RoadArgs;
 use super::{CliResult, GainArgs, ModelArgs, Output, Path, usage};
 use clap::{Args, Subcommand};
 use roadrec_linear::equivalent::{Frequencies, fit_eigenvalues, from_frequencies};
 use roadrec_linear::modal::{eigenvalues, modes};
+use roadrec_linear::model_gains::Pipeline;
 use roadrec_linear::recovery::RecoverySystem;
 use roadrec_linear::tune::{Method, TuneConfig};
 use roadrec_linear::{Complex, tune as tuning};
@@ -80,10 +80,20 @@ pub struct FitEigenArgs {
 pub struct TuneArgs {
     #[command(flatten)]
     gains: GainArgs,
-    /// The road recovered during tuning.
-    #[command(flatten)]
-    road: RoadArgs,
-    /// nelder-mead or genetic.
+    /// The road recovered during tuning (nelder-mead and genetic; the model method needs none).
+    /// With time_s its grid is used, otherwise --speed-mps and --rate-hz.
+    #[arg(long)]
+    road: Option<Path>,
+    /// Speed, m/s: of a distance-only road, and the speed the model method designs for
+    /// (default 10).
+    #[arg(long = "speed-mps")]
+    speed_mps: Option<f64>,
+    /// Sample rate, Hz: of a distance-only road, and of the recordings the model method designs
+    /// for.
+    #[arg(long = "rate-hz", default_value_t = 512.0)]
+    rate_hz: f64,
+    /// nelder-mead or genetic (on --road), or model (from the model alone: the gains that
+    /// minimise the recovery error predicted for an ISO 8608 road and the sensor noise).
     #[arg(long, default_value = "nelder-mead")]
     method: String,
     /// GA seed.
@@ -93,6 +103,37 @@ pub struct TuneArgs {
     /// thesis's first type, the recovered road against the input road).
     #[arg(long, default_value = "all")]
     penalty: String,
+    /// Bounds of each gain LOW,HIGH, 1/s (default 1e3,1e9; 1e3,1e10 for the model method).
+    #[arg(long = "bounds-h-per-s", value_delimiter = ',')]
+    bounds_h_per_s: Option<Vec<f64>>,
+    /// Sensors the gains are for (model method): body, wheel, body,wheel or per corner
+    /// (default: every sensor).
+    #[arg(long)]
+    sensors: Option<String>,
+    /// Model method: RMS white noise of each used sensor, m/s^2 (default 0, the twin world).
+    #[arg(long = "sensor-noise-mps2")]
+    sensor_noise_mps2: Option<f64>,
+    /// Model method: ISO 8608 class of the road the gains are for (A..H or a boundary such as
+    /// C-D; default C). Only its level against the noise matters.
+    #[arg(long = "road-class")]
+    road_class: Option<String>,
+    /// Model method: length of the records the gains are for, s (default 156, the thesis's
+    /// 1560 m at 10 m/s): the drift a record's start leaves grows with it.
+    #[arg(long = "duration-s")]
+    duration_s: Option<f64>,
+    /// Model method: the error is the one left after this high pass on both roads, Hz (as
+    /// `recover --highpass-hz` compares them; needed with --sensor-noise-mps2, whose double
+    /// integral no gain removes).
+    #[arg(long = "highpass-hz")]
+    highpass_hz: Option<f64>,
+    /// Model method: order of that high pass.
+    #[arg(long = "highpass-order", default_value_t = 9)]
+    highpass_order: usize,
+    /// Model method: the recovery the gains are for, as `recover` runs it: ode (the exact
+    /// discretisation from linearly held accelerations; default for linear models) or sampled
+    /// (default for multibody models).
+    #[arg(long)]
+    formulation: Option<String>,
     /// Write the search's convergence (every evaluation, the best so far) to this CSV, and a
     /// plot beside it (.png).
     #[arg(long = "history-out")]
@@ -283,21 +324,105 @@ pub fn fit_eigen(a: &FitEigenArgs) -> CliResult<Output> {
     })
 }
 
+/// The bounds of `--bounds-h-per-s`, or `default`.
+fn bounds(a: &TuneArgs, default: [f64; 2]) -> CliResult<[f64; 2]> {
+    match a.bounds_h_per_s.as_deref() {
+        None => Ok(default),
+        Some([lo, hi]) if *lo > 0.0 && hi > lo && hi.is_finite() => Ok([*lo, *hi]),
+        Some(_) => Err(usage("--bounds-h-per-s: give LOW,HIGH in 1/s with 0 < LOW < HIGH, e.g. 1e3,1e9")),
+    }
+}
+
+/// The recovery model's state space (a mechanism's linearisation) and the plant's sensor names.
+fn tune_state_space(chosen: &roadrec::model_choice::Chosen) -> CliResult<(roadrec_linear::StateSpace, Vec<String>)> {
+    let plant = chosen.plant()?;
+    let ss = match chosen {
+        roadrec::model_choice::Chosen::Linear(model) => model.state_space(),
+        roadrec::model_choice::Chosen::Mechanism(_) => plant.linearised()?,
+    };
+    Ok((ss, plant.sensor_names()))
+}
+
+/// A "no stable gains" failure with where the stable range lies along each axis through the
+/// start gains (the model's own stable region, found by [`tuning::stable_range`]).
+fn no_stable_gains(
+    chosen: &roadrec::model_choice::Chosen,
+    g_per_s: f64,
+    start: [f64; 2],
+    used: &[usize],
+    bounds: [f64; 2],
+) -> super::CliError {
+    let found = tune_state_space(chosen).ok().map(|(ss, _)| {
+        let stable_at = |h: [f64; 2]| {
+            chosen
+                .gains(g_per_s, &h)
+                .ok()
+                .map(|g| super::estimate::subset_gains(&g, used))
+                .and_then(|g| RecoverySystem::new(&ss, &g).ok())
+                .is_some_and(|s| s.poles().iter().all(|p| p.re < 0.0))
+        };
+        ["body", "wheel"]
+            .iter()
+            .enumerate()
+            .filter(|(axis, _)| start[*axis] > 0.0)
+            .map(|(axis, name)| match tuning::stable_range(&stable_at, start, axis, tuning::RANGE_DECADES) {
+                Some([lo, hi]) => format!("{name} gain stable from {lo:.3e} to {hi:.3e} 1/s"),
+                None => format!("no stable {name} gain from 1 to 1e12 1/s"),
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    });
+    super::CliError {
+        kind: super::Kind::Computation,
+        message: format!(
+            "no gains within --bounds-h-per-s [{:e}, {:e}] give a stable recovery system; along each axis through [{:e}, {:e}] the {}: widen the bounds to include that range",
+            bounds[0],
+            bounds[1],
+            start[0],
+            start[1],
+            found.unwrap_or_else(|| "stable range could not be computed".into())
+        ),
+    }
+}
+
 pub fn tune(a: &TuneArgs) -> CliResult<Output> {
     let method = match a.method.as_str() {
-        "nelder-mead" => Method::NelderMead,
-        "genetic" => Method::Genetic,
+        "nelder-mead" => Some(Method::NelderMead),
+        "genetic" => Some(Method::Genetic),
+        "model" => None,
         other => {
-            return Err(usage(format!("--method {other}: choose nelder-mead or genetic")));
+            return Err(usage(format!("--method {other}: choose nelder-mead, genetic or model")));
         }
     };
     let params = roadrec::model_choice::parse_params(a.gains.model.params.as_deref().unwrap_or(""))?;
     let chosen = roadrec::model_choice::Chosen::resolve(&a.gains.model.model, &params)?;
-    let road = a.road.timed()?;
     let start = a.gains.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
     if start.len() != 2 {
         return Err(usage("tune: --h-per-s takes the two corner gains body,wheel as the start"));
     }
+    let start = [start[0], start[1]];
+    if let Some(path) = &a.history_out {
+        super::check_output(path)?;
+    }
+    let Some(method) = method else {
+        return tune_model(a, &chosen, start);
+    };
+    for (flag, given) in [
+        ("--sensors", a.sensors.is_some()),
+        ("--sensor-noise-mps2", a.sensor_noise_mps2.is_some()),
+        ("--road-class", a.road_class.is_some()),
+        ("--duration-s", a.duration_s.is_some()),
+        ("--highpass-hz", a.highpass_hz.is_some()),
+        ("--formulation", a.formulation.is_some()),
+    ] {
+        if given {
+            return Err(usage(format!("{flag} is an option of --method model; nelder-mead and genetic tune on --road with every sensor")));
+        }
+    }
+    let Some(road_path) = &a.road else {
+        return Err(usage(format!("tune --method {}: give --road ROAD to tune on (or --method model, which needs no road)", a.method)));
+    };
+    let road = super::road::timed_road(road_path, a.speed_mps, a.rate_hz)?;
     let weights = match a.penalty.as_str() {
         "all" => [1.0, 1.0, 1.0],
         "time" => [1.0, 0.0, 0.0],
@@ -305,21 +430,20 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
         "flatness" => [0.0, 0.0, 1.0],
         other => return Err(usage(format!("--penalty {other}: choose all, time, stability or flatness"))),
     };
-    if let Some(path) = &a.history_out {
-        super::check_output(path)?;
-    }
     let config = TuneConfig {
         g_per_s: a.gains.g_per_s,
-        start_h_per_s: [start[0], start[1]],
+        start_h_per_s: start,
         seed: a.seed,
         rate_hz: road.rate_hz,
         weights,
+        bounds_h_per_s: bounds(a, TuneConfig::default().bounds_h_per_s)?,
         ..Default::default()
     };
-    let (result, name) = match &chosen {
+    let all: Vec<usize> = (0..tune_state_space(&chosen)?.1.len()).collect();
+    let tuned = match &chosen {
         roadrec::model_choice::Chosen::Linear(model) => {
             let inputs = road.model_inputs(model, &road.profile);
-            (tuning::tune(model, &inputs, method, &config)?, model.name.to_string())
+            tuning::tune(model, &inputs, method, &config).map(|r| (r, model.name.to_string()))
         }
         roadrec::model_choice::Chosen::Mechanism(m) => {
             // the nonlinear mechanism's own accelerations on the road; the recovery it is tuned
@@ -331,8 +455,14 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
             let accelerations: Vec<f64> = run.values.chunks(run.width).flat_map(|r| [r[0], r[1]]).collect();
             let ss = roadrec_coupling::plant::Plant::linearised(&plant)?;
             let penalty = roadrec_linear::tune::Penalty::with_accelerations(ss, (1, 2, 1), &inputs, accelerations, &config)?;
-            (roadrec_linear::tune::tune_penalty(&penalty, method, &config)?, m.name.clone())
+            roadrec_linear::tune::tune_penalty(&penalty, method, &config).map(|r| (r, m.name.clone()))
         }
+    };
+    let (result, name) = match tuned {
+        Err(roadrec_linear::LinearError::NoStableGains { bounds_h_per_s }) => {
+            return Err(no_stable_gains(&chosen, a.gains.g_per_s, start, &all, bounds_h_per_s));
+        }
+        other => other?,
     };
     if let Some(path) = &a.history_out {
         write_history(path, &result.history, &a.method)?;
@@ -351,6 +481,141 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
         ),
         json: json!({ "model": name, "method": a.method, "g_per_s": result.g_per_s, "h_per_s": result.h_per_s, "penalty": result.penalty,
             "penalty_time": result.components[0], "penalty_stability": result.components[1], "penalty_flatness": result.components[2], "evaluations": result.evaluations }),
+    })
+}
+
+/// `tune --method model`: gains from the model alone ([`roadrec_linear::model_gains`]).
+fn tune_model(a: &TuneArgs, chosen: &roadrec::model_choice::Chosen, start: [f64; 2]) -> CliResult<Output> {
+    if a.road.is_some() {
+        return Err(usage(
+            "--road: the model method designs from the model alone; leave --road out, or tune on it with --method nelder-mead or genetic",
+        ));
+    }
+    if a.penalty != "all" {
+        return Err(usage("--penalty is an option of nelder-mead and genetic; the model method minimises the predicted recovery error"));
+    }
+    let (ss, names) = tune_state_space(chosen)?;
+    let used = super::estimate::resolve_sensors(&names, a.sensors.as_deref())?;
+    let roads = ss.inputs();
+    if used.len() < names.len() {
+        let resolved = ss.select_outputs(&used).resolved_inputs();
+        if resolved < roads {
+            return Err(usage(format!(
+                "--sensors {}: these sensors resolve only {resolved} of the model's {roads} road inputs; add wheel sensors",
+                a.sensors.as_deref().unwrap_or("")
+            )));
+        }
+    }
+    if let Some(v) = a.sensor_noise_mps2 {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(usage(format!("--sensor-noise-mps2 {v}: give the RMS noise of each sensor as a non-negative number of m/s^2")));
+        }
+    }
+    let gd = match &a.road_class {
+        Some(class) => roadrec_road::iso8608::RoadClass::parse(class)?.gd_n0_m3(),
+        None => roadrec_linear::model_gains::ModelGainsConfig::default().gd_n0_m3,
+    };
+    let defaults = roadrec_linear::model_gains::ModelGainsConfig::default();
+    let duration_s = a.duration_s.unwrap_or(defaults.duration_s);
+    if !(duration_s.is_finite() && duration_s * a.rate_hz >= 2.0 && duration_s <= 1e6) {
+        return Err(usage(format!("--duration-s {duration_s}: give the record length in seconds, at least two samples and at most 1e6 s")));
+    }
+    let speed = a.speed_mps.unwrap_or(10.0);
+    if !(speed.is_finite() && speed > 0.0) {
+        return Err(usage(format!("--speed-mps {speed}: give a positive speed")));
+    }
+    if !(a.rate_hz.is_finite() && a.rate_hz > 0.0) {
+        return Err(usage(format!("--rate-hz {}: give a positive sample rate", a.rate_hz)));
+    }
+    let linear = matches!(chosen, roadrec::model_choice::Chosen::Linear(_));
+    let pipeline = match a.formulation.as_deref() {
+        None if linear => Pipeline::LinearHold,
+        None => Pipeline::Sampled,
+        Some("ode") => Pipeline::LinearHold,
+        Some("sampled") => Pipeline::Sampled,
+        Some(other) => return Err(usage(format!("--formulation {other}: choose ode or sampled (the recoveries that run on samples)"))),
+    };
+    let noise = a.sensor_noise_mps2.unwrap_or(0.0);
+    if noise > 0.0 && a.highpass_hz.is_none() {
+        return Err(usage(
+            "--sensor-noise-mps2: with noise, the raw error over a record is dominated by the noise's double integral, which no gain removes; give --highpass-hz (the thesis compares after 0.1 or 0.3 Hz, order 9) and compare recoveries with the same --highpass-hz",
+        ));
+    }
+    if let Some(cutoff) = a.highpass_hz {
+        roadrec_signal::butterworth::digital(a.highpass_order, cutoff, a.rate_hz, roadrec_signal::butterworth::Pass::High)
+            .map_err(|e| usage(format!("--highpass-hz {cutoff} --highpass-order {}: {e}", a.highpass_order)))?;
+    }
+    let config = roadrec_linear::model_gains::ModelGainsConfig {
+        highpass: a.highpass_hz.map(|f| (a.highpass_order, f)),
+        pipeline,
+        g_per_s: a.gains.g_per_s,
+        speed_mps: speed,
+        gd_n0_m3: gd,
+        noise_mps2: noise,
+        rate_hz: a.rate_hz,
+        duration_s,
+        bounds_h_per_s: bounds(a, defaults.bounds_h_per_s)?,
+        ..defaults
+    };
+    let base = chosen.gains(a.gains.g_per_s, &roadrec_linear::recovery::THESIS_H_PER_S)?;
+    let pattern = |h: [f64; 2]| chosen.gains(a.gains.g_per_s, &h).unwrap_or_else(|_| base.clone());
+    let is_body = |j: usize| names[j].starts_with("body");
+    let design = match roadrec_linear::model_gains::design(&ss, &used, &is_body, &pattern, &config) {
+        Err(roadrec_linear::LinearError::NoStableGains { bounds_h_per_s }) => {
+            // only the kinds the sensors use have an axis
+            let kinds = [used.iter().any(|&j| is_body(j)), used.iter().any(|&j| !is_body(j))];
+            let start = [if kinds[0] { start[0] } else { 0.0 }, if kinds[1] { start[1] } else { 0.0 }];
+            return Err(no_stable_gains(chosen, a.gains.g_per_s, start, &used, bounds_h_per_s));
+        }
+        other => other?,
+    };
+    if let Some(path) = &a.history_out {
+        write_history(path, &design.history, &a.method)?;
+    }
+    let gains = super::estimate::subset_gains(&pattern(design.h_per_s), &used);
+    let system = RecoverySystem::new(&ss, &gains)?;
+    let poles = system.poles();
+    let rest = tuning::drift_excluded(&poles, roads);
+    let slowest = rest.iter().map(|p| p.re).fold(f64::NEG_INFINITY, f64::max);
+    let settling_s = 4.0 / -slowest;
+    let name = match chosen {
+        roadrec::model_choice::Chosen::Linear(model) => model.name.to_string(),
+        roadrec::model_choice::Chosen::Mechanism(m) => m.name.clone(),
+    };
+    let used_names: Vec<&str> = used.iter().map(|&j| names[j].as_str()).collect();
+    // the same prediction for the start gains (the thesis's unless --h-per-s), for comparison
+    let reference = roadrec_linear::model_gains::predict(&ss, &super::estimate::subset_gains(&pattern(start), &used), &used, &config)?;
+    let q = design.prediction;
+    let mut text = format!(
+        "G {} 1/s, H [{:.6e}, {:.6e}] 1/s from the model alone ({} road at {speed} m/s, {duration_s} s records at {} Hz, sensor noise {} m/s^2, {} recovery{})\n  predicted RMS error {:.4} mm ({:.4} mm from the road, {:.4} mm from the noise) on a road of {:.2} mm RMS\n  slowest non-drift pole {:.4e} 1/s (settles in {:.3} s); {} evaluations\n",
+        design.g_per_s,
+        design.h_per_s[0],
+        design.h_per_s[1],
+        a.road_class.as_deref().unwrap_or("C"),
+        a.rate_hz,
+        config.noise_mps2,
+        if pipeline == Pipeline::Sampled { "sampled" } else { "ode" },
+        a.highpass_hz.map(|f| format!(", errors after a {f} Hz order-{} high pass", a.highpass_order)).unwrap_or_default(),
+        q.error_m() * 1e3,
+        q.road_error_m * 1e3,
+        q.noise_error_m * 1e3,
+        q.road_rms_m * 1e3,
+        slowest,
+        settling_s,
+        design.evaluations
+    );
+    match reference {
+        Some(r) => text.push_str(&format!("  the start gains [{:e}, {:e}] predict {:.4} mm\n", start[0], start[1], r.error_m() * 1e3)),
+        None => text.push_str(&format!("  the start gains [{:e}, {:e}] are unstable here\n", start[0], start[1])),
+    }
+    Ok(Output {
+        text,
+        json: json!({ "model": name, "method": "model", "g_per_s": design.g_per_s, "h_per_s": design.h_per_s, "penalty": design.penalty,
+            "sensors": used_names, "formulation": if pipeline == Pipeline::Sampled { "sampled" } else { "ode" }, "speed_mps": speed,
+            "rate_hz": a.rate_hz, "duration_s": duration_s, "road_gd_n0_m3": gd, "sensor_noise_mps2": config.noise_mps2,
+            "predicted_error_m": q.error_m(), "predicted_road_error_m": q.road_error_m, "predicted_noise_error_m": q.noise_error_m,
+            "road_rms_m": q.road_rms_m, "highpass_hz": a.highpass_hz, "highpass_order": a.highpass_order, "start_h_per_s": start, "start_predicted_error_m": reference.map(|r| r.error_m()),
+            "slowest_pole_re_per_s": slowest, "settling_time_s": settling_s, "poles": complex_json(&poles), "evaluations": design.evaluations }),
     })
 }
 

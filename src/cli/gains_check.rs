@@ -5,7 +5,7 @@ use super::{CliError, CliResult, GainArgs, Kind, Output, usage};
 use clap::Args;
 use roadrec_linear::Complex;
 use roadrec_linear::recovery::RecoverySystem;
-use roadrec_linear::tune::drift_excluded;
+use roadrec_linear::tune::{RANGE_DECADES, drift_excluded, stable_range};
 use serde_json::json;
 
 /// Largest wheel travel checked, m: the corners model no bump stops, and twice the vehicle
@@ -33,45 +33,6 @@ fn margins(poles: &[Complex<f64>]) -> (f64, f64) {
     let slowest = rest.iter().map(|p| p.re).fold(f64::NEG_INFINITY, f64::max);
     let damping = rest.iter().filter(|p| p.im.abs() > 0.0).map(|p| -p.re / p.norm()).fold(1.0, f64::min);
     (slowest, damping)
-}
-
-/// Decades of H searched for the stable range: beyond 1e12 1/s the recovery system's condition
-/// (its fast pole near -H kt/mu) leaves the drift pair's real part below what f64 resolves.
-const RANGE_DECADES: (f64, f64) = (0.0, 12.0);
-
-/// The stable interval of `log10 h` along one axis through `h` (the other gain fixed), at the
-/// design travel: a half-decade scan, then bisection of each edge to 0.01 decade. `None` when
-/// no point of the scan is stable; an end at the search bound means "at least this far".
-fn stable_range(stable_at: &dyn Fn([f64; 2]) -> bool, h: [f64; 2], axis: usize) -> Option<[f64; 2]> {
-    let at = |e: f64| {
-        let mut g = h;
-        g[axis] = 10f64.powf(e);
-        stable_at(g)
-    };
-    let grid: Vec<f64> = (0..=((RANGE_DECADES.1 - RANGE_DECADES.0) * 2.0) as usize).map(|i| RANGE_DECADES.0 + 0.5 * i as f64).collect();
-    let flags: Vec<bool> = grid.iter().map(|e| at(*e)).collect();
-    // the stable run containing the given gain, else the first one
-    let own = h[axis].log10();
-    let start = grid.iter().zip(&flags).filter(|(_, f)| **f).map(|(e, _)| *e).min_by(|a, b| (a - own).abs().total_cmp(&(b - own).abs()))?;
-    let i = grid.iter().position(|e| *e == start)?;
-    let (mut lo_i, mut hi_i) = (i, i);
-    while lo_i > 0 && flags[lo_i - 1] {
-        lo_i -= 1;
-    }
-    while hi_i + 1 < grid.len() && flags[hi_i + 1] {
-        hi_i += 1;
-    }
-    let edge = |inside: f64, outside: f64| {
-        let (mut a, mut b) = (inside, outside);
-        while (a - b).abs() > 0.01 {
-            let mid = 0.5 * (a + b);
-            if at(mid) { a = mid } else { b = mid }
-        }
-        a
-    };
-    let lo = if lo_i == 0 { grid[0] } else { edge(grid[lo_i], grid[lo_i - 1]) };
-    let hi = if hi_i + 1 == grid.len() { grid[hi_i] } else { edge(grid[hi_i], grid[hi_i + 1]) };
-    Some([10f64.powf(lo), 10f64.powf(hi)])
 }
 
 pub fn gains_check(a: &GainsCheckArgs) -> CliResult<Output> {
@@ -129,7 +90,7 @@ pub fn gains_check(a: &GainsCheckArgs) -> CliResult<Output> {
     let mut ranges = serde_json::Map::new();
     for (axis, name) in ["body", "wheel"].iter().enumerate() {
         if base[axis] > 0.0 {
-            let range = stable_range(&stable_at, base, axis);
+            let range = stable_range(&stable_at, base, axis, RANGE_DECADES);
             if let Some([lo, hi]) = range {
                 text.push_str(&format!("stable {name} gain at design travel, the other held: {lo:.3e} to {hi:.3e} 1/s\n"));
             }

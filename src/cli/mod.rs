@@ -133,7 +133,9 @@ impl From<roadrec_signal::SignalError> for CliError {
 impl From<roadrec_linear::LinearError> for CliError {
     fn from(e: roadrec_linear::LinearError) -> Self {
         let kind = match e {
-            roadrec_linear::LinearError::Optimisation(_) | roadrec_linear::LinearError::Singular(_) => Kind::Computation,
+            roadrec_linear::LinearError::Optimisation(_)
+            | roadrec_linear::LinearError::Singular(_)
+            | roadrec_linear::LinearError::NoStableGains { .. } => Kind::Computation,
             _ => Kind::Usage,
         };
         CliError { kind, message: e.to_string() }

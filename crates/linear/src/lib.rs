@@ -20,6 +20,7 @@ pub mod equivalent;
 pub mod kalman;
 pub mod misfit;
 pub mod modal;
+pub mod model_gains;
 pub mod models;
 pub mod recovery;
 mod state_space;
@@ -57,6 +58,12 @@ pub enum LinearError {
     /// An optimiser failure.
     #[error("optimisation failed: {0}")]
     Optimisation(String),
+    /// No gain within the search bounds gives a stable recovery system.
+    #[error("no gains within [{:e}, {:e}] 1/s give a stable recovery system", .bounds_h_per_s[0], .bounds_h_per_s[1])]
+    NoStableGains {
+        /// The bounds searched, 1/s.
+        bounds_h_per_s: [f64; 2],
+    },
 }
 
 fn format_poles(poles: &[(f64, f64)]) -> String {

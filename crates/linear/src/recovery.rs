@@ -146,31 +146,34 @@ impl RecoverySystem {
     /// Poles of eq. 4.9 (eigenvalues of `A'`), rad/s, ascending magnitude.
     ///
     /// The eigenvalues of `A'` are accurate to about `eps ||A'||` ~ 1e-6 rad/s in absolute
-    /// terms, which is not enough for the slow drift pair near `+-i sqrt(G / sum H)` (4.5e-4
-    /// rad/s for the thesis gains) whose real part is `-1 / (2 sum H)` ~ -5e-8 rad/s; at large
-    /// `H` the Schur values of that pair are round-off (two real values of either sign, or
-    /// exactly 0: `[1e8, 1e7]` was once refused as unstable for a pole at `0+0i`). Poles below
-    /// 1e-3 of the largest are therefore taken as reciprocals of the eigenvalues of `A'^-1`,
-    /// where they are the largest and carry full relative accuracy (checked against 50-digit
-    /// arithmetic: the thesis gains' pair `-4.963764467e-8 +- 4.455901448e-4 i`, `[1e8, 1e7]`'s
-    /// `-4.545454541e-9 +- 1.348399724e-4 i`: real parts to ten digits, imaginary parts to 4e-7). When `A'` cannot be
-    /// inverted they are refined by Newton's method on the characteristic function `g(s)` of
-    /// the plant (see `characteristic`); a refinement that does not converge keeps the Schur
-    /// value.
+    /// terms (`||A'||` ~ 3000 h_wheel), which is not enough for the slow drift pairs near
+    /// `+-i sqrt(G / mu)` whose real parts are `-1 / (2 mu)` (`mu` an eigenvalue of `H Z0`,
+    /// below); at large `H` their Schur values are round-off (two real values of either sign,
+    /// or exactly 0: `[1e8, 1e7]` was once refused as unstable for a pole at `0+0i`). They come
+    /// instead from the low-frequency series of the plant ([`RecoverySystem::drift_pairs`]),
+    /// and replace the `2 roads` smallest Schur values. Where that series does not apply (small
+    /// `H`, whose pairs are not slow), poles below 1e-3 of the largest are taken as reciprocals
+    /// of the eigenvalues of `A'^-1` or, when `A'` cannot be inverted, refined by Newton's
+    /// method on the characteristic function of the plant (see `characteristic`).
     pub fn poles(&self) -> Vec<Complex<f64>> {
         let mut poles = crate::modal::eigenvalues(&self.a).unwrap_or_default();
+        poles.sort_by(|x, y| x.norm().total_cmp(&y.norm()).then(x.im.total_cmp(&y.im)));
+        if let Some(drift) = self.drift_pairs() {
+            if poles.len() >= drift.len() {
+                let mut all: Vec<Complex<f64>> = drift.into_iter().chain(poles.split_off(2 * self.roads)).collect();
+                all.sort_by(|x, y| x.norm().total_cmp(&y.norm()).then(x.im.total_cmp(&y.im)));
+                return all;
+            }
+        }
         let largest = poles.iter().map(|p| p.norm()).fold(0.0, f64::max);
         // The slow poles as reciprocals of the largest eigenvalues of A'^-1, which carry full
-        // relative accuracy: at large H the Schur values of the drift pair are round-off (two
-        // real values of either sign, or exactly 0), and Newton from a real start stays real.
+        // relative accuracy where they are not clustered; Newton from a real start stays real.
         if let Some(inverse) = self.a.clone().try_inverse() {
             if let Ok(reciprocal) = crate::modal::eigenvalues(&inverse) {
                 let slow: Vec<Complex<f64>> =
                     reciprocal.iter().filter(|m| m.norm() > 0.0).map(|m| m.inv()).filter(|p| p.norm() < REFINE_BELOW * largest).collect();
                 let fast: Vec<Complex<f64>> = poles.iter().copied().filter(|p| p.norm() >= REFINE_BELOW * largest).collect();
                 if slow.len() + fast.len() == poles.len() {
-                    // already accurate: Newton on `g`, whose own rounding is larger than its
-                    // value this close to the drift pair, would only move them
                     let mut poles: Vec<Complex<f64>> = fast.into_iter().chain(slow).collect();
                     poles.sort_by(|x, y| x.norm().total_cmp(&y.norm()).then(x.im.total_cmp(&y.im)));
                     return poles;
@@ -186,6 +189,81 @@ impl RecoverySystem {
         }
         poles.sort_by(|x, y| x.norm().total_cmp(&y.norm()).then(x.im.total_cmp(&y.im)));
         poles
+    }
+
+    /// The `2 roads` drift poles from the plant's low-frequency series, or `None` where it
+    /// does not apply.
+    ///
+    /// Accelerations of a plant on springs vanish with the road's frequency squared: `P(s) =
+    /// C (sI - A)^-1 B + D = sum_{k>=2} P_k s^k`, `P_k = -C A^-(k+1) B` (the Neumann series of
+    /// `(sI - A)^-1`; `P_0 = D - C A^-1 B` and `P_1 = -C A^-2 B` vanish), `P_2 = Z0` the static
+    /// displacement gains of the sensors. The poles of eq. 4.9 are the zeros of
+    /// `g(s) = det((s + G) I + H P(s))`; near `s = 0`, `det(G I + s I + s^2 H Z0) = 0` gives per
+    /// eigenvalue `mu` of `H Z0` the pair `s = (-1 +- sqrt(1 - 4 mu G)) / (2 mu)`, i.e.
+    /// `-1 / (2 mu) +- i sqrt(G / mu)` for `mu G >> 1` (the quarter car's `mu = h_body +
+    /// h_wheel`: both follow the road statically). Each is then refined by Newton's method on
+    /// the series through `s^6`, whose terms carry no cancellation (the full `P(s)` at `|s|` ~
+    /// 1e-5 is the difference of order-one terms and its rounding, times `H`, would move the
+    /// real part by 10 %); the truncation leaves `O(|s|^5)`, far below the real parts.
+    /// Applies when the pairs are slow: below 1e-3 of the plant's slowest mode.
+    pub fn drift_pairs(&self) -> Option<Vec<Complex<f64>>> {
+        let plant = &self.plant;
+        let lu = plant.a.clone().lu();
+        let mut x = lu.solve(&plant.b)?;
+        let scale = plant.c.abs().max() * x.abs().max() + plant.d.abs().max();
+        // no double zero at s = 0 (not accelerations of a spring-supported plant): no drift pairs
+        if (&plant.d - &plant.c * &x).abs().max() > 1e-9 * scale {
+            return None;
+        }
+        // H P_k for k = 1..=6 (H P_1 vanishes too, to rounding; kept in the series)
+        let mut series = Vec::new();
+        for _ in 1..=6 {
+            x = lu.solve(&x)?;
+            series.push(-(&self.gains.h_per_s * (&plant.c * &x)));
+        }
+        let slowest_mode = crate::modal::eigenvalues(&plant.a).ok()?.iter().map(|p| p.norm()).fold(f64::INFINITY, f64::min);
+        let g = self.gains.g_per_s;
+        let m = self.roads;
+        let mu = crate::modal::eigenvalues(&series[1]).ok()?;
+        let characteristic = |s: Complex<f64>| {
+            let mut total = DMatrix::<Complex<f64>>::identity(m, m) * (s + g);
+            let mut power = Complex::new(1.0, 0.0);
+            for term in &series {
+                power *= s;
+                total += term.map(|v| Complex::new(v, 0.0)) * power;
+            }
+            total.determinant()
+        };
+        let mut drift = Vec::with_capacity(2 * m);
+        for &mu in mu.iter() {
+            if !(mu.norm() > 0.0) {
+                return None;
+            }
+            let root = (Complex::new(1.0, 0.0) - mu * (4.0 * g)).sqrt();
+            for sign in [1.0, -1.0] {
+                let mut s = (Complex::new(-1.0, 0.0) + root * sign) / (mu * 2.0);
+                if !(s.norm() < REFINE_BELOW * slowest_mode) {
+                    return None;
+                }
+                let start = s;
+                for _ in 0..40 {
+                    let step = 1e-6 * s.norm();
+                    let value = characteristic(s);
+                    let slope = (characteristic(s + step) - characteristic(s - step)) / (2.0 * step);
+                    if !(slope.norm() > 0.0) {
+                        break;
+                    }
+                    let delta = value / slope;
+                    s -= delta;
+                    if delta.norm() <= 1e-15 * s.norm() {
+                        break;
+                    }
+                }
+                // a refinement that wandered keeps the quadratic root
+                drift.push(if (s - start).norm() < 1e-3 * start.norm() && s.re.is_finite() { s } else { start });
+            }
+        }
+        Some(drift)
     }
 
     fn refine(&self, start: Complex<f64>) -> Option<Complex<f64>> {
@@ -392,6 +470,9 @@ pub struct SampledLinearRecovery {
     /// LU of `G I + H (D + C Gx)`.
     solve: nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
     sensors: usize,
+    /// The recursion on `s_k = [x_k; u_k]`: `s_{k+1} = recursion s_k + input r_{k+1}`.
+    recursion: DMatrix<f64>,
+    input: DMatrix<f64>,
 }
 
 impl SampledLinearRecovery {
@@ -430,7 +511,16 @@ impl SampledLinearRecovery {
                 expected: "at most 1: these gains make the per-sample recovery unstable at this rate",
             });
         }
-        Ok(SampledLinearRecovery { plant, hc: h * &model.c, h: h.clone(), solve, sensors: l })
+        let mut input = DMatrix::zeros(n + m, l);
+        input.view_mut((0, 0), (n, l)).copy_from(&(gx * &k));
+        input.view_mut((n, 0), (m, l)).copy_from(&k);
+        Ok(SampledLinearRecovery { plant, hc: h * &model.c, h: h.clone(), solve, sensors: l, recursion: a, input })
+    }
+
+    /// The recursion as a discrete system on `s_k = [x_k; u_k]` (model state, road):
+    /// `s_{k+1} = A s_k + B r_{k+1}`, returned as `(A, B)`.
+    pub fn recursion(&self) -> (&DMatrix<f64>, &DMatrix<f64>) {
+        (&self.recursion, &self.input)
     }
 
     /// Recovers the roads from accelerations given row-major (`samples x sensors`), writing

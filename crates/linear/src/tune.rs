@@ -246,6 +246,45 @@ pub fn drift_excluded(poles: &[Complex<f64>], roads: usize) -> Vec<Complex<f64>>
     sorted.split_off((2 * roads).min(sorted.len()))
 }
 
+/// Decades of H searched for the stable range: beyond 1e12 1/s the recovery system's condition
+/// (its fast pole near -H kt/mu) leaves the drift pair's real part below what f64 resolves.
+pub const RANGE_DECADES: (f64, f64) = (0.0, 12.0);
+
+/// The stable interval of `h[axis]` through `h` (the other gain fixed), 1/s: a half-decade
+/// scan of `log10 h` over `decades`, then bisection of each edge to 0.01 decade. `None` when no
+/// point of the scan is stable; an end at the search bound means "at least this far".
+pub fn stable_range(stable_at: &dyn Fn([f64; 2]) -> bool, h: [f64; 2], axis: usize, decades: (f64, f64)) -> Option<[f64; 2]> {
+    let at = |e: f64| {
+        let mut g = h;
+        g[axis] = 10f64.powf(e);
+        stable_at(g)
+    };
+    let grid: Vec<f64> = (0..=((decades.1 - decades.0) * 2.0) as usize).map(|i| decades.0 + 0.5 * i as f64).collect();
+    let flags: Vec<bool> = grid.iter().map(|e| at(*e)).collect();
+    // the stable run containing the given gain, else the first one
+    let own = h[axis].log10();
+    let start = grid.iter().zip(&flags).filter(|(_, f)| **f).map(|(e, _)| *e).min_by(|a, b| (a - own).abs().total_cmp(&(b - own).abs()))?;
+    let i = grid.iter().position(|e| *e == start)?;
+    let (mut lo_i, mut hi_i) = (i, i);
+    while lo_i > 0 && flags[lo_i - 1] {
+        lo_i -= 1;
+    }
+    while hi_i + 1 < grid.len() && flags[hi_i + 1] {
+        hi_i += 1;
+    }
+    let edge = |inside: f64, outside: f64| {
+        let (mut a, mut b) = (inside, outside);
+        while (a - b).abs() > 0.01 {
+            let mid = 0.5 * (a + b);
+            if at(mid) { a = mid } else { b = mid }
+        }
+        a
+    };
+    let lo = if lo_i == 0 { grid[0] } else { edge(grid[lo_i], grid[lo_i - 1]) };
+    let hi = if hi_i + 1 == grid.len() { grid[hi_i] } else { edge(grid[hi_i], grid[hi_i + 1]) };
+    Some([10f64.powf(lo), 10f64.powf(hi)])
+}
+
 /// The penalty by reference, as argmin's problem (so its evaluation count stays readable).
 struct Problem<'p, 'a>(&'p Penalty<'a>);
 
@@ -295,7 +334,7 @@ pub fn tune_penalty(penalty: &Penalty, method: Method, config: &TuneConfig) -> R
     };
     let [lo, hi] = config.bounds_h_per_s.map(f64::ln);
     let h = [best[0].clamp(lo, hi).exp(), best[1].clamp(lo, hi).exp()];
-    let components = penalty.components(h).ok_or_else(|| LinearError::Optimisation("no stable gains found within the bounds".into()))?;
+    let components = penalty.components(h).ok_or(LinearError::NoStableGains { bounds_h_per_s: config.bounds_h_per_s })?;
     let total = weighted(components, config.weights);
     Ok(TuneResult {
         g_per_s: config.g_per_s,
