@@ -58,6 +58,9 @@ fn gains_check_refuses_bad_input() {
         (vec!["gains-check", "--model", "macpherson", "--travel-m=-0.3:0.3:0.1"], "outside the corners' modelled range"),
         (vec!["gains-check", "--model", "macpherson", "--band-hz", "30,0.1"], "--band-hz"),
         (vec!["gains-check", "--model", "macpherson", "--travel-m", "a:b:c"], "MIN:MAX:STEP"),
+        (vec!["gains-check", "--model", "macpherson", "--band-hz", "1,300"], "below half of --rate-hz"),
+        (vec!["gains-check", "--model", "macpherson", "--confirm-hz", "300"], "--confirm-hz"),
+        (vec!["gains-check", "--model", "macpherson", "--confirm-s=-1"], "--confirm-s"),
     ] {
         let out = roadrec(&args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");
@@ -180,5 +183,36 @@ fn model_gains_with_noise_and_their_bad_input() {
         let out = roadrec(&args);
         assert_eq!(out.status.code(), Some(code), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
         assert!(String::from_utf8_lossy(&out.stderr).contains(needle), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+}
+
+/// The nonlinear co-simulation confirms the linear check. With the thesis gains the MacPherson
+/// pair recovers a road that sweeps the wheel over +-60 mm to 1e-3 of the road's amplitude at
+/// every checked travel (measured 3.4e-7 m on 0.053 m). With the body gain raised to 4.5e8 1/s
+/// (inside the stable range at the design travel, 4.7e8) the check predicts instability in
+/// rebound (-20 mm and below; the least damping is negative there), and the co-simulation
+/// diverges once the wheel has swung into that stretch: no prediction is refuted.
+#[test]
+fn the_nonlinear_cosimulation_confirms_the_gain_check() {
+    let dir = tempfile::tempdir().unwrap();
+    let plot = dir.path().join("check.png");
+    let v = json_ok(&["gains-check", "--model", "macpherson", "--plot", &plot.display().to_string()]);
+    assert!(plot.exists());
+    let c = &v["confirmation"];
+    assert!(c["divergence"].is_null() && c["failure"].is_null(), "{c}");
+    assert!(c["max_error_m"].as_f64().unwrap() < 1e-3 * c["road_amplitude_m"].as_f64().unwrap(), "{c}");
+    let reached = c["reached_travel_m"].as_array().unwrap();
+    assert!(reached[0].as_f64().unwrap() <= -0.06 && reached[1].as_f64().unwrap() >= 0.06, "{c}");
+    for p in v["points"].as_array().unwrap() {
+        assert_eq!(p["verdict"], "confirmed: recovered", "{p}");
+    }
+    let v = json_ok(&["gains-check", "--model", "macpherson", "--h-per-s", "4.5e8,1.075e6"]);
+    let points = v["points"].as_array().unwrap();
+    let unstable: Vec<f64> = points.iter().filter(|p| p["stable"] == false).map(|p| p["wheel_travel_m"].as_f64().unwrap()).collect();
+    assert!(!unstable.is_empty() && unstable.iter().all(|t| *t < 0.0), "{unstable:?}");
+    let d = &v["confirmation"]["divergence"];
+    assert!(d["predicted_stable_at_swing"].as_array().unwrap().contains(&serde_json::json!(false)), "{d}");
+    for p in points {
+        assert!(!p["verdict"].as_str().unwrap().starts_with("refuted"), "{p}");
     }
 }

@@ -63,6 +63,13 @@ impl StateSpace {
         StateSpace { a: self.a.clone(), b: self.b.clone(), c: self.c.select_rows(rows), d: self.d.select_rows(rows) }
     }
 
+    /// The road -> output response `C (j w I - A)^-1 B + D` at `frequency_hz` (outputs x
+    /// inputs).
+    pub fn frequency_response(&self, frequency_hz: f64) -> DMatrix<nalgebra::Complex<f64>> {
+        let c = self.c.map(|v| nalgebra::Complex::new(v, 0.0));
+        crate::recovery::transfer(&self.a, &self.b, &c, Some(&self.d), frequency_hz)
+    }
+
     /// How many independent road inputs the outputs resolve: the numerical rank of the
     /// road -> sensor response `C (j w I - A)^-1 B + D` at 1 and 10 Hz (the band where roads
     /// excite accelerations), singular values above 1e-9 of the largest. A recovery needs as
