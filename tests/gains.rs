@@ -124,8 +124,15 @@ fn model_gains_do_as_well_as_tuned_gains_on_a_validation_road() {
         let h: Vec<f64> = v["h_per_s"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
         format!("{:e},{:e}", h[0], h[1])
     };
-    let model = json_ok(&["tune", "--model", "quarter-car", "--method", "model", "--history-out", &p("model.csv")]);
-    assert!(dir.path().join("model.png").exists());
+    let model =
+        json_ok(&["tune", "--model", "quarter-car", "--method", "model", "--history-out", &p("model.csv"), "--tradeoff-out", &p("trade.csv")]);
+    assert!(dir.path().join("model.png").exists() && dir.path().join("trade.png").exists());
+    // along the designed direction a faster (better damped) drift pair costs accuracy
+    let trade = std::fs::read_to_string(p("trade.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = trade.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    assert!(rows.len() > 20);
+    let (first, last) = (&rows[0], &rows[rows.len() - 1]);
+    assert!(first[3] > last[3] && first[6] > last[6], "{first:?} {last:?}");
     assert!(model["predicted_error_m"].as_f64().unwrap() < model["start_predicted_error_m"].as_f64().unwrap());
     json_ok(&["road", "generate", "--class", "C", "--length-m", "50", "--seed", "1", "--out", &p("tune.csv")]);
     let tuned = json_ok(&["tune", "--model", "quarter-car", "--road", &p("tune.csv")]);

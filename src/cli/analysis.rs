@@ -138,6 +138,11 @@ pub struct TuneArgs {
     /// plot beside it (.png).
     #[arg(long = "history-out")]
     history_out: Option<Path>,
+    /// Model method: write how the drift pair's damping trades against the predicted error to
+    /// this CSV (the designed gains scaled by 1e-4 to 1e4 along their own direction), and a
+    /// plot beside it (.png).
+    #[arg(long = "tradeoff-out")]
+    tradeoff_out: Option<Path>,
 }
 
 #[derive(Debug, Args)]
@@ -413,6 +418,7 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
         ("--road-class", a.road_class.is_some()),
         ("--duration-s", a.duration_s.is_some()),
         ("--highpass-hz", a.highpass_hz.is_some()),
+        ("--tradeoff-out", a.tradeoff_out.is_some()),
         ("--formulation", a.formulation.is_some()),
     ] {
         if given {
@@ -572,6 +578,10 @@ fn tune_model(a: &TuneArgs, chosen: &roadrec::model_choice::Chosen, start: [f64;
     if let Some(path) = &a.history_out {
         write_history(path, &design.history, &a.method)?;
     }
+    if let Some(path) = &a.tradeoff_out {
+        super::check_output(path)?;
+        write_tradeoff(path, &ss, &used, design.h_per_s, &pattern, &config)?;
+    }
     let gains = super::estimate::subset_gains(&pattern(design.h_per_s), &used);
     let system = RecoverySystem::new(&ss, &gains)?;
     let poles = system.poles();
@@ -617,6 +627,60 @@ fn tune_model(a: &TuneArgs, chosen: &roadrec::model_choice::Chosen, start: [f64;
             "road_rms_m": q.road_rms_m, "highpass_hz": a.highpass_hz, "highpass_order": a.highpass_order, "start_h_per_s": start, "start_predicted_error_m": reference.map(|r| r.error_m()),
             "slowest_pole_re_per_s": slowest, "settling_time_s": settling_s, "poles": complex_json(&poles), "evaluations": design.evaluations }),
     })
+}
+
+/// The drift pair's damping against the predicted error along the designed gains' direction:
+/// CSV `scale, h_body_per_s, h_wheel_per_s, drift_damping_ratio, drift_period_s,
+/// slowest_pole_re_per_s, predicted_error_m` and a log-log plot of error against damping.
+fn write_tradeoff(
+    path: &std::path::Path,
+    ss: &roadrec_linear::StateSpace,
+    used: &[usize],
+    h: [f64; 2],
+    pattern: &dyn Fn([f64; 2]) -> roadrec_linear::recovery::Gains,
+    config: &roadrec_linear::model_gains::ModelGainsConfig,
+) -> CliResult<()> {
+    let mut rows: [Vec<f64>; 7] = Default::default();
+    for i in 0..=32 {
+        let scale = 10f64.powf(-4.0 + 0.25 * f64::from(i));
+        let hs = [h[0] * scale, h[1] * scale];
+        let gains = super::estimate::subset_gains(&pattern(hs), used);
+        let Some(q) = roadrec_linear::model_gains::predict(ss, &gains, used, config)? else { continue };
+        let system = RecoverySystem::new(ss, &gains)?;
+        let poles = system.poles();
+        // the least damped of the drift poles (the 2 roads smallest; a real pair has damping 1)
+        let Some(pair) = poles.iter().take(2 * ss.inputs()).min_by(|x, y| (-x.re / x.norm()).total_cmp(&(-y.re / y.norm()))) else {
+            continue;
+        };
+        let slowest = tuning::drift_excluded(&poles, ss.inputs()).iter().map(|p| p.re).fold(f64::NEG_INFINITY, f64::max);
+        for (row, value) in rows.iter_mut().zip([
+            scale,
+            hs[0],
+            hs[1],
+            -pair.re / pair.norm(),
+            if pair.im != 0.0 { 2.0 * std::f64::consts::PI / pair.im.abs() } else { f64::INFINITY },
+            slowest,
+            q.error_m(),
+        ]) {
+            row.push(value);
+        }
+    }
+    let headers: Vec<String> =
+        ["scale", "h_body_per_s", "h_wheel_per_s", "drift_damping_ratio", "drift_period_s", "slowest_pole_re_per_s", "predicted_error_m"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+    let columns: Vec<&[f64]> = rows.iter().map(|r| r.as_slice()).collect();
+    roadrec::files::write_columns(path, &headers, &columns)?;
+    let points: Vec<(f64, f64)> = rows[3].iter().zip(&rows[6]).map(|(d, e)| (*d, e * 1e3)).collect();
+    roadrec_study::plots::loglog(
+        &path.with_extension("png"),
+        "drift pair damping against predicted RMS error (designed gains scaled)",
+        "drift pair damping ratio",
+        "predicted RMS error (mm)",
+        &[("model prediction".to_string(), points)],
+    )?;
+    Ok(())
 }
 
 /// The convergence CSV (`evaluation, h_body_per_s, h_wheel_per_s, penalty, best_penalty`) and
