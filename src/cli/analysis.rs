@@ -129,9 +129,10 @@ pub struct TuneArgs {
     /// Model method: order of that high pass.
     #[arg(long = "highpass-order", default_value_t = 9)]
     highpass_order: usize,
-    /// Model method: the recovery the gains are for, as `recover` runs it: ode (the exact
-    /// discretisation from linearly held accelerations; default for linear models) or sampled
-    /// (default for multibody models).
+    /// The recovery the gains are tuned or designed with: ode (default: the exact
+    /// discretisation from linearly held accelerations; a multibody model's linearisation) or
+    /// sampled (the per-sample recursion; for linear models, where `recover --formulation
+    /// sampled` runs it exactly).
     #[arg(long)]
     formulation: Option<String>,
     /// Write the search's convergence (every evaluation, the best so far) to this CSV, and a
@@ -329,6 +330,21 @@ pub fn fit_eigen(a: &FitEigenArgs) -> CliResult<Output> {
     })
 }
 
+/// The recovery `--formulation` names, by default the ODE recovery's exact discretisation for
+/// every model. For a multibody model the gains are designed on its linearisation, and the
+/// sampled recursion of a linear twin is exact at every H, so it carries no information about
+/// the gains: tuned on it the search stops anywhere (the MacPherson and double-wishbone corners'
+/// nonlinear sampled recoveries then failed to converge on ISO D-E), designed on it the gains
+/// run to the bound (double wishbone 0.041 mm max on 250 m of D-E, against 0.0035 from the ODE
+/// design and 0.0025 from the thesis's gains).
+fn pipeline(formulation: Option<&str>) -> CliResult<Pipeline> {
+    match formulation {
+        None | Some("ode") => Ok(Pipeline::LinearHold),
+        Some("sampled") => Ok(Pipeline::Sampled),
+        Some(other) => Err(usage(format!("--formulation {other}: choose ode or sampled (the recoveries that run on samples)"))),
+    }
+}
+
 /// The bounds of `--bounds-h-per-s`, or `default`.
 fn bounds(a: &TuneArgs, default: [f64; 2]) -> CliResult<[f64; 2]> {
     match a.bounds_h_per_s.as_deref() {
@@ -419,7 +435,6 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
         ("--duration-s", a.duration_s.is_some()),
         ("--highpass-hz", a.highpass_hz.is_some()),
         ("--tradeoff-out", a.tradeoff_out.is_some()),
-        ("--formulation", a.formulation.is_some()),
     ] {
         if given {
             return Err(usage(format!("{flag} is an option of --method model; nelder-mead and genetic tune on --road with every sensor")));
@@ -437,6 +452,7 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
         other => return Err(usage(format!("--penalty {other}: choose all, time, stability or flatness"))),
     };
     let config = TuneConfig {
+        pipeline: pipeline(a.formulation.as_deref())?,
         g_per_s: a.gains.g_per_s,
         start_h_per_s: start,
         seed: a.seed,
@@ -452,15 +468,18 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
             tuning::tune(model, &inputs, method, &config).map(|r| (r, model.name.to_string()))
         }
         roadrec::model_choice::Chosen::Mechanism(m) => {
-            // the nonlinear mechanism's own accelerations on the road; the recovery it is tuned
-            // for runs on its linearisation (exact discretisation), so one evaluation is cheap
+            // The recovery a multibody model runs is its own twin (the same corner as test and
+            // recovery model), so the gains are tuned on the twin of its linearisation: the
+            // linearised corner's accelerations on the road, recovered through the same
+            // linearisation. Its own nonlinear accelerations recovered through the
+            // linearisation would measure the linearisation's mismatch (5 % of the road on 50 m
+            // of ISO C for the MacPherson corner), not the gains.
             let plant = roadrec_coupling::plant::MechanismPlant::new(m)?;
             let heights = road.heights();
             let inputs: Vec<f64> = heights.iter().map(|h| h - heights[0]).collect();
-            let run = roadrec_coupling::cosim::simulate(&plant, &inputs, road.rate_hz, &Default::default(), &mut |_| {})?;
-            let accelerations: Vec<f64> = run.values.chunks(run.width).flat_map(|r| [r[0], r[1]]).collect();
             let ss = roadrec_coupling::plant::Plant::linearised(&plant)?;
-            let penalty = roadrec_linear::tune::Penalty::with_accelerations(ss, (1, 2, 1), &inputs, accelerations, &config)?;
+            let run = roadrec_linear::recovery::simulate(&ss, &inputs, 1, road.rate_hz, roadrec_signal::Hold::Linear)?;
+            let penalty = roadrec_linear::tune::Penalty::with_accelerations(ss, (1, 2, 1), &inputs, run.outputs, &config)?;
             roadrec_linear::tune::tune_penalty(&penalty, method, &config).map(|r| (r, m.name.clone()))
         }
     };
@@ -485,7 +504,7 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
             result.components[2],
             result.evaluations
         ),
-        json: json!({ "model": name, "method": a.method, "g_per_s": result.g_per_s, "h_per_s": result.h_per_s, "penalty": result.penalty,
+        json: json!({ "model": name, "method": a.method, "formulation": if config.pipeline == Pipeline::Sampled { "sampled" } else { "ode" }, "g_per_s": result.g_per_s, "h_per_s": result.h_per_s, "penalty": result.penalty,
             "penalty_time": result.components[0], "penalty_stability": result.components[1], "penalty_flatness": result.components[2], "evaluations": result.evaluations }),
     })
 }
@@ -533,14 +552,7 @@ fn tune_model(a: &TuneArgs, chosen: &roadrec::model_choice::Chosen, start: [f64;
     if !(a.rate_hz.is_finite() && a.rate_hz > 0.0) {
         return Err(usage(format!("--rate-hz {}: give a positive sample rate", a.rate_hz)));
     }
-    let linear = matches!(chosen, roadrec::model_choice::Chosen::Linear(_));
-    let pipeline = match a.formulation.as_deref() {
-        None if linear => Pipeline::LinearHold,
-        None => Pipeline::Sampled,
-        Some("ode") => Pipeline::LinearHold,
-        Some("sampled") => Pipeline::Sampled,
-        Some(other) => return Err(usage(format!("--formulation {other}: choose ode or sampled (the recoveries that run on samples)"))),
-    };
+    let pipeline = pipeline(a.formulation.as_deref())?;
     let noise = a.sensor_noise_mps2.unwrap_or(0.0);
     if noise > 0.0 && a.highpass_hz.is_none() {
         return Err(usage(

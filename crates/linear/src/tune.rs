@@ -17,7 +17,7 @@
 //! (3), blend crossover BLX-0.5, Gaussian mutation, two elites, a seeded ChaCha8 stream.
 
 use crate::models::VehicleModel;
-use crate::recovery::{Gains, LinearRecovery, RecoverySystem, simulate};
+use crate::recovery::{Gains, LinearRecovery, RecoverySystem, SampledLinearRecovery, simulate};
 use crate::{Complex, LinearError, StateSpace, check_positive};
 use argmin::core::{CostFunction, Executor};
 use argmin::solver::neldermead::NelderMead;
@@ -65,6 +65,9 @@ pub struct TuneConfig {
     pub seed: u64,
     /// Sample rate of the road, Hz.
     pub rate_hz: f64,
+    /// (default: the linear hold) the recovery the time term runs: the ODE recovery's exact
+    /// discretisation, or the sampled recursion (what `recover` runs for multibody models).
+    pub pipeline: crate::model_gains::Pipeline,
 }
 
 impl Default for TuneConfig {
@@ -82,6 +85,7 @@ impl Default for TuneConfig {
             generations: 30,
             seed: 1,
             rate_hz: 512.0,
+            pipeline: crate::model_gains::Pipeline::LinearHold,
         }
     }
 }
@@ -191,9 +195,17 @@ impl<'a> Penalty<'a> {
         }
         let margin = self.config.margin_per_s;
         let stability: f64 = drift_excluded(&poles, roads).iter().map(|p| ((p.re + margin).max(0.0) / margin).powi(2)).sum();
-        let recovery = LinearRecovery::new(&self.state_space, &gains, self.config.rate_hz, Hold::Linear).ok()?;
         let mut recovered = Vec::new();
-        recovery.recover_into(&self.accelerations, sensors, &mut recovered).ok()?;
+        match self.config.pipeline {
+            crate::model_gains::Pipeline::LinearHold => LinearRecovery::new(&self.state_space, &gains, self.config.rate_hz, Hold::Linear)
+                .ok()?
+                .recover_into(&self.accelerations, sensors, &mut recovered)
+                .ok()?,
+            crate::model_gains::Pipeline::Sampled => SampledLinearRecovery::new(&self.state_space, &gains, self.config.rate_hz)
+                .ok()?
+                .recover_into(&self.accelerations, sensors, &mut recovered)
+                .ok()?,
+        }
         let time = recovered.iter().zip(&self.road).map(|(u, w)| (u - w).powi(2)).sum::<f64>() / self.road_power;
         let one = Complex::new(1.0, 0.0);
         let flatness = self
