@@ -22,5 +22,6 @@ pub use roadrec_road as road;
 pub use roadrec_signal as signal;
 pub use roadrec_study as study;
 
+pub mod cli;
 pub mod files;
 pub mod model_choice;

@@ -1,8 +1,7 @@
 //! The `roadrec` command line. Contract: the design document (`shared/design.md`) and README.md.
 
-mod cli;
-
 use clap::Parser;
+use roadrec::cli;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {

@@ -124,8 +124,17 @@ fn model_gains_do_as_well_as_tuned_gains_on_a_validation_road() {
         let h: Vec<f64> = v["h_per_s"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
         format!("{:e},{:e}", h[0], h[1])
     };
-    let model =
-        json_ok(&["tune", "--model", "quarter-car", "--method", "model", "--history-out", &p("model.csv"), "--tradeoff-out", &p("trade.csv")]);
+    let model = json_ok(&[
+        "tune",
+        "--model",
+        "quarter-car",
+        "--method",
+        "model",
+        "--history-out",
+        &p("model.csv"),
+        "--tradeoff-out",
+        &p("trade.csv"),
+    ]);
     assert!(dir.path().join("model.png").exists() && dir.path().join("trade.png").exists());
     // along the designed direction a faster (better damped) drift pair costs accuracy
     let trade = std::fs::read_to_string(p("trade.csv")).unwrap();

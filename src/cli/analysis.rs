@@ -178,16 +178,16 @@ fn linearised(
     a: &GainArgs,
     sensors: Option<&str>,
 ) -> CliResult<(roadrec_linear::StateSpace, roadrec_linear::recovery::Gains, String, String)> {
-    let params = roadrec::model_choice::parse_params(a.model.params.as_deref().unwrap_or(""))?;
-    let chosen = roadrec::model_choice::Chosen::resolve(&a.model.model, &params)?;
+    let params = crate::model_choice::parse_params(a.model.params.as_deref().unwrap_or(""))?;
+    let chosen = crate::model_choice::Chosen::resolve(&a.model.model, &params)?;
     let h = a.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
     let gains = chosen.gains(a.g_per_s, &h)?;
     let plant = chosen.plant()?;
     let used = super::estimate::resolve_sensors(&plant.sensor_names(), sensors)?;
     let gains = super::estimate::subset_gains(&gains, &used);
     let road = match &chosen {
-        roadrec::model_choice::Chosen::Linear(m) => m.road_names[0].clone(),
-        roadrec::model_choice::Chosen::Mechanism(_) => "road_m".to_string(),
+        crate::model_choice::Chosen::Linear(m) => m.road_names[0].clone(),
+        crate::model_choice::Chosen::Mechanism(_) => "road_m".to_string(),
     };
     Ok((plant.linearised()?, gains, plant.name(), road))
 }
@@ -210,7 +210,7 @@ pub fn bode(a: &BodeArgs) -> CliResult<Output> {
     let test = match &a.test_model {
         None => ss.clone(),
         Some(t) => {
-            let chosen = roadrec::model_choice::Chosen::resolve(t, &[])?;
+            let chosen = crate::model_choice::Chosen::resolve(t, &[])?;
             let test = chosen.plant()?.linearised()?;
             if test.inputs() != ss.inputs() || test.outputs() != ss.outputs() {
                 return Err(usage(format!("--test-model {t}: its inputs and sensors do not match the recovery model's")));
@@ -264,7 +264,7 @@ pub fn equivalent(a: &ModelArgs) -> CliResult<Output> {
             a.model
         )));
     }
-    let params = roadrec::model_choice::quarter_car_params(&roadrec::model_choice::parse_params(a.params.as_deref().unwrap_or(""))?)?;
+    let params = crate::model_choice::quarter_car_params(&crate::model_choice::parse_params(a.params.as_deref().unwrap_or(""))?)?;
     let model = params.model()?;
     let m = modes(&model.state_space().a)?;
     if m.len() != 2 || m.iter().any(|x| x.damping_ratio >= 1.0) {
@@ -355,11 +355,11 @@ fn bounds(a: &TuneArgs, default: [f64; 2]) -> CliResult<[f64; 2]> {
 }
 
 /// The recovery model's state space (a mechanism's linearisation) and the plant's sensor names.
-fn tune_state_space(chosen: &roadrec::model_choice::Chosen) -> CliResult<(roadrec_linear::StateSpace, Vec<String>)> {
+fn tune_state_space(chosen: &crate::model_choice::Chosen) -> CliResult<(roadrec_linear::StateSpace, Vec<String>)> {
     let plant = chosen.plant()?;
     let ss = match chosen {
-        roadrec::model_choice::Chosen::Linear(model) => model.state_space(),
-        roadrec::model_choice::Chosen::Mechanism(_) => plant.linearised()?,
+        crate::model_choice::Chosen::Linear(model) => model.state_space(),
+        crate::model_choice::Chosen::Mechanism(_) => plant.linearised()?,
     };
     Ok((ss, plant.sensor_names()))
 }
@@ -367,7 +367,7 @@ fn tune_state_space(chosen: &roadrec::model_choice::Chosen) -> CliResult<(roadre
 /// A "no stable gains" failure with where the stable range lies along each axis through the
 /// start gains (the model's own stable region, found by [`tuning::stable_range`]).
 fn no_stable_gains(
-    chosen: &roadrec::model_choice::Chosen,
+    chosen: &crate::model_choice::Chosen,
     g_per_s: f64,
     start: [f64; 2],
     used: &[usize],
@@ -415,8 +415,8 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
             return Err(usage(format!("--method {other}: choose nelder-mead, genetic or model")));
         }
     };
-    let params = roadrec::model_choice::parse_params(a.gains.model.params.as_deref().unwrap_or(""))?;
-    let chosen = roadrec::model_choice::Chosen::resolve(&a.gains.model.model, &params)?;
+    let params = crate::model_choice::parse_params(a.gains.model.params.as_deref().unwrap_or(""))?;
+    let chosen = crate::model_choice::Chosen::resolve(&a.gains.model.model, &params)?;
     let start = a.gains.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
     if start.len() != 2 {
         return Err(usage("tune: --h-per-s takes the two corner gains body,wheel as the start"));
@@ -463,11 +463,11 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
     };
     let all: Vec<usize> = (0..tune_state_space(&chosen)?.1.len()).collect();
     let tuned = match &chosen {
-        roadrec::model_choice::Chosen::Linear(model) => {
+        crate::model_choice::Chosen::Linear(model) => {
             let inputs = road.model_inputs(model, &road.profile);
             tuning::tune(model, &inputs, method, &config).map(|r| (r, model.name.to_string()))
         }
-        roadrec::model_choice::Chosen::Mechanism(m) => {
+        crate::model_choice::Chosen::Mechanism(m) => {
             // The recovery a multibody model runs is its own twin (the same corner as test and
             // recovery model), so the gains are tuned on the twin of its linearisation: the
             // linearised corner's accelerations on the road, recovered through the same
@@ -510,7 +510,7 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
 }
 
 /// `tune --method model`: gains from the model alone ([`roadrec_linear::model_gains`]).
-fn tune_model(a: &TuneArgs, chosen: &roadrec::model_choice::Chosen, start: [f64; 2]) -> CliResult<Output> {
+fn tune_model(a: &TuneArgs, chosen: &crate::model_choice::Chosen, start: [f64; 2]) -> CliResult<Output> {
     if a.road.is_some() {
         return Err(usage(
             "--road: the model method designs from the model alone; leave --road out, or tune on it with --method nelder-mead or genetic",
@@ -601,8 +601,8 @@ fn tune_model(a: &TuneArgs, chosen: &roadrec::model_choice::Chosen, start: [f64;
     let slowest = rest.iter().map(|p| p.re).fold(f64::NEG_INFINITY, f64::max);
     let settling_s = 4.0 / -slowest;
     let name = match chosen {
-        roadrec::model_choice::Chosen::Linear(model) => model.name.to_string(),
-        roadrec::model_choice::Chosen::Mechanism(m) => m.name.clone(),
+        crate::model_choice::Chosen::Linear(model) => model.name.to_string(),
+        crate::model_choice::Chosen::Mechanism(m) => m.name.clone(),
     };
     let used_names: Vec<&str> = used.iter().map(|&j| names[j].as_str()).collect();
     // the same prediction for the start gains (the thesis's unless --h-per-s), for comparison
@@ -683,7 +683,7 @@ fn write_tradeoff(
             .map(|s| s.to_string())
             .collect();
     let columns: Vec<&[f64]> = rows.iter().map(|r| r.as_slice()).collect();
-    roadrec::files::write_columns(path, &headers, &columns)?;
+    crate::files::write_columns(path, &headers, &columns)?;
     let points: Vec<(f64, f64)> = rows[3].iter().zip(&rows[6]).map(|(d, e)| (*d, e * 1e3)).collect();
     roadrec_study::plots::loglog(
         &path.with_extension("png"),
@@ -710,7 +710,7 @@ fn write_history(path: &std::path::Path, history: &[roadrec_linear::tune::Evalua
     }
     let headers: Vec<String> =
         ["evaluation", "h_body_per_s", "h_wheel_per_s", "penalty", "best_penalty"].iter().map(|s| s.to_string()).collect();
-    roadrec::files::write_columns(path, &headers, &[&rows.0, &rows.1, &rows.2, &rows.3, &rows.4])?;
+    crate::files::write_columns(path, &headers, &[&rows.0, &rows.1, &rows.2, &rows.3, &rows.4])?;
     let points: Vec<(f64, f64)> =
         rows.0.iter().zip(&rows.4).filter(|(_, b)| **b < roadrec_linear::tune::UNSTABLE_PENALTY).map(|(i, b)| (*i, *b)).collect();
     roadrec_study::plots::convergence(&path.with_extension("png"), &format!("tune ({method}): best penalty so far"), &points)?;

@@ -2,9 +2,9 @@
 
 use super::road::{RoadArgs, TimedInput};
 use super::{CliError, CliResult, Kind, Output, Path, usage};
+use crate::files::write_columns;
+use crate::model_choice::{Chosen, parse_params};
 use clap::Args;
-use roadrec::files::write_columns;
-use roadrec::model_choice::{Chosen, parse_params};
 use roadrec_coupling::CouplingError;
 use roadrec_coupling::Measurement;
 use roadrec_coupling::cosim::{

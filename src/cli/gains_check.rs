@@ -261,8 +261,8 @@ fn margins(poles: &[Complex<f64>]) -> (f64, f64) {
 
 pub fn gains_check(a: &GainsCheckArgs) -> CliResult<Output> {
     let model = &a.gains.model.model;
-    let mechanism = match roadrec::model_choice::mechanism(model) {
-        Some(m) if !roadrec::model_choice::LINEAR_MODELS.contains(&model.as_str()) => m.map_err(usage)?,
+    let mechanism = match crate::model_choice::mechanism(model) {
+        Some(m) if !crate::model_choice::LINEAR_MODELS.contains(&model.as_str()) => m.map_err(usage)?,
         _ => {
             return Err(usage(format!(
                 "gains-check --model {model}: it sweeps the wheel travel of a multibody corner (double-wishbone, macpherson or a model file); a linear model is the same at every travel: use poles and bode"
@@ -284,8 +284,8 @@ pub fn gains_check(a: &GainsCheckArgs) -> CliResult<Output> {
             )));
         }
     };
-    let params = roadrec::model_choice::parse_params(a.gains.model.params.as_deref().unwrap_or(""))?;
-    let chosen = roadrec::model_choice::Chosen::resolve(model, &params)?;
+    let params = crate::model_choice::parse_params(a.gains.model.params.as_deref().unwrap_or(""))?;
+    let chosen = crate::model_choice::Chosen::resolve(model, &params)?;
     let h = a.gains.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
     let plant = chosen.plant()?;
     let used = super::estimate::resolve_sensors(&plant.sensor_names(), a.sensors.as_deref())?;

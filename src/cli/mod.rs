@@ -6,6 +6,7 @@ mod estimate;
 mod gains_check;
 mod multibody;
 mod road;
+mod sweep;
 mod vehicle;
 
 use clap::{Args, Parser, Subcommand};
@@ -19,10 +20,12 @@ pub struct Cli {
     /// Print one JSON object on stdout (keys carry unit suffixes).
     #[arg(long, global = true)]
     pub json: bool,
+    /// The command.
     #[command(subcommand)]
     pub command: Command,
 }
 
+/// The commands (each one's help is its contract).
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Road profiles: generate, classify, IRI, import.
@@ -57,6 +60,9 @@ pub enum Command {
     GainsCheck(gains_check::GainsCheckArgs),
     /// The main job: the built-in default study (report, CSVs, plots).
     Study(analysis::StudyArgs),
+    /// The cartesian product of a manifest's list-valued keys, each case a co-simulation, in
+    /// parallel, resumable (one JSON line per case).
+    Sweep(sweep::SweepArgs),
 }
 
 /// A model and its parameter overrides.
@@ -75,6 +81,7 @@ pub struct ModelArgs {
 /// A model with controller gains.
 #[derive(Debug, Args, Clone)]
 pub struct GainArgs {
+    /// The model.
     #[command(flatten)]
     pub model: ModelArgs,
     /// Controller G, 1/s.
@@ -87,18 +94,23 @@ pub struct GainArgs {
 
 /// What a command produced: JSON for `--json`, text otherwise.
 pub struct Output {
+    /// The `--json` object.
     pub json: Value,
+    /// The text printed otherwise.
     pub text: String,
 }
 
 /// Exit 2 for bad input or usage, 1 for a failed computation.
 #[derive(Debug, Clone, Copy)]
 pub enum Kind {
+    /// Bad input or usage (exit 2).
     Usage,
+    /// A computation that failed (exit 1).
     Computation,
 }
 
 impl Kind {
+    /// The process exit code.
     pub fn code(self) -> u8 {
         match self {
             Kind::Usage => 2,
@@ -107,13 +119,19 @@ impl Kind {
     }
 }
 
+/// A command's failure: its kind and the message printed after `error: `.
+#[derive(Debug)]
 pub struct CliError {
+    /// Usage or computation.
     pub kind: Kind,
+    /// What went wrong and the fix.
     pub message: String,
 }
 
+/// A command's result.
 pub type CliResult<T> = Result<T, CliError>;
 
+/// A usage error (exit 2).
 pub fn usage(message: impl Into<String>) -> CliError {
     CliError { kind: Kind::Usage, message: message.into() }
 }
@@ -142,8 +160,8 @@ impl From<roadrec_linear::LinearError> for CliError {
     }
 }
 
-impl From<roadrec::model_choice::ModelChoiceError> for CliError {
-    fn from(e: roadrec::model_choice::ModelChoiceError) -> Self {
+impl From<crate::model_choice::ModelChoiceError> for CliError {
+    fn from(e: crate::model_choice::ModelChoiceError) -> Self {
         usage(e.to_string())
     }
 }
@@ -159,9 +177,10 @@ impl From<roadrec_study::StudyError> for CliError {
 }
 
 impl ModelArgs {
+    /// The linear model named by the arguments.
     pub fn build(&self) -> CliResult<roadrec_linear::VehicleModel> {
-        let params = roadrec::model_choice::parse_params(self.params.as_deref().unwrap_or(""))?;
-        Ok(roadrec::model_choice::resolve(&self.model, &params)?)
+        let params = crate::model_choice::parse_params(self.params.as_deref().unwrap_or(""))?;
+        Ok(crate::model_choice::resolve(&self.model, &params)?)
     }
 }
 
@@ -178,9 +197,10 @@ pub fn check_output(path: &std::path::Path) -> CliResult<()> {
 }
 
 fn is_linear(model: &str) -> bool {
-    roadrec::model_choice::LINEAR_MODELS.contains(&model)
+    crate::model_choice::LINEAR_MODELS.contains(&model)
 }
 
+/// Runs a parsed command line.
 pub fn run(cli: &Cli) -> CliResult<Output> {
     match &cli.command {
         Command::Road(c) => road::run(c),
@@ -200,6 +220,7 @@ pub fn run(cli: &Cli) -> CliResult<Output> {
         Command::Tune(a) => analysis::tune(a),
         Command::GainsCheck(a) => gains_check::gains_check(a),
         Command::Study(a) => analysis::study(a, cli.json),
+        Command::Sweep(a) => sweep::sweep(a, cli.json),
     }
 }
 

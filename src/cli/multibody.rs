@@ -32,12 +32,12 @@ pub fn mechanism(a: &ModelArgs) -> CliResult<Mechanism> {
     if a.params.is_some() {
         return Err(usage(format!("--params applies to the linear models; edit the model file to change '{}'", a.model)));
     }
-    match roadrec::model_choice::mechanism(&a.model) {
+    match crate::model_choice::mechanism(&a.model) {
         Some(result) => result.map_err(usage),
-        None if roadrec::model_choice::LINEAR_MODELS.contains(&a.model.as_str()) => {
+        None if crate::model_choice::LINEAR_MODELS.contains(&a.model.as_str()) => {
             Err(usage(format!("model '{}' has no geometry: use quarter-car, double-wishbone, macpherson or a model file", a.model)))
         }
-        None => Err(roadrec::model_choice::ModelChoiceError::Unknown(a.model.clone()).into()),
+        None => Err(crate::model_choice::ModelChoiceError::Unknown(a.model.clone()).into()),
     }
 }
 

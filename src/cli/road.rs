@@ -285,7 +285,7 @@ pub fn timed_road(path: &Path, speed_mps: Option<f64>, rate_hz: f64) -> CliResul
     if format == roadrec_road::io::Format::RoadCsv {
         let file = read_road_csv(path, speed_mps)?;
         if let Some(time) = file.time_s.clone() {
-            let step = file.uniform_time_step_s(roadrec::files::RATE_TOLERANCE)?;
+            let step = file.uniform_time_step_s(crate::files::RATE_TOLERANCE)?;
             let duration = time[time.len() - 1] - time[0];
             let speed = speed_mps.unwrap_or(file.profile.length_m() / duration);
             // the profile in time: distance from the file, so elevations match samples exactly

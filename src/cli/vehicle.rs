@@ -4,8 +4,8 @@ use super::coupled::{IntegratorArgs, MeasurementArgs, recover_with_plant, settli
 use super::estimate::{Estimator, KalmanOptions};
 use super::road::{RoadArgs, timed_road};
 use super::{CliResult, GainArgs, ModelArgs, Output, Path, check_output, usage};
+use crate::files::{read_recording, write_columns};
 use clap::Args;
-use roadrec::files::{read_recording, write_columns};
 use roadrec_coupling::cosim::Formulation;
 use roadrec_linear::VehicleModel;
 use roadrec_linear::recovery::{LinearRecovery, SampledLinearRecovery, simulate as simulate_model};
@@ -134,7 +134,7 @@ fn peak_rms(values: &[f64]) -> (f64, f64) {
 
 pub fn simulate(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {
     check_output(&a.out)?;
-    if !roadrec::model_choice::LINEAR_MODELS.contains(&a.model.model.as_str()) {
+    if !crate::model_choice::LINEAR_MODELS.contains(&a.model.model.as_str()) {
         let m = super::multibody::mechanism(&a.model)?;
         let road = a.road.timed()?;
         return simulate_mechanism(&m, &road, &a.out, &a.integrator, quiet);
@@ -185,8 +185,8 @@ fn parse_hold(text: &str) -> CliResult<Hold> {
 pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     check_output(&a.out)?;
     let hold = parse_hold(&a.hold)?;
-    let params = roadrec::model_choice::parse_params(a.gains.model.params.as_deref().unwrap_or(""))?;
-    let chosen = roadrec::model_choice::Chosen::resolve(&a.gains.model.model, &params)?;
+    let params = crate::model_choice::parse_params(a.gains.model.params.as_deref().unwrap_or(""))?;
+    let chosen = crate::model_choice::Chosen::resolve(&a.gains.model.model, &params)?;
     let plant = chosen.plant()?;
     let all_sensors = plant.sensor_names();
     let used = super::estimate::resolve_sensors(&all_sensors, a.sensors.as_deref())?;
@@ -208,19 +208,19 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     let samples = recording.time_s.len();
     let duration = recording.time_s[samples - 1] - recording.time_s[0];
     let measured = a.measurement.measurement().apply(&recording.data, used.len())?;
-    let linear = matches!(chosen, roadrec::model_choice::Chosen::Linear(_));
+    let linear = matches!(chosen, crate::model_choice::Chosen::Linear(_));
     let (road_names, road_track, road_offsets) = match &chosen {
-        roadrec::model_choice::Chosen::Linear(model) => (model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone()),
-        roadrec::model_choice::Chosen::Mechanism(_) => (vec!["road_m".to_string()], vec![0], vec![0.0]),
+        crate::model_choice::Chosen::Linear(model) => (model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone()),
+        crate::model_choice::Chosen::Mechanism(_) => (vec!["road_m".to_string()], vec![0], vec![0.0]),
     };
     let mut sigma_columns: Option<Vec<Vec<f64>>> = None;
     let (roads, extra, settling) = if estimator == Estimator::Kalman {
         let options = KalmanOptions { sensor_noise_mps2: a.sensor_noise_mps2, road_class: a.road_class.clone(), bias: a.estimate_bias };
         let config = options.config()?;
         let ss = match &chosen {
-            roadrec::model_choice::Chosen::Linear(model) => model.state_space(),
+            crate::model_choice::Chosen::Linear(model) => model.state_space(),
             // the corner linearised about its static equilibrium
-            roadrec::model_choice::Chosen::Mechanism(_) => plant.linearised()?,
+            crate::model_choice::Chosen::Mechanism(_) => plant.linearised()?,
         };
         let speed_assumed = recording.speed_mps.is_none().then(|| a.speed_mps.unwrap_or(DEFAULT_SPEED_MPS));
         let speed = recording.speed_mps.clone().unwrap_or_else(|| vec![speed_assumed.unwrap_or(DEFAULT_SPEED_MPS); samples]);
@@ -240,8 +240,8 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
             None if subset => {
                 // no thesis gains for a subset: tuned on this recording's acceleration misfit
                 let ss = match &chosen {
-                    roadrec::model_choice::Chosen::Linear(model) => model.state_space(),
-                    roadrec::model_choice::Chosen::Mechanism(_) => plant.linearised()?,
+                    crate::model_choice::Chosen::Linear(model) => model.state_space(),
+                    crate::model_choice::Chosen::Mechanism(_) => plant.linearised()?,
                 };
                 let base = chosen.gains(a.gains.g_per_s, &roadrec_linear::recovery::THESIS_H_PER_S)?;
                 let pattern = |h: [f64; 2]| chosen.gains(a.gains.g_per_s, &h).unwrap_or_else(|_| base.clone());
@@ -269,7 +269,7 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
             Some(text) => Formulation::parse(text).ok_or_else(|| usage(format!("--formulation {text}: choose sampled, ode or dae")))?,
         };
         let (roads, mut info) = match &chosen {
-            roadrec::model_choice::Chosen::Linear(model) if formulation != Formulation::HighGainDae => {
+            crate::model_choice::Chosen::Linear(model) if formulation != Formulation::HighGainDae => {
                 let ss = model.state_space();
                 let mut recovered = Vec::new();
                 let info = if formulation == Formulation::Sampled {
