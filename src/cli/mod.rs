@@ -200,6 +200,46 @@ fn is_linear(model: &str) -> bool {
     crate::model_choice::LINEAR_MODELS.contains(&model)
 }
 
+/// Runs a command line given as words (without the program name) in this process, as the
+/// `roadrec` binary would: `(exit code, what it prints on stdout, the error message)`. Help and
+/// version requests print their text with exit 0; a command line clap refuses exits 2.
+pub fn run_args(args: &[String]) -> (u8, String, String) {
+    use clap::Parser;
+    let cli = match Cli::try_parse_from(std::iter::once("roadrec".to_string()).chain(args.iter().cloned())) {
+        Ok(cli) => cli,
+        Err(e) => {
+            let text = e.render().to_string();
+            return if e.use_stderr() { (2, String::new(), text) } else { (0, text, String::new()) };
+        }
+    };
+    match run(&cli) {
+        Ok(output) if cli.json => (0, serde_json::to_string_pretty(&output.json).unwrap_or_else(|_| "{}".into()), String::new()),
+        Ok(output) => (0, output.text, String::new()),
+        Err(error) => (error.kind.code(), String::new(), error.message),
+    }
+}
+
+/// The cases of a sweep manifest given as JSON text, each as JSON text, and the manifest's id.
+///
+/// # Errors
+/// Invalid JSON or manifest (a usage error naming the key).
+pub fn sweep_cases(manifest: &str) -> CliResult<(Vec<String>, String)> {
+    let value: Value = serde_json::from_str(manifest).map_err(|e| usage(format!("manifest, line {}, column {}: {e}", e.line(), e.column())))?;
+    let cases = sweep::cases(&value)?;
+    Ok((cases.into_iter().map(|c| Value::Object(c).to_string()).collect(), sweep::manifest_id(&value)))
+}
+
+/// Runs one sweep case given as JSON text (as [`sweep_cases`] gives it) and returns its result
+/// line as JSON text.
+///
+/// # Errors
+/// A case that is not a JSON object.
+pub fn sweep_case(case: &str, manifest_id: &str) -> CliResult<String> {
+    let value: Value = serde_json::from_str(case).map_err(|e| usage(format!("case: {e}")))?;
+    let object = value.as_object().ok_or_else(|| usage("a case is a JSON object"))?;
+    Ok(sweep::run_case(object, manifest_id).to_string())
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: &Cli) -> CliResult<Output> {
     match &cli.command {
