@@ -224,7 +224,8 @@ pub fn run_args(args: &[String]) -> (u8, String, String) {
 /// # Errors
 /// Invalid JSON or manifest (a usage error naming the key).
 pub fn sweep_cases(manifest: &str) -> CliResult<(Vec<String>, String)> {
-    let value: Value = serde_json::from_str(manifest).map_err(|e| usage(format!("manifest, line {}, column {}: {e}", e.line(), e.column())))?;
+    let value: Value =
+        serde_json::from_str(manifest).map_err(|e| usage(format!("manifest, line {}, column {}: {e}", e.line(), e.column())))?;
     let cases = sweep::cases(&value)?;
     Ok((cases.into_iter().map(|c| Value::Object(c).to_string()).collect(), sweep::manifest_id(&value)))
 }
