@@ -1,7 +1,10 @@
-//! PNG plots: recovered over true profile with the difference, PSDs with the ISO 8608 class
-//! bands, the Bode diagram of the recovery system. Drawn with plotters' bitmap back end and the
-//! DejaVu Sans font shipped in `assets/` (no system font lookup). Each file is drawn to a
-//! temporary name and renamed, so a failure leaves no half-written plot.
+//! Plots: recovered over true profile with the difference, PSDs with the ISO 8608 class bands,
+//! the Bode diagram of the recovery system, and the rest. Each figure is drawn twice from the
+//! same code, as `FILE.png` (plotters' bitmap back end and the DejaVu Sans font shipped in
+//! `assets/`, no system font lookup) and as `FILE.svg` (vector, for papers). Each file is drawn
+//! to a temporary name and renamed, so a failure leaves no half-written plot. Log axes are
+//! labelled at their decades only (`0.001`, `0.01`, ..., `1e-5` below 0.001), linear axes
+//! without `-0`; series longer than the figure can show are drawn as their min/max envelope.
 
 use crate::StudyError;
 use plotters::prelude::*;
@@ -43,6 +46,118 @@ fn with_png(
     std::fs::rename(&tmp, path).map_err(|e| fail(path, e))
 }
 
+/// Draws into an SVG file beside `path`, via a temporary name.
+fn with_svg(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<SVGBackend, plotters::coord::Shift>) -> Result<(), StudyError>,
+) -> Result<(), StudyError> {
+    let svg = path.with_extension("svg");
+    let tmp = svg.with_file_name(format!(".{}.tmp.svg", svg.file_stem().and_then(|s| s.to_str()).unwrap_or("plot")));
+    {
+        let root = SVGBackend::new(&tmp, size).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| fail(&svg, e))?;
+        draw(&root)?;
+        root.present().map_err(|e| fail(&svg, e))?;
+    }
+    std::fs::rename(&tmp, &svg).map_err(|e| fail(&svg, e))
+}
+
+/// Draws one figure to `path` as PNG and as SVG: the body is instantiated once per back end
+/// (a macro, since a closure cannot be generic over the back end).
+macro_rules! figure {
+    ($path:expr, $size:expr, |$root:ident| $body:block) => {{
+        with_png(&png_path($path), $size, |$root| $body)?;
+        with_svg($path, $size, |$root| $body)
+    }};
+}
+
+/// A log axis's label: the decades only, as plain numbers from 0.001 to 1e4 and in exponent
+/// form beyond.
+fn decade_label(v: &f64) -> String {
+    let e = v.log10();
+    if !v.is_finite() || *v <= 0.0 || (e - e.round()).abs() > 1e-6 {
+        return String::new();
+    }
+    let k = e.round() as i32;
+    if (-3..=4).contains(&k) { format!("{}", 10f64.powi(k)) } else { format!("1e{k}") }
+}
+
+/// A linear axis's label: the value to six significant digits, never `-0`.
+fn linear_label(v: &f64) -> String {
+    if *v == 0.0 || !v.is_finite() {
+        return "0".into();
+    }
+    let digits = (6 - v.abs().log10().ceil() as i32).clamp(0, 12) as usize;
+    let s = format!("{v:.digits$}");
+    let s = if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s };
+    if s == "-0" { "0".into() } else { s }
+}
+
+/// The min/max envelope of a series too long to draw point by point, as a closed polygon
+/// (upper edge forward, lower edge back), or `None` when it fits.
+fn envelope(x: &[f64], y: &[f64]) -> Option<Vec<(f64, f64)>> {
+    if x.len() <= MAX_POINTS {
+        return None;
+    }
+    let bucket = x.len().div_ceil(MAX_POINTS / 2);
+    let mut upper = Vec::new();
+    let mut lower = Vec::new();
+    for (xs, ys) in x.chunks(bucket).zip(y.chunks(bucket)) {
+        let mid = xs[xs.len() / 2];
+        let (lo, hi) = ys.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        upper.push((mid, hi));
+        lower.push((mid, lo));
+    }
+    lower.reverse();
+    upper.extend(lower);
+    Some(upper)
+}
+
+/// A series as a line, or as its filled min/max envelope when it is too long to show.
+fn trace<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>,
+    x: &[f64],
+    y: &[f64],
+    colour: RGBColor,
+    width: u32,
+    path: &Path,
+) -> Result<(), StudyError> {
+    match envelope(x, y) {
+        Some(polygon) => {
+            // each bucket's span as a vertical stroke, and the two edges: a band a pixel wide
+            // or more everywhere (a filled polygon that thin rasterises with gaps)
+            let half = polygon.len() / 2;
+            let (upper, lower) = polygon.split_at(half);
+            let strokes = upper.iter().zip(lower.iter().rev()).map(|(u, l)| PathElement::new(vec![*u, *l], colour.stroke_width(width)));
+            chart.draw_series(strokes).map_err(|e| fail(path, e))?;
+            for edge in [upper.to_vec(), lower.to_vec()] {
+                chart.draw_series(LineSeries::new(edge, colour.stroke_width(width))).map_err(|e| fail(path, e))?;
+            }
+            Ok(())
+        }
+        None => chart
+            .draw_series(LineSeries::new(x.iter().copied().zip(y.iter().copied()), colour.stroke_width(width)))
+            .map(|_| ())
+            .map_err(|e| fail(path, e)),
+    }
+}
+
+/// A legend entry without points.
+fn legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>,
+    label: &str,
+    colour: RGBColor,
+    path: &Path,
+) -> Result<(), StudyError> {
+    chart
+        .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+        .map_err(|e| fail(path, e))?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+    Ok(())
+}
+
 fn decimate(x: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
     if x.len() <= MAX_POINTS {
         return x.iter().copied().zip(y.iter().copied()).collect();
@@ -70,8 +185,7 @@ fn range(values: &[f64]) -> (f64, f64) {
 /// # Errors
 /// Drawing or file failures.
 pub fn profile(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recovered: &[f64]) -> Result<(), StudyError> {
-    let png = png_path(path);
-    with_png(&png, (1400, 900), |root| {
+    figure!(path, (1400, 900), |root| {
         let (top, bottom) = root.split_vertically(560);
         let (x0, x1) = (distance_m[0], distance_m[distance_m.len() - 1]);
         let (y0, y1) = range(&truth.iter().chain(recovered).copied().collect::<Vec<_>>());
@@ -82,17 +196,18 @@ pub fn profile(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recov
             .y_label_area_size(80)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(|e| fail(path, e))?;
-        chart.configure_mesh().x_desc("distance (m)").y_desc("elevation (m)").draw().map_err(|e| fail(path, e))?;
         chart
-            .draw_series(LineSeries::new(decimate(distance_m, truth), BLUE.stroke_width(2)))
-            .map_err(|e| fail(path, e))?
-            .label("true")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
-        chart
-            .draw_series(LineSeries::new(decimate(distance_m, recovered), RED))
-            .map_err(|e| fail(path, e))?
-            .label("recovered")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+            .configure_mesh()
+            .x_label_formatter(&linear_label)
+            .y_label_formatter(&linear_label)
+            .x_desc("distance (m)")
+            .y_desc("elevation (m)")
+            .draw()
+            .map_err(|e| fail(path, e))?;
+        trace(&mut chart, distance_m, truth, BLUE, 2, path)?;
+        trace(&mut chart, distance_m, recovered, RED, 1, path)?;
+        legend(&mut chart, "true", BLUE, path)?;
+        legend(&mut chart, "recovered", RED, path)?;
         chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.85)).draw().map_err(|e| fail(path, e))?;
         let diff: Vec<f64> = recovered.iter().zip(truth).map(|(u, w)| 1e3 * (u - w)).collect();
         let (d0, d1) = range(&diff);
@@ -103,8 +218,15 @@ pub fn profile(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recov
             .y_label_area_size(80)
             .build_cartesian_2d(x0..x1, d0..d1)
             .map_err(|e| fail(path, e))?;
-        chart.configure_mesh().x_desc("distance (m)").y_desc("difference (mm)").draw().map_err(|e| fail(path, e))?;
-        chart.draw_series(LineSeries::new(decimate(distance_m, &diff), BLACK)).map_err(|e| fail(path, e))?;
+        chart
+            .configure_mesh()
+            .x_label_formatter(&linear_label)
+            .y_label_formatter(&linear_label)
+            .x_desc("distance (m)")
+            .y_desc("difference (mm)")
+            .draw()
+            .map_err(|e| fail(path, e))?;
+        trace(&mut chart, distance_m, &diff, BLACK, 1, path)?;
         Ok(())
     })
 }
@@ -115,8 +237,7 @@ pub fn profile(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recov
 /// # Errors
 /// Drawing or file failures.
 pub fn band(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recovered: &[f64], sigma: &[f64]) -> Result<(), StudyError> {
-    let png = png_path(path);
-    with_png(&png, (1400, 900), |root| {
+    figure!(path, (1400, 900), |root| {
         let (top, bottom) = root.split_vertically(560);
         let (x0, x1) = (distance_m[0], distance_m[distance_m.len() - 1]);
         let mm = |v: &[f64]| v.iter().map(|x| 1e3 * x).collect::<Vec<_>>();
@@ -131,7 +252,14 @@ pub fn band(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recovere
             .y_label_area_size(80)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(|e| fail(path, e))?;
-        chart.configure_mesh().x_desc("distance (m)").y_desc("elevation (mm)").draw().map_err(|e| fail(path, e))?;
+        chart
+            .configure_mesh()
+            .x_label_formatter(&linear_label)
+            .y_label_formatter(&linear_label)
+            .x_desc("distance (m)")
+            .y_desc("elevation (mm)")
+            .draw()
+            .map_err(|e| fail(path, e))?;
         let grey = RGBColor(190, 190, 190);
         for (edge, label) in [(&upper, "recovered +- 2 sigma"), (&lower, "")] {
             let s = chart.draw_series(LineSeries::new(decimate(distance_m, edge), grey)).map_err(|e| fail(path, e))?;
@@ -139,16 +267,10 @@ pub fn band(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recovere
                 s.label(label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
             }
         }
-        chart
-            .draw_series(LineSeries::new(decimate(distance_m, &truth), BLUE.stroke_width(2)))
-            .map_err(|e| fail(path, e))?
-            .label("true")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
-        chart
-            .draw_series(LineSeries::new(decimate(distance_m, &recovered), RED))
-            .map_err(|e| fail(path, e))?
-            .label("recovered")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        trace(&mut chart, distance_m, &truth, BLUE, 2, path)?;
+        trace(&mut chart, distance_m, &recovered, RED, 1, path)?;
+        legend(&mut chart, "true", BLUE, path)?;
+        legend(&mut chart, "recovered", RED, path)?;
         chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.85)).draw().map_err(|e| fail(path, e))?;
         let diff: Vec<f64> = recovered.iter().zip(&truth).map(|(u, w)| u - w).collect();
         let two: Vec<f64> = sigma.iter().map(|s| 2.0 * s).collect();
@@ -161,11 +283,18 @@ pub fn band(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recovere
             .y_label_area_size(80)
             .build_cartesian_2d(x0..x1, d0..d1)
             .map_err(|e| fail(path, e))?;
-        chart.configure_mesh().x_desc("distance (m)").y_desc("mm").draw().map_err(|e| fail(path, e))?;
+        chart
+            .configure_mesh()
+            .x_label_formatter(&linear_label)
+            .y_label_formatter(&linear_label)
+            .x_desc("distance (m)")
+            .y_desc("mm")
+            .draw()
+            .map_err(|e| fail(path, e))?;
         for edge in [&two, &minus] {
             chart.draw_series(LineSeries::new(decimate(distance_m, edge), grey)).map_err(|e| fail(path, e))?;
         }
-        chart.draw_series(LineSeries::new(decimate(distance_m, &diff), BLACK)).map_err(|e| fail(path, e))?;
+        trace(&mut chart, distance_m, &diff, BLACK, 1, path)?;
         Ok(())
     })
 }
@@ -175,8 +304,7 @@ pub fn band(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recovere
 /// # Errors
 /// Drawing or file failures.
 pub fn psd(path: &Path, name: &str, truth: &Spectrum, recovered: &Spectrum) -> Result<(), StudyError> {
-    let png = png_path(path);
-    with_png(&png, (1200, 900), |root| {
+    figure!(path, (1200, 900), |root| {
         let (n0, n1) = (0.01f64, 10.0f64);
         let (g0, g1) = (1e-12f64, 1e-1f64);
         let mut chart = ChartBuilder::on(root)
@@ -190,8 +318,8 @@ pub fn psd(path: &Path, name: &str, truth: &Spectrum, recovered: &Spectrum) -> R
             .configure_mesh()
             .x_desc("spatial frequency n (cycles/m)")
             .y_desc("Gd(n) (m^3)")
-            .x_label_formatter(&|v| format!("{v:.2}"))
-            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .x_label_formatter(&decade_label)
+            .y_label_formatter(&decade_label)
             .draw()
             .map_err(|e| fail(path, e))?;
         // class boundaries A/B .. G/H and the class letters between them
@@ -232,8 +360,7 @@ pub fn psd(path: &Path, name: &str, truth: &Spectrum, recovered: &Spectrum) -> R
 /// # Errors
 /// Drawing or file failures.
 pub fn bode(path: &Path, points: &[(f64, f64, f64)]) -> Result<(), StudyError> {
-    let png = png_path(path);
-    with_png(&png, (1200, 900), |root| {
+    figure!(path, (1200, 900), |root| {
         let (top, bottom) = root.split_vertically(450);
         let (f0, f1) = (points[0].0, points[points.len() - 1].0);
         let db: Vec<f64> = points.iter().map(|p| 20.0 * p.1.log10()).collect();
@@ -249,7 +376,8 @@ pub fn bode(path: &Path, points: &[(f64, f64, f64)]) -> Result<(), StudyError> {
             .configure_mesh()
             .x_desc("frequency (Hz)")
             .y_desc("magnitude (dB)")
-            .x_label_formatter(&|v| format!("{v:.2}"))
+            .x_label_formatter(&decade_label)
+            .y_label_formatter(&linear_label)
             .draw()
             .map_err(|e| fail(path, e))?;
         chart
@@ -267,7 +395,8 @@ pub fn bode(path: &Path, points: &[(f64, f64, f64)]) -> Result<(), StudyError> {
             .configure_mesh()
             .x_desc("frequency (Hz)")
             .y_desc("phase (deg)")
-            .x_label_formatter(&|v| format!("{v:.2}"))
+            .x_label_formatter(&decade_label)
+            .y_label_formatter(&linear_label)
             .draw()
             .map_err(|e| fail(path, e))?;
         chart.draw_series(LineSeries::new(points.iter().map(|p| (p.0, p.2)), RED.stroke_width(2))).map_err(|e| fail(path, e))?;
@@ -296,10 +425,9 @@ pub fn convergence(path: &Path, title: &str, points: &[(f64, f64)]) -> Result<()
     if points.is_empty() {
         return Ok(());
     }
-    let png = png_path(path);
     let x1 = points.iter().map(|p| p.0).fold(1.0, f64::max);
     let (y0, y1) = range(&points.iter().map(|p| p.1).collect::<Vec<_>>());
-    with_png(&png, (1200, 800), |root| {
+    figure!(path, (1200, 800), |root| {
         let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 26))
             .margin(12)
@@ -307,7 +435,14 @@ pub fn convergence(path: &Path, title: &str, points: &[(f64, f64)]) -> Result<()
             .y_label_area_size(90)
             .build_cartesian_2d((1.0..x1 * 1.2).log_scale(), y0..y1)
             .map_err(|e| fail(path, e))?;
-        chart.configure_mesh().x_desc("evaluation").y_desc("best penalty").draw().map_err(|e| fail(path, e))?;
+        chart
+            .configure_mesh()
+            .x_label_formatter(&decade_label)
+            .y_label_formatter(&linear_label)
+            .x_desc("evaluation")
+            .y_desc("best penalty")
+            .draw()
+            .map_err(|e| fail(path, e))?;
         chart.draw_series(LineSeries::new(points.to_vec(), BLUE.stroke_width(2))).map_err(|e| fail(path, e))?;
         Ok(())
     })
@@ -318,14 +453,13 @@ pub fn convergence(path: &Path, title: &str, points: &[(f64, f64)]) -> Result<()
 /// # Errors
 /// Drawing or file failures.
 pub fn loglog(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[(String, Vec<(f64, f64)>)]) -> Result<(), StudyError> {
-    let png = png_path(path);
     let all: Vec<(f64, f64)> = series.iter().flat_map(|(_, p)| p.iter().copied()).filter(|(t, e)| *t > 0.0 && *e > 0.0).collect();
     if all.is_empty() {
         return Ok(());
     }
     let (t0, t1) = all.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.0), b.max(p.0)));
     let (e0, e1) = all.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.1), b.max(p.1)));
-    with_png(&png, (1200, 900), |root| {
+    figure!(path, (1200, 900), |root| {
         let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 26))
             .margin(12)
@@ -337,8 +471,8 @@ pub fn loglog(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[
             .configure_mesh()
             .x_desc(x_label)
             .y_desc(y_label)
-            .x_label_formatter(&|v| format!("{v:.0e}"))
-            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .x_label_formatter(if t1 / t0 >= 4.0 { &decade_label } else { &linear_label })
+            .y_label_formatter(if e1 / e0 >= 1.2 { &decade_label } else { &linear_label })
             .draw()
             .map_err(|e| fail(path, e))?;
         let colours = [BLUE, RED, GREEN, MAGENTA];
@@ -365,7 +499,6 @@ pub fn loglog(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[
 /// # Errors
 /// Drawing or file failures.
 pub fn gains_check(path: &Path, name: &str, predicted: &[(f64, f64, bool)], trace: &[(f64, f64, bool)]) -> Result<(), StudyError> {
-    let png = png_path(path);
     let xs: Vec<f64> = predicted.iter().map(|p| p.0).chain(trace.iter().map(|t| t.0)).filter(|x| x.is_finite()).collect();
     if xs.is_empty() {
         return Ok(());
@@ -387,7 +520,7 @@ pub fn gains_check(path: &Path, name: &str, predicted: &[(f64, f64, bool)], trac
         w.iter().enumerate().filter(|(_, e)| **e > 0.0).map(|(i, e)| (x0 + (i as f64 + 0.5) * (x1 - x0) / buckets as f64, *e)).collect()
     };
     let (errors, after) = (points(&worst[0]), points(&worst[1]));
-    with_png(&png, (1400, 900), |root| {
+    figure!(path, (1400, 900), |root| {
         let (top, bottom) = root.split_vertically(430);
         let dampings: Vec<f64> = predicted.iter().map(|p| p.1).collect();
         let (d0, d1) = range(&dampings);
@@ -398,7 +531,14 @@ pub fn gains_check(path: &Path, name: &str, predicted: &[(f64, f64, bool)], trac
             .y_label_area_size(80)
             .build_cartesian_2d(x0..x1, d0..d1)
             .map_err(|e| fail(path, e))?;
-        chart.configure_mesh().x_desc("wheel travel (mm)").y_desc("least damping ratio").draw().map_err(|e| fail(path, e))?;
+        chart
+            .configure_mesh()
+            .x_label_formatter(&linear_label)
+            .y_label_formatter(&linear_label)
+            .x_desc("wheel travel (mm)")
+            .y_desc("least damping ratio")
+            .draw()
+            .map_err(|e| fail(path, e))?;
         chart
             .draw_series(
                 predicted.iter().map(|&(t, d, stable)| Circle::new((t * 1e3, d), 6, if stable { GREEN.filled() } else { RED.filled() })),
@@ -419,7 +559,8 @@ pub fn gains_check(path: &Path, name: &str, predicted: &[(f64, f64, bool)], trac
             .configure_mesh()
             .x_desc("wheel travel (mm)")
             .y_desc("error (mm)")
-            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .x_label_formatter(&linear_label)
+            .y_label_formatter(&decade_label)
             .draw()
             .map_err(|e| fail(path, e))?;
         chart
@@ -437,4 +578,46 @@ pub fn gains_check(path: &Path, name: &str, predicted: &[(f64, f64, bool)], trac
         chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.85)).draw().map_err(|e| fail(path, e))?;
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_axes_are_labelled_at_decades_and_linear_axes_without_minus_zero() {
+        assert_eq!(decade_label(&0.001), "0.001");
+        assert_eq!(decade_label(&1.0), "1");
+        assert_eq!(decade_label(&100.0), "100");
+        assert_eq!(decade_label(&1e-5), "1e-5");
+        assert_eq!(decade_label(&2e-3), "");
+        assert_eq!(linear_label(&-0.0), "0");
+        assert_eq!(linear_label(&-1e-17), "0");
+        assert_eq!(linear_label(&-20.0), "-20");
+        assert_eq!(linear_label(&0.0589), "0.0589");
+    }
+
+    #[test]
+    fn a_long_series_becomes_its_envelope() {
+        let x: Vec<f64> = (0..20_000).map(f64::from).collect();
+        let y: Vec<f64> = x.iter().map(|v| (v * 0.37).sin()).collect();
+        let polygon = envelope(&x, &y).unwrap();
+        assert!(polygon.len() <= MAX_POINTS + 2);
+        let top = polygon.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
+        let bottom = polygon.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        assert!(top > 0.999 && bottom < -0.999);
+        assert!(envelope(&x[..100], &y[..100]).is_none());
+    }
+
+    #[test]
+    fn every_figure_is_written_as_png_and_svg() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f.png");
+        let x: Vec<f64> = (0..10_000).map(|k| f64::from(k) * 0.01).collect();
+        let y: Vec<f64> = x.iter().map(|v| v.sin() * 1e-3).collect();
+        profile(&path, "test", &x, &y, &y).unwrap();
+        assert!(path.exists() && dir.path().join("f.svg").exists());
+        let svg = std::fs::read_to_string(dir.path().join("f.svg")).unwrap();
+        assert!(svg.contains("<svg") && !svg.contains(">-0<"));
+    }
 }
