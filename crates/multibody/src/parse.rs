@@ -126,6 +126,53 @@ impl<'a> Context<'a> {
     }
 }
 
+/// Largest coordinate accepted in an origin or attachment, m: a vehicle corner is metres across.
+const MAX_COORDINATE_M: f64 = 1e3;
+/// Largest mass (kg) and moment of inertia (kg m^2) accepted.
+const MAX_MASS: f64 = 1e6;
+/// Largest magnitude of any number (stiffness up to rigid-contact 1e15 N/m and below).
+const MAX_ANY: f64 = 1e15;
+
+/// Every number in every attribute of the file, before anything is built from it: non-finite
+/// values (`inf`, `nan`) anywhere, positions and lengths beyond `MAX_COORDINATE_M`, masses and
+/// inertias beyond `MAX_MASS`. urdf-rs reads the
+/// standard elements without these checks; a `mass="inf"` or a `1e308` in a joint origin made
+/// the static solve run for minutes without an answer.
+fn check_numbers(cx: &Context, root: roxmltree::Node) -> Result<(), ParseError> {
+    for node in root.descendants().filter(|n| n.is_element()) {
+        for attribute in node.attributes() {
+            let (name, text) = (attribute.name(), attribute.value());
+            let tokens: Vec<&str> = text.split_whitespace().collect();
+            let numbers: Vec<f64> = tokens.iter().filter_map(|t| t.parse::<f64>().ok()).collect();
+            if tokens.is_empty() || numbers.len() != tokens.len() {
+                // not numeric (a name, a type, a file)
+                continue;
+            }
+            if let Some(bad) = numbers.iter().find(|v| !v.is_finite()) {
+                return Err(cx.error(node, format!("{name}=\"{text}\": {bad} is not a finite number")));
+            }
+            let largest = numbers.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if largest > MAX_ANY {
+                return Err(
+                    cx.error(node, format!("{name}=\"{text}\": {largest:e} is beyond {MAX_ANY:e}: not a physical value in SI units"))
+                );
+            }
+            // positions: origins and the extension elements' points and lengths
+            let coordinate = matches!(name, "xyz" | "point1" | "point2" | "centre" | "road_point" | "free_length_m" | "unloaded_radius_m");
+            let inertia = node.has_tag_name("mass") || node.has_tag_name("inertia");
+            if coordinate && largest > MAX_COORDINATE_M {
+                return Err(
+                    cx.error(node, format!("{name}=\"{text}\": {largest:e} m is beyond {MAX_COORDINATE_M} m; give positions in metres"))
+                );
+            }
+            if inertia && largest > MAX_MASS {
+                return Err(cx.error(node, format!("{name}=\"{text}\": {largest:e} is beyond {MAX_MASS:e} (kg, kg m^2); give SI units")));
+            }
+        }
+    }
+    Ok(())
+}
+
 fn is_roadrec(node: &roxmltree::Node) -> bool {
     node.tag_name().namespace() == Some(NAMESPACE)
 }
@@ -152,6 +199,7 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
     if root.tag_name().name() != "robot" {
         return Err(cx.error(root, "the root element must be <robot>"));
     }
+    check_numbers(&cx, root)?;
     // Pass 1 (roxmltree): lines of standard elements, joint types, extension elements.
     let mut link_lines: HashMap<String, usize> = HashMap::new();
     let mut urdf_joints: Vec<roxmltree::Node> = Vec::new();

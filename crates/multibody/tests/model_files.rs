@@ -141,6 +141,37 @@ fn assert_error(body: &str, line: usize, needle: &str) {
 
 const JOINT: &str = r#"  <joint name="j" type="prismatic"><parent link="ground"/><child link="a"/><origin xyz="0 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="0" velocity="0"/></joint>"#;
 
+/// Numbers that would make the solvers run without end are refused at parse, with the line:
+/// `mass="inf"`, a `nan` or `1e308` coordinate, a `1e308` stiffness, an attachment kilometres
+/// away (each once made `roadrec equilibrium` run for minutes).
+#[test]
+fn non_finite_and_absurd_numbers_are_refused_at_parse() {
+    let link = |mass: &str, xyz: &str| {
+        format!(
+            "  <link name=\"m\"><inertial><origin xyz=\"{xyz}\"/><mass value=\"{mass}\"/><inertia ixx=\"1\" ixy=\"0\" ixz=\"0\" iyy=\"1\" iyz=\"0\" izz=\"1\"/></inertial></link>\n{JOINT}"
+        )
+    };
+    assert_error(&link("inf", "0 0 0"), 4, "not a finite number");
+    assert_error(&link("1", "nan 0 0"), 4, "not a finite number");
+    assert_error(&link("1", "1e308 0 0"), 4, "not a physical value");
+    assert_error(&link("1", "2000 0 0"), 4, "beyond 1000 m");
+    assert_error(&link("1e9", "0 0 0"), 4, "give SI units");
+    assert_error(
+        &format!(
+            "{JOINT}\n  <roadrec:spring name=\"s\" body1=\"ground\" point1=\"0 0 1\" body2=\"a\" point2=\"0 0 0\" stiffness_n_per_m=\"1e308\" free_length_m=\"1\"/>"
+        ),
+        5,
+        "not a physical value",
+    );
+    assert_error(
+        &format!(
+            "{JOINT}\n  <roadrec:spring name=\"s\" body1=\"ground\" point1=\"0 0 1e5\" body2=\"a\" point2=\"0 0 0\" stiffness_n_per_m=\"5\" free_length_m=\"1\"/>"
+        ),
+        5,
+        "beyond 1000 m",
+    );
+}
+
 #[test]
 fn errors_name_file_line_and_element() {
     assert!(parse(&format!("{HEAD}{JOINT}\n</robot>"), "ok.urdf").is_ok());
