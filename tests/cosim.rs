@@ -153,3 +153,33 @@ fn bad_input_and_failures_are_reported() {
     assert!(partial.starts_with("time_s,road_m,") && partial.lines().count() > 2, "{partial}");
     assert!(!std::path::Path::new(&d("rec.csv")).exists());
 }
+
+/// The offline recovery does not give up on good data: the double wishbone's recording of
+/// 250 m of ISO D-E, recovered with gains `[5.23e8, 2.14e6]` at the default settings, once
+/// failed at sample 9559 ("did not converge in 12 integrations of its interval", the
+/// correction stalled at 2.3e-8 against its 2e-9 m tolerance, the recording's own integration
+/// error). The shooting now accepts a sample whose best iterate stalls within 100 times the
+/// tolerance and counts it (3 samples of 12 800 here); the recovery stays within 0.01 mm.
+#[test]
+fn offline_recovery_accepts_samples_that_stall_at_the_integration_floor() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    json_ok(&["road", "generate", "--class", "D-E", "--length-m", "250", "--seed", "4", "--out", &p("road.csv")]);
+    json_ok(&["simulate", "--model", "double-wishbone", "--road", &p("road.csv"), "--out", &p("acc.csv")]);
+    let v = json_ok(&[
+        "recover",
+        "--model",
+        "double-wishbone",
+        "--accel",
+        &p("acc.csv"),
+        "--truth",
+        &p("road.csv"),
+        "--h-per-s",
+        "5.22959e8,2.13789e6",
+        "--out",
+        &p("rec.csv"),
+    ]);
+    assert!(v["max_error_m"].as_f64().unwrap() < 1e-5, "{}", v["max_error_m"]);
+    let relaxed = v["statistics"]["number_of_relaxed_samples"].as_u64().unwrap_or(0);
+    assert!(relaxed < 100, "{relaxed} samples relaxed");
+}

@@ -136,6 +136,11 @@ pub struct Statistics {
     /// more is a restart from the interval's start); absent for other systems.
     #[serde(skip_serializing_if = "is_zero")]
     pub number_of_interval_integrations: usize,
+    /// Samples whose inputs stalled above the shooting tolerance (the integration's own error
+    /// floor) and were accepted at their best iterate, within [`RELAXED_FACTOR`] of the
+    /// tolerance; absent when none.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub number_of_relaxed_samples: usize,
 }
 
 fn is_zero(n: &usize) -> bool {
@@ -190,8 +195,15 @@ pub trait Shooting {
     fn tolerance(&self) -> f64;
 }
 
-/// Integrations of one interval before the shooting fails.
+/// Integrations of one interval before the shooting gives up on its tolerance.
 const MAX_SHOOTING_ITERATIONS: usize = 12;
+
+/// How far above the shooting tolerance a sample's best iterate may stall and still be accepted
+/// (counted in [`Statistics::number_of_relaxed_samples`]). The corrections stall where the
+/// integration error of the interval, which the residual carries, outweighs the tolerance: the
+/// double wishbone's offline recovery from a 1e-8 recording stalled at 3 to 12 times its 2e-9 m
+/// tolerance and failed there, at one sample in thousands, while its neighbours converged.
+pub const RELAXED_FACTOR: f64 = 100.0;
 
 /// Broyden's secant for the end inputs of the interval being integrated; the derivative carries
 /// over from interval to interval (it changes slowly along the run).
@@ -384,6 +396,7 @@ pub fn integrate<S: System>(
         }};
     }
     let mut interval_integrations = 0usize;
+    let mut relaxed_samples = 0usize;
     // sample by sample: integrate each interval, correct its end inputs, integrate it again
     macro_rules! shoot {
         ($solver:expr, $shooting:expr) => {{
@@ -401,6 +414,10 @@ pub fn integrate<S: System>(
                     end[i] = 2.0 * start[i] - previous[i];
                 }
                 let mut iteration = 0;
+                // the iterate with the smallest correction so far, and whether this pass
+                // re-integrates it for good
+                let mut best: Option<(f64, Vec<f64>)> = None;
+                let mut relaxed = false;
                 loop {
                     if iteration > 0 {
                         reuse.set(true);
@@ -422,23 +439,40 @@ pub fn integrate<S: System>(
                     if residual.iter().any(|r| !r.is_finite()) {
                         return Err(fail(t_stop, "the shooting residual is no longer finite".into(), &run));
                     }
+                    if relaxed {
+                        relaxed_samples += 1;
+                        break;
+                    }
                     let correction = secant
                         .correction(shooting, k, &state, &end, &residual, iteration == 0)
                         .map_err(|reason| fail(t_stop, format!("the inputs at sample {k} cannot be solved for: {reason}"), &run))?;
-                    if correction.amax() <= shooting.tolerance() {
+                    let size = correction.amax();
+                    if size <= shooting.tolerance() {
                         break;
+                    }
+                    if best.as_ref().is_none_or(|(b, _)| size < *b) {
+                        best = Some((size, end.clone()));
                     }
                     iteration += 1;
                     if iteration >= MAX_SHOOTING_ITERATIONS {
-                        return Err(fail(
-                            t_stop,
-                            format!(
-                                "the inputs at sample {k} did not converge in {MAX_SHOOTING_ITERATIONS} integrations of its interval (last correction {:.3e}, tolerance {:.3e}): the integration is too coarse for the tolerance; tighten rtol/atol",
-                                correction.amax(),
-                                shooting.tolerance()
-                            ),
-                            &run,
-                        ));
+                        match &best {
+                            Some((b, e)) if *b <= RELAXED_FACTOR * shooting.tolerance() => {
+                                end.copy_from_slice(e);
+                                relaxed = true;
+                                continue;
+                            }
+                            _ => {
+                                return Err(fail(
+                                    t_stop,
+                                    format!(
+                                        "the inputs at sample {k} did not converge in {MAX_SHOOTING_ITERATIONS} integrations of its interval (smallest correction {:.3e}, tolerance {:.3e}, more than {RELAXED_FACTOR} times it): the integration is too coarse for the tolerance; tighten rtol/atol",
+                                        best.as_ref().map_or(size, |(b, _)| *b),
+                                        shooting.tolerance()
+                                    ),
+                                    &run,
+                                ));
+                            }
+                        }
                     }
                     if iteration == MAX_SHOOTING_ITERATIONS / 2 {
                         // slow convergence: the secant has gone stale
@@ -512,6 +546,7 @@ pub fn integrate<S: System>(
                 number_of_jacobian_evaluations: jacobians.get(),
                 number_of_rhs_evaluations: evaluations.get(),
                 number_of_interval_integrations: interval_integrations,
+                number_of_relaxed_samples: relaxed_samples,
             };
         }};
     }

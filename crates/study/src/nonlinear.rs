@@ -172,6 +172,7 @@ fn sum(a: Statistics, b: Statistics) -> Statistics {
         number_of_jacobian_evaluations: a.number_of_jacobian_evaluations + b.number_of_jacobian_evaluations,
         number_of_rhs_evaluations: a.number_of_rhs_evaluations + b.number_of_rhs_evaluations,
         number_of_interval_integrations: a.number_of_interval_integrations + b.number_of_interval_integrations,
+        number_of_relaxed_samples: a.number_of_relaxed_samples + b.number_of_relaxed_samples,
     }
 }
 
