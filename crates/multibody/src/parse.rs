@@ -130,6 +130,8 @@ impl<'a> Context<'a> {
 const MAX_COORDINATE_M: f64 = 1e3;
 /// Largest mass (kg) and moment of inertia (kg m^2) accepted.
 const MAX_MASS: f64 = 1e6;
+/// Shortest spring, damper or distance joint accepted, m.
+const MIN_ELEMENT_LENGTH_M: f64 = 1e-6;
 /// Largest magnitude of any number (stiffness up to rigid-contact 1e15 N/m and below).
 const MAX_ANY: f64 = 1e15;
 
@@ -518,6 +520,36 @@ fn check_references(d: &Description) -> Result<(), ParseError> {
     pairs.extend(d.bushings.iter().map(|s| (s.line, format!("bushing '{}'", s.name), [s.body1.as_str(), s.body2.as_str()])));
     pairs.extend(d.tire.iter().map(|t| (t.line, "tire".to_string(), [t.body.as_str(), t.body.as_str()])));
     pairs.extend(d.sensors.iter().map(|s| (s.line, format!("sensor '{}'", s.name), [s.link.as_str(), s.link.as_str()])));
+    // names unique among the force elements and among the sensors (results and forces are
+    // reported by name)
+    let mut seen: HashSet<String> = HashSet::new();
+    for (line, element, _) in &pairs {
+        if element != "tire" && !seen.insert(element.clone()) {
+            return Err(fail(*line, element.clone(), "an element of this kind and name already exists: names must be unique".into()));
+        }
+    }
+    // elements along a line between two points need the points apart: their direction is the
+    // unit vector between them (NaN for a zero length)
+    let mut lines: Vec<(usize, String, Vector3<f64>, Vector3<f64>)> = Vec::new();
+    lines.extend(d.springs.iter().map(|s| (s.line, format!("spring '{}'", s.name), s.point1_m, s.point2_m)));
+    lines.extend(d.dampers.iter().map(|s| (s.line, format!("damper '{}'", s.name), s.point1_m, s.point2_m)));
+    for j in &d.joints {
+        if let JointKind::Distance { point1, point2 } = j.kind {
+            lines.push((j.line, format!("joint '{}'", j.name), point1, point2));
+        }
+    }
+    for (line, element, a, b) in lines {
+        if (a - b).norm() < MIN_ELEMENT_LENGTH_M {
+            return Err(fail(
+                line,
+                element,
+                format!(
+                    "point1 and point2 are {:.3e} m apart: an element between two points needs them apart (at least {MIN_ELEMENT_LENGTH_M} m) to have a direction",
+                    (a - b).norm()
+                ),
+            ));
+        }
+    }
     for (line, element, bodies) in pairs {
         for b in bodies {
             if !names.contains(b) {

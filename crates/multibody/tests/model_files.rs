@@ -172,6 +172,26 @@ fn non_finite_and_absurd_numbers_are_refused_at_parse() {
     );
 }
 
+/// Elements that would give NaN or ambiguous results are refused at parse: a spring whose two
+/// points coincide (no direction), two sensors of one name.
+#[test]
+fn zero_length_elements_and_duplicate_names_are_refused_at_parse() {
+    assert_error(
+        &format!(
+            "{JOINT}\n  <roadrec:spring name=\"s\" body1=\"ground\" point1=\"0 0 1\" body2=\"a\" point2=\"0 0 1\" stiffness_n_per_m=\"5\" free_length_m=\"1\"/>"
+        ),
+        5,
+        "apart",
+    );
+    assert_error(
+        &format!(
+            "{JOINT}\n  <roadrec:sensor name=\"body\" link=\"a\" xyz=\"0 0 0\"/>\n  <roadrec:sensor name=\"body\" link=\"a\" xyz=\"0 0 1\"/>"
+        ),
+        6,
+        "must be unique",
+    );
+}
+
 #[test]
 fn errors_name_file_line_and_element() {
     assert!(parse(&format!("{HEAD}{JOINT}\n</robot>"), "ok.urdf").is_ok());
