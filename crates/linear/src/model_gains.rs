@@ -3,21 +3,26 @@
 //! the recovery as it will run on samples.
 //!
 //! The gains minimise the expected mean-square recovery error over a record of `duration_s`,
-//! computed exactly for the sampled pipeline as roadrec runs it, on the road model of ISO 8608
-//! with waviness w = 2: each road a random walk in time, `w_{k+1} = w_k + xi_k` with
-//! `E[xi^2] = 2 pi^2 G_d(n0) n0^2 v dt` (the one-sided PSD `G_d(n0) n0^2 v / f^2` of the law,
-//! the Kalman smoother's prior without its low corner), heights taken relative to the first
-//! sample (so the walk starts at 0, as a record does), the plant driven by the road held
-//! linearly (exact first-order-hold discretisation, as `simulate` drives it), white noise of RMS
-//! `noise_mps2` added to each used sensor, and the recovery of [`Pipeline`] started at rest.
-//! All of it is one linear system `z_{k+1} = F z_k + (road and noise innovations)` started at
-//! `z_0 = 0`, so the error covariance `P_k` follows `P_{k+1} = F P_k F^T + Q` and the mean over
-//! the record `S_N = sum_{k<N} P_k` comes by doubling in `log2 N` steps:
+//! computed exactly for the sampled pipeline as roadrec runs it: each road the Kalman
+//! smoother's prior for ISO 8608 with waviness w = 2 ([`crate::kalman`]: the `n^-2` law between
+//! its low and high corners, of intensity `2 pi^2 G_d(n0) n0^2 v`, discretised exactly per
+//! sample and started from its stationary statistics), heights taken relative to the first
+//! sample (as a record starts), the plant driven by the road held linearly (exact
+//! first-order-hold discretisation, as `simulate` drives it), white noise of RMS `noise_mps2`
+//! on each used sensor, the recovery of [`Pipeline`] started at rest, and optionally a high pass
+//! on both roads (`highpass`). All of it is one linear system `z_{k+1} = F z_k + (road and noise
+//! innovations)` from a known start covariance `P_0`, so `P_{k+1} = F P_k F^T + Q` and the sum
+//! over the record `S_N = sum_{k<N} P_k` come by binary doubling in `log2 N` products:
 //!
 //! ```text
-//! P_{2N} = P_N + F^N P_N F^NT          S_{2N} = S_N + N P_N + F^N S_N F^NT
-//! J = log10( mean_k E[(u_k - w_k)^2] / mean_k E[w_k^2] ) + stability
+//! P_{a+b} = P_a + F^a P_b F^aT      S_{a+b} = S_a + b P_a + F^a S_b F^aT      (from P_0 = 0)
+//! S_N += sum_{k<N} F^k P_0 F^kT     (the start covariance, by the same recursion)
+//! J = log10( mean_k E[(u_k - rho_k)^2] / mean_k E[rho_k^2] ) + stability,   rho = w - w_0
 //! ```
+//!
+//! The covariance is carried in difference coordinates (the recovery's state minus what it
+//! recovers in the twin world), so the error is a state and not the small difference of two
+//! large variances.
 //!
 //! This one number holds what a gain choice trades: the in-band tracking of `T(z)`, the floor
 //! the linear hold of the accelerations puts under the ODE recovery, the start of the record (a

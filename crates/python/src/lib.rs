@@ -1,6 +1,7 @@
 //! The native half of the `roadrec` Python package: the command line run in-process with the
-//! GIL released, the sweep's cases, and CSV columns moved as little-endian f64 bytes (numpy reads
-//! and writes them without a copy per element). The Python half (`python/roadrec`) turns
+//! GIL released, the sweep's cases, input tables provided in memory and output CSV columns read
+//! back, both moved as little-endian f64 bytes (numpy reads and writes them without a copy per
+//! element). The Python half (`python/roadrec`) turns
 //! keyword arguments into command lines and files into dicts of numpy arrays.
 
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -19,7 +20,25 @@ fn error(kind: roadrec::cli::Kind, message: String) -> PyErr {
 /// a failed computation.
 #[pyfunction]
 fn run(py: Python<'_>, args: Vec<String>) -> (u8, String, String) {
-    py.detach(move || roadrec::cli::run_args(&args))
+    py.detach(move || {
+        let result = roadrec::cli::run_args(&args);
+        // the tables provided for this command line only
+        roadrec_road::io::withdraw_all();
+        result
+    })
+}
+
+/// Provides columns in memory under `path` for the next [`run`] on this thread: the command
+/// reads them as if a CSV file there held exactly these numbers (no formatting or parsing).
+/// `data` holds the columns one after the other, `rows` little-endian f64 each.
+#[pyfunction]
+fn provide(path: String, names: Vec<String>, data: Vec<u8>, rows: usize) -> PyResult<()> {
+    if names.is_empty() || data.len() != names.len() * rows * 8 {
+        return Err(PyValueError::new_err(format!("{path}: {} bytes for {} columns of {rows} rows", data.len(), names.len())));
+    }
+    let values: Vec<f64> = data.chunks_exact(8).map(|b| f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])).collect();
+    let columns: Vec<Vec<f64>> = if rows == 0 { vec![Vec::new(); names.len()] } else { values.chunks(rows).map(<[f64]>::to_vec).collect() };
+    roadrec_road::io::provide(names, columns, &path).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
 /// The cases of a sweep manifest (JSON text) as JSON texts, and the manifest's id.
@@ -73,6 +92,7 @@ fn _roadrec(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep_cases, m)?)?;
     m.add_function(wrap_pyfunction!(run_case, m)?)?;
     m.add_function(wrap_pyfunction!(write_csv, m)?)?;
+    m.add_function(wrap_pyfunction!(provide, m)?)?;
     m.add_function(wrap_pyfunction!(read_csv, m)?)?;
     Ok(())
 }

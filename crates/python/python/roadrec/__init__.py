@@ -62,9 +62,11 @@ def run(*words: str) -> Dict[str, Any]:
     return _call(list(words), {}, {}, {})
 
 
-def _write(table: Mapping[str, Any], path: str) -> None:
-    """The table's columns (its numpy arrays; failing those, its lists) as a roadrec CSV. Other
-    entries (a result's --json keys) are left out, so a result can be passed on as it is."""
+def _provide(table: Mapping[str, Any], path: str) -> None:
+    """The table's columns (its numpy arrays; failing those, its lists), provided in memory under
+    ``path`` for the next command: it reads exactly these numbers, as it would a CSV file there
+    holding them. Other entries (a result's --json keys) are left out, so a result can be passed
+    on as it is."""
     names = [n for n, v in table.items() if isinstance(v, np.ndarray) and v.ndim == 1]
     if not names:
         names = [n for n, v in table.items() if isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) for x in v)]
@@ -75,7 +77,7 @@ def _write(table: Mapping[str, Any], path: str) -> None:
     for name, array in zip(names, arrays):
         if len(array) != rows:
             raise ValueError(f"column {name!r} has {len(array)} values, {names[0]!r} has {rows}: give columns of equal length")
-    _roadrec.write_csv(path, names, b"".join(a.tobytes() for a in arrays), rows)
+    _roadrec.provide(path, names, b"".join(a.tobytes() for a in arrays), rows)
 
 
 def _read(path: str) -> Table:
@@ -104,7 +106,7 @@ def _call(words: List[str], options: Mapping[str, Any], inputs: Mapping[str, str
             flag = inputs.get(key, "--" + key.replace("_", "-"))
             if key in inputs and isinstance(value, Mapping):
                 path = os.path.join(tmp, f"{key}.csv")
-                _write(value, path)
+                _provide(value, path)
                 value = path
             elif isinstance(value, os.PathLike):
                 value = os.fspath(value)

@@ -16,7 +16,7 @@ pub mod text;
 
 use crate::{Profile, RoadError, TimedRoad};
 use std::path::Path;
-pub use table::{Table, read_table};
+pub use table::{Table, is_provided, provide, read_table, withdraw_all};
 
 /// A road read from a file: the profile, and the time column when the file had one.
 #[derive(Debug, Clone)]
@@ -121,6 +121,9 @@ pub enum Format {
 /// # Errors
 /// Unreadable or empty file.
 pub fn detect(path: &Path) -> Result<Format, RoadError> {
+    if table::is_provided(path) {
+        return Ok(Format::RoadCsv);
+    }
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| RoadError::file(&name, None, format!("cannot read: {e}")))?;
     let head = String::from_utf8_lossy(&bytes[..bytes.len().min(4096)]).to_string();

@@ -16,13 +16,64 @@ pub struct Table {
     pub lines: Vec<usize>,
 }
 
-/// Reads a CSV file with a header row and numeric cells.
+thread_local! {
+    /// Tables provided in memory on this thread, by path ([`provide`]).
+    static PROVIDED: std::cell::RefCell<Vec<Table>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Provides a table in memory under `table.path` for the calls made on this thread until
+/// [`withdraw_all`]: [`read_table`] returns it (and [`super::detect`] calls it a CSV table) as if
+/// a file there held exactly these numbers. The Python package passes numpy arrays this way, so
+/// a command reads them without formatting and parsing a CSV file. Its rows are numbered as a
+/// file's (the first on line 2) in messages.
+///
+/// # Errors
+/// No column, columns of unequal length or no rows, a value that is not finite (the checks
+/// [`read_table`] makes of a file).
+pub fn provide(headers: Vec<String>, columns: Vec<Vec<f64>>, path: &str) -> Result<(), RoadError> {
+    let rows = columns.first().map(Vec::len).unwrap_or(0);
+    if headers.is_empty() || headers.len() != columns.len() || columns.iter().any(|c| c.len() != rows) {
+        return Err(RoadError::file(path, Some(1), "the columns are empty or of unequal length"));
+    }
+    if rows == 0 {
+        return Err(RoadError::file(path, Some(1), "the table has a header but no data rows"));
+    }
+    for (name, column) in headers.iter().zip(&columns) {
+        if let Some(row) = column.iter().position(|v| !v.is_finite()) {
+            return Err(RoadError::file(path, Some(row + 2), format!("column {name}: {} is not finite", column[row])));
+        }
+    }
+    let table = Table { path: path.to_string(), headers, columns, lines: (2..rows + 2).collect() };
+    PROVIDED.with(|p| {
+        let mut p = p.borrow_mut();
+        p.retain(|t| t.path != path);
+        p.push(table);
+    });
+    Ok(())
+}
+
+/// Forgets the tables [`provide`]d on this thread.
+pub fn withdraw_all() {
+    PROVIDED.with(|p| p.borrow_mut().clear());
+}
+
+/// Whether a table is provided in memory under `path` on this thread.
+pub fn is_provided(path: &Path) -> bool {
+    let name = path.display().to_string();
+    PROVIDED.with(|p| p.borrow().iter().any(|t| t.path == name))
+}
+
+/// Reads a CSV file with a header row and numeric cells (or the table [`provide`]d under that
+/// path).
 ///
 /// # Errors
 /// Unreadable, empty or header-only file; a row with the wrong number of cells; a cell that is
 /// not a finite number. Each names the file, line and column.
 pub fn read_table(path: &Path) -> Result<Table, RoadError> {
     let name = path.display().to_string();
+    if let Some(table) = PROVIDED.with(|p| p.borrow().iter().find(|t| t.path == name).cloned()) {
+        return Ok(table);
+    }
     let bytes = std::fs::read(path).map_err(|e| RoadError::file(&name, None, format!("cannot read: {e}")))?;
     let mut reader =
         csv::ReaderBuilder::new().has_headers(true).trim(csv::Trim::All).flexible(true).comment(Some(b'#')).from_reader(bytes.as_slice());
@@ -112,5 +163,28 @@ impl Table {
             }
         }
         Ok(step)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A provided table is read back exactly, named a CSV table, forgotten on withdrawal, and
+    /// checked as a file is.
+    #[test]
+    fn provided_tables_read_as_files_until_withdrawn() {
+        let path = "/nonexistent/provided.csv";
+        provide(vec!["time_s".into(), "elevation_m".into()], vec![vec![0.0, 0.1, 0.2], vec![1e-3, 0.1 + 0.2, -0.0]], path).unwrap();
+        let t = read_table(Path::new(path)).unwrap();
+        assert_eq!(t.headers, ["time_s", "elevation_m"]);
+        assert_eq!(t.columns[1][1].to_bits(), (0.1f64 + 0.2).to_bits());
+        assert_eq!(t.lines, [2, 3, 4]);
+        assert_eq!(crate::io::detect(Path::new(path)).unwrap(), crate::io::Format::RoadCsv);
+        withdraw_all();
+        assert!(read_table(Path::new(path)).is_err());
+        let e = provide(vec!["a".into()], vec![vec![1.0, f64::NAN]], path).unwrap_err().to_string();
+        assert!(e.contains("line 3") && e.contains("not finite"), "{e}");
+        assert!(provide(vec!["a".into(), "b".into()], vec![vec![1.0], vec![]], path).is_err());
     }
 }
