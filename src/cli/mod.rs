@@ -54,9 +54,10 @@ pub enum Command {
     Equilibrium(ModelArgs),
     /// Wheel-travel sweep: camber, toe, track change, spring and damper length, motion ratios.
     Kinematics(multibody::KinematicsArgs),
-    /// Gain tuning by Nelder-Mead or a genetic algorithm.
+    /// Gain tuning by Nelder-Mead or a genetic algorithm on a road, or from the model alone.
     Tune(analysis::TuneArgs),
-    /// A gain choice on a multibody corner linearised about equilibria over the wheel travel.
+    /// A gain choice on a multibody corner linearised about equilibria over the wheel travel,
+    /// confirmed by a nonlinear co-simulation that sweeps that travel.
     GainsCheck(gains_check::GainsCheckArgs),
     /// The main job: the built-in default study (report, CSVs, plots).
     Study(analysis::StudyArgs),
