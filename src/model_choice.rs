@@ -1,7 +1,8 @@
 //! Models by name: `quarter-car`, `half-car-pitch`, `half-car-roll`, `full-car`, with
 //! `key=value` parameter overrides checked against each model's parameter struct; the multibody
 //! corners `double-wishbone`, `macpherson` or a model file; and `equivalent:M`, the equivalent
-//! linear quarter car of mechanism `M` (thesis Table 6.1).
+//! linear quarter car of mechanism `M` (thesis Table 6.1); `fitted:M`, a quarter car fitted to
+//! `M`'s linearised road-to-sensor response (sensor participation matched too).
 
 use roadrec_linear::VehicleModel;
 use roadrec_linear::models::{FullCarParams, HalfCarPitchParams, HalfCarRollParams, QuarterCarParams};
@@ -121,6 +122,8 @@ pub enum Chosen {
     Linear(VehicleModel),
     /// A multibody mechanism.
     Mechanism(roadrec_multibody::Mechanism),
+    /// A reduced corner derived from a mechanism (`reduced:M`).
+    Reduced(roadrec_coupling::reduced::ReducedCorner),
 }
 
 impl Chosen {
@@ -140,6 +143,20 @@ impl Chosen {
                 Err(ModelChoiceError::Params(format!("'{name}' takes no parameter overrides: edit its model file (or use quarter-car)")))
             }
         };
+        if let Some(base) = name.strip_prefix("reduced:") {
+            no_params()?;
+            let m = mechanism(base).ok_or_else(|| ModelChoiceError::Unknown(base.to_string()))?.map_err(ModelChoiceError::Params)?;
+            let r = roadrec_coupling::reduced::ReducedCorner::derive(&m).map_err(|e| ModelChoiceError::Params(e.to_string()))?;
+            return Ok(Chosen::Reduced(r));
+        }
+        if let Some(base) = name.strip_prefix("fitted:") {
+            no_params()?;
+            let m = mechanism(base).ok_or_else(|| ModelChoiceError::Unknown(base.to_string()))?.map_err(ModelChoiceError::Params)?;
+            let (p, _) = roadrec_coupling::plant::fitted_quarter_car(&m).map_err(|e| ModelChoiceError::Params(e.to_string()))?;
+            let mut model = p.model()?;
+            model.name = "fitted-quarter-car";
+            return Ok(Chosen::Linear(model));
+        }
         if let Some(base) = name.strip_prefix("equivalent:") {
             no_params()?;
             let m = mechanism(base).ok_or_else(|| ModelChoiceError::Unknown(base.to_string()))?.map_err(ModelChoiceError::Params)?;
@@ -166,6 +183,7 @@ impl Chosen {
         Ok(match self {
             Chosen::Linear(model) => Box::new(roadrec_coupling::plant::LinearPlant::new(model)),
             Chosen::Mechanism(m) => Box::new(roadrec_coupling::plant::MechanismPlant::new(m)?),
+            Chosen::Reduced(r) => Box::new(r.clone()),
         })
     }
 
@@ -176,7 +194,7 @@ impl Chosen {
     pub fn gains(&self, g_per_s: f64, h: &[f64]) -> Result<roadrec_linear::recovery::Gains, ModelChoiceError> {
         match self {
             Chosen::Linear(model) => Ok(roadrec_linear::recovery::Gains::from_list(model, g_per_s, h)?),
-            Chosen::Mechanism(_) => {
+            Chosen::Mechanism(_) | Chosen::Reduced(_) => {
                 if h.len() != 2 {
                     return Err(ModelChoiceError::Params(format!(
                         "--h-per-s: a single corner takes two gains (body,wheel), found {}",

@@ -187,7 +187,7 @@ fn linearised(
     let gains = super::estimate::subset_gains(&gains, &used);
     let road = match &chosen {
         crate::model_choice::Chosen::Linear(m) => m.road_names[0].clone(),
-        crate::model_choice::Chosen::Mechanism(_) => "road_m".to_string(),
+        _ => "road_m".to_string(),
     };
     Ok((plant.linearised()?, gains, plant.name(), road))
 }
@@ -359,7 +359,7 @@ fn tune_state_space(chosen: &crate::model_choice::Chosen) -> CliResult<(roadrec_
     let plant = chosen.plant()?;
     let ss = match chosen {
         crate::model_choice::Chosen::Linear(model) => model.state_space(),
-        crate::model_choice::Chosen::Mechanism(_) => plant.linearised()?,
+        _ => plant.linearised()?,
     };
     Ok((ss, plant.sensor_names()))
 }
@@ -467,20 +467,20 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
             let inputs = road.model_inputs(model, &road.profile);
             tuning::tune(model, &inputs, method, &config).map(|r| (r, model.name.to_string()))
         }
-        crate::model_choice::Chosen::Mechanism(m) => {
+        _ => {
             // The recovery a multibody model runs is its own twin (the same corner as test and
             // recovery model), so the gains are tuned on the twin of its linearisation: the
             // linearised corner's accelerations on the road, recovered through the same
             // linearisation. Its own nonlinear accelerations recovered through the
             // linearisation would measure the linearisation's mismatch (5 % of the road on 50 m
             // of ISO C for the MacPherson corner), not the gains.
-            let plant = roadrec_coupling::plant::MechanismPlant::new(m)?;
+            let plant = chosen.plant()?;
             let heights = road.heights();
             let inputs: Vec<f64> = heights.iter().map(|h| h - heights[0]).collect();
-            let ss = roadrec_coupling::plant::Plant::linearised(&plant)?;
+            let ss = plant.linearised()?;
             let run = roadrec_linear::recovery::simulate(&ss, &inputs, 1, road.rate_hz, roadrec_signal::Hold::Linear)?;
             let penalty = roadrec_linear::tune::Penalty::with_accelerations(ss, (1, 2, 1), &inputs, run.outputs, &config)?;
-            roadrec_linear::tune::tune_penalty(&penalty, method, &config).map(|r| (r, m.name.clone()))
+            roadrec_linear::tune::tune_penalty(&penalty, method, &config).map(|r| (r, plant.name()))
         }
     };
     let (result, name) = match tuned {
@@ -603,6 +603,7 @@ fn tune_model(a: &TuneArgs, chosen: &crate::model_choice::Chosen, start: [f64; 2
     let name = match chosen {
         crate::model_choice::Chosen::Linear(model) => model.name.to_string(),
         crate::model_choice::Chosen::Mechanism(m) => m.name.clone(),
+        crate::model_choice::Chosen::Reduced(r) => r.name.clone(),
     };
     let used_names: Vec<&str> = used.iter().map(|&j| names[j].as_str()).collect();
     // the same prediction for the start gains (the thesis's unless --h-per-s), for comparison

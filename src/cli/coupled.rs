@@ -219,7 +219,7 @@ fn partial_path(out: &std::path::Path) -> std::path::PathBuf {
 fn road_inputs(model: &Chosen, road: &TimedInput) -> Vec<f64> {
     match model {
         Chosen::Linear(m) => road.model_inputs(m, &road.profile),
-        Chosen::Mechanism(_) => road.heights(),
+        _ => road.heights(),
     }
 }
 

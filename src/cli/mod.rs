@@ -4,6 +4,7 @@ mod analysis;
 mod coupled;
 mod estimate;
 mod gains_check;
+mod identify;
 mod multibody;
 mod road;
 mod sweep;
@@ -59,6 +60,9 @@ pub enum Command {
     /// A gain choice on a multibody corner linearised about equilibria over the wheel travel,
     /// confirmed by a nonlinear co-simulation that sweeps that travel.
     GainsCheck(gains_check::GainsCheckArgs),
+    /// Vehicle parameters from a recording: with the road known (output-error fit), or
+    /// without it (the quarter car's spring and damper from its body and wheel).
+    Identify(identify::IdentifyArgs),
     /// The main job: the built-in default study (report, CSVs, plots).
     Study(analysis::StudyArgs),
     /// The cartesian product of a manifest's list-valued keys, each case a co-simulation, in
@@ -154,7 +158,8 @@ impl From<roadrec_linear::LinearError> for CliError {
         let kind = match e {
             roadrec_linear::LinearError::Optimisation(_)
             | roadrec_linear::LinearError::Singular(_)
-            | roadrec_linear::LinearError::NoStableGains { .. } => Kind::Computation,
+            | roadrec_linear::LinearError::NoStableGains { .. }
+            | roadrec_linear::LinearError::Unidentifiable { .. } => Kind::Computation,
             _ => Kind::Usage,
         };
         CliError { kind, message: e.to_string() }
@@ -247,6 +252,7 @@ pub fn run(cli: &Cli) -> CliResult<Output> {
     match &cli.command {
         Command::Road(c) => road::run(c),
         Command::Simulate(a) => vehicle::simulate(a, cli.json),
+        Command::Identify(a) => identify::identify_command(a),
         Command::Recover(a) => vehicle::recover(a, cli.json),
         Command::Cosim(a) => coupled::cosim_command(a, cli.json),
         Command::Modal(a) if !is_linear(&a.model) => multibody::modal(a),

@@ -211,7 +211,7 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     let linear = matches!(chosen, crate::model_choice::Chosen::Linear(_));
     let (road_names, road_track, road_offsets) = match &chosen {
         crate::model_choice::Chosen::Linear(model) => (model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone()),
-        crate::model_choice::Chosen::Mechanism(_) => (vec!["road_m".to_string()], vec![0], vec![0.0]),
+        _ => (vec!["road_m".to_string()], vec![0], vec![0.0]),
     };
     let mut sigma_columns: Option<Vec<Vec<f64>>> = None;
     let (roads, extra, settling) = if estimator == Estimator::Kalman {
@@ -220,7 +220,7 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
         let ss = match &chosen {
             crate::model_choice::Chosen::Linear(model) => model.state_space(),
             // the corner linearised about its static equilibrium
-            crate::model_choice::Chosen::Mechanism(_) => plant.linearised()?,
+            _ => plant.linearised()?,
         };
         let speed_assumed = recording.speed_mps.is_none().then(|| a.speed_mps.unwrap_or(DEFAULT_SPEED_MPS));
         let speed = recording.speed_mps.clone().unwrap_or_else(|| vec![speed_assumed.unwrap_or(DEFAULT_SPEED_MPS); samples]);
@@ -241,7 +241,7 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
                 // no thesis gains for a subset: tuned on this recording's acceleration misfit
                 let ss = match &chosen {
                     crate::model_choice::Chosen::Linear(model) => model.state_space(),
-                    crate::model_choice::Chosen::Mechanism(_) => plant.linearised()?,
+                    _ => plant.linearised()?,
                 };
                 let base = chosen.gains(a.gains.g_per_s, &roadrec_linear::recovery::THESIS_H_PER_S)?;
                 let pattern = |h: [f64; 2]| chosen.gains(a.gains.g_per_s, &h).unwrap_or_else(|_| base.clone());

@@ -25,6 +25,7 @@ pub mod integrate;
 pub mod metrics;
 pub mod plant;
 pub mod rapier;
+pub mod reduced;
 
 use rand_chacha::ChaCha8Rng;
 use rand_core::{Rng, SeedableRng};

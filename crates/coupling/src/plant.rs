@@ -296,3 +296,82 @@ pub fn equivalent_quarter_car(
     let params = from_frequencies(&f, sprung, tire).map_err(|e| CouplingError::Plant(e.to_string()))?;
     Ok((params, f))
 }
+
+/// How well a fitted equivalent reproduces its mechanism's linearisation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EquivalentFit {
+    /// Share of the linearised corner's body and wheel acceleration variance (each channel
+    /// weighted by its inverse RMS) that the quarter car reproduces.
+    pub explained_variance: f64,
+    /// RMS of the body and wheel residuals relative to each channel's RMS.
+    pub relative_rms: [f64; 2],
+}
+
+/// The excitation of the fitted equivalent: a road whose height falls as `1/f` (an ISO 8608
+/// `w = 2` road at constant speed) from [`FIT_BAND_HZ`]`[0]` to `[1]` in 0.1 Hz steps with
+/// fixed phases, sampled at [`FIT_RATE_HZ`] for [`FIT_DURATION_S`].
+pub const FIT_BAND_HZ: [f64; 2] = [0.2, 40.0];
+/// Sample rate of the fit, Hz.
+pub const FIT_RATE_HZ: f64 = 512.0;
+/// Length of the fit's record, s.
+pub const FIT_DURATION_S: f64 = 20.0;
+
+/// A linear quarter car fitted to the road-to-sensor response of a mechanism's linearisation
+/// (body and wheel), so that sensor participation is matched as well as frequencies: the
+/// quarter car's accelerations are fitted in least squares
+/// ([`roadrec_linear::identify`], Levenberg-Marquardt with exact derivatives) to those of
+/// [`mechanism_state_space`] driven by a `w = 2` multisine road ([`FIT_BAND_HZ`]), each channel
+/// weighted by its inverse RMS so the body counts as much as the wheel. The sprung mass of the
+/// body group is held (accelerations fix ratios only); the start is the thesis equivalent
+/// ([`equivalent_quarter_car`]).
+///
+/// # Errors
+/// As [`equivalent_quarter_car`]; a failed fit.
+pub fn fitted_quarter_car(m: &Mechanism) -> Result<(roadrec_linear::models::QuarterCarParams, EquivalentFit), CouplingError> {
+    use roadrec_linear::identify::{Record, Settings, VehicleParameters, identify};
+    let (start, _) = equivalent_quarter_car(m)?;
+    let ss = mechanism_state_space(m)?;
+    let samples = (FIT_DURATION_S * FIT_RATE_HZ) as usize;
+    let tones: Vec<f64> = (0..).map(|i| FIT_BAND_HZ[0] + 0.1 * i as f64).take_while(|f| *f <= FIT_BAND_HZ[1]).collect();
+    // Schroeder phases keep the multisine's crest factor low
+    let road: Vec<f64> = (0..samples)
+        .map(|k| {
+            let t = k as f64 / FIT_RATE_HZ;
+            tones
+                .iter()
+                .enumerate()
+                .map(|(i, f)| {
+                    let phase = std::f64::consts::PI * (i * (i + 1)) as f64 / tones.len() as f64;
+                    1e-4 / f * (2.0 * std::f64::consts::PI * f * t + phase).sin()
+                })
+                .sum()
+        })
+        .collect();
+    let fail = |e: roadrec_linear::LinearError| CouplingError::Plant(format!("{}: fitted equivalent: {e}", m.name));
+    let sim = roadrec_linear::recovery::simulate(&ss, &road, 1, FIT_RATE_HZ, roadrec_signal::Hold::Linear).map_err(fail)?;
+    let rms = |i: usize| (sim.outputs.iter().skip(i).step_by(2).map(|v| v * v).sum::<f64>() / samples as f64).sqrt();
+    let (body_rms, wheel_rms) = (rms(0), rms(1));
+    let model = VehicleParameters::new(start).map_err(fail)?;
+    let keys = roadrec_linear::identify::Parametrised::keys(&model).to_vec();
+    let free: Vec<usize> = (0..keys.len()).filter(|&i| keys[i] != "sprung_mass_kg").collect();
+    let record = Record {
+        inputs: &road,
+        measured: &sim.outputs,
+        outputs: vec![0, 1],
+        rate_hz: FIT_RATE_HZ,
+        hold: roadrec_signal::Hold::Linear,
+        weights: vec![1.0 / body_rms, 1.0 / wheel_rms],
+    };
+    let fit =
+        identify(&model, &model.values().map_err(fail)?, &free, &record, Settings { bias: false, ..Settings::default() }).map_err(fail)?;
+    let value = |key: &str| fit.values[keys.iter().position(|k| k == key).expect("a quarter-car key")];
+    let params = roadrec_linear::models::QuarterCarParams {
+        sprung_mass_kg: value("sprung_mass_kg"),
+        unsprung_mass_kg: value("unsprung_mass_kg"),
+        spring_stiffness_n_per_m: value("spring_stiffness_n_per_m"),
+        damping_ns_per_m: value("damping_ns_per_m"),
+        tire_stiffness_n_per_m: value("tire_stiffness_n_per_m"),
+    };
+    let relative_rms = [fit.channel_rms_mps2[0] / body_rms, fit.channel_rms_mps2[1] / wheel_rms];
+    Ok((params, EquivalentFit { explained_variance: fit.explained_variance, relative_rms }))
+}

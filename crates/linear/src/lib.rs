@@ -17,6 +17,7 @@
 
 pub mod discretize;
 pub mod equivalent;
+pub mod identify;
 pub mod kalman;
 pub mod misfit;
 pub mod modal;
@@ -58,6 +59,14 @@ pub enum LinearError {
     /// An optimiser failure.
     #[error("optimisation failed: {0}")]
     Optimisation(String),
+    /// A recording that does not determine the parameters asked for.
+    #[error("cannot identify {}: {reason}", .parameters.join(", "))]
+    Unidentifiable {
+        /// The parameters concerned.
+        parameters: Vec<String>,
+        /// Why, and the fix.
+        reason: String,
+    },
     /// No gain within the search bounds gives a stable recovery system.
     #[error("no gains within [{:e}, {:e}] 1/s give a stable recovery system", .bounds_h_per_s[0], .bounds_h_per_s[1])]
     NoStableGains {

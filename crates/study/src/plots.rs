@@ -180,6 +180,58 @@ fn range(values: &[f64]) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// Measured against fitted accelerations, one panel per channel, over a window of at most
+/// [`FIT_WINDOW_S`] from the middle of the record (the whole record is too dense to read).
+///
+/// # Errors
+/// Drawing or file failures.
+pub fn fit(path: &Path, title: &str, time_s: &[f64], channels: &[(String, Vec<f64>, Vec<f64>)]) -> Result<(), StudyError> {
+    let n = time_s.len();
+    let span = time_s[n - 1] - time_s[0];
+    let (t_lo, t_hi) = if span > FIT_WINDOW_S {
+        let mid = time_s[0] + 0.5 * span;
+        (mid - 0.5 * FIT_WINDOW_S, mid + 0.5 * FIT_WINDOW_S)
+    } else {
+        (time_s[0], time_s[n - 1])
+    };
+    let (a, b) = (time_s.partition_point(|t| *t < t_lo), time_s.partition_point(|t| *t <= t_hi).max(1));
+    let panel = 360;
+    figure!(path, (1400, 60 + panel * channels.len() as u32), |root| {
+        let (head, body) = root.split_vertically(60);
+        head.titled(&format!("{title}: measured and fitted accelerations"), ("sans-serif", 26)).map_err(|e| fail(path, e))?;
+        let panels = body.split_evenly((channels.len(), 1));
+        for (area, (name, measured, fitted)) in panels.iter().zip(channels) {
+            let rms = (measured.iter().zip(fitted).map(|(m, f)| (m - f).powi(2)).sum::<f64>() / n as f64).sqrt();
+            let window: Vec<f64> = measured[a..b].iter().chain(&fitted[a..b]).copied().collect();
+            let (y0, y1) = range(&window);
+            let mut chart = ChartBuilder::on(area)
+                .caption(format!("{name}: residual RMS {rms:.3e} m/s^2 over the record"), ("sans-serif", 22))
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(80)
+                .build_cartesian_2d(time_s[a]..time_s[b - 1], y0..y1)
+                .map_err(|e| fail(path, e))?;
+            chart
+                .configure_mesh()
+                .x_label_formatter(&linear_label)
+                .y_label_formatter(&linear_label)
+                .x_desc("time (s)")
+                .y_desc("acceleration (m/s^2)")
+                .draw()
+                .map_err(|e| fail(path, e))?;
+            trace(&mut chart, &time_s[a..b], &measured[a..b], BLUE, 2, path)?;
+            trace(&mut chart, &time_s[a..b], &fitted[a..b], RED, 1, path)?;
+            legend(&mut chart, "measured", BLUE, path)?;
+            legend(&mut chart, "fitted", RED, path)?;
+            chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.85)).draw().map_err(|e| fail(path, e))?;
+        }
+        Ok(())
+    })
+}
+
+/// The longest window [`fit`] draws, s.
+pub const FIT_WINDOW_S: f64 = 4.0;
+
 /// Recovered over true profile (top) and their difference in mm (bottom).
 ///
 /// # Errors

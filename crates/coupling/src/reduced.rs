@@ -1,0 +1,358 @@
+//! Reduced corners: a two-mass nonlinear quarter car derived automatically from a multibody
+//! corner, with its kinematic curves, its damper through the damper's motion ratio, its preload
+//! and its tire.
+//!
+//! **Derivation.** Let `d` be the wheel travel (wheel-centre height relative to the body, bump
+//! positive, zero at design) and `z_b`, `z_w` the body and wheel-centre heights measured from
+//! static equilibrium on a flat road at 0, so `d = d_eq + z_w - z_b`.
+//! 1. *Suspension characteristic.* The corner is solved quasi-statically as
+//!    [`roadrec_multibody::kinematics`] does (body held at design, gravity and tire off, the
+//!    wheel centre held at travel `d` by one extra row): the multiplier of that row is the
+//!    vertical force `W(d)` with which spring and bushings, through the linkage, push the wheel
+//!    down. It is tabulated every [`TRAVEL_STEP_M`] over `+-`[`TRAVEL_RANGE_M`] and
+//!    interpolated by cubic Hermite segments with central-difference slopes (C1, so the wheel
+//!    rate `W'(d)` is continuous). It carries the preload: `W(d_eq) = m_s g`.
+//! 2. *Damper.* Its length `L(d)` over the same sweep gives the motion ratio `r(d) = dL/dd`
+//!    (negative: the damper shortens in bump); the rod speed is `L' = r(d) d'` and the
+//!    tabulated tension `T(L')` acts on the travel as `-T(L') r(d)` (virtual work).
+//! 3. *Masses.* The sprung mass carries the suspension's static load, `m_s = W(d_eq) / g`, so
+//!    the reduced corner rests at the full corner's equilibrium travel `d_eq`; the unsprung mass
+//!    is chosen so that the reduced corner's linearised wheel-hop frequency equals the full
+//!    corner's (its second oscillatory mode): the arms' and strut's inertia seen at the wheel.
+//! 4. *Tire.* The full corner's law `F_t = k_t (R_0 - (z_wc - w)) - c_t z_wc'`, with the static
+//!    deflection `(m_s + m_u) g / k_t`.
+//!
+//! The equations of motion (Lagrange, `T = m_s z_b'^2 / 2 + m_u z_w'^2 / 2`):
+//! `m_s z_b'' = W(d) + T(r(d) d') r(d) - m_s g` and
+//! `m_u z_w'' = -W(d) - T(r(d) d') r(d) + F_t - m_u g`.
+//! The sensors are `z_b''` and `z_w''`: the body translates vertically and the wheel sensor sits
+//! at the wheel centre. Left out: the bushings' damping (their stiffness is in `W`), the camber
+//! and scrub of the contact point, and the arms' rotary inertia beyond the effective `m_u`.
+
+use crate::CouplingError;
+use crate::plant::{Plant, mechanism_state_space};
+use nalgebra::DMatrix;
+use roadrec_linear::StateSpace;
+use roadrec_multibody::statics::{Problem, equilibrium, ground_origin, solve};
+use roadrec_multibody::{Element, Mechanism, Row};
+use std::ops::Range;
+
+/// Half-width of the tabulated travel, m.
+pub const TRAVEL_RANGE_M: f64 = 0.12;
+/// Step of the travel table, m.
+pub const TRAVEL_STEP_M: f64 = 0.002;
+
+/// A C1 cubic Hermite interpolant on a uniform grid, extrapolated linearly beyond its ends.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    /// First abscissa.
+    pub start: f64,
+    /// Grid step.
+    pub step: f64,
+    /// Values.
+    pub values: Vec<f64>,
+    /// Slopes (central differences; one-sided at the ends).
+    pub slopes: Vec<f64>,
+}
+
+impl Curve {
+    fn new(start: f64, step: f64, values: Vec<f64>) -> Self {
+        let n = values.len();
+        let slopes = (0..n)
+            .map(|i| {
+                let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+                (values[b] - values[a]) / ((b - a) as f64 * step)
+            })
+            .collect();
+        Curve { start, step, values, slopes }
+    }
+
+    /// Value and slope at `x`.
+    pub fn eval(&self, x: f64) -> (f64, f64) {
+        let n = self.values.len();
+        let end = self.start + (n - 1) as f64 * self.step;
+        if x <= self.start {
+            return (self.values[0] + self.slopes[0] * (x - self.start), self.slopes[0]);
+        }
+        if x >= end {
+            return (self.values[n - 1] + self.slopes[n - 1] * (x - end), self.slopes[n - 1]);
+        }
+        let u = (x - self.start) / self.step;
+        let i = (u.floor() as usize).min(n - 2);
+        let t = u - i as f64;
+        let h = self.step;
+        let (p0, p1, m0, m1) = (self.values[i], self.values[i + 1], self.slopes[i] * h, self.slopes[i + 1] * h);
+        let (t2, t3) = (t * t, t * t * t);
+        let value = (2.0 * t3 - 3.0 * t2 + 1.0) * p0 + (t3 - 2.0 * t2 + t) * m0 + (-2.0 * t3 + 3.0 * t2) * p1 + (t3 - t2) * m1;
+        let slope =
+            ((6.0 * t2 - 6.0 * t) * p0 + (3.0 * t2 - 4.0 * t + 1.0) * m0 + (-6.0 * t2 + 6.0 * t) * p1 + (3.0 * t2 - 2.0 * t) * m1) / h;
+        (value, slope)
+    }
+}
+
+/// A reduced corner (see the module documentation).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReducedCorner {
+    /// Name: `reduced:` and the mechanism's.
+    pub name: String,
+    /// Sprung mass `m_s`, kg.
+    pub sprung_mass_kg: f64,
+    /// Effective unsprung mass `m_u`, kg.
+    pub unsprung_mass_kg: f64,
+    /// Suspension force on the wheel `W(d)`, N, over travel, m.
+    pub wheel_force_n: Curve,
+    /// Damper length `L(d)`, m, over travel (its slope is the motion ratio).
+    pub damper_length_m: Curve,
+    /// The damper's table: velocities, m/s.
+    pub damper_velocity_mps: Vec<f64>,
+    /// The damper's table: tensions, N.
+    pub damper_force_n: Vec<f64>,
+    /// Static equilibrium travel `d_eq`, m.
+    pub equilibrium_travel_m: f64,
+    /// Tire stiffness, N/m.
+    pub tire_stiffness_n_per_m: f64,
+    /// Tire damping, N s/m.
+    pub tire_damping_ns_per_m: f64,
+    /// Whether the tire may leave the road.
+    pub lift_off: bool,
+    /// Gravity, m/s^2.
+    pub gravity_mps2: f64,
+    /// The full corner's linearised body and wheel-hop frequencies, Hz.
+    pub full_frequencies_hz: [f64; 2],
+}
+
+fn plant_error(m: &Mechanism, what: impl std::fmt::Display) -> CouplingError {
+    CouplingError::Plant(format!("reduced:{}: {what}", m.name))
+}
+
+impl ReducedCorner {
+    /// Derives the reduced corner of a multibody corner.
+    ///
+    /// # Errors
+    /// A mechanism without body sensor, tire, spring or damper; a sweep that does not solve.
+    pub fn derive(m: &Mechanism) -> Result<Self, CouplingError> {
+        let (body_group, wheel) = roadrec_multibody::kinematics::corner(m).map_err(|e| plant_error(m, e))?;
+        let tire = m.tire.as_ref().ok_or_else(|| plant_error(m, "no tire"))?;
+        let (velocity, force, ends) = m
+            .elements
+            .iter()
+            .find_map(|e| match e {
+                Element::Damper { velocity_mps, force_n, ends, .. } => Some((velocity_mps.clone(), force_n.clone(), *ends)),
+                _ => None,
+            })
+            .ok_or_else(|| plant_error(m, "no damper"))?;
+        let design = m.design();
+        let z0 = m.point(&design, &wheel).z;
+        let problem = |z: f64| Problem {
+            inputs: roadrec_multibody::forces::Inputs { road_m: 0.0, gravity: false, tire: false },
+            held: vec![body_group],
+            extra: vec![(Row::Point { ends: [ground_origin(), wheel], axis: 2 }, z)],
+        };
+        let n = (TRAVEL_RANGE_M / TRAVEL_STEP_M).round() as usize;
+        let count = 2 * n + 1;
+        let (mut force_on_wheel, mut damper_length) = (vec![0.0; count], vec![0.0; count]);
+        // continuation outwards from design in both directions
+        for direction in [1.0, -1.0] {
+            let mut start = design.clone();
+            for i in 0..=n {
+                let d = direction * i as f64 * TRAVEL_STEP_M;
+                let s = solve(m, &problem(z0 + d), &start).map_err(|e| plant_error(m, format!("travel {d:+.3} m: {e}")))?;
+                let slot = (n as isize + (direction * i as f64) as isize) as usize;
+                force_on_wheel[slot] = *s.multipliers.last().expect("the extra row");
+                damper_length[slot] = (m.point(&s.configuration, &ends[1]) - m.point(&s.configuration, &ends[0])).norm();
+                start = s.configuration;
+            }
+        }
+        // the multiplier's sign follows the row's convention: W grows with bump
+        let sign = if force_on_wheel[count - 1] > force_on_wheel[0] { 1.0 } else { -1.0 };
+        let wheel_force_n = Curve::new(-TRAVEL_RANGE_M, TRAVEL_STEP_M, force_on_wheel.iter().map(|f| sign * f).collect());
+        let damper_length_m = Curve::new(-TRAVEL_RANGE_M, TRAVEL_STEP_M, damper_length);
+        let g = m.gravity_mps2.norm();
+        let eq = equilibrium(m, 0.0).map_err(|e| plant_error(m, e))?;
+        let body_point =
+            m.sensors.iter().find(|(name, _)| name == "body").map(|(_, a)| *a).ok_or_else(|| plant_error(m, "no body sensor"))?;
+        let gap = |c: &roadrec_multibody::Configuration| m.point(c, &wheel).z - m.point(c, &body_point).z;
+        let equilibrium_travel_m = gap(&eq.configuration) - gap(&design);
+        let (load, rate) = wheel_force_n.eval(equilibrium_travel_m);
+        if !(load > 0.0 && rate > 0.0) {
+            return Err(plant_error(
+                m,
+                format!("the suspension carries {load:.1} N at rate {rate:.1} N/m at equilibrium: not a sprung corner"),
+            ));
+        }
+        let sprung_mass_kg = load / g;
+        let full = roadrec_linear::modal::modes(&mechanism_state_space(m)?.a).map_err(|e| plant_error(m, e))?;
+        let oscillatory: Vec<f64> = full.iter().filter(|x| x.damping_ratio < 1.0).map(|x| x.frequency_hz).collect();
+        if oscillatory.len() < 2 {
+            return Err(plant_error(m, "fewer than two oscillatory modes in the linearisation"));
+        }
+        let (body_hz, wheel_hz) = (oscillatory[0], oscillatory[1]);
+        let kt = tire.stiffness_n_per_m;
+        // the undamped two-mass frequencies: det(K - w^2 M) = 0 with M = diag(ms, mu),
+        // K = [[ks, -ks], [-ks, ks + kt]]
+        let wheel_hop = |mu: f64| {
+            let (a, b, c) = (sprung_mass_kg * mu, -(rate * mu + (rate + kt) * sprung_mass_kg), rate * kt);
+            ((-b + (b * b - 4.0 * a * c).sqrt()) / (2.0 * a)).sqrt() / (2.0 * std::f64::consts::PI)
+        };
+        // the wheel-hop frequency falls as mu grows: bisection on a log scale
+        let target = wheel_hz;
+        let (mut lo, mut hi) = (1e-3 * sprung_mass_kg, sprung_mass_kg);
+        if !(wheel_hop(lo) > target && wheel_hop(hi) < target) {
+            return Err(plant_error(m, format!("no unsprung mass gives the wheel-hop frequency {target:.3} Hz")));
+        }
+        for _ in 0..200 {
+            let mid = (lo * hi).sqrt();
+            if wheel_hop(mid) > target { lo = mid } else { hi = mid }
+        }
+        Ok(ReducedCorner {
+            name: format!("reduced:{}", m.name),
+            sprung_mass_kg,
+            unsprung_mass_kg: (lo * hi).sqrt(),
+            wheel_force_n,
+            damper_length_m,
+            damper_velocity_mps: velocity,
+            damper_force_n: force,
+            equilibrium_travel_m,
+            tire_stiffness_n_per_m: kt,
+            tire_damping_ns_per_m: tire.damping_ns_per_m,
+            lift_off: tire.lift_off,
+            gravity_mps2: g,
+            full_frequencies_hz: [body_hz, wheel_hz],
+        })
+    }
+
+    /// The static tire deflection, m.
+    fn tire_deflection_m(&self) -> f64 {
+        (self.sprung_mass_kg + self.unsprung_mass_kg) * self.gravity_mps2 / self.tire_stiffness_n_per_m
+    }
+
+    /// Body and wheel accelerations at state `[z_b, z_w, z_b', z_w']` and road height `road_m`.
+    pub fn accelerations(&self, x: &[f64], road_m: f64) -> [f64; 2] {
+        let d = self.equilibrium_travel_m + x[1] - x[0];
+        let rate = x[3] - x[2];
+        let (w, _) = self.wheel_force_n.eval(d);
+        let (_, ratio) = self.damper_length_m.eval(d);
+        let tension = roadrec_multibody::forces::table_force(&self.damper_velocity_mps, &self.damper_force_n, ratio * rate);
+        // generalised force of the suspension on the travel coordinate, N
+        let suspension = -w - tension * ratio;
+        let mut tire = self.tire_stiffness_n_per_m * (self.tire_deflection_m() + road_m - x[1]) - self.tire_damping_ns_per_m * x[3];
+        if self.lift_off {
+            tire = tire.max(0.0);
+        }
+        let g = self.gravity_mps2;
+        [-suspension / self.sprung_mass_kg - g, (suspension + tire) / self.unsprung_mass_kg - g]
+    }
+
+    /// The kinematic curves over `travels_m`: wheel force (N), wheel rate (N/m), damper motion
+    /// ratio, for the comparison with the full corner.
+    pub fn curves(&self, travels_m: &[f64]) -> Vec<[f64; 4]> {
+        travels_m
+            .iter()
+            .map(|&d| {
+                let (w, k) = self.wheel_force_n.eval(d);
+                [d, w, k, self.damper_length_m.eval(d).1]
+            })
+            .collect()
+    }
+}
+
+impl Plant for ReducedCorner {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+    fn states(&self) -> usize {
+        4
+    }
+    fn inputs(&self) -> usize {
+        1
+    }
+    fn sensor_names(&self) -> Vec<String> {
+        vec!["body_acc_mps2".into(), "wheel_acc_mps2".into()]
+    }
+    fn state_names(&self) -> Vec<String> {
+        ["body_z_m", "wheel_z_m", "body_z_rate_mps", "wheel_z_rate_mps"].map(String::from).to_vec()
+    }
+    fn equilibrium(&self, road_m: &[f64]) -> Result<Vec<f64>, CouplingError> {
+        Ok(vec![road_m[0], road_m[0], 0.0, 0.0])
+    }
+    fn evaluate(&self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64 {
+        let a = self.accelerations(x, road_m[0]);
+        dx[0] = x[2];
+        dx[1] = x[3];
+        dx[2] = a[0];
+        dx[3] = a[1];
+        acc_mps2[0] = a[0];
+        acc_mps2[1] = a[1];
+        0.0
+    }
+    fn velocity_states(&self) -> Range<usize> {
+        2..4
+    }
+    /// Central differences of [`ReducedCorner::accelerations`] at equilibrium (steps 1e-7 m,
+    /// 1e-7 m/s; the curves are C1 and the damper table piecewise linear, as the full corner's
+    /// linearisation sees it).
+    fn linearised(&self) -> Result<StateSpace, CouplingError> {
+        let h = 1e-7;
+        let x0 = [0.0; 4];
+        let mut jac = DMatrix::zeros(2, 5);
+        for j in 0..5 {
+            let (mut up, mut down) = (x0, x0);
+            let (mut r_up, mut r_down) = (0.0, 0.0);
+            if j < 4 {
+                up[j] += h;
+                down[j] -= h;
+            } else {
+                r_up = h;
+                r_down = -h;
+            }
+            let (a, b) = (self.accelerations(&up, r_up), self.accelerations(&down, r_down));
+            for i in 0..2 {
+                jac[(i, j)] = (a[i] - b[i]) / (2.0 * h);
+            }
+        }
+        let mut a = DMatrix::zeros(4, 4);
+        a[(0, 2)] = 1.0;
+        a[(1, 3)] = 1.0;
+        a.view_mut((2, 0), (2, 4)).copy_from(&jac.view((0, 0), (2, 4)));
+        let mut b = DMatrix::zeros(4, 1);
+        b.view_mut((2, 0), (2, 1)).copy_from(&jac.view((0, 4), (2, 1)));
+        Ok(StateSpace { a, b, c: jac.view((0, 0), (2, 4)).into_owned(), d: jac.view((0, 4), (2, 1)).into_owned() })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Hermite curve reproduces a cubic's values and slopes between nodes to its own
+    /// truncation (central-difference slopes are exact for quadratics: 1e-12 on `x^2`).
+    #[test]
+    fn curve_interpolates_quadratics_exactly() {
+        let xs: Vec<f64> = (0..21).map(|i| -1.0 + 0.1 * i as f64).collect();
+        let curve = Curve::new(-1.0, 0.1, xs.iter().map(|x| 3.0 * x * x - x).collect());
+        for x in [-0.75, -0.5, 0.0, 0.27, 0.75] {
+            let (v, s) = curve.eval(x);
+            assert!((v - (3.0 * x * x - x)).abs() < 1e-12 && (s - (6.0 * x - 1.0)).abs() < 1e-10, "{x}: {v} {s}");
+        }
+    }
+
+    /// Each built-in corner: the reduced corner rests at equilibrium (zero accelerations at
+    /// the equilibrium state, 1e-9 m/s^2) and its linearised body and wheel-hop frequencies
+    /// are the full corner's (wheel hop by construction to 1e-9; body within 3 %: the body mode
+    /// of the full corner has the bushings' and arms' share too).
+    #[test]
+    fn reduced_corners_rest_and_match_the_full_frequencies() {
+        for name in ["macpherson", "double-wishbone"] {
+            let (text, path) = roadrec_multibody::models::builtin(name).unwrap();
+            let m = Mechanism::assemble(&roadrec_multibody::parse(text, path).unwrap()).unwrap();
+            let r = ReducedCorner::derive(&m).unwrap();
+            let a = r.accelerations(&[0.0; 4], 0.0);
+            assert!(a[0].abs() < 1e-9 && a[1].abs() < 1e-9, "{name}: {a:?}");
+            let modes = roadrec_linear::modal::modes(&r.linearised().unwrap().a).unwrap();
+            let osc: Vec<f64> = modes.iter().filter(|x| x.damping_ratio < 1.0).map(|x| x.frequency_hz).collect();
+            eprintln!("{name}: reduced {osc:?} Hz, full {:?} Hz, ms {} mu {}", r.full_frequencies_hz, r.sprung_mass_kg, r.unsprung_mass_kg);
+            assert!((osc[0] / r.full_frequencies_hz[0] - 1.0).abs() < 0.03, "{name} body");
+            assert!((osc[1] / r.full_frequencies_hz[1] - 1.0).abs() < 0.03, "{name} wheel");
+        }
+    }
+}

@@ -1,0 +1,804 @@
+//! Vehicle parameters from a recording: output-error identification.
+//!
+//! A linear system `x' = A(p) x + B(p) u`, `y = C(p) x + D(p) u` is driven by the recorded input
+//! `u` (the road under each tire, or, with the road unknown, the wheel's own acceleration) and
+//! its outputs are fitted to the recorded accelerations `r` in least squares:
+//!
+//! `min over theta  sum_k |y_k(theta) + b - r_k|^2`, `theta = (ln p_free, x_0, b)`,
+//!
+//! with the initial state `x_0` and a constant bias `b` per channel as nuisance parameters
+//! (a recording does not start at rest; accelerometers have offsets), the physical parameters on
+//! a log scale (positive by construction; their uncertainties come out relative). The outputs
+//! are those of the exact discretisation that `simulate` runs (the input held linearly or
+//! constant between samples), so an exact recording is fitted to rounding.
+//!
+//! **Derivatives are exact.** For one parameter `p` the sensitivity `s = dx/dp` obeys
+//! `s' = A s + A_p x + B_p u`, so the augmented system `[[A, 0], [A_p, A]]`, `[B; B_p]`,
+//! discretised exactly with the same hold, gives `ds_k` without truncation error; the output
+//! sensitivity is `C_p x + C s + D_p u`. `A_p` and the others come from `M, C, K, F` (thesis
+//! eq. 3.13): the assembly is affine in every mass, inertia, stiffness and damping, so the
+//! central difference of the assembled matrices is their derivative to rounding, and
+//! `d(M^-1)/dp = -M^-1 M_p M^-1` carries it through the state space analytically. Geometry
+//! (`*_distance_m`) enters non-affinely and is held at its given value.
+//!
+//! The minimiser is MINPACK's Levenberg-Marquardt (`levenberg-marquardt` crate). At the optimum
+//! the covariance is `s^2 (J^T J)^-1` with `s^2 = RSS / (m - n)`, from the SVD of the Jacobian
+//! with columns scaled to unit length, so that a near-null direction is found whatever the
+//! units. A free parameter is reported unidentifiable when it takes part in a null direction
+//! (singular value below [`RANK_TOLERANCE`] of the largest: the accelerations depend only on a
+//! combination, as all the masses and stiffnesses do on their ratio) or when its 1-sigma
+//! uncertainty exceeds [`MAX_RELATIVE_UNCERTAINTY`] (the recording does not excite it).
+//!
+//! **With the road unknown** ([`Transmissibility`]) the body of a quarter car obeys
+//! `m_s z_s'' = -k_s e - c_s e'` with `e = z_s - z_w`, so `e'' = -(k_s e + c_s e') / m_s - z_w''`:
+//! the wheel's measured acceleration drives a stable second-order system whose output is the
+//! body's acceleration. `k_s / m_s` and `c_s / m_s` follow without the road; the tire and the
+//! unsprung mass act only through the road and stay unknown.
+
+use crate::discretize::discretize;
+use crate::models::{FullCarParams, HalfCarPitchParams, HalfCarRollParams, QuarterCarParams};
+use crate::{LinearError, StateSpace, VehicleModel};
+use nalgebra::{DMatrix, DVector};
+use roadrec_signal::Hold;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+/// Relative singular value of the column-scaled Jacobian below which a direction counts as
+/// null (exact degeneracies sit at rounding, 1e-13; the weakest real ones measured at 1e-4).
+pub const RANK_TOLERANCE: f64 = 1e-8;
+
+/// Least share of the recorded accelerations' variance (about each channel's mean) that the
+/// fitted model must explain: below it the fit describes something else (the wrong road or its
+/// alignment, the wrong units, noise that swamps the motion) and no parameter is reported.
+pub const MIN_EXPLAINED_VARIANCE: f64 = 0.5;
+
+/// Largest relative 1-sigma uncertainty of an identified parameter.
+pub const MAX_RELATIVE_UNCERTAINTY: f64 = 0.3;
+
+/// The derivative of a state space with respect to one parameter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Derivative {
+    /// `dA/dp`.
+    pub a: DMatrix<f64>,
+    /// `dB/dp`.
+    pub b: DMatrix<f64>,
+    /// `dC/dp`.
+    pub c: DMatrix<f64>,
+    /// `dD/dp`.
+    pub d: DMatrix<f64>,
+}
+
+/// A linear system whose matrices depend on named parameters.
+pub trait Parametrised {
+    /// Every parameter's name, with its unit suffix.
+    fn keys(&self) -> &[String];
+    /// Keys that can be identified (the rest are held at their values).
+    fn can_free(&self, key: &str) -> bool;
+    /// The system at `values` (one per key) and its derivatives with respect to `free` keys.
+    ///
+    /// # Errors
+    /// Values the model refuses.
+    fn system(&self, values: &[f64], free: &[usize]) -> Result<(StateSpace, Vec<Derivative>), LinearError>;
+}
+
+/// A linear model's parameter struct.
+pub trait ModelParams: Serialize + DeserializeOwned + Clone {
+    /// Assembles the model.
+    ///
+    /// # Errors
+    /// Values the model refuses.
+    fn assemble(&self) -> Result<VehicleModel, LinearError>;
+}
+
+macro_rules! model_params {
+    ($($t:ty),*) => {$(
+        impl ModelParams for $t {
+            fn assemble(&self) -> Result<VehicleModel, LinearError> {
+                self.model()
+            }
+        }
+    )*};
+}
+model_params!(QuarterCarParams, HalfCarPitchParams, HalfCarRollParams, FullCarParams);
+
+/// A linear vehicle model parametrised by its parameter struct's keys.
+#[derive(Debug, Clone)]
+pub struct VehicleParameters<T> {
+    keys: Vec<String>,
+    base: T,
+}
+
+impl<T: ModelParams> VehicleParameters<T> {
+    /// The model with `base` giving every value (and the key order).
+    ///
+    /// # Errors
+    /// A parameter struct that is not a map of numbers.
+    pub fn new(base: T) -> Result<Self, LinearError> {
+        let map = to_map(&base)?;
+        Ok(VehicleParameters { keys: map.keys().cloned().collect(), base })
+    }
+
+    /// The values of `base`, in key order.
+    ///
+    /// # Errors
+    /// A parameter struct that is not a map of numbers.
+    pub fn values(&self) -> Result<Vec<f64>, LinearError> {
+        Ok(to_map(&self.base)?.values().map(|v| v.as_f64().unwrap_or(f64::NAN)).collect())
+    }
+
+    fn model(&self, values: &[f64]) -> Result<VehicleModel, LinearError> {
+        let mut map = serde_json::Map::new();
+        for (k, v) in self.keys.iter().zip(values) {
+            map.insert(k.clone(), serde_json::json!(v));
+        }
+        let params: T = serde_json::from_value(serde_json::Value::Object(map)).map_err(|e| LinearError::Dimension(e.to_string()))?;
+        params.assemble()
+    }
+}
+
+fn to_map<T: Serialize>(base: &T) -> Result<serde_json::Map<String, serde_json::Value>, LinearError> {
+    match serde_json::to_value(base) {
+        Ok(serde_json::Value::Object(map)) => Ok(map),
+        _ => Err(LinearError::Dimension("a parameter struct is a map of numbers".into())),
+    }
+}
+
+impl<T: ModelParams> Parametrised for VehicleParameters<T> {
+    fn keys(&self) -> &[String] {
+        &self.keys
+    }
+
+    fn can_free(&self, key: &str) -> bool {
+        !key.ends_with("_distance_m")
+    }
+
+    fn system(&self, values: &[f64], free: &[usize]) -> Result<(StateSpace, Vec<Derivative>), LinearError> {
+        let model = self.model(values)?;
+        let ss = model.state_space();
+        let m_inv = DMatrix::from_diagonal(&model.m.diagonal().map(|v| 1.0 / v));
+        let n = model.dof();
+        let mut derivatives = Vec::with_capacity(free.len());
+        for &j in free {
+            // affine in p: the central difference is the derivative to rounding
+            let h = 1e-3 * values[j].abs().max(1e-300);
+            let (mut up, mut down) = (values.to_vec(), values.to_vec());
+            up[j] += h;
+            down[j] -= h;
+            let (hi, lo) = (self.model(&up)?, self.model(&down)?);
+            let dm = (&hi.m - &lo.m) / (2.0 * h);
+            let dc = (&hi.c - &lo.c) / (2.0 * h);
+            let dk = (&hi.k - &lo.k) / (2.0 * h);
+            let df = (&hi.f - &lo.f) / (2.0 * h);
+            let dm_inv = -(&m_inv * dm * &m_inv);
+            let d_mk = -(&dm_inv * &model.k + &m_inv * dk);
+            let d_mc = -(&dm_inv * &model.c + &m_inv * dc);
+            let d_mf = &dm_inv * &model.f + &m_inv * df;
+            let mut a = DMatrix::zeros(2 * n, 2 * n);
+            a.view_mut((n, 0), (n, n)).copy_from(&d_mk);
+            a.view_mut((n, n), (n, n)).copy_from(&d_mc);
+            let mut b = DMatrix::zeros(2 * n, model.roads());
+            b.view_mut((n, 0), (n, model.roads())).copy_from(&d_mf);
+            let mut acceleration = DMatrix::zeros(n, 2 * n);
+            acceleration.view_mut((0, 0), (n, n)).copy_from(&d_mk);
+            acceleration.view_mut((0, n), (n, n)).copy_from(&d_mc);
+            derivatives.push(Derivative { a, b, c: &model.sensors * acceleration, d: &model.sensors * d_mf });
+        }
+        Ok((ss, derivatives))
+    }
+}
+
+/// The body of a quarter car driven by its wheel's acceleration (see the module
+/// documentation): input `z_w''`, output `z_s''`, keys `sprung_mass_kg`,
+/// `spring_stiffness_n_per_m`, `damping_ns_per_m`. Only the ratios to the sprung mass matter,
+/// so the mass must be held.
+#[derive(Debug, Clone)]
+pub struct Transmissibility {
+    keys: Vec<String>,
+}
+
+impl Default for Transmissibility {
+    fn default() -> Self {
+        Transmissibility { keys: ["sprung_mass_kg", "spring_stiffness_n_per_m", "damping_ns_per_m"].map(String::from).to_vec() }
+    }
+}
+
+impl Parametrised for Transmissibility {
+    fn keys(&self) -> &[String] {
+        &self.keys
+    }
+
+    fn can_free(&self, _key: &str) -> bool {
+        true
+    }
+
+    fn system(&self, values: &[f64], free: &[usize]) -> Result<(StateSpace, Vec<Derivative>), LinearError> {
+        let ms = crate::check_positive("sprung_mass_kg", values[0])?;
+        let k = crate::check_positive("spring_stiffness_n_per_m", values[1])?;
+        let c = crate::check_non_negative("damping_ns_per_m", values[2])?;
+        let a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -k / ms, -c / ms]);
+        let b = DMatrix::from_row_slice(2, 1, &[0.0, -1.0]);
+        let out = DMatrix::from_row_slice(1, 2, &[-k / ms, -c / ms]);
+        let ss = StateSpace { a, b, c: out, d: DMatrix::zeros(1, 1) };
+        let derivative = |dk: f64, dc: f64| Derivative {
+            a: DMatrix::from_row_slice(2, 2, &[0.0, 0.0, -dk, -dc]),
+            b: DMatrix::zeros(2, 1),
+            c: DMatrix::from_row_slice(1, 2, &[-dk, -dc]),
+            d: DMatrix::zeros(1, 1),
+        };
+        let derivatives = free
+            .iter()
+            .map(|&j| match j {
+                0 => derivative(-k / (ms * ms), -c / (ms * ms)),
+                1 => derivative(1.0 / ms, 0.0),
+                _ => derivative(0.0, 1.0 / ms),
+            })
+            .collect();
+        Ok((ss, derivatives))
+    }
+}
+
+/// A recording to fit.
+#[derive(Debug, Clone)]
+pub struct Record<'a> {
+    /// The system's inputs, row-major `samples x inputs`.
+    pub inputs: &'a [f64],
+    /// The measured outputs, row-major `samples x outputs.len()`.
+    pub measured: &'a [f64],
+    /// Which of the system's outputs are measured, in the column order of `measured`.
+    pub outputs: Vec<usize>,
+    /// Sample rate, Hz.
+    pub rate_hz: f64,
+    /// How the inputs are held between samples.
+    pub hold: Hold,
+    /// Each channel's weight in the residual (empty: all 1, the maximum-likelihood choice for
+    /// equal white noise on every channel).
+    pub weights: Vec<f64>,
+}
+
+/// Why a free parameter is not identified.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Unidentifiable {
+    /// The outputs depend on it only through a combination with the others.
+    Combination {
+        /// The parameters of the null direction.
+        with: Vec<String>,
+    },
+    /// The accelerations do not depend on it at all.
+    NotExcited,
+    /// Its uncertainty is too large: the recording does not excite it.
+    Uncertain {
+        /// Relative 1-sigma uncertainty.
+        relative: f64,
+    },
+}
+
+impl std::fmt::Display for Unidentifiable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Unidentifiable::Combination { with } => write!(
+                f,
+                "the accelerations depend on {} only together (scaling them together leaves the fit unchanged): fix one of them with --fix",
+                with.join(", ")
+            ),
+            Unidentifiable::NotExcited => write!(
+                f,
+                "the accelerations do not depend on it: the recording does not excite it (a flat road, or a vehicle at rest); drive over a rough or profiled road"
+            ),
+            Unidentifiable::Uncertain { relative } => write!(
+                f,
+                "its 1-sigma uncertainty is {:.0} % (above {:.0} %): the recording does not excite it; a longer or rougher drive does",
+                100.0 * relative,
+                100.0 * MAX_RELATIVE_UNCERTAINTY
+            ),
+        }
+    }
+}
+
+/// The result of a fit.
+#[derive(Debug, Clone)]
+pub struct Identification {
+    /// Every parameter's value (identified or held), in key order.
+    pub values: Vec<f64>,
+    /// The free parameters' key indices.
+    pub free: Vec<usize>,
+    /// The free parameters' 1-sigma uncertainties, in their units.
+    pub uncertainty: Vec<f64>,
+    /// Per free parameter: `None` when identified, else why not.
+    pub unidentifiable: Vec<Option<Unidentifiable>>,
+    /// RMS of the residual over all channels, m/s^2.
+    pub fit_rms_mps2: f64,
+    /// Share of the recorded variance (about each channel's mean) that the fit explains.
+    pub explained_variance: f64,
+    /// RMS of the residual per channel, m/s^2.
+    pub channel_rms_mps2: Vec<f64>,
+    /// The fitted bias per channel, m/s^2.
+    pub bias_mps2: Vec<f64>,
+    /// The fitted outputs (bias included), row-major like `measured`.
+    pub fitted: Vec<f64>,
+    /// Residual evaluations.
+    pub evaluations: usize,
+    /// The minimiser's reason for stopping.
+    pub termination: String,
+}
+
+/// What is fitted besides the physical parameters.
+#[derive(Debug, Clone, Copy)]
+pub struct Settings {
+    /// Fit a bias per channel.
+    pub bias: bool,
+    /// Most residual evaluations (as a multiple of `(parameters + 1)`).
+    pub patience: usize,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings { bias: true, patience: 100 }
+    }
+}
+
+struct Fitter<'a> {
+    model: &'a dyn Parametrised,
+    start: Vec<f64>,
+    free: Vec<usize>,
+    record: &'a Record<'a>,
+    settings: Settings,
+    states: usize,
+}
+
+struct Evaluation {
+    residual: Vec<f64>,
+    jacobian: DMatrix<f64>,
+    fitted: Vec<f64>,
+}
+
+impl Fitter<'_> {
+    fn values(&self, theta: &[f64]) -> Vec<f64> {
+        let mut values = self.start.clone();
+        for (i, &j) in self.free.iter().enumerate() {
+            values[j] = theta[i].exp();
+        }
+        // (an overflowing value is refused by the model's parameter checks)
+        values
+    }
+
+    fn columns(&self) -> usize {
+        self.free.len() + self.states + if self.settings.bias { self.record.outputs.len() } else { 0 }
+    }
+
+    /// Residuals and their exact Jacobian at `theta`.
+    fn evaluate(&self, theta: &[f64]) -> Result<Evaluation, LinearError> {
+        let values = self.values(theta);
+        let (ss, derivatives) = self.model.system(&values, &self.free)?;
+        let rec = self.record;
+        let (n, m) = (ss.states(), ss.inputs());
+        let l = rec.outputs.len();
+        let samples = rec.inputs.len() / m;
+        let pick = |c: &DMatrix<f64>| DMatrix::from_fn(l, c.ncols(), |i, j| c[(rec.outputs[i], j)]);
+        let (c, d) = (pick(&ss.c), pick(&ss.d));
+        let dt = 1.0 / rec.rate_hz;
+        let discrete = discretize(&ss.a, &ss.b, dt, rec.hold);
+        struct Sensitivity {
+            dphi: DMatrix<f64>,
+            dg0: DMatrix<f64>,
+            dg1: DMatrix<f64>,
+            dc: DMatrix<f64>,
+            dd: DMatrix<f64>,
+            scale: f64,
+            s: DVector<f64>,
+        }
+        let mut sens: Vec<Sensitivity> = derivatives
+            .iter()
+            .zip(&self.free)
+            .map(|(der, &j)| {
+                let mut a2 = DMatrix::zeros(2 * n, 2 * n);
+                a2.view_mut((0, 0), (n, n)).copy_from(&ss.a);
+                a2.view_mut((n, n), (n, n)).copy_from(&ss.a);
+                a2.view_mut((n, 0), (n, n)).copy_from(&der.a);
+                let mut b2 = DMatrix::zeros(2 * n, m);
+                b2.view_mut((0, 0), (n, m)).copy_from(&ss.b);
+                b2.view_mut((n, 0), (n, m)).copy_from(&der.b);
+                let d2 = discretize(&a2, &b2, dt, rec.hold);
+                Sensitivity {
+                    dphi: d2.phi.view((n, 0), (n, n)).into_owned(),
+                    dg0: d2.gamma_now.view((n, 0), (n, m)).into_owned(),
+                    dg1: d2.gamma_next.view((n, 0), (n, m)).into_owned(),
+                    dc: pick(&der.c),
+                    dd: pick(&der.d),
+                    scale: values[j],
+                    s: DVector::zeros(n),
+                }
+            })
+            .collect();
+        let p = self.free.len();
+        let x0 = &theta[p..p + n];
+        let bias = if self.settings.bias { &theta[p + n..p + n + l] } else { &[][..] };
+        let rows = samples * l;
+        let weight: Vec<f64> = (0..l).map(|i| rec.weights.get(i).copied().unwrap_or(1.0)).collect();
+        let mut jacobian = DMatrix::zeros(rows, self.columns());
+        let mut residual = vec![0.0; rows];
+        let mut fitted = vec![0.0; rows];
+        let mut x = DVector::from_column_slice(x0);
+        // d x_k / d x_0 = Phi^k
+        let mut transition = DMatrix::<f64>::identity(n, n);
+        let (mut next_x, mut next_s) = (DVector::zeros(n), DVector::zeros(n));
+        let mut y = DVector::zeros(l);
+        let mut dy = DVector::zeros(l);
+        let mut c_transition = DMatrix::zeros(l, n);
+        for k in 0..samples {
+            let now = nalgebra::DVectorView::from_slice(&rec.inputs[k * m..(k + 1) * m], m);
+            y.gemv(1.0, &c, &x, 0.0);
+            y.gemv(1.0, &d, &now, 1.0);
+            for i in 0..l {
+                let row = k * l + i;
+                let value = y[i] + bias.get(i).copied().unwrap_or(0.0);
+                fitted[row] = value;
+                residual[row] = weight[i] * (value - rec.measured[row]);
+            }
+            for (j, sv) in sens.iter().enumerate() {
+                dy.gemv(1.0, &sv.dc, &x, 0.0);
+                dy.gemv(1.0, &c, &sv.s, 1.0);
+                dy.gemv(1.0, &sv.dd, &now, 1.0);
+                for i in 0..l {
+                    jacobian[(k * l + i, j)] = weight[i] * sv.scale * dy[i];
+                }
+            }
+            c_transition.gemm(1.0, &c, &transition, 0.0);
+            for i in 0..l {
+                for s in 0..n {
+                    jacobian[(k * l + i, p + s)] = weight[i] * c_transition[(i, s)];
+                }
+                if self.settings.bias {
+                    jacobian[(k * l + i, p + n + i)] = weight[i];
+                }
+            }
+            if k + 1 == samples {
+                break;
+            }
+            let next = nalgebra::DVectorView::from_slice(&rec.inputs[(k + 1) * m..(k + 2) * m], m);
+            for sv in &mut sens {
+                next_s.gemv(1.0, &discrete.phi, &sv.s, 0.0);
+                next_s.gemv(1.0, &sv.dphi, &x, 1.0);
+                next_s.gemv(1.0, &sv.dg0, &now, 1.0);
+                next_s.gemv(1.0, &sv.dg1, &next, 1.0);
+                std::mem::swap(&mut sv.s, &mut next_s);
+            }
+            next_x.gemv(1.0, &discrete.phi, &x, 0.0);
+            next_x.gemv(1.0, &discrete.gamma_now, &now, 1.0);
+            next_x.gemv(1.0, &discrete.gamma_next, &next, 1.0);
+            std::mem::swap(&mut x, &mut next_x);
+            transition = &discrete.phi * &transition;
+        }
+        if residual.iter().any(|r| !r.is_finite()) {
+            return Err(LinearError::Optimisation("the model's accelerations are not finite at these parameters".into()));
+        }
+        Ok(Evaluation { residual, jacobian, fitted })
+    }
+}
+
+struct Problem<'a, 'b> {
+    fitter: &'a Fitter<'b>,
+    theta: nalgebra_lm::DVector<f64>,
+    current: Option<Evaluation>,
+    refused: Vec<f64>,
+    evaluations: usize,
+}
+
+impl levenberg_marquardt::LeastSquaresProblem<f64, nalgebra_lm::Dyn, nalgebra_lm::Dyn> for Problem<'_, '_> {
+    type ResidualStorage = nalgebra_lm::VecStorage<f64, nalgebra_lm::Dyn, nalgebra_lm::U1>;
+    type JacobianStorage = nalgebra_lm::VecStorage<f64, nalgebra_lm::Dyn, nalgebra_lm::Dyn>;
+    type ParameterStorage = nalgebra_lm::VecStorage<f64, nalgebra_lm::Dyn, nalgebra_lm::U1>;
+
+    fn set_params(&mut self, x: &nalgebra_lm::DVector<f64>) {
+        self.theta.copy_from(x);
+        self.evaluations += 1;
+        // a trial point the model refuses (a parameter overflowing along a near-null
+        // direction) gets a residual far above any accepted one, so the step is rejected and
+        // the trust region shrinks
+        self.current = Some(self.fitter.evaluate(x.as_slice()).unwrap_or_else(|_| Evaluation {
+            residual: self.refused.clone(),
+            jacobian: DMatrix::zeros(0, 0),
+            fitted: Vec::new(),
+        }));
+    }
+
+    fn params(&self) -> nalgebra_lm::DVector<f64> {
+        self.theta.clone()
+    }
+
+    fn residuals(&self) -> Option<nalgebra_lm::DVector<f64>> {
+        self.current.as_ref().map(|e| nalgebra_lm::DVector::from_column_slice(&e.residual))
+    }
+
+    fn jacobian(&self) -> Option<nalgebra_lm::DMatrix<f64>> {
+        self.current
+            .as_ref()
+            .map(|e| nalgebra_lm::DMatrix::from_column_slice(e.jacobian.nrows(), e.jacobian.ncols(), e.jacobian.as_slice()))
+    }
+}
+
+/// Fits the `free` parameters of `model` (key indices; the others held at `start`) to `record`.
+///
+/// # Errors
+/// No free parameter, a key that cannot be freed, sizes that do not fit, a failed fit, or no
+/// parameter identifiable ([`LinearError::Unidentifiable`]).
+pub fn identify(
+    model: &dyn Parametrised,
+    start: &[f64],
+    free: &[usize],
+    record: &Record<'_>,
+    settings: Settings,
+) -> Result<Identification, LinearError> {
+    let keys = model.keys();
+    if free.is_empty() {
+        return Err(LinearError::Dimension("every parameter is fixed: leave at least one free".into()));
+    }
+    if let Some(&j) = free.iter().find(|&&j| !model.can_free(&keys[j])) {
+        return Err(LinearError::Dimension(format!("{} is geometry and is held at its given value: drop it from the free set", keys[j])));
+    }
+    for &j in free {
+        crate::check_positive(&keys[j], start[j])?;
+    }
+    let (ss, _) = model.system(start, &[])?;
+    let (m, l) = (ss.inputs(), record.outputs.len());
+    if record.outputs.iter().any(|&i| i >= ss.outputs())
+        || !record.inputs.len().is_multiple_of(m)
+        || record.measured.len() != record.inputs.len() / m * l
+    {
+        return Err(LinearError::Dimension(format!(
+            "{} input values for {m} inputs and {} measured values for {l} channels do not describe the same samples",
+            record.inputs.len(),
+            record.measured.len()
+        )));
+    }
+    crate::check_positive("rate_hz", record.rate_hz)?;
+    let fitter = Fitter { model, start: start.to_vec(), free: free.to_vec(), record, settings, states: ss.states() };
+    let unknowns = fitter.columns();
+    if record.measured.len() <= 2 * unknowns {
+        return Err(LinearError::Unidentifiable {
+            parameters: free.iter().map(|&j| keys[j].clone()).collect(),
+            reason: format!("{} samples cannot fix {unknowns} unknowns: record longer", record.measured.len() / l.max(1)),
+        });
+    }
+    let mut theta0: Vec<f64> = free.iter().map(|&j| start[j].ln()).collect();
+    theta0.resize(unknowns, 0.0);
+    let first = fitter.evaluate(&theta0)?;
+    // a structural degeneracy (the mass scale) holds at any point: refuse it before the
+    // minimiser wanders along it
+    let (_, verdict) = assess(&first.jacobian, 0.0, &fitter, start, keys);
+    if let Some(Some(reason @ Unidentifiable::Combination { with })) =
+        verdict.iter().find(|v| matches!(v, Some(Unidentifiable::Combination { .. })))
+    {
+        return Err(LinearError::Unidentifiable { parameters: with.clone(), reason: reason.to_string() });
+    }
+    let refused = first.residual.iter().map(|r| 1e3 * r.abs() + 1e3).collect();
+    let problem = Problem { fitter: &fitter, theta: nalgebra_lm::DVector::from_vec(theta0), current: Some(first), refused, evaluations: 1 };
+    let (problem, report) =
+        levenberg_marquardt::LevenbergMarquardt::new().with_patience(settings.patience).with_stepbound(10.0).minimize(problem);
+    if report.termination.was_usage_issue()
+        || matches!(
+            report.termination,
+            levenberg_marquardt::TerminationReason::User(_) | levenberg_marquardt::TerminationReason::Numerical(_)
+        )
+    {
+        return Err(LinearError::Optimisation(format!("the fit stopped: {:?}", report.termination)));
+    }
+    let theta: Vec<f64> = problem.theta.iter().copied().collect();
+    let evaluation = fitter.evaluate(&theta)?;
+    let values = fitter.values(&theta);
+    let rows = evaluation.residual.len();
+    let weight = |i: usize| record.weights.get(i).copied().unwrap_or(1.0);
+    // the weighted residual is what the fit minimised; the per-channel RMS is in m/s^2
+    let rss: f64 = evaluation.residual.iter().map(|r| r * r).sum();
+    let channel_rms_mps2 = (0..l)
+        .map(|i| (evaluation.residual.iter().skip(i).step_by(l).map(|r| (r / weight(i)).powi(2)).sum::<f64>() / (rows / l) as f64).sqrt())
+        .collect();
+    let mut total = 0.0;
+    for i in 0..l {
+        let column: Vec<f64> = record.measured.iter().skip(i).step_by(l).copied().collect();
+        let mean = column.iter().sum::<f64>() / column.len() as f64;
+        total += weight(i).powi(2) * column.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
+    }
+    let explained_variance = if total > 0.0 { 1.0 - rss / total } else { 0.0 };
+    if explained_variance < MIN_EXPLAINED_VARIANCE {
+        return Err(LinearError::Unidentifiable {
+            parameters: free.iter().map(|&j| keys[j].clone()).collect(),
+            reason: format!(
+                "the fitted model explains {:.1} % of the recorded accelerations' variance (at least {:.0} % needed): check that the road is the one driven and aligned with the recording (speed, start), that the sensor columns are in m/s^2, and that noise does not swamp the motion",
+                100.0 * explained_variance,
+                100.0 * MIN_EXPLAINED_VARIANCE
+            ),
+        });
+    }
+    let (uncertainty, unidentifiable) = assess(&evaluation.jacobian, rss / (rows - unknowns) as f64, &fitter, &values, keys);
+    if unidentifiable.iter().all(Option::is_some) {
+        let reason = unidentifiable.iter().flatten().next().map(|r| r.to_string()).unwrap_or_default();
+        return Err(LinearError::Unidentifiable { parameters: free.iter().map(|&j| keys[j].clone()).collect(), reason });
+    }
+    let p = free.len();
+    let bias_mps2 = if settings.bias { theta[p + fitter.states..].to_vec() } else { vec![0.0; l] };
+    Ok(Identification {
+        values,
+        free: free.to_vec(),
+        uncertainty,
+        unidentifiable,
+        fit_rms_mps2: (evaluation.fitted.iter().zip(record.measured).map(|(f, m)| (f - m).powi(2)).sum::<f64>() / rows as f64).sqrt(),
+        explained_variance,
+        channel_rms_mps2,
+        bias_mps2,
+        fitted: evaluation.fitted,
+        evaluations: problem.evaluations,
+        termination: format!("{:?}", report.termination),
+    })
+}
+
+/// Uncertainties of the free parameters and why any is not identified (see the module
+/// documentation).
+fn assess(
+    jacobian: &DMatrix<f64>,
+    variance: f64,
+    fitter: &Fitter<'_>,
+    values: &[f64],
+    keys: &[String],
+) -> (Vec<f64>, Vec<Option<Unidentifiable>>) {
+    let p = fitter.free.len();
+    let norms: Vec<f64> = jacobian.column_iter().map(|c| c.norm()).collect();
+    let scaled =
+        DMatrix::from_fn(jacobian.nrows(), jacobian.ncols(), |i, j| if norms[j] > 0.0 { jacobian[(i, j)] / norms[j] } else { 0.0 });
+    let svd = scaled.svd(false, true);
+    let v_t = svd.v_t.expect("v_t requested");
+    let largest = svd.singular_values.max();
+    let mut covariance = DMatrix::<f64>::zeros(jacobian.ncols(), jacobian.ncols());
+    let mut null: Vec<Vec<usize>> = Vec::new();
+    for (i, &sigma) in svd.singular_values.iter().enumerate() {
+        let row = v_t.row(i);
+        if sigma > RANK_TOLERANCE * largest {
+            covariance += row.transpose() * row / (sigma * sigma);
+        } else {
+            // the direction in the unscaled log-parameters: relative changes that leave the
+            // fit unchanged (all ones for the mass scale)
+            let relative: Vec<f64> = (0..p).map(|j| if norms[j] > 0.0 { row[j] / norms[j] } else { 0.0 }).collect();
+            let largest_change = relative.iter().fold(0.0, |a: f64, v| a.max(v.abs()));
+            let members: Vec<usize> =
+                (0..p).filter(|&j| norms[j] > 0.0 && largest_change > 0.0 && relative[j].abs() > 0.1 * largest_change).collect();
+            if !members.is_empty() {
+                null.push(members);
+            }
+        }
+    }
+    let mut uncertainty = Vec::with_capacity(p);
+    let mut verdict = Vec::with_capacity(p);
+    for j in 0..p {
+        // the column was scaled by its norm: var(theta_j) = s^2 cov_jj / norm_j^2, and
+        // theta = ln p, so sigma_p = p sigma_theta
+        let relative = if norms[j] > 0.0 { (variance * covariance[(j, j)]).sqrt() / norms[j] } else { f64::INFINITY };
+        uncertainty.push(values[fitter.free[j]] * relative);
+        verdict.push(if norms[j] == 0.0 {
+            Some(Unidentifiable::NotExcited)
+        } else if let Some(members) = null.iter().find(|m| m.contains(&j)) {
+            Some(Unidentifiable::Combination { with: members.iter().map(|&i| keys[fitter.free[i]].clone()).collect() })
+        } else if relative > MAX_RELATIVE_UNCERTAINTY {
+            Some(Unidentifiable::Uncertain { relative })
+        } else {
+            None
+        });
+    }
+    (uncertainty, verdict)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recovery::simulate;
+
+    fn indices(model: &dyn Parametrised, names: &[&str]) -> Vec<usize> {
+        names.iter().map(|n| model.keys().iter().position(|k| k == n).unwrap()).collect()
+    }
+
+    const FREE: [&str; 4] = ["unsprung_mass_kg", "spring_stiffness_n_per_m", "damping_ns_per_m", "tire_stiffness_n_per_m"];
+
+    fn iso_like_road(samples: usize, rate: f64) -> Vec<f64> {
+        // a deterministic broadband road: sines from 0.5 to 30 Hz with a 1/f amplitude (a
+        // w = 2 road's displacement at constant speed falls as 1/f)
+        (0..samples)
+            .map(|k| {
+                let t = k as f64 / rate;
+                (1..60).map(|i| 0.5 * i as f64).map(|f| 0.004 / f * (2.0 * std::f64::consts::PI * f * t + 1.3 * f).sin()).sum()
+            })
+            .collect()
+    }
+
+    /// The exact Jacobian against central differences of the residual (tolerance 1e-5
+    /// relative: the difference's own truncation error at a 1e-5 step).
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let model = VehicleParameters::new(QuarterCarParams::default()).unwrap();
+        let rate = 256.0;
+        let road = iso_like_road(512, rate);
+        let truth = QuarterCarParams { spring_stiffness_n_per_m: 23000.0, ..Default::default() };
+        let sim = simulate(&truth.model().unwrap().state_space(), &road, 1, rate, Hold::Linear).unwrap();
+        let record =
+            Record { inputs: &road, measured: &sim.outputs, outputs: vec![0, 1], rate_hz: rate, hold: Hold::Linear, weights: Vec::new() };
+        let start = model.values().unwrap();
+        let free = indices(&model, &FREE);
+        let fitter =
+            Fitter { model: &model, start: start.clone(), free: free.clone(), record: &record, settings: Settings::default(), states: 4 };
+        let mut theta: Vec<f64> = free.iter().map(|&j| start[j].ln()).collect();
+        theta.extend([0.001, -0.002, 0.01, 0.003, 0.05, -0.02]);
+        let e = fitter.evaluate(&theta).unwrap();
+        for col in 0..theta.len() {
+            let h = 1e-5;
+            let (mut up, mut down) = (theta.clone(), theta.clone());
+            up[col] += h;
+            down[col] -= h;
+            let (ru, rd) = (fitter.evaluate(&up).unwrap().residual, fitter.evaluate(&down).unwrap().residual);
+            let fd: Vec<f64> = ru.iter().zip(&rd).map(|(a, b)| (a - b) / (2.0 * h)).collect();
+            let scale = fd.iter().map(|v| v.abs()).fold(0.0, f64::max);
+            let worst = (0..fd.len()).map(|r| (fd[r] - e.jacobian[(r, col)]).abs()).fold(0.0, f64::max);
+            assert!(worst <= 1e-5 * scale, "column {col}: worst {worst} of scale {scale}");
+        }
+    }
+
+    /// An exact recording is fitted to rounding from a start 30-50 % off.
+    #[test]
+    fn exact_recording_gives_the_parameters() {
+        let model = VehicleParameters::new(QuarterCarParams::default()).unwrap();
+        let rate = 256.0;
+        let road = iso_like_road(2560, rate);
+        let truth = QuarterCarParams {
+            unsprung_mass_kg: 38.0,
+            spring_stiffness_n_per_m: 26000.0,
+            damping_ns_per_m: 2100.0,
+            tire_stiffness_n_per_m: 210000.0,
+            ..Default::default()
+        };
+        let sim = simulate(&truth.model().unwrap().state_space(), &road, 1, rate, Hold::Linear).unwrap();
+        let record =
+            Record { inputs: &road, measured: &sim.outputs, outputs: vec![0, 1], rate_hz: rate, hold: Hold::Linear, weights: Vec::new() };
+        let free = indices(&model, &FREE);
+        let fit = identify(&model, &model.values().unwrap(), &free, &record, Settings::default()).unwrap();
+        let want = [38.0, 26000.0, 2100.0, 210000.0];
+        for (&j, want) in free.iter().zip(want) {
+            assert!((fit.values[j] / want - 1.0).abs() < 1e-7, "{}: {} vs {want}", model.keys()[j], fit.values[j]);
+        }
+        assert!(fit.unidentifiable.iter().all(Option::is_none));
+        assert!(fit.fit_rms_mps2 < 1e-9, "{}", fit.fit_rms_mps2);
+    }
+
+    /// All masses and stiffnesses free: they scale together, so nothing is identified.
+    #[test]
+    fn the_mass_scale_is_reported_unidentifiable() {
+        let model = VehicleParameters::new(QuarterCarParams::default()).unwrap();
+        let rate = 256.0;
+        let road = iso_like_road(1024, rate);
+        let sim = simulate(&QuarterCarParams::default().model().unwrap().state_space(), &road, 1, rate, Hold::Linear).unwrap();
+        let record =
+            Record { inputs: &road, measured: &sim.outputs, outputs: vec![0, 1], rate_hz: rate, hold: Hold::Linear, weights: Vec::new() };
+        let mut start = model.values().unwrap();
+        start[indices(&model, &["spring_stiffness_n_per_m"])[0]] = 20000.0;
+        match identify(&model, &start, &[0, 1, 2, 3, 4], &record, Settings::default()) {
+            Err(LinearError::Unidentifiable { reason, parameters }) => {
+                assert!(reason.contains("only together"), "{reason}");
+                assert_eq!(parameters.len(), 5, "{parameters:?}");
+            }
+            Err(other) => panic!("expected unidentifiable, got {other}"),
+            Ok(fit) => panic!("expected unidentifiable, got {:?}", fit.values),
+        }
+    }
+
+    /// With the road unknown, the wheel's acceleration gives the spring and damper.
+    #[test]
+    fn transmissibility_gives_spring_and_damping_without_the_road() {
+        let rate = 512.0;
+        let road = iso_like_road(5120, rate);
+        let truth = QuarterCarParams { spring_stiffness_n_per_m: 24000.0, damping_ns_per_m: 1200.0, ..Default::default() };
+        let sim = simulate(&truth.model().unwrap().state_space(), &road, 1, rate, Hold::Linear).unwrap();
+        let wheel: Vec<f64> = sim.outputs.iter().skip(1).step_by(2).copied().collect();
+        let body: Vec<f64> = sim.outputs.iter().step_by(2).copied().collect();
+        let record = Record { inputs: &wheel, measured: &body, outputs: vec![0], rate_hz: rate, hold: Hold::Linear, weights: Vec::new() };
+        let fit = identify(&Transmissibility::default(), &[500.0, 18000.0, 1500.0], &[1, 2], &record, Settings::default()).unwrap();
+        // the wheel's acceleration is held linearly between samples, which it is not: at 256 Hz
+        // this left 0.13 % in the damping, at 512 Hz a quarter of that
+        assert!((fit.values[1] / 24000.0 - 1.0).abs() < 1e-3, "{:?}", fit.values);
+        assert!((fit.values[2] / 1200.0 - 1.0).abs() < 1e-3, "{:?}", fit.values);
+    }
+}

@@ -1,0 +1,337 @@
+//! `roadrec identify`: vehicle parameters from a recording, with the road known (output-error
+//! fit of the model's accelerations) or unknown (the quarter car's body driven by its wheel).
+
+use super::Path;
+use super::road::timed_road;
+use super::{CliResult, Output, check_output, usage};
+use crate::files::{read_recording, write_columns};
+use clap::Args;
+use roadrec_linear::identify::{Identification, Parametrised, Record, Settings, Transmissibility, VehicleParameters, identify};
+use roadrec_linear::models::{FullCarParams, HalfCarPitchParams, HalfCarRollParams, QuarterCarParams};
+use serde_json::{Value, json};
+
+#[derive(Debug, Args)]
+pub struct IdentifyArgs {
+    /// quarter-car, half-car-pitch, half-car-roll or full-car.
+    #[arg(long, default_value = "quarter-car")]
+    model: String,
+    /// Starting values (and the geometry, which is held), key=value,...; default the model's.
+    #[arg(long)]
+    params: Option<String>,
+    /// Parameters to hold, key=value,... (one mass at least: accelerations fix forces per unit
+    /// mass only).
+    #[arg(long)]
+    fix: Option<String>,
+    /// Acceleration CSV: time_s, the sensor columns, and speed_mps or distance_m for a drive
+    /// at varying speed over a road on distance.
+    #[arg(long)]
+    accel: Path,
+    /// The road driven (a profiled test road): with it every parameter but the held ones is
+    /// fitted; without it (quarter car, body and wheel sensors) the spring and damper.
+    #[arg(long)]
+    road: Option<Path>,
+    /// Right-track road for half-car-roll and full-car (default: the same as --road).
+    #[arg(long = "road-right")]
+    road_right: Option<Path>,
+    /// Speed over a road on distance when the recording has no speed_mps or distance_m, m/s.
+    #[arg(long = "speed-mps")]
+    speed_mps: Option<f64>,
+    /// The sensors used (body, wheel, body_front, ...); default every sensor of the model.
+    #[arg(long)]
+    sensors: Option<String>,
+    /// Measured and fitted accelerations as a CSV.
+    #[arg(long)]
+    out: Option<Path>,
+    /// Measured against fitted accelerations, PNG (and SVG beside it).
+    #[arg(long)]
+    plot: Option<Path>,
+}
+
+/// A model's parametrisation, its default values and its sensor names.
+type Parametrisation = (Box<dyn Parametrised>, Vec<f64>, Vec<String>);
+
+/// A linear model's parametrisation.
+fn parametrised(name: &str) -> CliResult<Parametrisation> {
+    fn boxed<T: roadrec_linear::identify::ModelParams + Default + 'static>() -> CliResult<Parametrisation> {
+        let p = VehicleParameters::new(T::default())?;
+        let names = T::default().assemble()?.sensor_names;
+        let values = p.values()?;
+        Ok((Box::new(p), values, names))
+    }
+    match name {
+        "quarter-car" => boxed::<QuarterCarParams>(),
+        "half-car-pitch" => boxed::<HalfCarPitchParams>(),
+        "half-car-roll" => boxed::<HalfCarRollParams>(),
+        "full-car" => boxed::<FullCarParams>(),
+        other => Err(usage(format!(
+            "identify --model {other}: identification takes a linear model (quarter-car, half-car-pitch, half-car-roll, full-car)"
+        ))),
+    }
+}
+
+fn set(keys: &[String], values: &mut [f64], pairs: &[(String, f64)], flag: &str) -> CliResult<Vec<usize>> {
+    let mut indices = Vec::new();
+    for (key, v) in pairs {
+        let i = keys
+            .iter()
+            .position(|k| k == key)
+            .ok_or_else(|| usage(format!("{flag}: this model has no parameter '{key}': it has {}", keys.join(", "))))?;
+        if !(v.is_finite() && *v >= 0.0) {
+            return Err(usage(format!("{flag}: {key} = {v}: give a finite, non-negative value")));
+        }
+        values[i] = *v;
+        indices.push(i);
+    }
+    Ok(indices)
+}
+
+pub fn identify_command(a: &IdentifyArgs) -> CliResult<Output> {
+    for path in [&a.out, &a.plot].into_iter().flatten() {
+        check_output(path)?;
+    }
+    let (model, mut start, sensor_names) = parametrised(&a.model)?;
+    let keys = model.keys().to_vec();
+    let params = crate::model_choice::parse_params(a.params.as_deref().unwrap_or(""))?;
+    set(&keys, &mut start, &params, "--params")?;
+    let fixed_pairs = crate::model_choice::parse_params(a.fix.as_deref().unwrap_or(""))?;
+    let fixed = set(&keys, &mut start, &fixed_pairs, "--fix")?;
+    let used = super::estimate::resolve_sensors(&sensor_names, a.sensors.as_deref())?;
+    let used_names: Vec<String> = used.iter().map(|&i| sensor_names[i].clone()).collect();
+    if a.road.is_none() {
+        if a.model != "quarter-car" {
+            return Err(usage(format!(
+                "identify --model {} without --road: the body of a half or full car is driven by every wheel at once, so only the quarter car is identified without the road; give the road driven (--road)",
+                a.model
+            )));
+        }
+        if !(used_names.iter().any(|n| n == "body_acc_mps2") && used_names.iter().any(|n| n == "wheel_acc_mps2")) {
+            return Err(usage(
+                "identify without --road needs the body and the wheel accelerometer (--sensors body,wheel): the body's response to its wheel gives the spring and damper; a body sensor alone gives nothing without the road",
+            ));
+        }
+    }
+    let recording = read_recording(&a.accel, &used_names)?;
+    let samples = recording.time_s.len();
+    let linear_model = crate::model_choice::resolve(&a.model, &params)?;
+
+    let (fit, fit_keys, free, not_identifiable, measured) = match &a.road {
+        Some(road_path) => {
+            // a parameter at zero (the rear anti-roll bar by default) is held: the fit is on a
+            // log scale; a positive --params start frees it
+            let free: Vec<usize> = (0..keys.len()).filter(|&i| !fixed.contains(&i) && model.can_free(&keys[i]) && start[i] > 0.0).collect();
+            if free.is_empty() {
+                return Err(usage("--fix holds every parameter: leave at least one free to identify"));
+            }
+            let inputs = road_inputs(a, road_path, &recording, &linear_model)?;
+            let record = Record {
+                inputs: &inputs,
+                measured: &recording.data,
+                outputs: used.clone(),
+                rate_hz: recording.rate_hz,
+                hold: roadrec_signal::Hold::Linear,
+                weights: Vec::new(),
+            };
+            let fit = identify(model.as_ref(), &start, &free, &record, Settings::default())?;
+            (fit, keys.clone(), free, Vec::new(), recording.data.clone())
+        }
+        None => {
+            let position = |name: &str| used_names.iter().position(|n| n == name).expect("checked above");
+            let (body, wheel) = (position("body_acc_mps2"), position("wheel_acc_mps2"));
+            let width = used_names.len();
+            let wheel_acc: Vec<f64> = recording.data.iter().skip(wheel).step_by(width).copied().collect();
+            let body_acc: Vec<f64> = recording.data.iter().skip(body).step_by(width).copied().collect();
+            let reduced = Transmissibility::default();
+            let value = |key: &str| start[keys.iter().position(|k| k == key).expect("quarter-car key")];
+            let reduced_start = [value("sprung_mass_kg"), value("spring_stiffness_n_per_m"), value("damping_ns_per_m")];
+            let reduced_fixed: Vec<usize> =
+                fixed.iter().filter_map(|&i| reduced.keys().iter().position(|k| *k == keys[i])).filter(|&i| i != 0).collect();
+            let free: Vec<usize> = [1, 2].into_iter().filter(|i| !reduced_fixed.contains(i)).collect();
+            if free.is_empty() {
+                return Err(usage("--fix holds the spring and the damper: without --road they are all the recording can give"));
+            }
+            let record = Record {
+                inputs: &wheel_acc,
+                measured: &body_acc,
+                outputs: vec![0],
+                rate_hz: recording.rate_hz,
+                hold: roadrec_signal::Hold::Linear,
+                weights: Vec::new(),
+            };
+            let fit = identify(&reduced, &reduced_start, &free, &record, Settings::default())?;
+            let road_only = "it acts only through the road under the tire: give the road driven (--road) to identify it";
+            let unknown: Vec<(String, String)> =
+                ["unsprung_mass_kg", "tire_stiffness_n_per_m"].iter().map(|k| (k.to_string(), road_only.to_string())).collect();
+            (fit, reduced.keys().to_vec(), free, unknown, body_acc)
+        }
+    };
+    report(a, &recording, &fit, &fit_keys, &free, &keys, &start, &fixed, &not_identifiable, &measured, samples)
+}
+
+/// The heights under each tire at each sample.
+fn road_inputs(
+    a: &IdentifyArgs,
+    road_path: &Path,
+    recording: &crate::files::Recording,
+    model: &roadrec_linear::VehicleModel,
+) -> CliResult<Vec<f64>> {
+    let t0 = recording.time_s[0];
+    let open = |path: &Path| -> CliResult<roadrec_road::Profile> {
+        match &recording.distance_m {
+            Some(_) => {
+                Ok(roadrec_road::io::import(path, &roadrec_road::io::ImportOptions { speed_mps: a.speed_mps, ..Default::default() })?)
+            }
+            None => Ok(timed_road(path, a.speed_mps, recording.rate_hz)?.profile),
+        }
+    };
+    let left = open(road_path)?;
+    let right = match &a.road_right {
+        Some(path) => open(path)?,
+        None => left.clone(),
+    };
+    // where each sample is on the road's own axis: a drive's distance as recorded, or the
+    // road's start driven at its speed
+    let along: Vec<f64> = match &recording.distance_m {
+        Some(d) => d.clone(),
+        None => {
+            let speed = timed_road(road_path, a.speed_mps, recording.rate_hz)?.speed_mps;
+            recording.time_s.iter().map(|t| left.distance_m[0] + speed * (t - t0)).collect()
+        }
+    };
+    let right_path = a.road_right.as_ref().unwrap_or(road_path);
+    for i in 0..model.roads() {
+        let (profile, name) = if model.road_track[i] == 0 { (&left, road_path) } else { (&right, right_path) };
+        let (first, last) = (profile.distance_m[0], profile.distance_m[profile.len() - 1]);
+        // a rear wheel starts behind the road's first sample, on its first height, as simulate
+        // drives it; the front wheels must start on the road
+        let (lo, hi) = (along[0], along[along.len() - 1] + model.road_offsets_m[i]);
+        if lo < first - 1e-9 * (1.0 + first.abs()) || hi > last * (1.0 + 1e-9) + 1e-9 {
+            return Err(usage(format!(
+                "{}: the road covers {first:.3} to {last:.3} m, the recording drives {lo:.3} to {hi:.3} m under {}: give a road that covers the drive or cut the recording",
+                name.display(),
+                model.road_names[i]
+            )));
+        }
+    }
+    let mut inputs = Vec::with_capacity(along.len() * model.roads());
+    for x in &along {
+        for i in 0..model.roads() {
+            let profile = if model.road_track[i] == 0 { &left } else { &right };
+            inputs.push(profile.elevation_at(x + model.road_offsets_m[i]));
+        }
+    }
+    Ok(inputs)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn report(
+    a: &IdentifyArgs,
+    recording: &crate::files::Recording,
+    fit: &Identification,
+    fit_keys: &[String],
+    free: &[usize],
+    model_keys: &[String],
+    start: &[f64],
+    fixed: &[usize],
+    not_identifiable: &[(String, String)],
+    measured: &[f64],
+    samples: usize,
+) -> CliResult<Output> {
+    let mut parameters = serde_json::Map::new();
+    let mut uncertainty = serde_json::Map::new();
+    let mut identifiable = Vec::new();
+    let mut unidentifiable: Vec<Value> = not_identifiable.iter().map(|(k, r)| json!({ "parameter": k, "reason": r })).collect();
+    let mut held = serde_json::Map::new();
+    let mut text = String::new();
+    for (i, key) in model_keys.iter().enumerate() {
+        let in_fit = fit_keys.iter().position(|k| k == key);
+        match in_fit.and_then(|j| free.iter().position(|&f| f == j).map(|slot| (j, slot))) {
+            Some((j, slot)) => {
+                let (value, sigma) = (fit.values[j], fit.uncertainty[slot]);
+                parameters.insert(key.clone(), json!(value));
+                uncertainty.insert(key.clone(), json!(sigma));
+                match &fit.unidentifiable[slot] {
+                    None => {
+                        identifiable.push(key.clone());
+                        text.push_str(&format!("  {key} = {value:.6e} +- {sigma:.2e} ({:.3} %)\n", 100.0 * sigma / value));
+                    }
+                    Some(reason) => {
+                        unidentifiable.push(json!({ "parameter": key, "reason": reason.to_string() }));
+                        text.push_str(&format!("  {key} = {value:.6e}: not identified: {reason}\n"));
+                    }
+                }
+            }
+            None if not_identifiable.iter().any(|(k, _)| k == key) => {}
+            None => {
+                parameters.insert(key.clone(), json!(start[i]));
+                held.insert(key.clone(), json!(start[i]));
+                let why = if fixed.contains(&i) {
+                    "--fix"
+                } else if start[i] == 0.0 {
+                    "zero: give a positive start in --params to fit it"
+                } else {
+                    "geometry"
+                };
+                text.push_str(&format!("  {key} = {:.6e} (held: {why})\n", start[i]));
+            }
+        }
+    }
+    for (key, reason) in not_identifiable {
+        text.push_str(&format!("  {key}: not identified: {reason}\n"));
+    }
+    let width = fit.channel_rms_mps2.len();
+    let channels: Vec<String> = if a.road.is_some() { recording.channels.clone() } else { vec!["body_acc_mps2".to_string()] };
+    let mut channel_rms = serde_json::Map::new();
+    let mut bias = serde_json::Map::new();
+    for (i, name) in channels.iter().enumerate() {
+        channel_rms.insert(name.clone(), json!(fit.channel_rms_mps2[i]));
+        bias.insert(name.clone(), json!(fit.bias_mps2[i]));
+    }
+    let header = format!(
+        "identified {} of {} parameters from {samples} samples at {:.3} Hz ({}); fit RMS {:.4e} m/s^2 after {} evaluations\n",
+        identifiable.len(),
+        free.len() + not_identifiable.len(),
+        recording.rate_hz,
+        if a.road.is_some() { "road known" } else { "road unknown: the body driven by its wheel" },
+        fit.fit_rms_mps2,
+        fit.evaluations
+    );
+    let time: Vec<f64> = recording.time_s.clone();
+    let column = |data: &[f64], i: usize| -> Vec<f64> { data.iter().skip(i).step_by(width).copied().collect() };
+    if let Some(out) = &a.out {
+        let mut headers = vec!["time_s".to_string()];
+        let mut columns: Vec<Vec<f64>> = vec![time.clone()];
+        for (i, name) in channels.iter().enumerate() {
+            let short = name.trim_end_matches("_mps2");
+            headers.push(format!("{short}_measured_mps2"));
+            headers.push(format!("{short}_fitted_mps2"));
+            columns.push(column(measured, i));
+            columns.push(column(&fit.fitted, i));
+        }
+        let refs: Vec<&[f64]> = columns.iter().map(Vec::as_slice).collect();
+        write_columns(out, &headers, &refs)?;
+    }
+    if let Some(plot) = &a.plot {
+        let series: Vec<(String, Vec<f64>, Vec<f64>)> =
+            channels.iter().enumerate().map(|(i, n)| (n.clone(), column(measured, i), column(&fit.fitted, i))).collect();
+        roadrec_study::plots::fit(plot, &format!("identify {}", a.model), &time, &series)?;
+    }
+    Ok(Output {
+        text: header + &text,
+        json: json!({
+            "model": a.model,
+            "road_known": a.road.is_some(),
+            "samples": samples,
+            "parameters": parameters,
+            "uncertainty": uncertainty,
+            "identifiable": identifiable,
+            "unidentifiable": unidentifiable,
+            "held": held,
+            "fit_rms_mps2": fit.fit_rms_mps2,
+            "explained_variance": fit.explained_variance,
+            "channel_rms_mps2": channel_rms,
+            "bias_mps2": bias,
+            "evaluations": fit.evaluations,
+            "termination": fit.termination,
+        }),
+    })
+}

@@ -1,0 +1,175 @@
+//! End-to-end: `roadrec identify` on recordings made by `simulate`, exact and with sensor
+//! noise, with the road known and unknown, and its refusals.
+
+mod common;
+
+use common::{json_ok, roadrec};
+
+/// The test car: Table 4.1's sprung mass (known) and a spring, damper, tire and wheel mass
+/// that differ from the defaults by 10-35 %.
+const TRUTH: [(&str, f64); 4] =
+    [("unsprung_mass_kg", 42.0), ("spring_stiffness_n_per_m", 24500.0), ("damping_ns_per_m", 1180.0), ("tire_stiffness_n_per_m", 195000.0)];
+
+/// Gaussian noise from a fixed-seed xorshift generator and Box-Muller (the test's own, so the
+/// recording does not depend on a crate's stream).
+fn noise(samples: usize, sigma: f64, mut state: u64) -> Vec<f64> {
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    };
+    (0..samples).map(|_| sigma * (-2.0 * uniform().ln()).sqrt() * (2.0 * std::f64::consts::PI * uniform()).cos()).collect()
+}
+
+/// Writes `time_s,body_acc_mps2,wheel_acc_mps2` from a simulate output, the first `seconds`,
+/// with `sigma` of white noise on both channels.
+fn recording(simulated: &str, out: &str, seconds: f64, sigma: f64) {
+    let text = std::fs::read_to_string(simulated).unwrap();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').take(3).map(|c| c.parse().unwrap()).collect())
+        .take_while(|r: &Vec<f64>| r[0] < seconds)
+        .collect();
+    let e = noise(2 * rows.len(), sigma, 0x9E37_79B9_7F4A_7C15);
+    let mut csv = String::from("time_s,body_acc_mps2,wheel_acc_mps2\n");
+    for (k, r) in rows.iter().enumerate() {
+        csv.push_str(&format!("{:.9},{:.12e},{:.12e}\n", r[0], r[1] + e[2 * k], r[2] + e[2 * k + 1]));
+    }
+    std::fs::write(out, csv).unwrap();
+}
+
+fn relative_error(v: &serde_json::Value, key: &str, want: f64) -> f64 {
+    (v["parameters"][key].as_f64().unwrap_or_else(|| panic!("no {key} in {v}")) / want - 1.0).abs()
+}
+
+/// 10 s of ISO D-E at 10 m/s, 512 Hz. Measured: exact recording 1e-13 relative (the fit is
+/// to rounding: the recording is the same exact discretisation); 0.01 m/s^2 noise, road known,
+/// at most 0.01 %; road unknown, spring and damper within 0.1 % (the wheel's acceleration is
+/// held linearly between samples, which it is not). The tolerances are 10x those.
+#[test]
+fn quarter_car_parameters_from_exact_and_noisy_recordings() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    json_ok(&["road", "generate", "--class", "D-E", "--length-m", "120", "--seed", "7", "--out", &p("road.csv")]);
+    let params: Vec<String> = TRUTH.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    json_ok(&[
+        "simulate",
+        "--model",
+        "quarter-car",
+        "--params",
+        &params.join(","),
+        "--road",
+        &p("road.csv"),
+        "--speed-mps",
+        "10",
+        "--out",
+        &p("sim.csv"),
+    ]);
+    recording(&p("sim.csv"), &p("exact.csv"), 10.0, 0.0);
+    recording(&p("sim.csv"), &p("noisy.csv"), 10.0, 0.01);
+    let known = |accel: &str| {
+        json_ok(&[
+            "identify",
+            "--model",
+            "quarter-car",
+            "--fix",
+            "sprung_mass_kg=500",
+            "--accel",
+            accel,
+            "--road",
+            &p("road.csv"),
+            "--speed-mps",
+            "10",
+            "--plot",
+            &p("fit.png"),
+            "--out",
+            &p("fit.csv"),
+        ])
+    };
+    let exact = known(&p("exact.csv"));
+    for (key, want) in TRUTH {
+        let e = relative_error(&exact, key, want);
+        assert!(e < 1e-8, "exact {key}: relative error {e}");
+    }
+    assert_eq!(exact["identifiable"].as_array().unwrap().len(), 4, "{exact}");
+    assert_eq!(exact["held"]["sprung_mass_kg"], 500.0);
+    assert!(exact["explained_variance"].as_f64().unwrap() > 0.999_999);
+    assert!(std::path::Path::new(&p("fit.png")).exists() && std::path::Path::new(&p("fit.svg")).exists());
+    let header = std::fs::read_to_string(p("fit.csv")).unwrap().lines().next().unwrap().to_string();
+    assert_eq!(header, "time_s,body_acc_measured_mps2,body_acc_fitted_mps2,wheel_acc_measured_mps2,wheel_acc_fitted_mps2");
+
+    let noisy = known(&p("noisy.csv"));
+    for (key, want) in TRUTH {
+        let e = relative_error(&noisy, key, want);
+        let sigma = noisy["uncertainty"][key].as_f64().unwrap() / want;
+        eprintln!("noisy, road known: {key} error {:.4} % (1-sigma {:.4} %)", 100.0 * e, 100.0 * sigma);
+        assert!(e < 1e-3, "noisy {key}: relative error {e}");
+        // the error is within 5 sigma of the reported uncertainty
+        assert!(e < 5.0 * sigma, "noisy {key}: error {e} against 1-sigma {sigma}");
+    }
+    let fit_rms = noisy["fit_rms_mps2"].as_f64().unwrap();
+    assert!((fit_rms / 0.01 - 1.0).abs() < 0.05, "the residual is the noise: {fit_rms}");
+
+    let unknown = json_ok(&["identify", "--model", "quarter-car", "--fix", "sprung_mass_kg=500", "--accel", &p("noisy.csv")]);
+    assert_eq!(unknown["road_known"], false);
+    for (key, want) in &TRUTH[1..3] {
+        let e = relative_error(&unknown, key, *want);
+        eprintln!("noisy, road unknown: {key} error {:.4} %", 100.0 * e);
+        assert!(e < 1e-2, "road unknown {key}: relative error {e}");
+    }
+    let missing: Vec<&str> = unknown["unidentifiable"].as_array().unwrap().iter().map(|u| u["parameter"].as_str().unwrap()).collect();
+    assert_eq!(missing, ["unsprung_mass_kg", "tire_stiffness_n_per_m"]);
+}
+
+fn assert_fails(args: &[&str], code: i32, needle: &str) {
+    let out = roadrec(args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(code), "roadrec {args:?}: stderr {stderr}");
+    assert!(stderr.contains(needle), "roadrec {args:?}: stderr lacks '{needle}': {stderr}");
+}
+
+/// Each refusal names the flag or file and the fix.
+#[test]
+fn identify_refuses_what_it_cannot_do() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    json_ok(&["road", "generate", "--class", "C", "--length-m", "40", "--seed", "1", "--out", &p("road.csv")]);
+    json_ok(&["simulate", "--model", "quarter-car", "--road", &p("road.csv"), "--speed-mps", "10", "--out", &p("sim.csv")]);
+    recording(&p("sim.csv"), &p("acc.csv"), 3.0, 0.0);
+    std::fs::write(p("flat.csv"), "distance_m,elevation_m\n0,0\n100,0\n").unwrap();
+    // 3 s at 10 m/s drive 30 m
+    std::fs::write(p("short.csv"), "distance_m,elevation_m\n0,0\n10,0.01\n20,0\n").unwrap();
+    let (acc, road, flat, short) = (p("acc.csv"), p("road.csv"), p("flat.csv"), p("short.csv"));
+    let base = ["identify", "--model", "quarter-car", "--accel", &acc, "--speed-mps", "10"];
+    let with = |extra: &[&'static str], road: &str| -> Vec<String> {
+        base.iter()
+            .map(|s| s.to_string())
+            .chain(["--road".to_string(), road.to_string()])
+            .chain(extra.iter().map(|s| s.to_string()))
+            .collect()
+    };
+    let cases: Vec<(Vec<String>, i32, &str)> = vec![
+        // nothing fixed: the masses and stiffnesses scale together
+        (with(&[], &road), 1, "only together"),
+        (
+            with(
+                &["--fix", "sprung_mass_kg=500,unsprung_mass_kg=50,spring_stiffness_n_per_m=1,damping_ns_per_m=1,tire_stiffness_n_per_m=1"],
+                &road,
+            ),
+            2,
+            "leave at least one free",
+        ),
+        (with(&["--fix", "spring_rate=3"], &road), 2, "has no parameter 'spring_rate'"),
+        (with(&["--fix", "sprung_mass_kg=500"], &short), 2, "give a road that covers the drive"),
+        (with(&["--fix", "sprung_mass_kg=500"], &flat), 1, "explains"),
+    ];
+    for (args, code, needle) in cases {
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        assert_fails(&refs, code, needle);
+    }
+    assert_fails(&["identify", "--model", "macpherson", "--accel", &acc, "--road", &road], 2, "takes a linear model");
+    assert_fails(&["identify", "--model", "half-car-pitch", "--accel", &acc], 2, "only the quarter car is identified without the road");
+    assert_fails(&["identify", "--model", "quarter-car", "--sensors", "body", "--accel", &acc], 2, "needs the body and the wheel");
+}
