@@ -218,9 +218,21 @@ fn study_writes_report_summary_csvs_and_plots() {
                       {"name": "G", "kind": "iso", "class": "G", "length_m": 30, "seed": 5}],
             "accuracy": {"case": "linear-pair", "road": "D-E", "duration_s": 1.0, "rtols": [1e-4, 1e-6]},
             "drives": {"roads": [{"name": "C", "kind": "iso", "class": "C", "length_m": 30, "seed": 1}],
-                       "levels": [[0, 0], [0.01, 0]], "seed": 1}}"#,
+                       "levels": [[0, 0], [0.01, 0]], "seed": 1},
+            "knowing": {"duration_s": 3, "noise_levels_mps2": [0.1], "durations_s": [], "classes": [],
+                        "recovery_classes": ["C"], "recovery_duration_s": 3}}"#,
     );
     let summary = json_ok(&["study", "--config", &config, "--out", &out]);
+    // knowing the vehicle: the identification rows, and per corner the reduced corner
+    // recovering the full corner's road better than the thesis equivalent
+    let knowing = &summary["knowing"];
+    assert_eq!(knowing["identification"].as_array().unwrap().len(), 6, "{knowing}");
+    let recovery = knowing["recovery"].as_array().unwrap();
+    assert_eq!(recovery.len(), 8);
+    for corner in recovery.chunks(4) {
+        let max = |i: usize| corner[i]["max_error_mm"].as_f64().unwrap();
+        assert!(max(2) < 0.25 * max(0), "reduced {} mm against the thesis equivalent {} mm", max(2), max(0));
+    }
     let roads = summary["roads"].as_array().unwrap();
     assert_eq!(roads.len(), 3);
     for name in [
@@ -234,6 +246,7 @@ fn study_writes_report_summary_csvs_and_plots() {
         "macpherson-pair_D-E_profile.png",
         "drives_C.png",
         "riva_band.png",
+        "reduced_macpherson_curves.png",
     ] {
         assert!(Path::new(&out).join(name).exists(), "{name} missing");
     }

@@ -161,15 +161,18 @@ fn complex_json(values: &[Complex<f64>]) -> serde_json::Value {
 }
 
 pub fn modal(a: &ModelArgs) -> CliResult<Output> {
-    let model = a.build()?;
-    let ss = model.state_space();
+    let params = crate::model_choice::parse_params(a.params.as_deref().unwrap_or(""))?;
+    let chosen = crate::model_choice::Chosen::resolve(&a.model, &params)?;
+    let plant = chosen.plant()?;
+    let ss = plant.linearised()?;
+    let name = plant.name();
     let values = eigenvalues(&ss.a)?;
     let m = modes(&ss.a)?;
-    let mut text = format!("{} modes of {}:\n", m.len(), model.name);
+    let mut text = format!("{} modes of {name}:\n", m.len());
     for mode in &m {
         text.push_str(&format!("  {:>10.5} Hz  damping ratio {:.5}\n", mode.frequency_hz, mode.damping_ratio));
     }
-    Ok(Output { text, json: json!({ "model": model.name, "modes": m, "eigenvalues": complex_json(&values) }) })
+    Ok(Output { text, json: json!({ "model": name, "modes": m, "eigenvalues": complex_json(&values) }) })
 }
 
 /// The model's linearised state space (exact for linear models, about static equilibrium for

@@ -349,12 +349,25 @@ pub fn simulate_mechanism(
     integrator: &IntegratorArgs,
     quiet: bool,
 ) -> CliResult<Output> {
-    let config = integrator.config(RECORDING)?;
     let plant = roadrec_coupling::plant::MechanismPlant::new(m)?;
+    simulate_plant(&plant, Some(&plant), road, out, integrator, quiet)
+}
+
+/// Drives any plant over the road and writes its accelerations, road and states; a
+/// mechanism's sensor heights and element forces too.
+pub fn simulate_plant(
+    plant: &dyn Plant,
+    mechanism: Option<&roadrec_coupling::plant::MechanismPlant<'_>>,
+    road: &TimedInput,
+    out: &std::path::Path,
+    integrator: &IntegratorArgs,
+    quiet: bool,
+) -> CliResult<Output> {
+    let config = integrator.config(RECORDING)?;
     let chosen_inputs = road.heights();
-    let columns = simulation_columns(&plant);
+    let columns = simulation_columns(plant);
     let bar = progress_bar(road.time_s.len(), quiet);
-    let result = simulate(&plant, &chosen_inputs, road.rate_hz, &config, &mut |k| {
+    let result = simulate(plant, &chosen_inputs, road.rate_hz, &config, &mut |k| {
         if k % 256 == 0 {
             bar.set_position(k as u64)
         }
@@ -365,17 +378,19 @@ pub fn simulate_mechanism(
     let mut heights = [Vec::new(), Vec::new()];
     let mut forces: Vec<(String, Vec<f64>)> = Vec::new();
     let mut scratch = Vec::new();
-    for row in run.values.chunks(run.width) {
-        let mut h = [0.0; 2];
-        plant.dynamics().sensor_heights(&row[4..4 + n], &mut h);
-        heights[0].push(h[0]);
-        heights[1].push(h[1]);
-        plant.dynamics().element_forces(&row[4..4 + n], row[2], &mut scratch);
-        if forces.is_empty() {
-            forces = scratch.iter().map(|(name, _)| (name.clone(), Vec::with_capacity(run.time_s.len()))).collect();
-        }
-        for ((_, column), (_, value)) in forces.iter_mut().zip(&scratch) {
-            column.push(*value);
+    if let Some(mechanism) = mechanism {
+        for row in run.values.chunks(run.width) {
+            let mut h = [0.0; 2];
+            mechanism.dynamics().sensor_heights(&row[4..4 + n], &mut h);
+            heights[0].push(h[0]);
+            heights[1].push(h[1]);
+            mechanism.dynamics().element_forces(&row[4..4 + n], row[2], &mut scratch);
+            if forces.is_empty() {
+                forces = scratch.iter().map(|(name, _)| (name.clone(), Vec::with_capacity(run.time_s.len()))).collect();
+            }
+            for ((_, column), (_, value)) in forces.iter_mut().zip(&scratch) {
+                column.push(*value);
+            }
         }
     }
     let mut headers = vec!["time_s".to_string()];
@@ -384,10 +399,12 @@ pub fn simulate_mechanism(
         headers.push(columns[k].clone());
         data.push(run.column(k));
     }
-    headers.push("body_z_m".into());
-    data.push(heights[0].clone());
-    headers.push("wheel_z_m".into());
-    data.push(heights[1].clone());
+    if mechanism.is_some() {
+        headers.push("body_z_m".into());
+        data.push(heights[0].clone());
+        headers.push("wheel_z_m".into());
+        data.push(heights[1].clone());
+    }
     for (name, column) in forces {
         headers.push(name);
         data.push(column);
@@ -407,7 +424,7 @@ pub fn simulate_mechanism(
     let mut text = format!(
         "wrote {} samples of {} to {} in {:.2} s ({:.1} x real time)\n",
         run.time_s.len(),
-        m.name,
+        plant.name(),
         out.display(),
         run.wall_time_s,
         t_end / run.wall_time_s.max(1e-12)
@@ -421,7 +438,7 @@ pub fn simulate_mechanism(
     let residual = data[4].iter().fold(0.0f64, |m, x| m.max(x.abs()));
     Ok(Output {
         text,
-        json: json!({ "out": out, "model": m.name, "samples": run.time_s.len(), "rate_hz": road.rate_hz, "accelerations": sensors,
+        json: json!({ "out": out, "model": plant.name(), "samples": run.time_s.len(), "rate_hz": road.rate_hz, "accelerations": sensors,
             "max_constraint_residual": residual, "wall_time_s": run.wall_time_s, "real_time_factor": t_end / run.wall_time_s.max(1e-12),
             "method": config.method.name(), "rtol": config.rtol, "atol": config.atol, "atol_velocity": config.atol_velocity(), "statistics": statistics_json(&run.statistics) }),
     })

@@ -255,7 +255,7 @@ pub fn run(cli: &Cli) -> CliResult<Output> {
         Command::Identify(a) => identify::identify_command(a),
         Command::Recover(a) => vehicle::recover(a, cli.json),
         Command::Cosim(a) => coupled::cosim_command(a, cli.json),
-        Command::Modal(a) if !is_linear(&a.model) => multibody::modal(a),
+        Command::Modal(a) if !is_linear(&a.model) && !a.model.contains(':') => multibody::modal(a),
         Command::Modal(a) => analysis::modal(a),
         Command::Equilibrium(a) => multibody::equilibrium(a),
         Command::Kinematics(a) => multibody::kinematics(a),

@@ -134,7 +134,13 @@ fn peak_rms(values: &[f64]) -> (f64, f64) {
 
 pub fn simulate(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {
     check_output(&a.out)?;
-    if !crate::model_choice::LINEAR_MODELS.contains(&a.model.model.as_str()) {
+    if a.model.model.starts_with("reduced:") {
+        let params = crate::model_choice::parse_params(a.model.params.as_deref().unwrap_or(""))?;
+        let chosen = crate::model_choice::Chosen::resolve(&a.model.model, &params)?;
+        let road = a.road.timed()?;
+        return super::coupled::simulate_plant(chosen.plant()?.as_ref(), None, &road, &a.out, &a.integrator, quiet);
+    }
+    if !crate::model_choice::LINEAR_MODELS.contains(&a.model.model.as_str()) && !a.model.model.contains(':') {
         let m = super::multibody::mechanism(&a.model)?;
         let road = a.road.timed()?;
         return simulate_mechanism(&m, &road, &a.out, &a.integrator, quiet);

@@ -18,6 +18,7 @@
 //! ```
 
 pub mod drives;
+pub mod knowing;
 pub mod nonlinear;
 pub mod plots;
 mod run;
@@ -150,6 +151,9 @@ pub struct StudyConfig {
     /// (default: ISO C and D-E, noise 0 to 0.05 m/s^2, bias 0.01 m/s^2, RIVA's case) the real
     /// drives section; `null` skips it.
     pub drives: Option<drives::DriveSettings>,
+    /// (default: on) the "knowing the vehicle" section: identification and the recovery of
+    /// the multibody corners by reduced and equivalent models; `null` skips it.
+    pub knowing: Option<knowing::KnowingSettings>,
     /// (default: 0 = one per core) worker threads for the cases.
     pub threads: usize,
     /// (default: bdf) integrator of the cases: bdf, esdirk34 or tr-bdf2.
@@ -253,6 +257,7 @@ impl Default for StudyConfig {
                 seed: 1,
             }),
             drives: Some(drives::DriveSettings::default()),
+            knowing: Some(knowing::KnowingSettings::default()),
             threads: 0,
             method: "bdf".into(),
             rtol: 1e-6,

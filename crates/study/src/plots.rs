@@ -543,6 +543,50 @@ pub fn loglog(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[
     })
 }
 
+/// Series on linear axes, the first as a line, the others as lines with points.
+///
+/// # Errors
+/// Drawing or file failures.
+pub fn lines(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[(String, Vec<(f64, f64)>)]) -> Result<(), StudyError> {
+    let all: Vec<(f64, f64)> = series.iter().flat_map(|(_, p)| p.iter().copied()).collect();
+    if all.is_empty() {
+        return Ok(());
+    }
+    let (x0, x1) = range(&all.iter().map(|p| p.0).collect::<Vec<_>>());
+    let (y0, y1) = range(&all.iter().map(|p| p.1).collect::<Vec<_>>());
+    figure!(path, (1200, 800), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 26))
+            .margin(12)
+            .x_label_area_size(50)
+            .y_label_area_size(90)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(|e| fail(path, e))?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .x_label_formatter(&linear_label)
+            .y_label_formatter(&linear_label)
+            .draw()
+            .map_err(|e| fail(path, e))?;
+        let colours = [BLUE, RED, GREEN, MAGENTA];
+        for (k, (name, points)) in series.iter().enumerate() {
+            let colour = colours[k % colours.len()];
+            chart
+                .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
+                .map_err(|e| fail(path, e))?
+                .label(name.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+            if k > 0 {
+                chart.draw_series(points.iter().map(|p| Circle::new(*p, 5, colour.filled()))).map_err(|e| fail(path, e))?;
+            }
+        }
+        chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.85)).draw().map_err(|e| fail(path, e))?;
+        Ok(())
+    })
+}
+
 /// A gain check over the wheel travel: the least damping ratio of the non-drift recovery
 /// poles predicted at each travel (top; green stable, red unstable) and the co-simulated
 /// recovery's error against the travel the wheel had at that sample (bottom, mm, log scale:

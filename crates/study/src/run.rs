@@ -83,6 +83,8 @@ pub struct Report {
     pub noise: Vec<crate::nonlinear::NoisePoint>,
     /// The real drives section.
     pub drives: crate::drives::Drives,
+    /// The "knowing the vehicle" section.
+    pub knowing: crate::knowing::Knowing,
     /// Total wall time, s.
     pub wall_time_s: f64,
 }
@@ -239,6 +241,13 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
         Some(d) => run_drives(d, config, out, progress)?,
         None => crate::drives::Drives::default(),
     };
+    let knowing = match &config.knowing {
+        Some(k) => {
+            progress(total, total, "knowing the vehicle");
+            crate::knowing::run(k, out, config.rate_hz, config.h_per_s, config.g_per_s)?
+        }
+        None => crate::knowing::Knowing::default(),
+    };
     let magnitude_at_0_015_hz = system.overall_response(&ss, 0.015)[(0, 0)].norm();
     let report = Report {
         config: config.clone(),
@@ -251,6 +260,7 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
         simulation_accuracy,
         noise,
         drives,
+        knowing,
         wall_time_s: start.elapsed().as_secs_f64(),
     };
     write_atomic(&out.join("summary.json"), serde_json::to_string_pretty(&report).unwrap_or_default().as_bytes())?;
@@ -651,6 +661,9 @@ impl Report {
         }
         s.push_str(&self.markdown_cases());
         s.push_str(&self.markdown_drives());
+        if !self.knowing.recovery.is_empty() || !self.knowing.identification.is_empty() {
+            s.push_str(&self.knowing.markdown());
+        }
         s.push_str(&format!("Wall time {:.2} s.\n", self.wall_time_s));
         s
     }
