@@ -26,6 +26,9 @@ pub enum ModelChoiceError {
     /// A malformed or unknown `--params` entry.
     #[error("--params: {0}")]
     Params(String),
+    /// Multibody `--params` that cannot be applied (the message names the key).
+    #[error("{0}")]
+    Multibody(String),
     /// A parameter value the model rejects.
     #[error(transparent)]
     Model(#[from] roadrec_linear::LinearError),
@@ -136,30 +139,26 @@ impl Chosen {
         if LINEAR_MODELS.contains(&name) {
             return Ok(Chosen::Linear(resolve(name, params)?));
         }
-        let no_params = || {
-            if params.is_empty() {
-                Ok(())
-            } else {
-                Err(ModelChoiceError::Params(format!("'{name}' takes no parameter overrides: edit its model file (or use quarter-car)")))
-            }
+        // a multibody corner (alone or as the base of reduced:, fitted:, equivalent:) takes the
+        // multibody --params keys
+        let corner = |base: &str| -> Result<roadrec_multibody::Mechanism, ModelChoiceError> {
+            let m = mechanism(base).ok_or_else(|| ModelChoiceError::Unknown(base.to_string()))?.map_err(ModelChoiceError::Params)?;
+            roadrec_multibody::params::apply(&m, params).map_err(|e| ModelChoiceError::Multibody(e.to_string()))
         };
         if let Some(base) = name.strip_prefix("reduced:") {
-            no_params()?;
-            let m = mechanism(base).ok_or_else(|| ModelChoiceError::Unknown(base.to_string()))?.map_err(ModelChoiceError::Params)?;
+            let m = corner(base)?;
             let r = roadrec_coupling::reduced::ReducedCorner::derive(&m).map_err(|e| ModelChoiceError::Params(e.to_string()))?;
             return Ok(Chosen::Reduced(r));
         }
         if let Some(base) = name.strip_prefix("fitted:") {
-            no_params()?;
-            let m = mechanism(base).ok_or_else(|| ModelChoiceError::Unknown(base.to_string()))?.map_err(ModelChoiceError::Params)?;
+            let m = corner(base)?;
             let (p, _) = roadrec_coupling::plant::fitted_quarter_car(&m).map_err(|e| ModelChoiceError::Params(e.to_string()))?;
             let mut model = p.model()?;
             model.name = "fitted-quarter-car";
             return Ok(Chosen::Linear(model));
         }
         if let Some(base) = name.strip_prefix("equivalent:") {
-            no_params()?;
-            let m = mechanism(base).ok_or_else(|| ModelChoiceError::Unknown(base.to_string()))?.map_err(ModelChoiceError::Params)?;
+            let m = corner(base)?;
             let (p, _) = roadrec_coupling::plant::equivalent_quarter_car(&m).map_err(|e| ModelChoiceError::Params(e.to_string()))?;
             let mut model = p.model()?;
             model.name = "equivalent-quarter-car";
@@ -170,9 +169,7 @@ impl Chosen {
             other if other.ends_with(".urdf") || std::path::Path::new(other).is_file() => {}
             other => return Err(ModelChoiceError::Unknown(other.to_string())),
         }
-        no_params()?;
-        let m = mechanism(name).ok_or_else(|| ModelChoiceError::Unknown(name.to_string()))?.map_err(ModelChoiceError::Params)?;
-        Ok(Chosen::Mechanism(m))
+        Ok(Chosen::Mechanism(corner(name)?))
     }
 
     /// The model as a plant.

@@ -27,13 +27,11 @@ fn failed(e: QueryError) -> CliError {
     }
 }
 
-/// The mechanism for `--model`, refusing `--params` (they are quarter-car overrides).
+/// The mechanism for `--model` with the multibody `--params` applied.
 pub fn mechanism(a: &ModelArgs) -> CliResult<Mechanism> {
-    if a.params.is_some() {
-        return Err(usage(format!("--params applies to the linear models; edit the model file to change '{}'", a.model)));
-    }
+    let params = crate::model_choice::parse_params(a.params.as_deref().unwrap_or(""))?;
     match crate::model_choice::mechanism(&a.model) {
-        Some(result) => result.map_err(usage),
+        Some(result) => Ok(roadrec_multibody::params::apply(&result.map_err(usage)?, &params).map_err(|e| usage(e.to_string()))?),
         None if crate::model_choice::LINEAR_MODELS.contains(&a.model.as_str()) => {
             Err(usage(format!("model '{}' has no geometry: use quarter-car, double-wishbone, macpherson or a model file", a.model)))
         }

@@ -26,6 +26,7 @@ pub mod forces;
 pub mod kinematics;
 mod mechanism;
 pub mod models;
+pub mod params;
 mod parse;
 pub mod statics;
 
