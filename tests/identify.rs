@@ -173,3 +173,61 @@ fn identify_refuses_what_it_cannot_do() {
     assert_fails(&["identify", "--model", "half-car-pitch", "--accel", &acc], 2, "only the quarter car is identified without the road");
     assert_fails(&["identify", "--model", "quarter-car", "--sensors", "body", "--accel", &acc], 2, "needs the body and the wheel");
 }
+
+/// A MacPherson corner whose spring, damper and tire differ from the file (sprung mass known)
+/// drives 8 s of ISO C; its body accelerometer alone, with 0.01 m/s^2 of noise and a 0.05 m/s^2
+/// bias, gives the multibody --params keys through the reduced corner. Measured on 32 s:
+/// spring +0.19 %, damper scale +0.56 %, tire +0.43 %, bias 0.0499 m/s^2; the bound is 3 %.
+#[test]
+fn multibody_corner_parameters_from_one_noisy_body_accelerometer() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    json_ok(&["road", "generate", "--class", "C", "--length-m", "82", "--seed", "21", "--out", &p("road.csv")]);
+    let truth = [("spring_stiffness_n_per_m", 14000.0), ("damper_force_scale", 1.3), ("tire_stiffness_n_per_m", 180000.0)];
+    let params: Vec<String> = truth.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    json_ok(&[
+        "simulate",
+        "--model",
+        "macpherson",
+        "--params",
+        &params.join(","),
+        "--road",
+        &p("road.csv"),
+        "--speed-mps",
+        "10",
+        "--out",
+        &p("full.csv"),
+    ]);
+    let text = std::fs::read_to_string(p("full.csv")).unwrap();
+    let e = noise(text.lines().count(), 0.01, 0x2545_F491_4F6C_DD1D);
+    let mut csv = String::from("time_s,body_acc_mps2\n");
+    for (k, line) in text.lines().skip(1).enumerate() {
+        let cells: Vec<f64> = line.split(',').take(2).map(|c| c.parse().unwrap()).collect();
+        csv.push_str(&format!("{:.9},{:.12e}\n", cells[0], cells[1] + 0.05 + e[k]));
+    }
+    std::fs::write(p("body.csv"), csv).unwrap();
+    let v = json_ok(&[
+        "identify",
+        "--model",
+        "macpherson",
+        "--fix",
+        "sprung_mass_kg=450",
+        "--sensors",
+        "body",
+        "--accel",
+        &p("body.csv"),
+        "--road",
+        &p("road.csv"),
+        "--speed-mps",
+        "10",
+    ]);
+    assert_eq!(v["fitted_through"], "reduced:macpherson");
+    for (key, want) in truth {
+        let e = relative_error(&v, key, want);
+        eprintln!("macpherson, body only: {key} error {:.3} %", 100.0 * e);
+        assert!(e < 0.03, "{key}: relative error {e}");
+    }
+    let bias = v["bias_mps2"]["body_acc_mps2"].as_f64().unwrap();
+    assert!((bias - 0.05).abs() < 0.005, "bias {bias}");
+    assert_eq!(v["held"]["bushing_stiffness_scale"], 1.0);
+}

@@ -64,7 +64,7 @@ fn parametrised(name: &str) -> CliResult<Parametrisation> {
         "half-car-roll" => boxed::<HalfCarRollParams>(),
         "full-car" => boxed::<FullCarParams>(),
         other => Err(usage(format!(
-            "identify --model {other}: identification takes a linear model (quarter-car, half-car-pitch, half-car-roll, full-car)"
+            "identify --model {other}: identification takes a linear model (quarter-car, half-car-pitch, half-car-roll, full-car) or a multibody corner"
         ))),
     }
 }
@@ -88,6 +88,9 @@ fn set(keys: &[String], values: &mut [f64], pairs: &[(String, f64)], flag: &str)
 pub fn identify_command(a: &IdentifyArgs) -> CliResult<Output> {
     for path in [&a.out, &a.plot].into_iter().flatten() {
         check_output(path)?;
+    }
+    if !crate::model_choice::LINEAR_MODELS.contains(&a.model.as_str()) {
+        return identify_multibody(a);
     }
     let (model, mut start, sensor_names) = parametrised(&a.model)?;
     let keys = model.keys().to_vec();
@@ -266,6 +269,10 @@ fn report(
                 held.insert(key.clone(), json!(start[i]));
                 let why = if fixed.contains(&i) {
                     "--fix"
+                } else if key == "spring_free_length_m" {
+                    "the ride-height rule: the free length that keeps the file's equilibrium travel"
+                } else if key == "bushing_stiffness_scale" {
+                    "its share of the wheel rate trades against the spring rate; set it with --params"
                 } else if start[i] == 0.0 {
                     "zero: give a positive start in --params to fit it"
                 } else {
@@ -334,4 +341,85 @@ fn report(
             "termination": fit.termination,
         }),
     })
+}
+
+/// A multibody corner's `--params` keys fitted through its reduced corner (the full corner
+/// is too slow to simulate once per residual evaluation): the reduced corner is derived once
+/// from the file, parametrised by the same keys, and simulated per evaluation with
+/// forward-difference derivatives. The free length is held by the ride-height rule.
+fn identify_multibody(a: &IdentifyArgs) -> CliResult<Output> {
+    use roadrec_coupling::reduced::{ReducedCorner, ReducedFit};
+    let Some(road_path) = &a.road else {
+        return Err(usage(format!(
+            "identify --model {} without --road: a multibody corner is identified from a drive over a known road; without it only the linear quarter car's spring and damper are (--model quarter-car)",
+            a.model
+        )));
+    };
+    let params = crate::model_choice::parse_params(a.params.as_deref().unwrap_or(""))?;
+    let base = match crate::model_choice::Chosen::resolve(&a.model, &params)? {
+        crate::model_choice::Chosen::Mechanism(m) => {
+            ReducedCorner::derive(&m).map_err(|e| super::CliError { kind: super::Kind::Computation, message: e.to_string() })?
+        }
+        crate::model_choice::Chosen::Reduced(r) => r,
+        crate::model_choice::Chosen::Linear(_) => unreachable!("linear models take the linear path"),
+    };
+    let values = base.values();
+    let keys: Vec<String> = values.iter().map(|(k, _)| k.clone()).collect();
+    let mut start: Vec<f64> = values.iter().map(|(_, v)| *v).collect();
+    let fixed_pairs = crate::model_choice::parse_params(a.fix.as_deref().unwrap_or(""))?;
+    let fixed = set(&keys, &mut start, &fixed_pairs, "--fix")?;
+    // held: the free length (the ride-height rule sets it), and the bushings' scale, whose small
+    // share of the wheel rate trades against the spring rate (freed on 30 s of ISO C from the
+    // full MacPherson corner it moved 43 % and took the spring 2.4 % off)
+    let free: Vec<usize> = (0..keys.len())
+        .filter(|&i| !fixed.contains(&i) && keys[i] != "spring_free_length_m" && keys[i] != "bushing_stiffness_scale")
+        .collect();
+    if free.is_empty() {
+        return Err(usage("--fix holds every parameter: leave at least one free to identify"));
+    }
+    let sensor_names = vec!["body_acc_mps2".to_string(), "wheel_acc_mps2".to_string()];
+    let used = super::estimate::resolve_sensors(&sensor_names, a.sensors.as_deref())?;
+    let used_names: Vec<String> = used.iter().map(|&i| sensor_names[i].clone()).collect();
+    let recording = read_recording(&a.accel, &used_names)?;
+    let single = QuarterCarParams::default().model()?;
+    let road = road_inputs(a, road_path, &recording, &single)?;
+    let config = roadrec_coupling::integrate::SolverConfig { rtol: 1e-8, atol: 1e-8, ..Default::default() };
+    let residuals = ReducedFit {
+        base: &base,
+        keys: keys.clone(),
+        start: start.clone(),
+        free: free.clone(),
+        road_m: &road,
+        measured: &recording.data,
+        outputs: used.clone(),
+        rate_hz: recording.rate_hz,
+        config,
+    };
+    let fit = roadrec_linear::identify::fit(
+        &residuals,
+        &keys,
+        &start,
+        &free,
+        used.len(),
+        &recording.data,
+        used.len(),
+        &[],
+        Settings { bias: true, patience: 30 },
+    )?;
+    // the free length the ride-height rule gives at the identified values
+    let theta: Vec<f64> = free.iter().map(|&j| fit.values[j].ln()).collect();
+    let corner = residuals.corner(&theta).map_err(|e| super::CliError { kind: super::Kind::Computation, message: e.to_string() })?;
+    let mut fit = fit;
+    let l0 = keys.iter().position(|k| k == "spring_free_length_m").expect("a key");
+    if !fixed.contains(&l0) {
+        fit.values[l0] = corner.spring_free_length_m;
+        start[l0] = corner.spring_free_length_m;
+    }
+    let samples = recording.time_s.len();
+    let mut out = report(a, &recording, &fit, &keys, &free, &keys, &start, &fixed, &[], &recording.data, samples)?;
+    if let Some(map) = out.json.as_object_mut() {
+        map.insert("fitted_through".into(), json!(base.name));
+    }
+    out.text = format!("(fitted through {}, the reduced corner of the file)\n{}", base.name, out.text);
+    Ok(out)
 }

@@ -99,8 +99,22 @@ pub struct ReducedCorner {
     pub sprung_mass_kg: f64,
     /// Effective unsprung mass `m_u`, kg.
     pub unsprung_mass_kg: f64,
-    /// Suspension force on the wheel `W(d)`, N, over travel, m.
-    pub wheel_force_n: Curve,
+    /// The spring's length `L_s(d)`, m, over travel, m.
+    pub spring_length_m: Curve,
+    /// The bushings' share of the suspension force on the wheel `W_b(d)`, N (the sweep's
+    /// force less the spring's).
+    pub bushing_force_n: Curve,
+    /// The sprung mass less the body group's mass, kg: the share of the arms' weight the
+    /// suspension carries (the `sprung_mass_kg` key is the body group's mass, as in the file).
+    pub load_offset_kg: f64,
+    /// Spring rate, N/m.
+    pub spring_stiffness_n_per_m: f64,
+    /// Spring free length, m.
+    pub spring_free_length_m: f64,
+    /// Multiplier of the damper table's forces.
+    pub damper_force_scale: f64,
+    /// Multiplier of the bushings' force.
+    pub bushing_stiffness_scale: f64,
     /// Damper length `L(d)`, m, over travel (its slope is the motion ratio).
     pub damper_length_m: Curve,
     /// The damper's table: velocities, m/s.
@@ -150,7 +164,15 @@ impl ReducedCorner {
         };
         let n = (TRAVEL_RANGE_M / TRAVEL_STEP_M).round() as usize;
         let count = 2 * n + 1;
-        let (mut force_on_wheel, mut damper_length) = (vec![0.0; count], vec![0.0; count]);
+        let (spring_ends, k_file, l0_file) = m
+            .elements
+            .iter()
+            .find_map(|e| match e {
+                Element::Spring { ends, stiffness_n_per_m, free_length_m, .. } => Some((*ends, *stiffness_n_per_m, *free_length_m)),
+                _ => None,
+            })
+            .ok_or_else(|| plant_error(m, "no spring"))?;
+        let (mut force_on_wheel, mut damper_length, mut spring_length) = (vec![0.0; count], vec![0.0; count], vec![0.0; count]);
         // continuation outwards from design in both directions
         for direction in [1.0, -1.0] {
             let mut start = design.clone();
@@ -160,12 +182,23 @@ impl ReducedCorner {
                 let slot = (n as isize + (direction * i as f64) as isize) as usize;
                 force_on_wheel[slot] = *s.multipliers.last().expect("the extra row");
                 damper_length[slot] = (m.point(&s.configuration, &ends[1]) - m.point(&s.configuration, &ends[0])).norm();
+                spring_length[slot] = (m.point(&s.configuration, &spring_ends[1]) - m.point(&s.configuration, &spring_ends[0])).norm();
                 start = s.configuration;
             }
         }
         // the multiplier's sign follows the row's convention: W grows with bump
         let sign = if force_on_wheel[count - 1] > force_on_wheel[0] { 1.0 } else { -1.0 };
-        let wheel_force_n = Curve::new(-TRAVEL_RANGE_M, TRAVEL_STEP_M, force_on_wheel.iter().map(|f| sign * f).collect());
+        let spring_length_m = Curve::new(-TRAVEL_RANGE_M, TRAVEL_STEP_M, spring_length);
+        // the spring's share by virtual work, W_s = k (L0 - L_s) (-L_s'); the rest is the
+        // bushings' (zero without bushings)
+        let bushing: Vec<f64> = (0..count)
+            .map(|i| {
+                let d = -TRAVEL_RANGE_M + i as f64 * TRAVEL_STEP_M;
+                let (l, slope) = spring_length_m.eval(d);
+                sign * force_on_wheel[i] - k_file * (l0_file - l) * (-slope)
+            })
+            .collect();
+        let bushing_force_n = Curve::new(-TRAVEL_RANGE_M, TRAVEL_STEP_M, bushing);
         let damper_length_m = Curve::new(-TRAVEL_RANGE_M, TRAVEL_STEP_M, damper_length);
         let g = m.gravity_mps2.norm();
         let eq = equilibrium(m, 0.0).map_err(|e| plant_error(m, e))?;
@@ -173,7 +206,28 @@ impl ReducedCorner {
             m.sensors.iter().find(|(name, _)| name == "body").map(|(_, a)| *a).ok_or_else(|| plant_error(m, "no body sensor"))?;
         let gap = |c: &roadrec_multibody::Configuration| m.point(c, &wheel).z - m.point(c, &body_point).z;
         let equilibrium_travel_m = gap(&eq.configuration) - gap(&design);
-        let (load, rate) = wheel_force_n.eval(equilibrium_travel_m);
+        let mut corner = ReducedCorner {
+            name: format!("reduced:{}", m.name),
+            sprung_mass_kg: 0.0,
+            unsprung_mass_kg: 0.0,
+            spring_length_m,
+            bushing_force_n,
+            load_offset_kg: 0.0,
+            spring_stiffness_n_per_m: k_file,
+            spring_free_length_m: l0_file,
+            damper_force_scale: 1.0,
+            bushing_stiffness_scale: 1.0,
+            damper_length_m,
+            damper_velocity_mps: velocity,
+            damper_force_n: force,
+            equilibrium_travel_m,
+            tire_stiffness_n_per_m: tire.stiffness_n_per_m,
+            tire_damping_ns_per_m: tire.damping_ns_per_m,
+            lift_off: tire.lift_off,
+            gravity_mps2: m.gravity_mps2.norm(),
+            full_frequencies_hz: [0.0; 2],
+        };
+        let (load, rate) = corner.wheel_force(equilibrium_travel_m);
         if !(load > 0.0 && rate > 0.0) {
             return Err(plant_error(
                 m,
@@ -204,21 +258,76 @@ impl ReducedCorner {
             let mid = (lo * hi).sqrt();
             if wheel_hop(mid) > target { lo = mid } else { hi = mid }
         }
-        Ok(ReducedCorner {
-            name: format!("reduced:{}", m.name),
-            sprung_mass_kg,
-            unsprung_mass_kg: (lo * hi).sqrt(),
-            wheel_force_n,
-            damper_length_m,
-            damper_velocity_mps: velocity,
-            damper_force_n: force,
-            equilibrium_travel_m,
-            tire_stiffness_n_per_m: kt,
-            tire_damping_ns_per_m: tire.damping_ns_per_m,
-            lift_off: tire.lift_off,
-            gravity_mps2: g,
-            full_frequencies_hz: [body_hz, wheel_hz],
-        })
+        corner.sprung_mass_kg = sprung_mass_kg;
+        corner.load_offset_kg = sprung_mass_kg - m.groups[body_group].mass_kg;
+        corner.unsprung_mass_kg = (lo * hi).sqrt();
+        corner.full_frequencies_hz = [body_hz, wheel_hz];
+        Ok(corner)
+    }
+
+    /// The suspension's force on the wheel `W(d)`, N, and the wheel rate `W'(d)`, N/m:
+    /// `k (L0 - L_s(d)) (-L_s'(d)) + s_b W_b(d)`.
+    pub fn wheel_force(&self, d: f64) -> (f64, f64) {
+        let w = |d: f64| {
+            let (l, slope) = self.spring_length_m.eval(d);
+            self.spring_stiffness_n_per_m * (self.spring_free_length_m - l) * (-slope)
+                + self.bushing_stiffness_scale * self.bushing_force_n.eval(d).0
+        };
+        let h = 1e-6;
+        (w(d), (w(d + h) - w(d - h)) / (2.0 * h))
+    }
+
+    /// The multibody `--params` values of this corner (the scales relative to its file).
+    pub fn values(&self) -> Vec<(String, f64)> {
+        vec![
+            ("sprung_mass_kg".into(), self.sprung_mass_kg - self.load_offset_kg),
+            ("spring_stiffness_n_per_m".into(), self.spring_stiffness_n_per_m),
+            ("spring_free_length_m".into(), self.spring_free_length_m),
+            ("damper_force_scale".into(), self.damper_force_scale),
+            ("tire_stiffness_n_per_m".into(), self.tire_stiffness_n_per_m),
+            ("bushing_stiffness_scale".into(), self.bushing_stiffness_scale),
+        ]
+    }
+
+    /// This corner with multibody `--params` applied (keys of
+    /// [`roadrec_multibody::params::KEYS`]); as there, a new mass, spring rate or bushing scale
+    /// without `spring_free_length_m` keeps the equilibrium travel: `W(d_eq) = m_s g` solved for
+    /// the free length. The effective unsprung mass (the linkage's inertia at the wheel) stays.
+    ///
+    /// # Errors
+    /// An unknown key or a non-positive value.
+    pub fn with_params(&self, params: &[(String, f64)]) -> Result<ReducedCorner, CouplingError> {
+        let mut out = self.clone();
+        let (mut free_length, mut keeps_height) = (None, false);
+        for (key, v) in params {
+            if !(v.is_finite() && *v > 0.0) {
+                return Err(CouplingError::Config(format!("--params: {key} = {v}: give a positive, finite number")));
+            }
+            match key.as_str() {
+                "sprung_mass_kg" => (out.sprung_mass_kg, keeps_height) = (*v + self.load_offset_kg, true),
+                "spring_stiffness_n_per_m" => (out.spring_stiffness_n_per_m, keeps_height) = (*v, true),
+                "spring_free_length_m" => free_length = Some(*v),
+                "damper_force_scale" => out.damper_force_scale = *v,
+                "tire_stiffness_n_per_m" => out.tire_stiffness_n_per_m = *v,
+                "bushing_stiffness_scale" => (out.bushing_stiffness_scale, keeps_height) = (*v, true),
+                other => {
+                    return Err(CouplingError::Config(format!(
+                        "--params: '{other}' is not a parameter of {}: it takes {}",
+                        self.name,
+                        roadrec_multibody::params::KEYS.join(", ")
+                    )));
+                }
+            }
+        }
+        if let Some(l0) = free_length {
+            out.spring_free_length_m = l0;
+        } else if keeps_height {
+            let d = out.equilibrium_travel_m;
+            let (l, slope) = out.spring_length_m.eval(d);
+            let rest = out.sprung_mass_kg * out.gravity_mps2 - out.bushing_stiffness_scale * out.bushing_force_n.eval(d).0;
+            out.spring_free_length_m = l + rest / (out.spring_stiffness_n_per_m * -slope);
+        }
+        Ok(out)
     }
 
     /// The static tire deflection, m.
@@ -230,9 +339,10 @@ impl ReducedCorner {
     pub fn accelerations(&self, x: &[f64], road_m: f64) -> [f64; 2] {
         let d = self.equilibrium_travel_m + x[1] - x[0];
         let rate = x[3] - x[2];
-        let (w, _) = self.wheel_force_n.eval(d);
+        let (w, _) = self.wheel_force(d);
         let (_, ratio) = self.damper_length_m.eval(d);
-        let tension = roadrec_multibody::forces::table_force(&self.damper_velocity_mps, &self.damper_force_n, ratio * rate);
+        let tension =
+            self.damper_force_scale * roadrec_multibody::forces::table_force(&self.damper_velocity_mps, &self.damper_force_n, ratio * rate);
         // generalised force of the suspension on the travel coordinate, N
         let suspension = -w - tension * ratio;
         let mut tire = self.tire_stiffness_n_per_m * (self.tire_deflection_m() + road_m - x[1]) - self.tire_damping_ns_per_m * x[3];
@@ -249,7 +359,7 @@ impl ReducedCorner {
         travels_m
             .iter()
             .map(|&d| {
-                let (w, k) = self.wheel_force_n.eval(d);
+                let (w, k) = self.wheel_force(d);
                 [d, w, k, self.damper_length_m.eval(d).1]
             })
             .collect()
@@ -354,5 +464,136 @@ mod tests {
             assert!((osc[0] / r.full_frequencies_hz[0] - 1.0).abs() < 0.03, "{name} body");
             assert!((osc[1] / r.full_frequencies_hz[1] - 1.0).abs() < 0.03, "{name} wheel");
         }
+    }
+}
+
+/// Output-error residuals of a reduced corner's multibody `--params` for
+/// [`roadrec_linear::identify::fit`]: `theta = (ln p_free, bias...)`, the corner driven from
+/// equilibrium on the first road sample over `road_m` (the integrator at `config`), the
+/// Jacobian by forward differences of `ln p` ([`FD_STEP`]; the integration error, at
+/// `config.rtol`, stays well below the step's effect).
+pub struct ReducedFit<'a> {
+    /// The corner at its file's values.
+    pub base: &'a ReducedCorner,
+    /// The parameter keys ([`ReducedCorner::values`] order).
+    pub keys: Vec<String>,
+    /// Every key's value at the start (and of the held ones).
+    pub start: Vec<f64>,
+    /// Free key indices.
+    pub free: Vec<usize>,
+    /// Road heights per sample, m.
+    pub road_m: &'a [f64],
+    /// Measured accelerations, row-major `samples x outputs.len()`.
+    pub measured: &'a [f64],
+    /// The sensors measured (0 body, 1 wheel), in the column order of `measured`.
+    pub outputs: Vec<usize>,
+    /// Sample rate, Hz.
+    pub rate_hz: f64,
+    /// Integrator settings.
+    pub config: crate::integrate::SolverConfig,
+}
+
+/// Relative step of [`ReducedFit`]'s finite differences: the integrator's error (rtol 1e-8,
+/// adaptive steps that differ between neighbouring parameters) is noise of about 1e-6 m/s^2 in
+/// the wheel's acceleration, which a 1e-5 step turned into Jacobian errors of order one (the
+/// fit stopped 25 % off); at 1e-3 the noise is 1e-3 of the difference, the truncation 5e-4.
+pub const FD_STEP: f64 = 1e-3;
+
+impl ReducedFit<'_> {
+    /// The corner at `theta`'s parameters.
+    ///
+    /// # Errors
+    /// Values the corner refuses.
+    pub fn corner(&self, theta: &[f64]) -> Result<ReducedCorner, CouplingError> {
+        let pairs: Vec<(String, f64)> = self.free.iter().enumerate().map(|(i, &j)| (self.keys[j].clone(), theta[i].exp())).collect();
+        let held: Vec<(String, f64)> = (0..self.keys.len())
+            .filter(|j| !self.free.contains(j) && self.keys[*j] != "spring_free_length_m")
+            .map(|j| (self.keys[j].clone(), self.start[j]))
+            .collect();
+        self.base.with_params(&[held, pairs].concat())
+    }
+
+    fn outputs_at(&self, theta: &[f64]) -> Result<Vec<f64>, roadrec_linear::LinearError> {
+        let fail = |e: CouplingError| roadrec_linear::LinearError::Optimisation(e.to_string());
+        let corner = self.corner(theta).map_err(fail)?;
+        let run = crate::cosim::simulate(&corner, self.road_m, self.rate_hz, &self.config, &mut |_| {}).map_err(fail)?;
+        Ok(run.values.chunks(run.width).flat_map(|row| self.outputs.iter().map(move |&i| row[i])).collect())
+    }
+}
+
+impl roadrec_linear::identify::Residuals for ReducedFit<'_> {
+    fn evaluate(&self, theta: &[f64]) -> Result<roadrec_linear::identify::Evaluation, roadrec_linear::LinearError> {
+        let l = self.outputs.len();
+        let p = self.free.len();
+        let base = self.outputs_at(theta)?;
+        let rows = base.len();
+        if rows != self.measured.len() {
+            return Err(roadrec_linear::LinearError::Dimension(format!("{rows} simulated values for {} measured", self.measured.len())));
+        }
+        let bias = &theta[p..p + l];
+        let fitted: Vec<f64> = base.iter().enumerate().map(|(r, y)| y + bias[r % l]).collect();
+        let residual: Vec<f64> = fitted.iter().zip(self.measured).map(|(f, m)| f - m).collect();
+        let mut jacobian = DMatrix::zeros(rows, p + l);
+        for j in 0..p {
+            let mut up = theta.to_vec();
+            up[j] += FD_STEP;
+            let shifted = self.outputs_at(&up)?;
+            for r in 0..rows {
+                jacobian[(r, j)] = (shifted[r] - base[r]) / FD_STEP;
+            }
+        }
+        for r in 0..rows {
+            jacobian[(r, p + r % l)] = 1.0;
+        }
+        Ok(roadrec_linear::identify::Evaluation { residual, jacobian, fitted })
+    }
+}
+
+#[cfg(test)]
+mod params_tests {
+    use super::*;
+
+    /// The reduced corner parametrised by the multibody keys equals the one derived from the
+    /// mechanism with those keys applied: accelerations at states across +-50 mm of travel
+    /// and +-1 m/s of rate agree to 0.5 % of their scale (the bushings' share is scaled, not
+    /// re-solved, and the linkage settles slightly differently under a new preload).
+    #[test]
+    fn with_params_matches_the_rederived_corner() {
+        let (text, path) = roadrec_multibody::models::builtin("macpherson").unwrap();
+        let m = Mechanism::assemble(&roadrec_multibody::parse(text, path).unwrap()).unwrap();
+        let base = ReducedCorner::derive(&m).unwrap();
+        let params: Vec<(String, f64)> = [
+            ("spring_stiffness_n_per_m", 14000.0),
+            ("damper_force_scale", 1.3),
+            ("tire_stiffness_n_per_m", 180000.0),
+            ("sprung_mass_kg", 480.0),
+        ]
+        .iter()
+        .map(|(k, v)| (k.to_string(), *v))
+        .collect();
+        let a = base.with_params(&params).unwrap();
+        let b = ReducedCorner::derive(&roadrec_multibody::params::apply(&m, &params).unwrap()).unwrap();
+        eprintln!(
+            "with_params: ms {} mu {} l0 {} d_eq {}",
+            a.sprung_mass_kg, a.unsprung_mass_kg, a.spring_free_length_m, a.equilibrium_travel_m
+        );
+        eprintln!(
+            "rederived:   ms {} mu {} l0 {} d_eq {}",
+            b.sprung_mass_kg, b.unsprung_mass_kg, b.spring_free_length_m, b.equilibrium_travel_m
+        );
+        let mut worst = [0.0f64; 2];
+        for dz in [-0.05, -0.02, 0.0, 0.02, 0.05] {
+            for v in [-1.0, 0.0, 1.0] {
+                let x = [0.0, dz, 0.0, v];
+                let (ya, yb) = (a.accelerations(&x, 0.0), b.accelerations(&x, 0.0));
+                for i in 0..2 {
+                    worst[i] = worst[i].max((ya[i] - yb[i]).abs());
+                }
+            }
+        }
+        eprintln!("worst difference {worst:?} m/s^2");
+        // body to 1e-3 m/s^2; wheel to 1 m/s^2 of accelerations up to 160 m/s^2 (the effective
+        // unsprung mass, matched on the wheel-hop frequency, moves 0.3 % with the tire)
+        assert!(worst[0] < 1e-3 && worst[1] < 1.0, "{worst:?}");
     }
 }

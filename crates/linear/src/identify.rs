@@ -345,10 +345,31 @@ struct Fitter<'a> {
     states: usize,
 }
 
-struct Evaluation {
-    residual: Vec<f64>,
-    jacobian: DMatrix<f64>,
-    fitted: Vec<f64>,
+/// Residuals at one point of a fit.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// The weighted residual, row-major `samples x channels`.
+    pub residual: Vec<f64>,
+    /// Its Jacobian with respect to `theta`.
+    pub jacobian: DMatrix<f64>,
+    /// The fitted outputs (bias included, unweighted).
+    pub fitted: Vec<f64>,
+}
+
+/// A least-squares problem in `theta = (ln p_free, nuisance...)` for [`fit`]: the linear
+/// models' exact sensitivities here, a nonlinear plant's finite differences elsewhere.
+pub trait Residuals {
+    /// Residuals and Jacobian at `theta`.
+    ///
+    /// # Errors
+    /// Values the model refuses.
+    fn evaluate(&self, theta: &[f64]) -> Result<Evaluation, LinearError>;
+}
+
+impl Residuals for Fitter<'_> {
+    fn evaluate(&self, theta: &[f64]) -> Result<Evaluation, LinearError> {
+        Fitter::evaluate(self, theta)
+    }
 }
 
 impl Fitter<'_> {
@@ -475,15 +496,15 @@ impl Fitter<'_> {
     }
 }
 
-struct Problem<'a, 'b> {
-    fitter: &'a Fitter<'b>,
+struct Problem<'a> {
+    fitter: &'a dyn Residuals,
     theta: nalgebra_lm::DVector<f64>,
     current: Option<Evaluation>,
     refused: Vec<f64>,
     evaluations: usize,
 }
 
-impl levenberg_marquardt::LeastSquaresProblem<f64, nalgebra_lm::Dyn, nalgebra_lm::Dyn> for Problem<'_, '_> {
+impl levenberg_marquardt::LeastSquaresProblem<f64, nalgebra_lm::Dyn, nalgebra_lm::Dyn> for Problem<'_> {
     type ResidualStorage = nalgebra_lm::VecStorage<f64, nalgebra_lm::Dyn, nalgebra_lm::U1>;
     type JacobianStorage = nalgebra_lm::VecStorage<f64, nalgebra_lm::Dyn, nalgebra_lm::Dyn>;
     type ParameterStorage = nalgebra_lm::VecStorage<f64, nalgebra_lm::Dyn, nalgebra_lm::U1>;
@@ -552,26 +573,50 @@ pub fn identify(
     }
     crate::check_positive("rate_hz", record.rate_hz)?;
     let fitter = Fitter { model, start: start.to_vec(), free: free.to_vec(), record, settings, states: ss.states() };
-    let unknowns = fitter.columns();
-    if record.measured.len() <= 2 * unknowns {
+    let nuisance = fitter.columns() - free.len();
+    fit(&fitter, keys, start, free, nuisance, record.measured, l, &record.weights, settings)
+}
+
+/// The minimisation, uncertainties and verdicts of [`identify`] for any [`Residuals`]:
+/// `theta = (ln p_free, nuisance...)` with the channel biases last when `settings.bias`;
+/// `measured` row-major with `channels` columns, weighted by `weights` (empty: 1).
+///
+/// # Errors
+/// As [`identify`].
+#[allow(clippy::too_many_arguments)]
+pub fn fit(
+    residuals: &dyn Residuals,
+    keys: &[String],
+    start: &[f64],
+    free: &[usize],
+    nuisance: usize,
+    measured: &[f64],
+    channels: usize,
+    weights: &[f64],
+    settings: Settings,
+) -> Result<Identification, LinearError> {
+    let l = channels;
+    let unknowns = free.len() + nuisance;
+    if measured.len() <= 2 * unknowns {
         return Err(LinearError::Unidentifiable {
             parameters: free.iter().map(|&j| keys[j].clone()).collect(),
-            reason: format!("{} samples cannot fix {unknowns} unknowns: record longer", record.measured.len() / l.max(1)),
+            reason: format!("{} samples cannot fix {unknowns} unknowns: record longer", measured.len() / l.max(1)),
         });
     }
     let mut theta0: Vec<f64> = free.iter().map(|&j| start[j].ln()).collect();
     theta0.resize(unknowns, 0.0);
-    let first = fitter.evaluate(&theta0)?;
+    let first = residuals.evaluate(&theta0)?;
     // a structural degeneracy (the mass scale) holds at any point: refuse it before the
     // minimiser wanders along it
-    let (_, verdict) = assess(&first.jacobian, 0.0, &fitter, start, keys);
+    let (_, verdict) = assess(&first.jacobian, 0.0, free, start, keys);
     if let Some(Some(reason @ Unidentifiable::Combination { with })) =
         verdict.iter().find(|v| matches!(v, Some(Unidentifiable::Combination { .. })))
     {
         return Err(LinearError::Unidentifiable { parameters: with.clone(), reason: reason.to_string() });
     }
     let refused = first.residual.iter().map(|r| 1e3 * r.abs() + 1e3).collect();
-    let problem = Problem { fitter: &fitter, theta: nalgebra_lm::DVector::from_vec(theta0), current: Some(first), refused, evaluations: 1 };
+    let problem =
+        Problem { fitter: residuals, theta: nalgebra_lm::DVector::from_vec(theta0), current: Some(first), refused, evaluations: 1 };
     let (problem, report) =
         levenberg_marquardt::LevenbergMarquardt::new().with_patience(settings.patience).with_stepbound(10.0).minimize(problem);
     if report.termination.was_usage_issue()
@@ -583,10 +628,13 @@ pub fn identify(
         return Err(LinearError::Optimisation(format!("the fit stopped: {:?}", report.termination)));
     }
     let theta: Vec<f64> = problem.theta.iter().copied().collect();
-    let evaluation = fitter.evaluate(&theta)?;
-    let values = fitter.values(&theta);
+    let evaluation = residuals.evaluate(&theta)?;
+    let mut values = start.to_vec();
+    for (i, &j) in free.iter().enumerate() {
+        values[j] = theta[i].exp();
+    }
     let rows = evaluation.residual.len();
-    let weight = |i: usize| record.weights.get(i).copied().unwrap_or(1.0);
+    let weight = |i: usize| weights.get(i).copied().unwrap_or(1.0);
     // the weighted residual is what the fit minimised; the per-channel RMS is in m/s^2
     let rss: f64 = evaluation.residual.iter().map(|r| r * r).sum();
     let channel_rms_mps2 = (0..l)
@@ -594,7 +642,7 @@ pub fn identify(
         .collect();
     let mut total = 0.0;
     for i in 0..l {
-        let column: Vec<f64> = record.measured.iter().skip(i).step_by(l).copied().collect();
+        let column: Vec<f64> = measured.iter().skip(i).step_by(l).copied().collect();
         let mean = column.iter().sum::<f64>() / column.len() as f64;
         total += weight(i).powi(2) * column.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
     }
@@ -609,19 +657,19 @@ pub fn identify(
             ),
         });
     }
-    let (uncertainty, unidentifiable) = assess(&evaluation.jacobian, rss / (rows - unknowns) as f64, &fitter, &values, keys);
+    let (uncertainty, unidentifiable) = assess(&evaluation.jacobian, rss / (rows - unknowns) as f64, free, &values, keys);
     if unidentifiable.iter().all(Option::is_some) {
         let reason = unidentifiable.iter().flatten().next().map(|r| r.to_string()).unwrap_or_default();
         return Err(LinearError::Unidentifiable { parameters: free.iter().map(|&j| keys[j].clone()).collect(), reason });
     }
     let p = free.len();
-    let bias_mps2 = if settings.bias { theta[p + fitter.states..].to_vec() } else { vec![0.0; l] };
+    let bias_mps2 = if settings.bias { theta[p + nuisance - l..].to_vec() } else { vec![0.0; l] };
     Ok(Identification {
         values,
         free: free.to_vec(),
         uncertainty,
         unidentifiable,
-        fit_rms_mps2: (evaluation.fitted.iter().zip(record.measured).map(|(f, m)| (f - m).powi(2)).sum::<f64>() / rows as f64).sqrt(),
+        fit_rms_mps2: (evaluation.fitted.iter().zip(measured).map(|(f, m)| (f - m).powi(2)).sum::<f64>() / rows as f64).sqrt(),
         explained_variance,
         channel_rms_mps2,
         bias_mps2,
@@ -636,11 +684,11 @@ pub fn identify(
 fn assess(
     jacobian: &DMatrix<f64>,
     variance: f64,
-    fitter: &Fitter<'_>,
+    free: &[usize],
     values: &[f64],
     keys: &[String],
 ) -> (Vec<f64>, Vec<Option<Unidentifiable>>) {
-    let p = fitter.free.len();
+    let p = free.len();
     let norms: Vec<f64> = jacobian.column_iter().map(|c| c.norm()).collect();
     let scaled =
         DMatrix::from_fn(jacobian.nrows(), jacobian.ncols(), |i, j| if norms[j] > 0.0 { jacobian[(i, j)] / norms[j] } else { 0.0 });
@@ -671,11 +719,11 @@ fn assess(
         // the column was scaled by its norm: var(theta_j) = s^2 cov_jj / norm_j^2, and
         // theta = ln p, so sigma_p = p sigma_theta
         let relative = if norms[j] > 0.0 { (variance * covariance[(j, j)]).sqrt() / norms[j] } else { f64::INFINITY };
-        uncertainty.push(values[fitter.free[j]] * relative);
+        uncertainty.push(values[free[j]] * relative);
         verdict.push(if norms[j] == 0.0 {
             Some(Unidentifiable::NotExcited)
         } else if let Some(members) = null.iter().find(|m| m.contains(&j)) {
-            Some(Unidentifiable::Combination { with: members.iter().map(|&i| keys[fitter.free[i]].clone()).collect() })
+            Some(Unidentifiable::Combination { with: members.iter().map(|&i| keys[free[i]].clone()).collect() })
         } else if relative > MAX_RELATIVE_UNCERTAINTY {
             Some(Unidentifiable::Uncertain { relative })
         } else {
