@@ -7,6 +7,8 @@
 //! of each run are printed once. (The class-G road needs 0.8 m of suspension travel, far beyond
 //! the corner's range: not a benchmark of anything useful.)
 //!
+//! The reduced corner: its derivation and the offline recovery of those 10 s through it.
+//!
 //! `cargo bench --bench multibody`
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -14,6 +16,7 @@ use roadrec::coupling::Measurement;
 use roadrec::coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, cosim, recover, simulate};
 use roadrec::coupling::integrate::{OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
 use roadrec::coupling::plant::MechanismPlant;
+use roadrec::coupling::reduced::ReducedCorner;
 use roadrec::linear::recovery::Gains;
 use roadrec::multibody::dynamics::Dynamics;
 use roadrec::multibody::forces::{Inputs, applied_into};
@@ -132,6 +135,28 @@ fn multibody(c: &mut Criterion) {
     group.measurement_time(std::time::Duration::from_secs(40));
     group.bench_function("macpherson_sampled_c-d_10s_rtol_1e-8", |b| b.iter(offline));
     group.finish();
+    // the reduced corner (issue 11): its derivation from the file, and the offline recovery of
+    // the same 10 s of the full corner's accelerations through it, by the ODE formulation at
+    // rtol 1e-6 and by the sampled one at its default (10 / reported time)
+    c.bench_function("reduced/derive_macpherson", |b| b.iter(|| ReducedCorner::derive(black_box(&m)).expect("derive")));
+    let reduced = ReducedCorner::derive(&m).expect("derive");
+    let loose = SolverConfig { velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, ..SolverConfig::default() };
+    for (name, formulation, config) in [("ode_rtol_1e-6", Formulation::Ode, loose), ("sampled_rtol_1e-8", Formulation::Sampled, tight)] {
+        let run = || recover(&reduced, &gains, &accelerations, rate, formulation, &config, &mut |_| {}).expect("recover");
+        let once = run();
+        let error = once.column(0).iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        eprintln!(
+            "reduced macpherson {name} C-D 10 s: {:?}, {:.4} s wall ({:.0} x real time), max error {:.2e} m",
+            once.statistics,
+            once.wall_time_s,
+            10.0 / once.wall_time_s,
+            error
+        );
+        let mut group = c.benchmark_group("reduced");
+        group.sample_size(10);
+        group.bench_function(format!("recover_macpherson_c-d_10s_{name}"), |b| b.iter(run));
+        group.finish();
+    }
 }
 
 criterion_group!(benches, multibody);
