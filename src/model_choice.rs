@@ -15,7 +15,7 @@ pub const LINEAR_MODELS: [&str; 4] = ["quarter-car", "half-car-pitch", "half-car
 pub enum ModelChoiceError {
     /// An unknown model name.
     #[error(
-        "unknown model '{0}': choose quarter-car, half-car-pitch, half-car-roll, full-car, double-wishbone, macpherson or a model file (.urdf)"
+        "unknown model '{0}': choose quarter-car, half-car-pitch, half-car-roll, full-car, double-wishbone, macpherson, a model file (.urdf), or reduced:M, fitted:M, equivalent:M of a multibody M"
     )]
     Unknown(String),
     /// A multibody model that this build does not have yet.

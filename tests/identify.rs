@@ -169,7 +169,12 @@ fn identify_refuses_what_it_cannot_do() {
         let refs: Vec<&str> = args.iter().map(String::as_str).collect();
         assert_fails(&refs, code, needle);
     }
-    assert_fails(&["identify", "--model", "macpherson", "--accel", &acc, "--road", &road], 2, "takes a linear model");
+    assert_fails(
+        &["identify", "--model", "macpherson", "--accel", &acc],
+        2,
+        "a multibody corner is identified from a drive over a known road",
+    );
+    assert_fails(&["identify", "--model", "no-such-model", "--accel", &acc, "--road", &road], 2, "unknown model");
     assert_fails(&["identify", "--model", "half-car-pitch", "--accel", &acc], 2, "only the quarter car is identified without the road");
     assert_fails(&["identify", "--model", "quarter-car", "--sensors", "body", "--accel", &acc], 2, "needs the body and the wheel");
 }

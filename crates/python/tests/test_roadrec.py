@@ -65,6 +65,17 @@ def test_a_notebook_pipeline_equals_the_command_line_bit_for_bit(tmp_path):
     assert rec["max_error_m"] < 1e-4
 
 
+def test_identify_gives_the_parameters_back_and_refuses_the_mass_scale():
+    road = roadrec.road.generate(road_class="D-E", length_m=60, seed=4)
+    accel = roadrec.simulate(road, model="quarter-car", params="spring_stiffness_n_per_m=21000")
+    fit = roadrec.identify(accel, model="quarter-car", road=road, fix="sprung_mass_kg=500")
+    # an exact recording of the same discretisation: the fit is to rounding
+    assert abs(fit["parameters"]["spring_stiffness_n_per_m"] / 21000 - 1) < 1e-8
+    assert sorted(fit["identifiable"]) == ["damping_ns_per_m", "spring_stiffness_n_per_m", "tire_stiffness_n_per_m", "unsprung_mass_kg"]
+    with pytest.raises(RuntimeError, match="only together"):
+        roadrec.identify(accel, model="quarter-car", road=road)
+
+
 def test_bad_input_raises_value_error_and_a_failed_computation_runtime_error():
     with pytest.raises(ValueError, match="nope"):
         roadrec.poles(model="nope")

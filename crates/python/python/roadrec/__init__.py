@@ -48,6 +48,7 @@ __all__ = [
     "kinematics",
     "tune",
     "gains_check",
+    "identify",
     "study",
     "sweep",
     "run",
@@ -193,6 +194,7 @@ equilibrium = _command("equilibrium", ["equilibrium"])
 kinematics = _command("kinematics", ["kinematics"])
 tune = _command("tune", ["tune"], inputs={"road": "--road"})
 gains_check = _command("gains_check", ["gains-check"])
+identify = _command("identify", ["identify"], "accel", inputs={"accel": "--accel", "road": "--road"}, outputs={"out": "file"})
 study = _command("study", ["study"])
 
 road = SimpleNamespace(
