@@ -175,6 +175,7 @@ fn identify_refuses_what_it_cannot_do() {
         "a multibody corner is identified from a drive over a known road",
     );
     assert_fails(&["identify", "--model", "no-such-model", "--accel", &acc, "--road", &road], 2, "unknown model");
+    assert_fails(&["identify", "--model", "fitted:macpherson", "--accel", &acc, "--road", &road], 2, "derived, not identified");
     assert_fails(&["identify", "--model", "half-car-pitch", "--accel", &acc], 2, "only the quarter car is identified without the road");
     assert_fails(&["identify", "--model", "quarter-car", "--sensors", "body", "--accel", &acc], 2, "needs the body and the wheel");
 }

@@ -361,7 +361,13 @@ fn identify_multibody(a: &IdentifyArgs) -> CliResult<Output> {
             ReducedCorner::derive(&m).map_err(|e| super::CliError { kind: super::Kind::Computation, message: e.to_string() })?
         }
         crate::model_choice::Chosen::Reduced(r) => r,
-        crate::model_choice::Chosen::Linear(_) => unreachable!("linear models take the linear path"),
+        crate::model_choice::Chosen::Linear(_) => {
+            return Err(usage(format!(
+                "identify --model {}: an equivalent quarter car is derived, not identified: identify --model quarter-car (its parameters), or the corner itself (--model {})",
+                a.model,
+                a.model.split_once(':').map(|(_, base)| base).unwrap_or("macpherson")
+            )));
+        }
     };
     let values = base.values();
     let keys: Vec<String> = values.iter().map(|(k, _)| k.clone()).collect();
