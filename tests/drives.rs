@@ -224,3 +224,48 @@ fn poles_and_bode_for_a_sensor_subset() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a sensor of this model"));
 }
+
+/// A linear recovery that needs nothing of the whole record streams from the file to the output
+/// (memory independent of the length) and writes exactly what the in-memory path writes (which
+/// `--truth` takes): the ODE and sampled formulations, the quarter and full car. A bad cell far
+/// into the file is reported with its line, and no output is left.
+#[test]
+fn streamed_recovery_equals_the_in_memory_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    json_ok(&["road", "generate", "--class", "D", "--length-m", "60", "--seed", "4", "--out", &p("road.csv")]);
+    let road_column = |path: &str| -> Vec<String> {
+        let text = std::fs::read_to_string(path).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let roads: Vec<usize> = (0..header.len()).filter(|&i| header[i].starts_with("road") && !header[i].contains("filtered")).collect();
+        lines.map(|l| roads.iter().map(|&i| l.split(',').nth(i).unwrap()).collect::<Vec<_>>().join(",")).collect()
+    };
+    for (model, formulation) in [("quarter-car", "ode"), ("quarter-car", "sampled"), ("full-car", "ode")] {
+        json_ok(&["simulate", "--model", model, "--road", &p("road.csv"), "--out", &p("acc.csv")]);
+        let common = ["recover", "--model", model, "--accel", &p("acc.csv"), "--formulation", formulation];
+        let streamed = json_ok(&[&common[..], &["--out", &p("streamed.csv")]].concat());
+        assert_eq!(streamed["streamed"], true, "{model} {formulation}: {streamed}");
+        let held = json_ok(&[&common[..], &["--out", &p("held.csv"), "--truth", &p("road.csv")]].concat());
+        assert!(held.get("streamed").is_none(), "{model} {formulation}: --truth holds the record");
+        for key in ["samples", "rate_hz", "settling_time_s", "h_per_s", "formulation", "sensors"] {
+            assert_eq!(streamed[key], held[key], "{model} {formulation}: {key}");
+        }
+        let (a, b) = (road_column(&p("streamed.csv")), road_column(&p("held.csv")));
+        assert_eq!(a.len(), b.len(), "{model} {formulation}: rows");
+        if let Some(k) = (0..a.len()).find(|&k| a[k] != b[k]) {
+            panic!("{model} {formulation}: row {k} streamed {} in memory {}", a[k], b[k]);
+        }
+    }
+    // a cell that is not a number on line 2000 of the quarter car's file
+    json_ok(&["simulate", "--model", "quarter-car", "--road", &p("road.csv"), "--out", &p("acc.csv")]);
+    let text = std::fs::read_to_string(p("acc.csv")).unwrap();
+    let broken: String =
+        text.lines().enumerate().map(|(i, l)| if i == 1999 { l.replacen(",", ",x", 1) + "\n" } else { l.to_string() + "\n" }).collect();
+    std::fs::write(p("broken.csv"), broken).unwrap();
+    assert_bad_input(
+        &["recover", "--model", "quarter-car", "--accel", &p("broken.csv"), "--out", &p("z.csv")],
+        "line 2000",
+        &dir.path().join("z.csv"),
+    );
+}

@@ -123,6 +123,11 @@ pub struct MeasurementArgs {
 }
 
 impl MeasurementArgs {
+    /// No noise and no bias: the file's accelerations as they are.
+    pub fn is_clean(&self) -> bool {
+        self.noise_rms_mps2.iter().chain(&self.bias_mps2).all(|v| *v == 0.0)
+    }
+
     pub fn measurement(&self) -> Measurement {
         Measurement { noise_rms_mps2: self.noise_rms_mps2.clone(), bias_mps2: self.bias_mps2.clone(), seed: self.seed }
     }

@@ -443,12 +443,91 @@ impl LinearRecovery {
                 self.system.sensors
             )));
         }
+        // through the stepper, so a streamed recovery writes exactly these roads
         let samples = accelerations.len() / sensors;
-        let (n, m) = (self.system.model_states, self.system.roads);
         roads_out.clear();
-        roads_out.resize(samples * m, 0.0);
-        propagate(&self.discrete, accelerations, sensors, |k, x| roads_out[k * m..(k + 1) * m].copy_from_slice(&x[n..n + m]));
+        let mut stepper = self.stepper();
+        for k in 0..samples {
+            roads_out.extend_from_slice(stepper.step(&accelerations[k * sensors..(k + 1) * sensors]));
+        }
         Ok(())
+    }
+}
+
+/// A recovery fed one sample at a time, for recordings too long to hold: each sample's roads
+/// from the accelerations up to it, equal to the batch recovery's (`recover_into`).
+pub trait RecoveryStepper {
+    /// Takes the next sample's accelerations (one per sensor) and returns its roads.
+    fn step(&mut self, accelerations: &[f64]) -> &[f64];
+}
+
+/// [`LinearRecovery`] sample by sample ([`LinearRecovery::stepper`]).
+pub struct LinearStepper<'a> {
+    recovery: &'a LinearRecovery,
+    x: DVector<f64>,
+    next_x: DVector<f64>,
+    now: DVector<f64>,
+    started: bool,
+}
+
+impl LinearRecovery {
+    /// The recovery sample by sample, from rest as [`LinearRecovery::recover_into`].
+    pub fn stepper(&self) -> LinearStepper<'_> {
+        let n = self.discrete.phi.nrows();
+        LinearStepper {
+            recovery: self,
+            x: DVector::zeros(n),
+            next_x: DVector::zeros(n),
+            now: DVector::zeros(self.system.sensors),
+            started: false,
+        }
+    }
+}
+
+impl RecoveryStepper for LinearStepper<'_> {
+    fn step(&mut self, accelerations: &[f64]) -> &[f64] {
+        let d = &self.recovery.discrete;
+        let next = nalgebra::DVectorView::from_slice(accelerations, self.now.len());
+        if self.started {
+            self.next_x.gemv(1.0, &d.phi, &self.x, 0.0);
+            self.next_x.gemv(1.0, &d.gamma_now, &self.now, 1.0);
+            self.next_x.gemv(1.0, &d.gamma_next, &next, 1.0);
+            std::mem::swap(&mut self.x, &mut self.next_x);
+        }
+        self.started = true;
+        self.now.copy_from(&next);
+        let (n, m) = (self.recovery.system.model_states, self.recovery.system.roads);
+        &self.x.as_slice()[n..n + m]
+    }
+}
+
+/// [`SampledLinearRecovery`] sample by sample ([`SampledLinearRecovery::stepper`]).
+pub struct SampledStepper<'a> {
+    recovery: &'a SampledLinearRecovery,
+    x: DVector<f64>,
+    free: DVector<f64>,
+    u: DVector<f64>,
+    r: DVector<f64>,
+    started: bool,
+}
+
+impl RecoveryStepper for SampledStepper<'_> {
+    fn step(&mut self, accelerations: &[f64]) -> &[f64] {
+        let s = self.recovery;
+        if self.started {
+            // the state the interval reaches without the new sample's share
+            self.free.gemv(1.0, &s.plant.phi, &self.x, 0.0);
+            self.free.gemv(1.0, &s.plant.gamma_now, &self.u, 1.0);
+            self.r.copy_from_slice(accelerations);
+            self.u.gemv(1.0, &s.h, &self.r, 0.0);
+            self.u.gemv(-1.0, &s.hc, &self.free, 1.0);
+            // factorised and checked non-singular in `new`
+            s.solve.solve_mut(&mut self.u);
+            self.x.copy_from(&self.free);
+            self.x.gemv(1.0, &s.plant.gamma_next, &self.u, 1.0);
+        }
+        self.started = true;
+        self.u.as_slice()
     }
 }
 
@@ -533,27 +612,26 @@ impl SampledLinearRecovery {
             return Err(LinearError::Dimension(format!("{sensors} acceleration channels given, the model has {} sensors", self.sensors)));
         }
         let samples = accelerations.len() / sensors;
-        let (n, m) = (self.plant.phi.nrows(), self.h.nrows());
         roads_out.clear();
-        roads_out.resize(samples * m, 0.0);
-        let mut x = DVector::zeros(n);
-        let mut free = DVector::zeros(n);
-        let mut u = DVector::zeros(m);
-        let mut r = DVector::zeros(sensors);
-        for k in 1..samples {
-            // the state the interval reaches without the new sample's share
-            free.gemv(1.0, &self.plant.phi, &x, 0.0);
-            free.gemv(1.0, &self.plant.gamma_now, &u, 1.0);
-            r.copy_from_slice(&accelerations[k * sensors..(k + 1) * sensors]);
-            u.gemv(1.0, &self.h, &r, 0.0);
-            u.gemv(-1.0, &self.hc, &free, 1.0);
-            // factorised and checked non-singular in `new`
-            self.solve.solve_mut(&mut u);
-            x.copy_from(&free);
-            x.gemv(1.0, &self.plant.gamma_next, &u, 1.0);
-            roads_out[k * m..(k + 1) * m].copy_from_slice(u.as_slice());
+        let mut stepper = self.stepper();
+        for k in 0..samples {
+            roads_out.extend_from_slice(stepper.step(&accelerations[k * sensors..(k + 1) * sensors]));
         }
         Ok(())
+    }
+
+    /// The recovery sample by sample, from rest on a road at 0 as
+    /// [`SampledLinearRecovery::recover_into`].
+    pub fn stepper(&self) -> SampledStepper<'_> {
+        let (n, m) = (self.plant.phi.nrows(), self.h.nrows());
+        SampledStepper {
+            recovery: self,
+            x: DVector::zeros(n),
+            free: DVector::zeros(n),
+            u: DVector::zeros(m),
+            r: DVector::zeros(self.sensors),
+            started: false,
+        }
     }
 }
 
@@ -736,6 +814,14 @@ mod tests {
             let error_ode = out_ode.iter().zip(&road).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
             assert!(error < 1e-9, "{}: sampled max error {error:e} m", model.name);
             assert!(error_ode > 100.0 * error, "{}: ODE {error_ode:e} m, sampled {error:e} m", model.name);
+            // sample by sample, as a stream is recovered: exactly the batch's roads
+            let mut streamed = sampled.stepper();
+            let mut streamed_ode = ode.stepper();
+            for k in 0..samples {
+                let r = &sim.outputs[k * l..(k + 1) * l];
+                assert_eq!(streamed.step(r), &out[k * m..(k + 1) * m], "{}: sampled stepper at {k}", model.name);
+                assert_eq!(streamed_ode.step(r), &out_ode[k * m..(k + 1) * m], "{}: ode stepper at {k}", model.name);
+            }
         }
     }
 

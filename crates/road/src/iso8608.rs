@@ -10,9 +10,17 @@
 //! variance is `sum G_d(n_i) dn`, the band integral of the PSD), phases uniform on `[0, 2 pi)`
 //! from a ChaCha8 stream seeded with `seed`. By default `N = ceil((n_max - n_min) L)`: one
 //! harmonic per frequency bin of the profile length. Subtracting `z(0)` makes the profile start
-//! at 0. The cosines are advanced by an exact rotation recurrence, re-anchored with the
-//! pure-Rust `libm` every [`REANCHOR_SAMPLES`] samples: the same seed gives the same road,
-//! bit for bit, on every platform.
+//! at 0.
+//!
+//! The sum is evaluated on the sample grid `x_k = k dx` by the chirp-z transform (Bluestein
+//! 1970): with `a = (n_min + dn / 2) dx` and `b = dn dx` the phase of harmonic `i` at sample `k`
+//! is `2 pi (a k + b i k) + phi_i`, and `i k = (i^2 + k^2 - (k - i)^2) / 2` turns the sum over
+//! `i` into one convolution, three FFTs of length `>= N + K - 1`: `O((N + K) log(N + K))`
+//! instead of the direct sum's `N K` (an hour of road at 2 cm is `1e5` harmonics by `1.8e6`
+//! samples: minutes directly, a fraction of a second here). The chirp phases `b m^2 / 2` are
+//! reduced modulo one turn exactly (FMA two-products), so the result matches the direct sum to
+//! rounding of the FFT (`~1e-15` of the amplitude). The same seed gives the same road, bit for
+//! bit, on one machine; across platforms to that rounding (FFT kernels differ by CPU).
 
 use crate::{Profile, RoadError, check_positive};
 use rand_chacha::ChaCha8Rng;
@@ -89,6 +97,53 @@ impl RoadClass {
     }
 }
 
+/// `x y` modulo 1 for an integer `y < 2^64`, to a few ulps of one turn however large `x y` is:
+/// `y` is split into two exactly representable halves and each product is formed exactly
+/// (the FMA two-product) before its whole turns are dropped.
+fn turns(x: f64, y: u128) -> f64 {
+    let mut total = 0.0;
+    for part in [((y >> 32) << 32) as f64, (y & 0xffff_ffff) as f64] {
+        let p = x * part;
+        let rounding = x.mul_add(part, -p);
+        total += (p - p.floor()) + rounding;
+    }
+    total - total.floor()
+}
+
+/// `z_k = sum_i A_i cos(2 pi (a k + b i k) + phi_i)` for `k < samples` by the chirp-z transform
+/// (module documentation); `a`, `b` in turns per sample.
+fn superpose(amplitudes: &[f64], phases: &[f64], a: f64, b: f64, samples: usize) -> Vec<f64> {
+    use rustfft::FftPlanner;
+    use rustfft::num_complex::Complex;
+    let unit = |t: f64| Complex::new(libm::cos(2.0 * PI * t), libm::sin(2.0 * PI * t));
+    let n = amplitudes.len();
+    let size = (n + samples - 1).next_power_of_two();
+    // chirp(m) = exp(i pi b m^2)
+    let chirp: Vec<Complex<f64>> = (0..n.max(samples)).map(|m| unit(turns(0.5 * b, (m as u128) * (m as u128)))).collect();
+    let mut u = vec![Complex::new(0.0, 0.0); size];
+    for i in 0..n {
+        u[i] = Complex::new(amplitudes[i] * libm::cos(phases[i]), amplitudes[i] * libm::sin(phases[i])) * chirp[i];
+    }
+    // conj(chirp(m)) for m in -(n - 1) ..= samples - 1, wrapped: the linear convolution's lags
+    let mut v = vec![Complex::new(0.0, 0.0); size];
+    for m in 0..samples {
+        v[m] = chirp[m].conj();
+    }
+    for m in 1..n {
+        v[size - m] = chirp[m].conj();
+    }
+    let mut planner = FftPlanner::new();
+    let forward = planner.plan_fft_forward(size);
+    forward.process(&mut u);
+    forward.process(&mut v);
+    for (x, y) in u.iter_mut().zip(&v) {
+        *x *= *y;
+    }
+    planner.plan_fft_inverse(size).process(&mut u);
+    let scale = 1.0 / size as f64;
+    (0..samples).map(|k| (unit(turns(a, k as u128)) * chirp[k] * u[k]).re * scale).collect()
+}
+
 /// ISO 8608 random-road generator settings.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct IsoRoad {
@@ -157,24 +212,16 @@ impl IsoRoad {
         let harmonics = self.harmonics.unwrap_or_else(|| (band * length_m).ceil() as usize).max(1);
         let dn = band / harmonics as f64;
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        let mut elevation = vec![0.0; samples];
-        for i in 0..harmonics {
-            let n = self.n_min_cycles_per_m + (i as f64 + 0.5) * dn;
-            let amplitude = (2.0 * self.psd_m3(n) * dn).sqrt();
-            // 53 random bits -> [0, 1): independent of rand's float conversion
-            let phase = 2.0 * PI * ((rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64));
-            let (step_cos, step_sin) = (libm::cos(2.0 * PI * n * step_m), libm::sin(2.0 * PI * n * step_m));
-            let (mut c, mut s) = (0.0, 0.0);
-            for (k, z) in elevation.iter_mut().enumerate() {
-                if k % REANCHOR_SAMPLES == 0 {
-                    let angle = 2.0 * PI * n * (k as f64 * step_m) + phase;
-                    c = libm::cos(angle);
-                    s = libm::sin(angle);
-                }
-                *z += amplitude * c;
-                (c, s) = (c * step_cos - s * step_sin, s * step_cos + c * step_sin);
-            }
-        }
+        let (amplitudes, phases): (Vec<f64>, Vec<f64>) = (0..harmonics)
+            .map(|i| {
+                let n = self.n_min_cycles_per_m + (i as f64 + 0.5) * dn;
+                // 53 random bits -> [0, 1): independent of rand's float conversion
+                let phase = 2.0 * PI * ((rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64));
+                ((2.0 * self.psd_m3(n) * dn).sqrt(), phase)
+            })
+            .unzip();
+        let a_turns = (self.n_min_cycles_per_m + 0.5 * dn) * step_m;
+        let mut elevation = superpose(&amplitudes, &phases, a_turns, dn * step_m, samples);
         let z0 = elevation[0];
         for z in &mut elevation {
             *z -= z0;
@@ -226,9 +273,9 @@ mod tests {
         }
     }
 
-    /// The recurrence agrees with direct evaluation: a regression guard for the re-anchoring.
+    /// The chirp-z evaluation agrees with the direct sum of the cosines.
     #[test]
-    fn recurrence_matches_direct_sum() {
+    fn chirp_z_matches_direct_sum() {
         let mut generator = IsoRoad::for_gd_n0(1e-4, 7);
         generator.harmonics = Some(5);
         let road = generator.generate(50.0, 0.02).unwrap();
@@ -244,8 +291,42 @@ mod tests {
         let direct = |x: f64| harmonics.iter().map(|&(n, a, p)| a * (2.0 * PI * n * x + p).cos()).sum::<f64>();
         for (k, &z) in road.elevation_m.iter().enumerate() {
             let x = k as f64 * 0.02;
-            // 256 rotations accumulate ~256 eps of phase: 1e-13 m on ~1e-2 m amplitudes
-            assert!((z - (direct(x) - direct(0.0))).abs() < 1e-12, "k {k}");
+            // FFT rounding, ~1e-15 of the ~1e-2 m amplitudes; 1e-14 m leaves a margin of ten
+            assert!((z - (direct(x) - direct(0.0))).abs() < 1e-14, "k {k}");
+        }
+    }
+
+    /// A long grid with many harmonics (the convolution's wrap and large chirp indices), checked at
+    /// spot samples against the direct sum with each phase reduced to turns exactly.
+    #[test]
+    fn chirp_z_matches_direct_sum_on_long_roads() {
+        let generator = IsoRoad::for_gd_n0(256e-6, 11);
+        let (length, step) = (2000.0, 0.02);
+        let road = generator.generate(length, step).unwrap();
+        let band = DEFAULT_N_MAX - DEFAULT_N_MIN;
+        let harmonics = (band * length).ceil() as usize;
+        let dn = band / harmonics as f64;
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let terms: Vec<(f64, f64)> = (0..harmonics)
+            .map(|i| {
+                let n = DEFAULT_N_MIN + (i as f64 + 0.5) * dn;
+                let phase = 2.0 * PI * ((rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64);
+                ((2.0 * generator.psd_m3(n) * dn).sqrt(), phase)
+            })
+            .collect();
+        let (a, b) = ((DEFAULT_N_MIN + 0.5 * dn) * step, dn * step);
+        let direct = |k: usize| {
+            terms
+                .iter()
+                .enumerate()
+                .map(|(i, &(amp, p))| amp * (2.0 * PI * (turns(a, k as u128) + turns(b, (i * k) as u128)) + p).cos())
+                .sum::<f64>()
+        };
+        let z0 = direct(0);
+        let last = road.len() - 1;
+        for k in [1, 2, 997, 12_345, 50_000, 77_777, last - 1, last] {
+            // rounding of 5636 terms and of the FFT, ~1e-15 m each on a few-cm road
+            assert!((road.elevation_m[k] - (direct(k) - z0)).abs() < 1e-13, "k {k}: {} vs {}", road.elevation_m[k], direct(k) - z0);
         }
     }
 

@@ -16,7 +16,7 @@ pub mod text;
 
 use crate::{Profile, RoadError, TimedRoad};
 use std::path::Path;
-pub use table::{Table, is_provided, provide, read_table, withdraw_all};
+pub use table::{Rows, Table, is_provided, provide, read_table, withdraw_all};
 
 /// A road read from a file: the profile, and the time column when the file had one.
 #[derive(Debug, Clone)]
@@ -79,12 +79,87 @@ pub fn read_road_csv(path: &Path, speed_mps: Option<f64>) -> Result<RoadFile, Ro
 /// # Errors
 /// I/O failures.
 pub fn write_road_csv(path: &Path, road: &TimedRoad) -> Result<(), RoadError> {
-    let mut out = String::with_capacity(road.time_s.len() * 48);
-    out.push_str("time_s,distance_m,elevation_m\n");
+    let headers = ["time_s", "distance_m", "elevation_m"].map(String::from);
+    let mut out = CsvWriter::create(path, &headers)?;
     for ((t, d), z) in road.time_s.iter().zip(&road.distance_m).zip(&road.elevation_m) {
-        out.push_str(&format!("{t:.9},{d:.9},{z:.12e}\n"));
+        out.row(&[*t, *d, *z])?;
     }
-    write_atomic(path, out.as_bytes())
+    out.finish()
+}
+
+/// A numeric CSV written row by row into a temporary file beside its path and renamed onto it
+/// by [`CsvWriter::finish`]: a failure, or a writer dropped unfinished, leaves no half-written
+/// output. Numbers as every roadrec file has them: `time_s` and `distance_m` fixed to 9
+/// decimals (1 ns, 1 nm), every other column to 13 significant digits (`1.234567890123e-3`).
+pub struct CsvWriter {
+    name: String,
+    path: std::path::PathBuf,
+    out: std::io::BufWriter<tempfile::NamedTempFile>,
+    fixed: Vec<bool>,
+    line: Vec<u8>,
+}
+
+impl CsvWriter {
+    /// Creates the temporary file and writes the header row.
+    ///
+    /// # Errors
+    /// The directory is not writable.
+    pub fn create(path: &Path, headers: &[String]) -> Result<Self, RoadError> {
+        use std::io::Write;
+        let name = path.display().to_string();
+        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| RoadError::file(&name, None, format!("cannot write: {e}")))?;
+        let mut out = std::io::BufWriter::with_capacity(1 << 16, tmp);
+        writeln!(out, "{}", headers.join(",")).map_err(|e| RoadError::file(&name, None, format!("cannot write: {e}")))?;
+        let fixed = headers.iter().map(|h| h == "time_s" || h == "distance_m").collect();
+        Ok(CsvWriter { name, path: path.to_path_buf(), out, fixed, line: Vec::with_capacity(256) })
+    }
+
+    /// Writes one row, a value per header.
+    ///
+    /// # Errors
+    /// A row of the wrong width; I/O failures.
+    pub fn row(&mut self, values: &[f64]) -> Result<(), RoadError> {
+        use std::io::Write;
+        if values.len() != self.fixed.len() {
+            return Err(RoadError::file(&self.name, None, format!("a row of {} values under {} headers", values.len(), self.fixed.len())));
+        }
+        self.line.clear();
+        for (i, (v, fixed)) in values.iter().zip(&self.fixed).enumerate() {
+            if i > 0 {
+                self.line.push(b',');
+            }
+            // writing into a Vec<u8> cannot fail
+            let _ = if *fixed { write!(self.line, "{v:.9}") } else { write!(self.line, "{v:.12e}") };
+        }
+        self.line.push(b'\n');
+        self.out.write_all(&self.line).map_err(|e| RoadError::file(&self.name, None, format!("cannot write: {e}")))
+    }
+
+    /// Flushes and renames the file onto its path.
+    ///
+    /// # Errors
+    /// I/O failures.
+    pub fn finish(self) -> Result<(), RoadError> {
+        let fail = |e: std::io::Error| RoadError::file(&self.name, None, format!("cannot write: {e}"));
+        let tmp = self.out.into_inner().map_err(|e| fail(e.into_error()))?;
+        readable(&tmp).map_err(fail)?;
+        tmp.persist(&self.path).map_err(|e| fail(e.error))?;
+        Ok(())
+    }
+}
+
+/// Gives a temporary file the permissions of an ordinary output (owner read-write, others
+/// read; a temporary file is created owner-only).
+fn readable(tmp: &tempfile::NamedTempFile) -> std::io::Result<()> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        tmp.as_file().set_permissions(std::fs::Permissions::from_mode(0o644))?;
+    }
+    #[cfg(not(unix))]
+    let _ = tmp;
+    Ok(())
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so a
@@ -99,6 +174,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RoadError> {
     let fail = |e: std::io::Error| RoadError::file(&name, None, format!("cannot write: {e}"));
     let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(fail)?;
     tmp.write_all(bytes).map_err(fail)?;
+    readable(&tmp).map_err(fail)?;
     tmp.persist(path).map_err(|e| fail(e.error))?;
     Ok(())
 }

@@ -63,6 +63,145 @@ pub fn is_provided(path: &Path) -> bool {
     PROVIDED.with(|p| p.borrow().iter().any(|t| t.path == name))
 }
 
+/// A CSV file's rows one at a time, checked as [`read_table`] checks a whole file (or a
+/// [`provide`]d table's rows): the reader of files too long to hold. Only the selected columns
+/// are parsed ([`Rows::select`]); by default all of them.
+pub struct Rows {
+    path: String,
+    headers: Vec<String>,
+    source: Source,
+    record: csv::ByteRecord,
+    /// Header indices parsed, in the order values are returned.
+    selected: Vec<usize>,
+    values: Vec<f64>,
+    rows: usize,
+}
+
+enum Source {
+    File(Box<csv::Reader<std::io::BufReader<std::fs::File>>>),
+    Provided(Table),
+}
+
+impl Rows {
+    /// Opens `path` and reads its header row.
+    ///
+    /// # Errors
+    /// Unreadable or empty file, no header row.
+    pub fn open(path: &Path) -> Result<Self, RoadError> {
+        let name = path.display().to_string();
+        if let Some(table) = PROVIDED.with(|p| p.borrow().iter().find(|t| t.path == name).cloned()) {
+            let headers = table.headers.clone();
+            return Ok(Rows::with(name, headers, Source::Provided(table)));
+        }
+        let file = std::fs::File::open(path).map_err(|e| RoadError::file(&name, None, format!("cannot read: {e}")))?;
+        let mut reader = csv::ReaderBuilder::new()
+            .has_headers(true)
+            // cells are trimmed as they are parsed: csv's own trimming copies every record
+            .trim(csv::Trim::Headers)
+            .flexible(true)
+            .comment(Some(b'#'))
+            .from_reader(std::io::BufReader::with_capacity(1 << 16, file));
+        let headers: Vec<String> = reader
+            .headers()
+            .map_err(|e| RoadError::file(&name, Some(1), format!("not a CSV file: {e}")))?
+            .iter()
+            .map(|h| h.trim().to_string())
+            .collect();
+        if headers.iter().all(|h| h.is_empty()) {
+            return Err(RoadError::file(&name, Some(1), "the file is empty: expected a CSV header row"));
+        }
+        Ok(Rows::with(name, headers, Source::File(Box::new(reader))))
+    }
+
+    fn with(path: String, headers: Vec<String>, source: Source) -> Self {
+        let selected: Vec<usize> = (0..headers.len()).collect();
+        Rows { path, values: vec![0.0; selected.len()], selected, headers, source, record: csv::ByteRecord::new(), rows: 0 }
+    }
+
+    /// Header names, trimmed.
+    pub fn headers(&self) -> &[String] {
+        &self.headers
+    }
+
+    /// The path as given, for messages.
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+
+    /// Parses only the columns at these header indices, returned in this order (other cells are
+    /// not read as numbers).
+    pub fn select(&mut self, columns: &[usize]) {
+        self.selected = columns.iter().copied().filter(|&i| i < self.headers.len()).collect();
+        self.values = vec![0.0; self.selected.len()];
+    }
+
+    /// The next data row: its 1-based file line and the selected values. Blank rows are skipped.
+    ///
+    /// # Errors
+    /// A row with the wrong number of cells; a selected cell that is not a finite number; a
+    /// file with a header but no data rows (at its end). Each names the file, line and column.
+    pub fn next_row(&mut self) -> Result<Option<(usize, &[f64])>, RoadError> {
+        let line = match &mut self.source {
+            Source::Provided(table) => {
+                if self.rows == table.rows() {
+                    None
+                } else {
+                    for (v, &i) in self.values.iter_mut().zip(&self.selected) {
+                        *v = table.columns[i][self.rows];
+                    }
+                    Some(table.lines[self.rows])
+                }
+            }
+            Source::File(reader) => loop {
+                let more = reader
+                    .read_byte_record(&mut self.record)
+                    .map_err(|e| RoadError::file(&self.path, e.position().map(|p| p.line() as usize), format!("not a CSV row: {e}")))?;
+                if !more {
+                    break None;
+                }
+                let line = self.record.position().map(|p| p.line() as usize).unwrap_or(0);
+                if self.record.iter().all(|c| c.trim_ascii().is_empty()) {
+                    continue;
+                }
+                if self.record.len() != self.headers.len() {
+                    return Err(RoadError::file(
+                        &self.path,
+                        Some(line),
+                        format!("{} cells but the header has {}", self.record.len(), self.headers.len()),
+                    ));
+                }
+                for (v, &i) in self.values.iter_mut().zip(&self.selected) {
+                    let cell = std::str::from_utf8(self.record[i].trim_ascii()).unwrap_or("");
+                    let value: f64 = cell.parse().map_err(|_| {
+                        RoadError::file(
+                            &self.path,
+                            Some(line),
+                            format!(
+                                "column {}: '{}' is not a number",
+                                self.headers[i],
+                                String::from_utf8_lossy(self.record[i].trim_ascii())
+                            ),
+                        )
+                    })?;
+                    if !value.is_finite() {
+                        return Err(RoadError::file(&self.path, Some(line), format!("column {}: {cell} is not finite", self.headers[i])));
+                    }
+                    *v = value;
+                }
+                break Some(line);
+            },
+        };
+        match line {
+            Some(line) => {
+                self.rows += 1;
+                Ok(Some((line, &self.values)))
+            }
+            None if self.rows == 0 => Err(RoadError::file(&self.path, Some(1), "the file has a header but no data rows")),
+            None => Ok(None),
+        }
+    }
+}
+
 /// Reads a CSV file with a header row and numeric cells (or the table [`provide`]d under that
 /// path).
 ///
@@ -70,47 +209,19 @@ pub fn is_provided(path: &Path) -> bool {
 /// Unreadable, empty or header-only file; a row with the wrong number of cells; a cell that is
 /// not a finite number. Each names the file, line and column.
 pub fn read_table(path: &Path) -> Result<Table, RoadError> {
-    let name = path.display().to_string();
-    if let Some(table) = PROVIDED.with(|p| p.borrow().iter().find(|t| t.path == name).cloned()) {
-        return Ok(table);
+    let mut rows = Rows::open(path)?;
+    if let Source::Provided(table) = &rows.source {
+        return Ok(table.clone());
     }
-    let bytes = std::fs::read(path).map_err(|e| RoadError::file(&name, None, format!("cannot read: {e}")))?;
-    let mut reader =
-        csv::ReaderBuilder::new().has_headers(true).trim(csv::Trim::All).flexible(true).comment(Some(b'#')).from_reader(bytes.as_slice());
-    let headers: Vec<String> = reader
-        .headers()
-        .map_err(|e| RoadError::file(&name, Some(1), format!("not a CSV file: {e}")))?
-        .iter()
-        .map(|h| h.trim().to_string())
-        .collect();
-    if headers.iter().all(|h| h.is_empty()) {
-        return Err(RoadError::file(&name, Some(1), "the file is empty: expected a CSV header row"));
-    }
-    let mut columns = vec![Vec::new(); headers.len()];
+    let mut columns = vec![Vec::new(); rows.headers.len()];
     let mut lines = Vec::new();
-    for record in reader.records() {
-        let record = record.map_err(|e| RoadError::file(&name, e.position().map(|p| p.line() as usize), format!("not a CSV row: {e}")))?;
-        let line = record.position().map(|p| p.line() as usize).unwrap_or(0);
-        if record.iter().all(|c| c.is_empty()) {
-            continue;
-        }
-        if record.len() != headers.len() {
-            return Err(RoadError::file(&name, Some(line), format!("{} cells but the header has {}", record.len(), headers.len())));
-        }
-        for (i, cell) in record.iter().enumerate() {
-            let value: f64 =
-                cell.parse().map_err(|_| RoadError::file(&name, Some(line), format!("column {}: '{cell}' is not a number", headers[i])))?;
-            if !value.is_finite() {
-                return Err(RoadError::file(&name, Some(line), format!("column {}: {cell} is not finite", headers[i])));
-            }
-            columns[i].push(value);
+    while let Some((line, values)) = rows.next_row()? {
+        for (column, &v) in columns.iter_mut().zip(values) {
+            column.push(v);
         }
         lines.push(line);
     }
-    if lines.is_empty() {
-        return Err(RoadError::file(&name, Some(1), "the file has a header but no data rows"));
-    }
-    Ok(Table { path: name, headers, columns, lines })
+    Ok(Table { path: rows.path, headers: rows.headers, columns, lines })
 }
 
 impl Table {
