@@ -348,64 +348,114 @@ fn transfer_at(
     out
 }
 
+/// A discrete system `x_{k+1} = phi x_k + gamma_now u_k + gamma_next u_{k+1}` from `x_0 = 0`,
+/// fed one input row at a time: [`StateStepper::step`] takes `u_k` and returns `x_k`.
+pub trait StateStepper {
+    /// Takes input row `k` and returns state `k`.
+    fn step(&mut self, input: &[f64]) -> &[f64];
+}
+
+/// [`StateStepper`] with fixed-size kernels.
+struct FixedStepper<const N: usize, const L: usize> {
+    phi: SMatrix<f64, N, N>,
+    g0: SMatrix<f64, N, L>,
+    g1: SMatrix<f64, N, L>,
+    x: SVector<f64, N>,
+    now: SVector<f64, L>,
+    started: bool,
+}
+
+impl<const N: usize, const L: usize> FixedStepper<N, L> {
+    fn new(d: &Discrete) -> Self {
+        FixedStepper {
+            phi: SMatrix::from_column_slice(d.phi.as_slice()),
+            g0: SMatrix::from_column_slice(d.gamma_now.as_slice()),
+            g1: SMatrix::from_column_slice(d.gamma_next.as_slice()),
+            x: SVector::zeros(),
+            now: SVector::zeros(),
+            started: false,
+        }
+    }
+}
+
+impl<const N: usize, const L: usize> StateStepper for FixedStepper<N, L> {
+    fn step(&mut self, input: &[f64]) -> &[f64] {
+        let next = SVector::<f64, L>::from_column_slice(input);
+        if self.started {
+            self.x = self.phi * self.x + self.g0 * self.now + self.g1 * next;
+        }
+        self.started = true;
+        self.now = next;
+        self.x.as_slice()
+    }
+}
+
+/// [`StateStepper`] for any size, buffers allocated once.
+struct DynamicStepper<'a> {
+    d: &'a Discrete,
+    x: DVector<f64>,
+    next_x: DVector<f64>,
+    now: DVector<f64>,
+    started: bool,
+}
+
+impl StateStepper for DynamicStepper<'_> {
+    fn step(&mut self, input: &[f64]) -> &[f64] {
+        let next = nalgebra::DVectorView::from_slice(input, self.now.len());
+        if self.started {
+            self.next_x.gemv(1.0, &self.d.phi, &self.x, 0.0);
+            self.next_x.gemv(1.0, &self.d.gamma_now, &self.now, 1.0);
+            self.next_x.gemv(1.0, &self.d.gamma_next, &next, 1.0);
+            std::mem::swap(&mut self.x, &mut self.next_x);
+        }
+        self.started = true;
+        self.now.copy_from(&next);
+        self.x.as_slice()
+    }
+}
+
+fn dynamic_stepper(d: &Discrete, width: usize) -> DynamicStepper<'_> {
+    let n = d.phi.nrows();
+    DynamicStepper { d, x: DVector::zeros(n), next_x: DVector::zeros(n), now: DVector::zeros(width), started: false }
+}
+
+/// Calls `$f(stepper, $args..)` with the stepper for `$d` and `$width`: fixed-size kernels for
+/// the models' sizes (quarter / half / full car: test models (4, 1), (8, 2), (14, 4); recovery
+/// systems (5, 2), (10, 4), (18, 8)), the dynamic one otherwise.
+macro_rules! with_stepper {
+    ($d:expr, $width:expr, $f:ident($($arg:expr),*)) => {
+        match ($d.phi.nrows(), $width) {
+            (4, 1) => $f(FixedStepper::<4, 1>::new($d), $($arg),*),
+            (8, 2) => $f(FixedStepper::<8, 2>::new($d), $($arg),*),
+            (14, 4) => $f(FixedStepper::<14, 4>::new($d), $($arg),*),
+            (5, 2) => $f(FixedStepper::<5, 2>::new($d), $($arg),*),
+            (10, 4) => $f(FixedStepper::<10, 4>::new($d), $($arg),*),
+            (18, 8) => $f(FixedStepper::<18, 8>::new($d), $($arg),*),
+            _ => $f(dynamic_stepper($d, $width), $($arg),*),
+        }
+    };
+}
+
+fn boxed<'a, S: StateStepper + 'a>(s: S) -> Box<dyn StateStepper + 'a> {
+    Box::new(s)
+}
+
+/// The stepper of `discrete` for inputs of `width`, the one [`propagate`] runs.
+pub fn state_stepper(discrete: &Discrete, width: usize) -> Box<dyn StateStepper + '_> {
+    with_stepper!(discrete, width, boxed())
+}
+
+fn drive<S: StateStepper>(mut stepper: S, inputs: &[f64], width: usize, observe: &mut dyn FnMut(usize, &[f64])) {
+    for (k, row) in inputs.chunks_exact(width.max(1)).enumerate() {
+        observe(k, stepper.step(row));
+    }
+}
+
 /// Propagates `x_{k+1} = phi x_k + gamma_now u_k + gamma_next u_{k+1}` from `x_0 = 0` over
-/// `samples` input rows (row-major, `width` per row), calling `observe(k, x_k)` before each
-/// step. Fixed-size kernels for the models' sizes; a preallocated dynamic loop otherwise. No
-/// allocation inside the loop.
+/// the input rows (row-major, `width` per row), calling `observe(k, x_k)` for each: the steppers
+/// of [`state_stepper`], statically dispatched; no allocation inside the loop.
 pub fn propagate(discrete: &Discrete, inputs: &[f64], width: usize, mut observe: impl FnMut(usize, &[f64])) {
-    let n = discrete.phi.nrows();
-    macro_rules! fixed {
-        ($($n:literal, $l:literal);*) => {
-            match (n, width) {
-                $(($n, $l) => return propagate_fixed::<$n, $l>(discrete, inputs, &mut observe),)*
-                _ => {}
-            }
-        };
-    }
-    // quarter / half / full car: test models (4, 1), (8, 2), (14, 4); recovery systems (5, 2),
-    // (10, 4), (18, 8)
-    fixed!(4, 1; 8, 2; 14, 4; 5, 2; 10, 4; 18, 8);
-    propagate_dynamic(discrete, inputs, width, &mut observe);
-}
-
-fn propagate_fixed<const N: usize, const L: usize>(discrete: &Discrete, inputs: &[f64], observe: &mut impl FnMut(usize, &[f64])) {
-    let phi = SMatrix::<f64, N, N>::from_column_slice(discrete.phi.as_slice());
-    let g0 = SMatrix::<f64, N, L>::from_column_slice(discrete.gamma_now.as_slice());
-    let g1 = SMatrix::<f64, N, L>::from_column_slice(discrete.gamma_next.as_slice());
-    let samples = inputs.len() / L;
-    let mut x = SVector::<f64, N>::zeros();
-    if samples == 0 {
-        return;
-    }
-    let mut now = SVector::<f64, L>::from_column_slice(&inputs[..L]);
-    for k in 0..samples {
-        observe(k, x.as_slice());
-        if k + 1 == samples {
-            break;
-        }
-        let next = SVector::<f64, L>::from_column_slice(&inputs[(k + 1) * L..(k + 2) * L]);
-        x = phi * x + g0 * now + g1 * next;
-        now = next;
-    }
-}
-
-fn propagate_dynamic(discrete: &Discrete, inputs: &[f64], width: usize, observe: &mut impl FnMut(usize, &[f64])) {
-    let n = discrete.phi.nrows();
-    let samples = inputs.len() / width.max(1);
-    let mut x = DVector::zeros(n);
-    let mut next_x = DVector::zeros(n);
-    for k in 0..samples {
-        observe(k, x.as_slice());
-        if k + 1 == samples {
-            break;
-        }
-        let now = nalgebra::DVectorView::from_slice(&inputs[k * width..(k + 1) * width], width);
-        let next = nalgebra::DVectorView::from_slice(&inputs[(k + 1) * width..(k + 2) * width], width);
-        next_x.gemv(1.0, &discrete.phi, &x, 0.0);
-        next_x.gemv(1.0, &discrete.gamma_now, &now, 1.0);
-        next_x.gemv(1.0, &discrete.gamma_next, &next, 1.0);
-        std::mem::swap(&mut x, &mut next_x);
-    }
+    with_stepper!(discrete, width, drive(inputs, width, &mut observe))
 }
 
 /// Offline linear recovery: eq. 4.9 discretised for a sample interval and hold.
@@ -443,13 +493,10 @@ impl LinearRecovery {
                 self.system.sensors
             )));
         }
-        // through the stepper, so a streamed recovery writes exactly these roads
-        let samples = accelerations.len() / sensors;
+        let (n, m) = (self.system.model_states, self.system.roads);
         roads_out.clear();
-        let mut stepper = self.stepper();
-        for k in 0..samples {
-            roads_out.extend_from_slice(stepper.step(&accelerations[k * sensors..(k + 1) * sensors]));
-        }
+        roads_out.reserve(accelerations.len() / sensors * m);
+        propagate(&self.discrete, accelerations, sensors, |_, x| roads_out.extend_from_slice(&x[n..n + m]));
         Ok(())
     }
 }
@@ -463,41 +510,23 @@ pub trait RecoveryStepper {
 
 /// [`LinearRecovery`] sample by sample ([`LinearRecovery::stepper`]).
 pub struct LinearStepper<'a> {
-    recovery: &'a LinearRecovery,
-    x: DVector<f64>,
-    next_x: DVector<f64>,
-    now: DVector<f64>,
-    started: bool,
+    states: Box<dyn StateStepper + 'a>,
+    roads: std::ops::Range<usize>,
 }
 
 impl LinearRecovery {
-    /// The recovery sample by sample, from rest as [`LinearRecovery::recover_into`].
+    /// The recovery sample by sample, from rest as [`LinearRecovery::recover_into`] (the same
+    /// kernels: the same roads, bit for bit).
     pub fn stepper(&self) -> LinearStepper<'_> {
-        let n = self.discrete.phi.nrows();
-        LinearStepper {
-            recovery: self,
-            x: DVector::zeros(n),
-            next_x: DVector::zeros(n),
-            now: DVector::zeros(self.system.sensors),
-            started: false,
-        }
+        let (n, m) = (self.system.model_states, self.system.roads);
+        LinearStepper { states: state_stepper(&self.discrete, self.system.sensors), roads: n..n + m }
     }
 }
 
 impl RecoveryStepper for LinearStepper<'_> {
     fn step(&mut self, accelerations: &[f64]) -> &[f64] {
-        let d = &self.recovery.discrete;
-        let next = nalgebra::DVectorView::from_slice(accelerations, self.now.len());
-        if self.started {
-            self.next_x.gemv(1.0, &d.phi, &self.x, 0.0);
-            self.next_x.gemv(1.0, &d.gamma_now, &self.now, 1.0);
-            self.next_x.gemv(1.0, &d.gamma_next, &next, 1.0);
-            std::mem::swap(&mut self.x, &mut self.next_x);
-        }
-        self.started = true;
-        self.now.copy_from(&next);
-        let (n, m) = (self.recovery.system.model_states, self.recovery.system.roads);
-        &self.x.as_slice()[n..n + m]
+        let roads = self.roads.clone();
+        &self.states.step(accelerations)[roads]
     }
 }
 
@@ -845,7 +874,12 @@ mod tests {
         let inputs: Vec<f64> = (0..400).map(|k| (k as f64 * 0.01).sin()).collect();
         let (mut a, mut b) = (Vec::new(), Vec::new());
         propagate(&d, &inputs, 2, |_, x| a.extend_from_slice(x));
-        propagate_dynamic(&d, &inputs, 2, &mut |_, x: &[f64]| b.extend_from_slice(x));
+        drive(dynamic_stepper(&d, 2), &inputs, 2, &mut |_, x: &[f64]| b.extend_from_slice(x));
+        // the boxed stepper a stream runs is propagate's, bit for bit
+        let mut boxed = state_stepper(&d, 2);
+        for (k, row) in inputs.chunks_exact(2).enumerate() {
+            assert_eq!(boxed.step(row), &a[k * 8..(k + 1) * 8]);
+        }
         for (x, y) in a.iter().zip(&b) {
             assert!((x - y).abs() <= 1e-12 * (1.0 + y.abs()));
         }

@@ -11,6 +11,7 @@
 
 pub mod crg;
 pub mod erd;
+pub mod numbers;
 pub mod table;
 pub mod text;
 
@@ -129,8 +130,7 @@ impl CsvWriter {
             if i > 0 {
                 self.line.push(b',');
             }
-            // writing into a Vec<u8> cannot fail
-            let _ = if *fixed { write!(self.line, "{v:.9}") } else { write!(self.line, "{v:.12e}") };
+            if *fixed { numbers::write_fixed9(&mut self.line, *v) } else { numbers::write_scientific(&mut self.line, *v) }
         }
         self.line.push(b'\n');
         self.out.write_all(&self.line).map_err(|e| RoadError::file(&self.name, None, format!("cannot write: {e}")))

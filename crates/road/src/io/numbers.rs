@@ -1,0 +1,131 @@
+//! Fast formatting of the two number formats roadrec writes, byte for byte what `{:.12e}` and
+//! `{:.9}` give. The value is scaled by a power of ten in floating point and rounded to an
+//! integer of 13 significant digits (or 9 decimals); where the scaled value lies too close to a
+//! rounding tie for that rounding to be sure (within the bound of its floating-point error), or
+//! the value is zero, subnormal, not finite or outside the powers tabulated, the standard
+//! formatter decides. Writing numbers was a fifth of a streamed recovery's time.
+
+use std::io::Write;
+
+/// `10^k`, exact for `k <= 22`.
+const POWERS: [f64; 23] =
+    [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22];
+
+/// `a 10^k` with a bound on its absolute rounding error, for `|k| <= 44`.
+fn scaled(a: f64, k: i32) -> Option<(f64, f64)> {
+    let (n, roundings) = (k.unsigned_abs() as usize, if k.unsigned_abs() <= 22 { 1.0 } else { 3.0 });
+    if n > 44 {
+        return None;
+    }
+    let p = if n <= 22 { POWERS[n] } else { POWERS[22] * POWERS[n - 22] };
+    let s = if k >= 0 { a * p } else { a / p };
+    Some((s, s * roundings * f64::EPSILON))
+}
+
+/// `s` rounded to an integer when the rounding is certain despite an error of `bound`.
+fn certain_round(s: f64, bound: f64) -> Option<u64> {
+    let fraction = s - s.floor();
+    if (fraction - 0.5).abs() <= 2.0 * bound + 1e-300 || !(s < 9.0e15) {
+        return None;
+    }
+    Some(s.round() as u64)
+}
+
+fn digits(mut m: u64, buffer: &mut [u8]) {
+    for d in buffer.iter_mut().rev() {
+        *d = b'0' + (m % 10) as u8;
+        m /= 10;
+    }
+}
+
+/// Appends `v` as `format!("{v:.12e}")` does.
+pub fn write_scientific(out: &mut Vec<u8>, v: f64) {
+    if v.is_normal() {
+        let a = v.abs();
+        let mut exponent = a.log10().floor() as i32;
+        for _ in 0..3 {
+            let Some(m) = scaled(a, 12 - exponent).and_then(|(s, bound)| certain_round(s, bound)) else { break };
+            if m >= 10_000_000_000_000 {
+                exponent += 1;
+                continue;
+            }
+            if m < 1_000_000_000_000 {
+                exponent -= 1;
+                continue;
+            }
+            let mut buffer = [0u8; 13];
+            digits(m, &mut buffer);
+            if v < 0.0 {
+                out.push(b'-');
+            }
+            out.push(buffer[0]);
+            out.push(b'.');
+            out.extend_from_slice(&buffer[1..]);
+            // writing into a Vec<u8> cannot fail
+            let _ = write!(out, "e{exponent}");
+            return;
+        }
+    }
+    let _ = write!(out, "{v:.12e}");
+}
+
+/// Appends `v` as `format!("{v:.9}")` does.
+pub fn write_fixed9(out: &mut Vec<u8>, v: f64) {
+    if v.is_normal() {
+        if let Some(q) = scaled(v.abs(), 9).and_then(|(s, bound)| certain_round(s, bound)).filter(|&q| q > 0) {
+            if v < 0.0 {
+                out.push(b'-');
+            }
+            let _ = write!(out, "{}.", q / 1_000_000_000);
+            let mut buffer = [0u8; 9];
+            digits(q % 1_000_000_000, &mut buffer);
+            out.extend_from_slice(&buffer);
+            return;
+        }
+    }
+    let _ = write!(out, "{v:.9}");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand_chacha::ChaCha8Rng;
+    use rand_core::{Rng, SeedableRng};
+
+    fn check(v: f64) {
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        write_scientific(&mut a, v);
+        write_fixed9(&mut b, v);
+        assert_eq!(String::from_utf8(a).unwrap(), format!("{v:.12e}"), "{v:e}");
+        assert_eq!(String::from_utf8(b).unwrap(), format!("{v:.9}"), "{v:e}");
+    }
+
+    /// Byte for byte the standard formatter's output, over random magnitudes from 1e-40 to 1e40,
+    /// random bit patterns, and the edges: zero of both signs, subnormals, infinities, NaN,
+    /// powers of ten and values that round up to one.
+    #[test]
+    fn matches_the_standard_formatter() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..150_000 {
+            let unit = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+            let exponent = (rng.next_u64() % 81) as i32 - 40;
+            let sign = if rng.next_u64() % 2 == 0 { 1.0 } else { -1.0 };
+            check(sign * (1.0 + 9.0 * unit) * 10f64.powi(exponent));
+            check(f64::from_bits(rng.next_u64()));
+        }
+        // times on a 512 Hz grid and distances, as written
+        for k in 0..100_000 {
+            check(k as f64 / 512.0);
+            check(k as f64 * 0.019_531_25 + 1234.5);
+        }
+        for v in [0.0, -0.0, 5e-324, -2.2e-308, f64::INFINITY, f64::NEG_INFINITY, f64::NAN, f64::MAX, f64::MIN_POSITIVE] {
+            check(v);
+        }
+        for k in -30..30 {
+            let p = 10f64.powi(k);
+            for v in [p, -p, p * (1.0 - 1e-15), p * 0.99999999999995, p * 0.999999999999949, 0.5e-9 * p, 1.5e-9] {
+                check(v);
+            }
+        }
+    }
+}
