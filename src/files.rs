@@ -35,6 +35,10 @@ pub const MAX_SPEED_CHANGE_MPS2: f64 = 15.0;
 /// few enough to know the rate before the rest of a long file is read.
 pub const RATE_WINDOW: usize = 4096;
 
+/// Largest acceleration a recording may hold, m/s^2 (about 1000 g): beyond the range of any
+/// accelerometer on a vehicle, so a larger value is a typo or a column in other units (mm/s^2).
+pub const MAX_ACCELERATION_MPS2: f64 = 1e4;
+
 /// One sample of a [`RecordingStream`].
 #[derive(Debug, Clone, Copy)]
 pub struct Sample<'a> {
@@ -171,7 +175,7 @@ impl RecordingStream {
         row.extend_from_slice(values);
         if let Some((_, t)) = self.last_read {
             if !(row[0] > t) {
-                return Err(self.fail(line, format!("time_s is not strictly increasing ({t} then {})", row[0])));
+                return Err(self.fail(line, format!("time_s is not strictly increasing ({t:?} then {:?})", row[0])));
             }
             if self.step_s.is_finite() {
                 self.check_interval(line, row[0] - t)?;
@@ -194,6 +198,15 @@ impl RecordingStream {
         let Some((line, row)) = self.ahead.pop_front() else { return Ok(None) };
         let t = row[0];
         self.current.copy_from_slice(&row[1..1 + self.channels.len()]);
+        if let Some(k) = self.current.iter().position(|a| a.abs() > MAX_ACCELERATION_MPS2) {
+            return Err(self.fail(
+                line,
+                format!(
+                    "{} = {:?} m/s^2 is beyond any vehicle accelerometer (|a| <= {MAX_ACCELERATION_MPS2} m/s^2, about 1000 g): a typo, or a column in other units",
+                    self.channels[k], self.current[k]
+                ),
+            ));
+        }
         let drive = row.get(1 + self.channels.len()).copied();
         let next = self.ahead.front().map(|(l, r)| (*l, r[0], r[1 + self.channels.len()..].first().copied()));
         self.spare.push(row);
@@ -208,7 +221,7 @@ impl RecordingStream {
                         return Err(self.fail(
                             line,
                             format!(
-                                "distance_m does not increase ({d} after {dp}): the vehicle stops or reverses here; a stop carries no road: cut the recording at the stop"
+                                "distance_m does not increase ({d:?} after {dp:?}): the vehicle stops or reverses here; a stop carries no road: cut the recording at the stop"
                             ),
                         ));
                     }
@@ -219,7 +232,7 @@ impl RecordingStream {
                         return Err(self.fail(
                             ln,
                             format!(
-                                "distance_m does not increase ({dn} after {d}): the vehicle stops or reverses here; a stop carries no road: cut the recording at the stop"
+                                "distance_m does not increase ({dn:?} after {d:?}): the vehicle stops or reverses here; a stop carries no road: cut the recording at the stop"
                             ),
                         ));
                     }

@@ -23,12 +23,67 @@ pub enum ModelChoiceError {
         "model '{0}' is a multibody model and this path takes a linear model: use quarter-car, half-car-pitch, half-car-roll or full-car"
     )]
     NotBuilt(String),
-    /// A malformed or unknown `--params` entry.
-    #[error("--params: {0}")]
-    Params(String),
+    /// A `--params` entry that is not `key=value`.
+    #[error("--params: '{entry}' is not key=value")]
+    NotKeyValue {
+        /// The entry.
+        entry: String,
+    },
+    /// A `--params` value that is not a number.
+    #[error("--params: '{value}' in '{entry}' is not a number")]
+    NotANumber {
+        /// The entry.
+        entry: String,
+        /// Its value text.
+        value: String,
+    },
+    /// A `--params` key the model does not take.
+    #[error("--params: unknown key '{key}': this model takes {known}")]
+    UnknownKey {
+        /// The key given.
+        key: String,
+        /// The keys the model takes, comma separated.
+        known: String,
+    },
+    /// A `--params` value that is not finite.
+    #[error("--params: {key} = {value} is not finite")]
+    NotFinite {
+        /// The key.
+        key: String,
+        /// Its value.
+        value: f64,
+    },
+    /// A model file that cannot be read or parsed.
+    #[error(transparent)]
+    ModelFile(#[from] roadrec_multibody::ParseError),
+    /// A model file whose joints and links do not assemble.
+    #[error(transparent)]
+    Assembly(#[from] roadrec_multibody::AssemblyError),
     /// Multibody `--params` that cannot be applied (the message names the key).
-    #[error("{0}")]
-    Multibody(String),
+    #[error(transparent)]
+    Multibody(#[from] roadrec_multibody::params::ParamsError),
+    /// A model derived from a multibody corner (`reduced:`, `fitted:`, `equivalent:`) that cannot
+    /// be derived.
+    #[error("{kind}:{base}: {source}")]
+    Derived {
+        /// `reduced`, `fitted` or `equivalent`.
+        kind: &'static str,
+        /// The corner it is derived from.
+        base: String,
+        /// Why.
+        source: Box<roadrec_coupling::CouplingError>,
+    },
+    /// Gains a single corner cannot take.
+    #[error("--g-per-s {g_per_s} --h-per-s {h_per_s:?}: a single corner takes G > 0 and two finite gains (body,wheel)")]
+    CornerGains {
+        /// G given, 1/s.
+        g_per_s: f64,
+        /// H given, 1/s.
+        h_per_s: Vec<f64>,
+    },
+    /// Parameters that do not convert to the model's parameter struct.
+    #[error("--params: {0}")]
+    Conversion(#[from] serde_json::Error),
     /// A parameter value the model rejects.
     #[error(transparent)]
     Model(#[from] roadrec_linear::LinearError),
@@ -40,7 +95,7 @@ pub enum ModelChoiceError {
 ///
 /// # Errors
 /// A model file that cannot be read, parsed or assembled.
-pub fn mechanism(name: &str) -> Option<Result<roadrec_multibody::Mechanism, String>> {
+pub fn mechanism(name: &str) -> Option<Result<roadrec_multibody::Mechanism, ModelChoiceError>> {
     use roadrec_multibody::{Mechanism, models, parse, read};
     let description = match name {
         "double-wishbone" | "macpherson" | "quarter-car" => {
@@ -51,7 +106,7 @@ pub fn mechanism(name: &str) -> Option<Result<roadrec_multibody::Mechanism, Stri
         other if other.ends_with(".urdf") || std::path::Path::new(other).is_file() => read(std::path::Path::new(other)),
         _ => return None,
     };
-    Some(description.map_err(|e| e.to_string()).and_then(|d| Mechanism::assemble(&d).map_err(|e| e.to_string())))
+    Some(description.map_err(ModelChoiceError::from).and_then(|d| Ok(Mechanism::assemble(&d)?)))
 }
 
 /// Parses `key=value,key=value` into pairs.
@@ -63,31 +118,31 @@ pub fn parse_params(text: &str) -> Result<Vec<(String, f64)>, ModelChoiceError> 
         .map(str::trim)
         .filter(|s| !s.is_empty())
         .map(|entry| {
-            let (key, value) = entry.split_once('=').ok_or_else(|| ModelChoiceError::Params(format!("'{entry}' is not key=value")))?;
-            let v: f64 =
-                value.trim().parse().map_err(|_| ModelChoiceError::Params(format!("'{}' in '{entry}' is not a number", value.trim())))?;
+            let (key, value) = entry.split_once('=').ok_or_else(|| ModelChoiceError::NotKeyValue { entry: entry.to_string() })?;
+            let v: f64 = value
+                .trim()
+                .parse()
+                .map_err(|_| ModelChoiceError::NotANumber { entry: entry.to_string(), value: value.trim().to_string() })?;
             Ok((key.trim().to_string(), v))
         })
         .collect()
 }
 
 fn apply<T: serde::Serialize + serde::de::DeserializeOwned>(base: T, params: &[(String, f64)]) -> Result<T, ModelChoiceError> {
-    let mut value = serde_json::to_value(base).map_err(|e| ModelChoiceError::Params(e.to_string()))?;
-    let map = value.as_object_mut().ok_or_else(|| ModelChoiceError::Params("parameters are not a map".into()))?;
-    for (key, v) in params {
-        if !map.contains_key(key) {
-            let known: Vec<&String> = map.keys().collect();
-            return Err(ModelChoiceError::Params(format!(
-                "unknown key '{key}': this model takes {}",
-                known.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ")
-            )));
+    let mut value = serde_json::to_value(base)?;
+    if let Some(map) = value.as_object_mut() {
+        for (key, v) in params {
+            if !map.contains_key(key) {
+                let known = map.keys().map(String::as_str).collect::<Vec<_>>().join(", ");
+                return Err(ModelChoiceError::UnknownKey { key: key.clone(), known });
+            }
+            if !v.is_finite() {
+                return Err(ModelChoiceError::NotFinite { key: key.clone(), value: *v });
+            }
+            map.insert(key.clone(), serde_json::json!(v));
         }
-        if !v.is_finite() {
-            return Err(ModelChoiceError::Params(format!("{key} = {v} is not finite")));
-        }
-        map.insert(key.clone(), serde_json::json!(v));
     }
-    serde_json::from_value(value).map_err(|e| ModelChoiceError::Params(e.to_string()))
+    Ok(serde_json::from_value(value)?)
 }
 
 /// The quarter-car parameters after overrides (for commands that need them).
@@ -142,24 +197,36 @@ impl Chosen {
         // a multibody corner (alone or as the base of reduced:, fitted:, equivalent:) takes the
         // multibody --params keys
         let corner = |base: &str| -> Result<roadrec_multibody::Mechanism, ModelChoiceError> {
-            let m = mechanism(base).ok_or_else(|| ModelChoiceError::Unknown(base.to_string()))?.map_err(ModelChoiceError::Params)?;
-            roadrec_multibody::params::apply(&m, params).map_err(|e| ModelChoiceError::Multibody(e.to_string()))
+            let m = mechanism(base).ok_or_else(|| ModelChoiceError::Unknown(base.to_string()))??;
+            Ok(roadrec_multibody::params::apply(&m, params)?)
         };
         if let Some(base) = name.strip_prefix("reduced:") {
             let m = corner(base)?;
-            let r = roadrec_coupling::reduced::ReducedCorner::derive(&m).map_err(|e| ModelChoiceError::Params(e.to_string()))?;
+            let r = roadrec_coupling::reduced::ReducedCorner::derive(&m).map_err(|e| ModelChoiceError::Derived {
+                kind: "reduced",
+                base: base.to_string(),
+                source: Box::new(e),
+            })?;
             return Ok(Chosen::Reduced(r));
         }
         if let Some(base) = name.strip_prefix("fitted:") {
             let m = corner(base)?;
-            let (p, _) = roadrec_coupling::plant::fitted_quarter_car(&m).map_err(|e| ModelChoiceError::Params(e.to_string()))?;
+            let (p, _) = roadrec_coupling::plant::fitted_quarter_car(&m).map_err(|e| ModelChoiceError::Derived {
+                kind: "fitted",
+                base: base.to_string(),
+                source: Box::new(e),
+            })?;
             let mut model = p.model()?;
             model.name = "fitted-quarter-car";
             return Ok(Chosen::Linear(model));
         }
         if let Some(base) = name.strip_prefix("equivalent:") {
             let m = corner(base)?;
-            let (p, _) = roadrec_coupling::plant::equivalent_quarter_car(&m).map_err(|e| ModelChoiceError::Params(e.to_string()))?;
+            let (p, _) = roadrec_coupling::plant::equivalent_quarter_car(&m).map_err(|e| ModelChoiceError::Derived {
+                kind: "equivalent",
+                base: base.to_string(),
+                source: Box::new(e),
+            })?;
             let mut model = p.model()?;
             model.name = "equivalent-quarter-car";
             return Ok(Chosen::Linear(model));
@@ -192,14 +259,8 @@ impl Chosen {
         match self {
             Chosen::Linear(model) => Ok(roadrec_linear::recovery::Gains::from_list(model, g_per_s, h)?),
             Chosen::Mechanism(_) | Chosen::Reduced(_) => {
-                if h.len() != 2 {
-                    return Err(ModelChoiceError::Params(format!(
-                        "--h-per-s: a single corner takes two gains (body,wheel), found {}",
-                        h.len()
-                    )));
-                }
-                if !(g_per_s > 0.0 && g_per_s.is_finite()) || h.iter().any(|v| !v.is_finite()) {
-                    return Err(ModelChoiceError::Params(format!("--g-per-s {g_per_s} --h-per-s {h:?}: G must be positive, H finite")));
+                if h.len() != 2 || !(g_per_s > 0.0 && g_per_s.is_finite()) || h.iter().any(|v| !v.is_finite()) {
+                    return Err(ModelChoiceError::CornerGains { g_per_s, h_per_s: h.to_vec() });
                 }
                 Ok(roadrec_linear::recovery::Gains::per_corner_sized(1, 2, 1, g_per_s, [h[0], h[1]]))
             }

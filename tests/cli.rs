@@ -327,6 +327,25 @@ fn bad_inputs_exit_2_with_a_message_and_no_file() {
     assert_bad_input(&["fit-eigen", "--body-hz", "1", "--wheel-hz=-1,8", "--tire-stiffness-n-per-m", "1e5"], "RE,IM", None);
     assert_bad_input(&["road", "iri", &road, "--segment-m", "0"], "segment_m", None);
     assert_bad_input(&["simulate", "--road", &road, "--out", &dir.file("nodir/out.csv")], "does not exist", None);
+    // a bad model file is reported as the file, with its line, by every command that reads it
+    // (recover used to call it a --params error)
+    let bad_model = dir.write("bad.urdf", "<robot name=\"x\"><link name=\"a\"/>\n<joint name=\"j\" type=\"bogus\"/></robot>\n");
+    let reduced = format!("reduced:{bad_model}");
+    let cosim_out = dir.file("cosim-out");
+    for args in [
+        vec!["simulate", "--model", &bad_model, "--road", &road, "--out", &out],
+        vec!["recover", "--model", &bad_model, "--accel", &accel, "--out", &out],
+        vec!["cosim", "--test-model", &bad_model, "--road", &road, "--out", &cosim_out],
+        vec!["modal", "--model", &bad_model],
+        vec!["recover", "--model", &reduced, "--accel", &accel, "--out", &out],
+    ] {
+        let stderr = String::from_utf8_lossy(&roadrec(&args).stderr).to_string();
+        assert!(!stderr.contains("--params"), "roadrec {args:?}: {stderr}");
+    }
+    assert_bad_input(&["recover", "--model", &bad_model, "--accel", &accel, "--out", &out], "line 2, joint 'j'", outp);
+    // an acceleration of 1e308 m/s^2 is refused, not recovered into a road of 1e305 m
+    let huge = dir.write("huge.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,1e308,0\n0.00390625,0,0\n");
+    assert_bad_input(&["recover", "--accel", &huge, "--out", &out], "line 3: body_acc_mps2 = 1e308", outp);
 }
 
 #[test]

@@ -169,8 +169,8 @@ pub struct CosimArgs {
 impl From<CouplingError> for CliError {
     fn from(e: CouplingError) -> Self {
         let kind = match e {
-            CouplingError::Config(_) | CouplingError::Gains(_) | CouplingError::Plant(_) | CouplingError::Signal(_) => Kind::Usage,
             CouplingError::Dynamics(roadrec_multibody::dynamics::DynamicsError::MissingSensor { .. }) => Kind::Usage,
+            _ if e.is_input() => Kind::Usage,
             _ => Kind::Computation,
         };
         CliError { kind, message: e.to_string() }

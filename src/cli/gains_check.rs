@@ -198,10 +198,15 @@ fn confirm(
     let (records, failure, refused) = match result {
         Ok(run) => (Some(run), None, None),
         Err(roadrec_coupling::CouplingError::Integration(f)) => {
-            let at = (f.time_s, f.reason.clone());
+            let at = (f.time_s, f.reason.to_string());
             (Some(*f.partial), Some(at), None)
         }
-        Err(roadrec_coupling::CouplingError::Gains(reason)) => (None, None, Some(reason)),
+        Err(roadrec_coupling::CouplingError::Unstable { model, source }) => {
+            (None, None, Some(format!("{source} (recovery model '{model}')")))
+        }
+        Err(e @ (roadrec_coupling::CouplingError::GainShape { .. } | roadrec_coupling::CouplingError::GainG { .. })) => {
+            (None, None, Some(e.to_string()))
+        }
         Err(e) => return Err(computation(e)),
     };
     let step = if travels.len() > 1 { (travels[1] - travels[0]).abs() } else { largest.max(1e-3) };
@@ -262,7 +267,7 @@ fn margins(poles: &[Complex<f64>]) -> (f64, f64) {
 pub fn gains_check(a: &GainsCheckArgs) -> CliResult<Output> {
     let model = &a.gains.model.model;
     let mechanism = match crate::model_choice::mechanism(model) {
-        Some(m) if !crate::model_choice::LINEAR_MODELS.contains(&model.as_str()) => m.map_err(usage)?,
+        Some(m) if !crate::model_choice::LINEAR_MODELS.contains(&model.as_str()) => m?,
         _ => {
             return Err(usage(format!(
                 "gains-check --model {model}: it sweeps the wheel travel of a multibody corner (double-wishbone, macpherson or a model file); a linear model is the same at every travel: use poles and bode"

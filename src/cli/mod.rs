@@ -155,13 +155,7 @@ impl From<roadrec_signal::SignalError> for CliError {
 
 impl From<roadrec_linear::LinearError> for CliError {
     fn from(e: roadrec_linear::LinearError) -> Self {
-        let kind = match e {
-            roadrec_linear::LinearError::Optimisation(_)
-            | roadrec_linear::LinearError::Singular(_)
-            | roadrec_linear::LinearError::NoStableGains { .. }
-            | roadrec_linear::LinearError::Unidentifiable { .. } => Kind::Computation,
-            _ => Kind::Usage,
-        };
+        let kind = if e.is_computation() { Kind::Computation } else { Kind::Usage };
         CliError { kind, message: e.to_string() }
     }
 }
@@ -175,7 +169,11 @@ impl From<crate::model_choice::ModelChoiceError> for CliError {
 impl From<roadrec_study::StudyError> for CliError {
     fn from(e: roadrec_study::StudyError) -> Self {
         let kind = match e {
-            roadrec_study::StudyError::Config(_) | roadrec_study::StudyError::Road(_) => Kind::Usage,
+            roadrec_study::StudyError::ConfigRead { .. }
+            | roadrec_study::StudyError::ConfigJson { .. }
+            | roadrec_study::StudyError::Setting { .. }
+            | roadrec_study::StudyError::UnknownRoad { .. }
+            | roadrec_study::StudyError::Road(_) => Kind::Usage,
             _ => Kind::Computation,
         };
         CliError { kind, message: e.to_string() }

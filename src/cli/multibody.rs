@@ -22,7 +22,8 @@ pub struct KinematicsArgs {
 
 fn failed(e: QueryError) -> CliError {
     match e {
-        QueryError::Missing(m) => usage(m),
+        QueryError::Missing { .. } => usage(e.to_string()),
+        QueryError::NoLoadedEquilibrium { .. } => CliError { kind: Kind::Computation, message: e.to_string() },
         QueryError::Solve(s) => CliError { kind: Kind::Computation, message: s.to_string() },
     }
 }
@@ -31,7 +32,7 @@ fn failed(e: QueryError) -> CliError {
 pub fn mechanism(a: &ModelArgs) -> CliResult<Mechanism> {
     let params = crate::model_choice::parse_params(a.params.as_deref().unwrap_or(""))?;
     match crate::model_choice::mechanism(&a.model) {
-        Some(result) => Ok(roadrec_multibody::params::apply(&result.map_err(usage)?, &params).map_err(|e| usage(e.to_string()))?),
+        Some(result) => Ok(roadrec_multibody::params::apply(&result?, &params).map_err(crate::model_choice::ModelChoiceError::from)?),
         None if crate::model_choice::LINEAR_MODELS.contains(&a.model.as_str()) => {
             Err(usage(format!("model '{}' has no geometry: use quarter-car, double-wishbone, macpherson or a model file", a.model)))
         }

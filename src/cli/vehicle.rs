@@ -193,23 +193,29 @@ fn parse_hold(text: &str) -> CliResult<Hold> {
 /// memory independent of the recording's length. Taken when nothing needs the whole record (no
 /// `--truth`, `--highpass-hz`, added noise, smoother, or gains tuned on the recording); its
 /// output equals the in-memory path's.
+/// What `recover` chose before streaming: the linear model and which of its sensors it reads.
+struct Picked<'a> {
+    model: &'a VehicleModel,
+    chosen: &'a crate::model_choice::Chosen,
+    used: &'a [usize],
+    used_names: &'a [String],
+    sensors: usize,
+}
+
 fn recover_streamed(
     a: &RecoverArgs,
-    model: &VehicleModel,
-    chosen: &crate::model_choice::Chosen,
-    used: &[usize],
-    used_names: &[String],
-    sensors: usize,
+    picked: &Picked,
+    formulation: Formulation,
     hold: Hold,
     plant: &dyn roadrec_coupling::plant::Plant,
 ) -> CliResult<Output> {
+    let Picked { model, chosen, used, used_names, sensors } = *picked;
     let mut stream = RecordingStream::open(&a.accel, used_names)?;
     let rate_hz = stream.rate_hz;
     let h = a.gains.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
     let gains = super::estimate::subset_gains(&chosen.gains(a.gains.g_per_s, &h)?, used);
     let settling = settling_time_s(plant, &gains)?;
     let ss = model.state_space();
-    let formulation = if a.formulation.as_deref() == Some("sampled") { Formulation::Sampled } else { Formulation::Ode };
     let (ode, sampled);
     let (mut stepper, mut info): (Box<dyn RecoveryStepper>, _) = if formulation == Formulation::Sampled {
         sampled = SampledLinearRecovery::new(&ss, &gains, rate_hz)?;
@@ -297,23 +303,28 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
             )));
         }
     }
+    let linear = matches!(chosen, crate::model_choice::Chosen::Linear(_));
+    let formulation = match a.formulation.as_deref() {
+        None if linear => Formulation::Ode,
+        None => Formulation::Sampled,
+        Some(text) => Formulation::parse(text).ok_or_else(|| usage(format!("--formulation {text}: choose sampled, ode or dae")))?,
+    };
     if let crate::model_choice::Chosen::Linear(model) = &chosen {
-        let direct_formulation = matches!(a.formulation.as_deref(), None | Some("ode") | Some("sampled"));
         if estimator == Estimator::Controller
-            && direct_formulation
+            && formulation != Formulation::HighGainDae
             && a.truth.is_none()
             && a.highpass_hz.is_none()
             && a.measurement.is_clean()
             && (a.gains.h_per_s.is_some() || !subset)
         {
-            return recover_streamed(a, model, &chosen, &used, &used_names, all_sensors.len(), hold, plant.as_ref());
+            let picked = Picked { model, chosen: &chosen, used: &used, used_names: &used_names, sensors: all_sensors.len() };
+            return recover_streamed(a, &picked, formulation, hold, plant.as_ref());
         }
     }
     let recording = read_recording(&a.accel, &used_names)?;
     let samples = recording.time_s.len();
     let duration = recording.time_s[samples - 1] - recording.time_s[0];
     let measured = a.measurement.measurement().apply(&recording.data, used.len())?;
-    let linear = matches!(chosen, crate::model_choice::Chosen::Linear(_));
     let (road_names, road_track, road_offsets) = match &chosen {
         crate::model_choice::Chosen::Linear(model) => (model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone()),
         _ => (vec!["road_m".to_string()], vec![0], vec![0.0]),
@@ -368,11 +379,6 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
                 a.accel.display()
             )));
         }
-        let formulation = match a.formulation.as_deref() {
-            None if linear => Formulation::Ode,
-            None => Formulation::Sampled,
-            Some(text) => Formulation::parse(text).ok_or_else(|| usage(format!("--formulation {text}: choose sampled, ode or dae")))?,
-        };
         let (roads, mut info) = match &chosen {
             crate::model_choice::Chosen::Linear(model) if formulation != Formulation::HighGainDae => {
                 let ss = model.state_space();

@@ -15,7 +15,7 @@
 //! The recovery starts at rest in static equilibrium on `u = 0`: accelerations carry no datum, so
 //! roads are compared relative to their first sample.
 
-use crate::integrate::{Failure, Run, Shooting, SolverConfig, System, integrate};
+use crate::integrate::{Failure, Run, Shooting, ShootingError, SolverConfig, System, integrate};
 use crate::plant::Plant;
 use crate::{CouplingError, Measurement};
 use roadrec_linear::recovery::{Gains, RecoverySystem};
@@ -102,23 +102,24 @@ impl<'p> Memo<'p> {
 /// of eq. 4.9 in the open left half plane.
 ///
 /// # Errors
-/// [`CouplingError::Gains`] with the offending poles or the shape.
+/// [`CouplingError::GainShape`], [`CouplingError::GainG`], or [`CouplingError::Unstable`] with the
+/// offending poles.
 pub fn check_gains(plant: &dyn Plant, gains: &Gains) -> Result<RecoverySystem, CouplingError> {
     if gains.h_per_s.nrows() != plant.inputs() || gains.h_per_s.ncols() != plant.sensors() {
-        return Err(CouplingError::Gains(format!(
-            "H is {}x{}, the recovery model '{}' needs {}x{} (roads x sensors)",
-            gains.h_per_s.nrows(),
-            gains.h_per_s.ncols(),
-            plant.name(),
-            plant.inputs(),
-            plant.sensors()
-        )));
+        return Err(CouplingError::GainShape {
+            rows: gains.h_per_s.nrows(),
+            cols: gains.h_per_s.ncols(),
+            model: plant.name().to_string(),
+            inputs: plant.inputs(),
+            sensors: plant.sensors(),
+        });
     }
     if !(gains.g_per_s > 0.0 && gains.g_per_s.is_finite()) {
-        return Err(CouplingError::Gains(format!("G = {} 1/s: it must be positive", gains.g_per_s)));
+        return Err(CouplingError::GainG { g_per_s: gains.g_per_s });
     }
-    let system = RecoverySystem::new(&plant.linearised()?, gains).map_err(|e| CouplingError::Gains(e.to_string()))?;
-    system.check_stable().map_err(|e| CouplingError::Gains(format!("{e} (recovery model '{}')", plant.name())))?;
+    let unstable = |source| CouplingError::Unstable { model: plant.name().to_string(), source };
+    let system = RecoverySystem::new(&plant.linearised()?, gains).map_err(unstable)?;
+    system.check_stable().map_err(unstable)?;
     Ok(system)
 }
 
@@ -184,7 +185,7 @@ pub fn simulate(
     config.check()?;
     let m = plant.inputs();
     if road.len() < m || !road.len().is_multiple_of(m) {
-        return Err(CouplingError::Config(format!("{} road values for {m} inputs", road.len())));
+        return Err(CouplingError::SeriesLength { series: "road", found: road.len(), per_sample: m, per: "inputs", min_samples: 1 });
     }
     let start = plant.equilibrium(&road[..m])?;
     let system = Driven { plant, road, rate_hz, start, scratch: RefCell::new((vec![0.0; m], vec![0.0; plant.sensors()])) };
@@ -348,7 +349,7 @@ impl Shooting for Sampled<'_> {
     }
     /// `-G - H dy/du` by forward differences; refused when the roads do not act on the
     /// accelerations (`H dy/du` singular: a wheel off the ground).
-    fn derivative(&self, k: usize, y: &[f64], end: &[f64], residual: &[f64]) -> Result<nalgebra::DMatrix<f64>, String> {
+    fn derivative(&self, k: usize, y: &[f64], end: &[f64], residual: &[f64]) -> Result<nalgebra::DMatrix<f64>, ShootingError> {
         let m = end.len();
         let mut d = nalgebra::DMatrix::zeros(m, m);
         let mut shifted = end.to_vec();
@@ -364,12 +365,13 @@ impl Shooting for Sampled<'_> {
         }
         let plant_part = &d + nalgebra::DMatrix::identity(m, m) * self.gains.g_per_s;
         let scale = plant_part.amax();
-        let singular = !(scale > 0.0) || plant_part.clone().svd(false, false).singular_values.min() <= 1e-9 * scale;
+        let singular = !(scale > 0.0)
+            || plant_part
+                .clone()
+                .try_svd(false, false, f64::EPSILON, roadrec_linear::modal::MAX_ITERATIONS)
+                .is_none_or(|svd| svd.singular_values.min() <= 1e-9 * scale);
         if singular {
-            return Err(format!(
-                "the road inputs do not act on the accelerations at t = {:.6} s (a wheel off the ground?): the road there cannot be recovered",
-                k as f64 / self.rate_hz
-            ));
+            return Err(ShootingError::InputsDoNotAct { time_s: k as f64 / self.rate_hz });
         }
         Ok(d)
     }
@@ -407,10 +409,13 @@ pub fn recover(
     check_gains(plant, gains)?;
     let s = plant.sensors();
     if measured_mps2.len() < 2 * s || !measured_mps2.len().is_multiple_of(s) {
-        return Err(CouplingError::Config(format!(
-            "{} acceleration values for {s} sensors: need at least two samples",
-            measured_mps2.len()
-        )));
+        return Err(CouplingError::SeriesLength {
+            series: "acceleration",
+            found: measured_mps2.len(),
+            per_sample: s,
+            per: "sensors",
+            min_samples: 2,
+        });
     }
     let mut start = plant.equilibrium(&vec![0.0; plant.inputs()])?;
     if formulation == Formulation::Sampled {
@@ -574,26 +579,23 @@ pub fn cosim(
 ) -> Result<Run, CouplingError> {
     config.check()?;
     if test.inputs() != recovery.inputs() || test.sensors() != recovery.sensors() {
-        return Err(CouplingError::Config(format!(
-            "test model '{}' has {} road inputs and {} sensors, recovery model '{}' {} and {}: they must match",
-            test.name(),
-            test.inputs(),
-            test.sensors(),
-            recovery.name(),
-            recovery.inputs(),
-            recovery.sensors()
-        )));
+        return Err(CouplingError::Mismatch {
+            test: test.name().to_string(),
+            test_inputs: test.inputs(),
+            test_sensors: test.sensors(),
+            recovery: recovery.name().to_string(),
+            recovery_inputs: recovery.inputs(),
+            recovery_sensors: recovery.sensors(),
+        });
     }
     if formulation == Formulation::Sampled {
-        return Err(CouplingError::Config(
-            "the sampled formulation is for offline recovery from recorded samples; co-simulation takes ode or dae".into(),
-        ));
+        return Err(CouplingError::SampledCosim);
     }
     check_gains(recovery, gains)?;
     let m = test.inputs();
     let s = test.sensors();
     if road.len() < 2 * m || !road.len().is_multiple_of(m) {
-        return Err(CouplingError::Config(format!("{} road values for {m} inputs: need at least two samples", road.len())));
+        return Err(CouplingError::SeriesLength { series: "road", found: road.len(), per_sample: m, per: "inputs", min_samples: 2 });
     }
     let samples = road.len() / m;
     // heights relative to the first sample: the datum accelerations cannot carry

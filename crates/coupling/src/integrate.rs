@@ -101,10 +101,12 @@ impl SolverConfig {
     pub fn check(&self) -> Result<(), crate::CouplingError> {
         let positive = |x: f64| x > 0.0 && x.is_finite();
         if !(self.rtol > 0.0 && self.rtol < 1.0 && positive(self.atol) && positive(self.velocity_atol_scale_per_s) && self.max_steps > 0) {
-            return Err(crate::CouplingError::Config(format!(
-                "rtol {} atol {} velocity atol scale {} 1/s max_steps {}: rtol must lie in (0, 1), atol and the velocity scale be positive and the step budget at least 1",
-                self.rtol, self.atol, self.velocity_atol_scale_per_s, self.max_steps
-            )));
+            return Err(crate::CouplingError::Solver {
+                rtol: self.rtol,
+                atol: self.atol,
+                velocity_atol_scale_per_s: self.velocity_atol_scale_per_s,
+                max_steps: self.max_steps,
+            });
         }
         Ok(())
     }
@@ -190,9 +192,64 @@ pub trait Shooting {
     ///
     /// # Errors
     /// The inputs do not determine the residual (a singular derivative), with the reason.
-    fn derivative(&self, k: usize, y: &[f64], end: &[f64], residual: &[f64]) -> Result<nalgebra::DMatrix<f64>, String>;
+    fn derivative(&self, k: usize, y: &[f64], end: &[f64], residual: &[f64]) -> Result<nalgebra::DMatrix<f64>, ShootingError>;
     /// Largest accepted correction of an end input (its units).
     fn tolerance(&self) -> f64;
+}
+
+/// Why the inputs of a shooting interval cannot be solved for.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ShootingError {
+    /// The road inputs do not move the accelerations (`H dy/du` singular).
+    #[error(
+        "the road inputs do not act on the accelerations at t = {time_s:.6} s (a wheel off the ground?): the road there cannot be recovered"
+    )]
+    InputsDoNotAct {
+        /// Time of the sample, s.
+        time_s: f64,
+    },
+    /// The residual's derivative in the inputs is singular.
+    #[error("the residual's derivative in the inputs is singular at sample {sample}")]
+    SingularDerivative {
+        /// The sample.
+        sample: usize,
+    },
+}
+
+/// Why an integration failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Reason {
+    /// diffsol refused a step, a stop time or its set-up (its own message).
+    #[error("{0}")]
+    Solver(String),
+    /// The state is no longer finite.
+    #[error("the solution is no longer finite")]
+    NotFinite,
+    /// The shooting residual is no longer finite.
+    #[error("the shooting residual is no longer finite")]
+    ResidualNotFinite,
+    /// The inputs of a sample cannot be solved for.
+    #[error("the inputs at sample {sample} cannot be solved for: {source}")]
+    Unsolvable {
+        /// The sample.
+        sample: usize,
+        /// Why.
+        source: ShootingError,
+    },
+    /// The shooting corrections did not reach the tolerance, nor stall near it.
+    #[error(
+        "the inputs at sample {sample} did not converge in {iterations} integrations of its interval (smallest correction {smallest:.3e}, tolerance {tolerance:.3e}, more than {RELAXED_FACTOR} times it): the integration is too coarse for the tolerance; tighten rtol/atol"
+    )]
+    NotConverged {
+        /// The sample.
+        sample: usize,
+        /// Integrations made.
+        iterations: usize,
+        /// Smallest correction reached (units of the inputs).
+        smallest: f64,
+        /// The tolerance.
+        tolerance: f64,
+    },
 }
 
 /// Integrations of one interval before the shooting gives up on its tolerance.
@@ -228,7 +285,7 @@ impl Secant {
         end: &[f64],
         residual: &[f64],
         first: bool,
-    ) -> Result<nalgebra::DVector<f64>, String> {
+    ) -> Result<nalgebra::DVector<f64>, ShootingError> {
         let end_v = nalgebra::DVector::from_column_slice(end);
         let residual_v = nalgebra::DVector::from_column_slice(residual);
         if let (Some(d), false) = (&mut self.derivative, first) {
@@ -247,7 +304,7 @@ impl Secant {
         }
         // no secant yet, or a singular one: the direct derivative
         let d = shooting.derivative(k, y, end, residual)?;
-        let c = solve(&d).ok_or_else(|| "the residual's derivative in the inputs is singular".to_string())?;
+        let c = solve(&d).ok_or(ShootingError::SingularDerivative { sample: k })?;
         self.derivative = Some(d);
         Ok(c)
     }
@@ -286,8 +343,8 @@ impl Run {
 pub struct Failure {
     /// Simulation time reached, s.
     pub time_s: f64,
-    /// diffsol's message.
-    pub reason: String,
+    /// Why.
+    pub reason: Reason,
     /// The records up to the failure (incomplete).
     pub partial: Box<Run>,
 }
@@ -377,7 +434,8 @@ pub fn integrate<S: System>(
     // buffers of the record loop, allocated once
     let mut state = vec![0.0; states];
     let mut scratch = vec![0.0; states];
-    let fail = |time_s: f64, reason: String, run: &Run| Failure { time_s, reason, partial: Box::new(run.clone()) };
+    let fail = |time_s: f64, reason: Reason, run: &Run| Failure { time_s, reason, partial: Box::new(run.clone()) };
+    let solver_failed = |e: diffsol::error::DiffsolError| Reason::Solver(e.to_string());
     let builder = OdeBuilder::<NalgebraMat<f64>>::new()
         .rtol(config.rtol)
         .atol(system.absolute_tolerances(config))
@@ -388,7 +446,7 @@ pub fn integrate<S: System>(
         ($t:expr, $k:expr) => {{
             system.record($t, &state, &mut scratch, &mut row);
             if row.iter().any(|v| !v.is_finite()) {
-                return Err(fail($t, "the solution is no longer finite".into(), &run));
+                return Err(fail($t, Reason::NotFinite, &run));
             }
             run.time_s.push($t);
             run.values.extend_from_slice(&row);
@@ -426,18 +484,18 @@ pub fn integrate<S: System>(
                     }
                     shooting.set_ramp(k, &start, &end);
                     interval_integrations += 1;
-                    $solver.set_stop_time(t_stop).map_err(|e| fail($solver.state().t, e.to_string(), &run))?;
+                    $solver.set_stop_time(t_stop).map_err(|e| fail($solver.state().t, solver_failed(e), &run))?;
                     loop {
                         match $solver.step() {
                             Ok(OdeSolverStopReason::TstopReached) => break,
                             Ok(_) => {}
-                            Err(e) => return Err(fail($solver.state().t, e.to_string(), &run)),
+                            Err(e) => return Err(fail($solver.state().t, solver_failed(e), &run)),
                         }
                     }
                     state.copy_from_slice($solver.state().y.inner().as_slice());
                     shooting.residual(k, &state, &end, &mut residual);
                     if residual.iter().any(|r| !r.is_finite()) {
-                        return Err(fail(t_stop, "the shooting residual is no longer finite".into(), &run));
+                        return Err(fail(t_stop, Reason::ResidualNotFinite, &run));
                     }
                     if relaxed {
                         relaxed_samples += 1;
@@ -445,7 +503,7 @@ pub fn integrate<S: System>(
                     }
                     let correction = secant
                         .correction(shooting, k, &state, &end, &residual, iteration == 0)
-                        .map_err(|reason| fail(t_stop, format!("the inputs at sample {k} cannot be solved for: {reason}"), &run))?;
+                        .map_err(|source| fail(t_stop, Reason::Unsolvable { sample: k, source }, &run))?;
                     let size = correction.amax();
                     if size <= shooting.tolerance() {
                         break;
@@ -464,11 +522,12 @@ pub fn integrate<S: System>(
                             _ => {
                                 return Err(fail(
                                     t_stop,
-                                    format!(
-                                        "the inputs at sample {k} did not converge in {MAX_SHOOTING_ITERATIONS} integrations of its interval (smallest correction {:.3e}, tolerance {:.3e}, more than {RELAXED_FACTOR} times it): the integration is too coarse for the tolerance; tighten rtol/atol",
-                                        best.as_ref().map_or(size, |(b, _)| *b),
-                                        shooting.tolerance()
-                                    ),
+                                    Reason::NotConverged {
+                                        sample: k,
+                                        iterations: MAX_SHOOTING_ITERATIONS,
+                                        smallest: best.as_ref().map_or(size, |(b, _)| *b),
+                                        tolerance: shooting.tolerance(),
+                                    },
                                     &run,
                                 ));
                             }
@@ -491,7 +550,7 @@ pub fn integrate<S: System>(
     let mass_diagonal: Vec<f64> = (0..states).map(|k| if algebraic.contains(&k) { 0.0 } else { 1.0 }).collect();
     macro_rules! run {
         ($solver:expr) => {{
-            let mut solver = $solver.map_err(|e| fail(0.0, e.to_string(), &run))?;
+            let mut solver = $solver.map_err(|e| fail(0.0, solver_failed(e), &run))?;
             *solver.config_mut().as_base_mut().maximum_number_timesteps = config.max_steps;
             let mut interpolated = solver.state().y.clone();
             state.copy_from_slice(solver.state().y.inner().as_slice());
@@ -501,7 +560,7 @@ pub fn integrate<S: System>(
             progress(0);
             let t_end = (samples.max(1) - 1) as f64 / rate_hz;
             if !config.stop_at_samples && samples > 1 {
-                solver.set_stop_time(t_end).map_err(|e| fail(solver.state().t, e.to_string(), &run))?;
+                solver.set_stop_time(t_end).map_err(|e| fail(solver.state().t, solver_failed(e), &run))?;
             }
             let mut k = 1;
             if let Some(shooting) = system.shooting() {
@@ -511,7 +570,7 @@ pub fn integrate<S: System>(
             while k < samples {
                 let t_stop = k as f64 / rate_hz;
                 if config.stop_at_samples {
-                    solver.set_stop_time(t_stop).map_err(|e| fail(solver.state().t, e.to_string(), &run))?;
+                    solver.set_stop_time(t_stop).map_err(|e| fail(solver.state().t, solver_failed(e), &run))?;
                 }
                 let reached = loop {
                     if !config.stop_at_samples && solver.state().t >= t_stop {
@@ -520,7 +579,7 @@ pub fn integrate<S: System>(
                     match solver.step() {
                         Ok(OdeSolverStopReason::TstopReached) => break true,
                         Ok(_) => {}
-                        Err(e) => return Err(fail(solver.state().t, e.to_string(), &run)),
+                        Err(e) => return Err(fail(solver.state().t, solver_failed(e), &run)),
                     }
                 };
                 // record every sample the last step passed
@@ -529,7 +588,7 @@ pub fn integrate<S: System>(
                     if reached && (t - solver.state().t).abs() <= 1e-12 {
                         state.copy_from_slice(solver.state().y.inner().as_slice());
                     } else {
-                        solver.interpolate_inplace(t, &mut interpolated).map_err(|e| fail(t, e.to_string(), &run))?;
+                        solver.interpolate_inplace(t, &mut interpolated).map_err(|e| fail(t, solver_failed(e), &run))?;
                         state.copy_from_slice(interpolated.inner().as_slice());
                     }
                     push_record!(t, k);
@@ -551,7 +610,7 @@ pub fn integrate<S: System>(
         }};
     }
     if algebraic.is_empty() {
-        let problem = builder.build().map_err(|e| fail(0.0, e.to_string(), &run))?;
+        let problem = builder.build().map_err(|e| fail(0.0, solver_failed(e), &run))?;
         match config.method {
             Method::Bdf => run!(problem.bdf::<BlockTriangularLu>()),
             Method::Esdirk34 => run!(problem.esdirk34::<BlockTriangularLu>()),
@@ -565,7 +624,7 @@ pub fn integrate<S: System>(
                 }
             })
             .build()
-            .map_err(|e| fail(0.0, e.to_string(), &run))?;
+            .map_err(|e| fail(0.0, solver_failed(e), &run))?;
         match config.method {
             Method::Bdf => run!(problem.bdf::<BlockTriangularLu>()),
             Method::Esdirk34 => run!(problem.esdirk34::<BlockTriangularLu>()),

@@ -33,15 +33,129 @@ use rand_core::{Rng, SeedableRng};
 /// Why a coupling computation could not run or failed.
 #[derive(Debug, thiserror::Error)]
 pub enum CouplingError {
-    /// Settings or inputs that do not fit.
-    #[error("{0}")]
-    Config(String),
-    /// Gains of the wrong shape or that make the recovery unstable.
-    #[error("gains: {0}")]
-    Gains(String),
+    /// Solver settings out of range.
+    #[error(
+        "rtol {rtol} atol {atol} velocity atol scale {velocity_atol_scale_per_s} 1/s max_steps {max_steps}: rtol must lie in (0, 1), atol and the velocity scale be positive and the step budget at least 1"
+    )]
+    Solver {
+        /// Relative tolerance.
+        rtol: f64,
+        /// Absolute tolerance.
+        atol: f64,
+        /// Velocity tolerance scale, 1/s.
+        velocity_atol_scale_per_s: f64,
+        /// Step budget.
+        max_steps: usize,
+    },
+    /// A series (road or accelerations) whose length does not fit the plant.
+    #[error("{found} {series} values for {per_sample} {per}: need a whole number of samples, at least {min_samples}")]
+    SeriesLength {
+        /// `road` or `acceleration`.
+        series: &'static str,
+        /// Values given.
+        found: usize,
+        /// Values per sample.
+        per_sample: usize,
+        /// `inputs` or `sensors`.
+        per: &'static str,
+        /// Fewest samples the path takes.
+        min_samples: usize,
+    },
+    /// Test and recovery models with different inputs or sensors.
+    #[error(
+        "test model '{test}' has {test_inputs} road inputs and {test_sensors} sensors, recovery model '{recovery}' {recovery_inputs} and {recovery_sensors}: they must match"
+    )]
+    Mismatch {
+        /// Test model.
+        test: String,
+        /// Its road inputs.
+        test_inputs: usize,
+        /// Its sensors.
+        test_sensors: usize,
+        /// Recovery model.
+        recovery: String,
+        /// Its road inputs.
+        recovery_inputs: usize,
+        /// Its sensors.
+        recovery_sensors: usize,
+    },
+    /// The sampled formulation asked of a co-simulation.
+    #[error("the sampled formulation is for offline recovery from recorded samples; co-simulation takes ode or dae")]
+    SampledCosim,
+    /// A per-sensor measurement setting with the wrong count.
+    #[error("{setting}: {found} values for {sensors} sensors: give 1 or {sensors}")]
+    SensorCount {
+        /// The setting.
+        setting: &'static str,
+        /// Values given.
+        found: usize,
+        /// Sensors of the plant.
+        sensors: usize,
+    },
+    /// A measurement setting out of range.
+    #[error("{setting}: {value} {problem}")]
+    Setting {
+        /// The setting.
+        setting: &'static str,
+        /// Its value.
+        value: f64,
+        /// `is not finite`, `is negative`.
+        problem: &'static str,
+    },
+    /// A reduced corner's `--params` value that is not positive and finite.
+    #[error("--params: {key} = {value}: give a positive, finite number")]
+    ParamValue {
+        /// The key.
+        key: String,
+        /// Its value.
+        value: f64,
+    },
+    /// A reduced corner's `--params` key it does not take.
+    #[error("--params: '{key}' is not a parameter of {model}: it takes {known}")]
+    ParamKey {
+        /// The key.
+        key: String,
+        /// The model.
+        model: String,
+        /// The keys it takes.
+        known: String,
+    },
+    /// `H` not roads x sensors.
+    #[error("H is {rows}x{cols}, the recovery model '{model}' needs {inputs}x{sensors} (roads x sensors)")]
+    GainShape {
+        /// Rows of H.
+        rows: usize,
+        /// Columns of H.
+        cols: usize,
+        /// Recovery model.
+        model: String,
+        /// Its road inputs.
+        inputs: usize,
+        /// Its sensors.
+        sensors: usize,
+    },
+    /// `G` not positive.
+    #[error("G = {g_per_s} 1/s: it must be positive")]
+    GainG {
+        /// G, 1/s.
+        g_per_s: f64,
+    },
+    /// Gains whose recovery system (eq. 4.9) cannot be built or is unstable.
+    #[error("gains: {source} (recovery model '{model}')")]
+    Unstable {
+        /// Recovery model.
+        model: String,
+        /// The poles or the shape that refuse them.
+        source: roadrec_linear::LinearError,
+    },
     /// A plant that cannot be built or linearised.
-    #[error("{0}")]
-    Plant(String),
+    #[error("{model}: {problem}")]
+    Plant {
+        /// The model.
+        model: String,
+        /// What is wrong with it.
+        problem: PlantProblem,
+    },
     /// A mechanism's dynamics.
     #[error(transparent)]
     Dynamics(#[from] roadrec_multibody::dynamics::DynamicsError),
@@ -54,6 +168,76 @@ pub enum CouplingError {
     /// Filtering.
     #[error(transparent)]
     Signal(#[from] roadrec_signal::SignalError),
+}
+
+impl CouplingError {
+    /// Whether the input is at fault (settings, shapes, gains, a model that cannot be a plant)
+    /// rather than a computation that failed on good input.
+    pub fn is_input(&self) -> bool {
+        !matches!(self, CouplingError::Dynamics(_) | CouplingError::Statics(_) | CouplingError::Integration(_))
+    }
+}
+
+/// What makes a model unfit to be a plant.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantProblem {
+    /// A linear model with a singular `A`.
+    #[error("no static equilibrium (A singular)")]
+    NoEquilibrium,
+    /// The mass matrix reduced to the free motions is singular.
+    #[error("singular reduced mass matrix")]
+    SingularMass,
+    /// A sensor the recovery needs.
+    #[error("no sensor '{0}': add <roadrec:sensor name=\"{0}\" .../>")]
+    NoSensor(&'static str),
+    /// An element the derivation needs.
+    #[error("no {0}")]
+    NoElement(&'static str),
+    /// Too few oscillatory modes for a body and a wheel mode.
+    #[error("fewer than two oscillatory modes, no body and wheel mode to match")]
+    FewModes,
+    /// A suspension that carries no load or has no rate at equilibrium.
+    #[error("the suspension carries {load_n:.1} N at rate {rate_n_per_m:.1} N/m at equilibrium: not a sprung corner")]
+    NotSprung {
+        /// Load, N.
+        load_n: f64,
+        /// Wheel rate, N/m.
+        rate_n_per_m: f64,
+    },
+    /// No unsprung mass gives the linearised wheel-hop frequency.
+    #[error("no unsprung mass gives the wheel-hop frequency {frequency_hz:.3} Hz")]
+    WheelHop {
+        /// The target frequency, Hz.
+        frequency_hz: f64,
+    },
+    /// A static solve over the wheel travel.
+    #[error("travel {travel_m:+.3} m: {source}")]
+    Travel {
+        /// Travel, m.
+        travel_m: f64,
+        /// Why.
+        source: roadrec_multibody::statics::SolveError,
+    },
+    /// A kinematic query (corner, loaded equilibrium).
+    #[error(transparent)]
+    Query(#[from] roadrec_multibody::kinematics::QueryError),
+    /// A static solve.
+    #[error(transparent)]
+    Statics(#[from] roadrec_multibody::statics::SolveError),
+    /// A linear computation on the plant (modes, equivalent, fitted).
+    #[error(transparent)]
+    Linear(#[from] roadrec_linear::LinearError),
+    /// A link the rapier cross-check needs.
+    #[error("rapier: no link '{0}'")]
+    RapierLink(String),
+    /// A joint rapier does not have.
+    #[error("rapier: joint '{0}' is constant-velocity, which rapier does not have")]
+    RapierJoint(String),
+}
+
+/// A [`CouplingError::Plant`] of model `model`.
+pub fn plant_error(model: &str, problem: impl Into<PlantProblem>) -> CouplingError {
+    CouplingError::Plant { model: model.to_string(), problem: problem.into() }
 }
 
 /// Accelerometer imperfections added to the measured (test) accelerations: a constant bias and
@@ -69,15 +253,15 @@ pub struct Measurement {
     pub seed: u64,
 }
 
-fn per_sensor(name: &str, values: &[f64], sensors: usize) -> Result<Vec<f64>, CouplingError> {
-    if let Some(bad) = values.iter().find(|v| !v.is_finite()) {
-        return Err(CouplingError::Config(format!("{name}: {bad} is not finite")));
+fn per_sensor(setting: &'static str, values: &[f64], sensors: usize) -> Result<Vec<f64>, CouplingError> {
+    if let Some(&value) = values.iter().find(|v| !v.is_finite()) {
+        return Err(CouplingError::Setting { setting, value, problem: "is not finite" });
     }
     match values.len() {
         0 => Ok(vec![0.0; sensors]),
         1 => Ok(vec![values[0]; sensors]),
         n if n == sensors => Ok(values.to_vec()),
-        n => Err(CouplingError::Config(format!("{name}: {n} values for {sensors} sensors: give 1 or {sensors}"))),
+        found => Err(CouplingError::SensorCount { setting, found, sensors }),
     }
 }
 
@@ -101,8 +285,8 @@ impl Measurement {
     /// Wrong count, negative or non-finite values.
     pub fn noise_samples(&self, samples: usize, sensors: usize) -> Result<Option<Vec<f64>>, CouplingError> {
         let sigma = per_sensor("noise_rms_mps2", &self.noise_rms_mps2, sensors)?;
-        if let Some(bad) = sigma.iter().find(|s| **s < 0.0) {
-            return Err(CouplingError::Config(format!("noise_rms_mps2: {bad} is negative")));
+        if let Some(&value) = sigma.iter().find(|s| **s < 0.0) {
+            return Err(CouplingError::Setting { setting: "noise_rms_mps2", value, problem: "is negative" });
         }
         if sigma.iter().all(|s| *s == 0.0) {
             return Ok(None);

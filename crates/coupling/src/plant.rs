@@ -5,8 +5,8 @@
 //! vertical kinematic accelerations (gravity removed), body first, then wheel, per corner: the
 //! order of the acceleration CSV and of the controller's `H` columns.
 
-use crate::CouplingError;
 use crate::integrate::SolverConfig;
+use crate::{CouplingError, PlantProblem};
 use nalgebra::{DMatrix, DVector, Vector3};
 use roadrec_linear::{StateSpace, VehicleModel};
 use roadrec_multibody::Mechanism;
@@ -106,13 +106,7 @@ impl Plant for LinearPlant {
         // A x + B w = 0
         let w = DVector::from_column_slice(road_m);
         let rhs = -(&self.ss.b * w);
-        let x = self
-            .ss
-            .a
-            .clone()
-            .lu()
-            .solve(&rhs)
-            .ok_or_else(|| CouplingError::Plant("the linear model has no static equilibrium (A singular)".into()))?;
+        let x = self.ss.a.clone().lu().solve(&rhs).ok_or_else(|| crate::plant_error(&self.name(), PlantProblem::NoEquilibrium))?;
         Ok(x.as_slice().to_vec())
     }
     fn evaluate(&self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64 {
@@ -213,8 +207,7 @@ pub fn mechanism_state_space(m: &Mechanism) -> Result<StateSpace, CouplingError>
 /// # Errors
 /// A failed static solve or a singular reduced mass matrix.
 pub fn mechanism_state_space_at(m: &Mechanism, travel_m: f64) -> Result<(StateSpace, f64), CouplingError> {
-    let (solution, reached) =
-        roadrec_multibody::kinematics::loaded_equilibrium(m, travel_m).map_err(|e| CouplingError::Plant(e.to_string()))?;
+    let (solution, reached) = roadrec_multibody::kinematics::loaded_equilibrium(m, travel_m).map_err(|e| crate::plant_error(&m.name, e))?;
     Ok((state_space_about(m, &solution)?, reached))
 }
 
@@ -230,7 +223,7 @@ fn state_space_about(m: &Mechanism, start: &roadrec_multibody::statics::Solution
     applied_into(m, &start.configuration, &zero, &Inputs { road_m: -FD_STEP, ..Default::default() }, &mut minus);
     let df = DVector::from_iterator(6 * n, plus.iter().zip(&minus).map(|(p, q)| (p - q) / (2.0 * FD_STEP)));
     let f = lin.basis.transpose() * df;
-    let m_inv = lin.mass.clone().try_inverse().ok_or_else(|| CouplingError::Plant(format!("{}: singular reduced mass matrix", m.name)))?;
+    let m_inv = lin.mass.clone().try_inverse().ok_or_else(|| crate::plant_error(&m.name, PlantProblem::SingularMass))?;
     let mut a = DMatrix::zeros(2 * dof, 2 * dof);
     a.view_mut((0, dof), (dof, dof)).fill_with_identity();
     let mk = -(&m_inv * &lin.stiffness);
@@ -243,9 +236,7 @@ fn state_space_about(m: &Mechanism, start: &roadrec_multibody::statics::Solution
     let mut c = DMatrix::zeros(2, 2 * dof);
     let mut d = DMatrix::zeros(2, 1);
     for (row, name) in ["body", "wheel"].iter().enumerate() {
-        let (_, at) = m.sensors.iter().find(|(s, _)| s == name).ok_or_else(|| {
-            CouplingError::Plant(format!("model '{}' has no sensor '{name}': add <roadrec:sensor name=\"{name}\" .../>", m.name))
-        })?;
+        let (_, at) = m.sensors.iter().find(|(s, _)| s == name).ok_or_else(|| crate::plant_error(&m.name, PlantProblem::NoSensor(name)))?;
         let mut g = DVector::zeros(6 * n);
         if at.group > 0 {
             let i = at.group - 1;
@@ -279,21 +270,21 @@ pub fn equivalent_quarter_car(
     use roadrec_linear::equivalent::{Frequencies, from_frequencies};
     let start = equilibrium(m, 0.0)?;
     let lin = linearise(m, &Problem::default(), &start)?;
-    let modes = roadrec_linear::modal::modes(&lin.state_matrix).map_err(|e| CouplingError::Plant(e.to_string()))?;
+    let modes = roadrec_linear::modal::modes(&lin.state_matrix).map_err(|e| crate::plant_error(&m.name, e))?;
     let oscillatory: Vec<_> = modes.iter().filter(|x| x.damping_ratio < 1.0).collect();
     if oscillatory.len() < 2 {
-        return Err(CouplingError::Plant(format!("{}: fewer than two oscillatory modes, no body and wheel mode to match", m.name)));
+        return Err(crate::plant_error(&m.name, PlantProblem::FewModes));
     }
     let (body, wheel) = (oscillatory[0], oscillatory[1]);
-    let (body_group, _) = roadrec_multibody::kinematics::corner(m).map_err(|e| CouplingError::Plant(e.to_string()))?;
+    let (body_group, _) = roadrec_multibody::kinematics::corner(m).map_err(|e| crate::plant_error(&m.name, e))?;
     let sprung = m.groups[body_group].mass_kg;
-    let tire = m.tire.as_ref().ok_or_else(|| CouplingError::Plant(format!("{}: no tire", m.name)))?.stiffness_n_per_m;
+    let tire = m.tire().ok_or_else(|| crate::plant_error(&m.name, PlantProblem::NoElement("tire")))?.stiffness_n_per_m;
     let f = Frequencies {
         body_frequency_hz: body.frequency_hz,
         wheel_frequency_hz: wheel.frequency_hz,
         body_damping_ratio: body.damping_ratio,
     };
-    let params = from_frequencies(&f, sprung, tire).map_err(|e| CouplingError::Plant(e.to_string()))?;
+    let params = from_frequencies(&f, sprung, tire).map_err(|e| crate::plant_error(&m.name, e))?;
     Ok((params, f))
 }
 
@@ -347,7 +338,7 @@ pub fn fitted_quarter_car(m: &Mechanism) -> Result<(roadrec_linear::models::Quar
                 .sum()
         })
         .collect();
-    let fail = |e: roadrec_linear::LinearError| CouplingError::Plant(format!("{}: fitted equivalent: {e}", m.name));
+    let fail = |e: roadrec_linear::LinearError| crate::plant_error(&m.name, e);
     let sim = roadrec_linear::recovery::simulate(&ss, &road, 1, FIT_RATE_HZ, roadrec_signal::Hold::Linear).map_err(fail)?;
     let rms = |i: usize| (sim.outputs.iter().skip(i).step_by(2).map(|v| v * v).sum::<f64>() / samples as f64).sqrt();
     let (body_rms, wheel_rms) = (rms(0), rms(1));

@@ -9,7 +9,7 @@
 //! kinematics, constraints and integration, not the force laws). Rapier's fixed-step,
 //! soft-constraint solver has no error control.
 
-use crate::CouplingError;
+use crate::{CouplingError, PlantProblem};
 use nalgebra::{UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::*;
 use roadrec_multibody::forces::{Inputs, applied_into};
@@ -62,7 +62,7 @@ pub fn build(d: &Description, m: &Mechanism) -> Result<World, CouplingError> {
     let mut multibody = MultibodyJointSet::new();
     let mut in_tree = vec![false; m.groups.len()];
     in_tree[0] = true;
-    let group = |name: &str| m.group_of(name).ok_or_else(|| CouplingError::Plant(format!("rapier: no link '{name}' in '{}'", m.name)));
+    let group = |name: &str| m.group_of(name).ok_or_else(|| crate::plant_error(&m.name, PlantProblem::RapierLink(name.to_string())));
     // joints in file order; the first joint reaching a new group joins the tree
     for j in d.joints.iter().filter(|j| j.kind != JointKind::Fixed) {
         let (a, b) = (group(&j.parent)?, group(&j.child)?);
@@ -112,7 +112,7 @@ pub fn build(d: &Description, m: &Mechanism) -> Result<World, CouplingError> {
             }
             JointKind::Fixed => continue,
             JointKind::ConstantVelocity { .. } => {
-                return Err(CouplingError::Plant(format!("rapier: joint '{}' is constant-velocity, which rapier does not have", j.name)));
+                return Err(crate::plant_error(&m.name, PlantProblem::RapierJoint(j.name.clone())));
             }
         };
         // rapier's multibody joints implement the standard lock patterns only: universal and

@@ -29,8 +29,8 @@
 //! at the wheel centre. Left out: the bushings' damping (their stiffness is in `W`), the camber
 //! and scrub of the contact point, and the arms' rotary inertia beyond the effective `m_u`.
 
-use crate::CouplingError;
 use crate::plant::{Plant, mechanism_state_space};
+use crate::{CouplingError, PlantProblem};
 use nalgebra::DMatrix;
 use roadrec_linear::StateSpace;
 use roadrec_multibody::statics::{Problem, equilibrium, ground_origin, solve};
@@ -135,8 +135,8 @@ pub struct ReducedCorner {
     pub full_frequencies_hz: [f64; 2],
 }
 
-fn plant_error(m: &Mechanism, what: impl std::fmt::Display) -> CouplingError {
-    CouplingError::Plant(format!("reduced:{}: {what}", m.name))
+fn plant_error(m: &Mechanism, problem: impl Into<PlantProblem>) -> CouplingError {
+    crate::plant_error(&format!("reduced:{}", m.name), problem)
 }
 
 impl ReducedCorner {
@@ -146,7 +146,7 @@ impl ReducedCorner {
     /// A mechanism without body sensor, tire, spring or damper; a sweep that does not solve.
     pub fn derive(m: &Mechanism) -> Result<Self, CouplingError> {
         let (body_group, wheel) = roadrec_multibody::kinematics::corner(m).map_err(|e| plant_error(m, e))?;
-        let tire = m.tire.as_ref().ok_or_else(|| plant_error(m, "no tire"))?;
+        let tire = m.tire().ok_or_else(|| plant_error(m, PlantProblem::NoElement("tire")))?;
         let (velocity, force, ends) = m
             .elements
             .iter()
@@ -154,7 +154,7 @@ impl ReducedCorner {
                 Element::Damper { velocity_mps, force_n, ends, .. } => Some((velocity_mps.clone(), force_n.clone(), *ends)),
                 _ => None,
             })
-            .ok_or_else(|| plant_error(m, "no damper"))?;
+            .ok_or_else(|| plant_error(m, PlantProblem::NoElement("damper")))?;
         let design = m.design();
         let z0 = m.point(&design, &wheel).z;
         let problem = |z: f64| Problem {
@@ -171,14 +171,15 @@ impl ReducedCorner {
                 Element::Spring { ends, stiffness_n_per_m, free_length_m, .. } => Some((*ends, *stiffness_n_per_m, *free_length_m)),
                 _ => None,
             })
-            .ok_or_else(|| plant_error(m, "no spring"))?;
+            .ok_or_else(|| plant_error(m, PlantProblem::NoElement("spring")))?;
         let (mut force_on_wheel, mut damper_length, mut spring_length) = (vec![0.0; count], vec![0.0; count], vec![0.0; count]);
         // continuation outwards from design in both directions
         for direction in [1.0, -1.0] {
             let mut start = design.clone();
             for i in 0..=n {
                 let d = direction * i as f64 * TRAVEL_STEP_M;
-                let s = solve(m, &problem(z0 + d), &start).map_err(|e| plant_error(m, format!("travel {d:+.3} m: {e}")))?;
+                let s =
+                    solve(m, &problem(z0 + d), &start).map_err(|source| plant_error(m, PlantProblem::Travel { travel_m: d, source }))?;
                 let slot = (n as isize + (direction * i as f64) as isize) as usize;
                 force_on_wheel[slot] = *s.multipliers.last().expect("the extra row");
                 damper_length[slot] = (m.point(&s.configuration, &ends[1]) - m.point(&s.configuration, &ends[0])).norm();
@@ -202,8 +203,12 @@ impl ReducedCorner {
         let damper_length_m = Curve::new(-TRAVEL_RANGE_M, TRAVEL_STEP_M, damper_length);
         let g = m.gravity_mps2.norm();
         let eq = equilibrium(m, 0.0).map_err(|e| plant_error(m, e))?;
-        let body_point =
-            m.sensors.iter().find(|(name, _)| name == "body").map(|(_, a)| *a).ok_or_else(|| plant_error(m, "no body sensor"))?;
+        let body_point = m
+            .sensors
+            .iter()
+            .find(|(name, _)| name == "body")
+            .map(|(_, a)| *a)
+            .ok_or_else(|| plant_error(m, PlantProblem::NoSensor("body")))?;
         let gap = |c: &roadrec_multibody::Configuration| m.point(c, &wheel).z - m.point(c, &body_point).z;
         let equilibrium_travel_m = gap(&eq.configuration) - gap(&design);
         let mut corner = ReducedCorner {
@@ -229,16 +234,13 @@ impl ReducedCorner {
         };
         let (load, rate) = corner.wheel_force(equilibrium_travel_m);
         if !(load > 0.0 && rate > 0.0) {
-            return Err(plant_error(
-                m,
-                format!("the suspension carries {load:.1} N at rate {rate:.1} N/m at equilibrium: not a sprung corner"),
-            ));
+            return Err(plant_error(m, PlantProblem::NotSprung { load_n: load, rate_n_per_m: rate }));
         }
         let sprung_mass_kg = load / g;
         let full = roadrec_linear::modal::modes(&mechanism_state_space(m)?.a).map_err(|e| plant_error(m, e))?;
         let oscillatory: Vec<f64> = full.iter().filter(|x| x.damping_ratio < 1.0).map(|x| x.frequency_hz).collect();
         if oscillatory.len() < 2 {
-            return Err(plant_error(m, "fewer than two oscillatory modes in the linearisation"));
+            return Err(plant_error(m, PlantProblem::FewModes));
         }
         let (body_hz, wheel_hz) = (oscillatory[0], oscillatory[1]);
         let kt = tire.stiffness_n_per_m;
@@ -252,7 +254,7 @@ impl ReducedCorner {
         let target = wheel_hz;
         let (mut lo, mut hi) = (1e-3 * sprung_mass_kg, sprung_mass_kg);
         if !(wheel_hop(lo) > target && wheel_hop(hi) < target) {
-            return Err(plant_error(m, format!("no unsprung mass gives the wheel-hop frequency {target:.3} Hz")));
+            return Err(plant_error(m, PlantProblem::WheelHop { frequency_hz: target }));
         }
         for _ in 0..200 {
             let mid = (lo * hi).sqrt();
@@ -301,7 +303,7 @@ impl ReducedCorner {
         let (mut free_length, mut keeps_height) = (None, false);
         for (key, v) in params {
             if !(v.is_finite() && *v > 0.0) {
-                return Err(CouplingError::Config(format!("--params: {key} = {v}: give a positive, finite number")));
+                return Err(CouplingError::ParamValue { key: key.clone(), value: *v });
             }
             match key.as_str() {
                 "sprung_mass_kg" => (out.sprung_mass_kg, keeps_height) = (*v + self.load_offset_kg, true),
@@ -311,11 +313,11 @@ impl ReducedCorner {
                 "tire_stiffness_n_per_m" => out.tire_stiffness_n_per_m = *v,
                 "bushing_stiffness_scale" => (out.bushing_stiffness_scale, keeps_height) = (*v, true),
                 other => {
-                    return Err(CouplingError::Config(format!(
-                        "--params: '{other}' is not a parameter of {}: it takes {}",
-                        self.name,
-                        roadrec_multibody::params::KEYS.join(", ")
-                    )));
+                    return Err(CouplingError::ParamKey {
+                        key: other.to_string(),
+                        model: self.name.clone(),
+                        known: roadrec_multibody::params::KEYS.join(", "),
+                    });
                 }
             }
         }
@@ -514,7 +516,7 @@ impl ReducedFit<'_> {
     }
 
     fn outputs_at(&self, theta: &[f64]) -> Result<Vec<f64>, roadrec_linear::LinearError> {
-        let fail = |e: CouplingError| roadrec_linear::LinearError::Optimisation(e.to_string());
+        let fail = |e: CouplingError| roadrec_linear::LinearError::Simulation(Box::new(e));
         let corner = self.corner(theta).map_err(fail)?;
         let run = crate::cosim::simulate(&corner, self.road_m, self.rate_hz, &self.config, &mut |_| {}).map_err(fail)?;
         Ok(run.values.chunks(run.width).flat_map(|row| self.outputs.iter().map(move |&i| row[i])).collect())
@@ -528,7 +530,12 @@ impl roadrec_linear::identify::Residuals for ReducedFit<'_> {
         let base = self.outputs_at(theta)?;
         let rows = base.len();
         if rows != self.measured.len() {
-            return Err(roadrec_linear::LinearError::Dimension(format!("{rows} simulated values for {} measured", self.measured.len())));
+            return Err(roadrec_linear::LinearError::Samples {
+                inputs_found: rows,
+                inputs: l,
+                measured_found: self.measured.len(),
+                channels: l,
+            });
         }
         let bias = &theta[p..p + l];
         let fitted: Vec<f64> = base.iter().enumerate().map(|(r, y)| y + bias[r % l]).collect();

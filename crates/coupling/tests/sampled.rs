@@ -76,7 +76,7 @@ fn cosimulation_refuses_the_sampled_formulation() {
         &mut |_| {},
     );
     match result {
-        Err(CouplingError::Config(message)) => assert!(message.contains("offline"), "{message}"),
-        other => panic!("expected a configuration error, got {other:?}"),
+        Err(e @ CouplingError::SampledCosim) => assert!(e.to_string().contains("offline"), "{e}"),
+        other => panic!("expected the sampled-cosim refusal, got {other:?}"),
     }
 }

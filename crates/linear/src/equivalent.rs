@@ -157,13 +157,15 @@ pub fn fit_eigenvalues(
         simplex.push(v);
     }
     let optimise = |simplex: Vec<Vec<f64>>| -> Result<(Vec<f64>, f64, u64), LinearError> {
-        let solver = NelderMead::new(simplex).with_sd_tolerance(1e-16).map_err(|e| LinearError::Optimisation(e.to_string()))?;
+        let solver = NelderMead::new(simplex)
+            .with_sd_tolerance(1e-16)
+            .map_err(|e| LinearError::Optimiser { what: "equivalent parameters", message: e.to_string() })?;
         let result = Executor::new(problem.clone(), solver)
             .configure(|s| s.max_iters(4000))
             .run()
-            .map_err(|e| LinearError::Optimisation(e.to_string()))?;
+            .map_err(|e| LinearError::Optimiser { what: "equivalent parameters", message: e.to_string() })?;
         let state = result.state();
-        let best = state.best_param.clone().ok_or_else(|| LinearError::Optimisation("no parameter found".into()))?;
+        let best = state.best_param.clone().ok_or(LinearError::NoOptimum { what: "equivalent parameters" })?;
         Ok((best, state.best_cost, state.iter))
     };
     // Nelder-Mead stalls on narrow valleys: restart from the best point twice (a standard remedy).

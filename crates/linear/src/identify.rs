@@ -131,7 +131,7 @@ impl<T: ModelParams> VehicleParameters<T> {
         for (k, v) in self.keys.iter().zip(values) {
             map.insert(k.clone(), serde_json::json!(v));
         }
-        let params: T = serde_json::from_value(serde_json::Value::Object(map)).map_err(|e| LinearError::Dimension(e.to_string()))?;
+        let params: T = serde_json::from_value(serde_json::Value::Object(map))?;
         params.assemble()
     }
 }
@@ -139,7 +139,8 @@ impl<T: ModelParams> VehicleParameters<T> {
 fn to_map<T: Serialize>(base: &T) -> Result<serde_json::Map<String, serde_json::Value>, LinearError> {
     match serde_json::to_value(base) {
         Ok(serde_json::Value::Object(map)) => Ok(map),
-        _ => Err(LinearError::Dimension("a parameter struct is a map of numbers".into())),
+        Ok(_) => Err(LinearError::Parameters(serde::de::Error::custom("a parameter struct is a map of numbers"))),
+        Err(e) => Err(LinearError::Parameters(e)),
     }
 }
 
@@ -490,7 +491,7 @@ impl Fitter<'_> {
             transition = &discrete.phi * &transition;
         }
         if residual.iter().any(|r| !r.is_finite()) {
-            return Err(LinearError::Optimisation("the model's accelerations are not finite at these parameters".into()));
+            return Err(LinearError::NotFinite { what: "the model's accelerations", at: "at these parameters" });
         }
         Ok(Evaluation { residual, jacobian, fitted })
     }
@@ -551,10 +552,10 @@ pub fn identify(
 ) -> Result<Identification, LinearError> {
     let keys = model.keys();
     if free.is_empty() {
-        return Err(LinearError::Dimension("every parameter is fixed: leave at least one free".into()));
+        return Err(LinearError::AllFixed);
     }
     if let Some(&j) = free.iter().find(|&&j| !model.can_free(&keys[j])) {
-        return Err(LinearError::Dimension(format!("{} is geometry and is held at its given value: drop it from the free set", keys[j])));
+        return Err(LinearError::Geometry { key: keys[j].clone() });
     }
     for &j in free {
         crate::check_positive(&keys[j], start[j])?;
@@ -565,11 +566,12 @@ pub fn identify(
         || !record.inputs.len().is_multiple_of(m)
         || record.measured.len() != record.inputs.len() / m * l
     {
-        return Err(LinearError::Dimension(format!(
-            "{} input values for {m} inputs and {} measured values for {l} channels do not describe the same samples",
-            record.inputs.len(),
-            record.measured.len()
-        )));
+        return Err(LinearError::Samples {
+            inputs_found: record.inputs.len(),
+            inputs: m,
+            measured_found: record.measured.len(),
+            channels: l,
+        });
     }
     crate::check_positive("rate_hz", record.rate_hz)?;
     let fitter = Fitter { model, start: start.to_vec(), free: free.to_vec(), record, settings, states: ss.states() };
@@ -625,7 +627,7 @@ pub fn fit(
             levenberg_marquardt::TerminationReason::User(_) | levenberg_marquardt::TerminationReason::Numerical(_)
         )
     {
-        return Err(LinearError::Optimisation(format!("the fit stopped: {:?}", report.termination)));
+        return Err(LinearError::Stopped { termination: format!("{:?}", report.termination) });
     }
     let theta: Vec<f64> = problem.theta.iter().copied().collect();
     let evaluation = residuals.evaluate(&theta)?;
@@ -692,8 +694,12 @@ fn assess(
     let norms: Vec<f64> = jacobian.column_iter().map(|c| c.norm()).collect();
     let scaled =
         DMatrix::from_fn(jacobian.nrows(), jacobian.ncols(), |i, j| if norms[j] > 0.0 { jacobian[(i, j)] / norms[j] } else { 0.0 });
-    let svd = scaled.svd(false, true);
-    let v_t = svd.v_t.expect("v_t requested");
+    let Some((svd, v_t)) =
+        scaled.try_svd(false, true, f64::EPSILON, crate::modal::MAX_ITERATIONS).and_then(|svd| svd.v_t.clone().map(|v_t| (svd, v_t)))
+    else {
+        // a Jacobian whose SVD does not converge (non-finite entries): nothing is identified
+        return (vec![f64::INFINITY; p], (0..p).map(|_| Some(Unidentifiable::Uncertain { relative: f64::INFINITY })).collect());
+    };
     let largest = svd.singular_values.max();
     let mut covariance = DMatrix::<f64>::zeros(jacobian.ncols(), jacobian.ncols());
     let mut null: Vec<Vec<usize>> = Vec::new();

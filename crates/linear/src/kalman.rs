@@ -595,14 +595,18 @@ impl Augmented {
 fn check(plant: &StateSpace, y: &[f64], sensors: usize, rate_hz: f64, speed: &[f64]) -> Result<usize, LinearError> {
     check_positive("rate_hz", rate_hz)?;
     if sensors != plant.outputs() || sensors == 0 || !y.len().is_multiple_of(sensors) {
-        return Err(LinearError::Dimension(format!("{sensors} acceleration channels given, the model has {} sensors", plant.outputs())));
+        return Err(LinearError::Count {
+            what: "acceleration channels",
+            found: sensors,
+            expected: format!("has {} sensors", plant.outputs()),
+        });
     }
     let samples = y.len() / sensors;
     if samples < 2 {
-        return Err(LinearError::Dimension(format!("{samples} samples: the smoother needs at least 2")));
+        return Err(LinearError::Count { what: "samples", found: samples, expected: "smoother needs at least 2".into() });
     }
     if speed.len() != samples {
-        return Err(LinearError::Dimension(format!("{} speeds for {samples} samples", speed.len())));
+        return Err(LinearError::Count { what: "speeds", found: speed.len(), expected: format!("has {samples} samples") });
     }
     if let Some(bad) = speed.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
         return Err(LinearError::InvalidParameter {
@@ -744,7 +748,7 @@ pub fn smooth(
             }
         }
         if !best_value.is_finite() || best_value >= 1e300 {
-            return Err(LinearError::Optimisation("the innovation likelihood is not finite at any noise and road intensity tried".into()));
+            return Err(LinearError::NotFinite { what: "the innovation likelihood", at: "at any noise and road intensity tried" });
         }
         let mut simplex = vec![best.clone()];
         for i in 0..best.len() {
@@ -752,11 +756,13 @@ pub fn smooth(
             v[i] += 0.5;
             simplex.push(v);
         }
-        let solver = NelderMead::new(simplex).with_sd_tolerance(1e-6).map_err(|e| LinearError::Optimisation(e.to_string()))?;
+        let solver = NelderMead::new(simplex)
+            .with_sd_tolerance(1e-6)
+            .map_err(|e| LinearError::Optimiser { what: "noise and road intensity estimate", message: e.to_string() })?;
         let result = Executor::new(Cost(&problem), solver)
             .configure(|s| s.max_iters(200))
             .run()
-            .map_err(|e| LinearError::Optimisation(e.to_string()))?;
+            .map_err(|e| LinearError::Optimiser { what: "noise and road intensity estimate", message: e.to_string() })?;
         if let Some(p) = result.state.best_param {
             best = p;
         }
@@ -766,9 +772,7 @@ pub fn smooth(
     let mut store = Store::default();
     let (log_likelihood, frozen_after, discs) = model.filter(y, sensors, speed_mps, Some(&mut store));
     if !log_likelihood.is_finite() {
-        return Err(LinearError::Optimisation(format!(
-            "the Kalman filter broke down (innovation covariance not positive definite) at noise {noise:e} m/s^2, G_d(n0) {gd:e} m^3"
-        )));
+        return Err(LinearError::FilterBreakdown { noise_mps2: noise, gd_n0_m3: gd });
     }
     let (roads_m, road_sigma_m, bias_mps2) = model.smooth(&store, &discs, samples, sensors);
     Ok(Smoothed {

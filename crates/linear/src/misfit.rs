@@ -116,7 +116,7 @@ pub fn tune_on_misfit(
     pattern: &dyn Fn([f64; 2]) -> Gains,
 ) -> Result<MisfitTuning, LinearError> {
     if used.is_empty() {
-        return Err(LinearError::Dimension("no sensor to tune gains for".into()));
+        return Err(LinearError::Sensors { used: Vec::new(), sensors: plant.outputs() });
     }
     let kinds = [used.iter().any(|&j| is_body(j)), used.iter().any(|&j| !is_body(j))];
     let problem = Problem { plant, accelerations, used, kinds, rate_hz, pattern, evaluations: std::cell::Cell::new(0) };
@@ -134,7 +134,7 @@ pub fn tune_on_misfit(
         }
     }
     if !best_value.is_finite() {
-        return Err(LinearError::Optimisation("no gains between 1e3 and 1e9 1/s give a stable recovery on these sensors".into()));
+        return Err(LinearError::NoStableGains { bounds_h_per_s: [1e3, 1e9] });
     }
     let mut simplex = vec![best.clone()];
     for i in 0..dims {
@@ -142,9 +142,13 @@ pub fn tune_on_misfit(
         v[i] -= 0.5;
         simplex.push(v);
     }
-    let solver = NelderMead::new(simplex).with_sd_tolerance(1e-4).map_err(|e| LinearError::Optimisation(e.to_string()))?;
-    let result =
-        Executor::new(Cost(&problem), solver).configure(|s| s.max_iters(60)).run().map_err(|e| LinearError::Optimisation(e.to_string()))?;
+    let solver = NelderMead::new(simplex)
+        .with_sd_tolerance(1e-4)
+        .map_err(|e| LinearError::Optimiser { what: "gains tuned on the acceleration misfit", message: e.to_string() })?;
+    let result = Executor::new(Cost(&problem), solver)
+        .configure(|s| s.max_iters(60))
+        .run()
+        .map_err(|e| LinearError::Optimiser { what: "gains tuned on the acceleration misfit", message: e.to_string() })?;
     if let Some(p) = result.state.best_param {
         if problem.misfit(&p) <= best_value {
             best = p;

@@ -67,20 +67,25 @@ fn balance(a: &mut DMatrix<f64>) {
     }
 }
 
+/// Iteration cap of every Schur, SVD and symmetric eigen-decomposition in roadrec: nalgebra's
+/// default (none) loops for ever on some singular or non-finite matrices, while a converged
+/// decomposition of the sizes here needs well under a hundred sweeps.
+pub const MAX_ITERATIONS: usize = 10_000;
+
 /// Eigenvalues of a real square matrix, sorted by ascending magnitude, then imaginary part.
 ///
 /// # Errors
 /// A non-square or non-finite matrix, or a Schur iteration that does not converge.
 pub fn eigenvalues(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, LinearError> {
     if !a.is_square() {
-        return Err(LinearError::Dimension(format!("eigenvalues of a {}x{} matrix", a.nrows(), a.ncols())));
+        return Err(LinearError::NotSquare { rows: a.nrows(), cols: a.ncols() });
     }
     if a.iter().any(|v| !v.is_finite()) {
         return Err(LinearError::InvalidParameter { name: "matrix".into(), value: f64::NAN, expected: "finite entries" });
     }
     let mut balanced = a.clone();
     balance(&mut balanced);
-    let schur = nalgebra::linalg::Schur::try_new(balanced, f64::EPSILON, 10_000)
+    let schur = nalgebra::linalg::Schur::try_new(balanced, f64::EPSILON, MAX_ITERATIONS)
         .ok_or(LinearError::Singular("the Schur iteration did not converge"))?;
     let mut values: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
     values.sort_by(|x, y| x.norm().total_cmp(&y.norm()).then(x.im.total_cmp(&y.im)));

@@ -522,7 +522,7 @@ fn objective_for<'a>(
     config: &'a ModelGainsConfig,
 ) -> Result<Objective<'a>, LinearError> {
     if used.is_empty() || used.iter().any(|&j| j >= plant.outputs()) {
-        return Err(LinearError::Dimension(format!("sensors {used:?} for a plant of {} sensors", plant.outputs())));
+        return Err(LinearError::Sensors { used: used.to_vec(), sensors: plant.outputs() });
     }
     let samples = check(config)?;
     let kinds = [used.iter().any(|&j| is_body(j)), used.iter().any(|&j| !is_body(j))];
@@ -587,18 +587,20 @@ pub fn design(
         v[i] -= 0.25;
         simplex.push(v);
     }
-    let solver = NelderMead::new(simplex).with_sd_tolerance(1e-6).map_err(|e| LinearError::Optimisation(e.to_string()))?;
+    let solver = NelderMead::new(simplex)
+        .with_sd_tolerance(1e-6)
+        .map_err(|e| LinearError::Optimiser { what: "gains from the model", message: e.to_string() })?;
     let result = Executor::new(Cost(&objective), solver)
         .configure(|s| s.max_iters(200))
         .run()
-        .map_err(|e| LinearError::Optimisation(e.to_string()))?;
+        .map_err(|e| LinearError::Optimiser { what: "gains from the model", message: e.to_string() })?;
     if let Some(p) = result.state.best_param {
         if objective.value(&p) <= best_value {
             best = p;
         }
     }
     let h = objective.h(&best);
-    let q = objective.predict(&objective.gains(h)).ok_or_else(|| LinearError::Optimisation("the designed gains are unstable".into()))?;
+    let q = objective.predict(&objective.gains(h)).ok_or(LinearError::DesignedUnstable)?;
     Ok(ModelGains {
         g_per_s: config.g_per_s,
         h_per_s: h,

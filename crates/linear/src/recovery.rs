@@ -73,13 +73,7 @@ impl Gains {
         } else if h.len() == model.roads() * model.outputs() {
             Ok(Gains { g_per_s, h_per_s: DMatrix::from_row_slice(model.roads(), model.outputs(), h) })
         } else {
-            Err(LinearError::Dimension(format!(
-                "{} H values: give 2 (body, wheel, applied at every corner) or {} x {} = {} (roads x sensors, row by row)",
-                h.len(),
-                model.roads(),
-                model.outputs(),
-                model.roads() * model.outputs()
-            )))
+            Err(LinearError::GainCount { found: h.len(), roads: model.roads(), sensors: model.outputs() })
         }
     }
 }
@@ -115,7 +109,7 @@ impl RecoverySystem {
         let (n, m, l) = (model.states(), model.inputs(), model.outputs());
         let h = &gains.h_per_s;
         if h.nrows() != m || h.ncols() != l {
-            return Err(LinearError::Dimension(format!("H is {}x{}, the model needs {m}x{l} (roads x sensors)", h.nrows(), h.ncols())));
+            return Err(LinearError::GainShape { rows: h.nrows(), cols: h.ncols(), roads: m, sensors: l });
         }
         let mut a = DMatrix::zeros(n + m, n + m);
         a.view_mut((0, 0), (n, n)).copy_from(&model.a);
@@ -488,10 +482,11 @@ impl LinearRecovery {
     /// A sensor count that does not match.
     pub fn recover_into(&self, accelerations: &[f64], sensors: usize, roads_out: &mut Vec<f64>) -> Result<(), LinearError> {
         if sensors != self.system.sensors || !accelerations.len().is_multiple_of(sensors) {
-            return Err(LinearError::Dimension(format!(
-                "{sensors} acceleration channels given, the model has {} sensors",
-                self.system.sensors
-            )));
+            return Err(LinearError::Count {
+                what: "acceleration channels",
+                found: sensors,
+                expected: format!("has {} sensors", self.system.sensors),
+            });
         }
         let (n, m) = (self.system.model_states, self.system.roads);
         roads_out.clear();
@@ -595,7 +590,7 @@ impl SampledLinearRecovery {
         let (n, m, l) = (model.states(), model.inputs(), model.outputs());
         let h = &gains.h_per_s;
         if h.nrows() != m || h.ncols() != l {
-            return Err(LinearError::Dimension(format!("H is {}x{}, the model needs {m}x{l} (roads x sensors)", h.nrows(), h.ncols())));
+            return Err(LinearError::GainShape { rows: h.nrows(), cols: h.ncols(), roads: m, sensors: l });
         }
         let plant = discretize(&model.a, &model.b, 1.0 / rate_hz, Hold::Linear);
         let direct = DMatrix::identity(m, m) * gains.g_per_s + h * (&model.d + &model.c * &plant.gamma_next);
@@ -611,7 +606,8 @@ impl SampledLinearRecovery {
         a.view_mut((0, n), (n, m)).copy_from(&(gn - gx * &kc * gn));
         a.view_mut((n, 0), (m, n)).copy_from(&(-(&kc * phi)));
         a.view_mut((n, n), (m, m)).copy_from(&(-(&kc * gn)));
-        let radius = a.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max);
+        let radius = nalgebra::linalg::Schur::try_new(a.clone(), f64::EPSILON, crate::modal::MAX_ITERATIONS)
+            .map_or(f64::NAN, |schur| schur.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max));
         if !(radius <= 1.0 + 1e-9) {
             return Err(LinearError::InvalidParameter {
                 name: "sampled recursion spectral radius".into(),
@@ -638,7 +634,11 @@ impl SampledLinearRecovery {
     /// A sensor count that does not match.
     pub fn recover_into(&self, accelerations: &[f64], sensors: usize, roads_out: &mut Vec<f64>) -> Result<(), LinearError> {
         if sensors != self.sensors || !accelerations.len().is_multiple_of(sensors) {
-            return Err(LinearError::Dimension(format!("{sensors} acceleration channels given, the model has {} sensors", self.sensors)));
+            return Err(LinearError::Count {
+                what: "acceleration channels",
+                found: sensors,
+                expected: format!("has {} sensors", self.sensors),
+            });
         }
         let samples = accelerations.len() / sensors;
         roads_out.clear();
@@ -686,7 +686,7 @@ pub struct Simulation {
 pub fn simulate(model: &StateSpace, roads: &[f64], road_count: usize, rate_hz: f64, hold: Hold) -> Result<Simulation, LinearError> {
     check_positive("rate_hz", rate_hz)?;
     if road_count != model.inputs() || !roads.len().is_multiple_of(road_count) {
-        return Err(LinearError::Dimension(format!("{road_count} road inputs given, the model has {}", model.inputs())));
+        return Err(LinearError::Count { what: "road inputs", found: road_count, expected: format!("has {}", model.inputs()) });
     }
     let discrete = discretize(&model.a, &model.b, 1.0 / rate_hz, hold);
     let samples = roads.len() / road_count;

@@ -157,11 +157,12 @@ impl<'a> Penalty<'a> {
         check_positive("g_per_s", config.g_per_s)?;
         let (roads, sensors, _) = shape;
         if roads == 0 || sensors == 0 || !road.len().is_multiple_of(roads) || accelerations.len() != road.len() / roads * sensors {
-            return Err(LinearError::Dimension(format!(
-                "{} road values for {roads} roads and {} accelerations for {sensors} sensors",
-                road.len(),
-                accelerations.len()
-            )));
+            return Err(LinearError::Samples {
+                inputs_found: road.len(),
+                inputs: roads,
+                measured_found: accelerations.len(),
+                channels: sensors,
+            });
         }
         let road_power: f64 = road.iter().map(|w| w * w).sum();
         if road_power == 0.0 {
@@ -335,12 +336,14 @@ pub fn tune_penalty(penalty: &Penalty, method: Method, config: &TuneConfig) -> R
         Method::NelderMead => {
             let y0 = config.start_h_per_s.map(f64::ln);
             let simplex = vec![y0.to_vec(), vec![y0[0] + 0.5, y0[1]], vec![y0[0], y0[1] + 0.5]];
-            let solver = NelderMead::new(simplex).with_sd_tolerance(1e-10).map_err(|e| LinearError::Optimisation(e.to_string()))?;
+            let solver = NelderMead::new(simplex)
+                .with_sd_tolerance(1e-10)
+                .map_err(|e| LinearError::Optimiser { what: "gain tuning", message: e.to_string() })?;
             let result = Executor::new(Problem(penalty), solver)
                 .configure(|s| s.max_iters(config.max_iterations))
                 .run()
-                .map_err(|e| LinearError::Optimisation(e.to_string()))?;
-            result.state().best_param.clone().ok_or_else(|| LinearError::Optimisation("no parameter found".into()))?
+                .map_err(|e| LinearError::Optimiser { what: "gain tuning", message: e.to_string() })?;
+            result.state().best_param.clone().ok_or(LinearError::NoOptimum { what: "gain tuning" })?
         }
         Method::Genetic => genetic(penalty, config),
     };

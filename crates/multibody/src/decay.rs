@@ -24,7 +24,7 @@ pub fn fit_poles(signal: &[f64], dt: f64, rank: usize) -> Vec<Complex<f64>> {
             hankel[(i, j)] = signal[i + j];
         }
     }
-    let svd = hankel.svd(false, true);
+    let Some(svd) = hankel.try_svd(false, true, f64::EPSILON, roadrec_linear::modal::MAX_ITERATIONS) else { return Vec::new() };
     let Some(v_t) = svd.v_t else { return Vec::new() };
     // leading right singular vectors (nalgebra sorts singular values in decreasing order)
     let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();

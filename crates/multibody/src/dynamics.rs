@@ -325,7 +325,10 @@ impl<'a> Dynamics<'a> {
             } else {
                 // redundant constraint rows: least squares (rare; allocates)
                 let s = &w.j * &w.w;
-                b = s.svd(true, true).solve(&b, 1e-12).unwrap_or_else(|_| DVector::from_element(rows, f64::NAN));
+                b = s
+                    .try_svd(true, true, f64::EPSILON, roadrec_linear::modal::MAX_ITERATIONS)
+                    .and_then(|svd| svd.solve(&b, 1e-12).ok())
+                    .unwrap_or_else(|| DVector::from_element(rows, f64::NAN));
             }
             w.acc.gemv(-1.0, &w.w, &b, 1.0);
             w.rhs = b;

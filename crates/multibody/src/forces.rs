@@ -4,10 +4,12 @@
 //! Laws (see `models/README.md`): gravity `m g`; spring `F_compression = k (L0 - L)` along the
 //! line of its points; damper `F_tension = table(dL/dt)`, linear interpolation and linear
 //! extrapolation of the end segments; bushing `[F; M] = -K [d; theta] - D [v; omega]` on body 2
-//! in the bushing frame fixed in body 1 (`theta`: rotation vector of the relative rotation);
+//! in the bushing frame fixed in body 1 (`theta`: rotation vector of the relative rotation; the
+//! elastic moment is the exact gradient of `k theta^2 / 2`, `-J_l^-T(theta) K theta`, which equals
+//! `-K theta` to first order);
 //! tire `Fz = kt (R0 - (z_wc - z_road)) - ct z_wc'`, clipped at 0 when lift-off is allowed.
 
-use crate::mechanism::{Attachment, Configuration, Element, Mechanism};
+use crate::mechanism::{Attachment, Configuration, Element, Mechanism, TireElement};
 use nalgebra::{Matrix3, Vector3};
 
 /// What the force evaluation needs besides the configuration.
@@ -70,12 +72,9 @@ fn bushing_wrench(
     damping: &[f64; 6],
 ) -> (Vector3<f64>, Vector3<f64>) {
     let r1 = if ends[0].group == 0 { Matrix3::identity() } else { *c.rotation[ends[0].group - 1].to_rotation_matrix().matrix() };
-    let q1 = if ends[0].group == 0 { nalgebra::UnitQuaternion::identity() } else { c.rotation[ends[0].group - 1] };
-    let q2 = if ends[1].group == 0 { nalgebra::UnitQuaternion::identity() } else { c.rotation[ends[1].group - 1] };
     // bushing axes in the world: rows of frame are axes in body-1 design coordinates
     let to_bushing = frame * r1.transpose();
-    let d = to_bushing * (m.point(c, &ends[1]) - m.point(c, &ends[0]));
-    let theta = frame * (q1.inverse() * q2).scaled_axis();
+    let (d, theta) = bushing_deflection(m, c, ends, frame);
     let v = to_bushing * (m.point_velocity(c, velocity, &ends[1]) - m.point_velocity(c, velocity, &ends[0]));
     let omega_of = |g: usize| {
         if g == 0 {
@@ -90,13 +89,28 @@ fn bushing_wrench(
         -stiffness[1] * d[1] - damping[1] * v[1],
         -stiffness[2] * d[2] - damping[2] * v[2],
     );
-    let m_local = Vector3::new(
-        -stiffness[3] * theta[0] - damping[3] * w[0],
-        -stiffness[4] * theta[1] - damping[4] * w[1],
-        -stiffness[5] * theta[2] - damping[5] * w[2],
-    );
+    let elastic = Vector3::new(-stiffness[3] * theta[0], -stiffness[4] * theta[1], -stiffness[5] * theta[2]);
+    let viscous = Vector3::new(-damping[3] * w[0], -damping[4] * w[1], -damping[5] * w[2]);
     let back = to_bushing.transpose();
-    (back * f_local, back * m_local)
+    // the elastic moment is minus the gradient of k theta^2 / 2 in a rotation of body 2: the
+    // rotation vector moves by J_l^-1(theta) times a small rotation, so the moment carries
+    // J_l^-T (in body-1 coordinates), which -K theta alone misses at second order in theta
+    let theta_body1 = frame.transpose() * theta;
+    let elastic_world = r1 * (inverse_left_jacobian_transposed(&theta_body1) * (frame.transpose() * elastic));
+    (back * f_local, elastic_world + back * viscous)
+}
+
+/// `J_l^-T(phi) = I + [phi]x / 2 + c [phi]x^2`, `c = 1/|phi|^2 - (1 + cos|phi|) / (2 |phi| sin|phi|)`
+/// (the transposed inverse of SO(3)'s left Jacobian; `c -> 1/12` as `phi -> 0`).
+fn inverse_left_jacobian_transposed(phi: &Vector3<f64>) -> Matrix3<f64> {
+    let angle = phi.norm();
+    let c = if angle < 1e-4 {
+        1.0 / 12.0 + angle * angle / 720.0
+    } else {
+        1.0 / (angle * angle) - (1.0 + angle.cos()) / (2.0 * angle * angle.sin())
+    };
+    let cross = phi.cross_matrix();
+    Matrix3::identity() + 0.5 * cross + c * cross * cross
 }
 
 /// The applied wrenches into `out` (resized to 6 per moving group).
@@ -112,12 +126,77 @@ pub fn applied_into(m: &Mechanism, c: &Configuration, velocity: &[f64], inputs: 
         }
     }
     for element in &m.elements {
-        match element {
+        if inputs.tire || !matches!(element, Element::Tire(_)) {
+            element.add_wrenches(m, c, velocity, inputs.road_m, out);
+        }
+    }
+}
+
+/// Element forces for output, with unit-suffixed names: per spring its compression force
+/// (`{name}_force_n`, positive compressing), per damper its tension force (positive in rebound),
+/// per bushing the magnitudes of its force and moment (`{name}_force_n`, `{name}_moment_nm`), and
+/// the tire's vertical force (`tire_force_n`, positive pushing the wheel up).
+pub fn element_forces(m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64, out: &mut Vec<(String, f64)>) {
+    out.clear();
+    for element in &m.elements {
+        element.push_outputs(m, c, velocity, road_m, out);
+    }
+}
+
+/// Total mechanical energy, J: kinetic `v^T M v / 2`, gravity `-m g . p`, and what each element
+/// stores ([`Element::energy`]). With every damping coefficient zero and a constant road it is
+/// conserved: the energy-balance test of the integrator.
+pub fn energy(m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64) -> f64 {
+    let mass = m.mass_matrix(c);
+    let v = nalgebra::DVector::from_column_slice(velocity);
+    let mut e = 0.5 * v.dot(&(&mass * &v));
+    for i in 0..m.moving() {
+        e -= m.groups[i + 1].mass_kg * m.gravity_mps2.dot(&c.position_m[i]);
+    }
+    e + m.elements.iter().map(|element| element.energy(m, c, road_m)).sum::<f64>()
+}
+
+/// A spring's compression force at `length_m`, N.
+fn spring_force(stiffness_n_per_m: f64, free_length_m: f64, length_m: f64) -> f64 {
+    stiffness_n_per_m * (free_length_m - length_m)
+}
+
+/// A bushing's deflection `d` (translation, bushing axes) and relative rotation vector `theta`.
+fn bushing_deflection(m: &Mechanism, c: &Configuration, ends: &[Attachment; 2], frame: &Matrix3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let q1 = if ends[0].group == 0 { nalgebra::UnitQuaternion::identity() } else { c.rotation[ends[0].group - 1] };
+    let q2 = if ends[1].group == 0 { nalgebra::UnitQuaternion::identity() } else { c.rotation[ends[1].group - 1] };
+    let r1 = *q1.to_rotation_matrix().matrix();
+    let d = frame * r1.transpose() * (m.point(c, &ends[1]) - m.point(c, &ends[0]));
+    (d, frame * (q1.inverse() * q2).scaled_axis())
+}
+
+impl TireElement {
+    /// Radial deflection `R0 - (z_wc - z_road)`, m (negative: the tire is off the road).
+    pub fn deflection_m(&self, m: &Mechanism, c: &Configuration, road_m: f64) -> f64 {
+        self.unloaded_radius_m - (m.point(c, &self.centre).z - road_m)
+    }
+
+    /// Vertical force on the wheel `kt deflection - ct z_wc'`, N, clipped at 0 when lift-off is
+    /// allowed.
+    pub fn force_n(&self, deflection_m: f64, rate_mps: f64) -> f64 {
+        let fz = self.stiffness_n_per_m * deflection_m - self.damping_ns_per_m * rate_mps;
+        if self.lift_off { fz.max(0.0) } else { fz }
+    }
+
+    fn vertical_force_n(&self, m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64) -> f64 {
+        self.force_n(self.deflection_m(m, c, road_m), m.point_velocity(c, velocity, &self.centre).z)
+    }
+}
+
+impl Element {
+    /// Adds the element's wrenches on its bodies to `out` (6 per moving group).
+    pub fn add_wrenches(&self, m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64, out: &mut [f64]) {
+        match self {
             Element::Spring { ends, stiffness_n_per_m, free_length_m, .. } => {
                 let (length, _, n) = length_and_rate(m, c, velocity, ends);
-                let compression_force = stiffness_n_per_m * (free_length_m - length);
-                apply(m, c, out, &ends[1], compression_force * n, Vector3::zeros());
-                apply(m, c, out, &ends[0], -compression_force * n, Vector3::zeros());
+                let compression = spring_force(*stiffness_n_per_m, *free_length_m, length);
+                apply(m, c, out, &ends[1], compression * n, Vector3::zeros());
+                apply(m, c, out, &ends[0], -compression * n, Vector3::zeros());
             }
             Element::Damper { ends, velocity_mps, force_n, .. } => {
                 let (_, rate, n) = length_and_rate(m, c, velocity, ends);
@@ -134,32 +213,19 @@ pub fn applied_into(m: &Mechanism, c: &Configuration, velocity: &[f64], inputs: 
                 apply(m, c, out, &ends[1], f, t);
                 apply(m, c, out, &on_one, -f, -t + moment_shift);
             }
-        }
-    }
-    if inputs.tire {
-        if let Some(tire) = &m.tire {
-            let centre = m.point(c, &tire.centre);
-            let rate = m.point_velocity(c, velocity, &tire.centre).z;
-            let mut fz = tire.stiffness_n_per_m * (tire.unloaded_radius_m - (centre.z - inputs.road_m)) - tire.damping_ns_per_m * rate;
-            if tire.lift_off {
-                fz = fz.max(0.0);
+            Element::Tire(tire) => {
+                let fz = tire.vertical_force_n(m, c, velocity, road_m);
+                apply(m, c, out, &tire.centre, Vector3::new(0.0, 0.0, fz), Vector3::zeros());
             }
-            apply(m, c, out, &tire.centre, Vector3::new(0.0, 0.0, fz), Vector3::zeros());
         }
     }
-}
 
-/// Element forces for output, with unit-suffixed names: per spring its compression force
-/// (`{name}_force_n`, positive compressing), per damper its tension force (positive in rebound),
-/// per bushing the magnitudes of its force and moment (`{name}_force_n`, `{name}_moment_nm`), and
-/// the tire's vertical force (`tire_force_n`, positive pushing the wheel up).
-pub fn element_forces(m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64, out: &mut Vec<(String, f64)>) {
-    out.clear();
-    for element in &m.elements {
-        match element {
+    /// The element's output channels (see [`element_forces`]).
+    pub fn push_outputs(&self, m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64, out: &mut Vec<(String, f64)>) {
+        match self {
             Element::Spring { name, ends, stiffness_n_per_m, free_length_m } => {
                 let (length, _, _) = length_and_rate(m, c, velocity, ends);
-                out.push((format!("{name}_force_n"), stiffness_n_per_m * (free_length_m - length)));
+                out.push((format!("{name}_force_n"), spring_force(*stiffness_n_per_m, *free_length_m, length)));
             }
             Element::Damper { name, ends, velocity_mps, force_n } => {
                 let (_, rate, _) = length_and_rate(m, c, velocity, ends);
@@ -170,56 +236,35 @@ pub fn element_forces(m: &Mechanism, c: &Configuration, velocity: &[f64], road_m
                 out.push((format!("{name}_force_n"), f.norm()));
                 out.push((format!("{name}_moment_nm"), t.norm()));
             }
+            Element::Tire(tire) => out.push(("tire_force_n".into(), tire.vertical_force_n(m, c, velocity, road_m))),
         }
     }
-    if let Some(tire) = &m.tire {
-        let centre = m.point(c, &tire.centre);
-        let rate = m.point_velocity(c, velocity, &tire.centre).z;
-        let mut fz = tire.stiffness_n_per_m * (tire.unloaded_radius_m - (centre.z - road_m)) - tire.damping_ns_per_m * rate;
-        if tire.lift_off {
-            fz = fz.max(0.0);
-        }
-        out.push(("tire_force_n".into(), fz));
-    }
-}
 
-/// Total mechanical energy, J: kinetic `v^T M v / 2`, gravity `-m g . p`, springs
-/// `k (L0 - L)^2 / 2`, bushings `sum k d^2 / 2 + sum k_theta theta^2 / 2`, tire
-/// `kt (R0 - (z_wc - road))^2 / 2`. Dampers store none. With every damping coefficient zero and
-/// a constant road it is conserved: the energy-balance test of the integrator.
-pub fn energy(m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64) -> f64 {
-    let mass = m.mass_matrix(c);
-    let v = nalgebra::DVector::from_column_slice(velocity);
-    let mut e = 0.5 * v.dot(&(&mass * &v));
-    for i in 0..m.moving() {
-        e -= m.groups[i + 1].mass_kg * m.gravity_mps2.dot(&c.position_m[i]);
-    }
-    for element in &m.elements {
-        match element {
+    /// The potential energy the element stores, J: spring `k (L0 - L)^2 / 2`, bushing
+    /// `sum k d^2 / 2 + sum k_theta theta^2 / 2`, tire `kt deflection^2 / 2` (none once it has
+    /// lifted off, when lift-off is allowed); a damper stores none.
+    pub fn energy(&self, m: &Mechanism, c: &Configuration, road_m: f64) -> f64 {
+        match self {
             Element::Spring { ends, stiffness_n_per_m, free_length_m, .. } => {
                 let length = (m.point(c, &ends[1]) - m.point(c, &ends[0])).norm();
-                e += 0.5 * stiffness_n_per_m * (free_length_m - length).powi(2);
+                0.5 * stiffness_n_per_m * (free_length_m - length).powi(2)
             }
-            Element::Damper { .. } => {}
+            Element::Damper { .. } => 0.0,
             Element::Bushing { ends, frame, stiffness, .. } => {
-                let q1 = if ends[0].group == 0 { nalgebra::UnitQuaternion::identity() } else { c.rotation[ends[0].group - 1] };
-                let q2 = if ends[1].group == 0 { nalgebra::UnitQuaternion::identity() } else { c.rotation[ends[1].group - 1] };
-                let r1 = *q1.to_rotation_matrix().matrix();
-                let d = frame * r1.transpose() * (m.point(c, &ends[1]) - m.point(c, &ends[0]));
-                let theta = frame * (q1.inverse() * q2).scaled_axis();
-                for k in 0..3 {
-                    e += 0.5 * stiffness[k] * d[k] * d[k] + 0.5 * stiffness[3 + k] * theta[k] * theta[k];
-                }
+                let (d, theta) = bushing_deflection(m, c, ends, frame);
+                (0..3).map(|k| 0.5 * stiffness[k] * d[k] * d[k] + 0.5 * stiffness[3 + k] * theta[k] * theta[k]).sum()
+            }
+            Element::Tire(tire) => {
+                let deflection = tire.deflection_m(m, c, road_m);
+                if !tire.lift_off || deflection > 0.0 { 0.5 * tire.stiffness_n_per_m * deflection * deflection } else { 0.0 }
             }
         }
     }
-    if let Some(tire) = &m.tire {
-        let deflection = tire.unloaded_radius_m - (m.point(c, &tire.centre).z - road_m);
-        if !tire.lift_off || deflection > 0.0 {
-            e += 0.5 * tire.stiffness_n_per_m * deflection * deflection;
-        }
+
+    /// Whether the element's force is minus the gradient of its energy (at rest).
+    pub fn is_conservative(&self) -> bool {
+        !matches!(self, Element::Damper { .. })
     }
-    e
 }
 
 impl Mechanism {
@@ -233,7 +278,7 @@ impl Mechanism {
                 *damping = [0.0; 6];
             }
         }
-        if let Some(t) = &mut m.tire {
+        if let Some(t) = m.tire_mut() {
             t.damping_ns_per_m = 0.0;
         }
         m
@@ -243,6 +288,63 @@ impl Mechanism {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn corner(name: &str) -> Mechanism {
+        let (text, path) = crate::models::builtin(name).unwrap();
+        Mechanism::assemble(&crate::parse(text, path).unwrap()).unwrap()
+    }
+
+    /// Every conservative element's wrench is minus the gradient of its energy, by central
+    /// differences of [`Element::energy`] along each of the 6 n coordinates of
+    /// [`Configuration::perturbed`] (world-frame translation and rotation of each group), at
+    /// configurations displaced from design by up to 8 mm and 0.04 rad per group, with the road
+    /// 1 cm into the tire. Tolerance 1e-8 of the element's largest wrench component: the
+    /// difference quotient with step 1e-6 m (rad) is exact to well below it (truncation
+    /// h^2 E''' and rounding eps E / h; the check passes at 1e-9), while the bushing's former
+    /// `-K theta` moment, conservative only to first order in the rotation, missed by 3e-4 of
+    /// the MacPherson front bushing's largest component.
+    #[test]
+    fn every_conservative_force_is_minus_the_gradient_of_its_energy() {
+        let mut checked = 0;
+        for name in ["double-wishbone", "macpherson", "quarter-car-urdf"] {
+            let m = corner(name);
+            let zero = vec![0.0; 6 * m.moving()];
+            let mut state = 0x2545_f491_4f6c_dd1du64;
+            let mut uniform = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+            };
+            for _ in 0..4 {
+                let delta: Vec<f64> = (0..6 * m.moving()).map(|k| if k % 6 < 3 { 0.008 * uniform() } else { 0.04 * uniform() }).collect();
+                let c = m.design().perturbed(&delta);
+                let road_m = m.tire().map_or(0.0, |t| m.point(&c, &t.centre).z - t.unloaded_radius_m + 0.01);
+                for element in m.elements.iter().filter(|e| e.is_conservative()) {
+                    let mut wrench = vec![0.0; 6 * m.moving()];
+                    element.add_wrenches(&m, &c, &zero, road_m, &mut wrench);
+                    let scale = wrench.iter().fold(0.0f64, |a, w| a.max(w.abs()));
+                    let h = 1e-6;
+                    for j in 0..wrench.len() {
+                        let mut step = zero.clone();
+                        step[j] = h;
+                        let plus = element.energy(&m, &c.perturbed(&step), road_m);
+                        step[j] = -h;
+                        let minus = element.energy(&m, &c.perturbed(&step), road_m);
+                        let gradient = (plus - minus) / (2.0 * h);
+                        assert!(
+                            (wrench[j] + gradient).abs() <= 1e-8 * scale.max(1e-3),
+                            "{name}, {element:?}: coordinate {j}: wrench {} but -dE/dq {}",
+                            wrench[j],
+                            -gradient
+                        );
+                    }
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked >= 4 * (2 + 2 + 2), "{checked} elements checked");
+    }
 
     #[test]
     fn damper_table_interpolates_and_extrapolates_linearly() {

@@ -18,13 +18,29 @@ use nalgebra::Vector3;
 /// Why a kinematic or static query cannot be answered.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum QueryError {
-    /// The model lacks something the query needs.
-    #[error("{0}")]
-    Missing(String),
+    /// The model lacks an element the query needs.
+    #[error("model '{model}' has no {element}{fix}")]
+    Missing {
+        /// The model.
+        model: String,
+        /// What it lacks (`sensor named body`, `tire`).
+        element: &'static str,
+        /// How to add it (empty, or `: add ...`).
+        fix: &'static str,
+    },
+    /// The loaded-equilibrium iteration ended before any solve.
+    #[error("no loaded equilibrium reached toward travel {travel_m} m")]
+    NoLoadedEquilibrium {
+        /// The travel asked for, m.
+        travel_m: f64,
+    },
     /// The solve failed.
     #[error(transparent)]
     Solve(#[from] SolveError),
 }
+
+/// How to add the body sensor a query needs.
+pub const BODY_SENSOR_FIX: &str = ": add <roadrec:sensor name=\"body\" .../>";
 
 /// One point of a sweep.
 #[derive(Debug, Clone, PartialEq)]
@@ -57,15 +73,16 @@ pub struct Sweep {
 /// The body and wheel of a corner: the links of the sensors named "body" and "wheel" (or the
 /// tire's link for the wheel).
 pub fn corner(m: &Mechanism) -> Result<(usize, Attachment), QueryError> {
-    let body = m.sensors.iter().find(|(n, _)| n == "body").map(|(_, a)| a.group).ok_or_else(|| {
-        QueryError::Missing(format!("model '{}' has no sensor named body: add <roadrec:sensor name=\"body\" .../>", m.name))
+    let body = m.sensors.iter().find(|(n, _)| n == "body").map(|(_, a)| a.group).ok_or_else(|| QueryError::Missing {
+        model: m.name.clone(),
+        element: "sensor named body",
+        fix: BODY_SENSOR_FIX,
     })?;
     let wheel = m
-        .tire
-        .as_ref()
+        .tire()
         .map(|t| t.centre)
         .or_else(|| m.sensors.iter().find(|(n, _)| n == "wheel").map(|(_, a)| *a))
-        .ok_or_else(|| QueryError::Missing(format!("model '{}' has no tire or wheel sensor", m.name)))?;
+        .ok_or_else(|| QueryError::Missing { model: m.name.clone(), element: "tire or wheel sensor", fix: "" })?;
     Ok((body, wheel))
 }
 
@@ -129,12 +146,11 @@ fn measure(
 /// A model without body sensor or wheel; a solve that does not converge.
 pub fn loaded_equilibrium(m: &Mechanism, travel_m: f64) -> Result<(Solution, f64), QueryError> {
     let (_, wheel) = corner(m)?;
-    let body = m
-        .sensors
-        .iter()
-        .find(|(n, _)| n == "body")
-        .map(|(_, a)| *a)
-        .ok_or_else(|| QueryError::Missing(format!("model '{}' has no sensor named body", m.name)))?;
+    let body = m.sensors.iter().find(|(n, _)| n == "body").map(|(_, a)| *a).ok_or_else(|| QueryError::Missing {
+        model: m.name.clone(),
+        element: "sensor named body",
+        fix: BODY_SENSOR_FIX,
+    })?;
     let start = crate::statics::equilibrium(m, 0.0)?;
     if travel_m == 0.0 {
         return Ok((start, 0.0));
@@ -168,7 +184,7 @@ pub fn loaded_equilibrium(m: &Mechanism, travel_m: f64) -> Result<(Solution, f64
         }
         drop = next;
     }
-    let (solution, reached) = last.ok_or_else(|| QueryError::Missing("no loaded equilibrium".into()))?;
+    let (solution, reached) = last.ok_or(QueryError::NoLoadedEquilibrium { travel_m })?;
     Ok((solution, reached))
 }
 
@@ -230,9 +246,12 @@ pub struct StaticReport {
 /// A model without body sensor, wheel or tire; a solve that does not converge.
 pub fn static_report(m: &Mechanism) -> Result<(StaticReport, Solution), QueryError> {
     let (_, wheel) = corner(m)?;
-    let body_sensor =
-        m.sensors.iter().find(|(n, _)| n == "body").map(|(_, a)| *a).ok_or_else(|| QueryError::Missing("no body sensor".into()))?;
-    let tire = m.tire.as_ref().ok_or_else(|| QueryError::Missing(format!("model '{}' has no tire", m.name)))?;
+    let body_sensor = m.sensors.iter().find(|(n, _)| n == "body").map(|(_, a)| *a).ok_or_else(|| QueryError::Missing {
+        model: m.name.clone(),
+        element: "sensor named body",
+        fix: BODY_SENSOR_FIX,
+    })?;
+    let tire = m.tire().ok_or_else(|| QueryError::Missing { model: m.name.clone(), element: "tire", fix: "" })?;
     let s = crate::statics::equilibrium(m, 0.0)?;
     let c = &s.configuration;
     let wc = m.point(c, &wheel).z;

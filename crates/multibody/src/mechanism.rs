@@ -94,6 +94,8 @@ pub enum Element {
         /// Damping diagonal.
         damping: [f64; 6],
     },
+    /// The tire: a vertical point-follower spring and damper on the road under the wheel centre.
+    Tire(TireElement),
 }
 
 /// The tire as assembled.
@@ -122,10 +124,8 @@ pub struct Mechanism {
     pub rows: Vec<(Row, usize)>,
     /// Joint names and lines, indexed by `rows[k].1`.
     pub joints: Vec<(String, usize)>,
-    /// Force elements.
+    /// Force elements, the tire last.
     pub elements: Vec<Element>,
-    /// The tire.
-    pub tire: Option<TireElement>,
     /// Sensors: name and point.
     pub sensors: Vec<(String, Attachment)>,
     /// Gravity, m/s^2.
@@ -259,16 +259,18 @@ impl Mechanism {
                 damping: b.damping,
             });
         }
-        let tire = d.tire.as_ref().map(|t| TireElement {
-            centre: attach(&t.body, t.centre_m),
-            stiffness_n_per_m: t.stiffness_n_per_m,
-            damping_ns_per_m: t.damping_ns_per_m,
-            unloaded_radius_m: t.unloaded_radius_m,
-            lift_off: t.lift_off,
-        });
+        if let Some(t) = &d.tire {
+            elements.push(Element::Tire(TireElement {
+                centre: attach(&t.body, t.centre_m),
+                stiffness_n_per_m: t.stiffness_n_per_m,
+                damping_ns_per_m: t.damping_ns_per_m,
+                unloaded_radius_m: t.unloaded_radius_m,
+                lift_off: t.lift_off,
+            }));
+        }
         let sensors = d.sensors.iter().map(|s| (s.name.clone(), attach(&s.link, s.point_m))).collect();
         let mechanism =
-            Mechanism { name: d.name.clone(), groups, rows, joints, elements, tire, sensors, gravity_mps2: d.gravity_mps2, link_group };
+            Mechanism { name: d.name.clone(), groups, rows, joints, elements, sensors, gravity_mps2: d.gravity_mps2, link_group };
         // loops must close at design
         let design = mechanism.design();
         let mut worst: Vec<f64> = vec![0.0; mechanism.joints.len()];
@@ -294,6 +296,16 @@ impl Mechanism {
     /// The group holding a link.
     pub fn group_of(&self, link: &str) -> Option<usize> {
         self.link_group.iter().find(|(l, _)| l == link).map(|(_, g)| *g)
+    }
+
+    /// The tire, if the model has one.
+    pub fn tire(&self) -> Option<&TireElement> {
+        self.elements.iter().find_map(|e| if let Element::Tire(t) = e { Some(t) } else { None })
+    }
+
+    /// The tire, to change its parameters.
+    pub fn tire_mut(&mut self) -> Option<&mut TireElement> {
+        self.elements.iter_mut().find_map(|e| if let Element::Tire(t) = e { Some(t) } else { None })
     }
 
     /// The design configuration.

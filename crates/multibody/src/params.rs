@@ -78,7 +78,7 @@ pub fn values(m: &Mechanism) -> Result<Vec<(String, f64)>, ParamsError> {
             _ => None,
         })
         .ok_or_else(|| missing("spring_stiffness_n_per_m", "spring"))?;
-    let tire = m.tire.as_ref().ok_or_else(|| missing("tire_stiffness_n_per_m", "tire"))?;
+    let tire = m.tire().ok_or_else(|| missing("tire_stiffness_n_per_m", "tire"))?;
     Ok(vec![
         ("sprung_mass_kg".into(), m.groups[body].mass_kg),
         ("spring_stiffness_n_per_m".into(), k),
@@ -91,12 +91,11 @@ pub fn values(m: &Mechanism) -> Result<Vec<(String, f64)>, ParamsError> {
 
 fn travel(m: &Mechanism) -> Result<f64, QueryError> {
     let (_, wheel) = corner(m)?;
-    let body = m
-        .sensors
-        .iter()
-        .find(|(n, _)| n == "body")
-        .map(|(_, a)| *a)
-        .ok_or_else(|| QueryError::Missing(format!("model '{}' has no sensor named body", m.name)))?;
+    let body = m.sensors.iter().find(|(n, _)| n == "body").map(|(_, a)| *a).ok_or_else(|| QueryError::Missing {
+        model: m.name.clone(),
+        element: "sensor named body",
+        fix: crate::kinematics::BODY_SENSOR_FIX,
+    })?;
     let eq = equilibrium(m, 0.0)?;
     let design = m.design();
     let gap = |c: &crate::mechanism::Configuration| m.point(c, &wheel).z - m.point(c, &body).z;
@@ -165,7 +164,7 @@ pub fn apply(m: &Mechanism, params: &[(String, f64)]) -> Result<Mechanism, Param
                     return Err(missing(key, "damper"));
                 }
             }
-            "tire_stiffness_n_per_m" => out.tire.as_mut().ok_or_else(|| missing(key, "tire"))?.stiffness_n_per_m = v,
+            "tire_stiffness_n_per_m" => out.tire_mut().ok_or_else(|| missing(key, "tire"))?.stiffness_n_per_m = v,
             _ => {
                 for e in &mut out.elements {
                     if let Element::Bushing { stiffness, .. } = e {
@@ -228,6 +227,6 @@ mod tests {
         assert!(matches!(apply(&m, &[("spring_rate".into(), 1.0)]), Err(ParamsError::Unknown { .. })));
         assert!(matches!(apply(&m, &[("damper_force_scale".into(), -1.0)]), Err(ParamsError::Invalid { .. })));
         let scaled = apply(&m, &[("damper_force_scale".into(), 2.0), ("tire_stiffness_n_per_m".into(), 2e5)]).unwrap();
-        assert_eq!(scaled.tire.as_ref().unwrap().stiffness_n_per_m, 2e5);
+        assert_eq!(scaled.tire().unwrap().stiffness_n_per_m, 2e5);
     }
 }

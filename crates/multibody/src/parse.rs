@@ -389,7 +389,7 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                     let v = cx.number(point, "velocity_mps")?;
                     if let Some(&last) = velocity.last() {
                         if v <= last {
-                            return Err(cx.error(point, format!("velocity_mps {v} does not increase (previous {last}): the damper table must be strictly increasing in velocity")));
+                            return Err(cx.error(point, format!("velocity_mps {v:?} does not increase (previous {last:?}): the damper table must be strictly increasing in velocity")));
                         }
                     }
                     velocity.push(v);

@@ -34,10 +34,34 @@ pub enum SolveError {
         /// Final constraint residual.
         constraint_residual: f64,
     },
-    /// The linearised system is singular.
-    #[error("singular linearisation: {0}")]
-    Singular(String),
+    /// The Newton matrix is singular and its least-squares solve failed too (the SVD did not
+    /// converge within its iteration cap, or the matrix is not finite): the mechanism is
+    /// probably not fully constrained (a joint or bushing missing).
+    #[error(
+        "static solve, Newton iteration {iteration}: the {size}x{size} Newton matrix is singular and its least-squares solve failed (a joint or bushing missing, so a body is free?)"
+    )]
+    SingularNewton {
+        /// Newton iteration.
+        iteration: usize,
+        /// Rows of the Newton matrix.
+        size: usize,
+    },
+    /// The constraint Jacobian's SVD did not converge (non-finite entries?).
+    #[error("linearisation: the SVD of the {rows}x{cols} constraint Jacobian did not converge")]
+    JacobianSvd {
+        /// Constraint rows.
+        rows: usize,
+        /// Coordinates.
+        cols: usize,
+    },
+    /// The mass matrix reduced to the free motions is singular.
+    #[error("linearisation: the {dof}x{dof} reduced mass matrix is singular (a massless body that moves?)")]
+    SingularMass {
+        /// Degrees of freedom.
+        dof: usize,
+    },
 }
+use roadrec_linear::modal::MAX_ITERATIONS as SVD_MAX_ITERATIONS;
 
 /// A converged static solve.
 #[derive(Debug, Clone)]
@@ -150,7 +174,11 @@ pub fn solve(m: &Mechanism, p: &Problem, start: &Configuration) -> Result<Soluti
         b.rows_mut(n, rows).copy_from(&(-&phi));
         let step = match a.clone().lu().solve(&b) {
             Some(s) if s.iter().all(|v| v.is_finite()) => s,
-            _ => a.svd(true, true).solve(&b, 1e-12).map_err(|e| SolveError::Singular(e.to_string()))?,
+            _ => a
+                .try_svd(true, true, f64::EPSILON, SVD_MAX_ITERATIONS)
+                .and_then(|svd| svd.solve(&b, 1e-12).ok())
+                .filter(|s| s.iter().all(|v| v.is_finite()))
+                .ok_or(SolveError::SingularNewton { iteration, size })?,
         };
         c = c.perturbed(&expand(&layout, m, &step.as_slice()[..n]));
         for (l, s) in lambda.iter_mut().zip(&step.as_slice()[n..]) {
@@ -215,8 +243,11 @@ pub fn linearise(m: &Mechanism, p: &Problem, s: &Solution) -> Result<Linearisati
         }
     }
     // null space of J: right singular vectors with singular values below 1e-9 of the largest
-    let svd = j.clone().svd(false, true);
-    let v_t = svd.v_t.ok_or_else(|| SolveError::Singular("SVD failed".into()))?;
+    let svd = j
+        .clone()
+        .try_svd(false, true, f64::EPSILON, SVD_MAX_ITERATIONS)
+        .ok_or(SolveError::JacobianSvd { rows: j.nrows(), cols: j.ncols() })?;
+    let v_t = svd.v_t.ok_or(SolveError::JacobianSvd { rows: j.nrows(), cols: j.ncols() })?;
     let largest = svd.singular_values.iter().copied().fold(0.0, f64::max).max(1e-300);
     let rank = svd.singular_values.iter().filter(|&&sv| sv > 1e-9 * largest).count();
     let mut basis = DMatrix::zeros(n, n - rank);
@@ -233,7 +264,9 @@ pub fn linearise(m: &Mechanism, p: &Problem, s: &Solution) -> Result<Linearisati
     }
     if col != basis.ncols() {
         // a full V is needed when J has fewer rows than columns
-        let full = (j.transpose() * &j).symmetric_eigen();
+        let full = (j.transpose() * &j)
+            .try_symmetric_eigen(f64::EPSILON, SVD_MAX_ITERATIONS)
+            .ok_or(SolveError::JacobianSvd { rows: j.nrows(), cols: j.ncols() })?;
         let mut pairs: Vec<(f64, usize)> = full.eigenvalues.iter().copied().zip(0..n).collect();
         pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
         for (c, &(_, i)) in pairs.iter().take(n - rank).enumerate() {
@@ -245,7 +278,7 @@ pub fn linearise(m: &Mechanism, p: &Problem, s: &Solution) -> Result<Linearisati
     let stiffness = basis.transpose() * &k * &basis;
     let damping = basis.transpose() * &cmat * &basis;
     let dof = basis.ncols();
-    let m_inv = mass.clone().try_inverse().ok_or_else(|| SolveError::Singular("reduced mass matrix".into()))?;
+    let m_inv = mass.clone().try_inverse().ok_or(SolveError::SingularMass { dof })?;
     let mut a = DMatrix::zeros(2 * dof, 2 * dof);
     a.view_mut((0, dof), (dof, dof)).fill_with_identity();
     a.view_mut((dof, 0), (dof, dof)).copy_from(&(-(&m_inv * &stiffness)));

@@ -32,6 +32,10 @@ pub struct TimedRoad {
 /// distances in files (six significant digits) stays well inside it.
 pub const UNIFORM_TOLERANCE: f64 = 1e-4;
 
+/// The most samples a timed road may hold (2^28: 6 GiB as three columns of f64, three days at
+/// 1 kHz): a longer grid comes from a typo in a distance, not from a drive.
+pub const MAX_TIME_SAMPLES: usize = 1 << 28;
+
 impl Profile {
     /// A checked profile.
     ///
@@ -47,14 +51,22 @@ impl Profile {
         }
         for (i, (&d, &z)) in distance_m.iter().zip(&elevation_m).enumerate() {
             if !d.is_finite() || !z.is_finite() {
-                return Err(RoadError::InvalidProfile(format!("sample {i} is not finite (distance {d}, elevation {z})")));
+                return Err(RoadError::InvalidProfile(format!("sample {i} is not finite (distance {d:?}, elevation {z:?})")));
             }
             if i > 0 && d <= distance_m[i - 1] {
                 return Err(RoadError::InvalidProfile(format!(
-                    "distance is not strictly increasing at sample {i} ({} then {d})",
+                    "distance is not strictly increasing at sample {i} ({:?} then {d:?})",
                     distance_m[i - 1]
                 )));
             }
+        }
+        let span = distance_m[distance_m.len() - 1] - distance_m[0];
+        if !span.is_finite() {
+            return Err(RoadError::InvalidProfile(format!(
+                "the distances span from {:e} to {:e} m, more than a number can hold",
+                distance_m[0],
+                distance_m[distance_m.len() - 1]
+            )));
         }
         Ok(Profile { distance_m, elevation_m })
     }
@@ -102,7 +114,14 @@ impl Profile {
     /// A non-positive step, or one longer than the profile.
     pub fn resampled(&self, step_m: f64) -> Result<Profile, RoadError> {
         check_positive("step_m", step_m)?;
-        let count = (self.length_m() / step_m * (1.0 + 1e-12)).floor() as usize + 1;
+        let intervals = (self.length_m() / step_m * (1.0 + 1e-12)).floor();
+        if !(intervals <= MAX_TIME_SAMPLES as f64) {
+            return Err(RoadError::InvalidProfile(format!(
+                "{:.6e} m at {step_m} m steps would be {intervals:.3e} samples, more than {MAX_TIME_SAMPLES}: check the distances for a typo, or choose a longer step",
+                self.length_m()
+            )));
+        }
+        let count = intervals as usize + 1;
         if count < 2 {
             return Err(RoadError::InvalidParameter { name: "step_m", value: step_m, expected: "shorter than the profile" });
         }
@@ -144,7 +163,14 @@ impl Profile {
         check_positive("speed_mps", speed_mps)?;
         check_positive("rate_hz", rate_hz)?;
         let duration = self.length_m() / speed_mps;
-        let count = (duration * rate_hz * (1.0 + 1e-12)).floor() as usize + 1;
+        let intervals = (duration * rate_hz * (1.0 + 1e-12)).floor();
+        if !(intervals <= MAX_TIME_SAMPLES as f64) {
+            return Err(RoadError::InvalidProfile(format!(
+                "{:.6e} m at {speed_mps} m/s and {rate_hz} Hz would be {intervals:.3e} samples, more than the {MAX_TIME_SAMPLES} a timed road may hold: check the distances for a typo, or lower the rate",
+                self.length_m()
+            )));
+        }
+        let count = intervals as usize + 1;
         if count < 2 {
             return Err(RoadError::InvalidProfile(format!(
                 "{:.3} m at {speed_mps} m/s lasts less than one sample at {rate_hz} Hz",

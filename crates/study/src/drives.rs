@@ -210,7 +210,7 @@ pub fn run_iso(
     let run = |&(r, level, sensors, estimator): &(usize, [f64; 2], &'static str, &'static str)| -> Result<DrivePoint, StudyError> {
         let (name, distance, truth) = &roads[r];
         let measurement = Measurement { noise_rms_mps2: vec![level[0]], bias_mps2: vec![level[1]], seed: settings.seed };
-        let measured = measurement.apply(&clean[r], 2).map_err(|e| StudyError::Config(e.to_string()))?;
+        let measured = measurement.apply(&clean[r], 2)?;
         let used: &[usize] = if sensors == "body" { &[0] } else { &[0, 1] };
         let out = recover(&plant, &measured, used, estimator, &gains, config.rate_hz, config.speed_mps)?;
         let diff: Vec<f64> = out.road.iter().zip(truth).map(|(u, w)| u - w).collect();

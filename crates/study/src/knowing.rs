@@ -111,7 +111,7 @@ pub struct Knowing {
 }
 
 fn coupling(e: roadrec_coupling::CouplingError) -> StudyError {
-    StudyError::Coupling(e.to_string())
+    StudyError::Coupling(e)
 }
 
 fn road(class: &str, seconds: f64, speed: f64, rate: f64, seed: u64) -> Result<Vec<f64>, StudyError> {
@@ -185,10 +185,7 @@ pub fn run(s: &KnowingSettings, out: &Path, rate_hz: f64, gains: [f64; 2], g_per
         result.identification.extend(identification(s, &case.0, case.1, case.2, rate_hz)?);
     }
     for corner in ["double-wishbone", "macpherson"] {
-        let (text, path) = roadrec_multibody::models::builtin(corner).ok_or_else(|| StudyError::Config(format!("no built-in {corner}")))?;
-        let m =
-            roadrec_multibody::Mechanism::assemble(&roadrec_multibody::parse(text, path).map_err(|e| StudyError::Config(e.to_string()))?)
-                .map_err(|e| StudyError::Config(e.to_string()))?;
+        let m = crate::builtin_mechanism(corner)?;
         let test = MechanismPlant::new(&m).map_err(coupling)?;
         let t = SAMPLED_INTEGRATION_TOLERANCE;
         let solver = SolverConfig {
@@ -257,7 +254,7 @@ fn curves(m: &roadrec_multibody::Mechanism, path: &Path) -> Result<(), StudyErro
     let h = 1e-4;
     let mut full_ratio = Vec::new();
     for &d in &travels {
-        let s = roadrec_multibody::kinematics::sweep(m, &[d - h, d + h], 0.0).map_err(|e| StudyError::Coupling(e.to_string()))?;
+        let s = roadrec_multibody::kinematics::sweep(m, &[d - h, d + h], 0.0)?;
         full_ratio.push((d, (s.points[1].damper_length_m - s.points[0].damper_length_m) / (2.0 * h)));
     }
     let reduced_curve = reduced.curves(&travels);

@@ -31,9 +31,51 @@ use std::path::Path;
 /// Errors of a study.
 #[derive(Debug, thiserror::Error)]
 pub enum StudyError {
-    /// A bad configuration file.
-    #[error("{0}")]
-    Config(String),
+    /// A configuration file that cannot be read.
+    #[error("{path}: cannot read: {source}")]
+    ConfigRead {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A configuration file that is not a study configuration.
+    #[error("{path}, line {}, column {}: {source}", .source.line(), .source.column())]
+    ConfigJson {
+        /// The file.
+        path: String,
+        /// The JSON error (with its line and column).
+        source: serde_json::Error,
+    },
+    /// A configuration value out of range.
+    #[error("{key} {value}: {expected}")]
+    Setting {
+        /// The key.
+        key: &'static str,
+        /// Its value as given.
+        value: String,
+        /// What it must be.
+        expected: &'static str,
+    },
+    /// A road name that is not one of the study's roads.
+    #[error("{key} '{road}' is not one of the study's roads")]
+    UnknownRoad {
+        /// The key naming it (`noise.road`, `accuracy.road`).
+        key: &'static str,
+        /// The name given.
+        road: String,
+    },
+    /// A built-in model that does not load (a build defect).
+    #[error("built-in model {name}: {message}")]
+    BuiltIn {
+        /// The model.
+        name: &'static str,
+        /// Why.
+        message: String,
+    },
+    /// A multibody query (sweep, sensors).
+    #[error(transparent)]
+    Query(#[from] roadrec_multibody::kinematics::QueryError),
     /// A road that cannot be built or read.
     #[error(transparent)]
     Road(#[from] roadrec_road::RoadError),
@@ -45,7 +87,7 @@ pub enum StudyError {
     Signal(#[from] roadrec_signal::SignalError),
     /// A co-simulation failure.
     #[error("co-simulation: {0}")]
-    Coupling(String),
+    Coupling(#[from] roadrec_coupling::CouplingError),
     /// An output that could not be written.
     #[error("{path}: {message}")]
     Output {
@@ -290,19 +332,25 @@ impl StudyConfig {
     /// non-positive velocity tolerance scale.
     pub fn check(&self) -> Result<(), StudyError> {
         if !(self.speed_mps > 0.0 && self.rate_hz > 0.0) {
-            return Err(StudyError::Config("speed_mps and rate_hz must be positive".into()));
+            let value = format!("{} and rate_hz {}", self.speed_mps, self.rate_hz);
+            return Err(StudyError::Setting { key: "speed_mps", value, expected: "speed and rate must be positive" });
         }
         if roadrec_coupling::integrate::Method::parse(&self.method).is_none() {
-            return Err(StudyError::Config(format!("method '{}': choose bdf, esdirk34 or tr-bdf2", self.method)));
+            return Err(StudyError::Setting {
+                key: "method",
+                value: format!("'{}'", self.method),
+                expected: "choose bdf, esdirk34 or tr-bdf2",
+            });
         }
         if !(self.rtol > 0.0 && self.rtol < 1.0) {
-            return Err(StudyError::Config(format!("rtol {}: it must lie in (0, 1)", self.rtol)));
+            return Err(StudyError::Setting { key: "rtol", value: self.rtol.to_string(), expected: "it must lie in (0, 1)" });
         }
         if !(self.velocity_atol_scale_per_s > 0.0 && self.velocity_atol_scale_per_s.is_finite()) {
-            return Err(StudyError::Config(format!(
-                "velocity_atol_scale_per_s {}: it must be positive (default 100)",
-                self.velocity_atol_scale_per_s
-            )));
+            return Err(StudyError::Setting {
+                key: "velocity_atol_scale_per_s",
+                value: self.velocity_atol_scale_per_s.to_string(),
+                expected: "it must be positive (default 100)",
+            });
         }
         Ok(())
     }
@@ -312,10 +360,30 @@ impl StudyConfig {
     /// # Errors
     /// Unreadable file or invalid JSON, naming the file, line and column.
     pub fn read(path: &Path) -> Result<Self, StudyError> {
-        let text = std::fs::read_to_string(path).map_err(|e| StudyError::Config(format!("{}: cannot read: {e}", path.display())))?;
-        serde_json::from_str(&text)
-            .map_err(|e| StudyError::Config(format!("{}, line {}, column {}: {e}", path.display(), e.line(), e.column())))
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| StudyError::ConfigRead { path: name.clone(), source })?;
+        serde_json::from_str(&text).map_err(|source| StudyError::ConfigJson { path: name, source })
     }
+}
+
+/// A built-in multibody corner, assembled.
+///
+/// # Errors
+/// [`StudyError::BuiltIn`]: the model does not load (a defect of the build, not of the input).
+pub fn builtin_mechanism(name: &'static str) -> Result<roadrec_multibody::Mechanism, StudyError> {
+    Ok(builtin_model(name)?.1)
+}
+
+/// A built-in multibody corner: its description and its assembled mechanism.
+///
+/// # Errors
+/// As [`builtin_mechanism`].
+pub fn builtin_model(name: &'static str) -> Result<(roadrec_multibody::Description, roadrec_multibody::Mechanism), StudyError> {
+    let fail = |message: String| StudyError::BuiltIn { name, message };
+    let (text, path) = roadrec_multibody::models::builtin(name).ok_or_else(|| fail("not built in".into()))?;
+    let description = roadrec_multibody::parse(text, path).map_err(|e| fail(e.to_string()))?;
+    let mechanism = roadrec_multibody::Mechanism::assemble(&description).map_err(|e| fail(e.to_string()))?;
+    Ok((description, mechanism))
 }
 
 /// The real measured profile (F. Sroubek, M. Sorel, J. Zak 2021; michalsorel/iri, MIT; see

@@ -11,7 +11,6 @@ use roadrec_coupling::metrics::{Highpass, compare};
 use roadrec_coupling::plant::{LinearPlant, MechanismPlant, Plant, equivalent_quarter_car};
 use roadrec_linear::models::QuarterCarParams;
 use roadrec_linear::recovery::Gains;
-use roadrec_multibody::{Mechanism, models, parse};
 use roadrec_road::io::write_atomic;
 use roadrec_road::{Profile, classify, iri};
 use serde::{Deserialize, Serialize};
@@ -125,7 +124,7 @@ impl CaseResult {
 /// # Errors
 /// The equivalent cannot be built.
 pub fn travel_estimates(roads: &[roadrec_road::TimedRoad], rate_hz: f64) -> Result<Vec<f64>, StudyError> {
-    let m = mechanism("double-wishbone")?;
+    let m = crate::builtin_mechanism("double-wishbone")?;
     let (params, _) = equivalent_quarter_car(&m).map_err(coupling)?;
     let ss = params.model()?.state_space();
     roads
@@ -152,14 +151,8 @@ pub struct AccuracyPoint {
     pub wall_time_s: f64,
 }
 
-fn mechanism(name: &str) -> Result<Mechanism, StudyError> {
-    let (text, path) = models::builtin(name).ok_or_else(|| StudyError::Config(format!("no built-in model {name}")))?;
-    let d = parse(text, path).map_err(|e| StudyError::Config(e.to_string()))?;
-    Mechanism::assemble(&d).map_err(|e| StudyError::Config(e.to_string()))
-}
-
 fn coupling(e: roadrec_coupling::CouplingError) -> StudyError {
-    StudyError::Coupling(e.to_string())
+    StudyError::Coupling(e)
 }
 
 fn sum(a: Statistics, b: Statistics) -> Statistics {
@@ -212,16 +205,16 @@ pub fn recover_case_measured(
     match case {
         Case::LinearPair => pair(&LinearPlant::new(&quarter), &LinearPlant::new(&quarter)),
         Case::DoubleWishboneEquivalentLinear => {
-            let m = mechanism("double-wishbone")?;
+            let m = crate::builtin_mechanism("double-wishbone")?;
             let (params, _) = equivalent_quarter_car(&m).map_err(coupling)?;
             pair(&MechanismPlant::new(&m).map_err(coupling)?, &LinearPlant::new(&params.model()?))
         }
         Case::DoubleWishbonePair | Case::MacphersonPair | Case::MacphersonPairDae => {
-            let m = mechanism(if case == Case::DoubleWishbonePair { "double-wishbone" } else { "macpherson" })?;
+            let m = crate::builtin_mechanism(if case == Case::DoubleWishbonePair { "double-wishbone" } else { "macpherson" })?;
             pair(&MechanismPlant::new(&m).map_err(coupling)?, &MechanismPlant::new(&m).map_err(coupling)?)
         }
         Case::MacphersonOffline | Case::MacphersonOfflineOde => {
-            let m = mechanism("macpherson")?;
+            let m = crate::builtin_mechanism("macpherson")?;
             let test = MechanismPlant::new(&m).map_err(coupling)?;
             // both hold velocities to the position tolerance (OFFLINE_VELOCITY_ATOL_SCALE_PER_S):
             // nothing cancels a recovery's integration error, which drifts
@@ -394,9 +387,7 @@ pub fn simulation_accuracy(
         Case::DoubleWishbonePair | Case::DoubleWishboneEquivalentLinear => "double-wishbone",
         Case::MacphersonPair | Case::MacphersonPairDae | Case::MacphersonOffline | Case::MacphersonOfflineOde => "macpherson",
     };
-    let (text, path) = models::builtin(name).ok_or_else(|| StudyError::Config(format!("no built-in model {name}")))?;
-    let d = parse(text, path).map_err(|e| StudyError::Config(e.to_string()))?;
-    let m = Mechanism::assemble(&d).map_err(|e| StudyError::Config(e.to_string()))?;
+    let (d, m) = crate::builtin_model(name)?;
     let plant = MechanismPlant::new(&m).map_err(coupling)?;
     let n = plant.states();
     let heights = |run: &Run| -> Vec<[f64; 2]> {
@@ -441,11 +432,11 @@ pub fn simulation_accuracy(
         }
     }
     let sensor = |name: &str| {
-        m.sensors
-            .iter()
-            .find(|(s, _)| s == name)
-            .map(|(_, a)| *a)
-            .ok_or_else(|| StudyError::Config(format!("{}: no sensor {name}", m.name)))
+        m.sensors.iter().find(|(s, _)| s == name).map(|(_, a)| *a).ok_or_else(|| roadrec_multibody::kinematics::QueryError::Missing {
+            model: m.name.clone(),
+            element: "body or wheel sensor",
+            fix: "",
+        })
     };
     let (body, wheel) = (sensor("body")?, sensor("wheel")?);
     for &substeps in rapier_substeps {

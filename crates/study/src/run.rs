@@ -231,7 +231,7 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
                 .roads
                 .iter()
                 .position(|x| x.name == n.road)
-                .ok_or_else(|| StudyError::Config(format!("noise.road '{}' is not one of the study's roads", n.road)))?;
+                .ok_or_else(|| StudyError::UnknownRoad { key: "noise.road", road: n.road.clone() })?;
             let levels: Vec<(f64, f64)> = n.levels.iter().map(|l| (l[0], l[1])).collect();
             crate::nonlinear::noise_study(n.case, &timed_roads[r].elevation_m, config, &levels, n.seed)?
         }
@@ -359,9 +359,13 @@ fn run_cases(
                 .roads
                 .iter()
                 .position(|x| x.name == a.road)
-                .ok_or_else(|| StudyError::Config(format!("accuracy.road '{}' is not one of the study's roads", a.road)))?;
+                .ok_or_else(|| StudyError::UnknownRoad { key: "accuracy.road", road: a.road.clone() })?;
             if !(a.duration_s > 0.0) || a.rtols.iter().any(|t| !(*t > 0.0 && *t < 1.0)) {
-                return Err(StudyError::Config("accuracy: duration_s must be positive and every rtol in (0, 1)".into()));
+                return Err(StudyError::Setting {
+                    key: "accuracy",
+                    value: format!("duration_s {} rtols {:?}", a.duration_s, a.rtols),
+                    expected: "duration_s must be positive and every rtol in (0, 1)",
+                });
             }
             Some((r, a.clone()))
         }

@@ -71,6 +71,7 @@ pub fn read_road_csv(path: &Path, speed_mps: Option<f64>) -> Result<RoadFile, Ro
     }
     table.check_strictly_increasing("distance_m", &distance)?;
     let profile = Profile::new(distance, elevation.to_vec()).map_err(|e| RoadError::file(&name, None, e.to_string()))?;
+    check_plausible(&profile, &name, |sample| Some(sample + 2))?;
     let time_s = time.map(|t| t.to_vec());
     Ok(RoadFile { profile, time_s, table })
 }
@@ -229,12 +230,94 @@ pub struct ImportOptions {
 /// Reads any supported road file.
 ///
 /// # Errors
-/// As the chosen reader.
+/// As the chosen reader; a profile that [`check_plausible`] refuses.
 pub fn import(path: &Path, options: &ImportOptions) -> Result<Profile, RoadError> {
-    match detect(path)? {
-        Format::Crg => crg::read_crg(path, options.lateral_m.unwrap_or(0.0)),
-        Format::Erd => erd::read_erd(path, options.channel.unwrap_or(1)),
-        Format::RoadCsv => Ok(read_road_csv(path, options.speed_mps)?.profile),
-        Format::TwoColumn => text::read_two_column(path),
+    let profile = match detect(path)? {
+        Format::Crg => crg::read_crg(path, options.lateral_m.unwrap_or(0.0))?,
+        Format::Erd => erd::read_erd(path, options.channel.unwrap_or(1))?,
+        Format::RoadCsv => return Ok(read_road_csv(path, options.speed_mps)?.profile),
+        Format::TwoColumn => text::read_two_column(path)?,
+    };
+    check_plausible(&profile, &path.display().to_string(), |_| None)?;
+    Ok(profile)
+}
+
+/// Largest elevation a road file may hold, m: beyond any road on earth (and a profile in
+/// millimetres read as metres, or a typo, lands above it).
+pub const MAX_ELEVATION_M: f64 = 1e4;
+
+/// Largest ratio of one distance step to the median step: a longer gap is a typo or a missing
+/// section, which linear interpolation would silently bridge with a straight line.
+pub const MAX_STEP_RATIO: f64 = 1000.0;
+
+/// Checks that a profile read from a file is a road: elevations within [`MAX_ELEVATION_M`] and
+/// no distance step above [`MAX_STEP_RATIO`] times the median. `line` maps a sample to its
+/// line in the file when the reader knows it.
+///
+/// # Errors
+/// The first sample that breaks a rule, with the fix.
+pub fn check_plausible(profile: &Profile, name: &str, line: impl Fn(usize) -> Option<usize>) -> Result<(), RoadError> {
+    let at = |sample: usize| match line(sample) {
+        Some(line) => (Some(line), String::new()),
+        None => (None, format!("sample {} (distance {:?} m): ", sample + 1, profile.distance_m[sample])),
+    };
+    if let Some(sample) = profile.elevation_m.iter().position(|z| z.abs() > MAX_ELEVATION_M) {
+        let (line, place) = at(sample);
+        return Err(RoadError::file(
+            name,
+            line,
+            format!(
+                "{place}elevation {:?} m is beyond any road (|z| <= {MAX_ELEVATION_M} m): a typo, or a column in other units",
+                profile.elevation_m[sample]
+            ),
+        ));
+    }
+    let steps: Vec<f64> = profile.distance_m.windows(2).map(|w| w[1] - w[0]).collect();
+    let mut sorted = steps.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    if let Some(k) = steps.iter().position(|&step| step > MAX_STEP_RATIO * median) {
+        let (line, place) = at(k + 1);
+        return Err(RoadError::file(
+            name,
+            line,
+            format!(
+                "{place}distance jumps from {:?} to {:?} m, more than {MAX_STEP_RATIO} times the median step {median:?} m: a typo or a missing section; fill the gap or split the file there",
+                profile.distance_m[k],
+                profile.distance_m[k + 1]
+            ),
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn csv(text: &str) -> Result<RoadFile, RoadError> {
+        let dir = tempfile::tempdir().expect("temporary directory");
+        let path = dir.path().join("road.csv");
+        std::fs::write(&path, text).expect("write");
+        read_road_csv(&path, None)
+    }
+
+    #[test]
+    fn a_road_file_beyond_any_road_names_its_line() {
+        assert!(csv("distance_m,elevation_m\n0,0.01\n1,0.02\n2,-0.01\n").is_ok());
+        let high = csv("distance_m,elevation_m\n0,0.01\n1,12000\n2,-0.01\n").unwrap_err().to_string();
+        assert!(high.contains("line 3") && high.contains("beyond any road"), "{high}");
+        // one step of 5000 m among steps of 1 m: a typo, not a road
+        let gap = csv("distance_m,elevation_m\n0,0\n1,0\n2,0\n5002,0\n5003,0\n").unwrap_err().to_string();
+        assert!(gap.contains("line 5") && gap.contains("jumps from 2.0 to 5002.0"), "{gap}");
+        // steps that vary by 100x (a speed from 0.3 to 30 m/s) are a road
+        assert!(csv("distance_m,elevation_m\n0,0\n0.01,0\n0.02,0\n1.02,0\n2.02,0\n").is_ok());
+    }
+
+    #[test]
+    fn profiles_from_other_readers_name_the_sample() {
+        let p = Profile::new(vec![0.0, 1.0, 2.0, 1e6], vec![0.0; 4]).unwrap();
+        let e = check_plausible(&p, "x.txt", |_| None).unwrap_err().to_string();
+        assert!(e.contains("sample 4 (distance 1000000.0 m)"), "{e}");
     }
 }

@@ -245,7 +245,7 @@ impl Table {
                 return Err(RoadError::file(
                     &self.path,
                     Some(self.lines[i]),
-                    format!("{name} is not strictly increasing ({} then {})", values[i - 1], values[i]),
+                    format!("{name} is not strictly increasing ({:?} then {:?})", values[i - 1], values[i]),
                 ));
             }
         }

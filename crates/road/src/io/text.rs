@@ -29,7 +29,7 @@ pub fn read_two_column(path: &Path) -> Result<Profile, RoadError> {
         let (d, z) = (parse(fields[0])?, parse(fields[1])?);
         if let Some(&last) = distance.last() {
             if d <= last {
-                return Err(RoadError::file(&name, Some(index + 1), format!("distance {d} does not increase (previous {last})")));
+                return Err(RoadError::file(&name, Some(index + 1), format!("distance {d:?} does not increase (previous {last:?})")));
             }
         }
         distance.push(d);
