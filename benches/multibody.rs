@@ -15,7 +15,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use roadrec::coupling::Measurement;
 use roadrec::coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, cosim, recover, simulate};
 use roadrec::coupling::integrate::{OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
-use roadrec::coupling::plant::MechanismPlant;
+use roadrec::coupling::plant::{MechanismPlant, Plant};
 use roadrec::coupling::reduced::ReducedCorner;
 use roadrec::linear::recovery::Gains;
 use roadrec::multibody::dynamics::Dynamics;
@@ -119,10 +119,10 @@ fn multibody(c: &mut Criterion) {
     };
     let short = &long_road.elevation_m[..5121];
     let recorded = simulate(&plant, short, rate, &tight, &mut |_| {}).expect("simulate");
-    let accelerations: Vec<f64> = recorded.values.chunks(recorded.width).flat_map(|r| [r[0], r[1]]).collect();
+    let accelerations = recorded.interleaved(&plant.sensor_names()).expect("sensors");
     let offline = || recover(&recovery, &gains, &accelerations, rate, Formulation::Sampled, &tight, &mut |_| {}).expect("recover");
     let once = offline();
-    let error = once.column(0).iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let error = once.channel("road_m").expect("road").iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     eprintln!(
         "macpherson offline sampled C-D 10 s: {:?}, {:.3} s wall ({:.1} x real time), max error {:.2e} m",
         once.statistics,
@@ -144,7 +144,7 @@ fn multibody(c: &mut Criterion) {
     for (name, formulation, config) in [("ode_rtol_1e-6", Formulation::Ode, loose), ("sampled_rtol_1e-8", Formulation::Sampled, tight)] {
         let run = || recover(&reduced, &gains, &accelerations, rate, formulation, &config, &mut |_| {}).expect("recover");
         let once = run();
-        let error = once.column(0).iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let error = once.channel("road_m").expect("road").iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         eprintln!(
             "reduced macpherson {name} C-D 10 s: {:?}, {:.4} s wall ({:.0} x real time), max error {:.2e} m",
             once.statistics,

@@ -28,8 +28,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &SolverConfig::default(),
         &mut |_| {},
     )?;
-    // column 0 is the true road, column 1 the recovered one
-    let (truth, recovered) = (run.column(0), run.column(1));
+    // the records are named channels: the true road and the recovered one
+    let (truth, recovered) = (run.require("road_true_m")?, run.require("road_m")?);
     let error = truth.iter().zip(&recovered).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     println!("max error {:.4} mm over {} samples", 1e3 * error, truth.len());
     println!("{:#?}", run.statistics);

@@ -44,7 +44,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &SolverConfig::default(),
         &mut |_| {},
     )?;
-    let error = run.column(0).iter().zip(run.column(1)).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let (truth, recovered) = (run.require("road_true_m")?, run.require("road_m")?);
+    let error = truth.iter().zip(&recovered).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     println!("nonlinear co-simulation over 2 s of ISO C: max error {:.4} mm", 1e3 * error);
     // confirmed when the linear check said stable and flat and the nonlinear run agrees
     if !stable || error > 1e-5 {

@@ -19,13 +19,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // accelerations are the product, and velocity errors feed them through the damper
     let at = |method, rtol: f64| SolverConfig { method, rtol, atol: rtol, velocity_atol_scale_per_s: 1.0, ..SolverConfig::default() };
     let reference = simulate(&plant, &road.elevation_m, rate_hz, &at(Method::Bdf, 1e-10), &mut |_| {})?;
-    let body_reference = reference.column(0);
+    let body_reference = reference.require("body_acc_mps2")?;
     println!("method    rtol   max body-acc diff (m/s^2)  steps  wall s");
     for method in [Method::Bdf, Method::Esdirk34, Method::TrBdf2] {
         let mut first_and_last = Vec::new();
         for rtol in [1e-4, 1e-5, 1e-6, 1e-7] {
             let run = simulate(&plant, &road.elevation_m, rate_hz, &at(method, rtol), &mut |_| {})?;
-            let diff = run.column(0).iter().zip(&body_reference).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let diff = run.require("body_acc_mps2")?.iter().zip(&body_reference).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
             let name = format!("{method:?}");
             println!("{name:<9} {rtol:.0e}  {diff:.3e}  {:>6}  {:.3}", run.statistics.number_of_steps, run.wall_time_s);
             first_and_last.push(diff);

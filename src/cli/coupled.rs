@@ -7,9 +7,7 @@ use crate::model_choice::{Chosen, parse_params};
 use clap::Args;
 use roadrec_coupling::CouplingError;
 use roadrec_coupling::Measurement;
-use roadrec_coupling::cosim::{
-    Formulation, SAMPLED_INTEGRATION_TOLERANCE, check_gains, cosim, cosim_columns, recover, recovery_columns, simulate, simulation_columns,
-};
+use roadrec_coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, check_gains, cosim, recover, simulate};
 use roadrec_coupling::integrate::{
     DEFAULT_VELOCITY_ATOL_SCALE_PER_S, Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, Run, SolverConfig, Statistics,
 };
@@ -194,14 +192,14 @@ pub fn progress_bar(len: usize, quiet: bool) -> indicatif::ProgressBar {
 
 /// Runs an integration; on failure writes the partial records to `partial` (marked incomplete
 /// by its name) and reports the time and reason (exit 1).
-fn finish(result: Result<Run, CouplingError>, partial: &std::path::Path, headers: &[String]) -> CliResult<Run> {
+fn finish(result: Result<Run, CouplingError>, partial: &std::path::Path) -> CliResult<Run> {
     match result {
         Ok(run) => Ok(run),
         Err(CouplingError::Integration(f)) => {
             let mut columns: Vec<Vec<f64>> = vec![f.partial.time_s.clone()];
             columns.extend((0..f.partial.width).map(|k| f.partial.column(k)));
             let mut names = vec!["time_s".to_string()];
-            names.extend(headers.iter().cloned());
+            names.extend(f.partial.channels.iter().cloned());
             let refs: Vec<&[f64]> = columns.iter().map(|c| c.as_slice()).collect();
             let kept = if f.partial.time_s.len() > 1 && write_columns(partial, &names, &refs).is_ok() {
                 format!("; the {} samples up to there are kept, marked incomplete, in {}", f.partial.time_s.len(), partial.display())
@@ -261,16 +259,13 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
     std::fs::create_dir_all(&a.out).map_err(|e| usage(format!("--out {}: cannot create it: {e}", a.out.display())))?;
     let samples = road.time_s.len();
     let bar = progress_bar(samples, quiet);
-    let columns = cosim_columns(recovery.as_ref());
     let result = cosim(test.as_ref(), recovery.as_ref(), &gains, &inputs, road.rate_hz, formulation, &measurement, &config, &mut |k| {
         if k % 256 == 0 {
             bar.set_position(k as u64)
         }
     });
     bar.finish_and_clear();
-    let run = finish(result, &a.out.join("recovered.incomplete.csv"), &columns)?;
-    let m = recovery.inputs();
-    let s = recovery.sensors();
+    let run = finish(result, &a.out.join("recovered.incomplete.csv"))?;
     let mut rec_headers = vec!["time_s".to_string()];
     let mut rec_columns: Vec<Vec<f64>> = vec![run.time_s.clone()];
     let mut errors = serde_json::Map::new();
@@ -285,8 +280,12 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
         run.time_s.last().copied().unwrap_or(0.0) / run.wall_time_s.max(1e-12)
     );
     let mut filtered_columns = Vec::new();
-    for i in 0..m {
-        let (truth, recovered) = (run.column(i), run.column(m + i));
+    // each true road `..._true_m` beside its recovered `..._m`
+    let roads: Vec<(String, String)> =
+        run.channels.iter().filter(|c| c.ends_with("_true_m")).map(|c| (c.clone(), c.replace("_true_m", "_m"))).collect();
+    let m = roads.len();
+    for (i, (true_name, name)) in roads.iter().enumerate() {
+        let (truth, recovered) = (run.require(true_name)?, run.require(name)?);
         let c = compare(&truth, &recovered, road.rate_hz, highpass)?;
         let suffix = if m == 1 { String::new() } else { format!("_{i}") };
         errors.insert(format!("max_error{suffix}_m"), json!(c.raw.max_error_m));
@@ -296,12 +295,12 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
             errors.insert(format!("max_error_filtered{suffix}_m"), json!(f.max_error_m));
             errors.insert(format!("rms_error_filtered{suffix}_m"), json!(f.rms_error_m));
             text.push_str(&format!("  road {i} filtered: error max {:.4} mm, rms {:.4} mm\n", f.max_error_m * 1e3, f.rms_error_m * 1e3));
-            filtered_columns.push((columns[i].replace("_m", "_filtered_m"), tf));
-            filtered_columns.push((columns[m + i].replace("_m", "_filtered_m"), rf));
+            filtered_columns.push((true_name.replace("_m", "_filtered_m"), tf));
+            filtered_columns.push((name.replace("_m", "_filtered_m"), rf));
         }
-        rec_headers.push(columns[i].clone());
+        rec_headers.push(true_name.clone());
         rec_columns.push(truth);
-        rec_headers.push(columns[m + i].clone());
+        rec_headers.push(name.clone());
         rec_columns.push(recovered);
     }
     for (name, column) in filtered_columns {
@@ -313,13 +312,13 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
     write_columns(&recovered_path, &rec_headers, &refs)?;
     let mut acc_headers = vec!["time_s".to_string()];
     let mut acc_columns: Vec<Vec<f64>> = vec![run.time_s.clone()];
-    for k in 2 * m..2 * m + 2 * s + 2 {
-        acc_headers.push(columns[k].clone());
+    for (k, name) in run.channels.iter().enumerate().filter(|(_, c)| c.starts_with("test_") || c.starts_with("recovery_")) {
+        acc_headers.push(name.clone());
         acc_columns.push(run.column(k));
     }
     let refs: Vec<&[f64]> = acc_columns.iter().map(|c| c.as_slice()).collect();
     write_columns(&a.out.join("accelerations.csv"), &acc_headers, &refs)?;
-    let max_residual = |k: usize| acc_columns[k].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let max_residual = |name: &str| run.require(name).map(|v| roadrec_signal::peak_rms(&v).0);
     let mut json = json!({
         "out": a.out, "recovered": recovered_path, "test_model": test.name(), "recovery_model": recovery.name(), "samples": samples,
         "rate_hz": road.rate_hz, "speed_mps": road.speed_mps, "formulation": formulation, "method": config.method.name(), "rtol": config.rtol,
@@ -327,7 +326,7 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
         "real_time_factor": run.time_s.last().copied().unwrap_or(0.0) / run.wall_time_s.max(1e-12),
         "statistics": statistics_json(&run.statistics), "recovery_poles": poles,
         "slow_poles": slow.iter().map(|(re, im)| json!({ "re": re, "im": im })).collect::<Vec<_>>(),
-        "max_test_constraint_residual": max_residual(2 * s + 1), "max_recovery_constraint_residual": max_residual(2 * s + 2),
+        "max_test_constraint_residual": max_residual("test_constraint_residual")?, "max_recovery_constraint_residual": max_residual("recovery_constraint_residual")?,
         "highpass_hz": a.highpass_hz, "highpass_order": a.highpass_order, "noise_rms_mps2": measurement.noise_rms_mps2, "bias_mps2": measurement.bias_mps2,
     });
     if let Some(map) = json.as_object_mut() {
@@ -370,7 +369,6 @@ pub fn simulate_plant(
 ) -> CliResult<Output> {
     let config = integrator.config(RECORDING)?;
     let chosen_inputs = road.heights();
-    let columns = simulation_columns(plant);
     let bar = progress_bar(road.time_s.len(), quiet);
     let result = simulate(plant, &chosen_inputs, road.rate_hz, &config, &mut |k| {
         if k % 256 == 0 {
@@ -378,18 +376,20 @@ pub fn simulate_plant(
         }
     });
     bar.finish_and_clear();
-    let run = finish(result, &partial_path(out), &columns)?;
-    let n = plant.states();
+    let run = finish(result, &partial_path(out))?;
+    // the records: sensors, roads, the constraint residual, then the plant's states
+    let states_from = run.index("constraint_residual").map_or(run.width, |k| k + 1);
+    let road_at = run.index("road_m");
     let mut heights = [Vec::new(), Vec::new()];
     let mut forces: Vec<(String, Vec<f64>)> = Vec::new();
     let mut scratch = Vec::new();
     if let Some(mechanism) = mechanism {
-        for row in run.values.chunks(run.width) {
+        for row in run.rows() {
             let mut h = [0.0; 2];
-            mechanism.dynamics().sensor_heights(&row[4..4 + n], &mut h);
+            mechanism.dynamics().sensor_heights(&row[states_from..], &mut h);
             heights[0].push(h[0]);
             heights[1].push(h[1]);
-            mechanism.dynamics().element_forces(&row[4..4 + n], row[2], &mut scratch);
+            mechanism.dynamics().element_forces(&row[states_from..], road_at.map_or(0.0, |k| row[k]), &mut scratch);
             if forces.is_empty() {
                 forces = scratch.iter().map(|(name, _)| (name.clone(), Vec::with_capacity(run.time_s.len()))).collect();
             }
@@ -400,8 +400,8 @@ pub fn simulate_plant(
     }
     let mut headers = vec!["time_s".to_string()];
     let mut data: Vec<Vec<f64>> = vec![run.time_s.clone()];
-    for k in 0..4 {
-        headers.push(columns[k].clone());
+    for k in 0..states_from {
+        headers.push(run.channels[k].clone());
         data.push(run.column(k));
     }
     if mechanism.is_some() {
@@ -414,16 +414,12 @@ pub fn simulate_plant(
         headers.push(name);
         data.push(column);
     }
-    for k in 4..run.width {
-        headers.push(columns[k].clone());
+    for k in states_from..run.width {
+        headers.push(run.channels[k].clone());
         data.push(run.column(k));
     }
     let refs: Vec<&[f64]> = data.iter().map(|c| c.as_slice()).collect();
     write_columns(out, &headers, &refs)?;
-    let peak_rms = |v: &[f64]| {
-        let peak = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-        (peak, (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt())
-    };
     let mut sensors = serde_json::Map::new();
     let t_end = run.time_s.last().copied().unwrap_or(0.0);
     let mut text = format!(
@@ -434,13 +430,13 @@ pub fn simulate_plant(
         run.wall_time_s,
         t_end / run.wall_time_s.max(1e-12)
     );
-    for (k, name) in ["body", "wheel"].iter().enumerate() {
-        let (peak, rms) = peak_rms(&data[1 + k]);
+    for name in ["body", "wheel"] {
+        let (peak, rms) = roadrec_signal::peak_rms(&run.require(&format!("{name}_acc_mps2"))?);
         text.push_str(&format!("  {name}_acc_mps2: peak {peak:.4} rms {rms:.4}\n"));
         sensors.insert(format!("{name}_acc_peak_mps2"), json!(peak));
         sensors.insert(format!("{name}_acc_rms_mps2"), json!(rms));
     }
-    let residual = data[4].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let residual = roadrec_signal::peak_rms(&run.require("constraint_residual")?).0;
     Ok(Output {
         text,
         json: json!({ "out": out, "model": plant.name(), "samples": run.time_s.len(), "rate_hz": road.rate_hz, "accelerations": sensors,
@@ -462,7 +458,6 @@ pub fn recover_with_plant(
 ) -> CliResult<(Vec<Vec<f64>>, Value)> {
     let config = integrator.config(if formulation == Formulation::Sampled { SAMPLED } else { OFFLINE })?;
     let plant = model.plant()?;
-    let columns = recovery_columns(plant.as_ref());
     let samples = measured.len() / plant.sensors();
     let bar = progress_bar(samples, quiet);
     let result = recover(plant.as_ref(), gains, measured, rate_hz, formulation, &config, &mut |k| {
@@ -471,8 +466,9 @@ pub fn recover_with_plant(
         }
     });
     bar.finish_and_clear();
-    let run = finish(result, &partial_path(out), &columns)?;
-    let roads = (0..plant.inputs()).map(|i| run.column(i)).collect();
+    let run = finish(result, &partial_path(out))?;
+    // the recovered roads: `road_m`, or `road0_m`, `road1_m`, ... (not the model's accelerations)
+    let roads = run.channels.iter().enumerate().filter(|(_, c)| c.starts_with("road")).map(|(k, _)| run.column(k)).collect();
     let info = json!({ "method": config.method.name(), "rtol": config.rtol, "atol": config.atol, "atol_velocity": config.atol_velocity(), "formulation": formulation,
         "wall_time_s": run.wall_time_s, "statistics": statistics_json(&run.statistics) });
     Ok((roads, info))

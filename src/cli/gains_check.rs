@@ -131,7 +131,7 @@ fn confirm(
     travels: &[f64],
     a: &GainsCheckArgs,
 ) -> Result<Confirmation, CliError> {
-    use roadrec_coupling::plant::{MechanismPlant, Plant};
+    use roadrec_coupling::plant::MechanismPlant;
     let computation =
         |e: roadrec_coupling::CouplingError| CliError { kind: Kind::Computation, message: format!("confirming co-simulation: {e}") };
     // road -> travel at the sweep frequency, from the linearisation: displacements -acc / w^2
@@ -152,7 +152,6 @@ fn confirm(
     let config = roadrec_coupling::integrate::SolverConfig { max_steps: 200 * samples.max(1), ..Default::default() };
     let test = MechanismPlant::new(mechanism).map_err(computation)?;
     let recovery = MechanismPlant::new(mechanism).map_err(computation)?;
-    let n = test.states();
     // The test corner's travel along the road (the trajectory the co-simulation drives). The
     // linear ratio misjudges a nonlinear corner's travel: the amplitude is scaled until both
     // ends asked for are reached (a few simulations of the test corner alone).
@@ -162,12 +161,12 @@ fn confirm(
     loop {
         road = sweep(amplitude_m);
         let run = roadrec_coupling::cosim::simulate(&test, &road, a.rate_hz, &config, &mut |_| {}).map_err(computation)?;
+        let states_from = run.index("constraint_residual").map_or(run.width, |k| k + 1);
         let gap: Vec<f64> = run
-            .values
-            .chunks(run.width)
+            .rows()
             .map(|row| {
                 let mut h = [0.0; 2];
-                test.dynamics().sensor_heights(&row[4..4 + n], &mut h);
+                test.dynamics().sensor_heights(&row[states_from..], &mut h);
                 h[1] - h[0]
             })
             .collect();
@@ -217,8 +216,10 @@ fn confirm(
     let mut divergence = None;
     let threshold = DIVERGED_FRACTION * amplitude_m;
     if let Some(run) = &records {
-        for (k, row) in run.values.chunks(run.width).enumerate() {
-            let error = (row[1] - row[0]).abs();
+        let (truth, recovered) =
+            (run.require_index("road_true_m").map_err(computation)?, run.require_index("road_m").map_err(computation)?);
+        for (k, row) in run.rows().enumerate() {
+            let error = (row[recovered] - row[truth]).abs();
             let t = travel.get(k).copied().unwrap_or(f64::NAN);
             max_error_m = max_error_m.max(error);
             trace.push((t, error, divergence.is_none()));

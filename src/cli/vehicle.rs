@@ -12,6 +12,7 @@ use roadrec_linear::recovery::{LinearRecovery, RecoveryStepper, SampledLinearRec
 use roadrec_road::io::CsvWriter;
 use roadrec_signal::Hold;
 use roadrec_signal::butterworth::{Pass, digital};
+use roadrec_signal::peak_rms;
 use roadrec_signal::zero_phase::filtfilt_default;
 use serde_json::json;
 
@@ -125,12 +126,6 @@ fn pearson(pairs: &[(f64, f64)]) -> Option<f64> {
     }
     let r = sxy / (sxx * syy).sqrt();
     r.is_finite().then_some(r)
-}
-
-fn peak_rms(values: &[f64]) -> (f64, f64) {
-    let peak = values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let rms = (values.iter().map(|v| v * v).sum::<f64>() / values.len().max(1) as f64).sqrt();
-    (peak, rms)
 }
 
 pub fn simulate(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {

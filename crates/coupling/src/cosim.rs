@@ -148,8 +148,8 @@ impl System for Driven<'_> {
         hold_linear(self.road, self.plant.inputs(), self.rate_hz, t, input);
         self.plant.evaluate(y, input, dy, acc);
     }
-    fn record_width(&self) -> usize {
-        self.plant.sensors() + self.plant.inputs() + 1 + self.plant.states()
+    fn channels(&self) -> Vec<String> {
+        simulation_columns(self.plant)
     }
     fn record(&self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
         let (s, m) = (self.plant.sensors(), self.plant.inputs());
@@ -243,8 +243,8 @@ impl System for Offline<'_> {
         self.plant.evaluate(x, u, dx, acc);
         controller(self.gains, u, r, acc, du);
     }
-    fn record_width(&self) -> usize {
-        self.plant.inputs() + self.plant.sensors() + 1
+    fn channels(&self) -> Vec<String> {
+        recovery_columns(self.plant)
     }
     fn record(&self, _t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
         let n = self.plant.states();
@@ -311,8 +311,8 @@ impl System for Sampled<'_> {
         self.road_at(t, road);
         self.plant.evaluate(y, road, dy, acc);
     }
-    fn record_width(&self) -> usize {
-        self.plant.inputs() + self.plant.sensors() + 1
+    fn channels(&self) -> Vec<String> {
+        recovery_columns(self.plant)
     }
     fn record(&self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
         let m = self.plant.inputs();
@@ -522,10 +522,8 @@ impl System for Coupled<'_> {
         let [r, acc, road, noise] = &mut s[..] else { unreachable!("four scratch vectors") };
         self.evaluate(t, y, dy, r, acc, road, noise);
     }
-    fn record_width(&self) -> usize {
-        let m = self.recovery.plant.inputs();
-        let s = self.recovery.plant.sensors();
-        2 * m + 2 * s + 2
+    fn channels(&self) -> Vec<String> {
+        cosim_columns(self.recovery.plant)
     }
     fn record(&self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
         let m = self.recovery.plant.inputs();

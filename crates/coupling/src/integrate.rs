@@ -163,8 +163,9 @@ pub trait System {
     fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64>;
     /// `f(t, y)`.
     fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]);
-    /// Values recorded per sample.
-    fn record_width(&self) -> usize;
+    /// Names of the values recorded per sample, unit-suffixed (`body_acc_mps2`, `road_m`): the
+    /// record's layout, carried into [`Run::channels`].
+    fn channels(&self) -> Vec<String>;
     /// The record at time `t`, state `y`; `dy` is scratch of the state's size.
     fn record(&self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]);
     /// Inputs solved sample by sample ([`Shooting`]); `None` for systems whose inputs are known.
@@ -324,6 +325,8 @@ pub struct Run {
     pub values: Vec<f64>,
     /// Record width.
     pub width: usize,
+    /// The name of each value of a record, unit-suffixed, from the system that produced it.
+    pub channels: Vec<String>,
     /// Integrator statistics.
     pub statistics: Statistics,
     /// Wall-clock time, s.
@@ -334,6 +337,46 @@ impl Run {
     /// Column `k` of the records.
     pub fn column(&self, k: usize) -> Vec<f64> {
         self.values.iter().skip(k).step_by(self.width).copied().collect()
+    }
+
+    /// Where channel `name` sits in a record, `None` when the run has no such channel.
+    pub fn index(&self, name: &str) -> Option<usize> {
+        self.channels.iter().position(|c| c == name)
+    }
+
+    /// The channel named `name` over the run, `None` when the run has no such channel.
+    pub fn channel(&self, name: &str) -> Option<Vec<f64>> {
+        self.index(name).map(|k| self.column(k))
+    }
+
+    /// The records, one slice per sample.
+    pub fn rows(&self) -> std::slice::Chunks<'_, f64> {
+        self.values.chunks(self.width.max(1))
+    }
+
+    /// The named channels, interleaved sample by sample (row-major, `names.len()` per sample).
+    ///
+    /// # Errors
+    /// [`crate::CouplingError::NoChannel`] for a name the run does not record.
+    pub fn interleaved(&self, names: &[String]) -> Result<Vec<f64>, crate::CouplingError> {
+        let at: Vec<usize> = names.iter().map(|n| self.require_index(n)).collect::<Result<_, _>>()?;
+        Ok(self.rows().flat_map(|row| at.iter().map(move |&k| row[k])).collect())
+    }
+
+    /// The channel named `name`, or the error naming the channels the run has.
+    ///
+    /// # Errors
+    /// [`crate::CouplingError::NoChannel`].
+    pub fn require(&self, name: &str) -> Result<Vec<f64>, crate::CouplingError> {
+        Ok(self.column(self.require_index(name)?))
+    }
+
+    /// Where channel `name` sits in a record, or the error naming the channels the run has.
+    ///
+    /// # Errors
+    /// [`crate::CouplingError::NoChannel`].
+    pub fn require_index(&self, name: &str) -> Result<usize, crate::CouplingError> {
+        self.index(name).ok_or_else(|| crate::CouplingError::NoChannel { name: name.to_string(), channels: self.channels.join(", ") })
     }
 }
 
@@ -422,11 +465,13 @@ pub fn integrate<S: System>(
         }
     };
     let y0 = system.initial();
-    let width = system.record_width();
+    let channels = system.channels();
+    let width = channels.len();
     let mut run = Run {
         time_s: Vec::with_capacity(samples),
         values: Vec::with_capacity(samples * width),
         width,
+        channels,
         statistics: Statistics::default(),
         wall_time_s: 0.0,
     };

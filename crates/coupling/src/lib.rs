@@ -15,7 +15,8 @@
 //! let gains = roadrec_linear::recovery::Gains::thesis_quarter_car();
 //! let run = cosim(&test, &recovery, &gains, &road, 512.0, Formulation::Ode, &Measurement::default(),
 //!     &SolverConfig::default(), &mut |_| {}).unwrap();
-//! let error = run.column(0).iter().zip(run.column(1)).map(|(t, u)| (t - u).abs()).fold(0.0, f64::max);
+//! let (truth, recovered) = (run.channel("road_true_m").unwrap(), run.channel("road_m").unwrap());
+//! let error = truth.iter().zip(&recovered).map(|(t, u)| (t - u).abs()).fold(0.0, f64::max);
 //! assert!(error < 1e-4);
 //! ```
 
@@ -155,6 +156,14 @@ pub enum CouplingError {
         model: String,
         /// What is wrong with it.
         problem: PlantProblem,
+    },
+    /// A channel a run does not record.
+    #[error("the run records no channel '{name}' (it has {channels})")]
+    NoChannel {
+        /// The channel asked for.
+        name: String,
+        /// The channels it has.
+        channels: String,
     },
     /// A mechanism's dynamics.
     #[error(transparent)]

@@ -519,7 +519,11 @@ impl ReducedFit<'_> {
         let fail = |e: CouplingError| roadrec_linear::LinearError::Simulation(Box::new(e));
         let corner = self.corner(theta).map_err(fail)?;
         let run = crate::cosim::simulate(&corner, self.road_m, self.rate_hz, &self.config, &mut |_| {}).map_err(fail)?;
-        Ok(run.values.chunks(run.width).flat_map(|row| self.outputs.iter().map(move |&i| row[i])).collect())
+        let names: Vec<String> = {
+            let sensors = corner.sensor_names();
+            self.outputs.iter().map(|&i| sensors[i].clone()).collect()
+        };
+        run.interleaved(&names).map_err(fail)
     }
 }
 

@@ -45,9 +45,9 @@ fn sampled_recovery_returns_a_linearly_held_road_to_integrator_accuracy() {
     let gains = Gains::thesis_quarter_car();
     let config = SolverConfig { rtol: 1e-10, atol: 1e-10, velocity_atol_scale_per_s: 1.0, ..SolverConfig::default() };
     let run = recover(&plant, &gains, &exact.outputs, RATE_HZ, Formulation::Sampled, &config, &mut |_| {}).unwrap();
-    let sampled = max_error(&run.column(0), &road);
+    let sampled = max_error(&run.channel("road_m").unwrap(), &road);
     let ode = recover(&plant, &gains, &exact.outputs, RATE_HZ, Formulation::Ode, &config, &mut |_| {}).unwrap();
-    let ode = max_error(&ode.column(0), &road);
+    let ode = max_error(&ode.channel("road_m").unwrap(), &road);
     println!("max error: sampled {sampled:.3e} m, controller ODE {ode:.3e} m");
     // Every interval was integrated at least once, and re-integrated after its correction.
     let s = run.statistics;

@@ -36,7 +36,8 @@ fn canonical(formulation: Formulation) -> roadrec_coupling::integrate::Statistic
     )
     .unwrap();
     // the run must also be right, not only cheap: identical linear models recover the road
-    let error = run.column(0).iter().zip(run.column(1)).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let error =
+        run.channel("road_true_m").unwrap().iter().zip(run.channel("road_m").unwrap()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     assert!(error < 1e-5, "{formulation:?}: max error {error} m");
     run.statistics
 }

@@ -115,8 +115,8 @@ pub struct Joint {
     pub line: usize,
 }
 
-/// A coil spring between two points: `F_compression = k (L0 - L)` along the line of the points,
-/// linear (`stiffness`) or tabulated (`table` of length m -> compression force N, monotone).
+/// A linear coil spring between two points: `F_compression = k (L0 - L)` along the line of the
+/// points.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Spring {
     /// Name.

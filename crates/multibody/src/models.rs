@@ -1,8 +1,8 @@
 //! The model files in `models/`, built into the library.
 
-/// `models/double_wishbone.urdf`: `shared/vehicles/double_wishbone.json` encoded.
+/// `models/double_wishbone.urdf`: `tests/data/vehicles/double_wishbone.json` encoded.
 pub const DOUBLE_WISHBONE: &str = include_str!("../../../models/double_wishbone.urdf");
-/// `models/macpherson.urdf`: `shared/vehicles/macpherson.json` encoded.
+/// `models/macpherson.urdf`: `tests/data/vehicles/macpherson.json` encoded.
 pub const MACPHERSON: &str = include_str!("../../../models/macpherson.urdf");
 /// `models/quarter_car.urdf`: the thesis's simple linear model (Fig. 5.2, Table 4.1).
 pub const QUARTER_CAR: &str = include_str!("../../../models/quarter_car.urdf");

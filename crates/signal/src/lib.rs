@@ -19,6 +19,12 @@ pub mod zero_phase;
 
 pub use hold::Hold;
 
+/// The largest absolute value and the RMS of a series (`(0, 0)` for an empty one).
+pub fn peak_rms(values: &[f64]) -> (f64, f64) {
+    let peak = values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    (peak, (values.iter().map(|v| v * v).sum::<f64>() / values.len().max(1) as f64).sqrt())
+}
+
 /// Errors of signal design and processing.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum SignalError {

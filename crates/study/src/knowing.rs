@@ -200,11 +200,10 @@ pub fn run(s: &KnowingSettings, out: &Path, rate_hz: f64, gains: [f64; 2], g_per
             let truth = road(class, s.recovery_duration_s, 10.0, rate_hz, s.seed + 1)?;
             let truth: Vec<f64> = truth.iter().map(|h| h - truth[0]).collect();
             let recorded = simulate(&test, &truth, rate_hz, &solver, &mut |_| {}).map_err(coupling)?;
-            let acc: Vec<f64> = recorded.values.chunks(recorded.width).flat_map(|r| [r[0], r[1]]).collect();
+            let acc = recorded.interleaved(&test.sensor_names()).map_err(coupling)?;
             let score = |model: &str, recovered: &[f64], wall_s: f64| {
                 let d: Vec<f64> = recovered.iter().zip(&truth).map(|(u, w)| u - w).collect();
-                let max = d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-                let rms = (d.iter().map(|v| v * v).sum::<f64>() / d.len() as f64).sqrt();
+                let (max, rms) = roadrec_signal::peak_rms(&d);
                 CornerRecovery {
                     corner: corner.into(),
                     class: class.clone(),
@@ -231,7 +230,9 @@ pub fn run(s: &KnowingSettings, out: &Path, rate_hz: f64, gains: [f64; 2], g_per
             result.recovery.push(score("fitted linear equivalent", &u, clock.elapsed().as_secs_f64()));
             let nonlinear = |plant: &dyn Plant| -> Result<Vec<f64>, StudyError> {
                 let g = Gains::per_corner_sized(1, 2, 1, g_per_s, gains);
-                Ok(recover(plant, &g, &acc, rate_hz, Formulation::Sampled, &solver, &mut |_| {}).map_err(coupling)?.column(0))
+                recover(plant, &g, &acc, rate_hz, Formulation::Sampled, &solver, &mut |_| {})
+                    .and_then(|run| run.require("road_m"))
+                    .map_err(coupling)
             };
             let clock = std::time::Instant::now();
             let reduced = ReducedCorner::derive(&m).map_err(coupling)?;

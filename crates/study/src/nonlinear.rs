@@ -200,7 +200,7 @@ pub fn recover_case_measured(
     let formulation = if case == Case::MacphersonPairDae { Formulation::HighGainDae } else { Formulation::Ode };
     let pair = |test: &dyn Plant, recovery: &dyn Plant| -> Result<(Vec<f64>, Statistics), StudyError> {
         let run = cosim(test, recovery, gains, truth, rate_hz, formulation, measurement, solver, &mut |_| {}).map_err(coupling)?;
-        Ok((run.column(1), run.statistics))
+        Ok((run.require("road_m").map_err(coupling)?, run.statistics))
     };
     match case {
         Case::LinearPair => pair(&LinearPlant::new(&quarter), &LinearPlant::new(&quarter)),
@@ -241,12 +241,12 @@ pub fn recover_case_measured(
                 (SolverConfig { rtol: solver.rtol * 1e-2, atol: solver.atol * 1e-2, ..solver }, solver)
             };
             let recorded: Run = simulate(&test, truth, rate_hz, &recording, &mut |_| {}).map_err(coupling)?;
-            let clean: Vec<f64> = recorded.values.chunks(recorded.width).flat_map(|r| [r[0], r[1]]).collect();
+            let clean = recorded.interleaved(&test.sensor_names()).map_err(coupling)?;
             let accelerations = measurement.apply(&clean, 2).map_err(coupling)?;
             let recovery = MechanismPlant::new(&m).map_err(coupling)?;
             let formulation = if sampled { Formulation::Sampled } else { Formulation::Ode };
             let run = recover(&recovery, gains, &accelerations, rate_hz, formulation, &solver, &mut |_| {}).map_err(coupling)?;
-            Ok((run.column(0), sum(recorded.statistics, run.statistics)))
+            Ok((run.require("road_m").map_err(coupling)?, sum(recorded.statistics, run.statistics)))
         }
     }
 }
@@ -389,14 +389,13 @@ pub fn simulation_accuracy(
     };
     let (d, m) = crate::builtin_model(name)?;
     let plant = MechanismPlant::new(&m).map_err(coupling)?;
-    let n = plant.states();
     let heights = |run: &Run| -> Vec<[f64; 2]> {
-        run.values
-            .chunks(run.width)
+        // the records: sensors, road, the constraint residual, then the states
+        let states_from = run.index("constraint_residual").map_or(run.width, |k| k + 1);
+        run.rows()
             .map(|row| {
-                // sensors (2), road, residual, states
                 let mut h = [0.0; 2];
-                plant.dynamics().sensor_heights(&row[4..4 + n], &mut h);
+                plant.dynamics().sensor_heights(&row[states_from..], &mut h);
                 h
             })
             .collect()

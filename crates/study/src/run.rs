@@ -89,10 +89,7 @@ pub struct Report {
     pub wall_time_s: f64,
 }
 
-fn max_rms(d: &[f64]) -> (f64, f64) {
-    let max = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    (max, (d.iter().map(|v| v * v).sum::<f64>() / d.len().max(1) as f64).sqrt())
-}
+use roadrec_signal::peak_rms as max_rms;
 
 fn build_profile(source: &RoadSource, step_m: f64) -> Result<Profile, StudyError> {
     Ok(match source {

@@ -5,7 +5,7 @@
 
 use roadrec_coupling::cosim::simulate;
 use roadrec_coupling::integrate::{SolverConfig, Statistics};
-use roadrec_coupling::plant::{MechanismPlant, Plant};
+use roadrec_coupling::plant::MechanismPlant;
 use roadrec_multibody::Mechanism;
 
 /// What a mechanism run gives per sample (body then wheel).
@@ -20,7 +20,6 @@ pub struct Sim {
 pub fn run_mechanism(m: &Mechanism, road: &[f64], rate_hz: f64, config: &SolverConfig) -> Sim {
     let plant = MechanismPlant::new(m).unwrap();
     let run = simulate(&plant, road, rate_hz, config, &mut |_| {}).unwrap();
-    let n = plant.states();
     let mut sim = Sim {
         accelerations_mps2: Vec::new(),
         heights_m: Vec::new(),
@@ -28,15 +27,17 @@ pub fn run_mechanism(m: &Mechanism, road: &[f64], rate_hz: f64, config: &SolverC
         max_constraint_residual: 0.0,
         statistics: run.statistics,
     };
-    for row in run.values.chunks(run.width) {
-        // sensors (2), road, residual, states
-        let state = &row[4..4 + n];
+    let at = |name: &str| run.require_index(name).unwrap();
+    let (body, wheel, road, residual) = (at("body_acc_mps2"), at("wheel_acc_mps2"), at("road_m"), at("constraint_residual"));
+    for row in run.rows() {
+        // the states follow the constraint residual
+        let state = &row[residual + 1..];
         let mut h = [0.0; 2];
         plant.dynamics().sensor_heights(state, &mut h);
-        sim.accelerations_mps2.push([row[0], row[1]]);
+        sim.accelerations_mps2.push([row[body], row[wheel]]);
         sim.heights_m.push(h);
-        sim.energy_j.push(plant.dynamics().energy(state, row[2]));
-        sim.max_constraint_residual = sim.max_constraint_residual.max(row[3]);
+        sim.energy_j.push(plant.dynamics().energy(state, row[road]));
+        sim.max_constraint_residual = sim.max_constraint_residual.max(row[residual]);
     }
     sim
 }

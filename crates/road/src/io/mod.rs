@@ -3,7 +3,7 @@
 //! | format | reader | notes |
 //! |---|---|---|
 //! | road CSV `time_s,distance_m,elevation_m`, `distance_m,elevation_m`, `time_s,elevation_m` | [`read_road_csv`] | the last needs a speed |
-//! | two-column text (distance, elevation), whitespace or comma separated, `#` comments | [`text::read_two_column`] | the real profile in `shared/data/roads/` |
+//! | two-column text (distance, elevation), whitespace or comma separated, `#` comments | [`text::read_two_column`] | the real profile in `data/roads/` |
 //! | ERD (UMTRI RoadRuf / ProVAL), text data | [`erd::read_erd`] | binary `.bin` data is rejected |
 //! | OpenCRG, LRFI / LDFI text and KRBI / KDBI binary | [`crg::read_crg`] | a long section by lateral offset |
 //!
