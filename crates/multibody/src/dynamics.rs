@@ -25,6 +25,47 @@ use crate::statics::SolveError;
 use nalgebra::{DMatrix, DVector, Matrix3, Quaternion, UnitQuaternion, Vector3};
 use std::cell::RefCell;
 
+/// The flat state of `groups` moving groups, described once: positions of the centres of mass
+/// (3 per group), then unit quaternions (w, x, y, z per group), then twists (linear velocity of
+/// the centre of mass and world angular velocity, 6 per group).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StateLayout {
+    /// Moving groups.
+    pub groups: usize,
+}
+
+impl StateLayout {
+    /// State length, `13 groups`.
+    pub fn len(self) -> usize {
+        13 * self.groups
+    }
+
+    /// Whether there is no moving group.
+    pub fn is_empty(self) -> bool {
+        self.groups == 0
+    }
+
+    /// Group `i`'s position, m.
+    pub fn position(self, i: usize) -> std::ops::Range<usize> {
+        3 * i..3 * i + 3
+    }
+
+    /// Group `i`'s quaternion (w, x, y, z).
+    pub fn quaternion(self, i: usize) -> std::ops::Range<usize> {
+        3 * self.groups + 4 * i..3 * self.groups + 4 * i + 4
+    }
+
+    /// Every position and quaternion: the configuration.
+    pub fn poses(self) -> std::ops::Range<usize> {
+        0..7 * self.groups
+    }
+
+    /// Every twist (m/s, rad/s), in the layout of the applied wrenches.
+    pub fn twists(self) -> std::ops::Range<usize> {
+        7 * self.groups..13 * self.groups
+    }
+}
+
 /// Baumgarte rate used unless set otherwise, 1/s: constraint violations decay like `t e^{-60 t}`.
 pub const DEFAULT_BAUMGARTE_PER_S: f64 = 60.0;
 
@@ -135,7 +176,7 @@ impl<'a> Dynamics<'a> {
             position_rhs: DVector::zeros(rows),
             residual: 0.0,
             factored: false,
-            position_key: Vec::with_capacity(7 * n),
+            position_key: Vec::with_capacity(StateLayout { groups: n }.poses().len()),
             position_valid: false,
         };
         let row_groups: Vec<Vec<usize>> = m
@@ -170,7 +211,12 @@ impl<'a> Dynamics<'a> {
 
     /// State size: 13 per moving group.
     pub fn states(&self) -> usize {
-        13 * self.mechanism.moving()
+        self.layout().len()
+    }
+
+    /// The layout of the state.
+    pub fn layout(&self) -> StateLayout {
+        StateLayout { groups: self.mechanism.moving() }
     }
 
     /// Names of the reported sensors.
@@ -205,13 +251,13 @@ impl<'a> Dynamics<'a> {
     /// The static solve fails.
     pub fn equilibrium_state(&self, road_m: f64) -> Result<Vec<f64>, DynamicsError> {
         let start = crate::statics::equilibrium(self.mechanism, road_m)?;
-        let n = self.mechanism.moving();
-        let mut y = vec![0.0; self.states()];
-        for i in 0..n {
+        let layout = self.layout();
+        let mut y = vec![0.0; layout.len()];
+        for i in 0..layout.groups {
             let p = start.configuration.position_m[i];
             let q = start.configuration.rotation[i].quaternion();
-            y[3 * i..3 * i + 3].copy_from_slice(&[p.x, p.y, p.z]);
-            y[3 * n + 4 * i..3 * n + 4 * i + 4].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+            y[layout.position(i)].copy_from_slice(&[p.x, p.y, p.z]);
+            y[layout.quaternion(i)].copy_from_slice(&[q.w, q.i, q.j, q.k]);
         }
         Ok(y)
     }
@@ -267,16 +313,17 @@ impl<'a> Dynamics<'a> {
             w.factored = cholesky_factor_in_place(&mut w.s);
         }
         w.position_key.clear();
-        w.position_key.extend_from_slice(&y[..7 * n]);
+        w.position_key.extend_from_slice(&y[self.layout().poses()]);
         w.position_valid = true;
     }
 
     fn read(&self, y: &[f64], c: &mut Configuration) {
-        let n = self.mechanism.moving();
-        for i in 0..n {
-            c.position_m[i] = Vector3::new(y[3 * i], y[3 * i + 1], y[3 * i + 2]);
-            let o = 3 * n + 4 * i;
-            c.rotation[i] = UnitQuaternion::from_quaternion(Quaternion::new(y[o], y[o + 1], y[o + 2], y[o + 3]));
+        let layout = self.layout();
+        for i in 0..layout.groups {
+            let p = &y[layout.position(i)];
+            c.position_m[i] = Vector3::new(p[0], p[1], p[2]);
+            let q = &y[layout.quaternion(i)];
+            c.rotation[i] = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
         }
     }
 
@@ -289,8 +336,9 @@ impl<'a> Dynamics<'a> {
         let rows = m.rows.len();
         let mut guard = self.work.borrow_mut();
         let w = &mut *guard;
-        let v = &y[7 * n..13 * n];
-        if !(w.position_valid && w.position_key.as_slice() == &y[..7 * n]) {
+        let layout = self.layout();
+        let v = &y[layout.twists()];
+        if !(w.position_valid && w.position_key.as_slice() == &y[layout.poses()]) {
             self.position_terms(y, w);
         }
         w.velocity.as_mut_slice().copy_from_slice(v);
@@ -335,13 +383,13 @@ impl<'a> Dynamics<'a> {
         }
         let residual = w.residual;
         for i in 0..n {
-            dy[3 * i..3 * i + 3].copy_from_slice(&v[6 * i..6 * i + 3]);
+            dy[layout.position(i)].copy_from_slice(&v[6 * i..6 * i + 3]);
             let q = w.c.rotation[i].quaternion();
             let omega = Quaternion::new(0.0, v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
             let dq = (omega * q) * 0.5;
-            dy[3 * n + 4 * i..3 * n + 4 * i + 4].copy_from_slice(&[dq.w, dq.i, dq.j, dq.k]);
+            dy[layout.quaternion(i)].copy_from_slice(&[dq.w, dq.i, dq.j, dq.k]);
         }
-        dy[7 * n..13 * n].copy_from_slice(w.acc.as_slice());
+        dy[layout.twists()].copy_from_slice(w.acc.as_slice());
         for (out, &s) in sensor_acc_mps2.iter_mut().zip(&self.sensors) {
             let a = &m.sensors[s].1;
             *out = if a.group == 0 {
@@ -371,26 +419,23 @@ impl<'a> Dynamics<'a> {
     /// Total mechanical energy at state `y` with the road at `road_m`, J
     /// ([`crate::forces::energy`]).
     pub fn energy(&self, y: &[f64], road_m: f64) -> f64 {
-        let n = self.mechanism.moving();
         let mut w = self.work.borrow_mut();
         w.position_valid = false;
         self.read(y, &mut w.c);
-        crate::forces::energy(self.mechanism, &w.c, &y[7 * n..13 * n], road_m)
+        crate::forces::energy(self.mechanism, &w.c, &y[self.layout().twists()], road_m)
     }
 
     /// Element forces at state `y` with the road at `road_m` ([`crate::forces::element_forces`]).
     pub fn element_forces(&self, y: &[f64], road_m: f64, out: &mut Vec<(String, f64)>) {
-        let n = self.mechanism.moving();
         let mut w = self.work.borrow_mut();
         w.position_valid = false;
         self.read(y, &mut w.c);
-        crate::forces::element_forces(self.mechanism, &w.c, &y[7 * n..13 * n], road_m, out);
+        crate::forces::element_forces(self.mechanism, &w.c, &y[self.layout().twists()], road_m, out);
     }
 
     /// The states that are twists (m/s, rad/s): for absolute tolerances.
     pub fn velocity_states(&self) -> std::ops::Range<usize> {
-        let n = self.mechanism.moving();
-        7 * n..13 * n
+        self.layout().twists()
     }
 }
 
@@ -508,7 +553,6 @@ mod tests {
     fn kept_position_terms_equal_a_fresh_evaluation() {
         let m = Mechanism::assemble(&crate::parse(crate::models::MACPHERSON, "m").unwrap()).unwrap();
         let kept = Dynamics::new(&m).unwrap();
-        let n = m.moving();
         let mut y = kept.equilibrium_state(0.01).unwrap();
         let fresh = |y: &[f64]| {
             let d = Dynamics::new(&m).unwrap();
@@ -522,15 +566,16 @@ mod tests {
             assert_eq!((dy, acc, r), fresh(y));
         };
         check(&y);
-        y[7 * n + 2] += 0.3;
-        y[7 * n + 9] -= 1.1;
+        let layout = kept.layout();
+        y[layout.twists().start + 2] += 0.3;
+        y[layout.twists().start + 9] -= 1.1;
         check(&y);
         y[2] += 1e-4;
         check(&y);
         kept.energy(&y, 0.0);
-        y[3 * n + 1] += 1e-5;
+        y[layout.quaternion(0).start + 1] += 1e-5;
         kept.sensor_heights(&y, &mut [0.0; 2]);
-        y[3 * n + 1] -= 1e-5;
+        y[layout.quaternion(0).start + 1] -= 1e-5;
         check(&y);
     }
 
@@ -541,7 +586,8 @@ mod tests {
         let d = Dynamics::new(&m).unwrap();
         let mut y = d.equilibrium_state(0.01).unwrap();
         let n = m.moving();
-        for (k, v) in y[7 * n..].iter_mut().enumerate() {
+        let twists = d.layout().twists();
+        for (k, v) in y[twists.clone()].iter_mut().enumerate() {
             *v = 0.01 * ((k as f64) * 0.7).sin();
         }
         let mut dy = vec![0.0; d.states()];
@@ -550,7 +596,7 @@ mod tests {
         // dense reference
         let mut c = m.design();
         d.read(&y, &mut c);
-        let v = &y[7 * n..];
+        let v = &y[twists.clone()];
         let mut f = Vec::new();
         applied_into(&m, &c, v, &Inputs { road_m: 0.0, gravity: true, tire: true }, &mut f);
         let mass = m.mass_matrix(&c);
@@ -584,7 +630,8 @@ mod tests {
         let scale = x.rows(0, 6 * n).amax();
         for k in 0..6 * n {
             // both solve the same well-conditioned system: agreement to ~1e-10 of the largest
-            assert!((dy[7 * n + k] - x[k]).abs() <= 1e-9 * scale, "acceleration {k}: {} vs {}", dy[7 * n + k], x[k]);
+            let a = dy[twists.start + k];
+            assert!((a - x[k]).abs() <= 1e-9 * scale, "acceleration {k}: {a} vs {}", x[k]);
         }
     }
 }
