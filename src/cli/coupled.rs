@@ -197,7 +197,7 @@ fn finish(result: Result<Run, CouplingError>, partial: &std::path::Path) -> CliR
         Ok(run) => Ok(run),
         Err(CouplingError::Integration(f)) => {
             let mut columns: Vec<Vec<f64>> = vec![f.partial.time_s.clone()];
-            columns.extend((0..f.partial.width).map(|k| f.partial.column(k)));
+            columns.extend((0..f.partial.width()).map(|k| f.partial.column(k)));
             let mut names = vec!["time_s".to_string()];
             names.extend(f.partial.channels.iter().cloned());
             let refs: Vec<&[f64]> = columns.iter().map(|c| c.as_slice()).collect();
@@ -378,7 +378,7 @@ pub fn simulate_plant(
     bar.finish_and_clear();
     let run = finish(result, &partial_path(out))?;
     // the records: sensors, roads, the constraint residual, then the plant's states
-    let states_from = run.index("constraint_residual").map_or(run.width, |k| k + 1);
+    let states_from = run.states_start();
     let road_at = run.index("road_m");
     let mut heights = [Vec::new(), Vec::new()];
     let mut forces: Vec<(String, Vec<f64>)> = Vec::new();
@@ -414,7 +414,7 @@ pub fn simulate_plant(
         headers.push(name);
         data.push(column);
     }
-    for k in states_from..run.width {
+    for k in states_from..run.width() {
         headers.push(run.channels[k].clone());
         data.push(run.column(k));
     }

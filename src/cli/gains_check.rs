@@ -161,7 +161,7 @@ fn confirm(
     loop {
         road = sweep(amplitude_m);
         let run = roadrec_coupling::cosim::simulate(&test, &road, a.rate_hz, &config, &mut |_| {}).map_err(computation)?;
-        let states_from = run.index("constraint_residual").map_or(run.width, |k| k + 1);
+        let states_from = run.states_start();
         let gap: Vec<f64> = run
             .rows()
             .map(|row| {

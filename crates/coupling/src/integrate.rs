@@ -321,10 +321,8 @@ impl Secant {
 pub struct Run {
     /// Sample times reached, s.
     pub time_s: Vec<f64>,
-    /// Records, row-major (`time_s.len()` x `width`).
+    /// Records, row-major (`time_s.len()` x `channels.len()`).
     pub values: Vec<f64>,
-    /// Record width.
-    pub width: usize,
     /// The name of each value of a record, unit-suffixed, from the system that produced it.
     pub channels: Vec<String>,
     /// Integrator statistics.
@@ -336,7 +334,7 @@ pub struct Run {
 impl Run {
     /// Column `k` of the records.
     pub fn column(&self, k: usize) -> Vec<f64> {
-        self.values.iter().skip(k).step_by(self.width).copied().collect()
+        self.values.iter().skip(k).step_by(self.width()).copied().collect()
     }
 
     /// Where channel `name` sits in a record, `None` when the run has no such channel.
@@ -351,7 +349,19 @@ impl Run {
 
     /// The records, one slice per sample.
     pub fn rows(&self) -> std::slice::Chunks<'_, f64> {
-        self.values.chunks(self.width.max(1))
+        self.values.chunks(self.width().max(1))
+    }
+
+    /// Values per record.
+    pub fn width(&self) -> usize {
+        self.channels.len()
+    }
+
+    /// Where a simulation's plant states start in a record: they follow its
+    /// `constraint_residual` ([`crate::cosim::simulation_columns`]); the record's end for a run
+    /// that has none.
+    pub fn states_start(&self) -> usize {
+        self.index("constraint_residual").map_or(self.width(), |k| k + 1)
     }
 
     /// The named channels, interleaved sample by sample (row-major, `names.len()` per sample).
@@ -470,7 +480,6 @@ pub fn integrate<S: System>(
     let mut run = Run {
         time_s: Vec::with_capacity(samples),
         values: Vec::with_capacity(samples * width),
-        width,
         channels,
         statistics: Statistics::default(),
         wall_time_s: 0.0,

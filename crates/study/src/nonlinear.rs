@@ -391,7 +391,7 @@ pub fn simulation_accuracy(
     let plant = MechanismPlant::new(&m).map_err(coupling)?;
     let heights = |run: &Run| -> Vec<[f64; 2]> {
         // the records: sensors, road, the constraint residual, then the states
-        let states_from = run.index("constraint_residual").map_or(run.width, |k| k + 1);
+        let states_from = run.states_start();
         run.rows()
             .map(|row| {
                 let mut h = [0.0; 2];

@@ -30,8 +30,7 @@ pub fn run_mechanism(m: &Mechanism, road: &[f64], rate_hz: f64, config: &SolverC
     let at = |name: &str| run.require_index(name).unwrap();
     let (body, wheel, road, residual) = (at("body_acc_mps2"), at("wheel_acc_mps2"), at("road_m"), at("constraint_residual"));
     for row in run.rows() {
-        // the states follow the constraint residual
-        let state = &row[residual + 1..];
+        let state = &row[run.states_start()..];
         let mut h = [0.0; 2];
         plant.dynamics().sensor_heights(state, &mut h);
         sim.accelerations_mps2.push([row[body], row[wheel]]);
