@@ -4,6 +4,8 @@
      z up) at design position, so joint origins and element points are hardpoints. Format: models/README.md.
      Source of the data: Hardpoints derived from Project Chrono vehicle data, repository projectchrono/chrono, file data/vehicle/generic/suspension/MacPhersonStrut.json (BSD-3 licence), translated by [0, -0.225, +0.326] m (and Chrono spindle y 1.100 -> 1.000 before translation). Masses, inertias, spring, damper, bushings and tire chosen for a compact passenger-car front corner (sprung 450 kg, tire 150000 N/m, body mode near 0.85 Hz, about 900 N s/m of damping at the wheel). -->
 <robot name="macpherson" xmlns:roadrec="https://github.com/roadrec/roadrec/model">
+  <!-- hardpoints: every coordinate below is in the vehicle frame at design position -->
+  <roadrec:frames convention="vehicle"/>
   <link name="ground"/>
   <link name="body">
     <inertial><origin xyz="0.0 0.2 0.55" rpy="0 0 0"/><mass value="450.0"/><inertia ixx="120.0" ixy="0" ixz="0" iyy="200.0" iyz="0" izz="250.0"/></inertial>

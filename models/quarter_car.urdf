@@ -6,6 +6,8 @@
      tire unloaded radius 0.3 + 550 * 9.81 / 150000 = 0.33597 m. Inertias are immaterial (the translational
      joints lock every rotation) but must be physical. Format: models/README.md. -->
 <robot name="quarter_car" xmlns:roadrec="https://github.com/roadrec/roadrec/model">
+  <!-- hardpoints: every coordinate below is in the vehicle frame at design position -->
+  <roadrec:frames convention="vehicle"/>
   <link name="ground"/>
   <link name="body">
     <inertial><origin xyz="0 0 0.6" rpy="0 0 0"/><mass value="500"/><inertia ixx="100" ixy="0" ixz="0" iyy="100" iyz="0" izz="100"/></inertial>

@@ -403,6 +403,29 @@ fn multibody_statics_kinematics_modes_and_equivalent() {
     assert_bad_input(&["equilibrium", "--model", &broken], "line 1", None);
 }
 
+/// A standard URDF (joint origins as child frames with rotations, points in link frames) of the
+/// thesis's quarter car has the modes and equilibrium of its hardpoint form
+/// (`<roadrec:frames convention="vehicle"/>`): both describe the same mechanism, so the only
+/// difference is round-off in the frame products, 1e-12 relative.
+#[test]
+fn standard_urdf_and_hardpoint_form_give_the_same_corner() {
+    let standard = data("models/quarter_car_standard.urdf");
+    let hardpoints = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/quarter_car.urdf").display().to_string();
+    let near = |a: &serde_json::Value, b: &serde_json::Value, what: &str| {
+        let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+        assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "{what}: {a} vs {b}");
+    };
+    let (ms, mh) = (json_ok(&["modal", "--model", &standard]), json_ok(&["modal", "--model", &hardpoints]));
+    for i in 0..2 {
+        near(&ms["modes"][i]["frequency_hz"], &mh["modes"][i]["frequency_hz"], "frequency");
+        near(&ms["modes"][i]["damping_ratio"], &mh["modes"][i]["damping_ratio"], "damping ratio");
+    }
+    let (es, eh) = (json_ok(&["equilibrium", "--model", &standard]), json_ok(&["equilibrium", "--model", &hardpoints]));
+    for key in ["body_com_z_m", "wheel_centre_z_m", "spring_length_m", "tire_force_n"] {
+        near(&es[key], &eh[key], key);
+    }
+}
+
 /// Tire enveloping (parry3d) on a 1-cos bump: the rigid tire bridges the bump's foot, so the
 /// effective road starts rising earlier, and it never lies below the road (a rigid tire cannot
 /// sink into it); its peak stays within 1 mm of the bump's (R = 0.3 m rolls over a 0.5 m bump

@@ -338,6 +338,15 @@ fn readers() -> Vec<Reader> {
             may_fail: true,
         },
         Reader {
+            name: "standard-urdf",
+            file: "standard.urdf",
+            seed: data("tests/data/models/quarter_car_standard.urdf"),
+            run: |input, _| cli(&format!("equilibrium --model {input}")),
+            writes: false,
+            read_back: None,
+            may_fail: true,
+        },
+        Reader {
             name: "sweep-manifest",
             file: "sweep.json",
             seed: br#"{"road": [{"class": "C", "length_m": 20, "seed": 1}, {"class": "D", "length_m": 20}], "h_per_s": [[1e7, 1e6], [9e6, 1e6]], "g_per_s": [2.0, 3.0], "noise_rms_mps2": 0.01, "speed_mps": 10.0}"#.to_vec(),

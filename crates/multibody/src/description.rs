@@ -1,7 +1,8 @@
 //! The model description: plain data, exactly what the file says, with source lines.
 //!
-//! Every link frame coincides with the vehicle frame at design position (ISO 8855, x forward,
-//! y left, z up), so every point in a description is a hardpoint in the vehicle frame, m.
+//! Every point, axis and inertia in a description is in the vehicle frame at design position
+//! (ISO 8855, x forward, y left, z up), m: the parser maps the file's link frames there
+//! ([`crate::frames`]).
 
 use nalgebra::{Matrix3, Vector3};
 

@@ -23,6 +23,7 @@ mod description;
 pub mod dynamics;
 pub mod envelope;
 pub mod forces;
+pub mod frames;
 pub mod kinematics;
 mod mechanism;
 pub mod models;

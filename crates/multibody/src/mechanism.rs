@@ -194,7 +194,11 @@ impl Mechanism {
         for (g, &root) in roots.iter().enumerate() {
             let members: Vec<usize> = (0..n).filter(|&i| find(&mut parent, i) == root).collect();
             let mass: f64 = members.iter().map(|&i| d.links[i].mass_kg).sum();
-            let com = if mass > 0.0 {
+            // the ground group is the vehicle frame: its points are absolute (`Mechanism::point`),
+            // whatever the masses of links fixed to it
+            let com = if g == 0 {
+                Vector3::zeros()
+            } else if mass > 0.0 {
                 members.iter().map(|&i| d.links[i].com_m * d.links[i].mass_kg).sum::<Vector3<f64>>() / mass
             } else {
                 Vector3::zeros()

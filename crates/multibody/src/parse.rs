@@ -2,6 +2,7 @@
 //! through roxmltree, then one pass of checks. See `models/README.md` for the format.
 
 use crate::description::{Bushing, Damper, Description, Joint, JointKind, Link, Sensor, Spring, Tire};
+use crate::frames::{Convention, FrameProblem, Frames, TreeJoint};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
@@ -187,8 +188,8 @@ const URDF_JOINT_TYPES: [&str; 6] = ["fixed", "revolute", "continuous", "prismat
 /// # Errors
 /// Malformed XML; an unknown element in the roadrec namespace or an unknown joint type; a joint
 /// or force element naming a missing link; a link not connected to the ground; non-positive
-/// mass or inertia; a joint origin with a rotation (link frames must coincide with the vehicle
-/// frame); negative stiffness or damping; a damper table that is not strictly increasing in
+/// mass or inertia; in the vehicle convention a joint origin with a rotation, in standard URDF a
+/// link whose frame no chain of joints places; negative stiffness or damping; a damper table that is not strictly increasing in
 /// velocity; a bushing frame that is not orthonormal. Each names the file, line and element.
 pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
     let doc = roxmltree::Document::parse(text).map_err(|e| ParseError::Xml {
@@ -223,14 +224,6 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                 if !URDF_JOINT_TYPES.contains(&kind) {
                     return Err(cx.error(node, format!("unknown URDF joint type '{kind}': use fixed, revolute, continuous, prismatic, spherical or floating, or a <roadrec:joint> for universal, cylindrical, constant-velocity and distance joints")));
                 }
-                for origin in node.children().filter(|c| c.has_tag_name("origin")) {
-                    if let Some(rpy) = origin.attribute("rpy") {
-                        let v = cx.numbers(origin, "rpy", 3)?;
-                        if v.iter().any(|x| x.abs() > 0.0) {
-                            return Err(cx.error(node, format!("origin rpy=\"{rpy}\": roadrec link frames coincide with the vehicle frame at design position, so joint origins carry no rotation; give rpy=\"0 0 0\" and the axis in vehicle coordinates")));
-                        }
-                    }
-                }
                 urdf_joints.push(node);
             }
             // standard URDF elements roadrec does not use
@@ -240,6 +233,19 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                     node,
                     format!("unknown element <{other}>: roadrec reads <link>, <joint> and <roadrec:...> extension elements"),
                 ));
+            }
+        }
+    }
+    let convention = convention(&cx, &extensions)?;
+    if convention == Convention::Vehicle {
+        for &node in &urdf_joints {
+            for origin in node.children().filter(|c| c.has_tag_name("origin")) {
+                if let Some(rpy) = origin.attribute("rpy") {
+                    let v = cx.numbers(origin, "rpy", 3)?;
+                    if v.iter().any(|x| x.abs() > 0.0) {
+                        return Err(cx.error(node, format!("origin rpy=\"{rpy}\": this file declares <roadrec:frames convention=\"vehicle\"/> (every link frame is the vehicle frame at design), so joint origins carry no rotation; give rpy=\"0 0 0\" and the axis in vehicle coordinates, or remove the declaration to read the file as standard URDF")));
+                    }
+                }
             }
         }
     }
@@ -262,6 +268,31 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
     }
     let urdf_text = String::from_utf8(urdf_text).map_err(|e| ParseError::Urdf { path: path.to_string(), message: e.to_string() })?;
     let robot = urdf_rs::read_from_string(&urdf_text).map_err(|e| ParseError::Urdf { path: path.to_string(), message: e.to_string() })?;
+    let frames = match convention {
+        Convention::Vehicle => Frames::vehicle(),
+        Convention::Urdf => {
+            let names: Vec<(&str, usize)> =
+                robot.links.iter().map(|l| (l.name.as_str(), link_lines.get(&l.name).copied().unwrap_or(0))).collect();
+            let tree: Vec<TreeJoint> = robot
+                .joints
+                .iter()
+                .map(|j| TreeJoint {
+                    name: &j.name,
+                    parent: &j.parent.link,
+                    child: &j.child.link,
+                    xyz: j.origin.xyz.0,
+                    rpy: j.origin.rpy.0,
+                    line: urdf_joints.iter().find(|n| n.attribute("name") == Some(j.name.as_str())).map_or(0, |n| cx.line(*n)),
+                })
+                .collect();
+            Frames::urdf(&ground_name, &names, &tree).map_err(|FrameProblem { line, element, message }| ParseError::Element {
+                path: path.to_string(),
+                line,
+                element,
+                message,
+            })?
+        }
+    };
     let mut links = Vec::new();
     for link in &robot.links {
         let line = link_lines.get(&link.name).copied().unwrap_or(0);
@@ -280,8 +311,10 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
             i.inertia.iyz,
             i.inertia.izz,
         );
-        let inertia = rotation.matrix() * local * rotation.matrix().transpose();
-        let com = Vector3::from(i.origin.xyz.0);
+        // the inertial frame in the link frame, the link frame in the vehicle frame
+        let to_vehicle = frames.rotation(&link.name) * rotation.matrix();
+        let inertia = to_vehicle * local * to_vehicle.transpose();
+        let com = frames.point(&link.name, Vector3::from(i.origin.xyz.0));
         let is_ground = link.name == ground_name;
         if !is_ground {
             if !(i.mass.value > 0.0) {
@@ -306,7 +339,8 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
     let mut joints = Vec::new();
     for joint in &robot.joints {
         let node = urdf_joints.iter().copied().find(|n| n.attribute("name") == Some(joint.name.as_str())).unwrap_or(root);
-        let axis = Vector3::from(joint.axis.xyz.0);
+        // the axis is in the joint frame, which is the child's frame
+        let axis = frames.direction(&joint.child.link, Vector3::from(joint.axis.xyz.0));
         let unit = || -> Result<Vector3<f64>, ParseError> {
             let n = axis.norm();
             if n < 1e-12 { Err(cx.error(node, "<axis xyz> is the zero vector: give the joint axis")) } else { Ok(axis / n) }
@@ -324,7 +358,8 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
             kind,
             parent: joint.parent.link.clone(),
             child: joint.child.link.clone(),
-            origin_m: Vector3::from(joint.origin.xyz.0),
+            // the child frame's origin
+            origin_m: frames.point(&joint.parent.link, Vector3::from(joint.origin.xyz.0)),
             line: cx.line(node),
         });
     }
@@ -339,26 +374,32 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
         let line = cx.line(node);
         match node.tag_name().name() {
             "joint" => {
+                let (parent, child) = (cx.attribute(node, "parent")?, cx.attribute(node, "child")?);
+                let in_parent = |name: &str| cx.unit(node, name).map(|v| frames.direction(parent, v));
+                let in_child = |name: &str| cx.unit(node, name).map(|v| frames.direction(child, v));
                 let kind = match cx.attribute(node, "type")? {
-                    "universal" => JointKind::Universal { axis1: cx.unit(node, "axis1")?, axis2: cx.unit(node, "axis2")? },
-                    "constant-velocity" => JointKind::ConstantVelocity { axis1: cx.unit(node, "axis1")?, axis2: cx.unit(node, "axis2")? },
-                    "cylindrical" => JointKind::Cylindrical { axis: cx.unit(node, "axis")? },
-                    "revolute" => JointKind::Revolute { axis: cx.unit(node, "axis")? },
-                    "prismatic" => JointKind::Prismatic { axis: cx.unit(node, "axis")? },
+                    "universal" => JointKind::Universal { axis1: in_parent("axis1")?, axis2: in_child("axis2")? },
+                    "constant-velocity" => JointKind::ConstantVelocity { axis1: in_parent("axis1")?, axis2: in_child("axis2")? },
+                    "cylindrical" => JointKind::Cylindrical { axis: in_parent("axis")? },
+                    "revolute" => JointKind::Revolute { axis: in_parent("axis")? },
+                    "prismatic" => JointKind::Prismatic { axis: in_parent("axis")? },
                     "spherical" => JointKind::Spherical,
                     "fixed" => JointKind::Fixed,
-                    "distance" => JointKind::Distance { point1: cx.vec3(node, "point1")?, point2: cx.vec3(node, "point2")? },
+                    "distance" => JointKind::Distance {
+                        point1: frames.point(parent, cx.vec3(node, "point1")?),
+                        point2: frames.point(child, cx.vec3(node, "point2")?),
+                    },
                     other => return Err(cx.error(node, format!("unknown joint type '{other}': use universal, constant-velocity, cylindrical, revolute, prismatic, spherical, fixed or distance"))),
                 };
                 let origin_m = match &kind {
                     JointKind::Distance { point1, .. } => *point1,
-                    _ => cx.vec3(node, "xyz")?,
+                    _ => frames.point(parent, cx.vec3(node, "xyz")?),
                 };
                 joints.push(Joint {
                     name: cx.attribute(node, "name")?.to_string(),
                     kind,
-                    parent: cx.attribute(node, "parent")?.to_string(),
-                    child: cx.attribute(node, "child")?.to_string(),
+                    parent: parent.to_string(),
+                    child: child.to_string(),
                     origin_m,
                     line,
                 });
@@ -369,12 +410,13 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                 if !(free_length > 0.0) {
                     return Err(cx.error(node, format!("free_length_m = {free_length} must be positive")));
                 }
+                let (body1, body2) = (cx.attribute(node, "body1")?, cx.attribute(node, "body2")?);
                 springs.push(Spring {
                     name: cx.attribute(node, "name")?.to_string(),
-                    body1: cx.attribute(node, "body1")?.to_string(),
-                    point1_m: cx.vec3(node, "point1")?,
-                    body2: cx.attribute(node, "body2")?.to_string(),
-                    point2_m: cx.vec3(node, "point2")?,
+                    body1: body1.to_string(),
+                    point1_m: frames.point(body1, cx.vec3(node, "point1")?),
+                    body2: body2.to_string(),
+                    point2_m: frames.point(body2, cx.vec3(node, "point2")?),
                     stiffness_n_per_m: stiffness,
                     free_length_m: free_length,
                     line,
@@ -398,12 +440,13 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                 if velocity.len() < 2 {
                     return Err(cx.error(node, "a damper table needs at least two <roadrec:point> rows"));
                 }
+                let (body1, body2) = (cx.attribute(node, "body1")?, cx.attribute(node, "body2")?);
                 dampers.push(Damper {
                     name: cx.attribute(node, "name")?.to_string(),
-                    body1: cx.attribute(node, "body1")?.to_string(),
-                    point1_m: cx.vec3(node, "point1")?,
-                    body2: cx.attribute(node, "body2")?.to_string(),
-                    point2_m: cx.vec3(node, "point2")?,
+                    body1: body1.to_string(),
+                    point1_m: frames.point(body1, cx.vec3(node, "point1")?),
+                    body2: body2.to_string(),
+                    point2_m: frames.point(body2, cx.vec3(node, "point2")?),
                     velocity_mps: velocity,
                     force_n: force,
                     line,
@@ -420,12 +463,14 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                 for (i, v) in stiffness.iter().chain(&damping).enumerate() {
                     cx.non_negative(node, if i < 6 { "stiffness" } else { "damping" }, *v)?;
                 }
+                let body1 = cx.attribute(node, "body1")?;
                 bushings.push(Bushing {
                     name: cx.attribute(node, "name")?.to_string(),
-                    body1: cx.attribute(node, "body1")?.to_string(),
+                    body1: body1.to_string(),
                     body2: cx.attribute(node, "body2")?.to_string(),
-                    location_m: cx.vec3(node, "xyz")?,
-                    frame,
+                    location_m: frames.point(body1, cx.vec3(node, "xyz")?),
+                    // rows are axes given in body1's frame: a^T R^T in the vehicle frame
+                    frame: frame * frames.rotation(body1).transpose(),
                     stiffness: [stiffness[0], stiffness[1], stiffness[2], stiffness[3], stiffness[4], stiffness[5]],
                     damping: [damping[0], damping[1], damping[2], damping[3], damping[4], damping[5]],
                     line,
@@ -445,9 +490,10 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                     Some("true") => true,
                     Some(other) => return Err(cx.error(node, format!("lift_off=\"{other}\": use true or false"))),
                 };
+                let body = cx.attribute(node, "body")?;
                 tire = Some(Tire {
-                    body: cx.attribute(node, "body")?.to_string(),
-                    centre_m: cx.vec3(node, "centre")?,
+                    body: body.to_string(),
+                    centre_m: frames.point(body, cx.vec3(node, "centre")?),
                     stiffness_n_per_m: stiffness,
                     damping_ns_per_m: cx.non_negative(node, "damping_ns_per_m", cx.number_or(node, "damping_ns_per_m", 0.0)?)?,
                     unloaded_radius_m: radius,
@@ -456,13 +502,18 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                     line,
                 });
             }
-            "sensor" => sensors.push(Sensor {
-                name: cx.attribute(node, "name")?.to_string(),
-                link: cx.attribute(node, "link")?.to_string(),
-                point_m: cx.vec3(node, "xyz")?,
-                line,
-            }),
+            "sensor" => {
+                let link = cx.attribute(node, "link")?;
+                sensors.push(Sensor {
+                    name: cx.attribute(node, "name")?.to_string(),
+                    link: link.to_string(),
+                    point_m: frames.point(link, cx.vec3(node, "xyz")?),
+                    line,
+                })
+            }
             "gravity" => gravity = cx.vec3(node, "xyz")?,
+            // read before the others (it decides how they are read)
+            "frames" => {}
             other => {
                 return Err(cx.error(
                     node,
@@ -485,6 +536,25 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
     };
     check_references(&description)?;
     Ok(description)
+}
+
+/// The file's frame convention: standard URDF unless one `<roadrec:frames convention="vehicle"/>`
+/// says otherwise.
+fn convention(cx: &Context, extensions: &[roxmltree::Node]) -> Result<Convention, ParseError> {
+    let mut found: Option<Convention> = None;
+    for &node in extensions.iter().filter(|n| n.tag_name().name() == "frames") {
+        if found.is_some() {
+            return Err(cx.error(node, "a second <roadrec:frames>: a file has one frame convention"));
+        }
+        let text = cx.attribute(node, "convention")?;
+        found = Some(Convention::parse(text).ok_or_else(|| {
+            cx.error(
+                node,
+                format!("convention=\"{text}\": use urdf (link frames as the URDF specification defines them) or vehicle (every coordinate a hardpoint in the vehicle frame)"),
+            )
+        })?);
+    }
+    Ok(found.unwrap_or(Convention::Urdf))
 }
 
 /// Every named link exists, names are unique, and every link reaches the ground through joints.

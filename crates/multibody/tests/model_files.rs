@@ -120,7 +120,7 @@ fn quarter_car_file_has_table_4_1() {
 }
 
 const HEAD: &str = r#"<robot name="t" xmlns:roadrec="https://github.com/roadrec/roadrec/model">
-  <link name="ground"/>
+  <link name="ground"/><roadrec:frames convention="vehicle"/>
   <link name="a"><inertial><origin xyz="0 0 0"/><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>
 "#;
 
@@ -356,7 +356,7 @@ mod sweeps {
 fn a_loop_that_does_not_close_is_reported() {
     use roadrec_multibody::{AssemblyError, Mechanism};
     let text = r#"<robot name="u" xmlns:roadrec="https://github.com/roadrec/roadrec/model">
-  <link name="ground"/>
+  <link name="ground"/><roadrec:frames convention="vehicle"/>
   <link name="a"><inertial><origin xyz="0 0 0"/><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>
   <roadrec:joint name="cross" type="universal" parent="ground" child="a" xyz="0 0 0" axis1="1 0 0" axis2="1 0.2 0"/>
 </robot>"#;
@@ -377,7 +377,7 @@ fn a_loop_that_does_not_close_is_reported() {
 fn shafts(joint: &str) -> roadrec_multibody::Mechanism {
     let text = format!(
         r#"<robot name="shafts" xmlns:roadrec="https://github.com/roadrec/roadrec/model">
-  <link name="ground"/>
+  <link name="ground"/><roadrec:frames convention="vehicle"/>
   <link name="input"><inertial><origin xyz="0 0 0.25"/><mass value="1"/>
     <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
   <link name="output"><inertial><origin xyz="0 0.125 0.7165063509461097"/><mass value="1"/>
