@@ -19,7 +19,6 @@ use crate::integrate::{Failure, Run, Shooting, ShootingError, SolverConfig, Syst
 use crate::plant::Plant;
 use crate::{CouplingError, Measurement};
 use roadrec_linear::recovery::{Gains, RecoverySystem};
-use std::cell::RefCell;
 
 /// How the controller enters the integrator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -68,33 +67,31 @@ fn hold_linear(values: &[f64], width: usize, rate_hz: f64, t: f64, out: &mut [f6
 /// Jacobian columns perturb one state at a time, so the other plant's evaluation repeats).
 struct Memo<'p> {
     plant: &'p dyn Plant,
-    key: RefCell<Remembered>,
+    /// State and input of the remembered evaluation (empty: none yet).
+    key: Vec<f64>,
+    dx: Vec<f64>,
+    acc: Vec<f64>,
+    residual: f64,
 }
-
-/// Key (state and input), `dx`, accelerations, residual, whether set.
-type Remembered = (Vec<f64>, Vec<f64>, Vec<f64>, f64, bool);
 
 impl<'p> Memo<'p> {
     fn new(plant: &'p dyn Plant) -> Self {
         let (n, s) = (plant.states(), plant.sensors());
-        Memo { plant, key: RefCell::new((Vec::with_capacity(n + plant.inputs()), vec![0.0; n], vec![0.0; s], 0.0, false)) }
+        Memo { plant, key: Vec::with_capacity(n + plant.inputs()), dx: vec![0.0; n], acc: vec![0.0; s], residual: 0.0 }
     }
 
     /// `dx` and accelerations into the slices; returns the constraint residual.
-    fn evaluate(&self, x: &[f64], input: &[f64], dx: &mut [f64], acc: &mut [f64]) -> f64 {
-        let mut memo = self.key.borrow_mut();
-        let (key, mdx, macc, residual, valid) = &mut *memo;
-        let same = *valid && key.len() == x.len() + input.len() && key[..x.len()] == *x && key[x.len()..] == *input;
+    fn evaluate(&mut self, x: &[f64], input: &[f64], dx: &mut [f64], acc: &mut [f64]) -> f64 {
+        let same = self.key.len() == x.len() + input.len() && self.key[..x.len()] == *x && self.key[x.len()..] == *input;
         if !same {
-            *residual = self.plant.evaluate(x, input, mdx, macc);
-            key.clear();
-            key.extend_from_slice(x);
-            key.extend_from_slice(input);
-            *valid = true;
+            self.residual = self.plant.evaluate(x, input, &mut self.dx, &mut self.acc);
+            self.key.clear();
+            self.key.extend_from_slice(x);
+            self.key.extend_from_slice(input);
         }
-        dx.copy_from_slice(mdx);
-        acc.copy_from_slice(macc);
-        *residual
+        dx.copy_from_slice(&self.dx);
+        acc.copy_from_slice(&self.acc);
+        self.residual
     }
 }
 
@@ -129,7 +126,9 @@ struct Driven<'p> {
     road: &'p [f64],
     rate_hz: f64,
     start: Vec<f64>,
-    scratch: RefCell<(Vec<f64>, Vec<f64>)>,
+    /// The road input and accelerations of an evaluation.
+    input: Vec<f64>,
+    acc: Vec<f64>,
 }
 
 impl System for Driven<'_> {
@@ -142,16 +141,14 @@ impl System for Driven<'_> {
     fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64> {
         self.plant.absolute_tolerances(config)
     }
-    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
-        let mut s = self.scratch.borrow_mut();
-        let (input, acc) = &mut *s;
-        hold_linear(self.road, self.plant.inputs(), self.rate_hz, t, input);
-        self.plant.evaluate(y, input, dy, acc);
+    fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) {
+        hold_linear(self.road, self.plant.inputs(), self.rate_hz, t, &mut self.input);
+        self.plant.evaluate(y, &self.input, dy, &mut self.acc);
     }
     fn channels(&self) -> Vec<String> {
         simulation_columns(self.plant)
     }
-    fn record(&self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
+    fn record(&mut self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
         let (s, m) = (self.plant.sensors(), self.plant.inputs());
         let (acc, rest) = out.split_at_mut(s);
         let (input, rest) = rest.split_at_mut(m);
@@ -188,8 +185,8 @@ pub fn simulate(
         return Err(CouplingError::SeriesLength { series: "road", found: road.len(), per_sample: m, per: "inputs", min_samples: 1 });
     }
     let start = plant.equilibrium(&road[..m])?;
-    let system = Driven { plant, road, rate_hz, start, scratch: RefCell::new((vec![0.0; m], vec![0.0; plant.sensors()])) };
-    Ok(integrate(&system, road.len() / m, rate_hz, config, progress)?)
+    let mut system = Driven { plant, road, rate_hz, start, input: vec![0.0; m], acc: vec![0.0; plant.sensors()] };
+    Ok(integrate(&mut system, road.len() / m, rate_hz, config, progress)?)
 }
 
 /// A recovery plant and its controller driven by recorded accelerations.
@@ -200,7 +197,9 @@ struct Offline<'p> {
     rate_hz: f64,
     formulation: Formulation,
     start: Vec<f64>,
-    scratch: RefCell<(Vec<f64>, Vec<f64>)>,
+    /// The measured and the model's accelerations of an evaluation.
+    measured_now: Vec<f64>,
+    acc: Vec<f64>,
 }
 
 /// `du = -G u + H (r - y)`.
@@ -233,20 +232,18 @@ impl System for Offline<'_> {
         a.extend(std::iter::repeat_n(config.atol, self.plant.inputs()));
         a
     }
-    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
+    fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) {
         let n = self.plant.states();
-        let mut s = self.scratch.borrow_mut();
-        let (r, acc) = &mut *s;
-        hold_linear(self.measured, self.plant.sensors(), self.rate_hz, t, r);
+        hold_linear(self.measured, self.plant.sensors(), self.rate_hz, t, &mut self.measured_now);
         let (x, u) = y.split_at(n);
         let (dx, du) = dy.split_at_mut(n);
-        self.plant.evaluate(x, u, dx, acc);
-        controller(self.gains, u, r, acc, du);
+        self.plant.evaluate(x, u, dx, &mut self.acc);
+        controller(self.gains, u, &self.measured_now, &self.acc, du);
     }
     fn channels(&self) -> Vec<String> {
         recovery_columns(self.plant)
     }
-    fn record(&self, _t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
+    fn record(&mut self, _t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
         let n = self.plant.states();
         let m = self.plant.inputs();
         let (x, u) = y.split_at(n);
@@ -277,20 +274,22 @@ struct Sampled<'p> {
     measured: &'p [f64],
     tolerance_m: f64,
     start: Vec<f64>,
-    /// The current interval's start time and its road at start and end.
-    ramp: RefCell<(f64, Vec<f64>, Vec<f64>)>,
-    /// Road, state derivative, accelerations.
-    scratch: RefCell<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+    /// The current interval's start time, s, and its road at start and end, m.
+    ramp_start_s: f64,
+    ramp_from_m: Vec<f64>,
+    ramp_to_m: Vec<f64>,
+    /// The road, state derivative and accelerations of an evaluation.
+    road: Vec<f64>,
+    dx: Vec<f64>,
+    acc: Vec<f64>,
     rate_hz: f64,
 }
 
 impl Sampled<'_> {
     fn road_at(&self, t: f64, out: &mut [f64]) {
-        let ramp = self.ramp.borrow();
-        let (t0, a, b) = &*ramp;
-        let f = ((t - t0) * self.rate_hz).clamp(0.0, 1.0);
+        let f = ((t - self.ramp_start_s) * self.rate_hz).clamp(0.0, 1.0);
         for i in 0..out.len() {
-            out[i] = a[i] + f * (b[i] - a[i]);
+            out[i] = self.ramp_from_m[i] + f * (self.ramp_to_m[i] - self.ramp_from_m[i]);
         }
     }
 }
@@ -305,23 +304,23 @@ impl System for Sampled<'_> {
     fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64> {
         self.plant.absolute_tolerances(config)
     }
-    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
-        let mut s = self.scratch.borrow_mut();
-        let (road, _, acc) = &mut *s;
-        self.road_at(t, road);
-        self.plant.evaluate(y, road, dy, acc);
+    fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) {
+        let mut road = std::mem::take(&mut self.road);
+        self.road_at(t, &mut road);
+        self.plant.evaluate(y, &road, dy, &mut self.acc);
+        self.road = road;
     }
     fn channels(&self) -> Vec<String> {
         recovery_columns(self.plant)
     }
-    fn record(&self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
+    fn record(&mut self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
         let m = self.plant.inputs();
         let (road, rest) = out.split_at_mut(m);
         self.road_at(t, road);
         let (acc, rest) = rest.split_at_mut(self.plant.sensors());
         rest[0] = self.plant.evaluate(y, road, dy, acc);
     }
-    fn shooting(&self) -> Option<&dyn Shooting> {
+    fn shooting(&mut self) -> Option<&mut dyn Shooting> {
         Some(self)
     }
 }
@@ -333,23 +332,20 @@ impl Shooting for Sampled<'_> {
     fn start(&self) -> Vec<f64> {
         vec![0.0; self.plant.inputs()]
     }
-    fn set_ramp(&self, k: usize, start: &[f64], end: &[f64]) {
-        let mut ramp = self.ramp.borrow_mut();
-        ramp.0 = (k - 1) as f64 / self.rate_hz;
-        ramp.1.copy_from_slice(start);
-        ramp.2.copy_from_slice(end);
+    fn set_ramp(&mut self, k: usize, start: &[f64], end: &[f64]) {
+        self.ramp_start_s = (k - 1) as f64 / self.rate_hz;
+        self.ramp_from_m.copy_from_slice(start);
+        self.ramp_to_m.copy_from_slice(end);
     }
     /// `-G u + H (r_k - y)` at sample `k`.
-    fn residual(&self, k: usize, y: &[f64], end: &[f64], out: &mut [f64]) {
+    fn residual(&mut self, k: usize, y: &[f64], end: &[f64], out: &mut [f64]) {
         let s = self.plant.sensors();
-        let mut scratch = self.scratch.borrow_mut();
-        let (_, dx, acc) = &mut *scratch;
-        self.plant.evaluate(y, end, dx, acc);
-        controller(self.gains, end, &self.measured[k * s..(k + 1) * s], acc, out);
+        self.plant.evaluate(y, end, &mut self.dx, &mut self.acc);
+        controller(self.gains, end, &self.measured[k * s..(k + 1) * s], &self.acc, out);
     }
     /// `-G - H dy/du` by forward differences; refused when the roads do not act on the
     /// accelerations (`H dy/du` singular: a wheel off the ground).
-    fn derivative(&self, k: usize, y: &[f64], end: &[f64], residual: &[f64]) -> Result<nalgebra::DMatrix<f64>, ShootingError> {
+    fn derivative(&mut self, k: usize, y: &[f64], end: &[f64], residual: &[f64]) -> Result<nalgebra::DMatrix<f64>, ShootingError> {
         let m = end.len();
         let mut d = nalgebra::DMatrix::zeros(m, m);
         let mut shifted = end.to_vec();
@@ -420,22 +416,26 @@ pub fn recover(
     let mut start = plant.equilibrium(&vec![0.0; plant.inputs()])?;
     if formulation == Formulation::Sampled {
         let m = plant.inputs();
-        let system = Sampled {
+        let mut system = Sampled {
             plant,
             gains,
             measured: measured_mps2,
             tolerance_m: SAMPLED_TOLERANCE * (config.atol + config.rtol * 1.0),
             rate_hz,
             start,
-            ramp: RefCell::new((0.0, vec![0.0; m], vec![0.0; m])),
-            scratch: RefCell::new((vec![0.0; m], vec![0.0; plant.states()], vec![0.0; s])),
+            ramp_start_s: 0.0,
+            ramp_from_m: vec![0.0; m],
+            ramp_to_m: vec![0.0; m],
+            road: vec![0.0; m],
+            dx: vec![0.0; plant.states()],
+            acc: vec![0.0; s],
         };
-        return Ok(integrate(&system, measured_mps2.len() / s, rate_hz, config, progress)?);
+        return Ok(integrate(&mut system, measured_mps2.len() / s, rate_hz, config, progress)?);
     }
     start.extend(std::iter::repeat_n(0.0, plant.inputs()));
-    let system =
-        Offline { plant, gains, measured: measured_mps2, rate_hz, formulation, start, scratch: RefCell::new((vec![0.0; s], vec![0.0; s])) };
-    Ok(integrate(&system, measured_mps2.len() / s, rate_hz, config, progress)?)
+    let mut system =
+        Offline { plant, gains, measured: measured_mps2, rate_hz, formulation, start, measured_now: vec![0.0; s], acc: vec![0.0; s] };
+    Ok(integrate(&mut system, measured_mps2.len() / s, rate_hz, config, progress)?)
 }
 
 /// Test plant, recovery plant and controller in one state vector.
@@ -449,7 +449,12 @@ struct Coupled<'p> {
     noise: Option<&'p [f64]>,
     bias: Vec<f64>,
     start: Vec<f64>,
-    scratch: RefCell<Vec<Vec<f64>>>,
+    /// An evaluation's measured (test) accelerations, the recovery model's, the road and the
+    /// held noise.
+    measured_now: Vec<f64>,
+    acc: Vec<f64>,
+    road_now: Vec<f64>,
+    noise_now: Vec<f64>,
 }
 
 impl Coupled<'_> {
@@ -457,40 +462,27 @@ impl Coupled<'_> {
         (self.test.plant.states(), self.recovery.plant.states(), self.recovery.plant.inputs())
     }
 
-    /// Measured accelerations: the test plant's, plus bias and held noise.
-    fn measured(&self, t: f64, r: &mut [f64], noise: &mut [f64]) {
-        if let Some(samples) = self.noise {
-            hold_linear(samples, r.len(), self.rate_hz, t, noise);
-            for (a, b) in r.iter_mut().zip(noise.iter()) {
-                *a += b;
-            }
-        }
-        for (a, b) in r.iter_mut().zip(&self.bias) {
-            *a += b;
-        }
-    }
-
-    /// Evaluates everything; returns the two constraint residuals.
-    fn evaluate(
-        &self,
-        t: f64,
-        y: &[f64],
-        dy: &mut [f64],
-        r: &mut [f64],
-        acc: &mut [f64],
-        road: &mut [f64],
-        noise: &mut [f64],
-    ) -> (f64, f64) {
+    /// Evaluates everything into `dy` and the evaluation fields; returns the two constraint
+    /// residuals. The measured accelerations are the test plant's plus bias and held noise.
+    fn evaluate(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> (f64, f64) {
         let (nt, nr, _) = self.sizes();
-        hold_linear(self.road, self.test.plant.inputs(), self.rate_hz, t, road);
+        hold_linear(self.road, self.test.plant.inputs(), self.rate_hz, t, &mut self.road_now);
         let (xt, rest) = y.split_at(nt);
         let (xr, u) = rest.split_at(nr);
         let (dxt, rest) = dy.split_at_mut(nt);
         let (dxr, du) = rest.split_at_mut(nr);
-        let test_residual = self.test.evaluate(xt, road, dxt, r);
-        self.measured(t, r, noise);
-        let recovery_residual = self.recovery.evaluate(xr, u, dxr, acc);
-        controller(self.gains, u, r, acc, du);
+        let test_residual = self.test.evaluate(xt, &self.road_now, dxt, &mut self.measured_now);
+        if let Some(samples) = self.noise {
+            hold_linear(samples, self.measured_now.len(), self.rate_hz, t, &mut self.noise_now);
+            for (a, b) in self.measured_now.iter_mut().zip(&self.noise_now) {
+                *a += b;
+            }
+        }
+        for (a, b) in self.measured_now.iter_mut().zip(&self.bias) {
+            *a += b;
+        }
+        let recovery_residual = self.recovery.evaluate(xr, u, dxr, &mut self.acc);
+        controller(self.gains, u, &self.measured_now, &self.acc, du);
         (test_residual, recovery_residual)
     }
 }
@@ -517,24 +509,23 @@ impl System for Coupled<'_> {
         a.extend(std::iter::repeat_n(config.atol, self.recovery.plant.inputs()));
         a
     }
-    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
-        let mut s = self.scratch.borrow_mut();
-        let [r, acc, road, noise] = &mut s[..] else { unreachable!("four scratch vectors") };
-        self.evaluate(t, y, dy, r, acc, road, noise);
+    fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) {
+        self.evaluate(t, y, dy);
     }
     fn channels(&self) -> Vec<String> {
         cosim_columns(self.recovery.plant)
     }
-    fn record(&self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
+    fn record(&mut self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
         let m = self.recovery.plant.inputs();
         let s = self.recovery.plant.sensors();
-        let mut scratch = self.scratch.borrow_mut();
-        let noise = &mut scratch[3];
+        let (test_residual, recovery_residual) = self.evaluate(t, y, dy);
         let (road, rest) = out.split_at_mut(m);
         let (u, rest) = rest.split_at_mut(m);
         let (r, rest) = rest.split_at_mut(s);
         let (acc, rest) = rest.split_at_mut(s);
-        let (test_residual, recovery_residual) = self.evaluate(t, y, dy, r, acc, road, noise);
+        road.copy_from_slice(&self.road_now);
+        r.copy_from_slice(&self.measured_now);
+        acc.copy_from_slice(&self.acc);
         let (nt, nr, _) = self.sizes();
         u.copy_from_slice(&y[nt + nr..]);
         rest[0] = test_residual;
@@ -604,7 +595,7 @@ pub fn cosim(
     let mut start = test.equilibrium(&road[..m])?;
     start.extend(recovery.equilibrium(&vec![0.0; m])?);
     start.extend(std::iter::repeat_n(0.0, m));
-    let system = Coupled {
+    let mut system = Coupled {
         test: Memo::new(test),
         recovery: Memo::new(recovery),
         gains,
@@ -614,9 +605,12 @@ pub fn cosim(
         noise: noise.as_deref(),
         bias,
         start,
-        scratch: RefCell::new(vec![vec![0.0; s], vec![0.0; s], vec![0.0; m], vec![0.0; s]]),
+        measured_now: vec![0.0; s],
+        acc: vec![0.0; s],
+        road_now: vec![0.0; m],
+        noise_now: vec![0.0; s],
     };
-    Ok(integrate(&system, samples, rate_hz, config, progress)?)
+    Ok(integrate(&mut system, samples, rate_hz, config, progress)?)
 }
 
 impl From<Failure> for CouplingError {

@@ -6,11 +6,16 @@
 //! held input is a step boundary; otherwise it steps freely and the records are interpolated.
 //! The Jacobian diffsol needs is built from forward-difference Jacobian-vector products; `f(y)`
 //! is computed once per Jacobian (diffsol asks column by column at one `(t, y)`).
+//!
+//! Systems take `&mut self` and keep their workspaces in named fields; diffsol's closures are
+//! `Fn`, so the one `RefCell` that lets them call the system is in this module's adapter.
+//! [`integrate`] chooses the method; `drive` steps any of diffsol's methods over the sample grid
+//! and `shoot` solves a [`Shooting`] system's inputs sample by sample.
 
 use crate::block_lu::BlockTriangularLu;
 use diffsol::{NalgebraMat, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
 use serde::Serialize;
-use std::cell::{Cell, RefCell};
+use std::cell::RefCell;
 
 /// Integration method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -162,14 +167,14 @@ pub trait System {
     /// Absolute tolerances per state.
     fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64>;
     /// `f(t, y)`.
-    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]);
+    fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]);
     /// Names of the values recorded per sample, unit-suffixed (`body_acc_mps2`, `road_m`): the
     /// record's layout, carried into [`Run::channels`].
     fn channels(&self) -> Vec<String>;
     /// The record at time `t`, state `y`; `dy` is scratch of the state's size.
-    fn record(&self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]);
+    fn record(&mut self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]);
     /// Inputs solved sample by sample ([`Shooting`]); `None` for systems whose inputs are known.
-    fn shooting(&self) -> Option<&dyn Shooting> {
+    fn shooting(&mut self) -> Option<&mut dyn Shooting> {
         None
     }
 }
@@ -185,15 +190,15 @@ pub trait Shooting {
     /// The inputs at `t = 0`.
     fn start(&self) -> Vec<f64>;
     /// Sets the ramp of the interval that ends at sample `k`.
-    fn set_ramp(&self, k: usize, start: &[f64], end: &[f64]);
+    fn set_ramp(&mut self, k: usize, start: &[f64], end: &[f64]);
     /// The residual at sample `k` for state `y` and end inputs `end`.
-    fn residual(&self, k: usize, y: &[f64], end: &[f64], out: &mut [f64]);
+    fn residual(&mut self, k: usize, y: &[f64], end: &[f64], out: &mut [f64]);
     /// The residual's derivative in the end inputs with the state held (`residual` is the
     /// residual at `end`).
     ///
     /// # Errors
     /// The inputs do not determine the residual (a singular derivative), with the reason.
-    fn derivative(&self, k: usize, y: &[f64], end: &[f64], residual: &[f64]) -> Result<nalgebra::DMatrix<f64>, ShootingError>;
+    fn derivative(&mut self, k: usize, y: &[f64], end: &[f64], residual: &[f64]) -> Result<nalgebra::DMatrix<f64>, ShootingError>;
     /// Largest accepted correction of an end input (its units).
     fn tolerance(&self) -> f64;
 }
@@ -280,7 +285,7 @@ impl Secant {
     /// integration (no secant through an earlier one yet).
     fn correction(
         &mut self,
-        shooting: &dyn Shooting,
+        shooting: &mut dyn Shooting,
         k: usize,
         y: &[f64],
         end: &[f64],
@@ -402,6 +407,144 @@ pub struct Failure {
     pub partial: Box<Run>,
 }
 
+/// The integrator adapter: diffsol's right-hand side and Jacobian closures are `Fn`, so the
+/// system and everything they change sit behind this one `RefCell`.
+struct Adapter<'s, S: System> {
+    work: RefCell<Work<'s, S>>,
+}
+
+/// What the closures change, with the system.
+struct Work<'s, S: System> {
+    system: &'s mut S,
+    evaluations: usize,
+    jacobians: usize,
+    /// `(t, y)` of the Jacobian being built and `f(t, y)`, computed once per Jacobian.
+    base_t: f64,
+    base_y: Vec<f64>,
+    base_f: Vec<f64>,
+    /// `y + eps v` and `f` there.
+    shifted_y: Vec<f64>,
+    shifted_f: Vec<f64>,
+    /// The last Jacobian diffsol built (column-major) and how many of its columns are in. A
+    /// shooting restart ([`Shooting`]) makes diffsol rebuild its Jacobian at the restored state;
+    /// `reuse` hands it this one instead, as diffsol's own modified Newton reuses a Jacobian
+    /// between updates (a Newton failure still gets a fresh one).
+    kept: Vec<f64>,
+    kept_columns: usize,
+    reuse: bool,
+}
+
+impl<'s, S: System> Adapter<'s, S> {
+    fn new(system: &'s mut S) -> Self {
+        let n = system.states();
+        Adapter {
+            work: RefCell::new(Work {
+                system,
+                evaluations: 0,
+                jacobians: 0,
+                base_t: f64::NAN,
+                base_y: Vec::with_capacity(n),
+                base_f: vec![0.0; n],
+                shifted_y: vec![0.0; n],
+                shifted_f: vec![0.0; n],
+                kept: vec![0.0; n * n],
+                kept_columns: 0,
+                reuse: false,
+            }),
+        }
+    }
+
+    fn rhs(&self, y: &[f64], t: f64, dy: &mut [f64]) {
+        let mut w = self.work.borrow_mut();
+        w.evaluations += 1;
+        w.system.rhs(t, y, dy);
+    }
+
+    /// `J v` by a forward difference; `f(t, y)` once per Jacobian (diffsol asks column by column
+    /// at one `(t, y)`, with the unit vectors in order).
+    fn jv(&self, y: &[f64], t: f64, v: &[f64], jv: &mut [f64]) {
+        let mut guard = self.work.borrow_mut();
+        let w = &mut *guard;
+        let n = y.len();
+        let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if norm == 0.0 {
+            jv.iter_mut().for_each(|x| *x = 0.0);
+            return;
+        }
+        let unit = if norm == 1.0 { v.iter().position(|&x| x == 1.0) } else { None };
+        if let (true, Some(j)) = (w.reuse, unit)
+            && w.kept_columns == n
+        {
+            jv.copy_from_slice(&w.kept[j * n..(j + 1) * n]);
+            return;
+        }
+        let y_norm = y.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let eps = 1e-7 * (1.0 + y_norm) / norm;
+        if w.base_t != t || w.base_y.as_slice() != y {
+            w.jacobians += 1;
+            w.base_y.clear();
+            w.base_y.extend_from_slice(y);
+            w.base_t = t;
+            w.evaluations += 1;
+            w.system.rhs(t, y, &mut w.base_f);
+        }
+        for k in 0..n {
+            w.shifted_y[k] = y[k] + eps * v[k];
+        }
+        w.evaluations += 1;
+        w.system.rhs(t, &w.shifted_y, &mut w.shifted_f);
+        for k in 0..n {
+            jv[k] = (w.shifted_f[k] - w.base_f[k]) / eps;
+        }
+        if let Some(j) = unit {
+            w.kept_columns = if j == w.kept_columns % n { j + 1 } else { 0 };
+            w.kept[j * n..(j + 1) * n].copy_from_slice(jv);
+        }
+    }
+
+    /// Runs `f` on the system's shooting part (`None` for a system without one).
+    fn shooting<R>(&self, f: impl FnOnce(&mut dyn Shooting) -> R) -> Option<R> {
+        self.work.borrow_mut().system.shooting().map(f)
+    }
+
+    fn set_reuse(&self, reuse: bool) {
+        self.work.borrow_mut().reuse = reuse;
+    }
+}
+
+/// The records as they are taken, and the buffers of the record loop (allocated once).
+struct Recorder<'p> {
+    run: Run,
+    row: Vec<f64>,
+    state: Vec<f64>,
+    scratch: Vec<f64>,
+    progress: &'p mut dyn FnMut(usize),
+    interval_integrations: usize,
+    relaxed_samples: usize,
+}
+
+impl Recorder<'_> {
+    fn fail(&self, time_s: f64, reason: Reason) -> Failure {
+        Failure { time_s, reason, partial: Box::new(self.run.clone()) }
+    }
+
+    /// The record of sample `k` at time `t` from `self.state`.
+    fn push<S: System>(&mut self, adapter: &Adapter<S>, t: f64, k: usize) -> Result<(), Failure> {
+        adapter.work.borrow_mut().system.record(t, &self.state, &mut self.scratch, &mut self.row);
+        if k > 0 && self.row.iter().any(|v| !v.is_finite()) {
+            return Err(self.fail(t, Reason::NotFinite));
+        }
+        self.run.time_s.push(t);
+        self.run.values.extend_from_slice(&self.row);
+        (self.progress)(k);
+        Ok(())
+    }
+}
+
+fn solver_failed(e: diffsol::error::DiffsolError) -> Reason {
+    Reason::Solver(e.to_string())
+}
+
 /// Integrates `system` from `t = 0` over `samples` samples at `rate_hz`, recording at each;
 /// `progress(k)` is called after each recorded sample `k`.
 ///
@@ -409,7 +552,7 @@ pub struct Failure {
 /// [`Failure`] with the partial records when diffsol fails (step budget, step size underflow,
 /// Newton failure).
 pub fn integrate<S: System>(
-    system: &S,
+    system: &mut S,
     samples: usize,
     rate_hz: f64,
     config: &SolverConfig,
@@ -418,259 +561,46 @@ pub fn integrate<S: System>(
     let clock = std::time::Instant::now();
     let states = system.states();
     let algebraic = system.algebraic();
-    let evaluations = Cell::new(0usize);
-    let jacobians = Cell::new(0usize);
-    let cache: RefCell<(Vec<f64>, f64, Vec<f64>)> = RefCell::new((Vec::new(), f64::NAN, Vec::new()));
-    let shifted = RefCell::new((vec![0.0; states], vec![0.0; states]));
-    // The last Jacobian diffsol built (column-major) and how many of its columns are in. A
-    // shooting restart ([`Shooting`]) makes diffsol rebuild its Jacobian at the restored state;
-    // `reuse` hands it this one instead, as diffsol's own modified Newton reuses a Jacobian
-    // between updates (a Newton failure still gets a fresh one).
-    let kept = RefCell::new((vec![0.0; states * states], 0usize));
-    let reuse = Cell::new(false);
-    let rhs = |y: &[f64], t: f64, dy: &mut [f64]| {
-        evaluations.set(evaluations.get() + 1);
-        system.rhs(t, y, dy);
-    };
-    let jv = |y: &[f64], t: f64, v: &[f64], jv: &mut [f64]| {
-        let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if norm == 0.0 {
-            jv.iter_mut().for_each(|x| *x = 0.0);
-            return;
-        }
-        // diffsol builds its Jacobian from the unit vectors in order
-        let unit = if norm == 1.0 { v.iter().position(|&x| x == 1.0) } else { None };
-        if let (true, Some(j)) = (reuse.get(), unit) {
-            let kept = kept.borrow();
-            if kept.1 == states {
-                jv.copy_from_slice(&kept.0[j * states..(j + 1) * states]);
-                return;
-            }
-        }
-        let y_norm = y.iter().map(|x| x * x).sum::<f64>().sqrt();
-        let eps = 1e-7 * (1.0 + y_norm) / norm;
-        let mut cache = cache.borrow_mut();
-        if cache.1 != t || cache.0.as_slice() != y {
-            jacobians.set(jacobians.get() + 1);
-            cache.0.clear();
-            cache.0.extend_from_slice(y);
-            cache.1 = t;
-            cache.2.resize(y.len(), 0.0);
-            rhs(y, t, &mut cache.2);
-        }
-        let mut s = shifted.borrow_mut();
-        let (ys, f1) = &mut *s;
-        for k in 0..y.len() {
-            ys[k] = y[k] + eps * v[k];
-        }
-        rhs(ys, t, f1);
-        for k in 0..y.len() {
-            jv[k] = (f1[k] - cache.2[k]) / eps;
-        }
-        if let Some(j) = unit {
-            let mut kept = kept.borrow_mut();
-            let (columns, filled) = &mut *kept;
-            *filled = if j == *filled % states { j + 1 } else { 0 };
-            columns[j * states..(j + 1) * states].copy_from_slice(jv);
-        }
-    };
     let y0 = system.initial();
+    let tolerances = system.absolute_tolerances(config);
     let channels = system.channels();
     let width = channels.len();
-    let mut run = Run {
-        time_s: Vec::with_capacity(samples),
-        values: Vec::with_capacity(samples * width),
-        channels,
-        statistics: Statistics::default(),
-        wall_time_s: 0.0,
+    let mut recorder = Recorder {
+        run: Run {
+            time_s: Vec::with_capacity(samples),
+            values: Vec::with_capacity(samples * width),
+            channels,
+            statistics: Statistics::default(),
+            wall_time_s: 0.0,
+        },
+        row: vec![0.0; width],
+        state: vec![0.0; states],
+        scratch: vec![0.0; states],
+        progress,
+        interval_integrations: 0,
+        relaxed_samples: 0,
     };
-    let mut row = vec![0.0; width];
-    // buffers of the record loop, allocated once
-    let mut state = vec![0.0; states];
-    let mut scratch = vec![0.0; states];
-    let fail = |time_s: f64, reason: Reason, run: &Run| Failure { time_s, reason, partial: Box::new(run.clone()) };
-    let solver_failed = |e: diffsol::error::DiffsolError| Reason::Solver(e.to_string());
+    let adapter = Adapter::new(system);
     let builder = OdeBuilder::<NalgebraMat<f64>>::new()
         .rtol(config.rtol)
-        .atol(system.absolute_tolerances(config))
-        .rhs_implicit(|y, _p, t, dy| rhs(y, t, dy), |y, _p, t, v, out| jv(y, t, v, out))
+        .atol(tolerances)
+        .rhs_implicit(|y, _p, t, dy| adapter.rhs(y, t, dy), |y, _p, t, v, out| adapter.jv(y, t, v, out))
         .init(move |_p, _t, y| y.copy_from_slice(&y0), states);
-    // the record of sample `k` at time `t` from `state`
-    macro_rules! push_record {
-        ($t:expr, $k:expr) => {{
-            system.record($t, &state, &mut scratch, &mut row);
-            if row.iter().any(|v| !v.is_finite()) {
-                return Err(fail($t, Reason::NotFinite, &run));
-            }
-            run.time_s.push($t);
-            run.values.extend_from_slice(&row);
-            progress($k);
-        }};
-    }
-    let mut interval_integrations = 0usize;
-    let mut relaxed_samples = 0usize;
-    // sample by sample: integrate each interval, correct its end inputs, integrate it again
-    macro_rules! shoot {
-        ($solver:expr, $shooting:expr) => {{
-            let shooting: &dyn Shooting = $shooting;
-            let mut secant = Secant::new(shooting.unknowns());
-            let mut previous = shooting.start();
-            let mut start = previous.clone();
-            let mut end = start.clone();
-            let mut residual = vec![0.0; start.len()];
-            for k in 1..samples {
-                let t_stop = k as f64 / rate_hz;
-                let checkpoint = $solver.state_clone();
-                // predicted by the line through the last two samples
-                for i in 0..end.len() {
-                    end[i] = 2.0 * start[i] - previous[i];
-                }
-                let mut iteration = 0;
-                // the iterate with the smallest correction so far, and whether this pass
-                // re-integrates it for good
-                let mut best: Option<(f64, Vec<f64>)> = None;
-                let mut relaxed = false;
-                loop {
-                    if iteration > 0 {
-                        reuse.set(true);
-                        $solver.set_state(checkpoint.clone());
-                        reuse.set(false);
-                    }
-                    shooting.set_ramp(k, &start, &end);
-                    interval_integrations += 1;
-                    $solver.set_stop_time(t_stop).map_err(|e| fail($solver.state().t, solver_failed(e), &run))?;
-                    loop {
-                        match $solver.step() {
-                            Ok(OdeSolverStopReason::TstopReached) => break,
-                            Ok(_) => {}
-                            Err(e) => return Err(fail($solver.state().t, solver_failed(e), &run)),
-                        }
-                    }
-                    state.copy_from_slice($solver.state().y.inner().as_slice());
-                    shooting.residual(k, &state, &end, &mut residual);
-                    if residual.iter().any(|r| !r.is_finite()) {
-                        return Err(fail(t_stop, Reason::ResidualNotFinite, &run));
-                    }
-                    if relaxed {
-                        relaxed_samples += 1;
-                        break;
-                    }
-                    let correction = secant
-                        .correction(shooting, k, &state, &end, &residual, iteration == 0)
-                        .map_err(|source| fail(t_stop, Reason::Unsolvable { sample: k, source }, &run))?;
-                    let size = correction.amax();
-                    if size <= shooting.tolerance() {
-                        break;
-                    }
-                    if best.as_ref().is_none_or(|(b, _)| size < *b) {
-                        best = Some((size, end.clone()));
-                    }
-                    iteration += 1;
-                    if iteration >= MAX_SHOOTING_ITERATIONS {
-                        match &best {
-                            Some((b, e)) if *b <= RELAXED_FACTOR * shooting.tolerance() => {
-                                end.copy_from_slice(e);
-                                relaxed = true;
-                                continue;
-                            }
-                            _ => {
-                                return Err(fail(
-                                    t_stop,
-                                    Reason::NotConverged {
-                                        sample: k,
-                                        iterations: MAX_SHOOTING_ITERATIONS,
-                                        smallest: best.as_ref().map_or(size, |(b, _)| *b),
-                                        tolerance: shooting.tolerance(),
-                                    },
-                                    &run,
-                                ));
-                            }
-                        }
-                    }
-                    if iteration == MAX_SHOOTING_ITERATIONS / 2 {
-                        // slow convergence: the secant has gone stale
-                        secant.reset();
-                    }
-                    for (e, c) in end.iter_mut().zip(correction.iter()) {
-                        *e -= c;
-                    }
-                }
-                push_record!(t_stop, k);
-                previous.copy_from_slice(&start);
-                start.copy_from_slice(&end);
-            }
-        }};
-    }
-    let mass_diagonal: Vec<f64> = (0..states).map(|k| if algebraic.contains(&k) { 0.0 } else { 1.0 }).collect();
-    macro_rules! run {
-        ($solver:expr) => {{
-            let mut solver = $solver.map_err(|e| fail(0.0, solver_failed(e), &run))?;
-            *solver.config_mut().as_base_mut().maximum_number_timesteps = config.max_steps;
-            let mut interpolated = solver.state().y.clone();
-            state.copy_from_slice(solver.state().y.inner().as_slice());
-            system.record(0.0, &state, &mut scratch, &mut row);
-            run.time_s.push(0.0);
-            run.values.extend_from_slice(&row);
-            progress(0);
-            let t_end = (samples.max(1) - 1) as f64 / rate_hz;
-            if !config.stop_at_samples && samples > 1 {
-                solver.set_stop_time(t_end).map_err(|e| fail(solver.state().t, solver_failed(e), &run))?;
-            }
-            let mut k = 1;
-            if let Some(shooting) = system.shooting() {
-                shoot!(solver, shooting);
-                k = samples;
-            }
-            while k < samples {
-                let t_stop = k as f64 / rate_hz;
-                if config.stop_at_samples {
-                    solver.set_stop_time(t_stop).map_err(|e| fail(solver.state().t, solver_failed(e), &run))?;
-                }
-                let reached = loop {
-                    if !config.stop_at_samples && solver.state().t >= t_stop {
-                        break false;
-                    }
-                    match solver.step() {
-                        Ok(OdeSolverStopReason::TstopReached) => break true,
-                        Ok(_) => {}
-                        Err(e) => return Err(fail(solver.state().t, solver_failed(e), &run)),
-                    }
-                };
-                // record every sample the last step passed
-                while k < samples && (k as f64 / rate_hz) <= solver.state().t + 1e-12 {
-                    let t = k as f64 / rate_hz;
-                    if reached && (t - solver.state().t).abs() <= 1e-12 {
-                        state.copy_from_slice(solver.state().y.inner().as_slice());
-                    } else {
-                        solver.interpolate_inplace(t, &mut interpolated).map_err(|e| fail(t, solver_failed(e), &run))?;
-                        state.copy_from_slice(interpolated.inner().as_slice());
-                    }
-                    push_record!(t, k);
-                    k += 1;
-                }
-            }
-            let s = solver.get_statistics();
-            run.statistics = Statistics {
-                number_of_steps: s.number_of_steps,
-                number_of_error_test_failures: s.number_of_error_test_failures,
-                number_of_nonlinear_solver_iterations: s.number_of_nonlinear_solver_iterations,
-                number_of_nonlinear_solver_fails: s.number_of_nonlinear_solver_fails,
-                number_of_linear_solver_setups: s.number_of_linear_solver_setups,
-                number_of_jacobian_evaluations: jacobians.get(),
-                number_of_rhs_evaluations: evaluations.get(),
-                number_of_interval_integrations: interval_integrations,
-                number_of_relaxed_samples: relaxed_samples,
-            };
-        }};
-    }
-    if algebraic.is_empty() {
-        let problem = builder.build().map_err(|e| fail(0.0, solver_failed(e), &run))?;
+    let grid = Grid { samples, rate_hz, config };
+    let solver = |r: &Recorder, e| r.fail(0.0, solver_failed(e));
+    let solver_statistics = if algebraic.is_empty() {
+        let problem = builder.build().map_err(|e| solver(&recorder, e))?;
         match config.method {
-            Method::Bdf => run!(problem.bdf::<BlockTriangularLu>()),
-            Method::Esdirk34 => run!(problem.esdirk34::<BlockTriangularLu>()),
-            Method::TrBdf2 => run!(problem.tr_bdf2::<BlockTriangularLu>()),
+            Method::Bdf => drive(problem.bdf::<BlockTriangularLu>().map_err(|e| solver(&recorder, e))?, &adapter, &mut recorder, &grid)?,
+            Method::Esdirk34 => {
+                drive(problem.esdirk34::<BlockTriangularLu>().map_err(|e| solver(&recorder, e))?, &adapter, &mut recorder, &grid)?
+            }
+            Method::TrBdf2 => {
+                drive(problem.tr_bdf2::<BlockTriangularLu>().map_err(|e| solver(&recorder, e))?, &adapter, &mut recorder, &grid)?
+            }
         }
     } else {
+        let mass_diagonal: Vec<f64> = (0..states).map(|k| if algebraic.contains(&k) { 0.0 } else { 1.0 }).collect();
         let problem = builder
             .mass(move |v, _p, _t, beta, y| {
                 for k in 0..v.len() {
@@ -678,13 +608,190 @@ pub fn integrate<S: System>(
                 }
             })
             .build()
-            .map_err(|e| fail(0.0, solver_failed(e), &run))?;
+            .map_err(|e| solver(&recorder, e))?;
         match config.method {
-            Method::Bdf => run!(problem.bdf::<BlockTriangularLu>()),
-            Method::Esdirk34 => run!(problem.esdirk34::<BlockTriangularLu>()),
-            Method::TrBdf2 => run!(problem.tr_bdf2::<BlockTriangularLu>()),
+            Method::Bdf => drive(problem.bdf::<BlockTriangularLu>().map_err(|e| solver(&recorder, e))?, &adapter, &mut recorder, &grid)?,
+            Method::Esdirk34 => {
+                drive(problem.esdirk34::<BlockTriangularLu>().map_err(|e| solver(&recorder, e))?, &adapter, &mut recorder, &grid)?
+            }
+            Method::TrBdf2 => {
+                drive(problem.tr_bdf2::<BlockTriangularLu>().map_err(|e| solver(&recorder, e))?, &adapter, &mut recorder, &grid)?
+            }
         }
-    }
+    };
+    let work = adapter.work.into_inner();
+    let mut run = recorder.run;
+    run.statistics = Statistics {
+        number_of_steps: solver_statistics.number_of_steps,
+        number_of_error_test_failures: solver_statistics.number_of_error_test_failures,
+        number_of_nonlinear_solver_iterations: solver_statistics.number_of_nonlinear_solver_iterations,
+        number_of_nonlinear_solver_fails: solver_statistics.number_of_nonlinear_solver_fails,
+        number_of_linear_solver_setups: solver_statistics.number_of_linear_solver_setups,
+        number_of_jacobian_evaluations: work.jacobians,
+        number_of_rhs_evaluations: work.evaluations,
+        number_of_interval_integrations: recorder.interval_integrations,
+        number_of_relaxed_samples: recorder.relaxed_samples,
+    };
     run.wall_time_s = clock.elapsed().as_secs_f64();
     Ok(run)
+}
+
+/// The sample grid and the settings the drivers need.
+struct Grid<'c> {
+    samples: usize,
+    rate_hz: f64,
+    config: &'c SolverConfig,
+}
+
+/// Steps `solver` over the grid, recording every sample (stopping at each, or interpolating
+/// when stepping freely); a shooting system goes through [`shoot`]. Returns diffsol's
+/// statistics.
+fn drive<'a, Eqn, M, S>(
+    mut solver: M,
+    adapter: &Adapter<S>,
+    rec: &mut Recorder,
+    grid: &Grid,
+) -> Result<diffsol::ode_solver::OdeSolverStatistics, Failure>
+where
+    Eqn: diffsol::OdeEquations<T = f64, V = diffsol::NalgebraVec<f64>> + 'a,
+    M: OdeSolverMethod<'a, Eqn>,
+    S: System,
+{
+    let Grid { samples, rate_hz, config } = *grid;
+    *solver.config_mut().as_base_mut().maximum_number_timesteps = config.max_steps;
+    let mut interpolated = solver.state().y.clone();
+    rec.state.copy_from_slice(solver.state().y.inner().as_slice());
+    rec.push(adapter, 0.0, 0)?;
+    if adapter.shooting(|_| ()).is_some() {
+        shoot(&mut solver, adapter, rec, grid)?;
+        return Ok(solver.get_statistics().clone());
+    }
+    let t_end = (samples.max(1) - 1) as f64 / rate_hz;
+    if !config.stop_at_samples && samples > 1 {
+        solver.set_stop_time(t_end).map_err(|e| rec.fail(solver.state().t, solver_failed(e)))?;
+    }
+    let mut k = 1;
+    while k < samples {
+        let t_stop = k as f64 / rate_hz;
+        if config.stop_at_samples {
+            solver.set_stop_time(t_stop).map_err(|e| rec.fail(solver.state().t, solver_failed(e)))?;
+        }
+        let reached = loop {
+            if !config.stop_at_samples && solver.state().t >= t_stop {
+                break false;
+            }
+            match solver.step() {
+                Ok(OdeSolverStopReason::TstopReached) => break true,
+                Ok(_) => {}
+                Err(e) => return Err(rec.fail(solver.state().t, solver_failed(e))),
+            }
+        };
+        // record every sample the last step passed
+        while k < samples && (k as f64 / rate_hz) <= solver.state().t + 1e-12 {
+            let t = k as f64 / rate_hz;
+            if reached && (t - solver.state().t).abs() <= 1e-12 {
+                rec.state.copy_from_slice(solver.state().y.inner().as_slice());
+            } else {
+                solver.interpolate_inplace(t, &mut interpolated).map_err(|e| rec.fail(t, solver_failed(e)))?;
+                rec.state.copy_from_slice(interpolated.inner().as_slice());
+            }
+            rec.push(adapter, t, k)?;
+            k += 1;
+        }
+    }
+    Ok(solver.get_statistics().clone())
+}
+
+/// Sample by sample: integrate each interval, correct its end inputs, integrate it again from
+/// the interval's start until the correction is within the tolerance ([`Shooting`]).
+fn shoot<'a, Eqn, M, S>(solver: &mut M, adapter: &Adapter<S>, rec: &mut Recorder, grid: &Grid) -> Result<(), Failure>
+where
+    Eqn: diffsol::OdeEquations<T = f64, V = diffsol::NalgebraVec<f64>> + 'a,
+    M: OdeSolverMethod<'a, Eqn>,
+    S: System,
+{
+    let Some((unknowns, mut previous, tolerance)) = adapter.shooting(|s| (s.unknowns(), s.start(), s.tolerance())) else {
+        return Ok(());
+    };
+    let mut secant = Secant::new(unknowns);
+    let mut start = previous.clone();
+    let mut end = start.clone();
+    let mut residual = vec![0.0; unknowns];
+    for k in 1..grid.samples {
+        let t_stop = k as f64 / grid.rate_hz;
+        let checkpoint = solver.state_clone();
+        // predicted by the line through the last two samples
+        for i in 0..end.len() {
+            end[i] = 2.0 * start[i] - previous[i];
+        }
+        let mut iteration = 0;
+        // the iterate with the smallest correction so far, and whether this pass re-integrates
+        // it for good
+        let mut best: Option<(f64, Vec<f64>)> = None;
+        let mut relaxed = false;
+        loop {
+            if iteration > 0 {
+                adapter.set_reuse(true);
+                solver.set_state(checkpoint.clone());
+                adapter.set_reuse(false);
+            }
+            adapter.shooting(|s| s.set_ramp(k, &start, &end));
+            rec.interval_integrations += 1;
+            solver.set_stop_time(t_stop).map_err(|e| rec.fail(solver.state().t, solver_failed(e)))?;
+            loop {
+                match solver.step() {
+                    Ok(OdeSolverStopReason::TstopReached) => break,
+                    Ok(_) => {}
+                    Err(e) => return Err(rec.fail(solver.state().t, solver_failed(e))),
+                }
+            }
+            rec.state.copy_from_slice(solver.state().y.inner().as_slice());
+            adapter.shooting(|s| s.residual(k, &rec.state, &end, &mut residual));
+            if residual.iter().any(|r| !r.is_finite()) {
+                return Err(rec.fail(t_stop, Reason::ResidualNotFinite));
+            }
+            if relaxed {
+                rec.relaxed_samples += 1;
+                break;
+            }
+            let correction = adapter
+                .shooting(|s| secant.correction(s, k, &rec.state, &end, &residual, iteration == 0))
+                .unwrap_or(Err(ShootingError::SingularDerivative { sample: k }))
+                .map_err(|source| rec.fail(t_stop, Reason::Unsolvable { sample: k, source }))?;
+            let size = correction.amax();
+            if size <= tolerance {
+                break;
+            }
+            if best.as_ref().is_none_or(|(b, _)| size < *b) {
+                best = Some((size, end.clone()));
+            }
+            iteration += 1;
+            if iteration >= MAX_SHOOTING_ITERATIONS {
+                match &best {
+                    Some((b, e)) if *b <= RELAXED_FACTOR * tolerance => {
+                        end.copy_from_slice(e);
+                        relaxed = true;
+                        continue;
+                    }
+                    _ => {
+                        let smallest = best.as_ref().map_or(size, |(b, _)| *b);
+                        return Err(
+                            rec.fail(t_stop, Reason::NotConverged { sample: k, iterations: MAX_SHOOTING_ITERATIONS, smallest, tolerance })
+                        );
+                    }
+                }
+            }
+            if iteration == MAX_SHOOTING_ITERATIONS / 2 {
+                // slow convergence: the secant has gone stale
+                secant.reset();
+            }
+            for (e, c) in end.iter_mut().zip(correction.iter()) {
+                *e -= c;
+            }
+        }
+        rec.push(adapter, t_stop, k)?;
+        previous.copy_from_slice(&start);
+        start.copy_from_slice(&end);
+    }
+    Ok(())
 }
