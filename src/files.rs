@@ -2,23 +2,21 @@
 
 use roadrec_road::RoadError;
 use roadrec_road::io::{CsvWriter, Rows};
+use roadrec_signal::Record;
 use std::path::Path;
 
 /// Relative tolerance on the sample interval of a recording (time stamps printed to 1 us at
 /// 512 Hz vary by 5e-4 of an interval).
 pub const RATE_TOLERANCE: f64 = 1e-3;
 
-/// A uniformly sampled recording of named channels.
+/// A uniformly sampled recording of named channels: the same [`Record`] an integrator run
+/// holds (it derefs to it), with the rate and the drive.
 #[derive(Debug, Clone)]
 pub struct Recording {
-    /// Time of each sample, s.
-    pub time_s: Vec<f64>,
+    /// The samples of the channels asked for, in that order.
+    pub record: Record,
     /// Sample rate, Hz.
     pub rate_hz: f64,
-    /// Channels, row-major `samples x channels`, in the order asked for.
-    pub data: Vec<f64>,
-    /// Channel names.
-    pub channels: Vec<String>,
     /// Distance along the road at each sample, m, when the file has `distance_m` (as recorded:
     /// an odometer reading on the road's own axis) or `speed_mps` (integrated from 0).
     pub distance_m: Option<Vec<f64>>,
@@ -284,17 +282,24 @@ impl RecordingStream {
 pub fn read_recording(path: &Path, channels: &[String]) -> Result<Recording, RoadError> {
     let mut stream = RecordingStream::open(path, channels)?;
     let (rate_hz, drive) = (stream.rate_hz, stream.has_drive());
-    let (mut time_s, mut data, mut distance, mut speed) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut record = Record::with_capacity(channels.to_vec(), 0);
+    let (mut distance, mut speed) = (Vec::new(), Vec::new());
     while let Some(s) = stream.next_sample()? {
-        time_s.push(s.time_s);
-        data.extend_from_slice(s.channels);
+        record.push(s.time_s, s.channels);
         if let (Some(d), Some(v)) = (s.distance_m, s.speed_mps) {
             distance.push(d);
             speed.push(v);
         }
     }
     let (distance_m, speed_mps) = if drive { (Some(distance), Some(speed)) } else { (None, None) };
-    Ok(Recording { time_s, rate_hz, data, channels: channels.to_vec(), distance_m, speed_mps })
+    Ok(Recording { record, rate_hz, distance_m, speed_mps })
+}
+
+impl std::ops::Deref for Recording {
+    type Target = Record;
+    fn deref(&self) -> &Record {
+        &self.record
+    }
 }
 
 /// Writes columns under `headers` as CSV, atomically ([`CsvWriter`]).

@@ -175,6 +175,12 @@ impl From<CouplingError> for CliError {
     }
 }
 
+impl From<roadrec_signal::NoChannel> for CliError {
+    fn from(e: roadrec_signal::NoChannel) -> Self {
+        CouplingError::from(e).into()
+    }
+}
+
 pub fn statistics_json(s: &Statistics) -> Value {
     serde_json::to_value(s).unwrap_or_default()
 }

@@ -216,8 +216,10 @@ fn confirm(
     let mut divergence = None;
     let threshold = DIVERGED_FRACTION * amplitude_m;
     if let Some(run) = &records {
-        let (truth, recovered) =
-            (run.require_index("road_true_m").map_err(computation)?, run.require_index("road_m").map_err(computation)?);
+        let (truth, recovered) = (
+            run.require_index("road_true_m").map_err(|e| computation(e.into()))?,
+            run.require_index("road_m").map_err(|e| computation(e.into()))?,
+        );
         for (k, row) in run.rows().enumerate() {
             let error = (row[recovered] - row[truth]).abs();
             let t = travel.get(k).copied().unwrap_or(f64::NAN);

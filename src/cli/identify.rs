@@ -128,21 +128,17 @@ pub fn identify_command(a: &IdentifyArgs) -> CliResult<Output> {
             let inputs = road_inputs(a, road_path, &recording, &linear_model)?;
             let record = Record {
                 inputs: &inputs,
-                measured: &recording.data,
+                measured: &recording.values,
                 outputs: used.clone(),
                 rate_hz: recording.rate_hz,
                 hold: roadrec_signal::Hold::Linear,
                 weights: Vec::new(),
             };
             let fit = identify(model.as_ref(), &start, &free, &record, Settings::default())?;
-            (fit, keys.clone(), free, Vec::new(), recording.data.clone())
+            (fit, keys.clone(), free, Vec::new(), recording.values.clone())
         }
         None => {
-            let position = |name: &str| used_names.iter().position(|n| n == name).expect("checked above");
-            let (body, wheel) = (position("body_acc_mps2"), position("wheel_acc_mps2"));
-            let width = used_names.len();
-            let wheel_acc: Vec<f64> = recording.data.iter().skip(wheel).step_by(width).copied().collect();
-            let body_acc: Vec<f64> = recording.data.iter().skip(body).step_by(width).copied().collect();
+            let (wheel_acc, body_acc) = (recording.require("wheel_acc_mps2")?, recording.require("body_acc_mps2")?);
             let reduced = Transmissibility::default();
             let value = |key: &str| start[keys.iter().position(|k| k == key).expect("quarter-car key")];
             let reduced_start = [value("sprung_mass_kg"), value("spring_stiffness_n_per_m"), value("damping_ns_per_m")];
@@ -396,7 +392,7 @@ fn identify_multibody(a: &IdentifyArgs) -> CliResult<Output> {
         start: start.clone(),
         free: free.clone(),
         road_m: &road,
-        measured: &recording.data,
+        measured: &recording.values,
         outputs: used.clone(),
         rate_hz: recording.rate_hz,
         config,
@@ -407,7 +403,7 @@ fn identify_multibody(a: &IdentifyArgs) -> CliResult<Output> {
         &start,
         &free,
         used.len(),
-        &recording.data,
+        &recording.values,
         used.len(),
         &[],
         Settings { bias: true, patience: 30 },
@@ -422,7 +418,7 @@ fn identify_multibody(a: &IdentifyArgs) -> CliResult<Output> {
         start[l0] = corner.spring_free_length_m;
     }
     let samples = recording.time_s.len();
-    let mut out = report(a, &recording, &fit, &keys, &free, &keys, &start, &fixed, &[], &recording.data, samples)?;
+    let mut out = report(a, &recording, &fit, &keys, &free, &keys, &start, &fixed, &[], &recording.values, samples)?;
     if let Some(map) = out.json.as_object_mut() {
         map.insert("fitted_through".into(), json!(base.name));
     }

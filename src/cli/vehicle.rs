@@ -319,7 +319,7 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     let recording = read_recording(&a.accel, &used_names)?;
     let samples = recording.time_s.len();
     let duration = recording.time_s[samples - 1] - recording.time_s[0];
-    let measured = a.measurement.measurement().apply(&recording.data, used.len())?;
+    let measured = a.measurement.measurement().apply(&recording.values, used.len())?;
     let (road_names, road_track, road_offsets) = match &chosen {
         crate::model_choice::Chosen::Linear(model) => (model.road_names.clone(), model.road_track.clone(), model.road_offsets_m.clone()),
         _ => (vec!["road_m".to_string()], vec![0], vec![0.0]),

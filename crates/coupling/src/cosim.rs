@@ -159,7 +159,7 @@ impl System for Driven<'_> {
 }
 
 /// Layout of [`simulate`]'s records: sensors, road inputs, constraint residual, states.
-pub fn simulation_columns(plant: &dyn Plant) -> Vec<String> {
+fn simulation_columns(plant: &dyn Plant) -> Vec<String> {
     let mut names = plant.sensor_names();
     names.extend((0..plant.inputs()).map(|i| if plant.inputs() == 1 { "road_m".to_string() } else { format!("road{i}_m") }));
     names.push("constraint_residual".into());
@@ -168,7 +168,8 @@ pub fn simulation_columns(plant: &dyn Plant) -> Vec<String> {
 }
 
 /// Drives `plant` from static equilibrium (on the first road sample) over `road` (row-major,
-/// `plant.inputs()` per sample) sampled at `rate_hz`; records per [`simulation_columns`].
+/// `plant.inputs()` per sample) sampled at `rate_hz`; records, by name, the plant's
+/// sensors, the road (`road_m`, or `road{i}_m`), `constraint_residual` and the plant's states.
 ///
 /// # Errors
 /// The static start fails; the integrator fails (with the partial records).
@@ -378,7 +379,7 @@ impl Shooting for Sampled<'_> {
 
 /// Layout of [`recover`]'s records: recovered roads, the recovery model's accelerations, its
 /// constraint residual.
-pub fn recovery_columns(plant: &dyn Plant) -> Vec<String> {
+fn recovery_columns(plant: &dyn Plant) -> Vec<String> {
     let mut names: Vec<String> =
         (0..plant.inputs()).map(|i| if plant.inputs() == 1 { "road_m".to_string() } else { format!("road{i}_m") }).collect();
     names.extend(plant.sensor_names().iter().map(|s| format!("model_{s}")));
@@ -388,7 +389,8 @@ pub fn recovery_columns(plant: &dyn Plant) -> Vec<String> {
 
 /// Recovers the road from recorded accelerations `measured_mps2` (row-major, the plant's
 /// sensors per sample, at `rate_hz`) with a recovery plant and gains (checked for stability
-/// first); records per [`recovery_columns`].
+/// first); records, by name, the recovered road (`road_m`), the recovery model's sensors
+/// (`model_*`) and its `constraint_residual`.
 ///
 /// # Errors
 /// Unstable gains, a failed static start, integrator failure (with the partial records).
@@ -535,7 +537,7 @@ impl System for Coupled<'_> {
 
 /// Layout of [`cosim`]'s records: true roads, recovered roads, measured (test) accelerations,
 /// recovery-model accelerations, test and recovery constraint residuals.
-pub fn cosim_columns(recovery: &dyn Plant) -> Vec<String> {
+fn cosim_columns(recovery: &dyn Plant) -> Vec<String> {
     let m = recovery.inputs();
     let road = |prefix: &str, i: usize| if m == 1 { format!("road{prefix}_m") } else { format!("road{i}{prefix}_m") };
     let mut names: Vec<String> = (0..m).map(|i| road("_true", i)).collect();
@@ -548,9 +550,10 @@ pub fn cosim_columns(recovery: &dyn Plant) -> Vec<String> {
 }
 
 /// Co-simulates a test plant driven by `road` (row-major, `test.inputs()` per sample; heights
-/// are taken relative to the first sample, which is what the records hold as true roads) and a recovery plant driven by the controller, in one integrator; records per
-/// [`cosim_columns`]. `measurement` adds accelerometer bias and noise to the test plant's
-/// accelerations.
+/// are taken relative to the first sample, which is what the records hold as true roads) and a
+/// recovery plant driven by the controller, in one integrator. Records, by name, `road_true_m`,
+/// `road_m`, the `test_*` and `recovery_*` sensors and both constraint residuals.
+/// `measurement` adds accelerometer bias and noise to the test plant's accelerations.
 ///
 /// # Errors
 /// Plants that do not fit (inputs, sensors), unstable gains, a failed static start, integrator

@@ -14,6 +14,7 @@
 
 use crate::block_lu::BlockTriangularLu;
 use diffsol::{NalgebraMat, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
+use roadrec_signal::Record;
 use serde::Serialize;
 use std::cell::RefCell;
 
@@ -321,77 +322,31 @@ impl Secant {
     }
 }
 
-/// Records on the sample grid and how the run went.
+/// Records on the sample grid and how the run went. The records are a [`Record`] (named
+/// channels from the system that produced them), which a `Run` derefs to.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Run {
-    /// Sample times reached, s.
-    pub time_s: Vec<f64>,
-    /// Records, row-major (`time_s.len()` x `channels.len()`).
-    pub values: Vec<f64>,
-    /// The name of each value of a record, unit-suffixed, from the system that produced it.
-    pub channels: Vec<String>,
+    /// The records: sample times and the system's named channels.
+    pub record: Record,
     /// Integrator statistics.
     pub statistics: Statistics,
     /// Wall-clock time, s.
     pub wall_time_s: f64,
 }
 
+impl std::ops::Deref for Run {
+    type Target = Record;
+    fn deref(&self) -> &Record {
+        &self.record
+    }
+}
+
 impl Run {
-    /// Column `k` of the records.
-    pub fn column(&self, k: usize) -> Vec<f64> {
-        self.values.iter().skip(k).step_by(self.width()).copied().collect()
-    }
-
-    /// Where channel `name` sits in a record, `None` when the run has no such channel.
-    pub fn index(&self, name: &str) -> Option<usize> {
-        self.channels.iter().position(|c| c == name)
-    }
-
-    /// The channel named `name` over the run, `None` when the run has no such channel.
-    pub fn channel(&self, name: &str) -> Option<Vec<f64>> {
-        self.index(name).map(|k| self.column(k))
-    }
-
-    /// The records, one slice per sample.
-    pub fn rows(&self) -> std::slice::Chunks<'_, f64> {
-        self.values.chunks(self.width().max(1))
-    }
-
-    /// Values per record.
-    pub fn width(&self) -> usize {
-        self.channels.len()
-    }
-
     /// Where a simulation's plant states start in a record: they follow its
-    /// `constraint_residual` ([`crate::cosim::simulation_columns`]); the record's end for a run
+    /// `constraint_residual` (the layout of [`crate::cosim::simulate`]); the record's end for a run
     /// that has none.
     pub fn states_start(&self) -> usize {
         self.index("constraint_residual").map_or(self.width(), |k| k + 1)
-    }
-
-    /// The named channels, interleaved sample by sample (row-major, `names.len()` per sample).
-    ///
-    /// # Errors
-    /// [`crate::CouplingError::NoChannel`] for a name the run does not record.
-    pub fn interleaved(&self, names: &[String]) -> Result<Vec<f64>, crate::CouplingError> {
-        let at: Vec<usize> = names.iter().map(|n| self.require_index(n)).collect::<Result<_, _>>()?;
-        Ok(self.rows().flat_map(|row| at.iter().map(move |&k| row[k])).collect())
-    }
-
-    /// The channel named `name`, or the error naming the channels the run has.
-    ///
-    /// # Errors
-    /// [`crate::CouplingError::NoChannel`].
-    pub fn require(&self, name: &str) -> Result<Vec<f64>, crate::CouplingError> {
-        Ok(self.column(self.require_index(name)?))
-    }
-
-    /// Where channel `name` sits in a record, or the error naming the channels the run has.
-    ///
-    /// # Errors
-    /// [`crate::CouplingError::NoChannel`].
-    pub fn require_index(&self, name: &str) -> Result<usize, crate::CouplingError> {
-        self.index(name).ok_or_else(|| crate::CouplingError::NoChannel { name: name.to_string(), channels: self.channels.join(", ") })
     }
 }
 
@@ -534,8 +489,7 @@ impl Recorder<'_> {
         if k > 0 && self.row.iter().any(|v| !v.is_finite()) {
             return Err(self.fail(t, Reason::NotFinite));
         }
-        self.run.time_s.push(t);
-        self.run.values.extend_from_slice(&self.row);
+        self.run.record.push(t, &self.row);
         (self.progress)(k);
         Ok(())
     }
@@ -566,13 +520,7 @@ pub fn integrate<S: System>(
     let channels = system.channels();
     let width = channels.len();
     let mut recorder = Recorder {
-        run: Run {
-            time_s: Vec::with_capacity(samples),
-            values: Vec::with_capacity(samples * width),
-            channels,
-            statistics: Statistics::default(),
-            wall_time_s: 0.0,
-        },
+        run: Run { record: Record::with_capacity(channels, samples), statistics: Statistics::default(), wall_time_s: 0.0 },
         row: vec![0.0; width],
         state: vec![0.0; states],
         scratch: vec![0.0; states],

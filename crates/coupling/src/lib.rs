@@ -29,7 +29,8 @@ pub mod rapier;
 pub mod reduced;
 
 use rand_chacha::ChaCha8Rng;
-use rand_core::{Rng, SeedableRng};
+use rand_core::SeedableRng;
+use rand_distr::Distribution;
 
 /// Why a coupling computation could not run or failed.
 #[derive(Debug, thiserror::Error)]
@@ -158,13 +159,8 @@ pub enum CouplingError {
         problem: PlantProblem,
     },
     /// A channel a run does not record.
-    #[error("the run records no channel '{name}' (it has {channels})")]
-    NoChannel {
-        /// The channel asked for.
-        name: String,
-        /// The channels it has.
-        channels: String,
-    },
+    #[error(transparent)]
+    NoChannel(#[from] roadrec_signal::NoChannel),
     /// A mechanism's dynamics.
     #[error(transparent)]
     Dynamics(#[from] roadrec_multibody::dynamics::DynamicsError),
@@ -250,7 +246,7 @@ pub fn plant_error(model: &str, problem: impl Into<PlantProblem>) -> CouplingErr
 }
 
 /// Accelerometer imperfections added to the measured (test) accelerations: a constant bias and
-/// white Gaussian noise drawn per sample (ChaCha8 from `seed`, Box-Muller), held linearly between
+/// white Gaussian noise drawn per sample (ChaCha8 from `seed`, `rand_distr`'s normal), held linearly between
 /// samples like the signals themselves.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Measurement {
@@ -301,12 +297,11 @@ impl Measurement {
             return Ok(None);
         }
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        let mut uniform = move || ((rng.next_u64() >> 11) as f64 + 0.5) * (1.0 / (1u64 << 53) as f64);
         let mut out = Vec::with_capacity(samples * sensors);
         for _ in 0..samples {
             for s in &sigma {
-                let (a, b) = (uniform(), uniform());
-                out.push(s * (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos());
+                let z: f64 = rand_distr::StandardNormal.sample(&mut rng);
+                out.push(s * z);
             }
         }
         Ok(Some(out))

@@ -523,7 +523,7 @@ impl ReducedFit<'_> {
             let sensors = corner.sensor_names();
             self.outputs.iter().map(|&i| sensors[i].clone()).collect()
         };
-        run.interleaved(&names).map_err(fail)
+        run.interleaved(&names).map_err(|e| fail(e.into()))
     }
 }
 

@@ -793,12 +793,10 @@ mod tests {
     use super::*;
     use crate::models::QuarterCarParams;
     use rand_chacha::ChaCha8Rng;
-    use rand_core::{Rng, SeedableRng};
+    use rand_core::SeedableRng;
 
     fn normal(rng: &mut ChaCha8Rng) -> f64 {
-        let mut u = || ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
-        let (a, b) = (u(), u());
-        (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos()
+        rand_distr::Distribution::sample(&rand_distr::StandardNormal, rng)
     }
 
     /// Data drawn from the smoother's own model: the smoothed road errors must be consistent

@@ -214,17 +214,9 @@ fn format_poles(poles: &[(f64, f64)]) -> String {
 }
 
 pub(crate) fn check_positive(name: &str, value: f64) -> Result<f64, LinearError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(value)
-    } else {
-        Err(LinearError::InvalidParameter { name: name.to_string(), value, expected: "a positive, finite number" })
-    }
+    roadrec_signal::positive(value).map_err(|expected| LinearError::InvalidParameter { name: name.to_string(), value, expected })
 }
 
 pub(crate) fn check_non_negative(name: &str, value: f64) -> Result<f64, LinearError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(value)
-    } else {
-        Err(LinearError::InvalidParameter { name: name.to_string(), value, expected: "a non-negative, finite number" })
-    }
+    roadrec_signal::non_negative(value).map_err(|expected| LinearError::InvalidParameter { name: name.to_string(), value, expected })
 }

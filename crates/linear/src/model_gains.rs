@@ -644,10 +644,7 @@ mod tests {
     }
 
     fn normal(rng: &mut rand_chacha::ChaCha8Rng) -> f64 {
-        use rand_core::Rng;
-        let u = |rng: &mut rand_chacha::ChaCha8Rng| ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
-        let (a, b) = (u(rng), u(rng));
-        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+        rand_distr::Distribution::sample(&rand_distr::StandardNormal, rng)
     }
 
     /// Causal second-order sections (transposed direct form II) from rest.

@@ -314,9 +314,7 @@ fn uniform(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    // Box-Muller
-    let (u1, u2) = (uniform(rng).max(1e-300), uniform(rng));
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    rand_distr::Distribution::sample(&rand_distr::StandardNormal, rng)
 }
 
 /// Tunes `[h_body, h_wheel]` for `model` on `road` (row-major samples x roads).

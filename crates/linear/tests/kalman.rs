@@ -13,10 +13,10 @@ const RATE_HZ: f64 = 512.0;
 
 fn noise(samples: usize, sigma: f64, seed: u64) -> Vec<f64> {
     use rand_chacha::ChaCha8Rng;
-    use rand_core::{Rng, SeedableRng};
+    use rand_core::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut u = move || -> f64 { ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64 };
-    (0..samples).map(|_| sigma * (-2.0 * u().ln()).sqrt() * (2.0 * std::f64::consts::PI * u()).cos()).collect()
+    (0..samples).map(|_| sigma * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, &mut rng)).collect()
 }
 
 fn figures(truth: &[f64], got: &[f64]) -> (f64, f64, f64, f64) {

@@ -61,9 +61,5 @@ impl RoadError {
 }
 
 pub(crate) fn check_positive(name: &'static str, value: f64) -> Result<f64, RoadError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(value)
-    } else {
-        Err(RoadError::InvalidParameter { name, value, expected: "a positive, finite number" })
-    }
+    roadrec_signal::positive(value).map_err(|expected| RoadError::InvalidParameter { name, value, expected })
 }

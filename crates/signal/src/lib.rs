@@ -14,10 +14,12 @@
 
 pub mod butterworth;
 pub mod hold;
+pub mod record;
 pub mod welch;
 pub mod zero_phase;
 
 pub use hold::Hold;
+pub use record::{NoChannel, Record};
 
 /// The largest absolute value and the RMS of a series (`(0, 0)` for an empty one).
 pub fn peak_rms(values: &[f64]) -> (f64, f64) {
@@ -64,6 +66,23 @@ pub enum SignalError {
         /// The interval given.
         step: f64,
     },
+}
+
+/// `value` when it is finite and positive, else what a parameter such as a length, a rate or a
+/// stiffness must be (the crates' `check_positive` wrap it in their own typed errors).
+///
+/// # Errors
+/// The expectation, for the caller's error.
+pub fn positive(value: f64) -> Result<f64, &'static str> {
+    if value.is_finite() && value > 0.0 { Ok(value) } else { Err("a positive, finite number") }
+}
+
+/// `value` when it is finite and at least zero, else what a parameter such as a damping must be.
+///
+/// # Errors
+/// The expectation, for the caller's error.
+pub fn non_negative(value: f64) -> Result<f64, &'static str> {
+    if value.is_finite() && value >= 0.0 { Ok(value) } else { Err("a non-negative, finite number") }
 }
 
 /// Checks that every sample is finite.

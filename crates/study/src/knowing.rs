@@ -110,8 +110,8 @@ pub struct Knowing {
     pub recovery: Vec<CornerRecovery>,
 }
 
-fn coupling(e: roadrec_coupling::CouplingError) -> StudyError {
-    StudyError::Coupling(e)
+fn coupling(e: impl Into<roadrec_coupling::CouplingError>) -> StudyError {
+    StudyError::Coupling(e.into())
 }
 
 fn road(class: &str, seconds: f64, speed: f64, rate: f64, seed: u64) -> Result<Vec<f64>, StudyError> {
@@ -231,7 +231,7 @@ pub fn run(s: &KnowingSettings, out: &Path, rate_hz: f64, gains: [f64; 2], g_per
             let nonlinear = |plant: &dyn Plant| -> Result<Vec<f64>, StudyError> {
                 let g = Gains::per_corner_sized(1, 2, 1, g_per_s, gains);
                 recover(plant, &g, &acc, rate_hz, Formulation::Sampled, &solver, &mut |_| {})
-                    .and_then(|run| run.require("road_m"))
+                    .and_then(|run| Ok(run.require("road_m")?))
                     .map_err(coupling)
             };
             let clock = std::time::Instant::now();

@@ -151,8 +151,8 @@ pub struct AccuracyPoint {
     pub wall_time_s: f64,
 }
 
-fn coupling(e: roadrec_coupling::CouplingError) -> StudyError {
-    StudyError::Coupling(e)
+fn coupling(e: impl Into<roadrec_coupling::CouplingError>) -> StudyError {
+    StudyError::Coupling(e.into())
 }
 
 fn sum(a: Statistics, b: Statistics) -> Statistics {
