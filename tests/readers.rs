@@ -5,7 +5,7 @@
 //! message and leaves no output file; an accepted file gives an output that reads back.
 //!
 //! The CI runs `CI_CASES` cases per reader; `cargo test --release --test readers -- --ignored`
-//! runs `LONG_CASES` per reader.
+//! runs `LONG_CASES` per reader; `ROADREC_MUTATION_READERS=name,...` picks readers.
 
 use roadrec::cli::run_args;
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -371,7 +371,13 @@ fn readers() -> Vec<Reader> {
 
 fn run_all(cases: usize) {
     let mut failures = Vec::new();
+    // `ROADREC_MUTATION_READERS=standard-urdf,erd` runs those readers only (same seeds)
+    let only = std::env::var("ROADREC_MUTATION_READERS").ok();
+    let chosen = |name: &str| only.as_deref().is_none_or(|list| list.split(',').any(|n| n == name));
     for (i, reader) in readers().iter().enumerate() {
+        if !chosen(reader.name) {
+            continue;
+        }
         let start = std::time::Instant::now();
         let tally = fuzz(reader, cases, 0x5eed + i as u64);
         eprintln!(

@@ -365,7 +365,7 @@ impl Shooting for Sampled<'_> {
         let singular = !(scale > 0.0)
             || plant_part
                 .clone()
-                .try_svd(false, false, f64::EPSILON, roadrec_linear::modal::MAX_ITERATIONS)
+                .try_svd_unordered(false, false, f64::EPSILON, roadrec_linear::modal::MAX_ITERATIONS)
                 .is_none_or(|svd| svd.singular_values.min() <= 1e-9 * scale);
         if singular {
             return Err(ShootingError::InputsDoNotAct { time_s: k as f64 / self.rate_hz });

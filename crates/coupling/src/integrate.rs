@@ -535,18 +535,10 @@ pub fn integrate<S: System>(
         .rhs_implicit(|y, _p, t, dy| adapter.rhs(y, t, dy), |y, _p, t, v, out| adapter.jv(y, t, v, out))
         .init(move |_p, _t, y| y.copy_from_slice(&y0), states);
     let grid = Grid { samples, rate_hz, config };
-    let solver = |r: &Recorder, e| r.fail(0.0, solver_failed(e));
+    let built = |r: &Recorder, e| r.fail(0.0, solver_failed(e));
     let solver_statistics = if algebraic.is_empty() {
-        let problem = builder.build().map_err(|e| solver(&recorder, e))?;
-        match config.method {
-            Method::Bdf => drive(problem.bdf::<BlockTriangularLu>().map_err(|e| solver(&recorder, e))?, &adapter, &mut recorder, &grid)?,
-            Method::Esdirk34 => {
-                drive(problem.esdirk34::<BlockTriangularLu>().map_err(|e| solver(&recorder, e))?, &adapter, &mut recorder, &grid)?
-            }
-            Method::TrBdf2 => {
-                drive(problem.tr_bdf2::<BlockTriangularLu>().map_err(|e| solver(&recorder, e))?, &adapter, &mut recorder, &grid)?
-            }
-        }
+        let problem = builder.build().map_err(|e| built(&recorder, e))?;
+        by_method(&problem, &adapter, &mut recorder, &grid)?
     } else {
         let mass_diagonal: Vec<f64> = (0..states).map(|k| if algebraic.contains(&k) { 0.0 } else { 1.0 }).collect();
         let problem = builder
@@ -556,16 +548,8 @@ pub fn integrate<S: System>(
                 }
             })
             .build()
-            .map_err(|e| solver(&recorder, e))?;
-        match config.method {
-            Method::Bdf => drive(problem.bdf::<BlockTriangularLu>().map_err(|e| solver(&recorder, e))?, &adapter, &mut recorder, &grid)?,
-            Method::Esdirk34 => {
-                drive(problem.esdirk34::<BlockTriangularLu>().map_err(|e| solver(&recorder, e))?, &adapter, &mut recorder, &grid)?
-            }
-            Method::TrBdf2 => {
-                drive(problem.tr_bdf2::<BlockTriangularLu>().map_err(|e| solver(&recorder, e))?, &adapter, &mut recorder, &grid)?
-            }
-        }
+            .map_err(|e| built(&recorder, e))?;
+        by_method(&problem, &adapter, &mut recorder, &grid)?
     };
     let work = adapter.work.into_inner();
     let mut run = recorder.run;
@@ -582,6 +566,34 @@ pub fn integrate<S: System>(
     };
     run.wall_time_s = clock.elapsed().as_secs_f64();
     Ok(run)
+}
+
+/// Builds the configured method's solver for `problem` (with or without a mass matrix) and
+/// [`drive`]s it.
+fn by_method<Eqn, S>(
+    problem: &diffsol::OdeSolverProblem<Eqn>,
+    adapter: &Adapter<S>,
+    rec: &mut Recorder,
+    grid: &Grid,
+) -> Result<diffsol::ode_solver::OdeSolverStatistics, Failure>
+where
+    Eqn: diffsol::OdeEquationsImplicit<T = f64, V = diffsol::NalgebraVec<f64>, M = NalgebraMat<f64>, C = diffsol::NalgebraContext>,
+    S: System,
+{
+    match grid.config.method {
+        Method::Bdf => {
+            let solver = problem.bdf::<BlockTriangularLu>().map_err(|e| rec.fail(0.0, solver_failed(e)))?;
+            drive(solver, adapter, rec, grid)
+        }
+        Method::Esdirk34 => {
+            let solver = problem.esdirk34::<BlockTriangularLu>().map_err(|e| rec.fail(0.0, solver_failed(e)))?;
+            drive(solver, adapter, rec, grid)
+        }
+        Method::TrBdf2 => {
+            let solver = problem.tr_bdf2::<BlockTriangularLu>().map_err(|e| rec.fail(0.0, solver_failed(e)))?;
+            drive(solver, adapter, rec, grid)
+        }
+    }
 }
 
 /// The sample grid and the settings the drivers need.

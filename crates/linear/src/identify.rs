@@ -694,8 +694,9 @@ fn assess(
     let norms: Vec<f64> = jacobian.column_iter().map(|c| c.norm()).collect();
     let scaled =
         DMatrix::from_fn(jacobian.nrows(), jacobian.ncols(), |i, j| if norms[j] > 0.0 { jacobian[(i, j)] / norms[j] } else { 0.0 });
-    let Some((svd, v_t)) =
-        scaled.try_svd(false, true, f64::EPSILON, crate::modal::MAX_ITERATIONS).and_then(|svd| svd.v_t.clone().map(|v_t| (svd, v_t)))
+    let Some((svd, v_t)) = scaled
+        .try_svd_unordered(false, true, f64::EPSILON, crate::modal::MAX_ITERATIONS)
+        .and_then(|svd| svd.v_t.clone().map(|v_t| (svd, v_t)))
     else {
         // a Jacobian whose SVD does not converge (non-finite entries): nothing is identified
         return (vec![f64::INFINITY; p], (0..p).map(|_| Some(Unidentifiable::Uncertain { relative: f64::INFINITY })).collect());

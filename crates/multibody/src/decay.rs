@@ -24,9 +24,9 @@ pub fn fit_poles(signal: &[f64], dt: f64, rank: usize) -> Vec<Complex<f64>> {
             hankel[(i, j)] = signal[i + j];
         }
     }
-    let Some(svd) = hankel.try_svd(false, true, f64::EPSILON, roadrec_linear::modal::MAX_ITERATIONS) else { return Vec::new() };
+    let Some(svd) = hankel.try_svd_unordered(false, true, f64::EPSILON, roadrec_linear::modal::MAX_ITERATIONS) else { return Vec::new() };
     let Some(v_t) = svd.v_t else { return Vec::new() };
-    // leading right singular vectors (nalgebra sorts singular values in decreasing order)
+    // leading right singular vectors, sorted here (nalgebra's own sorting panics on a NaN value)
     let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
     order.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
     let r = rank.min(order.len());

@@ -372,9 +372,13 @@ impl<'a> Dynamics<'a> {
                 cholesky_solve_factored(&w.s, &mut b);
             } else {
                 // redundant constraint rows: least squares (rare; allocates)
+                // (nalgebra's SVD solve panics on a NaN singular value: a non-finite state gives a
+                // non-finite derivative, which the integrator reports)
                 let s = &w.j * &w.w;
-                b = s
-                    .try_svd(true, true, f64::EPSILON, roadrec_linear::modal::MAX_ITERATIONS)
+                let finite = s.iter().chain(b.iter()).all(|v| v.is_finite());
+                b = Some(s)
+                    .filter(|_| finite)
+                    .and_then(|s| s.try_svd_unordered(true, true, f64::EPSILON, roadrec_linear::modal::MAX_ITERATIONS))
                     .and_then(|svd| svd.solve(&b, 1e-12).ok())
                     .unwrap_or_else(|| DVector::from_element(rows, f64::NAN));
             }

@@ -46,6 +46,14 @@ pub enum SolveError {
         /// Rows of the Newton matrix.
         size: usize,
     },
+    /// The equations are no longer finite: Newton left the range where the model is defined.
+    #[error(
+        "static solve, Newton iteration {iteration}: the equations are no longer finite (the configuration left the model's range: a body far from its design position, or a body held by nothing stiff?)"
+    )]
+    NotFinite {
+        /// Newton iteration.
+        iteration: usize,
+    },
     /// The constraint Jacobian's SVD did not converge (non-finite entries?).
     #[error("linearisation: the SVD of the {rows}x{cols} constraint Jacobian did not converge")]
     JacobianSvd {
@@ -172,10 +180,14 @@ pub fn solve(m: &Mechanism, p: &Problem, start: &Configuration) -> Result<Soluti
         let mut b = DVector::zeros(size);
         b.rows_mut(0, n).copy_from(&(-&r));
         b.rows_mut(n, rows).copy_from(&(-&phi));
+        // nalgebra's SVD solve panics on a NaN singular value
+        if !(a.iter().all(|v| v.is_finite()) && b.iter().all(|v| v.is_finite())) {
+            return Err(SolveError::NotFinite { iteration });
+        }
         let step = match a.clone().lu().solve(&b) {
             Some(s) if s.iter().all(|v| v.is_finite()) => s,
             _ => a
-                .try_svd(true, true, f64::EPSILON, SVD_MAX_ITERATIONS)
+                .try_svd_unordered(true, true, f64::EPSILON, SVD_MAX_ITERATIONS)
                 .and_then(|svd| svd.solve(&b, 1e-12).ok())
                 .filter(|s| s.iter().all(|v| v.is_finite()))
                 .ok_or(SolveError::SingularNewton { iteration, size })?,
@@ -242,10 +254,13 @@ pub fn linearise(m: &Mechanism, p: &Problem, s: &Solution) -> Result<Linearisati
             cmat[(row, col)] = -(plus[c] - minus[c]) / (2.0 * FD_STEP);
         }
     }
+    if !(j.iter().chain(k.iter()).chain(cmat.iter()).all(|v| v.is_finite())) {
+        return Err(SolveError::JacobianSvd { rows: j.nrows(), cols: j.ncols() });
+    }
     // null space of J: right singular vectors with singular values below 1e-9 of the largest
     let svd = j
         .clone()
-        .try_svd(false, true, f64::EPSILON, SVD_MAX_ITERATIONS)
+        .try_svd_unordered(false, true, f64::EPSILON, SVD_MAX_ITERATIONS)
         .ok_or(SolveError::JacobianSvd { rows: j.nrows(), cols: j.ncols() })?;
     let v_t = svd.v_t.ok_or(SolveError::JacobianSvd { rows: j.nrows(), cols: j.ncols() })?;
     let largest = svd.singular_values.iter().copied().fold(0.0, f64::max).max(1e-300);
