@@ -17,6 +17,7 @@
 //! assert_eq!(model.degrees_of_freedom_estimate(), 2);
 //! ```
 
+mod checks;
 mod constraints;
 pub mod decay;
 mod description;

@@ -1,6 +1,7 @@
 //! Reading model files: URDF through urdf-rs, line numbers and roadrec extension elements
 //! through roxmltree, then one pass of checks. See `models/README.md` for the format.
 
+use crate::checks::{check_numbers, check_references};
 use crate::description::{Bushing, Damper, Description, Joint, JointKind, Link, Sensor, Spring, Tire};
 use crate::frames::{Convention, FrameProblem, Frames, TreeJoint};
 use nalgebra::{Matrix3, Rotation3, Vector3};
@@ -63,17 +64,17 @@ pub fn read(path: &Path) -> Result<Description, ParseError> {
     parse(&text, &name)
 }
 
-struct Context<'a> {
+pub(crate) struct Context<'a> {
     path: &'a str,
     doc: &'a roxmltree::Document<'a>,
 }
 
 impl<'a> Context<'a> {
-    fn line(&self, node: roxmltree::Node) -> usize {
+    pub(crate) fn line(&self, node: roxmltree::Node) -> usize {
         self.doc.text_pos_at(node.range().start).row as usize
     }
 
-    fn error(&self, node: roxmltree::Node, message: impl Into<String>) -> ParseError {
+    pub(crate) fn error(&self, node: roxmltree::Node, message: impl Into<String>) -> ParseError {
         let element = match node.attribute("name") {
             Some(n) => format!("{} '{n}'", node.tag_name().name()),
             None => node.tag_name().name().to_string(),
@@ -125,55 +126,6 @@ impl<'a> Context<'a> {
             Err(self.error(node, format!("{name} = {value} is negative: stiffness and damping must be >= 0")))
         }
     }
-}
-
-/// Largest coordinate accepted in an origin or attachment, m: a vehicle corner is metres across.
-const MAX_COORDINATE_M: f64 = 1e3;
-/// Largest mass (kg) and moment of inertia (kg m^2) accepted.
-const MAX_MASS: f64 = 1e6;
-/// Shortest spring, damper or distance joint accepted, m.
-const MIN_ELEMENT_LENGTH_M: f64 = 1e-6;
-/// Largest magnitude of any number (stiffness up to rigid-contact 1e15 N/m and below).
-const MAX_ANY: f64 = 1e15;
-
-/// Every number in every attribute of the file, before anything is built from it: non-finite
-/// values (`inf`, `nan`) anywhere, positions and lengths beyond `MAX_COORDINATE_M`, masses and
-/// inertias beyond `MAX_MASS`. urdf-rs reads the
-/// standard elements without these checks; a `mass="inf"` or a `1e308` in a joint origin made
-/// the static solve run for minutes without an answer.
-fn check_numbers(cx: &Context, root: roxmltree::Node) -> Result<(), ParseError> {
-    for node in root.descendants().filter(|n| n.is_element()) {
-        for attribute in node.attributes() {
-            let (name, text) = (attribute.name(), attribute.value());
-            let tokens: Vec<&str> = text.split_whitespace().collect();
-            let numbers: Vec<f64> = tokens.iter().filter_map(|t| t.parse::<f64>().ok()).collect();
-            if tokens.is_empty() || numbers.len() != tokens.len() {
-                // not numeric (a name, a type, a file)
-                continue;
-            }
-            if let Some(bad) = numbers.iter().find(|v| !v.is_finite()) {
-                return Err(cx.error(node, format!("{name}=\"{text}\": {bad} is not a finite number")));
-            }
-            let largest = numbers.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            if largest > MAX_ANY {
-                return Err(
-                    cx.error(node, format!("{name}=\"{text}\": {largest:e} is beyond {MAX_ANY:e}: not a physical value in SI units"))
-                );
-            }
-            // positions: origins and the extension elements' points and lengths
-            let coordinate = matches!(name, "xyz" | "point1" | "point2" | "centre" | "road_point" | "free_length_m" | "unloaded_radius_m");
-            let inertia = node.has_tag_name("mass") || node.has_tag_name("inertia");
-            if coordinate && largest > MAX_COORDINATE_M {
-                return Err(
-                    cx.error(node, format!("{name}=\"{text}\": {largest:e} m is beyond {MAX_COORDINATE_M} m; give positions in metres"))
-                );
-            }
-            if inertia && largest > MAX_MASS {
-                return Err(cx.error(node, format!("{name}=\"{text}\": {largest:e} is beyond {MAX_MASS:e} (kg, kg m^2); give SI units")));
-            }
-        }
-    }
-    Ok(())
 }
 
 fn is_roadrec(node: &roxmltree::Node) -> bool {
@@ -297,39 +249,7 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
     for link in &robot.links {
         let line = link_lines.get(&link.name).copied().unwrap_or(0);
         let node = root.children().find(|n| n.has_tag_name("link") && n.attribute("name") == Some(link.name.as_str())).unwrap_or(root);
-        let i = &link.inertial;
-        let rpy = i.origin.rpy.0;
-        let rotation = Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]);
-        let local = Matrix3::new(
-            i.inertia.ixx,
-            i.inertia.ixy,
-            i.inertia.ixz,
-            i.inertia.ixy,
-            i.inertia.iyy,
-            i.inertia.iyz,
-            i.inertia.ixz,
-            i.inertia.iyz,
-            i.inertia.izz,
-        );
-        // the inertial frame in the link frame, the link frame in the vehicle frame
-        let to_vehicle = frames.rotation(&link.name) * rotation.matrix();
-        let inertia = to_vehicle * local * to_vehicle.transpose();
-        let com = frames.point(&link.name, Vector3::from(i.origin.xyz.0));
-        let is_ground = link.name == ground_name;
-        if !is_ground {
-            if !(i.mass.value > 0.0) {
-                return Err(cx.error(
-                    node,
-                    format!("mass {} kg: every moving link needs a positive mass in <inertial><mass value=.../>", i.mass.value),
-                ));
-            }
-            let eigen = inertia.symmetric_eigenvalues();
-            let (a, b, c) = (eigen[0], eigen[1], eigen[2]);
-            if !(a > 0.0 && b > 0.0 && c > 0.0) || a + b < c * (1.0 - 1e-9) || a + c < b * (1.0 - 1e-9) || b + c < a * (1.0 - 1e-9) {
-                return Err(cx.error(node, format!("inertia with principal moments {a:.6}, {b:.6}, {c:.6} kg m^2 is not physical: all must be positive and each at most the sum of the other two")));
-            }
-        }
-        links.push(Link { name: link.name.clone(), mass_kg: i.mass.value, com_m: com, inertia_kg_m2: inertia, line });
+        links.push(read_link(&cx, node, link, &frames, link.name == ground_name, line)?);
     }
     // ground first
     if let Some(index) = links.iter().position(|l| l.name == ground_name) {
@@ -363,14 +283,74 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
             line: cx.line(node),
         });
     }
-    // Pass 3: extension elements.
-    let mut springs = Vec::new();
-    let mut dampers = Vec::new();
-    let mut bushings = Vec::new();
-    let mut tire = None;
-    let mut sensors = Vec::new();
-    let mut gravity = Vector3::new(0.0, 0.0, -9.81);
-    for node in extensions {
+    let mut description = Description {
+        name: robot.name.clone(),
+        path: path.to_string(),
+        links,
+        joints,
+        springs: Vec::new(),
+        dampers: Vec::new(),
+        bushings: Vec::new(),
+        tire: None,
+        sensors: Vec::new(),
+        gravity_mps2: Vector3::new(0.0, 0.0, -9.81),
+    };
+    read_extensions(&cx, &extensions, &frames, &mut description)?;
+    check_references(&description)?;
+    Ok(description)
+}
+
+/// A URDF link in the vehicle frame (its inertial in its own frame, the link's in `frames`),
+/// with its mass and inertia checked unless it is the ground.
+fn read_link(
+    cx: &Context,
+    node: roxmltree::Node,
+    link: &urdf_rs::Link,
+    frames: &Frames,
+    is_ground: bool,
+    line: usize,
+) -> Result<Link, ParseError> {
+    let i = &link.inertial;
+    let rpy = i.origin.rpy.0;
+    let rotation = Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]);
+    let local = Matrix3::new(
+        i.inertia.ixx,
+        i.inertia.ixy,
+        i.inertia.ixz,
+        i.inertia.ixy,
+        i.inertia.iyy,
+        i.inertia.iyz,
+        i.inertia.ixz,
+        i.inertia.iyz,
+        i.inertia.izz,
+    );
+    // the inertial frame in the link frame, the link frame in the vehicle frame
+    let to_vehicle = frames.rotation(&link.name) * rotation.matrix();
+    let inertia = to_vehicle * local * to_vehicle.transpose();
+    let com = frames.point(&link.name, Vector3::from(i.origin.xyz.0));
+    if !is_ground {
+        if !(i.mass.value > 0.0) {
+            return Err(
+                cx.error(node, format!("mass {} kg: every moving link needs a positive mass in <inertial><mass value=.../>", i.mass.value))
+            );
+        }
+        let eigen = inertia.symmetric_eigenvalues();
+        let (a, b, c) = (eigen[0], eigen[1], eigen[2]);
+        if !(a > 0.0 && b > 0.0 && c > 0.0) || a + b < c * (1.0 - 1e-9) || a + c < b * (1.0 - 1e-9) || b + c < a * (1.0 - 1e-9) {
+            return Err(cx.error(node, format!("inertia with principal moments {a:.6}, {b:.6}, {c:.6} kg m^2 is not physical: all must be positive and each at most the sum of the other two")));
+        }
+    }
+    Ok(Link { name: link.name.clone(), mass_kg: i.mass.value, com_m: com, inertia_kg_m2: inertia, line })
+}
+
+/// Pass 3: the roadrec extension elements, read in the link frames `frames` into `d`.
+fn read_extensions<'a>(
+    cx: &Context<'a>,
+    extensions: &[roxmltree::Node<'a, 'a>],
+    frames: &Frames,
+    d: &mut Description,
+) -> Result<(), ParseError> {
+    for &node in extensions {
         let line = cx.line(node);
         match node.tag_name().name() {
             "joint" => {
@@ -395,7 +375,7 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                     JointKind::Distance { point1, .. } => *point1,
                     _ => frames.point(parent, cx.vec3(node, "xyz")?),
                 };
-                joints.push(Joint {
+                d.joints.push(Joint {
                     name: cx.attribute(node, "name")?.to_string(),
                     kind,
                     parent: parent.to_string(),
@@ -411,7 +391,7 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                     return Err(cx.error(node, format!("free_length_m = {free_length} must be positive")));
                 }
                 let (body1, body2) = (cx.attribute(node, "body1")?, cx.attribute(node, "body2")?);
-                springs.push(Spring {
+                d.springs.push(Spring {
                     name: cx.attribute(node, "name")?.to_string(),
                     body1: body1.to_string(),
                     point1_m: frames.point(body1, cx.vec3(node, "point1")?),
@@ -441,7 +421,7 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                     return Err(cx.error(node, "a damper table needs at least two <roadrec:point> rows"));
                 }
                 let (body1, body2) = (cx.attribute(node, "body1")?, cx.attribute(node, "body2")?);
-                dampers.push(Damper {
+                d.dampers.push(Damper {
                     name: cx.attribute(node, "name")?.to_string(),
                     body1: body1.to_string(),
                     point1_m: frames.point(body1, cx.vec3(node, "point1")?),
@@ -464,7 +444,7 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                     cx.non_negative(node, if i < 6 { "stiffness" } else { "damping" }, *v)?;
                 }
                 let body1 = cx.attribute(node, "body1")?;
-                bushings.push(Bushing {
+                d.bushings.push(Bushing {
                     name: cx.attribute(node, "name")?.to_string(),
                     body1: body1.to_string(),
                     body2: cx.attribute(node, "body2")?.to_string(),
@@ -477,7 +457,7 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                 });
             }
             "tire" => {
-                if tire.is_some() {
+                if d.tire.is_some() {
                     return Err(cx.error(node, "a second tire: a corner model has one"));
                 }
                 let stiffness = cx.number(node, "stiffness_n_per_m")?;
@@ -491,7 +471,7 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
                     Some(other) => return Err(cx.error(node, format!("lift_off=\"{other}\": use true or false"))),
                 };
                 let body = cx.attribute(node, "body")?;
-                tire = Some(Tire {
+                d.tire = Some(Tire {
                     body: body.to_string(),
                     centre_m: frames.point(body, cx.vec3(node, "centre")?),
                     stiffness_n_per_m: stiffness,
@@ -504,14 +484,14 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
             }
             "sensor" => {
                 let link = cx.attribute(node, "link")?;
-                sensors.push(Sensor {
+                d.sensors.push(Sensor {
                     name: cx.attribute(node, "name")?.to_string(),
                     link: link.to_string(),
                     point_m: frames.point(link, cx.vec3(node, "xyz")?),
                     line,
                 })
             }
-            "gravity" => gravity = cx.vec3(node, "xyz")?,
+            "gravity" => d.gravity_mps2 = cx.vec3(node, "xyz")?,
             // read before the others (it decides how they are read)
             "frames" => {}
             other => {
@@ -522,20 +502,7 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
             }
         }
     }
-    let description = Description {
-        name: robot.name.clone(),
-        path: path.to_string(),
-        links,
-        joints,
-        springs,
-        dampers,
-        bushings,
-        tire,
-        sensors,
-        gravity_mps2: gravity,
-    };
-    check_references(&description)?;
-    Ok(description)
+    Ok(())
 }
 
 /// The file's frame convention: standard URDF unless one `<roadrec:frames convention="vehicle"/>`
@@ -555,102 +522,4 @@ fn convention(cx: &Context, extensions: &[roxmltree::Node]) -> Result<Convention
         })?);
     }
     Ok(found.unwrap_or(Convention::Urdf))
-}
-
-/// Every named link exists, names are unique, and every link reaches the ground through joints.
-fn check_references(d: &Description) -> Result<(), ParseError> {
-    let names: HashSet<&str> = d.links.iter().map(|l| l.name.as_str()).collect();
-    let fail = |line: usize, element: String, message: String| ParseError::Element { path: d.path.clone(), line, element, message };
-    let known = || d.links.iter().map(|l| l.name.as_str()).collect::<Vec<_>>().join(", ");
-    let mut joint_names = HashSet::new();
-    for j in &d.joints {
-        if !joint_names.insert(j.name.as_str()) {
-            return Err(fail(
-                j.line,
-                format!("joint '{}'", j.name),
-                "a joint of this name already exists: joint names must be unique".into(),
-            ));
-        }
-        for link in [&j.parent, &j.child] {
-            if !names.contains(link.as_str()) {
-                return Err(fail(
-                    j.line,
-                    format!("joint '{}'", j.name),
-                    format!("names link '{link}', which does not exist (links: {})", known()),
-                ));
-            }
-        }
-        if j.parent == j.child {
-            return Err(fail(j.line, format!("joint '{}'", j.name), "joins a link to itself".into()));
-        }
-    }
-    let mut pairs: Vec<(usize, String, [&str; 2])> = Vec::new();
-    pairs.extend(d.springs.iter().map(|s| (s.line, format!("spring '{}'", s.name), [s.body1.as_str(), s.body2.as_str()])));
-    pairs.extend(d.dampers.iter().map(|s| (s.line, format!("damper '{}'", s.name), [s.body1.as_str(), s.body2.as_str()])));
-    pairs.extend(d.bushings.iter().map(|s| (s.line, format!("bushing '{}'", s.name), [s.body1.as_str(), s.body2.as_str()])));
-    pairs.extend(d.tire.iter().map(|t| (t.line, "tire".to_string(), [t.body.as_str(), t.body.as_str()])));
-    pairs.extend(d.sensors.iter().map(|s| (s.line, format!("sensor '{}'", s.name), [s.link.as_str(), s.link.as_str()])));
-    // names unique among the force elements and among the sensors (results and forces are
-    // reported by name)
-    let mut seen: HashSet<String> = HashSet::new();
-    for (line, element, _) in &pairs {
-        if element != "tire" && !seen.insert(element.clone()) {
-            return Err(fail(*line, element.clone(), "an element of this kind and name already exists: names must be unique".into()));
-        }
-    }
-    // elements along a line between two points need the points apart: their direction is the
-    // unit vector between them (NaN for a zero length)
-    let mut lines: Vec<(usize, String, Vector3<f64>, Vector3<f64>)> = Vec::new();
-    lines.extend(d.springs.iter().map(|s| (s.line, format!("spring '{}'", s.name), s.point1_m, s.point2_m)));
-    lines.extend(d.dampers.iter().map(|s| (s.line, format!("damper '{}'", s.name), s.point1_m, s.point2_m)));
-    for j in &d.joints {
-        if let JointKind::Distance { point1, point2 } = j.kind {
-            lines.push((j.line, format!("joint '{}'", j.name), point1, point2));
-        }
-    }
-    for (line, element, a, b) in lines {
-        if (a - b).norm() < MIN_ELEMENT_LENGTH_M {
-            return Err(fail(
-                line,
-                element,
-                format!(
-                    "point1 and point2 are {:.3e} m apart: an element between two points needs them apart (at least {MIN_ELEMENT_LENGTH_M} m) to have a direction",
-                    (a - b).norm()
-                ),
-            ));
-        }
-    }
-    for (line, element, bodies) in pairs {
-        for b in bodies {
-            if !names.contains(b) {
-                return Err(fail(line, element.clone(), format!("names link '{b}', which does not exist (links: {})", known())));
-            }
-        }
-    }
-    // connectivity from the ground through joints (force elements do not hold a link: a link on
-    // bushings only needs a floating joint)
-    let mut reached: HashSet<&str> = HashSet::from([d.links[0].name.as_str()]);
-    loop {
-        let before = reached.len();
-        for j in &d.joints {
-            if reached.contains(j.parent.as_str()) || reached.contains(j.child.as_str()) {
-                reached.insert(j.parent.as_str());
-                reached.insert(j.child.as_str());
-            }
-        }
-        if reached.len() == before {
-            break;
-        }
-    }
-    if let Some(link) = d.links.iter().find(|l| !reached.contains(l.name.as_str())) {
-        return Err(fail(
-            link.line,
-            format!("link '{}'", link.name),
-            format!(
-                "is not connected to the ground '{}' by any chain of joints: add a joint (a floating joint for a link held by bushings only)",
-                d.links[0].name
-            ),
-        ));
-    }
-    Ok(())
 }
