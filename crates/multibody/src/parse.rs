@@ -5,7 +5,7 @@ use crate::checks::{check_numbers, check_references};
 use crate::description::{Bushing, Damper, Description, Joint, JointKind, Link, Sensor, Spring, Tire};
 use crate::frames::{Convention, FrameProblem, Frames, TreeJoint};
 use nalgebra::{Matrix3, Rotation3, Vector3};
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::path::Path;
 
 /// The XML namespace of roadrec's extension elements.
