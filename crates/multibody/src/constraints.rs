@@ -16,8 +16,8 @@
 //! cylindrical 2 Dot + 2 Line; universal 3 Point + 1 Dot; constant velocity 3 Point + 1 Twist;
 //! distance 1 Distance; floating none.
 
+use crate::coordinates::{Attachment, Configuration};
 use crate::description::JointKind;
-use crate::mechanism::{Attachment, Configuration};
 use nalgebra::{DMatrix, UnitQuaternion, Vector3};
 
 /// A vector fixed in a group (design coordinates).

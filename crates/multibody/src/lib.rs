@@ -19,6 +19,7 @@
 
 mod checks;
 mod constraints;
+mod coordinates;
 pub mod decay;
 mod description;
 pub mod dynamics;

@@ -1,14 +1,12 @@
 //! The assembled mechanism: rigid groups (links joined by fixed joints merged), constraint
 //! rows from the joints, force elements with resolved bodies and body-fixed points.
 //!
-//! Coordinates: each moving group `i` has a pose `(p_i, R_i)`, `p_i` its centre of mass in the
-//! vehicle frame and `R_i` its rotation from design (identity at design); variations and
-//! velocities are world-frame twists `[dp; dtheta]`, 6 per group, with `R <- exp(dtheta) R`.
-//! Group 0 is the ground (no coordinates). A body-fixed point `s` (its design position minus
-//! the design centre of mass) is at `p + R s`.
+//! The coordinates ([`Configuration`], [`Attachment`]) are in `coordinates.rs`, a leaf that
+//! both this module and the constraint rows use.
 
 use crate::ParseError;
 use crate::constraints::Row;
+pub use crate::coordinates::{Attachment, Configuration};
 use crate::description::{Description, JointKind};
 use nalgebra::{DMatrix, Matrix3, UnitQuaternion, Vector3};
 
@@ -45,15 +43,6 @@ pub struct Group {
     pub com_m: Vector3<f64>,
     /// Inertia about the centre of mass, design axes, kg m^2.
     pub inertia_kg_m2: Matrix3<f64>,
-}
-
-/// A point fixed in a group.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Attachment {
-    /// Group index (0 = ground).
-    pub group: usize,
-    /// Body-fixed offset from the group's design centre of mass, m.
-    pub offset_m: Vector3<f64>,
 }
 
 /// Force elements with resolved attachments.
@@ -132,28 +121,6 @@ pub struct Mechanism {
     pub gravity_mps2: Vector3<f64>,
     /// Group index of each link name.
     link_group: Vec<(String, usize)>,
-}
-
-/// Poses of the moving groups (index `i - 1` for group `i`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Configuration {
-    /// Centres of mass, m.
-    pub position_m: Vec<Vector3<f64>>,
-    /// Rotations from design.
-    pub rotation: Vec<UnitQuaternion<f64>>,
-}
-
-impl Configuration {
-    /// Applies a variation `delta` (6 per moving group: dp, dtheta in the world frame).
-    pub fn perturbed(&self, delta: &[f64]) -> Configuration {
-        let mut c = self.clone();
-        for i in 0..c.position_m.len() {
-            let d = &delta[6 * i..6 * i + 6];
-            c.position_m[i] += Vector3::new(d[0], d[1], d[2]);
-            c.rotation[i] = UnitQuaternion::from_scaled_axis(Vector3::new(d[3], d[4], d[5])) * c.rotation[i];
-        }
-        c
-    }
 }
 
 impl Mechanism {
