@@ -75,6 +75,14 @@ fn multibody(c: &mut Criterion) {
     group.bench_function("macpherson_iso_c_25s_rtol_1e-6", |b| {
         b.iter(|| simulate(&plant, black_box(&road.elevation_m), rate, &SolverConfig::default(), &mut |_| {}).expect("simulate"))
     });
+    // the simulate command's defaults (issue 14's target: 50x real time): rtol = atol = 1e-8,
+    // velocities at atol (the recorded accelerations are the product; nothing cancels their error)
+    let command_default = SolverConfig { rtol: 1e-8, atol: 1e-8, velocity_atol_scale_per_s: 1.0, ..SolverConfig::default() };
+    let once = simulate(&plant, &road.elevation_m, rate, &command_default, &mut |_| {}).expect("simulate");
+    eprintln!("macpherson ISO C 25 s at the command's defaults: {:?}, {:.3} s wall", once.statistics, once.wall_time_s);
+    group.bench_function("macpherson_iso_c_25s_command_default_rtol_1e-8", |b| {
+        b.iter(|| simulate(&plant, black_box(&road.elevation_m), rate, &command_default, &mut |_| {}).expect("simulate"))
+    });
     group.finish();
     let long_road = IsoRoad::for_class(RoadClass::parse("C-D").expect("class"), 8608)
         .generate(1560.0, 10.0 / rate)

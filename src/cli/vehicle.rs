@@ -184,10 +184,6 @@ fn parse_hold(text: &str) -> CliResult<Hold> {
     }
 }
 
-/// `recover` through a linear model's controller, sample by sample from the file to the output:
-/// memory independent of the recording's length. Taken when nothing needs the whole record (no
-/// `--truth`, `--highpass-hz`, added noise, smoother, or gains tuned on the recording); its
-/// output equals the in-memory path's.
 /// What `recover` chose before streaming: the linear model and which of its sensors it reads.
 struct Picked<'a> {
     model: &'a VehicleModel,
@@ -197,6 +193,10 @@ struct Picked<'a> {
     sensors: usize,
 }
 
+/// `recover` through a linear model's controller, sample by sample from the file to the output:
+/// memory independent of the recording's length. Taken when nothing needs the whole record (no
+/// `--truth`, `--highpass-hz`, added noise, smoother, or gains tuned on the recording); its
+/// output equals the in-memory path's.
 fn recover_streamed(
     a: &RecoverArgs,
     picked: &Picked,

@@ -10,9 +10,10 @@
 //! Systems take `&mut self` and keep their workspaces in named fields; diffsol's closures are
 //! `Fn`, so the one `RefCell` that lets them call the system is in this module's adapter.
 //! [`integrate`] chooses the method; `drive` steps any of diffsol's methods over the sample grid
-//! and `shoot` solves a [`Shooting`] system's inputs sample by sample.
+//! and `shoot` (`shooting.rs`) solves a [`Shooting`] system's inputs sample by sample.
 
 use crate::block_lu::BlockTriangularLu;
+pub use crate::shooting::{RELAXED_FACTOR, Shooting, ShootingError};
 use diffsol::{NalgebraMat, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
 use roadrec_signal::Record;
 use serde::Serialize;
@@ -180,49 +181,6 @@ pub trait System {
     }
 }
 
-/// A system whose inputs ramp linearly over each sample interval, from the values accepted at
-/// its start to unknown end values that make a residual vanish at its end (single shooting per
-/// interval). [`integrate`] integrates the interval, corrects the end values by Broyden's method
-/// (started from [`Shooting::derivative`]) and integrates the interval again from its start
-/// until the correction is at most [`Shooting::tolerance`].
-pub trait Shooting {
-    /// Unknown inputs per sample.
-    fn unknowns(&self) -> usize;
-    /// The inputs at `t = 0`.
-    fn start(&self) -> Vec<f64>;
-    /// Sets the ramp of the interval that ends at sample `k`.
-    fn set_ramp(&mut self, k: usize, start: &[f64], end: &[f64]);
-    /// The residual at sample `k` for state `y` and end inputs `end`.
-    fn residual(&mut self, k: usize, y: &[f64], end: &[f64], out: &mut [f64]);
-    /// The residual's derivative in the end inputs with the state held (`residual` is the
-    /// residual at `end`).
-    ///
-    /// # Errors
-    /// The inputs do not determine the residual (a singular derivative), with the reason.
-    fn derivative(&mut self, k: usize, y: &[f64], end: &[f64], residual: &[f64]) -> Result<nalgebra::DMatrix<f64>, ShootingError>;
-    /// Largest accepted correction of an end input (its units).
-    fn tolerance(&self) -> f64;
-}
-
-/// Why the inputs of a shooting interval cannot be solved for.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ShootingError {
-    /// The road inputs do not move the accelerations (`H dy/du` singular).
-    #[error(
-        "the road inputs do not act on the accelerations at t = {time_s:.6} s (a wheel off the ground?): the road there cannot be recovered"
-    )]
-    InputsDoNotAct {
-        /// Time of the sample, s.
-        time_s: f64,
-    },
-    /// The residual's derivative in the inputs is singular.
-    #[error("the residual's derivative in the inputs is singular at sample {sample}")]
-    SingularDerivative {
-        /// The sample.
-        sample: usize,
-    },
-}
-
 /// Why an integration failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Reason {
@@ -257,69 +215,6 @@ pub enum Reason {
         /// The tolerance.
         tolerance: f64,
     },
-}
-
-/// Integrations of one interval before the shooting gives up on its tolerance.
-const MAX_SHOOTING_ITERATIONS: usize = 12;
-
-/// How far above the shooting tolerance a sample's best iterate may stall and still be accepted
-/// (counted in [`Statistics::number_of_relaxed_samples`]). The corrections stall where the
-/// integration error of the interval, which the residual carries, outweighs the tolerance: the
-/// double wishbone's offline recovery from a 1e-8 recording stalled at 3 to 12 times its 2e-9 m
-/// tolerance and failed there, at one sample in thousands, while its neighbours converged.
-pub const RELAXED_FACTOR: f64 = 100.0;
-
-/// Broyden's secant for the end inputs of the interval being integrated; the derivative carries
-/// over from interval to interval (it changes slowly along the run).
-struct Secant {
-    derivative: Option<nalgebra::DMatrix<f64>>,
-    last_end: nalgebra::DVector<f64>,
-    last_residual: nalgebra::DVector<f64>,
-}
-
-impl Secant {
-    fn new(m: usize) -> Self {
-        Secant { derivative: None, last_end: nalgebra::DVector::zeros(m), last_residual: nalgebra::DVector::zeros(m) }
-    }
-
-    /// The correction to subtract from `end`, given its residual; `first`: the interval's first
-    /// integration (no secant through an earlier one yet).
-    fn correction(
-        &mut self,
-        shooting: &mut dyn Shooting,
-        k: usize,
-        y: &[f64],
-        end: &[f64],
-        residual: &[f64],
-        first: bool,
-    ) -> Result<nalgebra::DVector<f64>, ShootingError> {
-        let end_v = nalgebra::DVector::from_column_slice(end);
-        let residual_v = nalgebra::DVector::from_column_slice(residual);
-        if let (Some(d), false) = (&mut self.derivative, first) {
-            let step = &end_v - &self.last_end;
-            let norm2 = step.norm_squared();
-            if norm2 > 0.0 {
-                let change = &residual_v - &self.last_residual;
-                *d += (change - &*d * &step) * step.transpose() / norm2;
-            }
-        }
-        self.last_end = end_v;
-        self.last_residual = residual_v.clone();
-        let solve = |d: &nalgebra::DMatrix<f64>| d.clone().lu().solve(&residual_v).filter(|c| c.iter().all(|x| x.is_finite()));
-        if let Some(c) = self.derivative.as_ref().and_then(solve) {
-            return Ok(c);
-        }
-        // no secant yet, or a singular one: the direct derivative
-        let d = shooting.derivative(k, y, end, residual)?;
-        let c = solve(&d).ok_or(ShootingError::SingularDerivative { sample: k })?;
-        self.derivative = Some(d);
-        Ok(c)
-    }
-
-    /// Forgets the secant (the next correction starts from the direct derivative).
-    fn reset(&mut self) {
-        self.derivative = None;
-    }
 }
 
 /// Records on the sample grid and how the run went. The records are a [`Record`] (named
@@ -364,7 +259,7 @@ pub struct Failure {
 
 /// The integrator adapter: diffsol's right-hand side and Jacobian closures are `Fn`, so the
 /// system and everything they change sit behind this one `RefCell`.
-struct Adapter<'s, S: System> {
+pub(crate) struct Adapter<'s, S: System> {
     work: RefCell<Work<'s, S>>,
 }
 
@@ -458,33 +353,33 @@ impl<'s, S: System> Adapter<'s, S> {
     }
 
     /// Runs `f` on the system's shooting part (`None` for a system without one).
-    fn shooting<R>(&self, f: impl FnOnce(&mut dyn Shooting) -> R) -> Option<R> {
+    pub(crate) fn shooting<R>(&self, f: impl FnOnce(&mut dyn Shooting) -> R) -> Option<R> {
         self.work.borrow_mut().system.shooting().map(f)
     }
 
-    fn set_reuse(&self, reuse: bool) {
+    pub(crate) fn set_reuse(&self, reuse: bool) {
         self.work.borrow_mut().reuse = reuse;
     }
 }
 
 /// The records as they are taken, and the buffers of the record loop (allocated once).
-struct Recorder<'p> {
+pub(crate) struct Recorder<'p> {
     run: Run,
     row: Vec<f64>,
-    state: Vec<f64>,
+    pub(crate) state: Vec<f64>,
     scratch: Vec<f64>,
     progress: &'p mut dyn FnMut(usize),
-    interval_integrations: usize,
-    relaxed_samples: usize,
+    pub(crate) interval_integrations: usize,
+    pub(crate) relaxed_samples: usize,
 }
 
 impl Recorder<'_> {
-    fn fail(&self, time_s: f64, reason: Reason) -> Failure {
+    pub(crate) fn fail(&self, time_s: f64, reason: Reason) -> Failure {
         Failure { time_s, reason, partial: Box::new(self.run.clone()) }
     }
 
     /// The record of sample `k` at time `t` from `self.state`.
-    fn push<S: System>(&mut self, adapter: &Adapter<S>, t: f64, k: usize) -> Result<(), Failure> {
+    pub(crate) fn push<S: System>(&mut self, adapter: &Adapter<S>, t: f64, k: usize) -> Result<(), Failure> {
         adapter.work.borrow_mut().system.record(t, &self.state, &mut self.scratch, &mut self.row);
         if k > 0 && self.row.iter().any(|v| !v.is_finite()) {
             return Err(self.fail(t, Reason::NotFinite));
@@ -495,7 +390,7 @@ impl Recorder<'_> {
     }
 }
 
-fn solver_failed(e: diffsol::error::DiffsolError) -> Reason {
+pub(crate) fn solver_failed(e: diffsol::error::DiffsolError) -> Reason {
     Reason::Solver(e.to_string())
 }
 
@@ -597,10 +492,10 @@ where
 }
 
 /// The sample grid and the settings the drivers need.
-struct Grid<'c> {
-    samples: usize,
-    rate_hz: f64,
-    config: &'c SolverConfig,
+pub(crate) struct Grid<'c> {
+    pub(crate) samples: usize,
+    pub(crate) rate_hz: f64,
+    pub(crate) config: &'c SolverConfig,
 }
 
 /// Steps `solver` over the grid, recording every sample (stopping at each, or interpolating
@@ -623,7 +518,7 @@ where
     rec.state.copy_from_slice(solver.state().y.inner().as_slice());
     rec.push(adapter, 0.0, 0)?;
     if adapter.shooting(|_| ()).is_some() {
-        shoot(&mut solver, adapter, rec, grid)?;
+        crate::shooting::shoot(&mut solver, adapter, rec, grid)?;
         return Ok(solver.get_statistics().clone());
     }
     let t_end = (samples.max(1) - 1) as f64 / rate_hz;
@@ -660,98 +555,4 @@ where
         }
     }
     Ok(solver.get_statistics().clone())
-}
-
-/// Sample by sample: integrate each interval, correct its end inputs, integrate it again from
-/// the interval's start until the correction is within the tolerance ([`Shooting`]).
-fn shoot<'a, Eqn, M, S>(solver: &mut M, adapter: &Adapter<S>, rec: &mut Recorder, grid: &Grid) -> Result<(), Failure>
-where
-    Eqn: diffsol::OdeEquations<T = f64, V = diffsol::NalgebraVec<f64>> + 'a,
-    M: OdeSolverMethod<'a, Eqn>,
-    S: System,
-{
-    let Some((unknowns, mut previous, tolerance)) = adapter.shooting(|s| (s.unknowns(), s.start(), s.tolerance())) else {
-        return Ok(());
-    };
-    let mut secant = Secant::new(unknowns);
-    let mut start = previous.clone();
-    let mut end = start.clone();
-    let mut residual = vec![0.0; unknowns];
-    for k in 1..grid.samples {
-        let t_stop = k as f64 / grid.rate_hz;
-        let checkpoint = solver.state_clone();
-        // predicted by the line through the last two samples
-        for i in 0..end.len() {
-            end[i] = 2.0 * start[i] - previous[i];
-        }
-        let mut iteration = 0;
-        // the iterate with the smallest correction so far, and whether this pass re-integrates
-        // it for good
-        let mut best: Option<(f64, Vec<f64>)> = None;
-        let mut relaxed = false;
-        loop {
-            if iteration > 0 {
-                adapter.set_reuse(true);
-                solver.set_state(checkpoint.clone());
-                adapter.set_reuse(false);
-            }
-            adapter.shooting(|s| s.set_ramp(k, &start, &end));
-            rec.interval_integrations += 1;
-            solver.set_stop_time(t_stop).map_err(|e| rec.fail(solver.state().t, solver_failed(e)))?;
-            loop {
-                match solver.step() {
-                    Ok(OdeSolverStopReason::TstopReached) => break,
-                    Ok(_) => {}
-                    Err(e) => return Err(rec.fail(solver.state().t, solver_failed(e))),
-                }
-            }
-            rec.state.copy_from_slice(solver.state().y.inner().as_slice());
-            adapter.shooting(|s| s.residual(k, &rec.state, &end, &mut residual));
-            if residual.iter().any(|r| !r.is_finite()) {
-                return Err(rec.fail(t_stop, Reason::ResidualNotFinite));
-            }
-            if relaxed {
-                rec.relaxed_samples += 1;
-                break;
-            }
-            let correction = adapter
-                .shooting(|s| secant.correction(s, k, &rec.state, &end, &residual, iteration == 0))
-                .unwrap_or(Err(ShootingError::SingularDerivative { sample: k }))
-                .map_err(|source| rec.fail(t_stop, Reason::Unsolvable { sample: k, source }))?;
-            let size = correction.amax();
-            if size <= tolerance {
-                break;
-            }
-            if best.as_ref().is_none_or(|(b, _)| size < *b) {
-                best = Some((size, end.clone()));
-            }
-            iteration += 1;
-            if iteration >= MAX_SHOOTING_ITERATIONS {
-                match &best {
-                    Some((b, e)) if *b <= RELAXED_FACTOR * tolerance => {
-                        end.copy_from_slice(e);
-                        relaxed = true;
-                        continue;
-                    }
-                    _ => {
-                        let smallest = best.as_ref().map_or(size, |(b, _)| *b);
-                        return Err(
-                            rec.fail(t_stop, Reason::NotConverged { sample: k, iterations: MAX_SHOOTING_ITERATIONS, smallest, tolerance })
-                        );
-                    }
-                }
-            }
-            if iteration == MAX_SHOOTING_ITERATIONS / 2 {
-                // slow convergence: the secant has gone stale
-                secant.reset();
-            }
-            for (e, c) in end.iter_mut().zip(correction.iter()) {
-                *e -= c;
-            }
-        }
-        rec.push(adapter, t_stop, k)?;
-        previous.copy_from_slice(&start);
-        start.copy_from_slice(&end);
-    }
-    Ok(())
 }
