@@ -288,10 +288,15 @@ struct Sampled<'p> {
 
 impl Sampled<'_> {
     fn road_at(&self, t: f64, out: &mut [f64]) {
-        let f = ((t - self.ramp_start_s) * self.rate_hz).clamp(0.0, 1.0);
-        for i in 0..out.len() {
-            out[i] = self.ramp_from_m[i] + f * (self.ramp_to_m[i] - self.ramp_from_m[i]);
-        }
+        ramp(self.ramp_start_s, &self.ramp_from_m, &self.ramp_to_m, self.rate_hz, t, out);
+    }
+}
+
+/// The road of an interval starting at `start_s`, linear from `from` to `to` over one sample.
+fn ramp(start_s: f64, from: &[f64], to: &[f64], rate_hz: f64, t: f64, out: &mut [f64]) {
+    let f = ((t - start_s) * rate_hz).clamp(0.0, 1.0);
+    for i in 0..out.len() {
+        out[i] = from[i] + f * (to[i] - from[i]);
     }
 }
 
@@ -306,10 +311,8 @@ impl System for Sampled<'_> {
         self.plant.absolute_tolerances(config)
     }
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) {
-        let mut road = std::mem::take(&mut self.road);
-        self.road_at(t, &mut road);
-        self.plant.evaluate(y, &road, dy, &mut self.acc);
-        self.road = road;
+        ramp(self.ramp_start_s, &self.ramp_from_m, &self.ramp_to_m, self.rate_hz, t, &mut self.road);
+        self.plant.evaluate(y, &self.road, dy, &mut self.acc);
     }
     fn channels(&self) -> Vec<String> {
         recovery_columns(self.plant)

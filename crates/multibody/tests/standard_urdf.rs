@@ -92,6 +92,7 @@ fn the_same_mechanism_in_the_vehicle_convention_gives_the_same_description() {
 </robot>"#
     );
     let vehicle = parse(&vehicle, "chain.urdf").unwrap();
+    assert_eq!((urdf.links.len(), urdf.joints.len()), (vehicle.links.len(), vehicle.joints.len()));
     for (a, b) in urdf.links.iter().zip(&vehicle.links) {
         assert!((a.com_m - b.com_m).amax() < 1e-12 && (a.inertia_kg_m2 - b.inertia_kg_m2).amax() < 1e-12, "{a:?} vs {b:?}");
     }
