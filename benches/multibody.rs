@@ -39,7 +39,7 @@ fn multibody(c: &mut Criterion) {
             black_box(m.constraint_jacobian(&design))
         })
     });
-    let dynamics = Dynamics::new(&m).expect("dynamics");
+    let mut dynamics = Dynamics::new(&m).expect("dynamics");
     let y = dynamics.equilibrium_state(0.0).expect("equilibrium");
     let mut dy = vec![0.0; y.len()];
     let mut acc = vec![0.0; 2];
@@ -67,21 +67,21 @@ fn multibody(c: &mut Criterion) {
     let rate = 512.0;
     let road =
         IsoRoad::for_class(RoadClass::Class(2), 8608).generate(250.0, 10.0 / rate).expect("road").on_time_grid(10.0, rate).expect("grid");
-    let plant = MechanismPlant::new(&m).expect("plant");
-    let once = simulate(&plant, &road.elevation_m, rate, &SolverConfig::default(), &mut |_| {}).expect("simulate");
+    let mut plant = MechanismPlant::new(&m).expect("plant");
+    let once = simulate(&mut plant, &road.elevation_m, rate, &SolverConfig::default(), &mut |_| {}).expect("simulate");
     eprintln!("macpherson ISO C 25 s: {:?}, {:.3} s wall", once.statistics, once.wall_time_s);
     let mut group = c.benchmark_group("multibody_simulation");
     group.sample_size(10);
     group.bench_function("macpherson_iso_c_25s_rtol_1e-6", |b| {
-        b.iter(|| simulate(&plant, black_box(&road.elevation_m), rate, &SolverConfig::default(), &mut |_| {}).expect("simulate"))
+        b.iter(|| simulate(&mut plant, black_box(&road.elevation_m), rate, &SolverConfig::default(), &mut |_| {}).expect("simulate"))
     });
     // the simulate command's defaults (issue 14's target: 50x real time): rtol = atol = 1e-8,
     // velocities at atol (the recorded accelerations are the product; nothing cancels their error)
     let command_default = SolverConfig { rtol: 1e-8, atol: 1e-8, velocity_atol_scale_per_s: 1.0, ..SolverConfig::default() };
-    let once = simulate(&plant, &road.elevation_m, rate, &command_default, &mut |_| {}).expect("simulate");
+    let once = simulate(&mut plant, &road.elevation_m, rate, &command_default, &mut |_| {}).expect("simulate");
     eprintln!("macpherson ISO C 25 s at the command's defaults: {:?}, {:.3} s wall", once.statistics, once.wall_time_s);
     group.bench_function("macpherson_iso_c_25s_command_default_rtol_1e-8", |b| {
-        b.iter(|| simulate(&plant, black_box(&road.elevation_m), rate, &command_default, &mut |_| {}).expect("simulate"))
+        b.iter(|| simulate(&mut plant, black_box(&road.elevation_m), rate, &command_default, &mut |_| {}).expect("simulate"))
     });
     group.finish();
     let long_road = IsoRoad::for_class(RoadClass::parse("C-D").expect("class"), 8608)
@@ -89,12 +89,12 @@ fn multibody(c: &mut Criterion) {
         .expect("road")
         .on_time_grid(10.0, rate)
         .expect("grid");
-    let recovery = MechanismPlant::new(&m).expect("plant");
+    let mut recovery = MechanismPlant::new(&m).expect("plant");
     let gains = Gains::thesis_quarter_car();
-    let run = || {
+    let mut run = || {
         cosim(
-            &plant,
-            &recovery,
+            &mut plant,
+            &mut recovery,
             &gains,
             &long_road.elevation_m,
             rate,
@@ -115,7 +115,7 @@ fn multibody(c: &mut Criterion) {
     let mut group = c.benchmark_group("cosimulation");
     group.sample_size(10);
     group.measurement_time(std::time::Duration::from_secs(60));
-    group.bench_function("macpherson_pair_c-d_156s_rtol_1e-6", |b| b.iter(run));
+    group.bench_function("macpherson_pair_c-d_156s_rtol_1e-6", |b| b.iter(&mut run));
     group.finish();
     // offline, sampled formulation: 10 s of the same road recorded and recovered at its default
     // tolerance (simulated seconds per wall second = 10 / reported time)
@@ -126,9 +126,9 @@ fn multibody(c: &mut Criterion) {
         ..SolverConfig::default()
     };
     let short = &long_road.elevation_m[..5121];
-    let recorded = simulate(&plant, short, rate, &tight, &mut |_| {}).expect("simulate");
+    let recorded = simulate(&mut plant, short, rate, &tight, &mut |_| {}).expect("simulate");
     let accelerations = recorded.interleaved(&plant.sensor_names()).expect("sensors");
-    let offline = || recover(&recovery, &gains, &accelerations, rate, Formulation::Sampled, &tight, &mut |_| {}).expect("recover");
+    let mut offline = || recover(&mut recovery, &gains, &accelerations, rate, Formulation::Sampled, &tight, &mut |_| {}).expect("recover");
     let once = offline();
     let error = once.channel("road_m").expect("road").iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     eprintln!(
@@ -141,16 +141,16 @@ fn multibody(c: &mut Criterion) {
     let mut group = c.benchmark_group("offline");
     group.sample_size(10);
     group.measurement_time(std::time::Duration::from_secs(40));
-    group.bench_function("macpherson_sampled_c-d_10s_rtol_1e-8", |b| b.iter(offline));
+    group.bench_function("macpherson_sampled_c-d_10s_rtol_1e-8", |b| b.iter(&mut offline));
     group.finish();
     // the reduced corner (issue 11): its derivation from the file, and the offline recovery of
     // the same 10 s of the full corner's accelerations through it, by the ODE formulation at
     // rtol 1e-6 and by the sampled one at its default (10 / reported time)
     c.bench_function("reduced/derive_macpherson", |b| b.iter(|| ReducedCorner::derive(black_box(&m)).expect("derive")));
-    let reduced = ReducedCorner::derive(&m).expect("derive");
+    let mut reduced = ReducedCorner::derive(&m).expect("derive");
     let loose = SolverConfig { velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, ..SolverConfig::default() };
     for (name, formulation, config) in [("ode_rtol_1e-6", Formulation::Ode, loose), ("sampled_rtol_1e-8", Formulation::Sampled, tight)] {
-        let run = || recover(&reduced, &gains, &accelerations, rate, formulation, &config, &mut |_| {}).expect("recover");
+        let mut run = || recover(&mut reduced, &gains, &accelerations, rate, formulation, &config, &mut |_| {}).expect("recover");
         let once = run();
         let error = once.channel("road_m").expect("road").iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         eprintln!(
@@ -162,7 +162,7 @@ fn multibody(c: &mut Criterion) {
         );
         let mut group = c.benchmark_group("reduced");
         group.sample_size(10);
-        group.bench_function(format!("recover_macpherson_c-d_10s_{name}"), |b| b.iter(run));
+        group.bench_function(format!("recover_macpherson_c-d_10s_{name}"), |b| b.iter(&mut run));
         group.finish();
     }
 }

@@ -16,10 +16,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (speed_mps, rate_hz) = (10.0, 512.0);
     let road = IsoRoad::for_class(RoadClass::parse("C")?, 1).generate(30.0, speed_mps / rate_hz)?.on_time_grid(speed_mps, rate_hz)?;
     let corner = Mechanism::assemble(&parse(models::MACPHERSON, "models/macpherson.urdf")?)?;
-    let (test, recovery) = (MechanismPlant::new(&corner)?, MechanismPlant::new(&corner)?);
+    let (mut test, mut recovery) = (MechanismPlant::new(&corner)?, MechanismPlant::new(&corner)?);
     let run = cosim(
-        &test,
-        &recovery,
+        &mut test,
+        &mut recovery,
         &Gains::thesis_quarter_car(),
         &road.elevation_m,
         rate_hz,

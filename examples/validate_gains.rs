@@ -15,7 +15,7 @@ use roadrec::road::iso8608::{IsoRoad, RoadClass};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let corner = Mechanism::assemble(&parse(models::MACPHERSON, "models/macpherson.urdf")?)?;
-    let plant = MechanismPlant::new(&corner)?;
+    let mut plant = MechanismPlant::new(&corner)?;
     let linear = plant.linearised()?;
     let gains = Gains::thesis_quarter_car();
     let system = RecoverySystem::new(&linear, &gains)?;
@@ -32,10 +32,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // the prediction: |T| ~ 1 in band, so the nonlinear pair should recover to micrometres
     let (speed_mps, rate_hz) = (10.0, 512.0);
     let road = IsoRoad::for_class(RoadClass::parse("C")?, 2).generate(20.0, speed_mps / rate_hz)?.on_time_grid(speed_mps, rate_hz)?;
-    let recovery = MechanismPlant::new(&corner)?;
+    let mut recovery = MechanismPlant::new(&corner)?;
     let run = cosim(
-        &plant,
-        &recovery,
+        &mut plant,
+        &mut recovery,
         &gains,
         &road.elevation_m,
         rate_hz,

@@ -14,17 +14,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (speed_mps, rate_hz) = (10.0, 512.0);
     let road = IsoRoad::for_class(RoadClass::parse("C")?, 3).generate(10.0, speed_mps / rate_hz)?.on_time_grid(speed_mps, rate_hz)?;
     let corner = Mechanism::assemble(&parse(models::MACPHERSON, "models/macpherson.urdf")?)?;
-    let plant = MechanismPlant::new(&corner)?;
+    let mut plant = MechanismPlant::new(&corner)?;
     // velocities held to the position tolerance (scale 1 1/s, as `roadrec simulate` does): the
     // accelerations are the product, and velocity errors feed them through the damper
     let at = |method, rtol: f64| SolverConfig { method, rtol, atol: rtol, velocity_atol_scale_per_s: 1.0, ..SolverConfig::default() };
-    let reference = simulate(&plant, &road.elevation_m, rate_hz, &at(Method::Bdf, 1e-10), &mut |_| {})?;
+    let reference = simulate(&mut plant, &road.elevation_m, rate_hz, &at(Method::Bdf, 1e-10), &mut |_| {})?;
     let body_reference = reference.require("body_acc_mps2")?;
     println!("method    rtol   max body-acc diff (m/s^2)  steps  wall s");
     for method in [Method::Bdf, Method::Esdirk34, Method::TrBdf2] {
         let mut first_and_last = Vec::new();
         for rtol in [1e-4, 1e-5, 1e-6, 1e-7] {
-            let run = simulate(&plant, &road.elevation_m, rate_hz, &at(method, rtol), &mut |_| {})?;
+            let run = simulate(&mut plant, &road.elevation_m, rate_hz, &at(method, rtol), &mut |_| {})?;
             let diff = run.require("body_acc_mps2")?.iter().zip(&body_reference).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
             let name = format!("{method:?}");
             println!("{name:<9} {rtol:.0e}  {diff:.3e}  {:>6}  {:.3}", run.statistics.number_of_steps, run.wall_time_s);

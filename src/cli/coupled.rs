@@ -259,13 +259,13 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
         h.design(road.rate_hz)?;
     }
     let inputs = road_inputs(&test_model, &road);
-    let test = test_model.plant()?;
-    let recovery = recovery_model.plant()?;
+    let mut test = test_model.plant()?;
+    let mut recovery = recovery_model.plant()?;
     let (poles, slow) = recovery_poles_json(recovery.as_ref(), &gains)?;
     std::fs::create_dir_all(&a.out).map_err(|e| usage(format!("--out {}: cannot create it: {e}", a.out.display())))?;
     let samples = road.time_s.len();
     let bar = progress_bar(samples, quiet);
-    let result = cosim(test.as_ref(), recovery.as_ref(), &gains, &inputs, road.rate_hz, formulation, &measurement, &config, &mut |k| {
+    let result = cosim(test.as_mut(), recovery.as_mut(), &gains, &inputs, road.rate_hz, formulation, &measurement, &config, &mut |k| {
         if k % 256 == 0 {
             bar.set_position(k as u64)
         }
@@ -359,15 +359,14 @@ pub fn simulate_mechanism(
     integrator: &IntegratorArgs,
     quiet: bool,
 ) -> CliResult<Output> {
-    let plant = roadrec_coupling::plant::MechanismPlant::new(m)?;
-    simulate_plant(&plant, Some(&plant), road, out, integrator, quiet)
+    let mut plant = roadrec_coupling::plant::MechanismPlant::new(m)?;
+    simulate_plant(&mut plant, road, out, integrator, quiet)
 }
 
 /// Drives any plant over the road and writes its accelerations, road and states; a
-/// mechanism's sensor heights and element forces too.
+/// mechanism's sensor heights and element forces too ([`Plant::multibody`]).
 pub fn simulate_plant(
-    plant: &dyn Plant,
-    mechanism: Option<&roadrec_coupling::plant::MechanismPlant<'_>>,
+    plant: &mut dyn Plant,
     road: &TimedInput,
     out: &std::path::Path,
     integrator: &IntegratorArgs,
@@ -389,13 +388,14 @@ pub fn simulate_plant(
     let mut heights = [Vec::new(), Vec::new()];
     let mut forces: Vec<(String, Vec<f64>)> = Vec::new();
     let mut scratch = Vec::new();
-    if let Some(mechanism) = mechanism {
+    let mechanism = plant.multibody();
+    if let Some(dynamics) = mechanism {
         for row in run.rows() {
             let mut h = [0.0; 2];
-            mechanism.dynamics().sensor_heights(&row[states_from..], &mut h);
+            dynamics.sensor_heights(&row[states_from..], &mut h);
             heights[0].push(h[0]);
             heights[1].push(h[1]);
-            mechanism.dynamics().element_forces(&row[states_from..], road_at.map_or(0.0, |k| row[k]), &mut scratch);
+            dynamics.element_forces(&row[states_from..], road_at.map_or(0.0, |k| row[k]), &mut scratch);
             if forces.is_empty() {
                 forces = scratch.iter().map(|(name, _)| (name.clone(), Vec::with_capacity(run.time_s.len()))).collect();
             }
@@ -463,10 +463,10 @@ pub fn recover_with_plant(
     quiet: bool,
 ) -> CliResult<(Vec<Vec<f64>>, Value)> {
     let config = integrator.config(if formulation == Formulation::Sampled { SAMPLED } else { OFFLINE })?;
-    let plant = model.plant()?;
+    let mut plant = model.plant()?;
     let samples = measured.len() / plant.sensors();
     let bar = progress_bar(samples, quiet);
-    let result = recover(plant.as_ref(), gains, measured, rate_hz, formulation, &config, &mut |k| {
+    let result = recover(plant.as_mut(), gains, measured, rate_hz, formulation, &config, &mut |k| {
         if k % 256 == 0 {
             bar.set_position(k as u64)
         }

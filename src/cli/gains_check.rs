@@ -150,8 +150,8 @@ fn confirm(
             .collect()
     };
     let config = roadrec_coupling::integrate::SolverConfig { max_steps: 200 * samples.max(1), ..Default::default() };
-    let test = MechanismPlant::new(mechanism).map_err(computation)?;
-    let recovery = MechanismPlant::new(mechanism).map_err(computation)?;
+    let mut test = MechanismPlant::new(mechanism).map_err(computation)?;
+    let mut recovery = MechanismPlant::new(mechanism).map_err(computation)?;
     // The test corner's travel along the road (the trajectory the co-simulation drives). The
     // linear ratio misjudges a nonlinear corner's travel: the amplitude is scaled until both
     // ends asked for are reached (a few simulations of the test corner alone).
@@ -160,7 +160,7 @@ fn confirm(
     let mut tries = 0;
     loop {
         road = sweep(amplitude_m);
-        let run = roadrec_coupling::cosim::simulate(&test, &road, a.rate_hz, &config, &mut |_| {}).map_err(computation)?;
+        let run = roadrec_coupling::cosim::simulate(&mut test, &road, a.rate_hz, &config, &mut |_| {}).map_err(computation)?;
         let states_from = run.states_start();
         let gap: Vec<f64> = run
             .rows()
@@ -183,8 +183,8 @@ fn confirm(
     let reached_m = [travel.iter().copied().fold(f64::INFINITY, f64::min), travel.iter().copied().fold(f64::NEG_INFINITY, f64::max)];
     let started = std::time::Instant::now();
     let result = roadrec_coupling::cosim::cosim(
-        &test,
-        &recovery,
+        &mut test,
+        &mut recovery,
         gains,
         &road,
         a.rate_hz,

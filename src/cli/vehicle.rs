@@ -134,7 +134,7 @@ pub fn simulate(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {
         let params = crate::model_choice::parse_params(a.model.params.as_deref().unwrap_or(""))?;
         let chosen = crate::model_choice::Chosen::resolve(&a.model.model, &params)?;
         let road = a.road.timed()?;
-        return super::coupled::simulate_plant(chosen.plant()?.as_ref(), None, &road, &a.out, &a.integrator, quiet);
+        return super::coupled::simulate_plant(chosen.plant()?.as_mut(), &road, &a.out, &a.integrator, quiet);
     }
     if !crate::model_choice::LINEAR_MODELS.contains(&a.model.model.as_str()) && !a.model.model.contains(':') {
         let m = super::multibody::mechanism(&a.model)?;

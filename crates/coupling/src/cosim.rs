@@ -66,7 +66,7 @@ fn hold_linear(values: &[f64], width: usize, rate_hz: f64, t: f64, out: &mut [f6
 /// The last evaluation of a plant, reused when the same state and input come again (diffsol's
 /// Jacobian columns perturb one state at a time, so the other plant's evaluation repeats).
 struct Memo<'p> {
-    plant: &'p dyn Plant,
+    plant: &'p mut dyn Plant,
     /// State and input of the remembered evaluation (empty: none yet).
     key: Vec<f64>,
     dx: Vec<f64>,
@@ -75,9 +75,9 @@ struct Memo<'p> {
 }
 
 impl<'p> Memo<'p> {
-    fn new(plant: &'p dyn Plant) -> Self {
-        let (n, s) = (plant.states(), plant.sensors());
-        Memo { plant, key: Vec::with_capacity(n + plant.inputs()), dx: vec![0.0; n], acc: vec![0.0; s], residual: 0.0 }
+    fn new(plant: &'p mut dyn Plant) -> Self {
+        let (n, s, m) = (plant.states(), plant.sensors(), plant.inputs());
+        Memo { plant, key: Vec::with_capacity(n + m), dx: vec![0.0; n], acc: vec![0.0; s], residual: 0.0 }
     }
 
     /// `dx` and accelerations into the slices; returns the constraint residual.
@@ -122,7 +122,7 @@ pub fn check_gains(plant: &dyn Plant, gains: &Gains) -> Result<RecoverySystem, C
 
 /// A plant over a road.
 struct Driven<'p> {
-    plant: &'p dyn Plant,
+    plant: &'p mut dyn Plant,
     road: &'p [f64],
     rate_hz: f64,
     start: Vec<f64>,
@@ -174,7 +174,7 @@ fn simulation_columns(plant: &dyn Plant) -> Vec<String> {
 /// # Errors
 /// The static start fails; the integrator fails (with the partial records).
 pub fn simulate(
-    plant: &dyn Plant,
+    plant: &mut dyn Plant,
     road: &[f64],
     rate_hz: f64,
     config: &SolverConfig,
@@ -186,13 +186,14 @@ pub fn simulate(
         return Err(CouplingError::SeriesLength { series: "road", found: road.len(), per_sample: m, per: "inputs", min_samples: 1 });
     }
     let start = plant.equilibrium(&road[..m])?;
-    let mut system = Driven { plant, road, rate_hz, start, input: vec![0.0; m], acc: vec![0.0; plant.sensors()] };
+    let acc = vec![0.0; plant.sensors()];
+    let mut system = Driven { plant, road, rate_hz, start, input: vec![0.0; m], acc };
     Ok(integrate(&mut system, road.len() / m, rate_hz, config, progress)?)
 }
 
 /// A recovery plant and its controller driven by recorded accelerations.
 struct Offline<'p> {
-    plant: &'p dyn Plant,
+    plant: &'p mut dyn Plant,
     gains: &'p Gains,
     measured: &'p [f64],
     rate_hz: f64,
@@ -270,7 +271,7 @@ pub const SAMPLED_TOLERANCE: f64 = 0.1;
 /// [`Formulation::Sampled`]: a recovery plant driven by a road held linearly between samples
 /// (the hold the test model drove), each sample solved for at its sample time.
 struct Sampled<'p> {
-    plant: &'p dyn Plant,
+    plant: &'p mut dyn Plant,
     gains: &'p Gains,
     measured: &'p [f64],
     tolerance_m: f64,
@@ -398,7 +399,7 @@ fn recovery_columns(plant: &dyn Plant) -> Vec<String> {
 /// # Errors
 /// Unstable gains, a failed static start, integrator failure (with the partial records).
 pub fn recover(
-    plant: &dyn Plant,
+    plant: &mut dyn Plant,
     gains: &Gains,
     measured_mps2: &[f64],
     rate_hz: f64,
@@ -420,7 +421,7 @@ pub fn recover(
     }
     let mut start = plant.equilibrium(&vec![0.0; plant.inputs()])?;
     if formulation == Formulation::Sampled {
-        let m = plant.inputs();
+        let (m, n) = (plant.inputs(), plant.states());
         let mut system = Sampled {
             plant,
             gains,
@@ -432,7 +433,7 @@ pub fn recover(
             ramp_from_m: vec![0.0; m],
             ramp_to_m: vec![0.0; m],
             road: vec![0.0; m],
-            dx: vec![0.0; plant.states()],
+            dx: vec![0.0; n],
             acc: vec![0.0; s],
         };
         return Ok(integrate(&mut system, measured_mps2.len() / s, rate_hz, config, progress)?);
@@ -562,8 +563,8 @@ fn cosim_columns(recovery: &dyn Plant) -> Vec<String> {
 /// Plants that do not fit (inputs, sensors), unstable gains, a failed static start, integrator
 /// failure (with the partial records).
 pub fn cosim(
-    test: &dyn Plant,
-    recovery: &dyn Plant,
+    test: &mut dyn Plant,
+    recovery: &mut dyn Plant,
     gains: &Gains,
     road: &[f64],
     rate_hz: f64,

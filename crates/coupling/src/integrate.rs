@@ -7,8 +7,10 @@
 //! The Jacobian diffsol needs is built from forward-difference Jacobian-vector products; `f(y)`
 //! is computed once per Jacobian (diffsol asks column by column at one `(t, y)`).
 //!
-//! Systems take `&mut self` and keep their workspaces in named fields; diffsol's closures are
-//! `Fn`, so the one `RefCell` that lets them call the system is in this module's adapter.
+//! Systems, plants ([`crate::plant::Plant::evaluate`]) and the multibody equations
+//! (`Dynamics::derivative`) take `&mut self` and keep their workspaces in named fields; diffsol's
+//! closures are `Fn`, so the one `RefCell` that lets them call the system is in this module's
+//! adapter.
 //! [`integrate`] chooses the method; `drive` steps any of diffsol's methods over the sample grid
 //! and `shoot` (`shooting.rs`) solves a [`Shooting`] system's inputs sample by sample.
 

@@ -10,10 +10,10 @@
 //! ```
 //! use roadrec_coupling::{cosim::{cosim, Formulation}, integrate::SolverConfig, plant::LinearPlant, Measurement};
 //! let model = roadrec_linear::models::QuarterCarParams::default().model().unwrap();
-//! let (test, recovery) = (LinearPlant::new(&model), LinearPlant::new(&model));
+//! let (mut test, mut recovery) = (LinearPlant::new(&model), LinearPlant::new(&model));
 //! let road: Vec<f64> = (0..512).map(|k| 0.01 * (k as f64 / 512.0 * 6.0).sin()).collect();
 //! let gains = roadrec_linear::recovery::Gains::thesis_quarter_car();
-//! let run = cosim(&test, &recovery, &gains, &road, 512.0, Formulation::Ode, &Measurement::default(),
+//! let run = cosim(&mut test, &mut recovery, &gains, &road, 512.0, Formulation::Ode, &Measurement::default(),
 //!     &SolverConfig::default(), &mut |_| {}).unwrap();
 //! let (truth, recovered) = (run.channel("road_true_m").unwrap(), run.channel("road_m").unwrap());
 //! let error = truth.iter().zip(&recovered).map(|(t, u)| (t - u).abs()).fold(0.0, f64::max);

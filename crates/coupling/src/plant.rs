@@ -38,7 +38,7 @@ pub trait Plant {
     fn equilibrium(&self, road_m: &[f64]) -> Result<Vec<f64>, CouplingError>;
     /// `dx` and the sensor accelerations at state `x` with road heights `road_m`; returns the
     /// largest constraint violation (0 for plants without constraints).
-    fn evaluate(&self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64;
+    fn evaluate(&mut self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64;
     /// The states that are velocities (m/s, rad/s); the others are positions, rotations or
     /// quaternion components.
     fn velocity_states(&self) -> Range<usize>;
@@ -54,6 +54,11 @@ pub trait Plant {
     /// # Errors
     /// The linearisation fails.
     fn linearised(&self) -> Result<StateSpace, CouplingError>;
+    /// The multibody equations behind the plant, when it is a mechanism: for outputs that read
+    /// its states (sensor heights, element forces).
+    fn multibody(&self) -> Option<&Dynamics<'_>> {
+        None
+    }
 }
 
 /// A linear model (thesis eq. 4.4): `x' = A x + B w`, `y = C x + D w`, `x` measured from static
@@ -109,7 +114,7 @@ impl Plant for LinearPlant {
         let x = self.ss.a.clone().lu().solve(&rhs).ok_or_else(|| crate::plant_error(&self.name(), PlantProblem::NoEquilibrium))?;
         Ok(x.as_slice().to_vec())
     }
-    fn evaluate(&self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64 {
+    fn evaluate(&mut self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64 {
         let (a, b, c, d) = (&self.ss.a, &self.ss.b, &self.ss.c, &self.ss.d);
         for i in 0..a.nrows() {
             let mut s = 0.0;
@@ -180,11 +185,14 @@ impl Plant for MechanismPlant<'_> {
     fn equilibrium(&self, road_m: &[f64]) -> Result<Vec<f64>, CouplingError> {
         Ok(self.dynamics.equilibrium_state(road_m[0])?)
     }
-    fn evaluate(&self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64 {
+    fn evaluate(&mut self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64 {
         self.dynamics.derivative(x, road_m[0], dx, acc_mps2)
     }
     fn linearised(&self) -> Result<StateSpace, CouplingError> {
         mechanism_state_space(self.dynamics.mechanism)
+    }
+    fn multibody(&self) -> Option<&Dynamics<'_>> {
+        Some(&self.dynamics)
     }
 }
 

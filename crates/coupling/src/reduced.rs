@@ -387,7 +387,7 @@ impl Plant for ReducedCorner {
     fn equilibrium(&self, road_m: &[f64]) -> Result<Vec<f64>, CouplingError> {
         Ok(vec![road_m[0], road_m[0], 0.0, 0.0])
     }
-    fn evaluate(&self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64 {
+    fn evaluate(&mut self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64 {
         let a = self.accelerations(x, road_m[0]);
         dx[0] = x[2];
         dx[1] = x[3];
@@ -517,8 +517,8 @@ impl ReducedFit<'_> {
 
     fn outputs_at(&self, theta: &[f64]) -> Result<Vec<f64>, roadrec_linear::LinearError> {
         let fail = |e: CouplingError| roadrec_linear::LinearError::Simulation(Box::new(e));
-        let corner = self.corner(theta).map_err(fail)?;
-        let run = crate::cosim::simulate(&corner, self.road_m, self.rate_hz, &self.config, &mut |_| {}).map_err(fail)?;
+        let mut corner = self.corner(theta).map_err(fail)?;
+        let run = crate::cosim::simulate(&mut corner, self.road_m, self.rate_hz, &self.config, &mut |_| {}).map_err(fail)?;
         let names: Vec<String> = {
             let sensors = corner.sensor_names();
             self.outputs.iter().map(|&i| sensors[i].clone()).collect()

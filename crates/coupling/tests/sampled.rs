@@ -41,12 +41,12 @@ fn sampled_recovery_returns_a_linearly_held_road_to_integrator_accuracy() {
     let model = QuarterCarParams::default().model().unwrap();
     let road = road();
     let exact = simulate(&model.state_space(), &road, 1, RATE_HZ, Hold::Linear).unwrap();
-    let plant = LinearPlant::new(&model);
+    let mut plant = LinearPlant::new(&model);
     let gains = Gains::thesis_quarter_car();
     let config = SolverConfig { rtol: 1e-10, atol: 1e-10, velocity_atol_scale_per_s: 1.0, ..SolverConfig::default() };
-    let run = recover(&plant, &gains, &exact.outputs, RATE_HZ, Formulation::Sampled, &config, &mut |_| {}).unwrap();
+    let run = recover(&mut plant, &gains, &exact.outputs, RATE_HZ, Formulation::Sampled, &config, &mut |_| {}).unwrap();
     let sampled = max_error(&run.channel("road_m").unwrap(), &road);
-    let ode = recover(&plant, &gains, &exact.outputs, RATE_HZ, Formulation::Ode, &config, &mut |_| {}).unwrap();
+    let ode = recover(&mut plant, &gains, &exact.outputs, RATE_HZ, Formulation::Ode, &config, &mut |_| {}).unwrap();
     let ode = max_error(&ode.channel("road_m").unwrap(), &road);
     println!("max error: sampled {sampled:.3e} m, controller ODE {ode:.3e} m");
     // Every interval was integrated at least once, and re-integrated after its correction.
@@ -62,11 +62,11 @@ fn sampled_recovery_returns_a_linearly_held_road_to_integrator_accuracy() {
 #[test]
 fn cosimulation_refuses_the_sampled_formulation() {
     let model = QuarterCarParams::default().model().unwrap();
-    let plant = LinearPlant::new(&model);
+    let (mut test, mut recovery) = (LinearPlant::new(&model), LinearPlant::new(&model));
     let road = road();
     let result = cosim(
-        &plant,
-        &plant,
+        &mut test,
+        &mut recovery,
         &Gains::thesis_quarter_car(),
         &road,
         RATE_HZ,

@@ -15,7 +15,7 @@ use roadrec_linear::recovery::Gains;
 
 fn canonical(formulation: Formulation) -> roadrec_coupling::integrate::Statistics {
     let model = QuarterCarParams::default().model().unwrap();
-    let (test, recovery) = (LinearPlant::new(&model), LinearPlant::new(&model));
+    let (mut test, mut recovery) = (LinearPlant::new(&model), LinearPlant::new(&model));
     let rate = 512.0;
     let road: Vec<f64> = (0..257)
         .map(|k| {
@@ -24,8 +24,8 @@ fn canonical(formulation: Formulation) -> roadrec_coupling::integrate::Statistic
         })
         .collect();
     let run = cosim(
-        &test,
-        &recovery,
+        &mut test,
+        &mut recovery,
         &Gains::thesis_quarter_car(),
         &road,
         rate,

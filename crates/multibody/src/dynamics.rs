@@ -23,7 +23,6 @@ use crate::forces::{Inputs, applied_into};
 use crate::mechanism::{Configuration, Mechanism};
 use crate::statics::SolveError;
 use nalgebra::{DMatrix, DVector, Matrix3, Quaternion, UnitQuaternion, Vector3};
-use std::cell::RefCell;
 
 /// The flat state of `groups` moving groups, described once: positions of the centres of mass
 /// (3 per group), then unit quaternions (w, x, y, z per group), then twists (linear velocity of
@@ -99,8 +98,14 @@ pub struct Dynamics<'a> {
     pub mechanism: &'a Mechanism,
     /// Baumgarte rate, 1/s.
     pub baumgarte_per_s: f64,
+    structure: Structure,
+    work: Work,
+}
+
+/// What the mechanism fixes once: body-frame inverse inertias, the reported sensors and the
+/// sparsity of `J` and `S`.
+struct Structure {
     inverse_inertia_body: Vec<Matrix3<f64>>,
-    work: RefCell<Work>,
     /// Sensors reported as accelerations, indices into `mechanism.sensors`.
     sensors: Vec<usize>,
     /// Per constraint row, the moving groups (0-based) it involves, deduplicated.
@@ -201,11 +206,8 @@ impl<'a> Dynamics<'a> {
         Ok(Dynamics {
             mechanism: m,
             baumgarte_per_s: DEFAULT_BAUMGARTE_PER_S,
-            inverse_inertia_body,
-            work: RefCell::new(work),
-            sensors,
-            row_groups,
-            shared,
+            structure: Structure { inverse_inertia_body, sensors, row_groups, shared },
+            work,
         })
     }
 
@@ -221,7 +223,7 @@ impl<'a> Dynamics<'a> {
 
     /// Names of the reported sensors.
     pub fn sensor_names(&self) -> Vec<String> {
-        self.sensors.iter().map(|&k| self.mechanism.sensors[k].0.clone()).collect()
+        self.structure.sensors.iter().map(|&k| self.mechanism.sensors[k].0.clone()).collect()
     }
 
     /// Names of the states, unit-suffixed (`group0_x_m`, `group0_qw`, `group0_vx_mps`, ...):
@@ -262,84 +264,18 @@ impl<'a> Dynamics<'a> {
         Ok(y)
     }
 
-    /// Everything that depends on positions and rotations alone: the configuration, world
-    /// inertias, `J`, `-alpha^2 Phi`, `W = M^-1 J^T` and the Cholesky factor of `S = J W`.
-    /// Kept until the positions change: the velocity columns of a finite-difference Jacobian
-    /// reuse it.
-    fn position_terms(&self, y: &[f64], w: &mut Work) {
-        let m = self.mechanism;
-        let n = m.moving();
-        self.read(y, &mut w.c);
-        for i in 0..n {
-            let r = w.c.rotation[i].to_rotation_matrix();
-            let r = r.matrix();
-            w.inertia[i] = r * m.groups[i + 1].inertia_kg_m2 * r.transpose();
-            w.inertia_inv[i] = r * self.inverse_inertia_body[i] * r.transpose();
-        }
-        w.residual = 0.0;
-        w.factored = true;
-        if !m.rows.is_empty() {
-            w.j.as_mut_slice().fill(0.0);
-            for (k, (row, _)) in m.rows.iter().enumerate() {
-                row.gradient_into(&w.c, &mut w.j, k);
-                let value = row.value(&w.c);
-                w.residual = w.residual.max(value.abs());
-                w.position_rhs[k] = -self.baumgarte_per_s * self.baumgarte_per_s * value;
-            }
-            // W = M^-1 J^T by blocks: column k is non-zero only in the blocks of row k's groups
-            w.w.as_mut_slice().fill(0.0);
-            for (k, groups) in self.row_groups.iter().enumerate() {
-                for &i in groups {
-                    let mass_inv = 1.0 / m.groups[i + 1].mass_kg;
-                    let rr = w.inertia_inv[i] * Vector3::new(w.j[(k, 6 * i + 3)], w.j[(k, 6 * i + 4)], w.j[(k, 6 * i + 5)]);
-                    for a in 0..3 {
-                        w.w[(6 * i + a, k)] = w.j[(k, 6 * i + a)] * mass_inv;
-                        w.w[(6 * i + 3 + a, k)] = rr[a];
-                    }
-                }
-            }
-            // S = J W over the groups each pair of rows shares (rows touch at most two groups)
-            w.s.as_mut_slice().fill(0.0);
-            for (k, l, groups) in &self.shared {
-                let mut x = 0.0;
-                for &i in groups {
-                    for a in 0..6 {
-                        x += w.j[(*k, 6 * i + a)] * w.w[(6 * i + a, *l)];
-                    }
-                }
-                w.s[(*k, *l)] = x;
-                w.s[(*l, *k)] = x;
-            }
-            w.factored = cholesky_factor_in_place(&mut w.s);
-        }
-        w.position_key.clear();
-        w.position_key.extend_from_slice(&y[self.layout().poses()]);
-        w.position_valid = true;
-    }
-
-    fn read(&self, y: &[f64], c: &mut Configuration) {
-        let layout = self.layout();
-        for i in 0..layout.groups {
-            let p = &y[layout.position(i)];
-            c.position_m[i] = Vector3::new(p[0], p[1], p[2]);
-            let q = &y[layout.quaternion(i)];
-            c.rotation[i] = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
-        }
-    }
-
     /// Evaluates the derivative `dy` of state `y` with the road at `road_m`, the vertical
     /// kinematic accelerations of the reported sensors (`sensor_acc_mps2`, m/s^2, gravity
     /// removed) and returns the largest constraint violation (m or rad).
-    pub fn derivative(&self, y: &[f64], road_m: f64, dy: &mut [f64], sensor_acc_mps2: &mut [f64]) -> f64 {
-        let m = self.mechanism;
+    pub fn derivative(&mut self, y: &[f64], road_m: f64, dy: &mut [f64], sensor_acc_mps2: &mut [f64]) -> f64 {
+        let layout = self.layout();
+        let Dynamics { mechanism: m, baumgarte_per_s, structure, work: w } = self;
+        let (m, alpha) = (*m, *baumgarte_per_s);
         let n = m.moving();
         let rows = m.rows.len();
-        let mut guard = self.work.borrow_mut();
-        let w = &mut *guard;
-        let layout = self.layout();
         let v = &y[layout.twists()];
         if !(w.position_valid && w.position_key.as_slice() == &y[layout.poses()]) {
-            self.position_terms(y, w);
+            position_terms(m, alpha, structure, y, w);
         }
         w.velocity.as_mut_slice().copy_from_slice(v);
         applied_into(m, &w.c, v, &Inputs { road_m, gravity: true, tire: true }, &mut w.forces);
@@ -365,7 +301,7 @@ impl<'a> Dynamics<'a> {
             for (k, (row, _)) in m.rows.iter().enumerate() {
                 w.rhs[k] = w.position_rhs[k] - row.acceleration_bias(&w.c, v);
             }
-            w.rhs.gemv(-2.0 * self.baumgarte_per_s, &w.j, &w.velocity, 1.0);
+            w.rhs.gemv(-2.0 * alpha, &w.j, &w.velocity, 1.0);
             let mut b = std::mem::replace(&mut w.rhs, DVector::zeros(0));
             b.gemv(1.0, &w.j, &w.acc, -1.0);
             if w.factored {
@@ -394,7 +330,7 @@ impl<'a> Dynamics<'a> {
             dy[layout.quaternion(i)].copy_from_slice(&[dq.w, dq.i, dq.j, dq.k]);
         }
         dy[layout.twists()].copy_from_slice(w.acc.as_slice());
-        for (out, &s) in sensor_acc_mps2.iter_mut().zip(&self.sensors) {
+        for (out, &s) in sensor_acc_mps2.iter_mut().zip(&structure.sensors) {
             let a = &m.sensors[s].1;
             *out = if a.group == 0 {
                 0.0
@@ -412,34 +348,96 @@ impl<'a> Dynamics<'a> {
 
     /// Vertical positions of the reported sensors at state `y`, m.
     pub fn sensor_heights(&self, y: &[f64], out: &mut [f64]) {
-        let mut w = self.work.borrow_mut();
-        w.position_valid = false;
-        self.read(y, &mut w.c);
-        for (o, &s) in out.iter_mut().zip(&self.sensors) {
-            *o = self.mechanism.point(&w.c, &self.mechanism.sensors[s].1).z;
+        let c = self.configuration(y);
+        for (o, &s) in out.iter_mut().zip(&self.structure.sensors) {
+            *o = self.mechanism.point(&c, &self.mechanism.sensors[s].1).z;
         }
+    }
+
+    /// The configuration (positions, normalised rotations) of state `y`.
+    pub fn configuration(&self, y: &[f64]) -> Configuration {
+        let mut c = self.mechanism.design();
+        read(self.layout(), y, &mut c);
+        c
     }
 
     /// Total mechanical energy at state `y` with the road at `road_m`, J
     /// ([`crate::forces::energy`]).
     pub fn energy(&self, y: &[f64], road_m: f64) -> f64 {
-        let mut w = self.work.borrow_mut();
-        w.position_valid = false;
-        self.read(y, &mut w.c);
-        crate::forces::energy(self.mechanism, &w.c, &y[self.layout().twists()], road_m)
+        crate::forces::energy(self.mechanism, &self.configuration(y), &y[self.layout().twists()], road_m)
     }
 
     /// Element forces at state `y` with the road at `road_m` ([`crate::forces::element_forces`]).
     pub fn element_forces(&self, y: &[f64], road_m: f64, out: &mut Vec<(String, f64)>) {
-        let mut w = self.work.borrow_mut();
-        w.position_valid = false;
-        self.read(y, &mut w.c);
-        crate::forces::element_forces(self.mechanism, &w.c, &y[self.layout().twists()], road_m, out);
+        crate::forces::element_forces(self.mechanism, &self.configuration(y), &y[self.layout().twists()], road_m, out);
     }
 
     /// The states that are twists (m/s, rad/s): for absolute tolerances.
     pub fn velocity_states(&self) -> std::ops::Range<usize> {
         self.layout().twists()
+    }
+}
+
+/// Everything that depends on positions and rotations alone: the configuration, world
+/// inertias, `J`, `-alpha^2 Phi`, `W = M^-1 J^T` and the Cholesky factor of `S = J W`.
+/// Kept until the positions change: the velocity columns of a finite-difference Jacobian
+/// reuse it.
+fn position_terms(m: &Mechanism, baumgarte_per_s: f64, structure: &Structure, y: &[f64], w: &mut Work) {
+    let n = m.moving();
+    read(StateLayout { groups: n }, y, &mut w.c);
+    for i in 0..n {
+        let r = w.c.rotation[i].to_rotation_matrix();
+        let r = r.matrix();
+        w.inertia[i] = r * m.groups[i + 1].inertia_kg_m2 * r.transpose();
+        w.inertia_inv[i] = r * structure.inverse_inertia_body[i] * r.transpose();
+    }
+    w.residual = 0.0;
+    w.factored = true;
+    if !m.rows.is_empty() {
+        w.j.as_mut_slice().fill(0.0);
+        for (k, (row, _)) in m.rows.iter().enumerate() {
+            row.gradient_into(&w.c, &mut w.j, k);
+            let value = row.value(&w.c);
+            w.residual = w.residual.max(value.abs());
+            w.position_rhs[k] = -baumgarte_per_s * baumgarte_per_s * value;
+        }
+        // W = M^-1 J^T by blocks: column k is non-zero only in the blocks of row k's groups
+        w.w.as_mut_slice().fill(0.0);
+        for (k, groups) in structure.row_groups.iter().enumerate() {
+            for &i in groups {
+                let mass_inv = 1.0 / m.groups[i + 1].mass_kg;
+                let rr = w.inertia_inv[i] * Vector3::new(w.j[(k, 6 * i + 3)], w.j[(k, 6 * i + 4)], w.j[(k, 6 * i + 5)]);
+                for a in 0..3 {
+                    w.w[(6 * i + a, k)] = w.j[(k, 6 * i + a)] * mass_inv;
+                    w.w[(6 * i + 3 + a, k)] = rr[a];
+                }
+            }
+        }
+        // S = J W over the groups each pair of rows shares (rows touch at most two groups)
+        w.s.as_mut_slice().fill(0.0);
+        for (k, l, groups) in &structure.shared {
+            let mut x = 0.0;
+            for &i in groups {
+                for a in 0..6 {
+                    x += w.j[(*k, 6 * i + a)] * w.w[(6 * i + a, *l)];
+                }
+            }
+            w.s[(*k, *l)] = x;
+            w.s[(*l, *k)] = x;
+        }
+        w.factored = cholesky_factor_in_place(&mut w.s);
+    }
+    w.position_key.clear();
+    w.position_key.extend_from_slice(&y[StateLayout { groups: n }.poses()]);
+    w.position_valid = true;
+}
+
+fn read(layout: StateLayout, y: &[f64], c: &mut Configuration) {
+    for i in 0..layout.groups {
+        let p = &y[layout.position(i)];
+        c.position_m[i] = Vector3::new(p[0], p[1], p[2]);
+        let q = &y[layout.quaternion(i)];
+        c.rotation[i] = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
     }
 }
 
@@ -517,8 +515,7 @@ mod tests {
             let d = Dynamics::new(&m).unwrap();
             let y = d.equilibrium_state(0.02).unwrap();
             let n = m.moving();
-            let mut c = m.design();
-            d.read(&y, &mut c);
+            let c = d.configuration(&y);
             let v: Vec<f64> = (0..6 * n).map(|k| if k % 6 < 3 { (k as f64 * 0.9).sin() } else { 3.0 * (k as f64 * 1.3).cos() }).collect();
             let h = 1e-5;
             let (mut cp, mut cm) = (c.clone(), c.clone());
@@ -551,34 +548,33 @@ mod tests {
     }
 
     /// The position terms kept between evaluations give exactly what a fresh workspace gives,
-    /// when only velocities change (reuse), when positions change (recompute) and after another
-    /// method used the workspace (invalidated).
+    /// when only velocities change (reuse), when positions change (recompute) and when a
+    /// position changes and changes back.
     #[test]
     fn kept_position_terms_equal_a_fresh_evaluation() {
         let m = Mechanism::assemble(&crate::parse(crate::models::MACPHERSON, "m").unwrap()).unwrap();
-        let kept = Dynamics::new(&m).unwrap();
+        let mut kept = Dynamics::new(&m).unwrap();
         let mut y = kept.equilibrium_state(0.01).unwrap();
         let fresh = |y: &[f64]| {
-            let d = Dynamics::new(&m).unwrap();
+            let mut d = Dynamics::new(&m).unwrap();
             let (mut dy, mut acc) = (vec![0.0; y.len()], vec![0.0; 2]);
             let r = d.derivative(y, 0.003, &mut dy, &mut acc);
             (dy, acc, r)
         };
-        let check = |y: &[f64]| {
+        let layout = kept.layout();
+        let mut check = |y: &[f64]| {
             let (mut dy, mut acc) = (vec![0.0; y.len()], vec![0.0; 2]);
             let r = kept.derivative(y, 0.003, &mut dy, &mut acc);
             assert_eq!((dy, acc, r), fresh(y));
         };
         check(&y);
-        let layout = kept.layout();
         y[layout.twists().start + 2] += 0.3;
         y[layout.twists().start + 9] -= 1.1;
         check(&y);
         y[2] += 1e-4;
         check(&y);
-        kept.energy(&y, 0.0);
         y[layout.quaternion(0).start + 1] += 1e-5;
-        kept.sensor_heights(&y, &mut [0.0; 2]);
+        check(&y);
         y[layout.quaternion(0).start + 1] -= 1e-5;
         check(&y);
     }
@@ -587,7 +583,7 @@ mod tests {
     #[test]
     fn derivative_matches_dense_saddle_point_solve() {
         let m = Mechanism::assemble(&crate::parse(crate::models::MACPHERSON, "m").unwrap()).unwrap();
-        let d = Dynamics::new(&m).unwrap();
+        let mut d = Dynamics::new(&m).unwrap();
         let mut y = d.equilibrium_state(0.01).unwrap();
         let n = m.moving();
         let twists = d.layout().twists();
@@ -598,8 +594,7 @@ mod tests {
         let mut acc = vec![0.0; 2];
         d.derivative(&y, 0.0, &mut dy, &mut acc);
         // dense reference
-        let mut c = m.design();
-        d.read(&y, &mut c);
+        let c = d.configuration(&y);
         let v = &y[twists.clone()];
         let mut f = Vec::new();
         applied_into(&m, &c, v, &Inputs { road_m: 0.0, gravity: true, tire: true }, &mut f);

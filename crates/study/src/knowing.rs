@@ -186,7 +186,7 @@ pub fn run(s: &KnowingSettings, out: &Path, rate_hz: f64, gains: [f64; 2], g_per
     }
     for corner in ["double-wishbone", "macpherson"] {
         let m = crate::builtin_mechanism(corner)?;
-        let test = MechanismPlant::new(&m).map_err(coupling)?;
+        let mut test = MechanismPlant::new(&m).map_err(coupling)?;
         let t = SAMPLED_INTEGRATION_TOLERANCE;
         let solver = SolverConfig {
             rtol: t,
@@ -199,7 +199,7 @@ pub fn run(s: &KnowingSettings, out: &Path, rate_hz: f64, gains: [f64; 2], g_per
         for class in &s.recovery_classes {
             let truth = road(class, s.recovery_duration_s, 10.0, rate_hz, s.seed + 1)?;
             let truth: Vec<f64> = truth.iter().map(|h| h - truth[0]).collect();
-            let recorded = simulate(&test, &truth, rate_hz, &solver, &mut |_| {}).map_err(coupling)?;
+            let recorded = simulate(&mut test, &truth, rate_hz, &solver, &mut |_| {}).map_err(coupling)?;
             let acc = recorded.interleaved(&test.sensor_names()).map_err(coupling)?;
             let score = |model: &str, recovered: &[f64], wall_s: f64| {
                 let d: Vec<f64> = recovered.iter().zip(&truth).map(|(u, w)| u - w).collect();
@@ -228,18 +228,18 @@ pub fn run(s: &KnowingSettings, out: &Path, rate_hz: f64, gains: [f64; 2], g_per
             let (fitted, _) = fitted_quarter_car(&m).map_err(coupling)?;
             let u = linear(&fitted)?;
             result.recovery.push(score("fitted linear equivalent", &u, clock.elapsed().as_secs_f64()));
-            let nonlinear = |plant: &dyn Plant| -> Result<Vec<f64>, StudyError> {
+            let nonlinear = |plant: &mut dyn Plant| -> Result<Vec<f64>, StudyError> {
                 let g = Gains::per_corner_sized(1, 2, 1, g_per_s, gains);
                 recover(plant, &g, &acc, rate_hz, Formulation::Sampled, &solver, &mut |_| {})
                     .and_then(|run| Ok(run.require("road_m")?))
                     .map_err(coupling)
             };
             let clock = std::time::Instant::now();
-            let reduced = ReducedCorner::derive(&m).map_err(coupling)?;
-            let u = nonlinear(&reduced)?;
+            let mut reduced = ReducedCorner::derive(&m).map_err(coupling)?;
+            let u = nonlinear(&mut reduced)?;
             result.recovery.push(score("reduced corner", &u, clock.elapsed().as_secs_f64()));
             let clock = std::time::Instant::now();
-            let u = nonlinear(&MechanismPlant::new(&m).map_err(coupling)?)?;
+            let u = nonlinear(&mut MechanismPlant::new(&m).map_err(coupling)?)?;
             result.recovery.push(score("identical multibody", &u, clock.elapsed().as_secs_f64()));
         }
     }

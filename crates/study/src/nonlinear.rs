@@ -198,24 +198,24 @@ pub fn recover_case_measured(
 ) -> Result<(Vec<f64>, Statistics), StudyError> {
     let quarter = QuarterCarParams::default().model()?;
     let formulation = if case == Case::MacphersonPairDae { Formulation::HighGainDae } else { Formulation::Ode };
-    let pair = |test: &dyn Plant, recovery: &dyn Plant| -> Result<(Vec<f64>, Statistics), StudyError> {
+    let pair = |test: &mut dyn Plant, recovery: &mut dyn Plant| -> Result<(Vec<f64>, Statistics), StudyError> {
         let run = cosim(test, recovery, gains, truth, rate_hz, formulation, measurement, solver, &mut |_| {}).map_err(coupling)?;
         Ok((run.require("road_m").map_err(coupling)?, run.statistics))
     };
     match case {
-        Case::LinearPair => pair(&LinearPlant::new(&quarter), &LinearPlant::new(&quarter)),
+        Case::LinearPair => pair(&mut LinearPlant::new(&quarter), &mut LinearPlant::new(&quarter)),
         Case::DoubleWishboneEquivalentLinear => {
             let m = crate::builtin_mechanism("double-wishbone")?;
             let (params, _) = equivalent_quarter_car(&m).map_err(coupling)?;
-            pair(&MechanismPlant::new(&m).map_err(coupling)?, &LinearPlant::new(&params.model()?))
+            pair(&mut MechanismPlant::new(&m).map_err(coupling)?, &mut LinearPlant::new(&params.model()?))
         }
         Case::DoubleWishbonePair | Case::MacphersonPair | Case::MacphersonPairDae => {
             let m = crate::builtin_mechanism(if case == Case::DoubleWishbonePair { "double-wishbone" } else { "macpherson" })?;
-            pair(&MechanismPlant::new(&m).map_err(coupling)?, &MechanismPlant::new(&m).map_err(coupling)?)
+            pair(&mut MechanismPlant::new(&m).map_err(coupling)?, &mut MechanismPlant::new(&m).map_err(coupling)?)
         }
         Case::MacphersonOffline | Case::MacphersonOfflineOde => {
             let m = crate::builtin_mechanism("macpherson")?;
-            let test = MechanismPlant::new(&m).map_err(coupling)?;
+            let mut test = MechanismPlant::new(&m).map_err(coupling)?;
             // both hold velocities to the position tolerance (OFFLINE_VELOCITY_ATOL_SCALE_PER_S):
             // nothing cancels a recovery's integration error, which drifts
             let sampled = case == Case::MacphersonOffline;
@@ -240,12 +240,12 @@ pub fn recover_case_measured(
                 let solver = SolverConfig { velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, ..*solver };
                 (SolverConfig { rtol: solver.rtol * 1e-2, atol: solver.atol * 1e-2, ..solver }, solver)
             };
-            let recorded: Run = simulate(&test, truth, rate_hz, &recording, &mut |_| {}).map_err(coupling)?;
+            let recorded: Run = simulate(&mut test, truth, rate_hz, &recording, &mut |_| {}).map_err(coupling)?;
             let clean = recorded.interleaved(&test.sensor_names()).map_err(coupling)?;
             let accelerations = measurement.apply(&clean, 2).map_err(coupling)?;
-            let recovery = MechanismPlant::new(&m).map_err(coupling)?;
+            let mut recovery = MechanismPlant::new(&m).map_err(coupling)?;
             let formulation = if sampled { Formulation::Sampled } else { Formulation::Ode };
-            let run = recover(&recovery, gains, &accelerations, rate_hz, formulation, &solver, &mut |_| {}).map_err(coupling)?;
+            let run = recover(&mut recovery, gains, &accelerations, rate_hz, formulation, &solver, &mut |_| {}).map_err(coupling)?;
             Ok((run.require("road_m").map_err(coupling)?, sum(recorded.statistics, run.statistics)))
         }
     }
@@ -388,8 +388,8 @@ pub fn simulation_accuracy(
         Case::MacphersonPair | Case::MacphersonPairDae | Case::MacphersonOffline | Case::MacphersonOfflineOde => "macpherson",
     };
     let (d, m) = crate::builtin_model(name)?;
-    let plant = MechanismPlant::new(&m).map_err(coupling)?;
-    let heights = |run: &Run| -> Vec<[f64; 2]> {
+    let mut plant = MechanismPlant::new(&m).map_err(coupling)?;
+    let heights = |plant: &MechanismPlant, run: &Run| -> Vec<[f64; 2]> {
         // the records: sensors, road, the constraint residual, then the states
         let states_from = run.states_start();
         run.rows()
@@ -401,7 +401,8 @@ pub fn simulation_accuracy(
             .collect()
     };
     let reference_config = SolverConfig { rtol: 1e-10, atol: 1e-12, ..Default::default() };
-    let reference = heights(&simulate(&plant, truth, config.rate_hz, &reference_config, &mut |_| {}).map_err(coupling)?);
+    let reference_run = simulate(&mut plant, truth, config.rate_hz, &reference_config, &mut |_| {}).map_err(coupling)?;
+    let reference = heights(&plant, &reference_run);
     let difference = |h: &[[f64; 2]], k: usize| {
         let mut worst = 0.0f64;
         for (a, b) in h.iter().zip(&reference) {
@@ -417,8 +418,8 @@ pub fn simulation_accuracy(
     for method in [Method::Bdf, Method::Esdirk34, Method::TrBdf2] {
         for &rtol in rtols {
             let solver = SolverConfig { method, rtol, atol: rtol, ..Default::default() };
-            let run = simulate(&plant, truth, config.rate_hz, &solver, &mut |_| {}).map_err(coupling)?;
-            let h = heights(&run);
+            let run = simulate(&mut plant, truth, config.rate_hz, &solver, &mut |_| {}).map_err(coupling)?;
+            let h = heights(&plant, &run);
             points.push(SimulationPoint {
                 engine: method.name().into(),
                 rtol: Some(rtol),

@@ -18,8 +18,8 @@ pub struct Sim {
 }
 
 pub fn run_mechanism(m: &Mechanism, road: &[f64], rate_hz: f64, config: &SolverConfig) -> Sim {
-    let plant = MechanismPlant::new(m).unwrap();
-    let run = simulate(&plant, road, rate_hz, config, &mut |_| {}).unwrap();
+    let mut plant = MechanismPlant::new(m).unwrap();
+    let run = simulate(&mut plant, road, rate_hz, config, &mut |_| {}).unwrap();
     let mut sim = Sim {
         accelerations_mps2: Vec::new(),
         heights_m: Vec::new(),
