@@ -8,9 +8,12 @@
 //! elastic moment is the exact gradient of `k theta^2 / 2`, `-J_l^-T(theta) K theta`, which equals
 //! `-K theta` to first order);
 //! tire `Fz = kt (R0 - (z_wc - z_road)) - ct z_wc'`, clipped at 0 when lift-off is allowed.
+//!
+//! Each element has its law ([`Element::add_wrenches`]), its energy ([`Element::energy`]) and
+//! its exact Jacobian ([`Element::add_jacobian`]) here, side by side.
 
 use crate::mechanism::{Attachment, Configuration, Element, Mechanism, TireElement};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{DMatrix, Matrix3, Matrix3xX, Vector3};
 
 /// What the force evaluation needs besides the configuration.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,6 +38,16 @@ pub fn table_force(velocity: &[f64], force: &[f64], v: f64) -> f64 {
     let k = velocity.partition_point(|&x| x <= v).clamp(1, n - 1);
     let (v0, v1, f0, f1) = (velocity[k - 1], velocity[k], force[k - 1], force[k]);
     f0 + (f1 - f0) * (v - v0) / (v1 - v0)
+}
+
+/// The table's slope at `v`, N s/m: its segment's; at an inner node, the mean of the two
+/// segments that meet there (the symmetric derivative: what a linearisation at rest, where the
+/// damper's velocity is the table's 0 node, takes as the equivalent linear damper).
+pub fn table_slope(velocity: &[f64], force: &[f64], v: f64) -> f64 {
+    let n = velocity.len();
+    let slope = |k: usize| (force[k] - force[k - 1]) / (velocity[k] - velocity[k - 1]);
+    let k = velocity.partition_point(|&x| x <= v).clamp(1, n - 1);
+    if k >= 2 && velocity[k - 1] == v { 0.5 * (slope(k - 1) + slope(k)) } else { slope(k) }
 }
 
 fn apply(m: &Mechanism, c: &Configuration, out: &mut [f64], at: &Attachment, force: Vector3<f64>, torque: Vector3<f64>) {
@@ -98,6 +111,89 @@ fn bushing_wrench(
     let theta_body1 = frame.transpose() * theta;
     let elastic_world = r1 * (inverse_left_jacobian_transposed(&theta_body1) * (frame.transpose() * elastic));
     (back * f_local, elastic_world + back * viscous)
+}
+
+/// The derivatives of a bushing's wrenches ([`bushing_wrench`], applied as in
+/// [`Element::add_wrenches`]). With `T = A R1^T` (`A`: the frame), `e = p2 - p1`:
+/// `dT y = T [y]x dtheta1`; the relative rotation `Q = q1^-1 q2` takes the left perturbation
+/// `R1^T (dtheta2 - dtheta1)`, so its rotation vector moves by `J_l^-1(phi)` times that; the
+/// elastic moment `R1 J_l^-T(psi) A^T (-K theta)` is differentiated through `R1`, `psi` and
+/// `theta`; the reaction on body 1 is `-F` at `p1` with torque `-M - e x F`.
+#[allow(clippy::too_many_arguments)]
+fn bushing_jacobian(
+    m: &Mechanism,
+    c: &Configuration,
+    velocity: &[f64],
+    ends: &[Attachment; 2],
+    frame: &Matrix3<f64>,
+    stiffness: &[f64; 6],
+    damping: &[f64; 6],
+    jacobian: &mut WrenchJacobian<'_>,
+) {
+    let columns = 6 * m.moving();
+    let rotation = |g: usize| if g == 0 { nalgebra::UnitQuaternion::identity() } else { c.rotation[g - 1] };
+    let omega_of = |g: usize| {
+        if g == 0 {
+            Vector3::zeros()
+        } else {
+            Vector3::new(velocity[6 * (g - 1) + 3], velocity[6 * (g - 1) + 4], velocity[6 * (g - 1) + 5])
+        }
+    };
+    let (q1, q2) = (rotation(ends[0].group), rotation(ends[1].group));
+    let r1 = *q1.to_rotation_matrix().matrix();
+    let a = frame;
+    let t = a * r1.transpose();
+    let e = m.point(c, &ends[1]) - m.point(c, &ends[0]);
+    let e_dot = m.point_velocity(c, velocity, &ends[1]) - m.point_velocity(c, velocity, &ends[0]);
+    let relative_omega = omega_of(ends[1].group) - omega_of(ends[0].group);
+    let (p1, r1_rate) = point_derivatives(m, c, velocity, &ends[0]);
+    let (p2, r2_rate) = point_derivatives(m, c, velocity, &ends[1]);
+    let (phi1, phi2) = (rotation_derivative(columns, ends[0].group), rotation_derivative(columns, ends[1].group));
+    let de = p2.minus(&p1);
+    let only_position = |x: Matrix3xX<f64>| Derivative { position: x, velocity: Matrix3xX::zeros(columns) };
+    // deflection d = T e, rate v = T edot, relative angular velocity w = T (omega2 - omega1)
+    let d = t * e;
+    let dd = only_position(t * e.cross_matrix() * &phi1.position)
+        .plus(&Derivative { position: t * &de.position, velocity: Matrix3xX::zeros(columns) });
+    let v = t * e_dot;
+    let dv = Derivative {
+        position: t * e_dot.cross_matrix() * &phi1.position + t * (&r2_rate.position - &r1_rate.position),
+        velocity: t * &de.position,
+    };
+    let w = t * relative_omega;
+    let dw = Derivative { position: t * relative_omega.cross_matrix() * &phi1.position, velocity: t * (&phi2.velocity - &phi1.velocity) };
+    // rotation vector of Q (body-1 axes) and theta = A phi (bushing axes)
+    let phi = (q1.inverse() * q2).scaled_axis();
+    let dphi = only_position(inverse_left_jacobian_transposed(&phi).transpose() * r1.transpose() * (&phi2.position - &phi1.position));
+    let theta = a * phi;
+    let dtheta = dphi.times(a);
+    let diagonal = |k: &[f64; 6], from: usize| Matrix3::from_diagonal(&Vector3::new(k[from], k[from + 1], k[from + 2]));
+    let (kd, dd_, kr, dr) = (diagonal(stiffness, 0), diagonal(damping, 0), diagonal(stiffness, 3), diagonal(damping, 3));
+    // force on body 2: F = T^T f, f = -Kd d - Dd v; dT^T y = -[T^T y]x dtheta1
+    let f_local = -(kd * d) - dd_ * v;
+    let df_local = dd.times(&-kd).minus(&dv.times(&dd_));
+    let force = t.transpose() * f_local;
+    let dforce = only_position(-force.cross_matrix() * &phi1.position).plus(&df_local.times(&t.transpose()));
+    // elastic moment Me = R1 J(psi) y, psi = A^T theta, y = A^T (-Kr theta)
+    let psi = a.transpose() * theta;
+    let y = a.transpose() * (-(kr * theta));
+    let elastic = r1 * (inverse_left_jacobian_transposed(&psi) * y);
+    let dpsi = dtheta.times(&a.transpose());
+    let dy = dtheta.times(&(a.transpose() * -kr));
+    let delastic = only_position(-elastic.cross_matrix() * &phi1.position)
+        .plus(&dpsi.times(&(r1 * inverse_left_jacobian_transposed_derivative(&psi, &y))))
+        .plus(&dy.times(&(r1 * inverse_left_jacobian_transposed(&psi))));
+    // viscous moment Mv = T^T (-Dr w)
+    let viscous = t.transpose() * (-(dr * w));
+    let dviscous = only_position(-viscous.cross_matrix() * &phi1.position).plus(&dw.times(&(t.transpose() * -dr)));
+    let dmoment = delastic.plus(&dviscous);
+    jacobian.apply(c, &ends[1], &force, &dforce, &dmoment);
+    // body 1: -F at p1, torque -M - e x F; d(e x F) = -[F]x de + [e]x dF
+    let torque_one = Derivative {
+        position: -&dmoment.position + force.cross_matrix() * &de.position - e.cross_matrix() * &dforce.position,
+        velocity: -&dmoment.velocity - e.cross_matrix() * &dforce.velocity,
+    };
+    jacobian.apply(c, &ends[0], &-force, &dforce.times(&-Matrix3::identity()), &torque_one);
 }
 
 /// `J_l^-T(phi) = I + [phi]x / 2 + c [phi]x^2`, `c = 1/|phi|^2 - (1 + cos|phi|) / (2 |phi| sin|phi|)`
@@ -170,6 +266,139 @@ fn bushing_deflection(m: &Mechanism, c: &Configuration, ends: &[Attachment; 2], 
     (d, frame * (q1.inverse() * q2).scaled_axis())
 }
 
+/// Derivatives of a wrench vector (6 per moving group) in the coordinates of
+/// [`Configuration::perturbed`] (`position`: world translation and rotation of each group) and
+/// in the twists (`velocity`), both `6 n x 6 n`.
+pub struct WrenchJacobian<'j> {
+    /// `d wrench / d (dp, dtheta)`.
+    pub position: &'j mut DMatrix<f64>,
+    /// `d wrench / d (v, omega)`.
+    pub velocity: &'j mut DMatrix<f64>,
+}
+
+/// A 3-vector's derivatives in the configuration and the twists (`3 x 6 n` each).
+#[derive(Clone)]
+struct Derivative {
+    position: Matrix3xX<f64>,
+    velocity: Matrix3xX<f64>,
+}
+
+impl Derivative {
+    fn zeros(columns: usize) -> Self {
+        Derivative { position: Matrix3xX::zeros(columns), velocity: Matrix3xX::zeros(columns) }
+    }
+    /// `a * self`.
+    fn times(&self, a: &Matrix3<f64>) -> Derivative {
+        Derivative { position: a * &self.position, velocity: a * &self.velocity }
+    }
+    fn plus(&self, other: &Derivative) -> Derivative {
+        Derivative { position: &self.position + &other.position, velocity: &self.velocity + &other.velocity }
+    }
+    fn minus(&self, other: &Derivative) -> Derivative {
+        Derivative { position: &self.position - &other.position, velocity: &self.velocity - &other.velocity }
+    }
+}
+
+/// An attachment's point `p = x + R r` and its velocity `v + omega x R r`, differentiated:
+/// `dp = dx - [s]x dtheta`, `d pdot = dv - [s]x domega - [omega]x [s]x dtheta` (`s = R r`).
+fn point_derivatives(m: &Mechanism, c: &Configuration, velocity: &[f64], a: &Attachment) -> (Derivative, Derivative) {
+    let columns = 6 * m.moving();
+    let (mut point, mut rate) = (Derivative::zeros(columns), Derivative::zeros(columns));
+    if a.group > 0 {
+        let base = 6 * (a.group - 1);
+        let arm = (c.rotation[a.group - 1] * a.offset_m).cross_matrix();
+        let omega = Vector3::new(velocity[base + 3], velocity[base + 4], velocity[base + 5]).cross_matrix();
+        point.position.fixed_view_mut::<3, 3>(0, base).fill_with_identity();
+        point.position.fixed_view_mut::<3, 3>(0, base + 3).copy_from(&(-arm));
+        rate.velocity.copy_from(&point.position);
+        rate.position.fixed_view_mut::<3, 3>(0, base + 3).copy_from(&(-(omega * arm)));
+    }
+    (point, rate)
+}
+
+/// A group's rotation and angular velocity, differentiated (the identity on its `dtheta` and
+/// `omega` columns; nothing for the ground).
+fn rotation_derivative(columns: usize, group: usize) -> Derivative {
+    let mut d = Derivative::zeros(columns);
+    if group > 0 {
+        let base = 6 * (group - 1) + 3;
+        d.position.fixed_view_mut::<3, 3>(0, base).fill_with_identity();
+        d.velocity.fixed_view_mut::<3, 3>(0, base).fill_with_identity();
+    }
+    d
+}
+
+impl WrenchJacobian<'_> {
+    /// The derivative of [`apply`]: force `f` and torque `t` at attachment `a` add `[f; t + s x f]`
+    /// to its group's wrench, whose derivative is `[df; dt + [s]x df + [f]x [s]x dtheta]`.
+    fn apply(&mut self, c: &Configuration, a: &Attachment, force: &Vector3<f64>, df: &Derivative, dt: &Derivative) {
+        if a.group == 0 {
+            return;
+        }
+        let base = 6 * (a.group - 1);
+        let arm = (c.rotation[a.group - 1] * a.offset_m).cross_matrix();
+        for (out, d_force, d_torque) in
+            [(&mut *self.position, &df.position, &dt.position), (&mut *self.velocity, &df.velocity, &dt.velocity)]
+        {
+            let mut rows = out.rows_mut(base, 3);
+            rows += d_force;
+            let mut rows = out.rows_mut(base + 3, 3);
+            rows += d_torque + arm * d_force;
+        }
+        let mut block = self.position.fixed_view_mut::<3, 3>(base + 3, base + 3);
+        block += force.cross_matrix() * arm;
+    }
+}
+
+/// `c(a)` of [`inverse_left_jacobian_transposed`] and `c'(a) / a`.
+fn jacobian_coefficient(angle: f64) -> (f64, f64) {
+    if angle < 1e-4 {
+        return (1.0 / 12.0 + angle * angle / 720.0, 1.0 / 360.0);
+    }
+    let half = 0.5 * angle;
+    let cot = half.cos() / half.sin();
+    let c = 1.0 / (angle * angle) - cot / (2.0 * angle);
+    // c = 1/a^2 - g, g = cot(a/2) / (2a), g' = (-a / sin^2(a/2) - 2 cot(a/2)) / (4 a^2)
+    let g_prime = (-angle / (half.sin() * half.sin()) - 2.0 * cot) / (4.0 * angle * angle);
+    (c, (-2.0 / angle.powi(3) - g_prime) / angle)
+}
+
+/// `d (J_l^-T(psi) y) / d psi` for a fixed `y` (`J_l^-T = I + [psi]x / 2 + c [psi]x^2`).
+fn inverse_left_jacobian_transposed_derivative(psi: &Vector3<f64>, y: &Vector3<f64>) -> Matrix3<f64> {
+    let (c, dc_over_a) = jacobian_coefficient(psi.norm());
+    let (px, yx) = (psi.cross_matrix(), y.cross_matrix());
+    -0.5 * yx + c * (-(px * y).cross_matrix() - px * yx) + (px * px * y) * (dc_over_a * psi.transpose())
+}
+
+/// A line element's force on its second end, `sigma(L, Ldot) u`, differentiated (`u` the unit
+/// vector from end 1 to end 2): `dF = u dsigma + sigma (I - u u^T) / L de`.
+fn line_force_derivative(
+    m: &Mechanism,
+    c: &Configuration,
+    velocity: &[f64],
+    ends: &[Attachment; 2],
+    sigma: f64,
+    sigma_per_length: f64,
+    sigma_per_rate: f64,
+) -> (Vector3<f64>, Derivative) {
+    let (length, _, u) = length_and_rate(m, c, velocity, ends);
+    let (p1, r1) = point_derivatives(m, c, velocity, &ends[0]);
+    let (p2, r2) = point_derivatives(m, c, velocity, &ends[1]);
+    let de = p2.minus(&p1);
+    let e_dot = m.point_velocity(c, velocity, &ends[1]) - m.point_velocity(c, velocity, &ends[0]);
+    let transverse = (Matrix3::identity() - u * u.transpose()) / length;
+    // dLdot = edot^T (I - u u^T) / L de + u^T d(edot); d(edot) in the twists is de's map
+    let d_rate_position = (e_dot.transpose() * transverse) * &de.position + u.transpose() * (&r2.position - &r1.position);
+    let d_rate_velocity = u.transpose() * &de.position;
+    let d_length = u.transpose() * &de.position;
+    let force = sigma * u;
+    let df = Derivative {
+        position: u * (sigma_per_length * d_length + sigma_per_rate * d_rate_position) + sigma * transverse * &de.position,
+        velocity: u * (sigma_per_rate * d_rate_velocity),
+    };
+    (force, df)
+}
+
 impl TireElement {
     /// Radial deflection `R0 - (z_wc - z_road)`, m (negative: the tire is off the road).
     pub fn deflection_m(&self, m: &Mechanism, c: &Configuration, road_m: f64) -> f64 {
@@ -216,6 +445,46 @@ impl Element {
             Element::Tire(tire) => {
                 let fz = tire.vertical_force_n(m, c, velocity, road_m);
                 apply(m, c, out, &tire.centre, Vector3::new(0.0, 0.0, fz), Vector3::zeros());
+            }
+        }
+    }
+
+    /// Adds the exact derivatives of [`Element::add_wrenches`] in the configuration and the
+    /// twists to `jacobian` (see [`WrenchJacobian`]). Where the law has a kink the derivative is
+    /// one-sided, except a damper table's node, where it is the mean of the two segments
+    /// ([`table_slope`]); a tire off the road has none.
+    pub fn add_jacobian(&self, m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64, jacobian: &mut WrenchJacobian<'_>) {
+        let columns = 6 * m.moving();
+        let none = Derivative::zeros(columns);
+        let mut line = |ends: &[Attachment; 2], sigma: f64, per_length: f64, per_rate: f64| {
+            let (force, df) = line_force_derivative(m, c, velocity, ends, sigma, per_length, per_rate);
+            jacobian.apply(c, &ends[1], &force, &df, &none);
+            jacobian.apply(c, &ends[0], &-force, &df.times(&-Matrix3::identity()), &none);
+        };
+        match self {
+            Element::Spring { ends, stiffness_n_per_m, free_length_m, .. } => {
+                let (length, _, _) = length_and_rate(m, c, velocity, ends);
+                line(ends, spring_force(*stiffness_n_per_m, *free_length_m, length), -stiffness_n_per_m, 0.0);
+            }
+            Element::Damper { ends, velocity_mps, force_n, .. } => {
+                let (_, rate, _) = length_and_rate(m, c, velocity, ends);
+                line(ends, -table_force(velocity_mps, force_n, rate), 0.0, -table_slope(velocity_mps, force_n, rate));
+            }
+            Element::Bushing { ends, frame, stiffness, damping, .. } => {
+                bushing_jacobian(m, c, velocity, ends, frame, stiffness, damping, jacobian)
+            }
+            Element::Tire(tire) => {
+                let (point, rate) = point_derivatives(m, c, velocity, &tire.centre);
+                let fz = tire.vertical_force_n(m, c, velocity, road_m);
+                let raw = tire.stiffness_n_per_m * tire.deflection_m(m, c, road_m)
+                    - tire.damping_ns_per_m * m.point_velocity(c, velocity, &tire.centre).z;
+                let mut df = Derivative::zeros(columns);
+                if !tire.lift_off || raw >= 0.0 {
+                    let (kt, ct) = (tire.stiffness_n_per_m, tire.damping_ns_per_m);
+                    df.position.set_row(2, &(-kt * point.position.row(2) - ct * rate.position.row(2)));
+                    df.velocity.set_row(2, &(-ct * rate.velocity.row(2)));
+                }
+                jacobian.apply(c, &tire.centre, &Vector3::new(0.0, 0.0, fz), &df, &none);
             }
         }
     }
@@ -268,6 +537,21 @@ impl Element {
 }
 
 impl Mechanism {
+    /// The exact derivatives of [`applied_into`]'s wrenches in the configuration and in the twists
+    /// (`6 n x 6 n` each, [`WrenchJacobian`]): the sum of [`Element::add_jacobian`] (gravity is
+    /// constant).
+    pub fn applied_jacobian(&self, c: &Configuration, velocity: &[f64], inputs: &Inputs) -> (DMatrix<f64>, DMatrix<f64>) {
+        let columns = 6 * self.moving();
+        let (mut position, mut rates) = (DMatrix::zeros(columns, columns), DMatrix::zeros(columns, columns));
+        let mut jacobian = WrenchJacobian { position: &mut position, velocity: &mut rates };
+        for element in &self.elements {
+            if inputs.tire || !matches!(element, Element::Tire(_)) {
+                element.add_jacobian(self, c, velocity, inputs.road_m, &mut jacobian);
+            }
+        }
+        (position, rates)
+    }
+
     /// The same mechanism with every damper removed and every bushing's and the tire's damping
     /// set to zero (for energy-balance checks).
     pub fn without_damping(&self) -> Mechanism {
@@ -286,73 +570,4 @@ impl Mechanism {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn corner(name: &str) -> Mechanism {
-        let (text, path) = crate::models::builtin(name).unwrap();
-        Mechanism::assemble(&crate::parse(text, path).unwrap()).unwrap()
-    }
-
-    /// Every conservative element's wrench is minus the gradient of its energy, by central
-    /// differences of [`Element::energy`] along each of the 6 n coordinates of
-    /// [`Configuration::perturbed`] (world-frame translation and rotation of each group), at
-    /// configurations displaced from design by up to 8 mm and 0.04 rad per group, with the road
-    /// 1 cm into the tire. Tolerance 1e-8 of the element's largest wrench component: the
-    /// difference quotient with step 1e-6 m (rad) is exact to well below it (truncation
-    /// h^2 E''' and rounding eps E / h; the check passes at 1e-9), while the bushing's former
-    /// `-K theta` moment, conservative only to first order in the rotation, missed by 3e-4 of
-    /// the MacPherson front bushing's largest component.
-    #[test]
-    fn every_conservative_force_is_minus_the_gradient_of_its_energy() {
-        let mut checked = 0;
-        for name in ["double-wishbone", "macpherson", "quarter-car-urdf"] {
-            let m = corner(name);
-            let zero = vec![0.0; 6 * m.moving()];
-            let mut state = 0x2545_f491_4f6c_dd1du64;
-            let mut uniform = || {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-            };
-            for _ in 0..4 {
-                let delta: Vec<f64> = (0..6 * m.moving()).map(|k| if k % 6 < 3 { 0.008 * uniform() } else { 0.04 * uniform() }).collect();
-                let c = m.design().perturbed(&delta);
-                let road_m = m.tire().map_or(0.0, |t| m.point(&c, &t.centre).z - t.unloaded_radius_m + 0.01);
-                for element in m.elements.iter().filter(|e| e.is_conservative()) {
-                    let mut wrench = vec![0.0; 6 * m.moving()];
-                    element.add_wrenches(&m, &c, &zero, road_m, &mut wrench);
-                    let scale = wrench.iter().fold(0.0f64, |a, w| a.max(w.abs()));
-                    let h = 1e-6;
-                    for j in 0..wrench.len() {
-                        let mut step = zero.clone();
-                        step[j] = h;
-                        let plus = element.energy(&m, &c.perturbed(&step), road_m);
-                        step[j] = -h;
-                        let minus = element.energy(&m, &c.perturbed(&step), road_m);
-                        let gradient = (plus - minus) / (2.0 * h);
-                        assert!(
-                            (wrench[j] + gradient).abs() <= 1e-8 * scale.max(1e-3),
-                            "{name}, {element:?}: coordinate {j}: wrench {} but -dE/dq {}",
-                            wrench[j],
-                            -gradient
-                        );
-                    }
-                    checked += 1;
-                }
-            }
-        }
-        assert!(checked >= 4 * (2 + 2 + 2), "{checked} elements checked");
-    }
-
-    #[test]
-    fn damper_table_interpolates_and_extrapolates_linearly() {
-        let v = [-1.0, 0.0, 1.0];
-        let f = [-100.0, 0.0, 300.0];
-        assert_eq!(table_force(&v, &f, 0.5), 150.0);
-        assert_eq!(table_force(&v, &f, -0.5), -50.0);
-        assert_eq!(table_force(&v, &f, 2.0), 600.0);
-        assert_eq!(table_force(&v, &f, -3.0), -300.0);
-    }
-}
+mod tests;

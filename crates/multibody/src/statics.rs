@@ -233,26 +233,23 @@ pub fn linearise(m: &Mechanism, p: &Problem, s: &Solution) -> Result<Linearisati
     let zero = vec![0.0; 6 * m.moving()];
     let mut scratch = Vec::new();
     let (_, _, j) = residual(m, p, &layout, &s.configuration, &s.multipliers, &zero, &mut scratch);
-    let mut k = DMatrix::zeros(n, n);
-    let mut cmat = DMatrix::zeros(n, n);
+    // stiffness and damping: -d f / d q and -d f / d v, exact from the elements' Jacobians (a
+    // damper table's node at rest takes the mean of its two slopes, as a central difference
+    // did); the constraint forces' part -d (J^T lambda) / d q by central differences of J
+    let (positions, rates) = m.applied_jacobian(&s.configuration, &zero, &p.inputs);
+    let free = |a: DMatrix<f64>| a.select_rows(layout.free.iter()).select_columns(layout.free.iter());
+    let mut k = -free(positions);
+    let cmat = -free(rates);
+    let lambda = DVector::from_column_slice(&s.multipliers);
     for col in 0..n {
         let mut d = vec![0.0; n];
         d[col] = FD_STEP;
-        let (rp, _, _) = residual(m, p, &layout, &s.configuration.perturbed(&expand(&layout, m, &d)), &s.multipliers, &zero, &mut scratch);
+        let (_, _, jp) = residual(m, p, &layout, &s.configuration.perturbed(&expand(&layout, m, &d)), &s.multipliers, &zero, &mut scratch);
         d[col] = -FD_STEP;
-        let (rm, _, _) = residual(m, p, &layout, &s.configuration.perturbed(&expand(&layout, m, &d)), &s.multipliers, &zero, &mut scratch);
-        k.set_column(col, &(-(rp - rm) / (2.0 * FD_STEP)));
-        // damping: -d f / d v
-        let mut v = vec![0.0; 6 * m.moving()];
-        v[layout.free[col]] = FD_STEP;
-        let mut plus = Vec::new();
-        applied_into(m, &s.configuration, &v, &p.inputs, &mut plus);
-        v[layout.free[col]] = -FD_STEP;
-        let mut minus = Vec::new();
-        applied_into(m, &s.configuration, &v, &p.inputs, &mut minus);
-        for (row, &c) in layout.free.iter().enumerate() {
-            cmat[(row, col)] = -(plus[c] - minus[c]) / (2.0 * FD_STEP);
-        }
+        let (_, _, jm) = residual(m, p, &layout, &s.configuration.perturbed(&expand(&layout, m, &d)), &s.multipliers, &zero, &mut scratch);
+        let curvature = (jp.transpose() * &lambda - jm.transpose() * &lambda) / (2.0 * FD_STEP);
+        let mut column = k.column_mut(col);
+        column -= curvature;
     }
     if !(j.iter().chain(k.iter()).chain(cmat.iter()).all(|v| v.is_finite())) {
         return Err(SolveError::JacobianSvd { rows: j.nrows(), cols: j.ncols() });
