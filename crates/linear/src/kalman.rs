@@ -33,11 +33,15 @@
 //! log-likelihood (a grid over decades, then Nelder-Mead in log space).
 
 use crate::{LinearError, StateSpace, check_positive};
-use argmin::core::{CostFunction, Executor};
-use argmin::solver::neldermead::NelderMead;
-use nalgebra::{DMatrix, DMatrixView, DVector};
+use nalgebra::{DMatrix, DVector};
 use std::collections::HashMap;
 use std::f64::consts::PI;
+
+mod likelihood;
+mod store;
+pub use likelihood::log_likelihood;
+use likelihood::{LOG_GD, LOG_NOISE, Likelihood};
+use store::{OwnedSet, Store, Work, cholesky_inverse, symmetrise};
 
 /// ISO 8608 reference spatial frequency, cycles/m.
 pub const N0_CYCLES_PER_M: f64 = 0.1;
@@ -137,141 +141,6 @@ struct Discretised {
     /// `Phi^T`, kept so that products with it need no transposed copy per sample.
     phi_t: DMatrix<f64>,
     q: DMatrix<f64>,
-}
-
-/// The filter quantities of one sample (shared by every sample once frozen), borrowed from
-/// the store's arenas.
-struct CovSet<'a> {
-    /// Predicted covariance `P^-_k`.
-    predicted: DMatrixView<'a, f64>,
-    /// `S_k^-1`, the inverse innovation covariance.
-    s_inv: DMatrixView<'a, f64>,
-    /// The gain `K_k`.
-    gain: DMatrixView<'a, f64>,
-    /// Index of the discretisation that predicted this sample (`usize::MAX` for the first).
-    disc: usize,
-}
-
-/// A covariance set copied out of the arenas.
-struct OwnedSet {
-    predicted: DMatrix<f64>,
-    s_inv: DMatrix<f64>,
-    gain: DMatrix<f64>,
-    disc: usize,
-}
-
-/// Scratch of the covariance recursions, allocated once per pass.
-struct Work {
-    nn: DMatrix<f64>,
-    xht: DMatrix<f64>,
-    pht: DMatrix<f64>,
-    s: DMatrix<f64>,
-    previous_gain: DMatrix<f64>,
-}
-
-impl Work {
-    fn new(size: usize, sensors: usize) -> Self {
-        Work {
-            nn: DMatrix::zeros(size, size),
-            xht: DMatrix::zeros(size, sensors),
-            pht: DMatrix::zeros(size, sensors),
-            s: DMatrix::zeros(sensors, sensors),
-            previous_gain: DMatrix::zeros(size, sensors),
-        }
-    }
-}
-
-/// `S^-1` into `inverse` through the Cholesky factor of `s` (overwritten by it), without
-/// allocating; returns `ln det S`, `None` when `S` is not positive definite.
-fn cholesky_inverse(s: &mut DMatrix<f64>, inverse: &mut DMatrix<f64>) -> Option<f64> {
-    let l = s.nrows();
-    let mut log_det = 0.0;
-    for j in 0..l {
-        let mut d = s[(j, j)];
-        for k in 0..j {
-            d -= s[(j, k)] * s[(j, k)];
-        }
-        if !(d > 0.0) {
-            return None;
-        }
-        let d = d.sqrt();
-        s[(j, j)] = d;
-        log_det += 2.0 * d.ln();
-        for i in j + 1..l {
-            let mut v = s[(i, j)];
-            for k in 0..j {
-                v -= s[(i, k)] * s[(j, k)];
-            }
-            s[(i, j)] = v / d;
-        }
-    }
-    // columns of S^-1: solve L L^T x = e_c
-    for c in 0..l {
-        for i in 0..l {
-            let mut v = if i == c { 1.0 } else { 0.0 };
-            for k in 0..i {
-                v -= s[(i, k)] * inverse[(k, c)];
-            }
-            inverse[(i, c)] = v / s[(i, i)];
-        }
-        for i in (0..l).rev() {
-            let mut v = inverse[(i, c)];
-            for k in i + 1..l {
-                v -= s[(k, i)] * inverse[(k, c)];
-            }
-            inverse[(i, c)] = v / s[(i, i)];
-        }
-    }
-    Some(log_det)
-}
-
-/// `M = (M + M^T) / 2` in place.
-fn symmetrise(m: &mut DMatrix<f64>) {
-    for r in 0..m.nrows() {
-        for c in r + 1..m.ncols() {
-            let v = 0.5 * (m[(r, c)] + m[(c, r)]);
-            m[(r, c)] = v;
-            m[(c, r)] = v;
-        }
-    }
-}
-
-/// What the forward pass keeps for the smoother: per sample the predicted state, the
-/// innovation and which covariance set applies.
-/// The covariance sets live in flat arenas (column-major blocks, one per set): no allocation
-/// per sample beyond the arenas' amortised growth.
-#[derive(Default)]
-struct Store {
-    predicted: Vec<f64>,
-    innovation: Vec<f64>,
-    cov_of: Vec<u32>,
-    set_predicted: Vec<f64>,
-    set_s_inv: Vec<f64>,
-    set_gain: Vec<f64>,
-    set_disc: Vec<usize>,
-}
-
-impl Store {
-    fn push_set(&mut self, predicted: &DMatrix<f64>, s_inv: &DMatrix<f64>, gain: &DMatrix<f64>, disc: usize) {
-        self.set_predicted.extend_from_slice(predicted.as_slice());
-        self.set_s_inv.extend_from_slice(s_inv.as_slice());
-        self.set_gain.extend_from_slice(gain.as_slice());
-        self.set_disc.push(disc);
-    }
-
-    fn sets(&self) -> usize {
-        self.set_disc.len()
-    }
-
-    fn set(&self, index: usize, size: usize, sensors: usize) -> CovSet<'_> {
-        let (nn, nl, ll) = (size * size, size * sensors, sensors * sensors);
-        CovSet {
-            predicted: DMatrixView::from_slice(&self.set_predicted[index * nn..(index + 1) * nn], size, size),
-            s_inv: DMatrixView::from_slice(&self.set_s_inv[index * ll..(index + 1) * ll], sensors, sensors),
-            gain: DMatrixView::from_slice(&self.set_gain[index * nl..(index + 1) * nl], size, sensors),
-            disc: self.set_disc[index],
-        }
-    }
 }
 
 impl Augmented {
@@ -621,81 +490,6 @@ fn check(plant: &StateSpace, y: &[f64], sensors: usize, rate_hz: f64, speed: &[f
     Ok(samples)
 }
 
-/// Innovation log-likelihood of the recording for a noise level and road intensity.
-///
-/// # Errors
-/// As [`smooth`].
-pub fn log_likelihood(
-    plant: &StateSpace,
-    y: &[f64],
-    sensors: usize,
-    rate_hz: f64,
-    speed: &[f64],
-    noise_mps2: f64,
-    gd_n0_m3: f64,
-    config: &KalmanConfig,
-) -> Result<f64, LinearError> {
-    check(plant, y, sensors, rate_hz, speed)?;
-    check_positive("sensor_noise_mps2", noise_mps2)?;
-    check_positive("road_gd_n0_m3", gd_n0_m3)?;
-    Ok(Augmented::new(plant, rate_hz, noise_mps2, gd_n0_m3, config).filter(y, sensors, speed, None).0)
-}
-
-struct Likelihood<'a> {
-    plant: &'a StateSpace,
-    y: &'a [f64],
-    sensors: usize,
-    rate_hz: f64,
-    speed: &'a [f64],
-    config: &'a KalmanConfig,
-    evaluations: std::cell::Cell<usize>,
-}
-
-/// Bounds of the estimated parameters, log10: noise 1e-6..10 m/s^2, G_d(n0) 1e-9..1 m^3.
-const LOG_NOISE: (f64, f64) = (-6.0, 1.0);
-const LOG_GD: (f64, f64) = (-9.0, 0.0);
-
-impl Likelihood<'_> {
-    /// `(noise, gd)` from the free parameters (log10), the given ones fixed.
-    fn values(&self, p: &[f64]) -> (f64, f64) {
-        let mut it = p.iter();
-        let noise = self.config.sensor_noise_mps2.unwrap_or_else(|| 10f64.powf(*it.next().unwrap_or(&-2.0)));
-        let gd = self.config.road_gd_n0_m3.unwrap_or_else(|| 10f64.powf(*it.next().unwrap_or(&-4.0)));
-        (noise, gd)
-    }
-
-    fn negative(&self, p: &[f64]) -> f64 {
-        self.evaluations.set(self.evaluations.get() + 1);
-        let mut outside = 0.0;
-        let mut it = p.iter();
-        if self.config.sensor_noise_mps2.is_none() {
-            let v = *it.next().unwrap_or(&0.0);
-            outside += (LOG_NOISE.0 - v).max(0.0) + (v - LOG_NOISE.1).max(0.0);
-        }
-        if self.config.road_gd_n0_m3.is_none() {
-            let v = *it.next().unwrap_or(&0.0);
-            outside += (LOG_GD.0 - v).max(0.0) + (v - LOG_GD.1).max(0.0);
-        }
-        if outside > 0.0 {
-            return 1e300;
-        }
-        let (noise, gd) = self.values(p);
-        let value = -Augmented::new(self.plant, self.rate_hz, noise, gd, self.config).filter(self.y, self.sensors, self.speed, None).0;
-        if value.is_finite() { value } else { 1e300 }
-    }
-}
-
-/// The likelihood as argmin's cost (by value, borrowing the problem).
-struct Cost<'a, 'b>(&'a Likelihood<'b>);
-
-impl CostFunction for Cost<'_, '_> {
-    type Param = Vec<f64>;
-    type Output = f64;
-    fn cost(&self, p: &Self::Param) -> Result<f64, argmin::core::Error> {
-        Ok(self.0.negative(p))
-    }
-}
-
 /// Smooths the roads from accelerations (row-major `samples x sensors`, the plant's outputs in
 /// order) recorded at `rate_hz` at speeds `speed_mps` (one per sample).
 ///
@@ -731,42 +525,7 @@ pub fn smooth(
         estimated.push("road_gd_n0_m3");
         axes.push(LOG_GD);
     }
-    let mut best: Vec<f64> = Vec::new();
-    if !axes.is_empty() {
-        // a grid over whole decades, then Nelder-Mead from the best point
-        let mut grid: Vec<Vec<f64>> = vec![Vec::new()];
-        for (lo, hi) in &axes {
-            let points: Vec<f64> = (0..=((hi - lo) as usize)).map(|i| lo + i as f64).collect();
-            grid = grid.into_iter().flat_map(|g| points.iter().map(move |p| [g.clone(), vec![*p]].concat())).collect();
-        }
-        let mut best_value = f64::INFINITY;
-        for point in grid {
-            let value = problem.negative(&point);
-            if value < best_value {
-                best_value = value;
-                best = point;
-            }
-        }
-        if !best_value.is_finite() || best_value >= 1e300 {
-            return Err(LinearError::NotFinite { what: "the innovation likelihood", at: "at any noise and road intensity tried" });
-        }
-        let mut simplex = vec![best.clone()];
-        for i in 0..best.len() {
-            let mut v = best.clone();
-            v[i] += 0.5;
-            simplex.push(v);
-        }
-        let solver = NelderMead::new(simplex)
-            .with_sd_tolerance(1e-6)
-            .map_err(|e| LinearError::Optimiser { what: "noise and road intensity estimate", message: e.to_string() })?;
-        let result = Executor::new(Cost(&problem), solver)
-            .configure(|s| s.max_iters(200))
-            .run()
-            .map_err(|e| LinearError::Optimiser { what: "noise and road intensity estimate", message: e.to_string() })?;
-        if let Some(p) = result.state.best_param {
-            best = p;
-        }
-    }
+    let best = likelihood::estimate(&problem, &axes)?;
     let (noise, gd) = problem.values(&best);
     let model = Augmented::new(plant, rate_hz, noise, gd, config);
     let mut store = Store::default();
@@ -833,23 +592,6 @@ mod tests {
         // check is coarse (measured: 100 % inside, error RMS 1.7 mm against a mean sigma of 5.9 mm)
         assert!(inside as f64 / samples as f64 > 0.8, "{inside} of {samples} inside 2 sigma");
         assert!(rms < 2.0 * sig, "rms {rms} sigma {sig}");
-    }
-
-    /// The allocation-free Cholesky inverse agrees with nalgebra's on a random SPD matrix
-    /// (to 1e-12 relative: both are backward stable on this well-conditioned matrix).
-    #[test]
-    fn cholesky_inverse_matches_nalgebra() {
-        let mut rng = ChaCha8Rng::seed_from_u64(2);
-        let a = DMatrix::from_fn(5, 5, |_, _| normal(&mut rng));
-        let spd = &a * a.transpose() + DMatrix::<f64>::identity(5, 5);
-        let mut s = spd.clone();
-        let mut inverse = DMatrix::zeros(5, 5);
-        let log_det = cholesky_inverse(&mut s, &mut inverse).unwrap();
-        let reference = spd.clone().cholesky().unwrap();
-        assert!((&inverse - reference.inverse()).amax() <= 1e-12 * inverse.amax());
-        assert!((log_det - spd.determinant().ln()).abs() < 1e-12 * log_det.abs().max(1.0));
-        let mut not_positive = -DMatrix::<f64>::identity(2, 2);
-        assert!(cholesky_inverse(&mut not_positive, &mut DMatrix::zeros(2, 2)).is_none());
     }
 
     /// The plant block of the augmented transition is the plant's own exact transition

@@ -25,6 +25,7 @@ pub mod model_gains;
 pub mod models;
 pub mod recovery;
 mod state_space;
+pub mod stepper;
 pub mod tune;
 
 pub use models::VehicleModel;

@@ -1,0 +1,126 @@
+//! The innovation likelihood of a recording, and the estimate of the noise and road intensity
+//! that maximises it.
+
+use super::{Augmented, KalmanConfig, check};
+use crate::{LinearError, StateSpace, check_positive};
+use argmin::core::{CostFunction, Executor};
+use argmin::solver::neldermead::NelderMead;
+
+/// Innovation log-likelihood of the recording for a noise level and road intensity.
+///
+/// # Errors
+/// As [`smooth`].
+pub fn log_likelihood(
+    plant: &StateSpace,
+    y: &[f64],
+    sensors: usize,
+    rate_hz: f64,
+    speed: &[f64],
+    noise_mps2: f64,
+    gd_n0_m3: f64,
+    config: &KalmanConfig,
+) -> Result<f64, LinearError> {
+    check(plant, y, sensors, rate_hz, speed)?;
+    check_positive("sensor_noise_mps2", noise_mps2)?;
+    check_positive("road_gd_n0_m3", gd_n0_m3)?;
+    Ok(Augmented::new(plant, rate_hz, noise_mps2, gd_n0_m3, config).filter(y, sensors, speed, None).0)
+}
+
+pub(super) struct Likelihood<'a> {
+    pub(super) plant: &'a StateSpace,
+    pub(super) y: &'a [f64],
+    pub(super) sensors: usize,
+    pub(super) rate_hz: f64,
+    pub(super) speed: &'a [f64],
+    pub(super) config: &'a KalmanConfig,
+    pub(super) evaluations: std::cell::Cell<usize>,
+}
+
+/// Bounds of the estimated parameters, log10: noise 1e-6..10 m/s^2, G_d(n0) 1e-9..1 m^3.
+pub(super) const LOG_NOISE: (f64, f64) = (-6.0, 1.0);
+pub(super) const LOG_GD: (f64, f64) = (-9.0, 0.0);
+
+impl Likelihood<'_> {
+    /// `(noise, gd)` from the free parameters (log10), the given ones fixed.
+    pub(super) fn values(&self, p: &[f64]) -> (f64, f64) {
+        let mut it = p.iter();
+        let noise = self.config.sensor_noise_mps2.unwrap_or_else(|| 10f64.powf(*it.next().unwrap_or(&-2.0)));
+        let gd = self.config.road_gd_n0_m3.unwrap_or_else(|| 10f64.powf(*it.next().unwrap_or(&-4.0)));
+        (noise, gd)
+    }
+
+    pub(super) fn negative(&self, p: &[f64]) -> f64 {
+        self.evaluations.set(self.evaluations.get() + 1);
+        let mut outside = 0.0;
+        let mut it = p.iter();
+        if self.config.sensor_noise_mps2.is_none() {
+            let v = *it.next().unwrap_or(&0.0);
+            outside += (LOG_NOISE.0 - v).max(0.0) + (v - LOG_NOISE.1).max(0.0);
+        }
+        if self.config.road_gd_n0_m3.is_none() {
+            let v = *it.next().unwrap_or(&0.0);
+            outside += (LOG_GD.0 - v).max(0.0) + (v - LOG_GD.1).max(0.0);
+        }
+        if outside > 0.0 {
+            return 1e300;
+        }
+        let (noise, gd) = self.values(p);
+        let value = -Augmented::new(self.plant, self.rate_hz, noise, gd, self.config).filter(self.y, self.sensors, self.speed, None).0;
+        if value.is_finite() { value } else { 1e300 }
+    }
+}
+
+/// The likelihood as argmin's cost (by value, borrowing the problem).
+pub(super) struct Cost<'a, 'b>(&'a Likelihood<'b>);
+
+impl CostFunction for Cost<'_, '_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, p: &Self::Param) -> Result<f64, argmin::core::Error> {
+        Ok(self.0.negative(p))
+    }
+}
+
+/// The free parameters (log10, along `axes`) that maximise the likelihood: a grid over whole
+/// decades, then Nelder-Mead from the best point; empty when nothing is free.
+///
+/// # Errors
+/// No finite likelihood on the grid; the optimiser fails.
+pub(super) fn estimate(problem: &Likelihood<'_>, axes: &[(f64, f64)]) -> Result<Vec<f64>, LinearError> {
+    let mut best: Vec<f64> = Vec::new();
+    if !axes.is_empty() {
+        let mut grid: Vec<Vec<f64>> = vec![Vec::new()];
+        for (lo, hi) in axes {
+            let points: Vec<f64> = (0..=((hi - lo) as usize)).map(|i| lo + i as f64).collect();
+            grid = grid.into_iter().flat_map(|g| points.iter().map(move |p| [g.clone(), vec![*p]].concat())).collect();
+        }
+        let mut best_value = f64::INFINITY;
+        for point in grid {
+            let value = problem.negative(&point);
+            if value < best_value {
+                best_value = value;
+                best = point;
+            }
+        }
+        if !best_value.is_finite() || best_value >= 1e300 {
+            return Err(LinearError::NotFinite { what: "the innovation likelihood", at: "at any noise and road intensity tried" });
+        }
+        let mut simplex = vec![best.clone()];
+        for i in 0..best.len() {
+            let mut v = best.clone();
+            v[i] += 0.5;
+            simplex.push(v);
+        }
+        let solver = NelderMead::new(simplex)
+            .with_sd_tolerance(1e-6)
+            .map_err(|e| LinearError::Optimiser { what: "noise and road intensity estimate", message: e.to_string() })?;
+        let result = Executor::new(Cost(problem), solver)
+            .configure(|s| s.max_iters(200))
+            .run()
+            .map_err(|e| LinearError::Optimiser { what: "noise and road intensity estimate", message: e.to_string() })?;
+        if let Some(p) = result.state.best_param {
+            best = p;
+        }
+    }
+    Ok(best)
+}
