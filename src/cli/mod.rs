@@ -8,6 +8,7 @@ mod identify;
 mod multibody;
 mod road;
 mod sweep;
+mod tune;
 mod vehicle;
 
 use clap::{Args, Parser, Subcommand};
@@ -56,7 +57,7 @@ pub enum Command {
     /// Wheel-travel sweep: camber, toe, track change, spring and damper length, motion ratios.
     Kinematics(multibody::KinematicsArgs),
     /// Gain tuning by Nelder-Mead or a genetic algorithm on a road, or from the model alone.
-    Tune(analysis::TuneArgs),
+    Tune(tune::TuneArgs),
     /// A gain choice on a multibody corner linearised about equilibria over the wheel travel,
     /// confirmed by a nonlinear co-simulation that sweeps that travel.
     GainsCheck(gains_check::GainsCheckArgs),
@@ -263,7 +264,7 @@ pub fn run(cli: &Cli) -> CliResult<Output> {
         Command::Equivalent(a) if !is_linear(&a.model) => multibody::equivalent(a),
         Command::Equivalent(a) => analysis::equivalent(a),
         Command::FitEigen(a) => analysis::fit_eigen(a),
-        Command::Tune(a) => analysis::tune(a),
+        Command::Tune(a) => tune::tune(a),
         Command::GainsCheck(a) => gains_check::gains_check(a),
         Command::Study(a) => analysis::study(a, cli.json),
         Command::Sweep(a) => sweep::sweep(a, cli.json),
