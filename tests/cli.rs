@@ -426,6 +426,56 @@ fn standard_urdf_and_hardpoint_form_give_the_same_corner() {
     }
 }
 
+/// The standard file as a ROS tool writes it (visual, collision, limits, a transmission, a
+/// gazebo block, the accelerometer on a massless `imu_link` fixed to the body): the fixed joint
+/// merges the massless link into the body, so it simulates exactly as the standard file does
+/// (the body only translates, so the IMU's offset does not change its vertical acceleration;
+/// its height, `body_z_m`, is 0.05 m higher), and every column of the record has its own name.
+#[test]
+fn a_ros_urdf_with_a_massless_imu_link_is_the_same_corner() {
+    let dir = Dir::new();
+    let road = dir.file("bump.csv");
+    json_ok(&[
+        "road",
+        "generate",
+        "--shape",
+        "bump",
+        "--height-m",
+        "0.05",
+        "--shape-length-m",
+        "0.5",
+        "--start-m",
+        "2",
+        "--length-m",
+        "10",
+        "--out",
+        &road,
+    ]);
+    let read = |file: &str| {
+        let out = dir.file(file);
+        let model = data(&format!("models/quarter_car_{}", file.replace(".csv", ".urdf")));
+        json_ok(&["simulate", "--model", &model, "--road", &road, "--out", &out]);
+        let text = std::fs::read_to_string(&out).unwrap();
+        let mut lines = text.lines();
+        let headers: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+        let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+        (headers, rows)
+    };
+    let ((hr, ros), (hs, standard)) = (read("ros.csv"), read("standard.csv"));
+    assert_eq!(hr, hs);
+    for (k, h) in hr.iter().enumerate() {
+        assert!(!hr[..k].contains(h), "column '{h}' appears twice");
+    }
+    let at = |name: &str| hr.iter().position(|h| h == name).unwrap();
+    assert_eq!(ros.len(), standard.len());
+    for (r, s) in ros.iter().zip(&standard) {
+        for name in ["body_acc_mps2", "wheel_acc_mps2", "body_com_z_m", "tire_force_n"] {
+            assert!((r[at(name)] - s[at(name)]).abs() <= 1e-12 * s[at(name)].abs().max(1.0), "{name}: {} vs {}", r[at(name)], s[at(name)]);
+        }
+        assert!((r[at("body_z_m")] - s[at("body_z_m")] - 0.05).abs() < 1e-12);
+    }
+}
+
 /// Tire enveloping (parry3d) on a 1-cos bump: the rigid tire bridges the bump's foot, so the
 /// effective road starts rising earlier, and it never lies below the road (a rigid tire cannot
 /// sink into it); its peak stays within 1 mm of the bump's (R = 0.3 m rolls over a 0.5 m bump

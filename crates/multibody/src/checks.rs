@@ -151,5 +151,41 @@ pub(crate) fn check_references(d: &Description) -> Result<(), ParseError> {
             ),
         ));
     }
+    check_masses(d)
+}
+
+/// Every moving rigid group (links joined by fixed joints, [`Description::rigid_groups`]) has a
+/// positive mass and a positive-definite inertia: its mass matrix block is inverted. A massless
+/// link fixed to a massive one, or to the ground, is valid.
+fn check_masses(d: &Description) -> Result<(), ParseError> {
+    let (groups, _) = d.rigid_groups();
+    for group in &groups[1..] {
+        let moments = group.inertia_kg_m2.symmetric_eigenvalues();
+        let smallest = moments.min();
+        if group.mass_kg > 0.0 && smallest > 1e-12 * moments.max() && smallest > 0.0 {
+            continue;
+        }
+        // name the group's first massless link (or its first link) and its line
+        let link = group
+            .links
+            .iter()
+            .filter_map(|name| d.link(name))
+            .find(|l| l.mass_kg == 0.0)
+            .or_else(|| d.link(&group.links[0]))
+            .expect("group links exist");
+        let with = if group.links.len() > 1 { format!(" (with the links fixed to it: {})", group.links.join(", ")) } else { String::new() };
+        let message = if group.mass_kg > 0.0 {
+            format!(
+                "moves as a rigid body{with} whose inertia has principal moments {:.3e}, {:.3e}, {:.3e} kg m^2: a moving body needs all three positive; give its <inertial><inertia .../> positive moments",
+                moments[0], moments[1], moments[2]
+            )
+        } else {
+            format!(
+                "moves as a rigid body{with} of mass {} kg: a moving link, or the links joined to it by fixed joints, needs a positive mass in <inertial><mass value=.../> (a massless frame must be fixed to a link with mass)",
+                group.mass_kg
+            )
+        };
+        return Err(ParseError::Element { path: d.path.clone(), line: link.line, element: format!("link '{}'", link.name), message });
+    }
     Ok(())
 }

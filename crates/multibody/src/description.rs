@@ -6,6 +6,19 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+/// A rigid group: one link or several joined by fixed joints.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Group {
+    /// Links in the group.
+    pub links: Vec<String>,
+    /// Mass, kg.
+    pub mass_kg: f64,
+    /// Design centre of mass, m.
+    pub com_m: Vector3<f64>,
+    /// Inertia about the centre of mass, design axes, kg m^2.
+    pub inertia_kg_m2: Matrix3<f64>,
+}
+
 /// A rigid body.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Link {
@@ -255,5 +268,63 @@ impl Description {
     /// A link by name.
     pub fn link(&self, name: &str) -> Option<&Link> {
         self.links.iter().find(|l| l.name == name)
+    }
+
+    /// The rigid groups: links joined by fixed joints merged into one body (union-find), the
+    /// ground's group first, then in order of first appearance; with each link's group index.
+    /// A group's mass and inertia are its links' summed (parallel-axis about the group's centre
+    /// of mass), so a massless link fixed to a massive one (a ROS `sensor_mount`) is valid. The
+    /// ground group's centre is the origin: its points are absolute (`Mechanism::point`).
+    pub fn rigid_groups(&self) -> (Vec<Group>, Vec<(String, usize)>) {
+        let n = self.links.len();
+        let index = |name: &str| self.links.iter().position(|l| l.name == name).unwrap_or(0);
+        let mut parent: Vec<usize> = (0..n).collect();
+        fn find(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        for j in self.joints.iter().filter(|j| j.kind == JointKind::Fixed) {
+            let (a, b) = (find(&mut parent, index(&j.parent)), find(&mut parent, index(&j.child)));
+            // the ground's root stays the ground
+            if a != b {
+                if b == find(&mut parent, 0) { parent[a] = b } else { parent[b] = a }
+            }
+        }
+        let ground_root = find(&mut parent, 0);
+        let mut roots: Vec<usize> = vec![ground_root];
+        for i in 0..n {
+            let r = find(&mut parent, i);
+            if !roots.contains(&r) {
+                roots.push(r);
+            }
+        }
+        let mut link_group = Vec::with_capacity(n);
+        let mut groups = Vec::with_capacity(roots.len());
+        for (g, &root) in roots.iter().enumerate() {
+            let members: Vec<usize> = (0..n).filter(|&i| find(&mut parent, i) == root).collect();
+            let mass: f64 = members.iter().map(|&i| self.links[i].mass_kg).sum();
+            let com = if g > 0 && mass > 0.0 {
+                members.iter().map(|&i| self.links[i].com_m * self.links[i].mass_kg).sum::<Vector3<f64>>() / mass
+            } else {
+                Vector3::zeros()
+            };
+            let mut inertia = Matrix3::zeros();
+            for &i in &members {
+                let l = &self.links[i];
+                let r = l.com_m - com;
+                inertia += l.inertia_kg_m2 + l.mass_kg * (Matrix3::identity() * r.dot(&r) - r * r.transpose());
+            }
+            link_group.extend(members.iter().map(|&i| (self.links[i].name.clone(), g)));
+            groups.push(Group {
+                links: members.iter().map(|&i| self.links[i].name.clone()).collect(),
+                mass_kg: mass,
+                com_m: com,
+                inertia_kg_m2: inertia,
+            });
+        }
+        (groups, link_group)
     }
 }

@@ -226,13 +226,14 @@ impl<'a> Dynamics<'a> {
         self.structure.sensors.iter().map(|&k| self.mechanism.sensors[k].0.clone()).collect()
     }
 
-    /// Names of the states, unit-suffixed (`group0_x_m`, `group0_qw`, `group0_vx_mps`, ...):
-    /// groups are named by their first link.
+    /// Names of the states, unit-suffixed (`body_com_x_m`, `body_qw`, `body_vx_mps`, ...):
+    /// groups are named by their first link; positions and velocities are the group's centre
+    /// of mass (`_com_` keeps the positions apart from the sensor heights `body_z_m`).
     pub fn state_names(&self) -> Vec<String> {
         let groups = &self.mechanism.groups[1..];
         let mut names = Vec::with_capacity(self.states());
         for g in groups {
-            names.extend(["x_m", "y_m", "z_m"].iter().map(|s| format!("{}_{s}", g.links[0])));
+            names.extend(["com_x_m", "com_y_m", "com_z_m"].iter().map(|s| format!("{}_{s}", g.links[0])));
         }
         for g in groups {
             names.extend(["qw", "qx", "qy", "qz"].iter().map(|s| format!("{}_{s}", g.links[0])));

@@ -7,6 +7,7 @@
 use crate::ParseError;
 use crate::constraints::Row;
 pub use crate::coordinates::{Attachment, Configuration};
+pub use crate::description::Group;
 use crate::description::{Description, JointKind};
 use nalgebra::{DMatrix, Matrix3, UnitQuaternion, Vector3};
 
@@ -30,19 +31,6 @@ pub enum AssemblyError {
     /// A description that parsed but cannot be built.
     #[error(transparent)]
     Description(#[from] ParseError),
-}
-
-/// A rigid group: one link or several joined by fixed joints.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Group {
-    /// Links in the group.
-    pub links: Vec<String>,
-    /// Mass, kg.
-    pub mass_kg: f64,
-    /// Design centre of mass, m.
-    pub com_m: Vector3<f64>,
-    /// Inertia about the centre of mass, design axes, kg m^2.
-    pub inertia_kg_m2: Matrix3<f64>,
 }
 
 /// Force elements with resolved attachments.
@@ -124,68 +112,13 @@ pub struct Mechanism {
 }
 
 impl Mechanism {
-    /// Assembles a description: merges fixed joints, resolves names, builds constraint rows and
+    /// Assembles a description: merges fixed joints ([`Description::rigid_groups`]), resolves names, builds constraint rows and
     /// checks that every loop closes at design position (residual below 1e-6 m or rad).
     ///
     /// # Errors
     /// [`AssemblyError::LoopDoesNotClose`] naming the joint and its residual.
     pub fn assemble(d: &Description) -> Result<Self, AssemblyError> {
-        // union-find over fixed joints
-        let n = d.links.len();
-        let index = |name: &str| d.links.iter().position(|l| l.name == name).unwrap_or(0);
-        let mut parent: Vec<usize> = (0..n).collect();
-        fn find(parent: &mut [usize], mut i: usize) -> usize {
-            while parent[i] != i {
-                parent[i] = parent[parent[i]];
-                i = parent[i];
-            }
-            i
-        }
-        for j in d.joints.iter().filter(|j| j.kind == JointKind::Fixed) {
-            let (a, b) = (find(&mut parent, index(&j.parent)), find(&mut parent, index(&j.child)));
-            // the ground's root stays the ground
-            if a != b {
-                if b == find(&mut parent, 0) { parent[a] = b } else { parent[b] = a }
-            }
-        }
-        let ground_root = find(&mut parent, 0);
-        let mut roots: Vec<usize> = vec![ground_root];
-        for i in 0..n {
-            let r = find(&mut parent, i);
-            if !roots.contains(&r) {
-                roots.push(r);
-            }
-        }
-        let mut link_group = Vec::with_capacity(n);
-        let mut groups: Vec<Group> = Vec::new();
-        for (g, &root) in roots.iter().enumerate() {
-            let members: Vec<usize> = (0..n).filter(|&i| find(&mut parent, i) == root).collect();
-            let mass: f64 = members.iter().map(|&i| d.links[i].mass_kg).sum();
-            // the ground group is the vehicle frame: its points are absolute (`Mechanism::point`),
-            // whatever the masses of links fixed to it
-            let com = if g == 0 {
-                Vector3::zeros()
-            } else if mass > 0.0 {
-                members.iter().map(|&i| d.links[i].com_m * d.links[i].mass_kg).sum::<Vector3<f64>>() / mass
-            } else {
-                Vector3::zeros()
-            };
-            let mut inertia = Matrix3::zeros();
-            for &i in &members {
-                let l = &d.links[i];
-                let r = l.com_m - com;
-                inertia += l.inertia_kg_m2 + l.mass_kg * (Matrix3::identity() * r.dot(&r) - r * r.transpose());
-            }
-            for &i in &members {
-                link_group.push((d.links[i].name.clone(), g));
-            }
-            groups.push(Group {
-                links: members.iter().map(|&i| d.links[i].name.clone()).collect(),
-                mass_kg: mass,
-                com_m: com,
-                inertia_kg_m2: inertia,
-            });
-        }
+        let (groups, link_group) = d.rigid_groups();
         let group_of = |name: &str| link_group.iter().find(|(l, _)| l == name).map(|(_, g)| *g).unwrap_or(0);
         let attach = |name: &str, point: Vector3<f64>| {
             let g = group_of(name);

@@ -301,7 +301,8 @@ pub fn parse(text: &str, path: &str) -> Result<Description, ParseError> {
 }
 
 /// A URDF link in the vehicle frame (its inertial in its own frame, the link's in `frames`),
-/// with its mass and inertia checked unless it is the ground.
+/// with its mass and inertia checked unless it is the ground (non-negative and physical here;
+/// positive per rigid group in `checks::check_masses`).
 fn read_link(
     cx: &Context,
     node: roxmltree::Node,
@@ -329,15 +330,18 @@ fn read_link(
     let inertia = to_vehicle * local * to_vehicle.transpose();
     let com = frames.point(&link.name, Vector3::from(i.origin.xyz.0));
     if !is_ground {
-        if !(i.mass.value > 0.0) {
+        // a link may be massless (a frame such as a ROS `sensor_mount`): the mass that must be
+        // positive is its rigid group's, checked in `checks::check_masses`
+        if !(i.mass.value >= 0.0) {
             return Err(
-                cx.error(node, format!("mass {} kg: every moving link needs a positive mass in <inertial><mass value=.../>", i.mass.value))
+                cx.error(node, format!("mass {} kg is negative: give <inertial><mass value=.../> a mass of zero or more", i.mass.value))
             );
         }
         let eigen = inertia.symmetric_eigenvalues();
         let (a, b, c) = (eigen[0], eigen[1], eigen[2]);
-        if !(a > 0.0 && b > 0.0 && c > 0.0) || a + b < c * (1.0 - 1e-9) || a + c < b * (1.0 - 1e-9) || b + c < a * (1.0 - 1e-9) {
-            return Err(cx.error(node, format!("inertia with principal moments {a:.6}, {b:.6}, {c:.6} kg m^2 is not physical: all must be positive and each at most the sum of the other two")));
+        let tol = 1e-12 * (a.abs() + b.abs() + c.abs());
+        if a < -tol || b < -tol || c < -tol || a + b < c * (1.0 - 1e-9) || a + c < b * (1.0 - 1e-9) || b + c < a * (1.0 - 1e-9) {
+            return Err(cx.error(node, format!("inertia with principal moments {a:.6}, {b:.6}, {c:.6} kg m^2 is not physical: none may be negative and each must be at most the sum of the other two")));
         }
     }
     Ok(Link { name: link.name.clone(), mass_kg: i.mass.value, com_m: com, inertia_kg_m2: inertia, line })

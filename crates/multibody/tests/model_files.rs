@@ -210,12 +210,37 @@ fn errors_name_file_line_and_element() {
         "'nowhere', which does not exist",
     );
     assert_error("", 3, "not connected to the ground");
+    // mass: a moving rigid group needs it, a link alone does not (a massless frame fixed to a
+    // link with mass, as ROS files have, is valid; so is one fixed to the ground)
+    let massless = "  <link name=\"m\"/>\n";
+    let fixed = |parent: &str| {
+        format!("  <joint name=\"f\" type=\"fixed\"><parent link=\"{parent}\"/><child link=\"m\"/><origin xyz=\"0 0 0.1\"/></joint>")
+    };
+    assert!(parse(&format!("{HEAD}{massless}{JOINT}\n{}\n</robot>", fixed("a")), "ok.urdf").is_ok());
+    assert!(parse(&format!("{HEAD}{massless}{JOINT}\n{}\n</robot>", fixed("ground")), "ok.urdf").is_ok());
+    let revolute = "  <joint name=\"r\" type=\"revolute\"><parent link=\"a\"/><child link=\"m\"/><axis xyz=\"1 0 0\"/></joint>";
+    assert_error(&format!("{massless}{JOINT}\n{revolute}"), 4, "needs a positive mass");
     assert_error(
         &format!(
-            "  <link name=\"m\"><inertial><mass value=\"0\"/><inertia ixx=\"1\" ixy=\"0\" ixz=\"0\" iyy=\"1\" iyz=\"0\" izz=\"1\"/></inertial></link>\n{JOINT}"
+            "{massless}  <link name=\"n\"/>\n{JOINT}\n{revolute}\n  <joint name=\"g\" type=\"fixed\"><parent link=\"m\"/><child link=\"n\"/></joint>"
         ),
         4,
-        "positive mass",
+        "with the links fixed to it: m, n",
+    );
+    assert_error(
+        &format!(
+            "  <link name=\"m\"><inertial><mass value=\"-1\"/><inertia ixx=\"1\" ixy=\"0\" ixz=\"0\" iyy=\"1\" iyz=\"0\" izz=\"1\"/></inertial></link>\n{JOINT}"
+        ),
+        4,
+        "negative",
+    );
+    // mass without inertia: a point mass cannot turn about its joint
+    assert_error(
+        &format!(
+            "  <link name=\"m\"><inertial><mass value=\"1\"/><inertia ixx=\"0\" ixy=\"0\" ixz=\"0\" iyy=\"0\" iyz=\"0\" izz=\"0\"/></inertial></link>\n{JOINT}\n{revolute}"
+        ),
+        4,
+        "needs all three positive",
     );
     assert_error(
         &format!(

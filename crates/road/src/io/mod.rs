@@ -105,10 +105,21 @@ impl CsvWriter {
     /// Creates the temporary file and writes the header row.
     ///
     /// # Errors
-    /// The directory is not writable.
+    /// Two headers of one name; the directory is not writable.
     pub fn create(path: &Path, headers: &[String]) -> Result<Self, RoadError> {
         use std::io::Write;
         let name = path.display().to_string();
+        // a channel is read by name: two of one name would leave the second unreachable
+        if let Some((k, h)) = headers.iter().enumerate().find(|(k, h)| headers[..*k].contains(h)) {
+            return Err(RoadError::file(
+                &name,
+                None,
+                format!(
+                    "column {} repeats the name '{h}': every column needs its own name (rename the link, sensor or element it comes from)",
+                    k + 1
+                ),
+            ));
+        }
         let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
         let tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| RoadError::file(&name, None, format!("cannot write: {e}")))?;
         let mut out = std::io::BufWriter::with_capacity(1 << 16, tmp);
