@@ -302,6 +302,23 @@ impl std::ops::Deref for Recording {
     }
 }
 
+/// Writes a record as CSV, `time_s` then its channels by name, atomically ([`CsvWriter`]).
+///
+/// # Errors
+/// The file cannot be written; two channels of one name.
+pub fn write_record(path: &Path, record: &Record) -> Result<(), RoadError> {
+    let mut headers = vec!["time_s".to_string()];
+    headers.extend(record.channels.iter().cloned());
+    let mut out = CsvWriter::create(path, &headers)?;
+    let mut row = vec![0.0; headers.len()];
+    for (&t, values) in record.time_s.iter().zip(record.rows()) {
+        row[0] = t;
+        row[1..].copy_from_slice(values);
+        out.row(&row)?;
+    }
+    out.finish()
+}
+
 /// Writes columns under `headers` as CSV, atomically ([`CsvWriter`]).
 ///
 /// # Errors

@@ -4,11 +4,11 @@ use super::coupled::{IntegratorArgs, MeasurementArgs, recover_with_plant, settli
 use super::estimate::{Estimator, KalmanOptions};
 use super::road::{RoadArgs, timed_road};
 use super::{CliResult, GainArgs, ModelArgs, Output, Path, check_output, usage};
-use crate::files::{RecordingStream, read_recording, write_columns};
+use crate::files::{RecordingStream, read_recording, write_columns, write_record};
 use clap::Args;
 use roadrec_coupling::cosim::Formulation;
 use roadrec_linear::VehicleModel;
-use roadrec_linear::recovery::{LinearRecovery, RecoveryStepper, SampledLinearRecovery, simulate as simulate_model};
+use roadrec_linear::recovery::{LinearRecovery, RecoveryStepper, SampledLinearRecovery, simulate_vehicle};
 use roadrec_road::io::CsvWriter;
 use roadrec_signal::Hold;
 use roadrec_signal::butterworth::{Pass, digital};
@@ -96,20 +96,6 @@ pub struct RecoverArgs {
 /// --speed-mps is given, m/s (the thesis's and the study's speed).
 const DEFAULT_SPEED_MPS: f64 = 10.0;
 
-fn state_names(model: &VehicleModel) -> Vec<String> {
-    let mut names = model.coordinates.clone();
-    names.extend(model.coordinates.iter().map(|c| {
-        if let Some(base) = c.strip_suffix("_m") {
-            format!("{base}_rate_mps")
-        } else if let Some(base) = c.strip_suffix("_rad") {
-            format!("{base}_rate_rad_per_s")
-        } else {
-            format!("{c}_rate")
-        }
-    }));
-    names
-}
-
 fn column(data: &[f64], width: usize, index: usize) -> Vec<f64> {
     data.iter().skip(index).step_by(width).copied().collect()
 }
@@ -148,23 +134,12 @@ pub fn simulate(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {
         None => left.profile.clone(),
     };
     let roads = left.model_inputs(&model, &right);
-    let ss = model.state_space();
-    let sim = simulate_model(&ss, &roads, model.roads(), left.rate_hz, Hold::Linear)?;
-    let states = state_names(&model);
-    let mut headers = vec!["time_s".to_string()];
-    headers.extend(model.sensor_names.iter().cloned());
-    headers.extend(model.road_names.iter().cloned());
-    headers.extend(states.iter().cloned());
-    let mut columns: Vec<Vec<f64>> = vec![left.time_s.clone()];
-    columns.extend((0..sim.sensors).map(|i| column(&sim.outputs, sim.sensors, i)));
-    columns.extend((0..model.roads()).map(|i| column(&roads, model.roads(), i)));
-    columns.extend((0..sim.state_count).map(|i| column(&sim.states, sim.state_count, i)));
-    let refs: Vec<&[f64]> = columns.iter().map(|c| c.as_slice()).collect();
-    write_columns(&a.out, &headers, &refs)?;
+    let record = simulate_vehicle(&model, &left.time_s, &roads, left.rate_hz, Hold::Linear)?;
+    write_record(&a.out, &record)?;
     let mut sensors = serde_json::Map::new();
     let mut text = format!("wrote {} samples at {} Hz to {}\n", left.time_s.len(), left.rate_hz, a.out.display());
-    for (i, name) in model.sensor_names.iter().enumerate() {
-        let (peak, rms) = peak_rms(&columns[1 + i]);
+    for name in &model.sensor_names {
+        let (peak, rms) = peak_rms(&record.require(name)?);
         text.push_str(&format!("  {name}: peak {peak:.4} rms {rms:.4}\n"));
         let key = name.trim_end_matches("_mps2");
         sensors.insert(format!("{key}_peak_mps2"), json!(peak));
@@ -274,6 +249,95 @@ fn recover_streamed(
     }
     let text = format!("recovered {samples} samples at {rate_hz:.3} Hz to {} (streamed)\n", a.out.display());
     Ok(Output { text, json: info })
+}
+
+/// The recovered roads of a recording, by road input: their first-track flag, their offset
+/// along the road and, from the smoother, their 1-sigma band.
+struct Recovered<'a> {
+    roads: &'a [Vec<f64>],
+    track: &'a [usize],
+    offsets_m: &'a [f64],
+    sigma: Option<&'a [Vec<f64>]>,
+}
+
+/// Errors of the recovered roads on the first track against the true road at `truth_path`
+/// (each relative to its first sample: the datum accelerations cannot carry), high-passed too
+/// when `filtering` gives the filter and the filtered roads; the figures go into `text` and the
+/// returned JSON keys.
+fn compare_with_truth(
+    truth_path: &Path,
+    speed_mps: Option<f64>,
+    recording: &crate::files::Recording,
+    r: &Recovered,
+    filtering: Option<(&roadrec_signal::butterworth::Sos, &[Vec<f64>])>,
+    text: &mut String,
+) -> CliResult<serde_json::Map<String, serde_json::Value>> {
+    let t0 = recording.time_s[0];
+    let mut json_errors = serde_json::Map::new();
+    // where each sample was on the road: the drive's own distance, or the truth's speed
+    let (profile, along): (roadrec_road::Profile, Vec<f64>) = match &recording.distance_m {
+        Some(distance) => {
+            let options = roadrec_road::io::ImportOptions { speed_mps, ..Default::default() };
+            (roadrec_road::io::import(truth_path, &options)?, distance.clone())
+        }
+        None => {
+            let truth = timed_road(truth_path, speed_mps, recording.rate_hz)?;
+            let along = recording.time_s.iter().map(|t| truth.speed_mps * (t - t0)).collect();
+            (truth.profile, along)
+        }
+    };
+    // a drive's distance is on the truth's own axis (an odometer reading as recorded, or
+    // from 0 when integrated from speed); a timed recording starts where the truth starts
+    let d0 = if recording.distance_m.is_some() { 0.0 } else { profile.distance_m[0] };
+    let (first, last) = (profile.distance_m[0], profile.distance_m[profile.len() - 1]);
+    let (start_at, end_at) = (d0 + along[0], d0 + along[along.len() - 1]);
+    if end_at > last * (1.0 + 1e-9) + 1e-9 || start_at < first - 1e-9 * (1.0 + first.abs()) {
+        return Err(usage(format!(
+            "{}: the road covers {first:.3} to {last:.3} m, the recording drives {start_at:.3} to {end_at:.3} m: give a road that covers the drive or cut the recording",
+            truth_path.display()
+        )));
+    }
+    let mut diffs = Vec::new();
+    let mut diffs_filtered = Vec::new();
+    let mut pairs: Vec<(f64, f64)> = Vec::new();
+    let mut inside = 0usize;
+    for i in (0..r.roads.len()).filter(|&i| r.track[i] == 0) {
+        // heights relative to the first sample: the datum accelerations cannot carry
+        let start = profile.elevation_at(d0 + along[0] + r.offsets_m[i]);
+        let true_road: Vec<f64> = along.iter().map(|x| profile.elevation_at(d0 + x + r.offsets_m[i]) - start).collect();
+        diffs.extend(r.roads[i].iter().zip(&true_road).map(|(u, w)| u - w));
+        pairs.extend(r.roads[i].iter().copied().zip(true_road.iter().copied()));
+        if let Some(sigma) = r.sigma {
+            inside += r.roads[i].iter().zip(&true_road).zip(&sigma[i]).filter(|((u, w), s)| (*u - *w).abs() <= 2.0 * **s).count();
+        }
+        if let Some((sos, f)) = filtering {
+            let true_filtered = filtfilt_default(sos, &true_road)?;
+            diffs_filtered.extend(f[i].iter().zip(&true_filtered).map(|(u, w)| u - w));
+        }
+    }
+    let (max, rms) = peak_rms(&diffs);
+    json_errors.insert("max_error_m".into(), json!(max));
+    json_errors.insert("rms_error_m".into(), json!(rms));
+    let correlation = pearson(&pairs);
+    json_errors.insert("correlation".into(), json!(correlation));
+    text.push_str(&format!(
+        "  error: max {:.4} mm, rms {:.4} mm, correlation {:.6}\n",
+        max * 1e3,
+        rms * 1e3,
+        correlation.unwrap_or(f64::NAN)
+    ));
+    if r.sigma.is_some() {
+        let share = inside as f64 / diffs.len().max(1) as f64;
+        json_errors.insert("within_2sigma_fraction".into(), json!(share));
+        text.push_str(&format!("  {:.1} % of the error inside the 2-sigma band\n", share * 100.0));
+    }
+    if !diffs_filtered.is_empty() {
+        let (max, rms) = peak_rms(&diffs_filtered);
+        json_errors.insert("max_error_filtered_m".into(), json!(max));
+        json_errors.insert("rms_error_filtered_m".into(), json!(rms));
+        text.push_str(&format!("  filtered error: max {:.4} mm, rms {:.4} mm\n", max * 1e3, rms * 1e3));
+    }
+    Ok(json_errors)
 }
 
 pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
@@ -410,7 +474,6 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
         (roads, info, Some(settling))
     };
     let recovered_columns = roads;
-    let roads = recovered_columns.len();
     let model_name = plant.name();
     let highpass = match a.highpass_hz {
         Some(fc) => Some(digital(a.highpass_order, fc, recording.rate_hz, Pass::High)?),
@@ -420,76 +483,16 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
         Some(sos) => Some(recovered_columns.iter().map(|c| filtfilt_default(sos, c)).collect::<Result<_, _>>()?),
         None => None,
     };
-    // errors against the truth, for the roads on the first track
-    let t0 = recording.time_s[0];
-    let mut json_errors = serde_json::Map::new();
     let mut text = format!("recovered {samples} samples at {:.3} Hz to {}\n", recording.rate_hz, a.out.display());
-    if let Some(truth_path) = &a.truth {
-        // where each sample was on the road: the drive's own distance, or the truth's speed
-        let (profile, along): (roadrec_road::Profile, Vec<f64>) = match &recording.distance_m {
-            Some(distance) => {
-                let options = roadrec_road::io::ImportOptions { speed_mps: a.speed_mps, ..Default::default() };
-                (roadrec_road::io::import(truth_path, &options)?, distance.clone())
-            }
-            None => {
-                let truth = timed_road(truth_path, a.speed_mps, recording.rate_hz)?;
-                let along = recording.time_s.iter().map(|t| truth.speed_mps * (t - t0)).collect();
-                (truth.profile, along)
-            }
-        };
-        // a drive's distance is on the truth's own axis (an odometer reading as recorded, or
-        // from 0 when integrated from speed); a timed recording starts where the truth starts
-        let d0 = if recording.distance_m.is_some() { 0.0 } else { profile.distance_m[0] };
-        let (first, last) = (profile.distance_m[0], profile.distance_m[profile.len() - 1]);
-        let (start_at, end_at) = (d0 + along[0], d0 + along[along.len() - 1]);
-        if end_at > last * (1.0 + 1e-9) + 1e-9 || start_at < first - 1e-9 * (1.0 + first.abs()) {
-            return Err(usage(format!(
-                "{}: the road covers {first:.3} to {last:.3} m, the recording drives {start_at:.3} to {end_at:.3} m: give a road that covers the drive or cut the recording",
-                truth_path.display()
-            )));
+    let json_errors = match &a.truth {
+        Some(truth_path) => {
+            let recovered =
+                Recovered { roads: &recovered_columns, track: &road_track, offsets_m: &road_offsets, sigma: sigma_columns.as_deref() };
+            let filtering = highpass.as_ref().zip(filtered.as_deref());
+            compare_with_truth(truth_path, a.speed_mps, &recording, &recovered, filtering, &mut text)?
         }
-        let mut diffs = Vec::new();
-        let mut diffs_filtered = Vec::new();
-        let mut pairs: Vec<(f64, f64)> = Vec::new();
-        let mut inside = 0usize;
-        for i in (0..roads).filter(|&i| road_track[i] == 0) {
-            // heights relative to the first sample: the datum accelerations cannot carry
-            let start = profile.elevation_at(d0 + along[0] + road_offsets[i]);
-            let true_road: Vec<f64> = along.iter().map(|x| profile.elevation_at(d0 + x + road_offsets[i]) - start).collect();
-            diffs.extend(recovered_columns[i].iter().zip(&true_road).map(|(u, w)| u - w));
-            pairs.extend(recovered_columns[i].iter().copied().zip(true_road.iter().copied()));
-            if let Some(sigma) = &sigma_columns {
-                inside +=
-                    recovered_columns[i].iter().zip(&true_road).zip(&sigma[i]).filter(|((u, w), s)| (*u - *w).abs() <= 2.0 * **s).count();
-            }
-            if let (Some(sos), Some(f)) = (&highpass, &filtered) {
-                let true_filtered = filtfilt_default(sos, &true_road)?;
-                diffs_filtered.extend(f[i].iter().zip(&true_filtered).map(|(u, w)| u - w));
-            }
-        }
-        let (max, rms) = peak_rms(&diffs);
-        json_errors.insert("max_error_m".into(), json!(max));
-        json_errors.insert("rms_error_m".into(), json!(rms));
-        let correlation = pearson(&pairs);
-        json_errors.insert("correlation".into(), json!(correlation));
-        text.push_str(&format!(
-            "  error: max {:.4} mm, rms {:.4} mm, correlation {:.6}\n",
-            max * 1e3,
-            rms * 1e3,
-            correlation.unwrap_or(f64::NAN)
-        ));
-        if sigma_columns.is_some() {
-            let share = inside as f64 / diffs.len().max(1) as f64;
-            json_errors.insert("within_2sigma_fraction".into(), json!(share));
-            text.push_str(&format!("  {:.1} % of the error inside the 2-sigma band\n", share * 100.0));
-        }
-        if !diffs_filtered.is_empty() {
-            let (max, rms) = peak_rms(&diffs_filtered);
-            json_errors.insert("max_error_filtered_m".into(), json!(max));
-            json_errors.insert("rms_error_filtered_m".into(), json!(rms));
-            text.push_str(&format!("  filtered error: max {:.4} mm, rms {:.4} mm\n", max * 1e3, rms * 1e3));
-        }
-    }
+        None => serde_json::Map::new(),
+    };
     let mut headers = vec!["time_s".to_string()];
     let mut columns: Vec<&[f64]> = vec![&recording.time_s];
     if let Some(distance) = &recording.distance_m {

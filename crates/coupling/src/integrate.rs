@@ -12,13 +12,14 @@
 //! closures are `Fn`, so the one `RefCell` that lets them call the system is in this module's
 //! adapter.
 //! [`integrate`] chooses the method; `drive` steps any of diffsol's methods over the sample grid
-//! and `shoot` (`shooting.rs`) solves a [`Shooting`] system's inputs sample by sample.
+//! and `shoot` (`integrate/shooting.rs`) solves a [`Shooting`] system's inputs sample by sample.
 
 use crate::block_lu::BlockTriangularLu;
-pub use crate::shooting::{RELAXED_FACTOR, Shooting, ShootingError};
+mod shooting;
 use diffsol::{NalgebraMat, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
 use roadrec_signal::Record;
 use serde::Serialize;
+pub use shooting::{RELAXED_FACTOR, Shooting, ShootingError};
 use std::cell::RefCell;
 
 /// Integration method.
@@ -520,7 +521,7 @@ where
     rec.state.copy_from_slice(solver.state().y.inner().as_slice());
     rec.push(adapter, 0.0, 0)?;
     if adapter.shooting(|_| ()).is_some() {
-        crate::shooting::shoot(&mut solver, adapter, rec, grid)?;
+        shooting::shoot(&mut solver, adapter, rec, grid)?;
         return Ok(solver.get_statistics().clone());
     }
     let t_end = (samples.max(1) - 1) as f64 / rate_hz;

@@ -27,7 +27,6 @@ pub mod metrics;
 pub mod plant;
 pub mod rapier;
 pub mod reduced;
-mod shooting;
 
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;

@@ -38,6 +38,7 @@
 //! Nelder-Mead on `log10 h` from its best point.
 
 use crate::discretize::discretize;
+pub use crate::recovery::Pipeline;
 use crate::recovery::{Gains, LinearRecovery, RecoverySystem, SampledLinearRecovery};
 use crate::tune::drift_excluded;
 use crate::{LinearError, StateSpace, check_non_negative, check_positive};
@@ -49,17 +50,6 @@ use serde::Serialize;
 
 /// ISO 8608's reference spatial frequency, cycles/m.
 const N0_CYCLES_PER_M: f64 = 0.1;
-
-/// The recovery the gains are designed for, as it runs on samples.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Pipeline {
-    /// Eq. 4.9 exactly discretised with the accelerations held linearly ([`LinearRecovery`];
-    /// `recover --formulation ode`, the default for linear models).
-    LinearHold,
-    /// The per-sample high-gain recursion ([`SampledLinearRecovery`]; `--formulation
-    /// sampled`, the default for multibody models).
-    Sampled,
-}
 
 /// Settings of the model-only design.
 #[derive(Debug, Clone)]

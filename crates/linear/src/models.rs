@@ -374,6 +374,22 @@ impl FullCarParams {
 }
 
 impl VehicleModel {
+    /// Names of the states `[q, q']`, unit-suffixed: the coordinates (`body_z_m`, `pitch_rad`)
+    /// and their rates (`body_z_rate_mps`, `pitch_rate_rad_per_s`).
+    pub fn state_names(&self) -> Vec<String> {
+        let mut names = self.coordinates.clone();
+        names.extend(self.coordinates.iter().map(|c| {
+            if let Some(base) = c.strip_suffix("_m") {
+                format!("{base}_rate_mps")
+            } else if let Some(base) = c.strip_suffix("_rad") {
+                format!("{base}_rate_rad_per_s")
+            } else {
+                format!("{c}_rate")
+            }
+        }));
+        names
+    }
+
     /// Number of coordinates.
     pub fn dof(&self) -> usize {
         self.m.nrows()

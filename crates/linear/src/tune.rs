@@ -67,7 +67,7 @@ pub struct TuneConfig {
     pub rate_hz: f64,
     /// (default: the linear hold) the recovery the time term runs: the ODE recovery's exact
     /// discretisation, or the sampled recursion (what `recover` runs for multibody models).
-    pub pipeline: crate::model_gains::Pipeline,
+    pub pipeline: crate::recovery::Pipeline,
 }
 
 impl Default for TuneConfig {
@@ -85,7 +85,7 @@ impl Default for TuneConfig {
             generations: 30,
             seed: 1,
             rate_hz: 512.0,
-            pipeline: crate::model_gains::Pipeline::LinearHold,
+            pipeline: crate::recovery::Pipeline::LinearHold,
         }
     }
 }
@@ -198,11 +198,11 @@ impl<'a> Penalty<'a> {
         let stability: f64 = drift_excluded(&poles, roads).iter().map(|p| ((p.re + margin).max(0.0) / margin).powi(2)).sum();
         let mut recovered = Vec::new();
         match self.config.pipeline {
-            crate::model_gains::Pipeline::LinearHold => LinearRecovery::new(&self.state_space, &gains, self.config.rate_hz, Hold::Linear)
+            crate::recovery::Pipeline::LinearHold => LinearRecovery::new(&self.state_space, &gains, self.config.rate_hz, Hold::Linear)
                 .ok()?
                 .recover_into(&self.accelerations, sensors, &mut recovered)
                 .ok()?,
-            crate::model_gains::Pipeline::Sampled => SampledLinearRecovery::new(&self.state_space, &gains, self.config.rate_hz)
+            crate::recovery::Pipeline::Sampled => SampledLinearRecovery::new(&self.state_space, &gains, self.config.rate_hz)
                 .ok()?
                 .recover_into(&self.accelerations, sensors, &mut recovered)
                 .ok()?,

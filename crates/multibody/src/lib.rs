@@ -17,7 +17,6 @@
 //! assert_eq!(model.degrees_of_freedom_estimate(), 2);
 //! ```
 
-mod checks;
 mod constraints;
 mod coordinates;
 pub mod decay;

@@ -1,9 +1,10 @@
 //! Reading model files: URDF through urdf-rs, line numbers and roadrec extension elements
 //! through roxmltree, then one pass of checks. See `models/README.md` for the format.
 
-use crate::checks::{check_numbers, check_references};
+mod checks;
 use crate::description::{Bushing, Damper, Description, Joint, JointKind, Link, Sensor, Spring, Tire};
 use crate::frames::{Convention, FrameProblem, Frames, TreeJoint};
+use checks::{check_numbers, check_references};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use std::collections::HashMap;
 use std::path::Path;

@@ -2,8 +2,8 @@
 //! size before anything is built from it, and every reference, name and connection sound in the
 //! parsed description (see `models/README.md`).
 
+use super::{Context, ParseError};
 use crate::description::{Description, JointKind};
-use crate::parse::{Context, ParseError};
 use nalgebra::Vector3;
 use std::collections::HashSet;
 

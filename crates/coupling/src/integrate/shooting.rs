@@ -3,7 +3,7 @@
 //! integrated again from its start until the correction is within the tolerance. The sampled
 //! offline recovery is the one such system ([`crate::cosim::recover`]).
 
-use crate::integrate::{Adapter, Failure, Grid, Reason, Recorder, System, solver_failed};
+use super::{Adapter, Failure, Grid, Reason, Recorder, System, solver_failed};
 use diffsol::{OdeSolverMethod, OdeSolverStopReason, VectorCommon};
 
 /// A system whose inputs ramp linearly over each sample interval, from the values accepted at

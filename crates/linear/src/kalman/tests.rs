@@ -1,0 +1,55 @@
+use super::*;
+use crate::models::QuarterCarParams;
+use rand_chacha::ChaCha8Rng;
+use rand_core::SeedableRng;
+
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    rand_distr::Distribution::sample(&rand_distr::StandardNormal, rng)
+}
+
+/// Data drawn from the smoother's own model: the smoothed road errors must be consistent
+/// with its sigma (about 95 % inside 2 sigma).
+#[test]
+fn consistent_on_its_own_model() {
+    let plant = QuarterCarParams::default().model().unwrap().state_space();
+    let config = KalmanConfig { sensor_noise_mps2: Some(1e-2), road_gd_n0_m3: Some(2e-3), ..Default::default() };
+    let model = Augmented::new(&plant, 512.0, 1e-2, 2e-3, &config);
+    let d = model.discretise(10.0);
+    let size = model.size();
+    let chol = d.q.clone().cholesky().map(|c| c.l()).unwrap_or_else(|| DMatrix::zeros(size, size));
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let samples = 6000;
+    let mut z = DVector::zeros(size);
+    for i in 0..model.l {
+        z[model.n + ROAD_STATES * model.m + i] = 0.1 * normal(&mut rng);
+    }
+    let (mut y, mut truth) = (Vec::new(), Vec::new());
+    for k in 0..samples {
+        if k > 0 {
+            let xi = DVector::from_fn(size, |_, _| normal(&mut rng));
+            z = &d.phi * &z + &chol * xi;
+        }
+        let out = &model.h * &z;
+        y.extend(out.iter().map(|v| v + 1e-2 * normal(&mut rng)));
+        truth.push(z[model.n]);
+    }
+    let s = smooth(&plant, &y, 2, 512.0, &vec![10.0; samples], &config).unwrap();
+    let inside = (0..samples).filter(|&k| (s.roads_m[k] - truth[k]).abs() <= 2.0 * s.road_sigma_m[k]).count();
+    let rms = ((0..samples).map(|k| (s.roads_m[k] - truth[k]).powi(2)).sum::<f64>() / samples as f64).sqrt();
+    let sig = (s.road_sigma_m.iter().map(|v| v * v).sum::<f64>() / samples as f64).sqrt();
+    // one realisation of a strongly correlated error: its time average scatters, so the
+    // check is coarse (measured: 100 % inside, error RMS 1.7 mm against a mean sigma of 5.9 mm)
+    assert!(inside as f64 / samples as f64 > 0.8, "{inside} of {samples} inside 2 sigma");
+    assert!(rms < 2.0 * sig, "rms {rms} sigma {sig}");
+}
+
+/// The plant block of the augmented transition is the plant's own exact transition
+/// (an independent computation, `discretize`), to rounding.
+#[test]
+fn plant_block_of_the_transition_is_exact() {
+    let plant = QuarterCarParams::default().model().unwrap().state_space();
+    let model = Augmented::new(&plant, 512.0, 1e-2, 2e-3, &KalmanConfig::default());
+    let d = model.discretise(10.0);
+    let reference = crate::discretize::discretize(&plant.a, &plant.b, 1.0 / 512.0, roadrec_signal::Hold::Zero);
+    assert!((d.phi.view((0, 0), (4, 4)) - &reference.phi).amax() < 1e-13);
+}

@@ -1,0 +1,144 @@
+use super::*;
+
+/// `out = c` moved by the twist `v` for `dt` (positions and rotations).
+fn perturb_into(c: &Configuration, v: &[f64], dt: f64, out: &mut Configuration) {
+    for i in 0..c.position_m.len() {
+        let d = &v[6 * i..6 * i + 6];
+        out.position_m[i] = c.position_m[i] + Vector3::new(d[0], d[1], d[2]) * dt;
+        out.rotation[i] = UnitQuaternion::from_scaled_axis(Vector3::new(d[3], d[4], d[5]) * dt) * c.rotation[i];
+    }
+}
+
+/// Each row's analytic `Jdot v` agrees with a central difference of `J v` along the motion
+/// (step 1e-5 s: truncation ~h^2 |v|^3, rounding ~1e-16 / h; both below 1e-6 here) at
+/// twists of order 1 m/s and 3 rad/s, for every row of both corners and of the reference
+/// quarter car.
+#[test]
+fn analytic_acceleration_bias_matches_difference_of_the_jacobian() {
+    for (text, name) in [
+        (crate::models::MACPHERSON, "macpherson"),
+        (crate::models::DOUBLE_WISHBONE, "double-wishbone"),
+        (crate::models::QUARTER_CAR, "quarter-car"),
+    ] {
+        let m = Mechanism::assemble(&crate::parse(text, name).unwrap()).unwrap();
+        let d = Dynamics::new(&m).unwrap();
+        let y = d.equilibrium_state(0.02).unwrap();
+        let n = m.moving();
+        let c = d.configuration(&y);
+        let v: Vec<f64> = (0..6 * n).map(|k| if k % 6 < 3 { (k as f64 * 0.9).sin() } else { 3.0 * (k as f64 * 1.3).cos() }).collect();
+        let h = 1e-5;
+        let (mut cp, mut cm) = (c.clone(), c.clone());
+        perturb_into(&c, &v, h, &mut cp);
+        perturb_into(&c, &v, -h, &mut cm);
+        let vv = DVector::from_column_slice(&v);
+        let reference = (m.constraint_jacobian(&cp) * &vv - m.constraint_jacobian(&cm) * &vv) / (2.0 * h);
+        for (k, (row, _)) in m.rows.iter().enumerate() {
+            let analytic = row.acceleration_bias(&c, &v);
+            assert!(
+                (analytic - reference[k]).abs() <= 1e-6 * (1.0 + reference[k].abs()),
+                "{name} row {k} ({row:?}): {analytic} vs {}",
+                reference[k]
+            );
+        }
+    }
+}
+
+#[test]
+fn cholesky_solves_and_refuses_indefinite() {
+    let a = DMatrix::from_row_slice(3, 3, &[4.0, 2.0, 0.4, 2.0, 5.0, 1.0, 0.4, 1.0, 3.0]);
+    let x = DVector::from_vec(vec![1.0, -2.0, 0.5]);
+    let mut b = &a * &x;
+    let mut s = a.clone();
+    assert!(cholesky_factor_in_place(&mut s));
+    cholesky_solve_factored(&s, &mut b);
+    assert!((b - x).amax() < 1e-14);
+    let mut singular = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
+    assert!(!cholesky_factor_in_place(&mut singular));
+}
+
+/// The position terms kept between evaluations give exactly what a fresh workspace gives,
+/// when only velocities change (reuse), when positions change (recompute) and when a
+/// position changes and changes back.
+#[test]
+fn kept_position_terms_equal_a_fresh_evaluation() {
+    let m = Mechanism::assemble(&crate::parse(crate::models::MACPHERSON, "m").unwrap()).unwrap();
+    let mut kept = Dynamics::new(&m).unwrap();
+    let mut y = kept.equilibrium_state(0.01).unwrap();
+    let fresh = |y: &[f64]| {
+        let mut d = Dynamics::new(&m).unwrap();
+        let (mut dy, mut acc) = (vec![0.0; y.len()], vec![0.0; 2]);
+        let r = d.derivative(y, 0.003, &mut dy, &mut acc);
+        (dy, acc, r)
+    };
+    let layout = kept.layout();
+    let mut check = |y: &[f64]| {
+        let (mut dy, mut acc) = (vec![0.0; y.len()], vec![0.0; 2]);
+        let r = kept.derivative(y, 0.003, &mut dy, &mut acc);
+        assert_eq!((dy, acc, r), fresh(y));
+    };
+    check(&y);
+    y[layout.twists().start + 2] += 0.3;
+    y[layout.twists().start + 9] -= 1.1;
+    check(&y);
+    y[2] += 1e-4;
+    check(&y);
+    y[layout.quaternion(0).start + 1] += 1e-5;
+    check(&y);
+    y[layout.quaternion(0).start + 1] -= 1e-5;
+    check(&y);
+}
+
+/// The derivative agrees with a direct dense solve of the index-1 saddle-point system.
+#[test]
+fn derivative_matches_dense_saddle_point_solve() {
+    let m = Mechanism::assemble(&crate::parse(crate::models::MACPHERSON, "m").unwrap()).unwrap();
+    let mut d = Dynamics::new(&m).unwrap();
+    let mut y = d.equilibrium_state(0.01).unwrap();
+    let n = m.moving();
+    let twists = d.layout().twists();
+    for (k, v) in y[twists.clone()].iter_mut().enumerate() {
+        *v = 0.01 * ((k as f64) * 0.7).sin();
+    }
+    let mut dy = vec![0.0; d.states()];
+    let mut acc = vec![0.0; 2];
+    d.derivative(&y, 0.0, &mut dy, &mut acc);
+    // dense reference
+    let c = d.configuration(&y);
+    let v = &y[twists.clone()];
+    let mut f = Vec::new();
+    applied_into(&m, &c, v, &Inputs { road_m: 0.0, gravity: true, tire: true }, &mut f);
+    let mass = m.mass_matrix(&c);
+    for i in 0..n {
+        let omega = Vector3::new(v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
+        let inertia = mass.fixed_view::<3, 3>(6 * i + 3, 6 * i + 3).into_owned();
+        let g = omega.cross(&(inertia * omega));
+        for k in 0..3 {
+            f[6 * i + 3 + k] -= g[k];
+        }
+    }
+    let j = m.constraint_jacobian(&c);
+    let rows = j.nrows();
+    let vv = DVector::from_column_slice(v);
+    let h = 1e-6;
+    let mut cp = c.clone();
+    let mut cm = c.clone();
+    perturb_into(&c, v, h, &mut cp);
+    perturb_into(&c, v, -h, &mut cm);
+    let jdot_v = (m.constraint_jacobian(&cp) * &vv - m.constraint_jacobian(&cm) * &vv) / (2.0 * h);
+    let phi = DVector::from_vec(m.constraint_values(&c));
+    let alpha = DEFAULT_BAUMGARTE_PER_S;
+    let mut a = DMatrix::zeros(6 * n + rows, 6 * n + rows);
+    a.view_mut((0, 0), (6 * n, 6 * n)).copy_from(&mass);
+    a.view_mut((0, 6 * n), (6 * n, rows)).copy_from(&j.transpose());
+    a.view_mut((6 * n, 0), (rows, 6 * n)).copy_from(&j);
+    let mut b = DVector::zeros(6 * n + rows);
+    b.rows_mut(0, 6 * n).copy_from(&DVector::from_vec(f));
+    b.rows_mut(6 * n, rows).copy_from(&(-jdot_v - &j * &vv * (2.0 * alpha) - phi * (alpha * alpha)));
+    let x = a.lu().solve(&b).unwrap();
+    let scale = x.rows(0, 6 * n).amax();
+    for k in 0..6 * n {
+        // both solve the same well-conditioned system: agreement to ~1e-10 of the largest
+        let a = dy[twists.start + k];
+        assert!((a - x[k]).abs() <= 1e-9 * scale, "acceleration {k}: {a} vs {}", x[k]);
+    }
+}
