@@ -247,6 +247,7 @@ fn study_writes_report_summary_csvs_and_plots() {
         "drives_C.png",
         "riva_band.png",
         "reduced_macpherson_curves.png",
+        "reduced_macpherson_curves_wheel_rate.png",
     ] {
         assert!(Path::new(&out).join(name).exists(), "{name} missing");
     }

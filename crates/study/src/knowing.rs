@@ -271,12 +271,38 @@ fn curves(m: &roadrec_multibody::Mechanism, path: &Path) -> Result<(), StudyErro
         "reduced: suspension force on the wheel W(d) (kN)".to_string(),
         reduced_curve.iter().map(|c| (1e3 * c[0], 1e-3 * c[1])).collect::<Vec<_>>(),
     )];
+    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("curves");
     plots::lines(
-        &path.with_file_name(format!("{}_force.png", path.file_stem().and_then(|s| s.to_str()).unwrap_or("curves"))),
+        &path.with_file_name(format!("{stem}_force.png")),
         &format!("{}: static suspension force over travel", reduced.name),
         "wheel travel (mm)",
         "force (kN)",
         &force,
+    )?;
+    // the full corner's wheel rate, independently: held at travels d -+ h by a dead load on its
+    // body, the change of its tire force k_t (R0 - z_wc) over the change of the travel reached
+    let (_, wheel) = roadrec_multibody::kinematics::corner(m)?;
+    let tire =
+        m.tire().ok_or_else(|| roadrec_multibody::kinematics::QueryError::Missing { model: m.name.clone(), element: "tire", fix: "" })?;
+    let tire_force = |d: f64| -> Result<(f64, f64), StudyError> {
+        let (s, reached) = roadrec_multibody::kinematics::loaded_equilibrium(m, d)?;
+        Ok((reached, tire.stiffness_n_per_m * (tire.unloaded_radius_m - m.point(&s.configuration, &wheel).z)))
+    };
+    let mut full_rate = Vec::new();
+    for &d in &travels {
+        let ((d0, f0), (d1, f1)) = (tire_force(d - h)?, tire_force(d + h)?);
+        full_rate.push((1e3 * 0.5 * (d0 + d1), 1e-3 * (f1 - f0) / (d1 - d0)));
+    }
+    let rate = vec![
+        ("reduced: wheel rate W'(d)".to_string(), reduced_curve.iter().map(|c| (1e3 * c[0], 1e-3 * c[2])).collect::<Vec<_>>()),
+        ("full corner: tire force change over travel (loaded equilibria)".to_string(), full_rate),
+    ];
+    plots::lines(
+        &path.with_file_name(format!("{stem}_wheel_rate.png")),
+        &format!("{}: wheel rate over travel, reduced against full", reduced.name),
+        "wheel travel (mm)",
+        "wheel rate (kN/m)",
+        &rate,
     )
 }
 
@@ -313,6 +339,7 @@ impl Knowing {
             ));
         }
         s.push_str("\n![double wishbone](reduced_double_wishbone_curves.png) ![MacPherson](reduced_macpherson_curves.png)\n\n");
+        s.push_str("Wheel rate over travel, the reduced corner's `W'(d)` against the full corner's tire-force change between loaded equilibria (they differ by 0.1-0.3 %, `reduced_wheel_rate_is_the_full_corners_over_the_travel`):\n\n![double wishbone](reduced_double_wishbone_curves_wheel_rate.png) ![MacPherson](reduced_macpherson_curves_wheel_rate.png)\n\n");
         s
     }
 }

@@ -31,3 +31,40 @@ fn reduced_corners_rest_and_match_the_full_frequencies() {
         assert!((osc[1] / r.full_frequencies_hz[1] - 1.0).abs() < 0.03, "{name} wheel");
     }
 }
+
+/// The reduced corner's wheel rate `W'(d)` against the full corner's, found independently: the
+/// full corner held in static equilibrium at travels `d -+ h` by a dead load on its body
+/// (`kinematics::loaded_equilibrium`), its wheel rate the change of the tire force
+/// `k_t (R0 - z_wc)` over the change of the travel reached (the unsprung weight is constant,
+/// so the tire force changes as the suspension force does). The reduced rate comes from the
+/// spring's length curve and the bushings' force curve between the table nodes. Measured: the
+/// two differ by a nearly constant 0.10-0.16 % (MacPherson) and 0.18-0.32 % (double
+/// wishbone) over +-80 mm of travel, so the tolerance is 0.5 %. A constant offset is not the
+/// tables' interpolation (that would vary between nodes); my reading, not checked, is the
+/// derivation's neglect of the arms' weight as they swing.
+#[test]
+fn reduced_wheel_rate_is_the_full_corners_over_the_travel() {
+    for name in ["macpherson", "double-wishbone"] {
+        let (text, path) = roadrec_multibody::models::builtin(name).unwrap();
+        let m = Mechanism::assemble(&roadrec_multibody::parse(text, path).unwrap()).unwrap();
+        let r = ReducedCorner::derive(&m).unwrap();
+        let (_, wheel) = roadrec_multibody::kinematics::corner(&m).unwrap();
+        let tire = m.tire().unwrap().clone();
+        let tire_force = |d: f64| {
+            let (s, reached) = roadrec_multibody::kinematics::loaded_equilibrium(&m, d).unwrap();
+            (reached, tire.stiffness_n_per_m * (tire.unloaded_radius_m - m.point(&s.configuration, &wheel).z))
+        };
+        let mut worst: f64 = 0.0;
+        for i in 0..=16 {
+            let d = -0.08 + 0.01 * i as f64 + 0.0013;
+            let h = 1e-4;
+            let ((d0, f0), (d1, f1)) = (tire_force(d - h), tire_force(d + h));
+            let full = (f1 - f0) / (d1 - d0);
+            let (_, reduced) = r.wheel_force(0.5 * (d0 + d1));
+            eprintln!("{name}: travel {:+.4} m: wheel rate reduced {reduced:.1} N/m, full {full:.1} N/m", 0.5 * (d0 + d1));
+            worst = worst.max((reduced / full - 1.0).abs());
+        }
+        eprintln!("{name}: worst relative difference {worst:.2e}");
+        assert!(worst < 0.005, "{name}: {worst}");
+    }
+}
