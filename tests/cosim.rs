@@ -150,8 +150,24 @@ fn bad_input_and_failures_are_reported() {
     );
     assert!(stderr.contains("incomplete"), "{stderr}");
     let partial = std::fs::read_to_string(d("rec.incomplete.csv")).unwrap();
-    assert!(partial.starts_with("time_s,road_m,") && partial.lines().count() > 2, "{partial}");
+    assert!(partial.starts_with("time_s,road_m\n") && partial.lines().count() > 2, "{partial}");
     assert!(!std::path::Path::new(&d("rec.csv")).exists());
+    // ... and in a later piece of a streamed recovery (pieces of 16384 samples, 32 s, of a 50 s
+    // recording: the budget is the whole recovery's, so it runs out in the second piece)
+    let long = generate(dir.path(), "D", "500");
+    let accel = d("acc-long.csv");
+    json_ok(&["simulate", "--model", "reduced:macpherson", "--road", &long, "--out", &accel]);
+    let done = json_ok(&["recover", "--model", "reduced:macpherson", "--accel", &accel, "--out", &d("rec-long.csv")]);
+    let steps = done["statistics"]["number_of_steps"].as_u64().unwrap();
+    let budget = (steps * 4 / 5).to_string();
+    let stderr = exit_code(
+        &["recover", "--model", "reduced:macpherson", "--accel", &accel, "--out", &d("rec-fail.csv"), "--max-steps", &budget],
+        1,
+        "integration failed at t =",
+    );
+    let partial = std::fs::read_to_string(d("rec-fail.incomplete.csv")).unwrap();
+    assert!(partial.lines().count() > 16_385, "{stderr}");
+    assert!(!std::path::Path::new(&d("rec-fail.csv")).exists());
 }
 
 /// The offline recovery does not give up on good data: the double wishbone's recording of
@@ -182,4 +198,47 @@ fn offline_recovery_accepts_samples_that_stall_at_the_integration_floor() {
     assert!(v["max_error_m"].as_f64().unwrap() < 1e-5, "{}", v["max_error_m"]);
     let relaxed = v["statistics"]["number_of_relaxed_samples"].as_u64().unwrap_or(0);
     assert!(relaxed < 100, "{relaxed} samples relaxed");
+}
+
+/// A multibody recovery streams: without `--truth` (which needs the whole record) the sampled
+/// recovery runs in pieces of 16384 samples, each from where the last ended, so memory holds one
+/// piece. 80 s of ISO C (two pieces and a part) through the reduced MacPherson corner gives
+/// the in-memory path's samples and times exactly, and its road within 10 um (measured: 0.86
+/// um): each piece starts the integrator afresh, and the recovery's drift pair carries the
+/// difference. 10 um is the scale of the in-memory recoveries' own error on multibody
+/// recordings (the full MacPherson corner over 40 s: 1.4 um apart, 8.1 um from the road).
+#[test]
+fn a_streamed_multibody_recovery_equals_the_in_memory_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |name: &str| dir.path().join(name).display().to_string();
+    let road = generate(dir.path(), "C", "800");
+    let accel = d("acc.csv");
+    json_ok(&["simulate", "--model", "reduced:macpherson", "--road", &road, "--out", &accel]);
+    let streamed = json_ok(&["recover", "--model", "reduced:macpherson", "--accel", &accel, "--out", &d("streamed.csv")]);
+    assert_eq!(streamed["streamed"], true);
+    assert_eq!(streamed["piece_samples"], 16_384);
+    let whole = json_ok(&["recover", "--model", "reduced:macpherson", "--accel", &accel, "--out", &d("whole.csv"), "--truth", &road]);
+    assert!(whole.get("streamed").is_none());
+    assert_eq!(streamed["samples"], whole["samples"]);
+    let read = |name: &str| -> Vec<(f64, f64)> {
+        let text = std::fs::read_to_string(d(name)).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some("time_s,road_m"));
+        lines
+            .map(|l| {
+                let (t, r) = l.split_once(',').unwrap();
+                (t.parse().unwrap(), r.parse().unwrap())
+            })
+            .collect()
+    };
+    let (s, w) = (read("streamed.csv"), read("whole.csv"));
+    assert_eq!(s.len(), 40_961);
+    assert_eq!(s.len(), w.len());
+    let mut worst: f64 = 0.0;
+    for ((ts, rs), (tw, rw)) in s.iter().zip(&w) {
+        assert_eq!(ts, tw);
+        worst = worst.max((rs - rw).abs());
+    }
+    eprintln!("streamed against in-memory: {worst:.3e} m (in-memory error to the road {} m)", whole["max_error_m"]);
+    assert!(worst < 1e-5, "{worst}");
 }

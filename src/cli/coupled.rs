@@ -33,10 +33,16 @@ pub struct IntegratorArgs {
     /// Step freely and interpolate the outputs instead of stopping at every sample.
     #[arg(long = "free-steps")]
     pub free_steps: bool,
-    /// Step budget: the integration fails (exit 1, partial records kept) beyond it.
-    #[arg(long = "max-steps", default_value_t = 10_000_000)]
-    pub max_steps: usize,
+    /// Step budget of the whole run [default: 10,000,000 or 1,000 per sample, whichever is larger]: the integration fails (exit 1, partial records kept) beyond it.
+    #[arg(long = "max-steps")]
+    pub max_steps: Option<usize>,
 }
+
+/// The step budget without `--max-steps`: at least this many steps ...
+const DEFAULT_MAX_STEPS: usize = 10_000_000;
+/// ... and this many per sample (the corners take 20-30 per sample at the defaults; a budget
+/// fixed in steps alone stopped an hour's recording of the reduced corner at 28 minutes).
+const DEFAULT_MAX_STEPS_PER_SAMPLE: usize = 1_000;
 
 /// A command's defaults for what `IntegratorArgs` leaves open.
 #[derive(Debug, Clone, Copy)]
@@ -59,7 +65,13 @@ pub const SAMPLED: Defaults =
     Defaults { tolerance: SAMPLED_INTEGRATION_TOLERANCE, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S };
 
 impl IntegratorArgs {
-    /// The settings, with `defaults` for what is not given.
+    /// The step budget of a run of `samples` samples.
+    pub fn max_steps_for(&self, samples: usize) -> usize {
+        self.max_steps.unwrap_or(DEFAULT_MAX_STEPS.max(DEFAULT_MAX_STEPS_PER_SAMPLE.saturating_mul(samples)))
+    }
+
+    /// The settings, with `defaults` for what is not given (the step budget for a short run:
+    /// set it with [`IntegratorArgs::max_steps_for`] once the length is known).
     pub fn config(&self, defaults: Defaults) -> CliResult<SolverConfig> {
         let method =
             Method::parse(&self.method).ok_or_else(|| usage(format!("--method {}: choose bdf, esdirk34 or tr-bdf2", self.method)))?;
@@ -70,7 +82,7 @@ impl IntegratorArgs {
             atol: self.atol.or(self.rtol).unwrap_or(defaults.tolerance),
             velocity_atol_scale_per_s: self.velocity_atol_scale_per_s.unwrap_or(defaults.velocity_scale_per_s),
             stop_at_samples: !self.free_steps,
-            max_steps: self.max_steps,
+            max_steps: self.max_steps_for(0),
         };
         config.check().map_err(|e| usage(format!("--rtol/--atol/--velocity-atol-scale-per-s: {e}")))?;
         Ok(config)
@@ -189,10 +201,9 @@ pub fn statistics_json(s: &Statistics) -> Value {
 pub fn progress_bar(len: usize, quiet: bool) -> indicatif::ProgressBar {
     let show = !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()) && std::env::var_os("CI").is_none();
     let bar = if show { indicatif::ProgressBar::new(len as u64) } else { indicatif::ProgressBar::hidden() };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:30} {percent}% simulated [{elapsed} / ~{duration}]")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    // a length of 0: a stream, whose length is not known ahead
+    let template = if len == 0 { "{spinner} {pos} samples [{elapsed}]" } else { "{bar:30} {percent}% simulated [{elapsed} / ~{duration}]" };
+    bar.set_style(indicatif::ProgressStyle::with_template(template).unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
     bar
 }
 
@@ -218,7 +229,7 @@ fn finish(result: Result<Run, CouplingError>, partial: &std::path::Path) -> CliR
     }
 }
 
-fn partial_path(out: &std::path::Path) -> std::path::PathBuf {
+pub fn partial_path(out: &std::path::Path) -> std::path::PathBuf {
     let stem = out.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "out".into());
     out.with_file_name(format!("{stem}.incomplete.csv"))
 }
@@ -251,13 +262,14 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
     let recovery_model = Chosen::resolve(&a.recovery_model, &parse_params(a.recovery_params.as_deref().unwrap_or(""))?)?;
     let gains = a.controller.gains(&recovery_model)?;
     let formulation = a.controller.formulation()?;
-    let config = a.integrator.config(COSIM)?;
+    let mut config = a.integrator.config(COSIM)?;
     let measurement = a.measurement.measurement();
     let highpass = a.highpass_hz.map(|cutoff_hz| Highpass { order: a.highpass_order, cutoff_hz });
     let road = a.road.timed()?;
     if let Some(h) = highpass {
         h.design(road.rate_hz)?;
     }
+    config.max_steps = a.integrator.max_steps_for(road.time_s.len());
     let inputs = road_inputs(&test_model, &road);
     let mut test = test_model.plant()?;
     let mut recovery = recovery_model.plant()?;
@@ -372,7 +384,8 @@ pub fn simulate_plant(
     integrator: &IntegratorArgs,
     quiet: bool,
 ) -> CliResult<Output> {
-    let config = integrator.config(RECORDING)?;
+    let mut config = integrator.config(RECORDING)?;
+    config.max_steps = integrator.max_steps_for(road.time_s.len());
     let chosen_inputs = road.heights();
     let bar = progress_bar(road.time_s.len(), quiet);
     let result = simulate(plant, &chosen_inputs, road.rate_hz, &config, &mut |k| {
@@ -462,9 +475,10 @@ pub fn recover_with_plant(
     out: &std::path::Path,
     quiet: bool,
 ) -> CliResult<(Vec<Vec<f64>>, Value)> {
-    let config = integrator.config(if formulation == Formulation::Sampled { SAMPLED } else { OFFLINE })?;
+    let mut config = integrator.config(if formulation == Formulation::Sampled { SAMPLED } else { OFFLINE })?;
     let mut plant = model.plant()?;
     let samples = measured.len() / plant.sensors();
+    config.max_steps = integrator.max_steps_for(samples);
     let bar = progress_bar(samples, quiet);
     let result = recover(plant.as_mut(), gains, measured, rate_hz, formulation, &config, &mut |k| {
         if k % 256 == 0 {

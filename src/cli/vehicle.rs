@@ -4,17 +4,18 @@ use super::coupled::{IntegratorArgs, MeasurementArgs, recover_with_plant, settli
 use super::estimate::{Estimator, KalmanOptions};
 use super::road::{RoadArgs, timed_road};
 use super::{CliResult, GainArgs, ModelArgs, Output, Path, check_output, usage};
-use crate::files::{RecordingStream, read_recording, write_columns, write_record};
+use crate::files::{read_recording, write_columns, write_record};
 use clap::Args;
 use roadrec_coupling::cosim::Formulation;
-use roadrec_linear::VehicleModel;
-use roadrec_linear::recovery::{LinearRecovery, RecoveryStepper, SampledLinearRecovery, simulate_vehicle};
-use roadrec_road::io::CsvWriter;
+use roadrec_linear::recovery::{LinearRecovery, SampledLinearRecovery, simulate_vehicle};
 use roadrec_signal::Hold;
 use roadrec_signal::butterworth::{Pass, digital};
 use roadrec_signal::peak_rms;
 use roadrec_signal::zero_phase::filtfilt_default;
 use serde_json::json;
+use stream::Picked;
+
+mod stream;
 
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
@@ -159,98 +160,6 @@ fn parse_hold(text: &str) -> CliResult<Hold> {
     }
 }
 
-/// What `recover` chose before streaming: the linear model and which of its sensors it reads.
-struct Picked<'a> {
-    model: &'a VehicleModel,
-    chosen: &'a crate::model_choice::Chosen,
-    used: &'a [usize],
-    used_names: &'a [String],
-    sensors: usize,
-}
-
-/// `recover` through a linear model's controller, sample by sample from the file to the output:
-/// memory independent of the recording's length. Taken when nothing needs the whole record (no
-/// `--truth`, `--highpass-hz`, added noise, smoother, or gains tuned on the recording); its
-/// output equals the in-memory path's.
-fn recover_streamed(
-    a: &RecoverArgs,
-    picked: &Picked,
-    formulation: Formulation,
-    hold: Hold,
-    plant: &dyn roadrec_coupling::plant::Plant,
-) -> CliResult<Output> {
-    let Picked { model, chosen, used, used_names, sensors } = *picked;
-    let mut stream = RecordingStream::open(&a.accel, used_names)?;
-    let rate_hz = stream.rate_hz;
-    let h = a.gains.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
-    let gains = super::estimate::subset_gains(&chosen.gains(a.gains.g_per_s, &h)?, used);
-    let settling = settling_time_s(plant, &gains)?;
-    let ss = model.state_space();
-    let (ode, sampled);
-    let (mut stepper, mut info): (Box<dyn RecoveryStepper>, _) = if formulation == Formulation::Sampled {
-        sampled = SampledLinearRecovery::new(&ss, &gains, rate_hz)?;
-        (Box::new(sampled.stepper()), json!({ "formulation": formulation }))
-    } else {
-        ode = LinearRecovery::new(&ss, &gains, rate_hz, hold)?;
-        (Box::new(ode.stepper()), json!({ "formulation": formulation, "hold": hold.name() }))
-    };
-    let mut headers = vec!["time_s".to_string()];
-    if stream.has_drive() {
-        headers.push("distance_m".into());
-    }
-    let first_road = headers.len();
-    headers.extend(model.road_names.iter().cloned());
-    let mut out = CsvWriter::create(&a.out, &headers)?;
-    let (mut full, mut row) = (vec![0.0; sensors], vec![0.0; headers.len()]);
-    let (mut samples, mut first_time, mut last_time) = (0usize, f64::NAN, f64::NAN);
-    while let Some(s) = stream.next_sample()? {
-        for (v, &j) in s.channels.iter().zip(used) {
-            full[j] = *v;
-        }
-        let roads = stepper.step(&full);
-        if roads.iter().any(|v| !v.is_finite()) {
-            return Err(super::CliError {
-                kind: super::Kind::Computation,
-                message: format!("recovery diverged at t = {:.6} s (sample {samples}): the recovered road is not finite", s.time_s),
-            });
-        }
-        row[0] = s.time_s;
-        if let Some(d) = s.distance_m {
-            row[1] = d;
-        }
-        row[first_road..].copy_from_slice(roads);
-        out.row(&row)?;
-        if samples == 0 {
-            first_time = s.time_s;
-        }
-        last_time = s.time_s;
-        samples += 1;
-    }
-    let duration = last_time - first_time;
-    if duration < settling {
-        return Err(usage(format!(
-            "{}: {duration:.3} s of accelerations is shorter than the recovery's settling time {settling:.3} s (4 time constants of its slowest non-drift pole): record longer",
-            a.accel.display()
-        )));
-    }
-    out.finish()?;
-    if let Some(map) = info.as_object_mut() {
-        map.insert("estimator".into(), json!("controller"));
-        map.insert("g_per_s".into(), json!(gains.g_per_s));
-        map.insert("h_per_s".into(), json!(gains.h_per_s.as_slice()));
-        map.insert("gains_tuned".into(), json!(null));
-        map.insert("streamed".into(), json!(true));
-        map.insert("out".into(), json!(a.out));
-        map.insert("model".into(), json!(plant.name()));
-        map.insert("samples".into(), json!(samples));
-        map.insert("rate_hz".into(), json!(rate_hz));
-        map.insert("sensors".into(), json!(used_names));
-        map.insert("settling_time_s".into(), json!(settling));
-    }
-    let text = format!("recovered {samples} samples at {rate_hz:.3} Hz to {} (streamed)\n", a.out.display());
-    Ok(Output { text, json: info })
-}
-
 /// The recovered roads of a recording, by road input: their first-track flag, their offset
 /// along the road and, from the smoother, their 1-sigma band.
 struct Recovered<'a> {
@@ -377,8 +286,16 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
             && (a.gains.h_per_s.is_some() || !subset)
         {
             let picked = Picked { model, chosen: &chosen, used: &used, used_names: &used_names, sensors: all_sensors.len() };
-            return recover_streamed(a, &picked, formulation, hold, plant.as_ref());
+            return stream::recover_streamed(a, &picked, formulation, hold, plant.as_ref());
         }
+    } else if estimator == Estimator::Controller
+        && formulation == Formulation::Sampled
+        && a.truth.is_none()
+        && a.highpass_hz.is_none()
+        && a.measurement.is_clean()
+        && (a.gains.h_per_s.is_some() || !subset)
+    {
+        return stream::recover_plant_streamed(a, &chosen, &used, &used_names, all_sensors.len(), quiet);
     }
     let recording = read_recording(&a.accel, &used_names)?;
     let samples = recording.time_s.len();

@@ -16,7 +16,7 @@
 //! roads are compared relative to their first sample.
 
 mod offline;
-pub use offline::{SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_TOLERANCE, recover};
+pub use offline::{Resume, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_TOLERANCE, recover, recover_sampled_from};
 
 use crate::integrate::{Failure, Run, SolverConfig, System, integrate};
 use crate::plant::Plant;

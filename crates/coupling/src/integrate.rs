@@ -155,6 +155,21 @@ pub struct Statistics {
     pub number_of_relaxed_samples: usize,
 }
 
+impl Statistics {
+    /// Adds another run's counts (the pieces of a recovery run piece by piece).
+    pub fn add(&mut self, o: &Statistics) {
+        self.number_of_steps += o.number_of_steps;
+        self.number_of_error_test_failures += o.number_of_error_test_failures;
+        self.number_of_nonlinear_solver_iterations += o.number_of_nonlinear_solver_iterations;
+        self.number_of_nonlinear_solver_fails += o.number_of_nonlinear_solver_fails;
+        self.number_of_linear_solver_setups += o.number_of_linear_solver_setups;
+        self.number_of_jacobian_evaluations += o.number_of_jacobian_evaluations;
+        self.number_of_rhs_evaluations += o.number_of_rhs_evaluations;
+        self.number_of_interval_integrations += o.number_of_interval_integrations;
+        self.number_of_relaxed_samples += o.number_of_relaxed_samples;
+    }
+}
+
 fn is_zero(n: &usize) -> bool {
     *n == 0
 }
@@ -230,6 +245,8 @@ pub struct Run {
     pub statistics: Statistics,
     /// Wall-clock time, s.
     pub wall_time_s: f64,
+    /// The system's state at the last recorded sample.
+    pub final_state: Vec<f64>,
 }
 
 impl std::ops::Deref for Run {
@@ -418,7 +435,12 @@ pub fn integrate<S: System>(
     let channels = system.channels();
     let width = channels.len();
     let mut recorder = Recorder {
-        run: Run { record: Record::with_capacity(channels, samples), statistics: Statistics::default(), wall_time_s: 0.0 },
+        run: Run {
+            record: Record::with_capacity(channels, samples),
+            statistics: Statistics::default(),
+            wall_time_s: 0.0,
+            final_state: Vec::new(),
+        },
         row: vec![0.0; width],
         state: vec![0.0; states],
         scratch: vec![0.0; states],
@@ -463,6 +485,7 @@ pub fn integrate<S: System>(
         number_of_relaxed_samples: recorder.relaxed_samples,
     };
     run.wall_time_s = clock.elapsed().as_secs_f64();
+    run.final_state = recorder.state;
     Ok(run)
 }
 

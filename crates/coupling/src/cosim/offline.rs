@@ -81,6 +81,9 @@ struct Sampled<'p> {
     measured: &'p [f64],
     tolerance_m: f64,
     start: Vec<f64>,
+    /// The road at the first sample (0: the recovery starts on its datum; a resumed one on the
+    /// road it reached).
+    road_start_m: Vec<f64>,
     /// The current interval's start time, s, and its road at start and end, m.
     ramp_start_s: f64,
     ramp_from_m: Vec<f64>,
@@ -140,7 +143,7 @@ impl Shooting for Sampled<'_> {
         self.plant.inputs()
     }
     fn start(&self) -> Vec<f64> {
-        vec![0.0; self.plant.inputs()]
+        self.road_start_m.clone()
     }
     fn set_ramp(&mut self, k: usize, start: &[f64], end: &[f64]) {
         self.ramp_start_s = (k - 1) as f64 / self.rate_hz;
@@ -212,8 +215,106 @@ pub fn recover(
     config: &SolverConfig,
     progress: &mut dyn FnMut(usize),
 ) -> Result<Run, CouplingError> {
+    check_inputs(plant, gains, measured_mps2, config)?;
+    let s = plant.sensors();
+    let mut start = plant.equilibrium(&vec![0.0; plant.inputs()])?;
+    if formulation == Formulation::Sampled {
+        let road = vec![0.0; plant.inputs()];
+        return sampled(plant, gains, measured_mps2, rate_hz, config, progress, start, road);
+    }
+    start.extend(std::iter::repeat_n(0.0, plant.inputs()));
+    let mut system =
+        Offline { plant, gains, measured: measured_mps2, rate_hz, formulation, start, measured_now: vec![0.0; s], acc: vec![0.0; s] };
+    Ok(integrate(&mut system, measured_mps2.len() / s, rate_hz, config, progress)?)
+}
+
+/// Where a sampled recovery stands after its last sample: the recovery plant's state and the
+/// road it solved for there. [`recover_sampled_from`] continues from it with the next samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Resume {
+    /// The recovery plant's state.
+    pub state: Vec<f64>,
+    /// The recovered road inputs, m.
+    pub road_m: Vec<f64>,
+}
+
+/// [`recover`] in the sampled formulation, from `from` (the end of the previous samples) or
+/// from rest on the datum: a long recording recovered piece by piece, each piece's first
+/// sample the previous piece's last (whose record repeats it). Returns the records and where
+/// they end. A piece starts the integrator afresh (order 1, a small first step), and the
+/// recovery's drift pair carries the difference, so the pieces agree with one recovery of the
+/// whole to micrometres over a minute of road (`tests/cosim.rs`), not to the bit.
+///
+/// # Errors
+/// Those of [`recover`].
+pub fn recover_sampled_from(
+    plant: &mut dyn Plant,
+    gains: &Gains,
+    measured_mps2: &[f64],
+    rate_hz: f64,
+    config: &SolverConfig,
+    progress: &mut dyn FnMut(usize),
+    from: Option<&Resume>,
+) -> Result<(Run, Resume), CouplingError> {
+    if from.is_none() {
+        check_inputs(plant, gains, measured_mps2, config)?;
+    } else {
+        // the gains were checked on the first piece (the check linearises the plant and finds
+        // its poles)
+        config.check()?;
+        check_length(plant, measured_mps2)?;
+    }
+    let (start, road) = match from {
+        Some(r) => (r.state.clone(), r.road_m.clone()),
+        None => (plant.equilibrium(&vec![0.0; plant.inputs()])?, vec![0.0; plant.inputs()]),
+    };
+    let m = plant.inputs();
+    let run = sampled(plant, gains, measured_mps2, rate_hz, config, progress, start, road)?;
+    let last = run.rows().last().map(|row| row[..m].to_vec()).unwrap_or_default();
+    let resume = Resume { state: run.final_state.clone(), road_m: last };
+    Ok((run, resume))
+}
+
+/// The sampled recovery from `start` with the road at `road_m` on the first sample.
+#[allow(clippy::too_many_arguments)]
+fn sampled(
+    plant: &mut dyn Plant,
+    gains: &Gains,
+    measured_mps2: &[f64],
+    rate_hz: f64,
+    config: &SolverConfig,
+    progress: &mut dyn FnMut(usize),
+    start: Vec<f64>,
+    road_m: Vec<f64>,
+) -> Result<Run, CouplingError> {
+    let (s, n) = (plant.sensors(), plant.states());
+    let mut system = Sampled {
+        plant,
+        gains,
+        measured: measured_mps2,
+        tolerance_m: SAMPLED_TOLERANCE * (config.atol + config.rtol * 1.0),
+        rate_hz,
+        start,
+        ramp_start_s: 0.0,
+        ramp_from_m: road_m.clone(),
+        ramp_to_m: road_m.clone(),
+        road: road_m.clone(),
+        road_start_m: road_m,
+        dx: vec![0.0; n],
+        acc: vec![0.0; s],
+    };
+    Ok(integrate(&mut system, measured_mps2.len() / s, rate_hz, config, progress)?)
+}
+
+/// The settings, the gains (stable with this plant) and the recording's length.
+fn check_inputs(plant: &dyn Plant, gains: &Gains, measured_mps2: &[f64], config: &SolverConfig) -> Result<(), CouplingError> {
     config.check()?;
     check_gains(plant, gains)?;
+    check_length(plant, measured_mps2)
+}
+
+/// At least two samples of the plant's sensors.
+fn check_length(plant: &dyn Plant, measured_mps2: &[f64]) -> Result<(), CouplingError> {
     let s = plant.sensors();
     if measured_mps2.len() < 2 * s || !measured_mps2.len().is_multiple_of(s) {
         return Err(CouplingError::SeriesLength {
@@ -224,27 +325,5 @@ pub fn recover(
             min_samples: 2,
         });
     }
-    let mut start = plant.equilibrium(&vec![0.0; plant.inputs()])?;
-    if formulation == Formulation::Sampled {
-        let (m, n) = (plant.inputs(), plant.states());
-        let mut system = Sampled {
-            plant,
-            gains,
-            measured: measured_mps2,
-            tolerance_m: SAMPLED_TOLERANCE * (config.atol + config.rtol * 1.0),
-            rate_hz,
-            start,
-            ramp_start_s: 0.0,
-            ramp_from_m: vec![0.0; m],
-            ramp_to_m: vec![0.0; m],
-            road: vec![0.0; m],
-            dx: vec![0.0; n],
-            acc: vec![0.0; s],
-        };
-        return Ok(integrate(&mut system, measured_mps2.len() / s, rate_hz, config, progress)?);
-    }
-    start.extend(std::iter::repeat_n(0.0, plant.inputs()));
-    let mut system =
-        Offline { plant, gains, measured: measured_mps2, rate_hz, formulation, start, measured_now: vec![0.0; s], acc: vec![0.0; s] };
-    Ok(integrate(&mut system, measured_mps2.len() / s, rate_hz, config, progress)?)
+    Ok(())
 }

@@ -153,10 +153,20 @@ impl CsvWriter {
     /// # Errors
     /// I/O failures.
     pub fn finish(self) -> Result<(), RoadError> {
+        let path = self.path.clone();
+        self.finish_as(&path)
+    }
+
+    /// Flushes the rows written so far and renames the file to `path` instead (in the same
+    /// directory: an incomplete run's rows kept under a name that says so).
+    ///
+    /// # Errors
+    /// I/O failures.
+    pub fn finish_as(self, path: &Path) -> Result<(), RoadError> {
         let fail = |e: std::io::Error| RoadError::file(&self.name, None, format!("cannot write: {e}"));
         let tmp = self.out.into_inner().map_err(|e| fail(e.into_error()))?;
         readable(&tmp).map_err(fail)?;
-        tmp.persist(&self.path).map_err(|e| fail(e.error))?;
+        tmp.persist(path).map_err(|e| fail(e.error))?;
         Ok(())
     }
 }
