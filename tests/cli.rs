@@ -427,14 +427,8 @@ fn standard_urdf_and_hardpoint_form_give_the_same_corner() {
     }
 }
 
-/// The standard file as a ROS tool writes it (visual, collision, limits, a transmission, a
-/// gazebo block, the accelerometer on a massless `imu_link` fixed to the body): the fixed joint
-/// merges the massless link into the body, so it simulates exactly as the standard file does
-/// (the body only translates, so the IMU's offset does not change its vertical acceleration;
-/// its height, `body_z_m`, is 0.05 m higher), and every column of the record has its own name.
-#[test]
-fn a_ros_urdf_with_a_massless_imu_link_is_the_same_corner() {
-    let dir = Dir::new();
+/// A 50 mm, 0.5 m long 1-cos bump starting at 2 m on a road `length_m` long.
+fn bump_road(dir: &Dir, length_m: &str) -> String {
     let road = dir.file("bump.csv");
     json_ok(&[
         "road",
@@ -448,10 +442,22 @@ fn a_ros_urdf_with_a_massless_imu_link_is_the_same_corner() {
         "--start-m",
         "2",
         "--length-m",
-        "10",
+        length_m,
         "--out",
         &road,
     ]);
+    road
+}
+
+/// The standard file as a ROS tool writes it (visual, collision, limits, a transmission, a
+/// gazebo block, the accelerometer on a massless `imu_link` fixed to the body): the fixed joint
+/// merges the massless link into the body, so it simulates exactly as the standard file does
+/// (the body only translates, so the IMU's offset does not change its vertical acceleration;
+/// its height, `body_z_m`, is 0.05 m higher), and every column of the record has its own name.
+#[test]
+fn a_ros_urdf_with_a_massless_imu_link_is_the_same_corner() {
+    let dir = Dir::new();
+    let road = bump_road(&dir, "10");
     let read = |file: &str| {
         let out = dir.file(file);
         let model = data(&format!("models/quarter_car_{}", file.replace(".csv", ".urdf")));
@@ -484,23 +490,7 @@ fn a_ros_urdf_with_a_massless_imu_link_is_the_same_corner() {
 #[test]
 fn enveloping_bridges_a_bump() {
     let dir = Dir::new();
-    let road = dir.file("bump.csv");
-    json_ok(&[
-        "road",
-        "generate",
-        "--shape",
-        "bump",
-        "--height-m",
-        "0.05",
-        "--shape-length-m",
-        "0.5",
-        "--start-m",
-        "2",
-        "--length-m",
-        "4",
-        "--out",
-        &road,
-    ]);
+    let road = bump_road(&dir, "4");
     let out = dir.file("env.csv");
     json_ok(&["road", "import", &road, "--envelope-radius-m", "0.3", "--envelope-width-m", "0.2", "--out", &out]);
     let read = |p: &str| -> Vec<(f64, f64)> {

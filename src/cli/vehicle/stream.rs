@@ -114,8 +114,8 @@ pub fn recover_streamed(
 /// `recover` through a multibody or reduced corner's sampled recovery, [`PIECE_SAMPLES`] at a
 /// time: each piece starts where the last ended ([`recover_sampled_from`]), so memory holds one
 /// piece whatever the length. The pieces restart the integrator, so the roads agree with the
-/// in-memory path's to the recovery's drift (micrometres over a minute), not to the bit. A failure keeps the rows written
-/// so far in `*.incomplete.csv` (roads only).
+/// in-memory path's to the recovery's drift (micrometres over a minute), not to the bit. A
+/// failure keeps the rows written so far in `*.incomplete.csv` (roads only).
 pub fn recover_plant_streamed(
     a: &RecoverArgs,
     chosen: &crate::model_choice::Chosen,
@@ -137,9 +137,14 @@ pub fn recover_plant_streamed(
         headers.push("distance_m".into());
     }
     let first_road = headers.len();
-    headers.extend((0..m).map(|i| if m == 1 { "road_m".to_string() } else { format!("road{i}_m") }));
+    let road_names: Vec<String> = (0..m).map(|i| if m == 1 { "road_m".to_string() } else { format!("road{i}_m") }).collect();
+    headers.extend(road_names.iter().cloned());
     let mut out = CsvWriter::create(&a.out, &headers)?;
     let bar = progress_bar(0, quiet);
+    // the recovered roads in the records, by name
+    let roads_in = |record: &roadrec_signal::Record| -> CliResult<Vec<usize>> {
+        road_names.iter().map(|n| record.require_index(n).map_err(CliError::from)).collect()
+    };
     let (mut times, mut distances, mut measured) = (Vec::new(), Vec::new(), Vec::new());
     let (mut row, mut samples, mut first_time) = (vec![0.0; headers.len()], 0usize, f64::NAN);
     let (mut resume, mut statistics, mut wall_time_s): (Option<Resume>, Statistics, f64) = (None, Statistics::default(), 0.0);
@@ -187,8 +192,9 @@ pub fn recover_plant_streamed(
                 f.time_s += times[0] - first_time;
                 // the rows before the failure, marked incomplete
                 let kept = f.partial.rows().skip(carried.min(1)).count();
+                let at = roads_in(&f.partial)?;
                 for (k, values) in f.partial.rows().enumerate().skip(carried.min(1)) {
-                    write_row(&mut row, times[k], distances[k], first_road, &values[..m]);
+                    write_row(&mut row, times[k], distances[k], first_road, &at, values);
                     out.row(&row)?;
                 }
                 let partial = partial_path(&a.out);
@@ -204,8 +210,9 @@ pub fn recover_plant_streamed(
             Err(e) => return Err(e.into()),
         };
         // the first record of a resumed piece repeats the previous piece's last
+        let at = roads_in(&run.record)?;
         for (k, values) in run.rows().enumerate().skip(carried.min(1)) {
-            write_row(&mut row, times[k], distances[k], first_road, &values[..m]);
+            write_row(&mut row, times[k], distances[k], first_road, &at, values);
             out.row(&row)?;
             samples += 1;
         }
@@ -239,11 +246,14 @@ pub fn recover_plant_streamed(
     Ok(Output { text, json })
 }
 
-/// A row of the streamed output: time, distance (when the file has one), the roads.
-fn write_row(row: &mut [f64], time_s: f64, distance_m: f64, first_road: usize, roads: &[f64]) {
+/// A row of the streamed output: time, distance (when the file has one), the roads (at `at`
+/// in a record's `values`).
+fn write_row(row: &mut [f64], time_s: f64, distance_m: f64, first_road: usize, at: &[usize], values: &[f64]) {
     row[0] = time_s;
     if first_road > 1 {
         row[1] = distance_m;
     }
-    row[first_road..].copy_from_slice(roads);
+    for (r, &k) in row[first_road..].iter_mut().zip(at) {
+        *r = values[k];
+    }
 }

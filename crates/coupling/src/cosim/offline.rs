@@ -270,6 +270,7 @@ pub fn recover_sampled_from(
     };
     let m = plant.inputs();
     let run = sampled(plant, gains, measured_mps2, rate_hz, config, progress, start, road)?;
+    // this module's own layout: the records start with the roads ([`recovery_columns`])
     let last = run.rows().last().map(|row| row[..m].to_vec()).unwrap_or_default();
     let resume = Resume { state: run.final_state.clone(), road_m: last };
     Ok((run, resume))
