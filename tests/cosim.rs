@@ -206,7 +206,7 @@ fn offline_recovery_accepts_samples_that_stall_at_the_integration_floor() {
 /// the in-memory path's samples and times exactly, and its road within 10 um (measured: 0.86
 /// um): each piece starts the integrator afresh, and the recovery's drift pair carries the
 /// difference. 10 um is the scale of the in-memory recoveries' own error on multibody
-/// recordings (the full MacPherson corner over 40 s: 1.4 um apart, 8.1 um from the road).
+/// recordings (the full MacPherson corner over 40 s: 0.27 um apart, 8.1 um from the road).
 #[test]
 fn a_streamed_multibody_recovery_equals_the_in_memory_one() {
     let dir = tempfile::tempdir().unwrap();
