@@ -16,7 +16,9 @@
 //! roads are compared relative to their first sample.
 
 mod offline;
+mod problem;
 pub use offline::{Resume, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_TOLERANCE, recover, recover_sampled_from};
+pub use problem::{Counts, JACOBIAN_STEP, OwnedPlant, Problem};
 
 use crate::integrate::{Failure, Run, SolverConfig, System, integrate};
 use crate::plant::Plant;
@@ -128,10 +130,17 @@ struct Driven<'p> {
     plant: &'p mut dyn Plant,
     road: &'p [f64],
     rate_hz: f64,
-    start: Vec<f64>,
+    start: &'p [f64],
     /// The road input and accelerations of an evaluation.
     input: Vec<f64>,
     acc: Vec<f64>,
+}
+
+impl<'p> Driven<'p> {
+    fn new(plant: &'p mut dyn Plant, road: &'p [f64], rate_hz: f64, start: &'p [f64]) -> Self {
+        let (m, s) = (plant.inputs(), plant.sensors());
+        Driven { plant, road, rate_hz, start, input: vec![0.0; m], acc: vec![0.0; s] }
+    }
 }
 
 impl System for Driven<'_> {
@@ -139,7 +148,7 @@ impl System for Driven<'_> {
         self.plant.states()
     }
     fn initial(&self) -> Vec<f64> {
-        self.start.clone()
+        self.start.to_vec()
     }
     fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64> {
         self.plant.absolute_tolerances(config)
@@ -184,14 +193,20 @@ pub fn simulate(
     progress: &mut dyn FnMut(usize),
 ) -> Result<Run, CouplingError> {
     config.check()?;
+    let start = simulation_start(plant, road)?;
+    let samples = road.len() / plant.inputs();
+    let mut system = Driven::new(plant, road, rate_hz, &start);
+    Ok(integrate(&mut system, samples, rate_hz, config, progress)?)
+}
+
+/// Checks a road against `plant`'s inputs and returns the plant's static equilibrium on its
+/// first sample, where [`simulate`] starts.
+fn simulation_start(plant: &dyn Plant, road: &[f64]) -> Result<Vec<f64>, CouplingError> {
     let m = plant.inputs();
     if road.len() < m || !road.len().is_multiple_of(m) {
         return Err(CouplingError::SeriesLength { series: "road", found: road.len(), per_sample: m, per: "inputs", min_samples: 1 });
     }
-    let start = plant.equilibrium(&road[..m])?;
-    let acc = vec![0.0; plant.sensors()];
-    let mut system = Driven { plant, road, rate_hz, start, input: vec![0.0; m], acc };
-    Ok(integrate(&mut system, road.len() / m, rate_hz, config, progress)?)
+    plant.equilibrium(&road[..m])
 }
 
 /// `du = -G u + H (r - y)`.
@@ -211,12 +226,9 @@ struct Coupled<'p> {
     test: Memo<'p>,
     recovery: Memo<'p>,
     gains: &'p Gains,
-    road: &'p [f64],
+    inputs: &'p PairInputs,
     rate_hz: f64,
     formulation: Formulation,
-    noise: Option<&'p [f64]>,
-    bias: Vec<f64>,
-    start: Vec<f64>,
     /// An evaluation's measured (test) accelerations, the recovery model's, the road and the
     /// held noise.
     measured_now: Vec<f64>,
@@ -225,7 +237,30 @@ struct Coupled<'p> {
     noise_now: Vec<f64>,
 }
 
-impl Coupled<'_> {
+impl<'p> Coupled<'p> {
+    fn new(
+        test: &'p mut dyn Plant,
+        recovery: &'p mut dyn Plant,
+        gains: &'p Gains,
+        inputs: &'p PairInputs,
+        rate_hz: f64,
+        formulation: Formulation,
+    ) -> Self {
+        let (m, s) = (test.inputs(), test.sensors());
+        Coupled {
+            test: Memo::new(test),
+            recovery: Memo::new(recovery),
+            gains,
+            inputs,
+            rate_hz,
+            formulation,
+            measured_now: vec![0.0; s],
+            acc: vec![0.0; s],
+            road_now: vec![0.0; m],
+            noise_now: vec![0.0; s],
+        }
+    }
+
     fn sizes(&self) -> (usize, usize, usize) {
         (self.test.plant.states(), self.recovery.plant.states(), self.recovery.plant.inputs())
     }
@@ -234,19 +269,19 @@ impl Coupled<'_> {
     /// residuals. The measured accelerations are the test plant's plus bias and held noise.
     fn evaluate(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> (f64, f64) {
         let (nt, nr, _) = self.sizes();
-        hold_linear(self.road, self.test.plant.inputs(), self.rate_hz, t, &mut self.road_now);
+        hold_linear(&self.inputs.road, self.test.plant.inputs(), self.rate_hz, t, &mut self.road_now);
         let (xt, rest) = y.split_at(nt);
         let (xr, u) = rest.split_at(nr);
         let (dxt, rest) = dy.split_at_mut(nt);
         let (dxr, du) = rest.split_at_mut(nr);
         let test_residual = self.test.evaluate(xt, &self.road_now, dxt, &mut self.measured_now);
-        if let Some(samples) = self.noise {
+        if let Some(samples) = &self.inputs.noise {
             hold_linear(samples, self.measured_now.len(), self.rate_hz, t, &mut self.noise_now);
             for (a, b) in self.measured_now.iter_mut().zip(&self.noise_now) {
                 *a += b;
             }
         }
-        for (a, b) in self.measured_now.iter_mut().zip(&self.bias) {
+        for (a, b) in self.measured_now.iter_mut().zip(&self.inputs.bias) {
             *a += b;
         }
         let recovery_residual = self.recovery.evaluate(xr, u, dxr, &mut self.acc);
@@ -269,7 +304,7 @@ impl System for Coupled<'_> {
         }
     }
     fn initial(&self) -> Vec<f64> {
-        self.start.clone()
+        self.inputs.start.clone()
     }
     fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64> {
         let mut a = self.test.plant.absolute_tolerances(config);
@@ -336,50 +371,62 @@ pub fn cosim(
     progress: &mut dyn FnMut(usize),
 ) -> Result<Run, CouplingError> {
     config.check()?;
-    if test.inputs() != recovery.inputs() || test.sensors() != recovery.sensors() {
-        return Err(CouplingError::Mismatch {
-            test: test.name().to_string(),
-            test_inputs: test.inputs(),
-            test_sensors: test.sensors(),
-            recovery: recovery.name().to_string(),
-            recovery_inputs: recovery.inputs(),
-            recovery_sensors: recovery.sensors(),
-        });
+    let inputs = PairInputs::new(test, recovery, gains, road, formulation, measurement)?;
+    let mut system = Coupled::new(test, recovery, gains, &inputs, rate_hz, formulation);
+    Ok(integrate(&mut system, inputs.samples, rate_hz, config, progress)?)
+}
+
+/// A co-simulation's road, measurement and start, checked against its plants and gains.
+struct PairInputs {
+    /// Road heights relative to the first sample (row-major, one per input).
+    road: Vec<f64>,
+    samples: usize,
+    /// Accelerometer noise per sample (row-major, one per sensor), when any.
+    noise: Option<Vec<f64>>,
+    bias: Vec<f64>,
+    /// `[x_test, x_recovery, u]` at rest: the test plant in equilibrium on the first road
+    /// sample, the recovery plant on `u = 0`.
+    start: Vec<f64>,
+}
+
+impl PairInputs {
+    fn new(
+        test: &dyn Plant,
+        recovery: &dyn Plant,
+        gains: &Gains,
+        road: &[f64],
+        formulation: Formulation,
+        measurement: &Measurement,
+    ) -> Result<Self, CouplingError> {
+        if test.inputs() != recovery.inputs() || test.sensors() != recovery.sensors() {
+            return Err(CouplingError::Mismatch {
+                test: test.name().to_string(),
+                test_inputs: test.inputs(),
+                test_sensors: test.sensors(),
+                recovery: recovery.name().to_string(),
+                recovery_inputs: recovery.inputs(),
+                recovery_sensors: recovery.sensors(),
+            });
+        }
+        if formulation == Formulation::Sampled {
+            return Err(CouplingError::SampledCosim);
+        }
+        check_gains(recovery, gains)?;
+        let m = test.inputs();
+        let s = test.sensors();
+        if road.len() < 2 * m || !road.len().is_multiple_of(m) {
+            return Err(CouplingError::SeriesLength { series: "road", found: road.len(), per_sample: m, per: "inputs", min_samples: 2 });
+        }
+        let samples = road.len() / m;
+        // heights relative to the first sample: the datum accelerations cannot carry
+        let road: Vec<f64> = road.iter().enumerate().map(|(k, h)| h - road[k % m]).collect();
+        let noise = measurement.noise_samples(samples, s)?;
+        let bias = measurement.bias_for(s)?;
+        let mut start = test.equilibrium(&road[..m])?;
+        start.extend(recovery.equilibrium(&vec![0.0; m])?);
+        start.extend(std::iter::repeat_n(0.0, m));
+        Ok(PairInputs { road, samples, noise, bias, start })
     }
-    if formulation == Formulation::Sampled {
-        return Err(CouplingError::SampledCosim);
-    }
-    check_gains(recovery, gains)?;
-    let m = test.inputs();
-    let s = test.sensors();
-    if road.len() < 2 * m || !road.len().is_multiple_of(m) {
-        return Err(CouplingError::SeriesLength { series: "road", found: road.len(), per_sample: m, per: "inputs", min_samples: 2 });
-    }
-    let samples = road.len() / m;
-    // heights relative to the first sample: the datum accelerations cannot carry
-    let road: Vec<f64> = road.iter().enumerate().map(|(k, h)| h - road[k % m]).collect();
-    let road = road.as_slice();
-    let noise = measurement.noise_samples(samples, s)?;
-    let bias = measurement.bias_for(s)?;
-    let mut start = test.equilibrium(&road[..m])?;
-    start.extend(recovery.equilibrium(&vec![0.0; m])?);
-    start.extend(std::iter::repeat_n(0.0, m));
-    let mut system = Coupled {
-        test: Memo::new(test),
-        recovery: Memo::new(recovery),
-        gains,
-        road,
-        rate_hz,
-        formulation,
-        noise: noise.as_deref(),
-        bias,
-        start,
-        measured_now: vec![0.0; s],
-        acc: vec![0.0; s],
-        road_now: vec![0.0; m],
-        noise_now: vec![0.0; s],
-    };
-    Ok(integrate(&mut system, samples, rate_hz, config, progress)?)
 }
 
 impl From<Failure> for CouplingError {

@@ -279,12 +279,12 @@ pub struct Failure {
 
 /// The integrator adapter: diffsol's right-hand side and Jacobian closures are `Fn`, so the
 /// system and everything they change sit behind this one `RefCell`.
-pub(crate) struct Adapter<'s, S: System> {
+pub(crate) struct Adapter<'s, S: System + ?Sized> {
     work: RefCell<Work<'s, S>>,
 }
 
 /// What the closures change, with the system.
-struct Work<'s, S: System> {
+struct Work<'s, S: System + ?Sized> {
     system: &'s mut S,
     evaluations: usize,
     jacobians: usize,
@@ -304,7 +304,7 @@ struct Work<'s, S: System> {
     reuse: bool,
 }
 
-impl<'s, S: System> Adapter<'s, S> {
+impl<'s, S: System + ?Sized> Adapter<'s, S> {
     fn new(system: &'s mut S) -> Self {
         let n = system.states();
         Adapter {
@@ -399,7 +399,7 @@ impl Recorder<'_> {
     }
 
     /// The record of sample `k` at time `t` from `self.state`.
-    pub(crate) fn push<S: System>(&mut self, adapter: &Adapter<S>, t: f64, k: usize) -> Result<(), Failure> {
+    pub(crate) fn push<S: System + ?Sized>(&mut self, adapter: &Adapter<S>, t: f64, k: usize) -> Result<(), Failure> {
         adapter.work.borrow_mut().system.record(t, &self.state, &mut self.scratch, &mut self.row);
         if k > 0 && self.row.iter().any(|v| !v.is_finite()) {
             return Err(self.fail(t, Reason::NotFinite));
@@ -420,7 +420,7 @@ pub(crate) fn solver_failed(e: diffsol::error::DiffsolError) -> Reason {
 /// # Errors
 /// [`Failure`] with the partial records when diffsol fails (step budget, step size underflow,
 /// Newton failure).
-pub fn integrate<S: System>(
+pub fn integrate<S: System + ?Sized>(
     system: &mut S,
     samples: usize,
     rate_hz: f64,
@@ -499,7 +499,7 @@ fn by_method<Eqn, S>(
 ) -> Result<diffsol::ode_solver::OdeSolverStatistics, Failure>
 where
     Eqn: diffsol::OdeEquationsImplicit<T = f64, V = diffsol::NalgebraVec<f64>, M = NalgebraMat<f64>, C = diffsol::NalgebraContext>,
-    S: System,
+    S: System + ?Sized,
 {
     match grid.config.method {
         Method::Bdf => {
@@ -536,7 +536,7 @@ fn drive<'a, Eqn, M, S>(
 where
     Eqn: diffsol::OdeEquations<T = f64, V = diffsol::NalgebraVec<f64>> + 'a,
     M: OdeSolverMethod<'a, Eqn>,
-    S: System,
+    S: System + ?Sized,
 {
     let Grid { samples, rate_hz, config } = *grid;
     *solver.config_mut().as_base_mut().maximum_number_timesteps = config.max_steps;

@@ -104,6 +104,16 @@ pub enum CouplingError {
         /// `is not finite`, `is negative`.
         problem: &'static str,
     },
+    /// An array handed to a [`cosim::Problem`] of the wrong size.
+    #[error("{what}: {found} values, the problem needs {expected}")]
+    ProblemSize {
+        /// `y`, `dy`, `jacobian`, `output`.
+        what: &'static str,
+        /// Values given.
+        found: usize,
+        /// Values needed.
+        expected: usize,
+    },
     /// A reduced corner's `--params` value that is not positive and finite.
     #[error("--params: {key} = {value}: give a positive, finite number")]
     ParamValue {

@@ -118,7 +118,7 @@ pub(crate) fn shoot<'a, Eqn, M, S>(solver: &mut M, adapter: &Adapter<S>, rec: &m
 where
     Eqn: diffsol::OdeEquations<T = f64, V = diffsol::NalgebraVec<f64>> + 'a,
     M: OdeSolverMethod<'a, Eqn>,
-    S: System,
+    S: System + ?Sized,
 {
     let Some((unknowns, mut previous, tolerance)) = adapter.shooting(|s| (s.unknowns(), s.start(), s.tolerance())) else {
         return Ok(());
