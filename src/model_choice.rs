@@ -243,7 +243,7 @@ impl Chosen {
     ///
     /// # Errors
     /// A mechanism without `body` and `wheel` sensors.
-    pub fn plant(&self) -> Result<Box<dyn roadrec_coupling::plant::Plant + '_>, roadrec_coupling::CouplingError> {
+    pub fn plant(&self) -> Result<roadrec_coupling::cosim::OwnedPlant<'_>, roadrec_coupling::CouplingError> {
         Ok(match self {
             Chosen::Linear(model) => Box::new(roadrec_coupling::plant::LinearPlant::new(model)),
             Chosen::Mechanism(m) => Box::new(roadrec_coupling::plant::MechanismPlant::new(m)?),

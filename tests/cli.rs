@@ -517,3 +517,39 @@ fn enveloping_bridges_a_bump() {
     let peak = |p: &[(f64, f64)]| p.iter().map(|(_, z)| *z).fold(f64::MIN, f64::max);
     assert!((peak(&env) - peak(&raw)).abs() < 1e-3);
 }
+
+/// `problem` describes the system `simulate` integrates and solves it as a reference: for the
+/// linear quarter car, BDF at rtol = atol = 1e-12 (velocities at atol) against `simulate`'s
+/// exact discretisation of the same linearly held road, two independent solutions.
+#[test]
+fn problem_describes_and_solves_what_simulate_integrates() {
+    let dir = Dir::new();
+    let road = dir.file("road.csv");
+    json_ok(&["road", "generate", "--class", "C", "--length-m", "20", "--seed", "3", "--out", &road]);
+    let (acc, reference) = (dir.file("acc.csv"), dir.file("ref.csv"));
+    json_ok(&["simulate", "--model", "quarter-car", "--road", &road, "--out", &acc]);
+    let d = json_ok(&["problem", "--model", "quarter-car", "--road", &road, "--out", &reference, "--rtol", "1e-12"]);
+    assert_eq!(d["kind"], "simulation");
+    assert_eq!(d["states"], 4);
+    assert_eq!(d["mass_diagonal"], serde_json::json!([1.0, 1.0, 1.0, 1.0]));
+    assert_eq!(d["samples"], 1025);
+    let read = |path: &str, name: &str| roadrec_road::io::read_table(Path::new(path)).unwrap().column(name).unwrap().to_vec();
+    for name in ["body_acc_mps2", "wheel_acc_mps2"] {
+        let (exact, bdf) = (read(&acc, name), read(&reference, name));
+        let scale = exact.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let worst = exact.iter().zip(&bdf).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        // measured 4.0e-11 and 5.7e-11 of the largest acceleration (at the default 1e-10: 4.3e-8
+        // and 6.2e-8, the BDF's own error); the CSV's 13 digits are far below either
+        assert!(worst < 1e-9 * scale, "{name}: {worst:e} of {scale:e}");
+    }
+    let pair = json_ok(&["problem", "--test-model", "quarter-car", "--formulation", "dae", "--road", &road]);
+    assert_eq!(pair["kind"], "cosimulation");
+    assert_eq!(pair["mass_diagonal"].as_array().map(|m| m.iter().filter(|v| v.as_f64() == Some(0.0)).count()), Some(1));
+    let out = dir.file("never.csv");
+    assert_bad_input(
+        &["problem", "--model", "quarter-car", "--test-model", "macpherson", "--road", &road, "--out", &out],
+        "give one or the other",
+        Some(Path::new(&out)),
+    );
+    assert_bad_input(&["problem", "--model", "no-such", "--road", &road], "unknown model 'no-such'", None);
+}

@@ -236,7 +236,7 @@ pub fn partial_path(out: &std::path::Path) -> std::path::PathBuf {
 
 /// Road inputs of a model on the time grid (one per wheel; rear wheels later by their offset,
 /// every track on this road).
-fn road_inputs(model: &Chosen, road: &TimedInput) -> Vec<f64> {
+pub(super) fn road_inputs(model: &Chosen, road: &TimedInput) -> Vec<f64> {
     match model {
         Chosen::Linear(m) => road.model_inputs(m, &road.profile),
         _ => road.heights(),

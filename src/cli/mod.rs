@@ -6,6 +6,7 @@ mod estimate;
 mod gains_check;
 mod identify;
 mod multibody;
+mod problem;
 mod road;
 mod sweep;
 mod tune;
@@ -64,6 +65,9 @@ pub enum Command {
     /// Vehicle parameters from a recording: with the road known (output-error fit), or
     /// without it (the quarter car's spring and damper from its body and wheel).
     Identify(identify::IdentifyArgs),
+    /// The system simulate (--model) or cosim (--test-model, --recovery-model) integrates,
+    /// described for other integrators, with roadrec's reference solution (--out).
+    Problem(problem::ProblemArgs),
     /// The main job: the built-in default study (report, CSVs, plots).
     Study(analysis::StudyArgs),
     /// The cartesian product of a manifest's list-valued keys, each case a co-simulation, in
@@ -224,6 +228,24 @@ pub fn run_args(args: &[String]) -> (u8, String, String) {
     }
 }
 
+pub use problem::{ProblemSpec, describe as describe_problem};
+
+/// The problem `roadrec problem WORDS...` describes, built from the same words (without the
+/// command's name), for the Python package's solvers.
+///
+/// # Errors
+/// A command line clap refuses or the problem's checks refuse (usage errors, the CLI's
+/// message).
+pub fn problem_spec(words: &[String]) -> CliResult<ProblemSpec> {
+    use clap::Parser;
+    let args = std::iter::once("roadrec".to_string()).chain(std::iter::once("problem".to_string())).chain(words.iter().cloned());
+    let cli = Cli::try_parse_from(args).map_err(|e| usage(e.render().to_string()))?;
+    match &cli.command {
+        Command::Problem(a) => ProblemSpec::new(a),
+        _ => Err(usage("not a problem command line")),
+    }
+}
+
 /// The cases of a sweep manifest given as JSON text, each as JSON text, and the manifest's id.
 ///
 /// # Errors
@@ -266,6 +288,7 @@ pub fn run(cli: &Cli) -> CliResult<Output> {
         Command::FitEigen(a) => analysis::fit_eigen(a),
         Command::Tune(a) => tune::tune(a),
         Command::GainsCheck(a) => gains_check::gains_check(a),
+        Command::Problem(a) => problem::problem_command(a, cli.json),
         Command::Study(a) => analysis::study(a, cli.json),
         Command::Sweep(a) => sweep::sweep(a, cli.json),
     }

@@ -7,6 +7,10 @@
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
+use roadrec::cli::ProblemSpec;
+use roadrec_coupling::cosim::Problem;
+use roadrec_coupling::integrate::{Method, SolverConfig};
+use std::sync::Mutex;
 
 fn error(kind: roadrec::cli::Kind, message: String) -> PyErr {
     match kind {
@@ -85,6 +89,153 @@ fn read_csv<'py>(py: Python<'py>, path: String) -> PyResult<(Vec<String>, Vec<Bo
     Ok((table.headers, columns))
 }
 
+self_cell::self_cell!(
+    /// A problem and the models its plants borrow.
+    struct Built {
+        owner: ProblemSpec,
+        #[covariant]
+        dependent: Problem,
+    }
+);
+
+/// Little-endian f64 bytes as values.
+fn values(bytes: &[u8]) -> Vec<f64> {
+    bytes.chunks_exact(8).map(|b| f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])).collect()
+}
+
+fn bytes<'py>(py: Python<'py>, values: &[f64]) -> Bound<'py, PyBytes> {
+    let raw: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    PyBytes::new(py, &raw)
+}
+
+fn failed(e: roadrec_coupling::CouplingError) -> PyErr {
+    match e {
+        roadrec_coupling::CouplingError::Integration(_) => PyRuntimeError::new_err(e.to_string()),
+        _ => PyValueError::new_err(e.to_string()),
+    }
+}
+
+/// The system `roadrec problem WORDS...` describes (`roadrec_coupling::cosim::Problem`): its
+/// right-hand side, Jacobian and output map for outside integrators, and roadrec's solution.
+/// Arrays cross as little-endian f64 bytes; the Python class `roadrec.Problem` wraps them.
+#[pyclass(name = "Problem", module = "roadrec._roadrec")]
+struct NativeProblem {
+    built: Mutex<Built>,
+}
+
+impl NativeProblem {
+    fn with<R>(&self, f: impl FnOnce(&mut Problem) -> R) -> R {
+        let mut guard = self.built.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        guard.with_dependent_mut(|_, problem| f(problem))
+    }
+}
+
+/// A solution as it crosses to Python: channel names, column bytes, statistics (JSON text),
+/// wall time (s).
+type Solution<'py> = (Vec<String>, Vec<Bound<'py, PyBytes>>, String, f64);
+
+#[pymethods]
+impl NativeProblem {
+    /// Builds the problem from the words of `roadrec problem` (tables provided in memory are
+    /// read, then forgotten), with the GIL released (the static start is a solve).
+    #[new]
+    fn new(py: Python<'_>, words: Vec<String>) -> PyResult<Self> {
+        let built = py.detach(move || {
+            let spec = roadrec::cli::problem_spec(&words);
+            roadrec_road::io::withdraw_all();
+            let spec = spec.map_err(|e| error(e.kind, e.message))?;
+            Built::try_new(spec, |spec| spec.problem()).map_err(|e| error(e.kind, e.message))
+        })?;
+        Ok(NativeProblem { built: Mutex::new(built) })
+    }
+
+    /// The description `roadrec problem --json` prints, as JSON text.
+    fn describe(&self) -> String {
+        let mut guard = self.built.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        guard.with_dependent_mut(|spec, problem| roadrec::cli::describe_problem(spec, problem).to_string())
+    }
+
+    /// The absolute tolerance per state for `atol` and the velocity scale (1/s).
+    fn absolute_tolerances<'py>(&self, py: Python<'py>, atol: f64, velocity_atol_scale_per_s: f64) -> Bound<'py, PyBytes> {
+        let config = SolverConfig { atol, velocity_atol_scale_per_s, ..SolverConfig::default() };
+        bytes(py, &self.with(|p| p.absolute_tolerances(&config)))
+    }
+
+    /// `f(t, y)`.
+    fn rhs<'py>(&self, py: Python<'py>, t: f64, y: &[u8]) -> PyResult<Bound<'py, PyBytes>> {
+        let y = values(y);
+        let mut dy = vec![0.0; y.len()];
+        self.with(|p| p.rhs(t, &y, &mut dy)).map_err(failed)?;
+        Ok(bytes(py, &dy))
+    }
+
+    /// `df/dy` at `(t, y)`, column-major.
+    fn jacobian<'py>(&self, py: Python<'py>, t: f64, y: &[u8]) -> PyResult<Bound<'py, PyBytes>> {
+        let y = values(y);
+        let mut jacobian = vec![0.0; y.len() * y.len()];
+        self.with(|p| p.jacobian(t, &y, &mut jacobian)).map_err(failed)?;
+        Ok(bytes(py, &jacobian))
+    }
+
+    /// The records at times `t` of the states `y` (one state after another, row-major):
+    /// channel after channel, each one value per time.
+    fn outputs<'py>(&self, py: Python<'py>, t: Vec<f64>, y: &[u8]) -> PyResult<Bound<'py, PyBytes>> {
+        let y = values(y);
+        let result = self.with(|p| {
+            let (n, width) = (p.states(), p.channels().len());
+            if y.len() != n * t.len() {
+                return Err(roadrec_coupling::CouplingError::ProblemSize { what: "y", found: y.len(), expected: n * t.len() });
+            }
+            let mut row = vec![0.0; width];
+            let mut columns = vec![0.0; width * t.len()];
+            for (k, (&tk, yk)) in t.iter().zip(y.chunks_exact(n.max(1))).enumerate() {
+                p.output(tk, yk, &mut row)?;
+                for (c, v) in row.iter().enumerate() {
+                    columns[c * t.len() + k] = *v;
+                }
+            }
+            Ok(columns)
+        });
+        Ok(bytes(py, &result.map_err(failed)?))
+    }
+
+    /// `(rhs evaluations, Jacobians, rhs evaluations inside Jacobians)` since the last reset.
+    fn counts(&self) -> (usize, usize, usize) {
+        let c = self.with(|p| p.counts());
+        (c.rhs_evaluations, c.jacobian_evaluations, c.rhs_evaluations_in_jacobians)
+    }
+
+    /// Forgets the counts.
+    fn reset_counts(&self) {
+        self.with(|p| p.reset_counts());
+    }
+
+    /// roadrec's solution at these settings, the GIL released: `(channels, [column bytes],
+    /// statistics JSON text, wall time s)`, `time_s` first.
+    #[allow(clippy::too_many_arguments)]
+    fn solve<'py>(
+        &self,
+        py: Python<'py>,
+        method: &str,
+        rtol: f64,
+        atol: f64,
+        velocity_atol_scale_per_s: f64,
+        free_steps: bool,
+        max_steps: usize,
+    ) -> PyResult<Solution<'py>> {
+        let method =
+            Method::parse(method).ok_or_else(|| PyValueError::new_err(format!("method {method}: choose bdf, esdirk34 or tr-bdf2")))?;
+        let config = SolverConfig { method, rtol, atol, velocity_atol_scale_per_s, max_steps, stop_at_samples: !free_steps };
+        let run = py.detach(|| self.with(|p| p.solve(&config, &mut |_| {}))).map_err(failed)?;
+        let mut names = vec!["time_s".to_string()];
+        names.extend(run.channels.iter().cloned());
+        let mut columns = vec![bytes(py, &run.time_s)];
+        columns.extend((0..run.width()).map(|k| bytes(py, &run.column(k))));
+        let statistics = serde_json::to_string(&run.statistics).unwrap_or_default();
+        Ok((names, columns, statistics, run.wall_time_s))
+    }
+}
+
 /// The native module.
 #[pymodule]
 fn _roadrec(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -94,5 +245,6 @@ fn _roadrec(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(write_csv, m)?)?;
     m.add_function(wrap_pyfunction!(provide, m)?)?;
     m.add_function(wrap_pyfunction!(read_csv, m)?)?;
+    m.add_class::<NativeProblem>()?;
     Ok(())
 }

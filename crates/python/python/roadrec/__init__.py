@@ -52,6 +52,8 @@ __all__ = [
     "study",
     "sweep",
     "run",
+    "problem",
+    "Problem",
 ]
 
 Table = Dict[str, np.ndarray]
@@ -94,38 +96,45 @@ def _value(value: Any) -> str:
     return str(value)
 
 
+def _arguments(words: List[str], options: Mapping[str, Any], inputs: Mapping[str, str], outputs: Mapping[str, str], tmp: str) -> tuple:
+    """The command line of ``words`` with ``options``, and what to read back after it ran.
+    ``inputs``: option -> how it is passed (``"--flag"`` or ``""`` for positional); a dict value
+    is provided in memory under a path in ``tmp``. ``outputs``: option -> ``"file"`` or
+    ``"dir"``, written to ``tmp`` unless given, then read back."""
+    args = list(words)
+    read_back: List[tuple] = []
+    for key, value in options.items():
+        if value is None or value is False:
+            continue
+        flag = inputs.get(key, "--" + key.replace("_", "-"))
+        if key in inputs and isinstance(value, Mapping):
+            path = os.path.join(tmp, f"{key}.csv")
+            _provide(value, path)
+            value = path
+        elif isinstance(value, os.PathLike):
+            value = os.fspath(value)
+        if key in outputs:
+            read_back.append((outputs[key], str(value)))
+        if value is True:
+            args.append(flag)
+        elif flag == "":
+            args.append(_value(value))
+        else:
+            args.append(f"{flag}={_value(value)}")
+    temporary = []
+    for key, kind in outputs.items():
+        if options.get(key) is None:
+            path = os.path.join(tmp, key if kind == "dir" else f"{key}.csv")
+            args.append(f"--{key.replace('_', '-')}={path}")
+            read_back.append((kind, path))
+            temporary.append(key)
+    return args, read_back, temporary
+
+
 def _call(words: List[str], options: Mapping[str, Any], inputs: Mapping[str, str], outputs: Mapping[str, str]) -> Dict[str, Any]:
-    """``inputs``: option -> how it is passed (``"--flag"`` or ``""`` for positional); a dict
-    value is written to a temporary CSV. ``outputs``: option -> ``"file"`` or ``"dir"``, written
-    to a temporary place unless given, then read back."""
+    """Runs a command (see ``_arguments``) and returns its --json keys and the tables it wrote."""
     with tempfile.TemporaryDirectory(prefix="roadrec-") as tmp:
-        args = list(words)
-        read_back: List[tuple] = []
-        for key, value in options.items():
-            if value is None or value is False:
-                continue
-            flag = inputs.get(key, "--" + key.replace("_", "-"))
-            if key in inputs and isinstance(value, Mapping):
-                path = os.path.join(tmp, f"{key}.csv")
-                _provide(value, path)
-                value = path
-            elif isinstance(value, os.PathLike):
-                value = os.fspath(value)
-            if key in outputs:
-                read_back.append((outputs[key], str(value)))
-            if value is True:
-                args.append(flag)
-            elif flag == "":
-                args.append(_value(value))
-            else:
-                args.append(f"{flag}={_value(value)}")
-        temporary = []
-        for key, kind in outputs.items():
-            if options.get(key) is None:
-                path = os.path.join(tmp, key if kind == "dir" else f"{key}.csv")
-                args.append(f"--{key.replace('_', '-')}={path}")
-                read_back.append((kind, path))
-                temporary.append(key)
+        args, read_back, temporary = _arguments(words, options, inputs, outputs, tmp)
         args.append("--json")
         code, stdout, message = _roadrec.run(args)
         if code == 2:
@@ -144,6 +153,9 @@ def _call(words: List[str], options: Mapping[str, Any], inputs: Mapping[str, str
                     if name.endswith(".csv") and not name.endswith(".incomplete.csv"):
                         result.update(_read(os.path.join(path, name)))
         return result
+
+
+from .problem import Problem, problem  # noqa: E402 (it uses _arguments above)
 
 
 def _help(words: Sequence[str]) -> str:
