@@ -251,6 +251,24 @@ fn study_writes_report_summary_csvs_and_plots() {
     ] {
         assert!(Path::new(&out).join(name).exists(), "{name} missing");
     }
+    // the data of the figures no table holds, beside them: the Bode diagram's two panels over
+    // one frequency grid, the true and recovered PSDs
+    let data = |name: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(Path::new(&out).join(name)).expect(name)).expect(name)
+    };
+    let bode = data("bode.json");
+    let panels = bode["panels"].as_array().unwrap();
+    assert_eq!(panels.len(), 2);
+    assert_eq!(panels[0]["series"][0]["x"], panels[1]["series"][0]["x"]);
+    assert!(panels[0]["series"][0]["x"].as_array().unwrap().len() > 10);
+    let psd = data("A_psd.json");
+    assert_eq!(
+        psd["panels"][0]["series"].as_array().unwrap().iter().map(|s| s["name"].as_str().unwrap()).collect::<Vec<_>>(),
+        ["true", "recovered"]
+    );
+    for name in ["work_precision.json", "drives_C.json", "reduced_macpherson_curves.json"] {
+        assert!(data(name)["panels"][0]["series"].as_array().is_some_and(|s| !s.is_empty()), "{name}");
+    }
     for r in roads.iter().take(2) {
         assert!(r["max_error_mm"].as_f64().unwrap() < 0.05, "{r}");
     }

@@ -39,6 +39,10 @@ pub struct GainsCheckArgs {
     /// Plot the check and its confirmation against the travel (PNG).
     #[arg(long)]
     plot: Option<super::Path>,
+    /// Write the confirmation's trace, the data behind the plot's error curve (CSV: time_s,
+    /// wheel_travel_m, error_m, before_divergence 1 or 0).
+    #[arg(long = "trace-out")]
+    trace_out: Option<super::Path>,
 }
 
 /// Error of the co-simulated recovery, as a fraction of the sweep's road amplitude, below which
@@ -268,6 +272,9 @@ fn margins(poles: &[Complex<f64>]) -> (f64, f64) {
 }
 
 pub fn gains_check(a: &GainsCheckArgs) -> CliResult<Output> {
+    for path in [&a.plot, &a.trace_out].into_iter().flatten() {
+        super::check_output(path)?;
+    }
     let model = &a.gains.model.model;
     let mechanism = match crate::model_choice::mechanism(model) {
         Some(m) if !crate::model_choice::LINEAR_MODELS.contains(&model.as_str()) => m?,
@@ -368,8 +375,17 @@ pub fn gains_check(a: &GainsCheckArgs) -> CliResult<Output> {
             point["verdict"] = json!(verdict);
         }
     }
+    if let Some(path) = &a.trace_out {
+        let trace = confirmation.as_ref().map(|c| c.trace.as_slice()).unwrap_or_default();
+        let rate_hz = a.rate_hz;
+        let time: Vec<f64> = (0..trace.len()).map(|k| k as f64 / rate_hz).collect();
+        let travel: Vec<f64> = trace.iter().map(|t| t.0).collect();
+        let error: Vec<f64> = trace.iter().map(|t| t.1).collect();
+        let before: Vec<f64> = trace.iter().map(|t| if t.2 { 1.0 } else { 0.0 }).collect();
+        let headers = ["time_s", "wheel_travel_m", "error_m", "before_divergence"].map(String::from);
+        crate::files::write_columns(path, &headers, &[&time, &travel, &error, &before])?;
+    }
     if let Some(path) = &a.plot {
-        super::check_output(path)?;
         let predicted: Vec<(f64, f64, bool)> = points
             .iter()
             .map(|p| {

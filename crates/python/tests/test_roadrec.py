@@ -92,6 +92,15 @@ def test_commands_carry_their_help_and_return_json_keys():
     assert poles["stable"] is True
     check = roadrec.gains_check(model="macpherson", travel_m="-0.04:0.04:0.04", confirm_s=5)
     assert all(p["verdict"] == "confirmed: recovered" for p in check["points"])
+    # the data behind the plot: the confirmation's trace, sample by sample
+    trace = check["trace"]
+    assert set(trace) == {"time_s", "wheel_travel_m", "error_m", "before_divergence"}
+    assert len(trace["time_s"]) == 5 * 512
+    assert np.all(trace["before_divergence"] == 1.0)
+    assert np.max(trace["error_m"]) == pytest.approx(check["confirmation"]["max_error_m"], rel=1e-12)
+    tuned = roadrec.tune(model="quarter-car", method="model")
+    history = tuned["history"]
+    assert np.all(np.diff(history["best_penalty"]) <= 0.0) and len(history["evaluation"]) >= 1
 
 
 MANIFEST = {

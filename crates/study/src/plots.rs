@@ -5,6 +5,11 @@
 //! to a temporary name and renamed, so a failure leaves no half-written plot. Log axes are
 //! labelled at their decades only (`0.001`, `0.01`, ..., `1e-5` below 0.001), linear axes
 //! without `-0`; series longer than the figure can show are drawn as their min/max envelope.
+//!
+//! A figure whose data no table holds (PSDs, the Bode diagram, the x-y charts) also writes
+//! what it draws as `FILE.json` beside it ([`write_data`]: title, then per panel its axis
+//! labels and named series of `x`, `y`), so it can be redrawn elsewhere (the Python package
+//! returns it). Profiles and fits draw columns their command writes as CSV.
 
 use crate::StudyError;
 use plotters::prelude::*;
@@ -289,6 +294,9 @@ pub fn profile(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recov
 /// # Errors
 /// Drawing or file failures.
 pub fn band(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recovered: &[f64], sigma: &[f64]) -> Result<(), StudyError> {
+    let along = |v: &[f64]| distance_m.iter().copied().zip(v.iter().copied()).collect::<Vec<_>>();
+    let series = vec![("true_m".into(), along(truth)), ("recovered_m".into(), along(recovered)), ("sigma_m".into(), along(sigma))];
+    write_data(path, &format!("{name}: recovered road and its 1-sigma"), &[Panel { x_label: "distance (m)", y_label: "m", series }])?;
     figure!(path, (1400, 900), |root| {
         let (top, bottom) = root.split_vertically(560);
         let (x0, x1) = (distance_m[0], distance_m[distance_m.len() - 1]);
@@ -356,6 +364,13 @@ pub fn band(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recovere
 /// # Errors
 /// Drawing or file failures.
 pub fn psd(path: &Path, name: &str, truth: &Spectrum, recovered: &Spectrum) -> Result<(), StudyError> {
+    let spectrum = |s: &Spectrum| s.frequency.iter().copied().zip(s.density.iter().copied()).collect::<Vec<_>>();
+    let series = vec![("true".to_string(), spectrum(truth)), ("recovered".to_string(), spectrum(recovered))];
+    write_data(
+        path,
+        &format!("{name}: displacement PSD"),
+        &[Panel { x_label: "spatial frequency n (cycles/m)", y_label: "Gd(n) (m^3)", series }],
+    )?;
     figure!(path, (1200, 900), |root| {
         let (n0, n1) = (0.01f64, 10.0f64);
         let (g0, g1) = (1e-12f64, 1e-1f64);
@@ -412,6 +427,22 @@ pub fn psd(path: &Path, name: &str, truth: &Spectrum, recovered: &Spectrum) -> R
 /// # Errors
 /// Drawing or file failures.
 pub fn bode(path: &Path, points: &[(f64, f64, f64)]) -> Result<(), StudyError> {
+    write_data(
+        path,
+        "recovery system: road -> recovered road",
+        &[
+            Panel {
+                x_label: "frequency (Hz)",
+                y_label: "magnitude",
+                series: vec![("magnitude".into(), points.iter().map(|p| (p.0, p.1)).collect())],
+            },
+            Panel {
+                x_label: "frequency (Hz)",
+                y_label: "phase (deg)",
+                series: vec![("phase".into(), points.iter().map(|p| (p.0, p.2)).collect())],
+            },
+        ],
+    )?;
     figure!(path, (1200, 900), |root| {
         let (top, bottom) = root.split_vertically(450);
         let (f0, f1) = (points[0].0, points[points.len() - 1].0);
@@ -454,6 +485,42 @@ pub fn bode(path: &Path, points: &[(f64, f64, f64)]) -> Result<(), StudyError> {
         chart.draw_series(LineSeries::new(points.iter().map(|p| (p.0, p.2)), RED.stroke_width(2))).map_err(|e| fail(path, e))?;
         Ok(())
     })
+}
+
+/// One panel of a figure's data: axis labels and named `(x, y)` series.
+pub struct Panel<'a> {
+    /// The x axis label.
+    pub x_label: &'a str,
+    /// The y axis label.
+    pub y_label: &'a str,
+    /// Named series, as drawn (before decimation).
+    pub series: Vec<(String, Vec<(f64, f64)>)>,
+}
+
+/// Writes the data a figure draws beside it as `FILE.json`, atomically: `{"title", "panels":
+/// [{"x_label", "y_label", "series": [{"name", "x": [...], "y": [...]}]}]}` (a value that is
+/// not finite is `null`).
+///
+/// # Errors
+/// The file cannot be written.
+pub fn write_data(path: &Path, title: &str, panels: &[Panel]) -> Result<(), StudyError> {
+    let panels: Vec<serde_json::Value> = panels
+        .iter()
+        .map(|p| {
+            let series: Vec<serde_json::Value> = p
+                .series
+                .iter()
+                .map(|(name, points)| {
+                    serde_json::json!({ "name": name, "x": points.iter().map(|q| q.0).collect::<Vec<_>>(), "y": points.iter().map(|q| q.1).collect::<Vec<_>>() })
+                })
+                .collect();
+            serde_json::json!({ "x_label": p.x_label, "y_label": p.y_label, "series": series })
+        })
+        .collect();
+    let text = serde_json::json!({ "title": title, "panels": panels }).to_string();
+    let json = path.with_extension("json");
+    roadrec_road::io::write_atomic(&json, text.as_bytes())
+        .map_err(|e| StudyError::Output { path: json.display().to_string(), message: e.to_string() })
 }
 
 fn png_path(path: &Path) -> std::path::PathBuf {

@@ -6,7 +6,9 @@ options keyword arguments with underscores (``--h-per-s 8.998e6,1.075e6`` is
 ``h_per_s=[8.998e6, 1.075e6]``; a flag is ``True``). Files are passed as dicts of numpy arrays
 keyed by column name (``{"time_s": t, "body_acc_mps2": a, ...}``) or as paths; results are
 dicts: the command's ``--json`` keys plus, for commands that write a table, its columns as
-numpy arrays. The command runs in this process (the GIL released), through exactly the code
+numpy arrays, and the data behind every plot a command draws (``gains_check(...)["trace"]``,
+``tune(...)["history"]``, ``study()["tables"]`` by file name and ``study()["plots"]``, the
+series of each figure no table holds), so a figure can be redrawn with matplotlib. The command runs in this process (the GIL released), through exactly the code
 the command line runs, so results equal the CLI's to the bit.
 
 Bad input raises ``ValueError`` with the command line's message; a failed computation raises
@@ -99,8 +101,12 @@ def _value(value: Any) -> str:
 def _arguments(words: List[str], options: Mapping[str, Any], inputs: Mapping[str, str], outputs: Mapping[str, str], tmp: str) -> tuple:
     """The command line of ``words`` with ``options``, and what to read back after it ran.
     ``inputs``: option -> how it is passed (``"--flag"`` or ``""`` for positional); a dict value
-    is provided in memory under a path in ``tmp``. ``outputs``: option -> ``"file"`` or
-    ``"dir"``, written to ``tmp`` unless given, then read back."""
+    is provided in memory under a path in ``tmp``. ``outputs``: option -> how its file comes
+    back: ``"file"`` (the command's table: its columns join the result), ``"dir"`` (every table
+    in it joins the result), ``"tables"`` (a directory of many tables: ``result["tables"]`` by
+    file name), ``"table"`` (the data behind a plot: ``result[option without _out]``), each
+    written to ``tmp`` unless given; ``"given"``: as ``"table"``, only when the caller names a
+    file (an option only some modes take)."""
     args = list(words)
     read_back: List[tuple] = []
     for key, value in options.items():
@@ -114,7 +120,7 @@ def _arguments(words: List[str], options: Mapping[str, Any], inputs: Mapping[str
         elif isinstance(value, os.PathLike):
             value = os.fspath(value)
         if key in outputs:
-            read_back.append((outputs[key], str(value)))
+            read_back.append((outputs[key], str(value), key))
         if value is True:
             args.append(flag)
         elif flag == "":
@@ -123,10 +129,10 @@ def _arguments(words: List[str], options: Mapping[str, Any], inputs: Mapping[str
             args.append(f"{flag}={_value(value)}")
     temporary = []
     for key, kind in outputs.items():
-        if options.get(key) is None:
-            path = os.path.join(tmp, key if kind == "dir" else f"{key}.csv")
+        if options.get(key) is None and kind != "given":
+            path = os.path.join(tmp, key if kind in ("dir", "tables") else f"{key}.csv")
             args.append(f"--{key.replace('_', '-')}={path}")
-            read_back.append((kind, path))
+            read_back.append((kind, path, key))
             temporary.append(key)
     return args, read_back, temporary
 
@@ -145,13 +151,27 @@ def _call(words: List[str], options: Mapping[str, Any], inputs: Mapping[str, str
         for key in temporary:
             # a temporary file the caller never named and that is gone on return
             result.pop(key, None)
-        for kind, path in read_back:
+        for kind, path, key in read_back:
             if kind == "file" and os.path.isfile(path):
                 result.update(_read(path))
-            elif kind == "dir" and os.path.isdir(path):
+            elif kind in ("table", "given") and os.path.isfile(path):
+                result[key[: -len("_out")] if key.endswith("_out") else key] = _read(path)
+            elif kind in ("dir", "tables") and os.path.isdir(path):
+                tables = {}
                 for name in sorted(os.listdir(path)):
                     if name.endswith(".csv") and not name.endswith(".incomplete.csv"):
-                        result.update(_read(os.path.join(path, name)))
+                        tables[name[: -len(".csv")]] = _read(os.path.join(path, name))
+                if kind == "dir":
+                    for table in tables.values():
+                        result.update(table)
+                else:
+                    result["tables"] = tables
+                    # what the figures without a table draw (FILE.json beside FILE.png)
+                    result["plots"] = {
+                        name[: -len(".json")]: json.loads(Path(path, name).read_text())
+                        for name in sorted(os.listdir(path))
+                        if name.endswith(".json") and os.path.isfile(os.path.join(path, name[: -len(".json")] + ".png"))
+                    }
         return result
 
 
@@ -166,7 +186,7 @@ def _help(words: Sequence[str]) -> str:
 def _command(name: str, words: List[str], first: Optional[str] = None, inputs: Optional[Mapping[str, str]] = None, outputs: Optional[Mapping[str, str]] = None):
     """A command as a function. ``first``: the option its first positional argument fills (a
     file); ``inputs``: file options and how the command line takes them (``"--road"``, or ``""``
-    for a positional argument); ``outputs``: options naming a written ``"file"`` or ``"dir"``."""
+    for a positional argument); ``outputs``: written files and how they come back (``_arguments``)."""
     inputs = dict(inputs or {})
     outputs = dict(outputs or {})
 
@@ -204,10 +224,10 @@ equivalent = _command("equivalent", ["equivalent"])
 fit_eigen = _command("fit_eigen", ["fit-eigen"])
 equilibrium = _command("equilibrium", ["equilibrium"])
 kinematics = _command("kinematics", ["kinematics"])
-tune = _command("tune", ["tune"], inputs={"road": "--road"})
-gains_check = _command("gains_check", ["gains-check"])
+tune = _command("tune", ["tune"], inputs={"road": "--road"}, outputs={"history_out": "table", "tradeoff_out": "given"})
+gains_check = _command("gains_check", ["gains-check"], outputs={"trace_out": "table"})
 identify = _command("identify", ["identify"], "accel", inputs={"accel": "--accel", "road": "--road"}, outputs={"out": "file"})
-study = _command("study", ["study"])
+study = _command("study", ["study"], outputs={"out": "tables"})
 
 road = SimpleNamespace(
     generate=_command("generate", ["road", "generate"], outputs={"out": "file"}),

@@ -20,6 +20,11 @@ pub fn convergence(path: &Path, title: &str, points: &[(f64, f64)]) -> Result<()
     if points.is_empty() {
         return Ok(());
     }
+    write_data(
+        path,
+        title,
+        &[Panel { x_label: "evaluation", y_label: "best penalty", series: vec![("best penalty".into(), points.to_vec())] }],
+    )?;
     let x1 = points.iter().map(|p| p.0).fold(1.0, f64::max);
     let (y0, y1) = range(&points.iter().map(|p| p.1).collect::<Vec<_>>());
     figure!(path, (1200, 800), |root| {
@@ -52,6 +57,7 @@ pub fn loglog(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[
     if all.is_empty() {
         return Ok(());
     }
+    write_data(path, title, &[Panel { x_label, y_label, series: series.to_vec() }])?;
     let (t0, t1) = all.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.0), b.max(p.0)));
     let (e0, e1) = all.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.1), b.max(p.1)));
     figure!(path, (1200, 900), |root| {
@@ -95,6 +101,7 @@ pub fn lines(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[(
     if all.is_empty() {
         return Ok(());
     }
+    write_data(path, title, &[Panel { x_label, y_label, series: series.to_vec() }])?;
     let (x0, x1) = range(&all.iter().map(|p| p.0).collect::<Vec<_>>());
     let (y0, y1) = range(&all.iter().map(|p| p.1).collect::<Vec<_>>());
     figure!(path, (1200, 800), |root| {
@@ -159,6 +166,25 @@ pub fn gains_check(path: &Path, name: &str, predicted: &[(f64, f64, bool)], trac
         w.iter().enumerate().filter(|(_, e)| **e > 0.0).map(|(i, e)| (x0 + (i as f64 + 0.5) * (x1 - x0) / buckets as f64, *e)).collect()
     };
     let (errors, after) = (points(&worst[0]), points(&worst[1]));
+    write_data(
+        path,
+        &format!("{name}: gain check over the wheel travel"),
+        &[
+            Panel {
+                x_label: "wheel travel (m)",
+                y_label: "least damping ratio (stable 1, unstable 0 in `stable`)",
+                series: vec![
+                    ("min_damping_ratio".into(), predicted.iter().map(|p| (p.0, p.1)).collect()),
+                    ("stable".into(), predicted.iter().map(|p| (p.0, if p.2 { 1.0 } else { 0.0 })).collect()),
+                ],
+            },
+            Panel {
+                x_label: "wheel travel (mm)",
+                y_label: "largest co-simulated error per 1/200 of the travel (mm)",
+                series: vec![("before divergence".into(), errors.clone()), ("after divergence".into(), after.clone())],
+            },
+        ],
+    )?;
     figure!(path, (1400, 900), |root| {
         let (top, bottom) = root.split_vertically(430);
         let dampings: Vec<f64> = predicted.iter().map(|p| p.1).collect();
