@@ -236,6 +236,27 @@ impl NativeProblem {
     }
 }
 
+/// Keeps the table a command writes to `path` on this thread in memory: `only` (no file is
+/// written) or not (the file is written as well). Its values equal the file's bit for bit.
+#[pyfunction]
+fn capture(path: &str, only: bool) {
+    let mode = if only { roadrec_road::io::capture::Capture::Only } else { roadrec_road::io::capture::Capture::Tee };
+    roadrec_road::io::capture::capture(path, mode);
+}
+
+/// The table written to a captured `path`, taken out: `(names, [column bytes])`, or `None`.
+#[pyfunction]
+fn take_captured<'py>(py: Python<'py>, path: &str) -> Option<(Vec<String>, Vec<Bound<'py, PyBytes>>)> {
+    let (names, columns) = roadrec_road::io::capture::take_captured(path)?;
+    Some((names, columns.iter().map(|c| bytes(py, c)).collect()))
+}
+
+/// Forgets the captured paths and tables of this thread.
+#[pyfunction]
+fn release_captures() {
+    roadrec_road::io::capture::release_captures();
+}
+
 /// The native module.
 #[pymodule]
 fn _roadrec(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -245,6 +266,9 @@ fn _roadrec(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(write_csv, m)?)?;
     m.add_function(wrap_pyfunction!(provide, m)?)?;
     m.add_function(wrap_pyfunction!(read_csv, m)?)?;
+    m.add_function(wrap_pyfunction!(capture, m)?)?;
+    m.add_function(wrap_pyfunction!(take_captured, m)?)?;
+    m.add_function(wrap_pyfunction!(release_captures, m)?)?;
     m.add_class::<NativeProblem>()?;
     Ok(())
 }

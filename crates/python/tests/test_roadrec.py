@@ -134,3 +134,14 @@ def test_a_sweep_on_dask_equals_the_local_sweep_case_for_case(tmp_path):
     assert [figures(x) for x in again] == [figures(x) for x in remote]
     with pytest.raises(ValueError, match="different manifest"):
         roadrec.sweep({**MANIFEST, "g_per_s": 3.0}, client=None, out=tmp_path / "local.jsonl")
+
+
+def test_a_table_kept_in_memory_equals_the_file_written_beside_it(tmp_path):
+    # an output the caller names is written and its table kept as it is written: the arrays
+    # returned equal the file's numbers parsed back, bit for bit, with no second parse
+    road = roadrec.road.generate(road_class="C", length_m=30, seed=2, out=str(tmp_path / "road.csv"))
+    for name, column in read_csv(tmp_path / "road.csv").items():
+        assert np.array_equal(road[name], column), name
+    accel = roadrec.simulate(tmp_path / "road.csv", model="quarter-car", out=str(tmp_path / "acc.csv"))
+    for name, column in read_csv(tmp_path / "acc.csv").items():
+        assert np.array_equal(accel[name], column), name

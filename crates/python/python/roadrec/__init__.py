@@ -121,6 +121,9 @@ def _arguments(words: List[str], options: Mapping[str, Any], inputs: Mapping[str
             value = os.fspath(value)
         if key in outputs:
             read_back.append((outputs[key], str(value), key))
+            if outputs[key] in ("file", "table", "given"):
+                # the file is written, and its table kept in memory as well
+                _roadrec.capture(str(value), False)
         if value is True:
             args.append(flag)
         elif flag == "":
@@ -134,45 +137,68 @@ def _arguments(words: List[str], options: Mapping[str, Any], inputs: Mapping[str
             args.append(f"--{key.replace('_', '-')}={path}")
             read_back.append((kind, path, key))
             temporary.append(key)
+            if kind in ("file", "table"):
+                # nobody asked for the file: the table is kept in memory only
+                _roadrec.capture(path, True)
     return args, read_back, temporary
 
 
 def _call(words: List[str], options: Mapping[str, Any], inputs: Mapping[str, str], outputs: Mapping[str, str]) -> Dict[str, Any]:
     """Runs a command (see ``_arguments``) and returns its --json keys and the tables it wrote."""
     with tempfile.TemporaryDirectory(prefix="roadrec-") as tmp:
-        args, read_back, temporary = _arguments(words, options, inputs, outputs, tmp)
-        args.append("--json")
-        code, stdout, message = _roadrec.run(args)
-        if code == 2:
-            raise ValueError(message)
-        if code != 0:
-            raise RuntimeError(message)
-        result: Dict[str, Any] = json.loads(stdout) if stdout.strip() else {}
-        for key in temporary:
-            # a temporary file the caller never named and that is gone on return
-            result.pop(key, None)
-        for kind, path, key in read_back:
-            if kind == "file" and os.path.isfile(path):
-                result.update(_read(path))
-            elif kind in ("table", "given") and os.path.isfile(path):
-                result[key[: -len("_out")] if key.endswith("_out") else key] = _read(path)
-            elif kind in ("dir", "tables") and os.path.isdir(path):
-                tables = {}
-                for name in sorted(os.listdir(path)):
-                    if name.endswith(".csv") and not name.endswith(".incomplete.csv"):
-                        tables[name[: -len(".csv")]] = _read(os.path.join(path, name))
-                if kind == "dir":
-                    for table in tables.values():
-                        result.update(table)
-                else:
-                    result["tables"] = tables
-                    # what the figures without a table draw (FILE.json beside FILE.png)
-                    result["plots"] = {
-                        name[: -len(".json")]: json.loads(Path(path, name).read_text())
-                        for name in sorted(os.listdir(path))
-                        if name.endswith(".json") and os.path.isfile(os.path.join(path, name[: -len(".json")] + ".png"))
-                    }
-        return result
+        try:
+            return _run(words, options, inputs, outputs, tmp)
+        finally:
+            _roadrec.release_captures()
+
+
+def _table(path: str) -> Optional[Table]:
+    """The table the command wrote to ``path``: kept in memory when it was captured, else read
+    from the file (a table written on another thread is not captured), else ``None``."""
+    captured = _roadrec.take_captured(path)
+    if captured is not None:
+        names, columns = captured
+        return {name: np.frombuffer(column, dtype="<f8").copy() for name, column in zip(names, columns)}
+    return _read(path) if os.path.isfile(path) else None
+
+
+def _run(words: List[str], options: Mapping[str, Any], inputs: Mapping[str, str], outputs: Mapping[str, str], tmp: str) -> Dict[str, Any]:
+    """Runs the command line of ``words`` and ``options`` (``_arguments``); returns its --json
+    keys and the tables it wrote."""
+    args, read_back, temporary = _arguments(words, options, inputs, outputs, tmp)
+    args.append("--json")
+    code, stdout, message = _roadrec.run(args)
+    if code == 2:
+        raise ValueError(message)
+    if code != 0:
+        raise RuntimeError(message)
+    result: Dict[str, Any] = json.loads(stdout) if stdout.strip() else {}
+    for key in temporary:
+        # a temporary file the caller never named and that is gone on return
+        result.pop(key, None)
+    for kind, path, key in read_back:
+        table = _table(path) if kind in ("file", "table", "given") else None
+        if kind == "file" and table is not None:
+            result.update(table)
+        elif kind in ("table", "given") and table is not None:
+            result[key[: -len("_out")] if key.endswith("_out") else key] = table
+        elif kind in ("dir", "tables") and os.path.isdir(path):
+            tables = {}
+            for name in sorted(os.listdir(path)):
+                if name.endswith(".csv") and not name.endswith(".incomplete.csv"):
+                    tables[name[: -len(".csv")]] = _read(os.path.join(path, name))
+            if kind == "dir":
+                for table in tables.values():
+                    result.update(table)
+            else:
+                result["tables"] = tables
+                # what the figures without a table draw (FILE.json beside FILE.png)
+                result["plots"] = {
+                    name[: -len(".json")]: json.loads(Path(path, name).read_text())
+                    for name in sorted(os.listdir(path))
+                    if name.endswith(".json") and os.path.isfile(os.path.join(path, name[: -len(".json")] + ".png"))
+                }
+    return result
 
 
 from .problem import Problem, problem  # noqa: E402 (it uses _arguments above)

@@ -9,6 +9,7 @@
 //!
 //! [`import`] picks the reader from the file's content.
 
+pub mod capture;
 pub mod crg;
 pub mod erd;
 pub mod numbers;
@@ -96,7 +97,10 @@ pub fn write_road_csv(path: &Path, road: &TimedRoad) -> Result<(), RoadError> {
 pub struct CsvWriter {
     name: String,
     path: std::path::PathBuf,
-    out: std::io::BufWriter<tempfile::NamedTempFile>,
+    /// The temporary file; `None` for a table kept in memory only ([`capture::Capture::Only`]).
+    out: Option<std::io::BufWriter<tempfile::NamedTempFile>>,
+    /// Headers and columns kept for a captured path ([`capture`]).
+    kept: Option<capture::Captured>,
     fixed: Vec<bool>,
     line: Vec<u8>,
 }
@@ -120,12 +124,19 @@ impl CsvWriter {
                 ),
             ));
         }
-        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        let tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| RoadError::file(&name, None, format!("cannot write: {e}")))?;
-        let mut out = std::io::BufWriter::with_capacity(1 << 16, tmp);
-        writeln!(out, "{}", headers.join(",")).map_err(|e| RoadError::file(&name, None, format!("cannot write: {e}")))?;
+        let mode = capture::mode(&name);
+        let kept = mode.map(|_| (headers.to_vec(), vec![Vec::new(); headers.len()]));
+        let out = if mode == Some(capture::Capture::Only) {
+            None
+        } else {
+            let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            let tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| RoadError::file(&name, None, format!("cannot write: {e}")))?;
+            let mut out = std::io::BufWriter::with_capacity(1 << 16, tmp);
+            writeln!(out, "{}", headers.join(",")).map_err(|e| RoadError::file(&name, None, format!("cannot write: {e}")))?;
+            Some(out)
+        };
         let fixed = headers.iter().map(|h| h == "time_s" || h == "distance_m").collect();
-        Ok(CsvWriter { name, path: path.to_path_buf(), out, fixed, line: Vec::with_capacity(256) })
+        Ok(CsvWriter { name, path: path.to_path_buf(), out, kept, fixed, line: Vec::with_capacity(256) })
     }
 
     /// Writes one row, a value per header.
@@ -137,6 +148,12 @@ impl CsvWriter {
         if values.len() != self.fixed.len() {
             return Err(RoadError::file(&self.name, None, format!("a row of {} values under {} headers", values.len(), self.fixed.len())));
         }
+        if let Some((_, columns)) = &mut self.kept {
+            for ((column, v), fixed) in columns.iter_mut().zip(values).zip(&self.fixed) {
+                column.push(if *fixed { numbers::round_fixed9(*v) } else { numbers::round_scientific(*v) });
+            }
+        }
+        let Some(out) = &mut self.out else { return Ok(()) };
         self.line.clear();
         for (i, (v, fixed)) in values.iter().zip(&self.fixed).enumerate() {
             if i > 0 {
@@ -145,7 +162,7 @@ impl CsvWriter {
             if *fixed { numbers::write_fixed9(&mut self.line, *v) } else { numbers::write_scientific(&mut self.line, *v) }
         }
         self.line.push(b'\n');
-        self.out.write_all(&self.line).map_err(|e| RoadError::file(&self.name, None, format!("cannot write: {e}")))
+        out.write_all(&self.line).map_err(|e| RoadError::file(&self.name, None, format!("cannot write: {e}")))
     }
 
     /// Flushes and renames the file onto its path.
@@ -164,9 +181,14 @@ impl CsvWriter {
     /// I/O failures.
     pub fn finish_as(self, path: &Path) -> Result<(), RoadError> {
         let fail = |e: std::io::Error| RoadError::file(&self.name, None, format!("cannot write: {e}"));
-        let tmp = self.out.into_inner().map_err(|e| fail(e.into_error()))?;
-        readable(&tmp).map_err(fail)?;
-        tmp.persist(path).map_err(|e| fail(e.error))?;
+        if let Some(out) = self.out {
+            let tmp = out.into_inner().map_err(|e| fail(e.into_error()))?;
+            readable(&tmp).map_err(fail)?;
+            tmp.persist(path).map_err(|e| fail(e.error))?;
+        }
+        if let Some(kept) = self.kept {
+            capture::finished(path.display().to_string(), kept);
+        }
         Ok(())
     }
 }

@@ -4,6 +4,9 @@
 //! rounding tie for that rounding to be sure (within the bound of its floating-point error), or
 //! the value is zero, subnormal, not finite or outside the powers tabulated, the standard
 //! formatter decides. Writing numbers was a fifth of a streamed recovery's time.
+//!
+//! [`round_scientific`] and [`round_fixed9`] give the value a reader parses back from that text,
+//! without the text (a table kept in memory for the Python package, equal to the file's).
 
 use std::io::Write;
 
@@ -38,50 +41,92 @@ fn digits(mut m: u64, buffer: &mut [u8]) {
     }
 }
 
+/// `|v|` as `m 10^(exponent - 12)`, `m` of exactly 13 digits, as `{:.12e}` rounds it; `None`
+/// where the standard formatter must decide.
+fn scientific_parts(v: f64) -> Option<(u64, i32)> {
+    if !v.is_normal() {
+        return None;
+    }
+    let a = v.abs();
+    let mut exponent = a.log10().floor() as i32;
+    for _ in 0..3 {
+        let m = scaled(a, 12 - exponent).and_then(|(s, bound)| certain_round(s, bound))?;
+        if m >= 10_000_000_000_000 {
+            exponent += 1;
+            continue;
+        }
+        if m < 1_000_000_000_000 {
+            exponent -= 1;
+            continue;
+        }
+        return Some((m, exponent));
+    }
+    None
+}
+
 /// Appends `v` as `format!("{v:.12e}")` does.
 pub fn write_scientific(out: &mut Vec<u8>, v: f64) {
-    if v.is_normal() {
-        let a = v.abs();
-        let mut exponent = a.log10().floor() as i32;
-        for _ in 0..3 {
-            let Some(m) = scaled(a, 12 - exponent).and_then(|(s, bound)| certain_round(s, bound)) else { break };
-            if m >= 10_000_000_000_000 {
-                exponent += 1;
-                continue;
-            }
-            if m < 1_000_000_000_000 {
-                exponent -= 1;
-                continue;
-            }
-            let mut buffer = [0u8; 13];
-            digits(m, &mut buffer);
-            if v < 0.0 {
-                out.push(b'-');
-            }
-            out.push(buffer[0]);
-            out.push(b'.');
-            out.extend_from_slice(&buffer[1..]);
-            // writing into a Vec<u8> cannot fail
-            let _ = write!(out, "e{exponent}");
-            return;
+    if let Some((m, exponent)) = scientific_parts(v) {
+        let mut buffer = [0u8; 13];
+        digits(m, &mut buffer);
+        if v < 0.0 {
+            out.push(b'-');
         }
+        out.push(buffer[0]);
+        out.push(b'.');
+        out.extend_from_slice(&buffer[1..]);
+        // writing into a Vec<u8> cannot fail
+        let _ = write!(out, "e{exponent}");
+        return;
     }
     let _ = write!(out, "{v:.12e}");
 }
 
+/// `sign m 10^k` correctly rounded, when one IEEE operation on exact operands gives it (`m`
+/// below 2^53, `|k| <= 22`: Clinger's fast path); `None` otherwise.
+fn exact_decimal(negative: bool, m: u64, k: i32) -> Option<f64> {
+    if m >= 1 << 53 || k.unsigned_abs() > 22 {
+        return None;
+    }
+    let p = POWERS[k.unsigned_abs() as usize];
+    let magnitude = if k >= 0 { m as f64 * p } else { m as f64 / p };
+    Some(if negative { -magnitude } else { magnitude })
+}
+
+/// The value a reader gets back from `v` written by [`write_scientific`]: bit for bit
+/// `format!("{v:.12e}").parse()`, without the text where the fast path allows.
+pub fn round_scientific(v: f64) -> f64 {
+    scientific_parts(v)
+        .and_then(|(m, exponent)| exact_decimal(v < 0.0, m, exponent - 12))
+        .unwrap_or_else(|| format!("{v:.12e}").parse().unwrap_or(v))
+}
+
+/// The value a reader gets back from `v` written by [`write_fixed9`]: bit for bit
+/// `format!("{v:.9}").parse()`.
+pub fn round_fixed9(v: f64) -> f64 {
+    fixed9_parts(v).and_then(|q| exact_decimal(v < 0.0, q, -9)).unwrap_or_else(|| format!("{v:.9}").parse().unwrap_or(v))
+}
+
+/// `|v| 10^9` rounded as `{:.9}` rounds it, when positive; `None` where the standard formatter
+/// must decide.
+fn fixed9_parts(v: f64) -> Option<u64> {
+    if !v.is_normal() {
+        return None;
+    }
+    scaled(v.abs(), 9).and_then(|(s, bound)| certain_round(s, bound)).filter(|&q| q > 0)
+}
+
 /// Appends `v` as `format!("{v:.9}")` does.
 pub fn write_fixed9(out: &mut Vec<u8>, v: f64) {
-    if v.is_normal() {
-        if let Some(q) = scaled(v.abs(), 9).and_then(|(s, bound)| certain_round(s, bound)).filter(|&q| q > 0) {
-            if v < 0.0 {
-                out.push(b'-');
-            }
-            let _ = write!(out, "{}.", q / 1_000_000_000);
-            let mut buffer = [0u8; 9];
-            digits(q % 1_000_000_000, &mut buffer);
-            out.extend_from_slice(&buffer);
-            return;
+    if let Some(q) = fixed9_parts(v) {
+        if v < 0.0 {
+            out.push(b'-');
         }
+        let _ = write!(out, "{}.", q / 1_000_000_000);
+        let mut buffer = [0u8; 9];
+        digits(q % 1_000_000_000, &mut buffer);
+        out.extend_from_slice(&buffer);
+        return;
     }
     let _ = write!(out, "{v:.9}");
 }
@@ -98,6 +143,14 @@ mod tests {
         write_fixed9(&mut b, v);
         assert_eq!(String::from_utf8(a).unwrap(), format!("{v:.12e}"), "{v:e}");
         assert_eq!(String::from_utf8(b).unwrap(), format!("{v:.9}"), "{v:e}");
+        // what a reader gets back, without the text
+        let back = |text: String| text.parse::<f64>().unwrap();
+        if !v.is_nan() {
+            assert_eq!(round_scientific(v).to_bits(), back(format!("{v:.12e}")).to_bits(), "{v:e}");
+            assert_eq!(round_fixed9(v).to_bits(), back(format!("{v:.9}")).to_bits(), "{v:e}");
+        } else {
+            assert!(round_scientific(v).is_nan() && round_fixed9(v).is_nan());
+        }
     }
 
     /// Byte for byte the standard formatter's output, over random magnitudes from 1e-40 to 1e40,
