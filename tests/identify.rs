@@ -25,17 +25,28 @@ fn noise(samples: usize, sigma: f64, mut state: u64) -> Vec<f64> {
 /// Writes `time_s,body_acc_mps2,wheel_acc_mps2` from a simulate output, the first `seconds`,
 /// with `sigma` of white noise on both channels.
 fn recording(simulated: &str, out: &str, seconds: f64, sigma: f64) {
+    sensors_recording(simulated, out, seconds, sigma, 2);
+}
+
+/// Writes `time_s` and the first `sensors` columns of a simulate output (its accelerometers),
+/// the first `seconds`, with `sigma` of white noise on every channel.
+fn sensors_recording(simulated: &str, out: &str, seconds: f64, sigma: f64, sensors: usize) {
     let text = std::fs::read_to_string(simulated).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').take(sensors + 1).collect();
     let rows: Vec<Vec<f64>> = text
         .lines()
         .skip(1)
-        .map(|l| l.split(',').take(3).map(|c| c.parse().unwrap()).collect())
+        .map(|l| l.split(',').take(sensors + 1).map(|c| c.parse().unwrap()).collect())
         .take_while(|r: &Vec<f64>| r[0] < seconds)
         .collect();
-    let e = noise(2 * rows.len(), sigma, 0x9E37_79B9_7F4A_7C15);
-    let mut csv = String::from("time_s,body_acc_mps2,wheel_acc_mps2\n");
+    let e = noise(sensors * rows.len(), sigma, 0x9E37_79B9_7F4A_7C15);
+    let mut csv = header.join(",") + "\n";
     for (k, r) in rows.iter().enumerate() {
-        csv.push_str(&format!("{:.9},{:.12e},{:.12e}\n", r[0], r[1] + e[2 * k], r[2] + e[2 * k + 1]));
+        csv.push_str(&format!("{:.9}", r[0]));
+        for i in 0..sensors {
+            csv.push_str(&format!(",{:.12e}", r[1 + i] + e[sensors * k + i]));
+        }
+        csv.push('\n');
     }
     std::fs::write(out, csv).unwrap();
 }
@@ -121,6 +132,65 @@ fn quarter_car_parameters_from_exact_and_noisy_recordings() {
     }
     let missing: Vec<&str> = unknown["unidentifiable"].as_array().unwrap().iter().map(|u| u["parameter"].as_str().unwrap()).collect();
     assert_eq!(missing, ["unsprung_mass_kg", "tire_stiffness_n_per_m"]);
+}
+
+/// Half and full car (linear), 10 s of ISO D-E at 10 m/s, 0.01 m/s^2 of noise on every body
+/// and wheel accelerometer, road known, the body mass held: every other parameter within 0.1 %
+/// and within 5 sigma of its reported uncertainty (measured with this test's noise: at most
+/// 0.015 % for the half car, 0.0061 % for the full car, each within 1.6 sigma). The full car drives the same road under both tracks, so roll is
+/// not excited: its inertia and anti-roll bar are reported so and held, not fitted to noise
+/// through the initial state (which made the roll inertia 4.6 times too large with a 13 %
+/// uncertainty before, and the fit take ten minutes).
+#[test]
+fn half_and_full_car_parameters_from_noisy_recordings() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    json_ok(&["road", "generate", "--class", "D-E", "--length-m", "120", "--seed", "7", "--out", &p("road.csv")]);
+    let common = [
+        ("front_unsprung_mass_kg", 45.0),
+        ("rear_unsprung_mass_kg", 55.0),
+        ("front_spring_stiffness_n_per_m", 20000.0),
+        ("rear_spring_stiffness_n_per_m", 16000.0),
+        ("front_damping_ns_per_m", 1400.0),
+        ("rear_damping_ns_per_m", 1650.0),
+        ("front_tire_stiffness_n_per_m", 160000.0),
+        ("rear_tire_stiffness_n_per_m", 140000.0),
+    ];
+    for (model, body_mass, pitch_inertia, sensors) in [("half-car-pitch", "1000", 1900.0, 4), ("full-car", "2000", 3800.0, 8)] {
+        let mut truth = common.to_vec();
+        truth.push(("pitch_inertia_kg_m2", pitch_inertia));
+        let params: Vec<String> = truth.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        let (sim, noisy) = (p(&format!("{model}.csv")), p(&format!("{model}_noisy.csv")));
+        json_ok(&["simulate", "--model", model, "--params", &params.join(","), "--road", &p("road.csv"), "--out", &sim]);
+        sensors_recording(&sim, &noisy, 10.0, 0.01, sensors);
+        let fit = json_ok(&[
+            "identify",
+            "--model",
+            model,
+            "--fix",
+            &format!("body_mass_kg={body_mass}"),
+            "--accel",
+            &noisy,
+            "--road",
+            &p("road.csv"),
+            "--speed-mps",
+            "10",
+        ]);
+        for (key, want) in &truth {
+            let e = relative_error(&fit, key, *want);
+            let sigma = fit["uncertainty"][*key].as_f64().unwrap() / want;
+            eprintln!("{model}, noisy: {key} error {:.4} % (1-sigma {:.4} %)", 100.0 * e, 100.0 * sigma);
+            assert!(e < 1e-3 && e < 5.0 * sigma, "{model} {key}: relative error {e}, 1-sigma {sigma}");
+        }
+        let missing: Vec<&str> = fit["unidentifiable"].as_array().unwrap().iter().map(|u| u["parameter"].as_str().unwrap()).collect();
+        if model == "full-car" {
+            assert_eq!(missing, ["front_anti_roll_stiffness_nm_per_rad", "roll_inertia_kg_m2"], "{fit}");
+            assert!(fit["unidentifiable"][0]["reason"].as_str().unwrap().contains("does not excite"));
+            assert_eq!(fit["parameters"]["roll_inertia_kg_m2"], 2000.0 * 0.775 * 0.775);
+        } else {
+            assert!(missing.is_empty(), "{fit}");
+        }
+    }
 }
 
 fn assert_fails(args: &[&str], code: i32, needle: &str) {

@@ -27,7 +27,10 @@
 //! units. A free parameter is reported unidentifiable when it takes part in a null direction
 //! (singular value below [`RANK_TOLERANCE`] of the largest: the accelerations depend only on a
 //! combination, as all the masses and stiffnesses do on their ratio) or when its 1-sigma
-//! uncertainty exceeds [`MAX_RELATIVE_UNCERTAINTY`] (the recording does not excite it).
+//! uncertainty exceeds [`MAX_RELATIVE_UNCERTAINTY`] (the recording does not excite it). A
+//! parameter the recorded input does not excite at all (its Jacobian column from rest below
+//! [`NOT_EXCITED`] of the largest: roll on a road the same under both tracks) is held at its
+//! start before the fit, which could otherwise move it to fit noise through the initial state.
 //!
 //! **With the road unknown** ([`Transmissibility`]) the body of a quarter car obeys
 //! `m_s z_s'' = -k_s e - c_s e'` with `e = z_s - z_w`, so `e'' = -(k_s e + c_s e') / m_s - z_w''`:
@@ -51,6 +54,12 @@ pub const MIN_EXPLAINED_VARIANCE: f64 = 0.5;
 
 /// Largest relative 1-sigma uncertainty of an identified parameter.
 pub const MAX_RELATIVE_UNCERTAINTY: f64 = 0.3;
+
+/// Norm of a parameter's Jacobian column from rest (the response the recorded input drives),
+/// relative to the largest, at or below which the input does not excite it: an exact symmetry
+/// leaves rounding, 1e-15 and below (roll on a road the same under both tracks); the weakest
+/// real excitation is many orders above (relative singular values of 1e-4, [`RANK_TOLERANCE`]).
+pub const NOT_EXCITED: f64 = 1e-9;
 
 mod parameters;
 pub use parameters::{Derivative, ModelParams, Parametrised, Transmissibility, VehicleParameters};
@@ -100,7 +109,7 @@ impl std::fmt::Display for Unidentifiable {
             ),
             Unidentifiable::NotExcited => write!(
                 f,
-                "the accelerations do not depend on it: the recording does not excite it (a flat road, or a vehicle at rest); drive over a rough or profiled road"
+                "the accelerations do not depend on it: the recording does not excite it (a flat road, a vehicle at rest, or a motion the road does not drive, as roll on a road the same under both tracks): held at its start; drive over a road that excites it"
             ),
             Unidentifiable::Uncertain { relative } => write!(
                 f,
@@ -425,6 +434,23 @@ pub fn fit(
     let mut theta0: Vec<f64> = free.iter().map(|&j| start[j].ln()).collect();
     theta0.resize(unknowns, 0.0);
     let first = residuals.evaluate(&theta0)?;
+    // a parameter the input does not excite (its column from rest is rounding) would still move
+    // the fit through the fitted initial state, a transient fitted to noise (a full car's roll
+    // inertia came out 4.6 times too large with a 13 % "uncertainty"): it is held at its start
+    let norms: Vec<f64> = (0..free.len()).map(|j| first.jacobian.column(j).norm()).collect();
+    let largest = norms.iter().fold(0.0_f64, |a, &b| a.max(b));
+    let unexcited: Vec<usize> = (0..free.len()).filter(|&j| norms[j] <= NOT_EXCITED * largest).collect();
+    if !unexcited.is_empty() && unexcited.len() < free.len() {
+        let held = Held { inner: residuals, positions: unexcited.clone(), values: unexcited.iter().map(|&j| theta0[j]).collect() };
+        let kept: Vec<usize> = (0..free.len()).filter(|j| !unexcited.contains(j)).map(|j| free[j]).collect();
+        let mut result = fit(&held, keys, start, &kept, nuisance, measured, channels, weights, settings)?;
+        for &j in &unexcited {
+            result.uncertainty.insert(j, f64::INFINITY);
+            result.unidentifiable.insert(j, Some(Unidentifiable::NotExcited));
+        }
+        result.free = free.to_vec();
+        return Ok(result);
+    }
     // a structural degeneracy (the mass scale) holds at any point: refuse it before the
     // minimiser wanders along it
     let (_, verdict) = assess(&first.jacobian, 0.0, free, start, keys);
@@ -496,6 +522,27 @@ pub fn fit(
         evaluations: problem.evaluations,
         termination: format!("{:?}", report.termination),
     })
+}
+
+/// A problem with some of its unknowns held at given values: `theta` without them in, their
+/// Jacobian columns out.
+struct Held<'a> {
+    inner: &'a dyn Residuals,
+    /// Positions in the full `theta`, ascending, and the values held there.
+    positions: Vec<usize>,
+    values: Vec<f64>,
+}
+
+impl Residuals for Held<'_> {
+    fn evaluate(&self, theta: &[f64]) -> Result<Evaluation, LinearError> {
+        let mut full = theta.to_vec();
+        for (&k, &v) in self.positions.iter().zip(&self.values) {
+            full.insert(k, v);
+        }
+        let mut evaluation = self.inner.evaluate(&full)?;
+        evaluation.jacobian = evaluation.jacobian.remove_columns_at(&self.positions);
+        Ok(evaluation)
+    }
 }
 
 /// Uncertainties of the free parameters and why any is not identified (see the module
