@@ -571,3 +571,23 @@ fn problem_describes_and_solves_what_simulate_integrates() {
     );
     assert_bad_input(&["problem", "--model", "no-such", "--road", &road], "unknown model 'no-such'", None);
 }
+
+/// A reader that stops early (`roadrec modal --json | head -1`) closes the pipe: the command
+/// still succeeds, without a panic (it panicked in `println!` before).
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_roadrec"))
+        .args(["--json", "modal", "--model", "full-car"])
+        .env("CI", "true")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run roadrec");
+    // close the read end before the command writes
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("wait");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+}
