@@ -570,6 +570,7 @@ fn problem_describes_and_solves_what_simulate_integrates() {
         Some(Path::new(&out)),
     );
     assert_bad_input(&["problem", "--model", "no-such", "--road", &road], "unknown model 'no-such'", None);
+    assert_bad_input(&["problem", "--model", "quarter-car", "--noise-rms-mps2", "0.01", "--road", &road], "an option of the pair", None);
 }
 
 /// A reader that stops early (`roadrec modal --json | head -1`) closes the pipe: the command

@@ -79,7 +79,22 @@ impl ProblemSpec {
             (Some(_), true) => {
                 return Err(usage("--model is the plant alone, --test-model/--recovery-model the pair: give one or the other"));
             }
-            (model, false) => (resolve(model.as_deref().unwrap_or("quarter-car"), &a.params)?, None),
+            (model, false) => {
+                let (c, m) = (&a.controller, &a.measurement);
+                let pair_only = [
+                    ("--h-per-s", c.h_per_s.is_some()),
+                    ("--g-per-s", c.g_per_s != roadrec_linear::recovery::THESIS_G_PER_S),
+                    ("--formulation", c.formulation != "ode"),
+                    ("--noise-rms-mps2", !m.noise_rms_mps2.is_empty()),
+                    ("--bias-mps2", !m.bias_mps2.is_empty()),
+                ];
+                if let Some((flag, _)) = pair_only.iter().find(|(_, given)| *given) {
+                    return Err(usage(format!(
+                        "{flag} is an option of the pair (the controller and its measurement): give --test-model and --recovery-model, or leave it out for --model"
+                    )));
+                }
+                (resolve(model.as_deref().unwrap_or("quarter-car"), &a.params)?, None)
+            }
             (None, true) => {
                 let test_name = a.test_model.as_deref().or(a.recovery_model.as_deref()).unwrap_or("quarter-car");
                 let recovery_name = a.recovery_model.as_deref().unwrap_or(test_name);
