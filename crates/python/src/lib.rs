@@ -182,7 +182,7 @@ impl NativeProblem {
     fn outputs<'py>(&self, py: Python<'py>, t: Vec<f64>, y: &[u8]) -> PyResult<Bound<'py, PyBytes>> {
         let y = values(y);
         let result = self.with(|p| {
-            let (n, width) = (p.states(), p.channels().len());
+            let (n, width) = (p.states(), p.width());
             if y.len() != n * t.len() {
                 return Err(roadrec_coupling::CouplingError::ProblemSize { what: "y", found: y.len(), expected: n * t.len() });
             }

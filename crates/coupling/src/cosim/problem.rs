@@ -50,6 +50,8 @@ pub struct Problem<'p> {
     kind: Kind<'p>,
     rate_hz: f64,
     samples: usize,
+    /// Values per record ([`Problem::channels`]).
+    width: usize,
     counts: Counts,
     /// Scratch of the Jacobian and output: `y +- h e_j` and `f` there.
     shifted: Vec<f64>,
@@ -91,8 +93,17 @@ impl<'p> Problem<'p> {
     }
 
     fn new(kind: Kind<'p>, rate_hz: f64, samples: usize) -> Self {
-        let mut problem =
-            Problem { kind, rate_hz, samples, counts: Counts::default(), shifted: Vec::new(), plus: Vec::new(), minus: Vec::new() };
+        let mut problem = Problem {
+            kind,
+            rate_hz,
+            samples,
+            width: 0,
+            counts: Counts::default(),
+            shifted: Vec::new(),
+            plus: Vec::new(),
+            minus: Vec::new(),
+        };
+        problem.width = problem.channels().len();
         let n = problem.states();
         problem.shifted = vec![0.0; n];
         problem.plus = vec![0.0; n];
@@ -166,6 +177,11 @@ impl<'p> Problem<'p> {
         self.with_system(|s| s.channels())
     }
 
+    /// How many values [`Problem::output`] writes.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
     fn check_state(&self, what: &'static str, found: usize) -> Result<(), CouplingError> {
         let n = self.states();
         if found != n {
@@ -227,9 +243,8 @@ impl<'p> Problem<'p> {
     pub fn output(&mut self, t: f64, y: &[f64], out: &mut [f64]) -> Result<(), CouplingError> {
         self.check_state("y", y.len())?;
         check_time(t)?;
-        let width = self.channels().len();
-        if out.len() != width {
-            return Err(CouplingError::ProblemSize { what: "output", found: out.len(), expected: width });
+        if out.len() != self.width {
+            return Err(CouplingError::ProblemSize { what: "output", found: out.len(), expected: self.width });
         }
         let mut scratch = std::mem::take(&mut self.plus);
         self.with_system(|s| s.record(t, y, &mut scratch, out));
