@@ -14,7 +14,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use roadrec::coupling::Measurement;
 use roadrec::coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, cosim, recover, simulate};
-use roadrec::coupling::integrate::{OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
+use roadrec::coupling::integrate::{Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
 use roadrec::coupling::plant::{MechanismPlant, Plant};
 use roadrec::coupling::reduced::ReducedCorner;
 use roadrec::linear::recovery::Gains;
@@ -128,21 +128,26 @@ fn multibody(c: &mut Criterion) {
     let short = &long_road.elevation_m[..5121];
     let recorded = simulate(&mut plant, short, rate, &tight, &mut |_| {}).expect("simulate");
     let accelerations = recorded.interleaved(&plant.sensor_names()).expect("sensors");
-    let mut offline = || recover(&mut recovery, &gains, &accelerations, rate, Formulation::Sampled, &tight, &mut |_| {}).expect("recover");
-    let once = offline();
-    let error = once.channel("road_m").expect("road").iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-    eprintln!(
-        "macpherson offline sampled C-D 10 s: {:?}, {:.3} s wall ({:.1} x real time), max error {:.2e} m",
-        once.statistics,
-        once.wall_time_s,
-        10.0 / once.wall_time_s,
-        error
-    );
-    let mut group = c.benchmark_group("offline");
-    group.sample_size(10);
-    group.measurement_time(std::time::Duration::from_secs(40));
-    group.bench_function("macpherson_sampled_c-d_10s_rtol_1e-8", |b| b.iter(&mut offline));
-    group.finish();
+    // by error-controlled BDF and by the fixed-step collocation that `recover` uses by default
+    let radau = SolverConfig { method: Method::Radau, ..tight };
+    for (name, config) in [("macpherson_sampled_c-d_10s_rtol_1e-8", tight), ("macpherson_sampled_radau_c-d_10s", radau)] {
+        let mut offline =
+            || recover(&mut recovery, &gains, &accelerations, rate, Formulation::Sampled, &config, &mut |_| {}).expect("recover");
+        let once = offline();
+        let error = once.channel("road_m").expect("road").iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        eprintln!(
+            "{name}: {:?}, {:.3} s wall ({:.1} x real time), max error {:.2e} m",
+            once.statistics,
+            once.wall_time_s,
+            10.0 / once.wall_time_s,
+            error
+        );
+        let mut group = c.benchmark_group("offline");
+        group.sample_size(10);
+        group.measurement_time(std::time::Duration::from_secs(40));
+        group.bench_function(name, |b| b.iter(&mut offline));
+        group.finish();
+    }
     // the reduced corner (issue 11): its derivation from the file, and the offline recovery of
     // the same 10 s of the full corner's accelerations through it, by the ODE formulation at
     // rtol 1e-6 and by the sampled one at its default (10 / reported time)

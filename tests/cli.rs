@@ -339,6 +339,13 @@ fn bad_inputs_exit_2_with_a_message_and_no_file() {
     let accel = dir.file("a.csv");
     json_ok(&["simulate", "--road", &road, "--out", &accel]);
     assert_bad_input(&["recover", "--accel", &accel, "--out", &out, "--h-per-s=-8.998e6,-1.075e6"], "unstable", outp);
+    assert_bad_input(
+        &["recover", "--model", "macpherson", "--accel", &accel, "--out", &out, "--method", "radau", "--free-steps"],
+        "radau steps the sample intervals",
+        outp,
+    );
+    // the linear models' exact recovery takes no integrator, but a bad --method is still refused
+    assert_bad_input(&["recover", "--accel", &accel, "--out", &out, "--method", "rk4"], "choose bdf, esdirk34, tr-bdf2 or radau", outp);
     assert_bad_input(&["poles", "--h-per-s", "1,2,3"], "H values", None);
     assert_bad_input(&["bode", "--frequencies-hz", "1,abc"], "abc", None);
     assert_bad_input(&["bode", "--frequencies-hz=-1"], "positive", None);

@@ -18,9 +18,9 @@ use serde_json::{Value, json};
 /// Integrator settings on the command line.
 #[derive(Debug, Args, Clone)]
 pub struct IntegratorArgs {
-    /// Integrator: bdf, esdirk34 or tr-bdf2.
-    #[arg(long, default_value = "bdf")]
-    pub method: String,
+    /// Integrator: bdf, esdirk34, tr-bdf2 (error-controlled, diffsol) or radau (Radau IIA at 3 fixed steps per sample, a sampled recovery's road solved with the stages: no restart at the road's kinks, no error control; see the README) [default: bdf]
+    #[arg(long)]
+    pub method: Option<String>,
     /// Relative tolerance [default: 1e-6 for cosim and recover's ode and dae; 1e-8 for simulate, whose accelerations are the product, and recover's sampled formulation: nothing cancels their integration error]
     #[arg(long)]
     pub rtol: Option<f64>,
@@ -49,20 +49,24 @@ const DEFAULT_MAX_STEPS_PER_SAMPLE: usize = 1_000;
 pub struct Defaults {
     pub tolerance: f64,
     pub velocity_scale_per_s: f64,
+    pub method: Method,
 }
 
 /// cosim: the pair's identical integration errors cancel.
-pub const COSIM: Defaults = Defaults { tolerance: 1e-6, velocity_scale_per_s: DEFAULT_VELOCITY_ATOL_SCALE_PER_S };
+pub const COSIM: Defaults = Defaults { tolerance: 1e-6, velocity_scale_per_s: DEFAULT_VELOCITY_ATOL_SCALE_PER_S, method: Method::Bdf };
 /// simulate: the accelerations are the product, and an offline recovery reproduces their
 /// integration error as drift. MacPherson, 60 s of D-E recovered by the sampled formulation:
 /// 4.4 mm max error from a recording at rtol = atol = 1e-6 (velocities at atol), 0.012-0.027 mm
 /// from recordings at 1e-8 to 1e-10; 3 s at 1e-6 with velocities at 100 atol: 1.1 mm.
-pub const RECORDING: Defaults = Defaults { tolerance: 1e-8, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S };
+pub const RECORDING: Defaults = Defaults { tolerance: 1e-8, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, method: Method::Bdf };
 /// recover with the controller ODE or DAE.
-pub const OFFLINE: Defaults = Defaults { tolerance: 1e-6, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S };
-/// recover with the sampled formulation.
+pub const OFFLINE: Defaults = Defaults { tolerance: 1e-6, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, method: Method::Bdf };
+/// recover with the sampled formulation. Error-controlled BDF, not the fixed-step collocation
+/// (`--method radau`, about twice as fast on the full MacPherson corner): the collocation does not
+/// resolve the stiff bushing modes nor locate the damper table's kinks, and on the reduced
+/// MacPherson corner its drift is 36 times BDF's (README, issue 14).
 pub const SAMPLED: Defaults =
-    Defaults { tolerance: SAMPLED_INTEGRATION_TOLERANCE, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S };
+    Defaults { tolerance: SAMPLED_INTEGRATION_TOLERANCE, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, method: Method::Bdf };
 
 impl IntegratorArgs {
     /// The step budget of a run of `samples` samples.
@@ -73,8 +77,13 @@ impl IntegratorArgs {
     /// The settings, with `defaults` for what is not given (the step budget for a short run:
     /// set it with [`IntegratorArgs::max_steps_for`] once the length is known).
     pub fn config(&self, defaults: Defaults) -> CliResult<SolverConfig> {
-        let method =
-            Method::parse(&self.method).ok_or_else(|| usage(format!("--method {}: choose bdf, esdirk34 or tr-bdf2", self.method)))?;
+        let method = match &self.method {
+            None => defaults.method,
+            Some(m) => Method::parse(m).ok_or_else(|| usage(format!("--method {m}: choose bdf, esdirk34, tr-bdf2 or radau")))?,
+        };
+        if method == Method::Radau && self.free_steps {
+            return Err(usage("--free-steps: radau steps the sample intervals themselves; use --method bdf to step freely"));
+        }
         let rtol = self.rtol.unwrap_or(defaults.tolerance);
         let config = SolverConfig {
             method,

@@ -16,7 +16,8 @@ use roadrec_linear::recovery::Gains;
 use serde_json::json;
 
 /// The reference solution's tolerance: rtol = atol, velocities at atol.
-pub const REFERENCE: super::coupled::Defaults = super::coupled::Defaults { tolerance: 1e-10, velocity_scale_per_s: 1.0 };
+pub const REFERENCE: super::coupled::Defaults =
+    super::coupled::Defaults { tolerance: 1e-10, velocity_scale_per_s: 1.0, method: roadrec_coupling::integrate::Method::Bdf };
 
 #[derive(Debug, Args)]
 pub struct ProblemArgs {

@@ -277,6 +277,9 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
         None => Formulation::Sampled,
         Some(text) => Formulation::parse(text).ok_or_else(|| usage(format!("--formulation {text}: choose sampled, ode or dae")))?,
     };
+    // the integrator settings are checked on every path, those that take none included (a
+    // linear model's exact recovery, the smoother): a bad --method is an error, not ignored
+    a.integrator.config(if formulation == Formulation::Sampled { super::coupled::SAMPLED } else { super::coupled::OFFLINE })?;
     if let crate::model_choice::Chosen::Linear(model) = &chosen {
         if estimator == Estimator::Controller
             && formulation != Formulation::HighGainDae

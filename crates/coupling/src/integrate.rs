@@ -1,6 +1,7 @@
 //! The one diffsol driver: a first-order [`System`] (optionally with algebraic states, i.e. a
 //! singular diagonal mass matrix) integrated over a uniform sample grid, with a record taken at
-//! every sample time. The only module that names diffsol's types.
+//! every sample time. The only module that names diffsol's types. [`Method::Radau`] is roadrec's
+//! own fixed-step collocation on the same grid (`integrate/collocation.rs`).
 //!
 //! The integrator stops at every sample (`set_stop_time`) by default, so each kink of a linearly
 //! held input is a step boundary; otherwise it steps freely and the records are interpolated.
@@ -15,7 +16,9 @@
 //! and `shoot` (`integrate/shooting.rs`) solves a [`Shooting`] system's inputs sample by sample.
 
 use crate::block_lu::BlockTriangularLu;
+mod collocation;
 mod shooting;
+pub use collocation::STEPS_PER_SAMPLE;
 use diffsol::{NalgebraMat, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
 use roadrec_signal::Record;
 use serde::Serialize;
@@ -32,6 +35,11 @@ pub enum Method {
     Esdirk34,
     /// TR-BDF2.
     TrBdf2,
+    /// Radau IIA (order 5) at fixed steps, [`STEPS_PER_SAMPLE`] per sample, a shooting system's
+    /// inputs solved with the stages (`integrate/collocation.rs`); no error estimate: the
+    /// tolerances weigh the Newton corrections. It steps the sample intervals themselves
+    /// ([`SolverConfig::stop_at_samples`] does not apply).
+    Radau,
 }
 
 impl Method {
@@ -41,6 +49,7 @@ impl Method {
             "bdf" => Some(Method::Bdf),
             "esdirk34" => Some(Method::Esdirk34),
             "tr-bdf2" => Some(Method::TrBdf2),
+            "radau" => Some(Method::Radau),
             _ => None,
         }
     }
@@ -51,6 +60,7 @@ impl Method {
             Method::Bdf => "bdf",
             Method::Esdirk34 => "esdirk34",
             Method::TrBdf2 => "tr-bdf2",
+            Method::Radau => "radau",
         }
     }
 }
@@ -218,6 +228,22 @@ pub enum Reason {
         sample: usize,
         /// Why.
         source: ShootingError,
+    },
+    /// The step budget ran out (the fixed-step collocation's; diffsol reports its own).
+    #[error("the step budget of {max_steps} steps is spent; raise --max-steps")]
+    StepBudget {
+        /// The budget.
+        max_steps: usize,
+    },
+    /// A collocation step's Newton iteration diverged with a fresh Jacobian.
+    #[error(
+        "the collocation steps of sample {sample} did not converge in {iterations} Newton iterations with a fresh Jacobian: the fixed steps are too long for the model's dynamics there; use --method bdf"
+    )]
+    CollocationFailed {
+        /// The sample.
+        sample: usize,
+        /// Iterations made with the fresh Jacobian.
+        iterations: usize,
     },
     /// The shooting corrections did not reach the tolerance, nor stall near it.
     #[error(
@@ -400,7 +426,13 @@ impl Recorder<'_> {
 
     /// The record of sample `k` at time `t` from `self.state`.
     pub(crate) fn push<S: System + ?Sized>(&mut self, adapter: &Adapter<S>, t: f64, k: usize) -> Result<(), Failure> {
-        adapter.work.borrow_mut().system.record(t, &self.state, &mut self.scratch, &mut self.row);
+        let mut work = adapter.work.borrow_mut();
+        self.push_system(&mut *work.system, t, k)
+    }
+
+    /// [`Recorder::push`] for a caller that holds the system.
+    pub(crate) fn push_system<S: System + ?Sized>(&mut self, system: &mut S, t: f64, k: usize) -> Result<(), Failure> {
+        system.record(t, &self.state, &mut self.scratch, &mut self.row);
         if k > 0 && self.row.iter().any(|v| !v.is_finite()) {
             return Err(self.fail(t, Reason::NotFinite));
         }
@@ -449,6 +481,25 @@ pub fn integrate<S: System + ?Sized>(
         relaxed_samples: 0,
     };
     let adapter = Adapter::new(system);
+    if config.method == Method::Radau {
+        let grid = Grid { samples, rate_hz, config };
+        let counts = collocation::collocate(&adapter, &mut recorder, &grid)?;
+        let mut run = recorder.run;
+        run.statistics = Statistics {
+            number_of_steps: counts.steps,
+            number_of_error_test_failures: 0,
+            number_of_nonlinear_solver_iterations: counts.newton_iterations,
+            number_of_nonlinear_solver_fails: counts.newton_failures,
+            number_of_linear_solver_setups: counts.factorisations,
+            number_of_jacobian_evaluations: counts.jacobians,
+            number_of_rhs_evaluations: counts.evaluations,
+            number_of_interval_integrations: recorder.interval_integrations,
+            number_of_relaxed_samples: 0,
+        };
+        run.wall_time_s = clock.elapsed().as_secs_f64();
+        run.final_state = recorder.state;
+        return Ok(run);
+    }
     let builder = OdeBuilder::<NalgebraMat<f64>>::new()
         .rtol(config.rtol)
         .atol(tolerances)
@@ -514,6 +565,8 @@ where
             let solver = problem.tr_bdf2::<BlockTriangularLu>().map_err(|e| rec.fail(0.0, solver_failed(e)))?;
             drive(solver, adapter, rec, grid)
         }
+        // integrate() steps Radau itself, before building diffsol's problem
+        Method::Radau => Err(rec.fail(0.0, Reason::Solver("radau is not one of diffsol's methods".into()))),
     }
 }
 

@@ -80,3 +80,43 @@ fn cosimulation_refuses_the_sampled_formulation() {
         other => panic!("expected the sampled-cosim refusal, got {other:?}"),
     }
 }
+
+#[test]
+fn radau_collocation_meets_the_exact_discretisation_recording_and_recovering() {
+    use roadrec_coupling::cosim::simulate as simulate_plant;
+    use roadrec_coupling::integrate::{Method, STEPS_PER_SAMPLE};
+    let model = QuarterCarParams::default().model().unwrap();
+    let road = road();
+    let exact = simulate(&model.state_space(), &road, 1, RATE_HZ, Hold::Linear).unwrap();
+    let mut plant = LinearPlant::new(&model);
+    let config =
+        SolverConfig { method: Method::Radau, rtol: 1e-10, atol: 1e-10, velocity_atol_scale_per_s: 1.0, ..SolverConfig::default() };
+    // Known inputs: the fixed steps against the exact first-order-hold discretisation.
+    // Tolerance: the quarter car's fastest mode (wheel hop, about 60 rad/s) at h = 1/1536 s has
+    // h w = 0.04; order 5 gives a relative error of order (h w)^5 / 100 per period, 1e-9 of the
+
+    let recorded = simulate_plant(&mut plant, &road, RATE_HZ, &config, &mut |_| {}).unwrap();
+    for (k, name) in ["body_acc_mps2", "wheel_acc_mps2"].iter().enumerate() {
+        let got = recorded.channel(name).unwrap();
+        let want: Vec<f64> = exact.outputs.chunks(2).map(|row| row[k]).collect();
+        let peak = want.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let error = max_error(&got, &want) / peak;
+        println!("radau {name}: max error {error:.3e} of the peak");
+        assert!(error < 1e-8, "{name}: {error:e} of the peak");
+    }
+    assert_eq!(recorded.statistics.number_of_steps, STEPS_PER_SAMPLE * (road.len() - 1));
+    // The sampled recovery: each interval solved once, its road sample with its stages; the
+    // tolerance is the BDF test's above (the G term's pull and the integration, a few 1e-9 m).
+    let gains = Gains::thesis_quarter_car();
+    let run = recover(&mut plant, &gains, &exact.outputs, RATE_HZ, Formulation::Sampled, &config, &mut |_| {}).unwrap();
+    let error = max_error(&run.channel("road_m").unwrap(), &road);
+    println!("radau sampled recovery: max error {error:.3e} m, {:?}", run.statistics);
+    assert!(error < 2e-8, "radau sampled recovery: max error {error:e} m");
+    assert_eq!(run.statistics.number_of_interval_integrations, road.len() - 1);
+    assert_eq!(run.statistics.number_of_error_test_failures, 0);
+    // Its step budget holds like diffsol's: a failure at the interval it would exceed.
+    let short = SolverConfig { max_steps: 30, ..config };
+    let error = recover(&mut plant, &gains, &exact.outputs, RATE_HZ, Formulation::Sampled, &short, &mut |_| {}).unwrap_err();
+    let message = error.to_string();
+    assert!(message.contains("step budget of 30 steps") && message.contains("t = 0.019531"), "{message}");
+}

@@ -223,8 +223,11 @@ impl NativeProblem {
         free_steps: bool,
         max_steps: usize,
     ) -> PyResult<Solution<'py>> {
-        let method =
-            Method::parse(method).ok_or_else(|| PyValueError::new_err(format!("method {method}: choose bdf, esdirk34 or tr-bdf2")))?;
+        let method = Method::parse(method)
+            .ok_or_else(|| PyValueError::new_err(format!("method {method}: choose bdf, esdirk34, tr-bdf2 or radau")))?;
+        if method == Method::Radau && free_steps {
+            return Err(PyValueError::new_err("free_steps: radau steps the sample intervals themselves; use method='bdf' to step freely"));
+        }
         let config = SolverConfig { method, rtol, atol, velocity_atol_scale_per_s, max_steps, stop_at_samples: !free_steps };
         let run = py.detach(|| self.with(|p| p.solve(&config, &mut |_| {}))).map_err(failed)?;
         let mut names = vec!["time_s".to_string()];

@@ -43,6 +43,23 @@ def test_scipy_radau_on_the_macpherson_corner_meets_roadrecs_reference(road):
     assert counts["rhs_in_jacobians"] == 2 * p.n * sol.njev
 
 
+def test_roadrecs_fixed_step_radau_on_the_macpherson_corner(road):
+    p = roadrec.problem(road, model="macpherson")
+    reference = p.solve()
+    radau = p.solve("radau", rtol=1e-8)
+    # three fixed steps per sample interval, no error test
+    stats = json.loads(radau["statistics"]) if isinstance(radau["statistics"], str) else radau["statistics"]
+    assert stats["number_of_steps"] == 3 * (p.samples - 1)
+    assert stats["number_of_error_test_failures"] == 0
+    # against BDF at 1e-10: the stiff bushing modes, damped rather than followed by the fixed
+    # steps, set the error (measured 1e-5 of the peak over 30 s of D-E); the bound is 1e-4 of
+    # the RMS over these 0.25 s
+    for name in ("body_acc_mps2", "wheel_acc_mps2"):
+        assert relative_rms(radau[name], reference[name]) < 1e-4, name
+    with pytest.raises(ValueError, match="radau steps the sample intervals"):
+        p.solve("radau", free_steps=True)
+
+
 def test_the_reference_and_the_description_are_the_command_lines(road, tmp_path):
     path = tmp_path / "road.csv"
     roadrec.road.generate(road_class="C", length_m=2.5, seed=1, out=str(path))

@@ -156,7 +156,7 @@ class Problem:
         free_steps: bool = False,
         max_steps: int = 10_000_000,
     ) -> Dict[str, Any]:
-        """roadrec's own solution (``bdf``, ``esdirk34`` or ``tr-bdf2``) on the sample grid, the
+        """roadrec's own solution (``bdf``, ``esdirk34``, ``tr-bdf2`` or the fixed-step ``radau``) on the sample grid, the
         GIL released: a dict of arrays by channel name (``time_s`` first) plus ``statistics``
         and ``wall_time_s``. The default is the reference of ``roadrec problem --out``: BDF at
         rtol = atol = 1e-10, velocities at atol."""
