@@ -154,7 +154,11 @@ fn multibody(c: &mut Criterion) {
     c.bench_function("reduced/derive_macpherson", |b| b.iter(|| ReducedCorner::derive(black_box(&m)).expect("derive")));
     let mut reduced = ReducedCorner::derive(&m).expect("derive");
     let loose = SolverConfig { velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, ..SolverConfig::default() };
-    for (name, formulation, config) in [("ode_rtol_1e-6", Formulation::Ode, loose), ("sampled_rtol_1e-8", Formulation::Sampled, tight)] {
+    for (name, formulation, config) in [
+        ("ode_rtol_1e-6", Formulation::Ode, loose),
+        ("sampled_rtol_1e-8", Formulation::Sampled, tight),
+        ("sampled_radau", Formulation::Sampled, radau),
+    ] {
         let mut run = || recover(&mut reduced, &gains, &accelerations, rate, formulation, &config, &mut |_| {}).expect("recover");
         let once = run();
         let error = once.channel("road_m").expect("road").iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);

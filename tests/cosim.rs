@@ -158,6 +158,8 @@ fn bad_input_and_failures_are_reported() {
     let accel = d("acc-long.csv");
     json_ok(&["simulate", "--model", "reduced:macpherson", "--road", &long, "--out", &accel]);
     let done = json_ok(&["recover", "--model", "reduced:macpherson", "--accel", &accel, "--out", &d("rec-long.csv")]);
+    // a reduced corner recovers by the fixed-step collocation by default
+    assert_eq!(done["method"], "radau", "{done}");
     let steps = done["statistics"]["number_of_steps"].as_u64().unwrap();
     let budget = (steps * 4 / 5).to_string();
     let stderr = exit_code(
@@ -214,10 +216,17 @@ fn a_streamed_multibody_recovery_equals_the_in_memory_one() {
     let road = generate(dir.path(), "C", "800");
     let accel = d("acc.csv");
     json_ok(&["simulate", "--model", "reduced:macpherson", "--road", &road, "--out", &accel]);
-    let streamed = json_ok(&["recover", "--model", "reduced:macpherson", "--accel", &accel, "--out", &d("streamed.csv")]);
+    // by BDF: the reduced corner's default, the fixed-step collocation, drifts 0.2 mm on its own
+    // recordings (README), so a restart's rounding-level difference grows to 0.13 mm there; the
+    // pieces' hand-over is the same for both
+    let bdf = ["--method", "bdf"];
+    let streamed =
+        json_ok(&[&["recover", "--model", "reduced:macpherson", "--accel", &accel, "--out", &d("streamed.csv")][..], &bdf].concat());
     assert_eq!(streamed["streamed"], true);
     assert_eq!(streamed["piece_samples"], 16_384);
-    let whole = json_ok(&["recover", "--model", "reduced:macpherson", "--accel", &accel, "--out", &d("whole.csv"), "--truth", &road]);
+    let whole = json_ok(
+        &[&["recover", "--model", "reduced:macpherson", "--accel", &accel, "--out", &d("whole.csv"), "--truth", &road][..], &bdf].concat(),
+    );
     assert!(whole.get("streamed").is_none());
     assert_eq!(streamed["samples"], whole["samples"]);
     let read = |name: &str| -> Vec<(f64, f64)> {

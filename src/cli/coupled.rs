@@ -18,7 +18,7 @@ use serde_json::{Value, json};
 /// Integrator settings on the command line.
 #[derive(Debug, Args, Clone)]
 pub struct IntegratorArgs {
-    /// Integrator: bdf, esdirk34, tr-bdf2 (error-controlled, diffsol) or radau (Radau IIA at 3 fixed steps per sample, a sampled recovery's road solved with the stages: no restart at the road's kinks, no error control; see the README) [default: bdf]
+    /// Integrator: bdf, esdirk34, tr-bdf2 (error-controlled, diffsol) or radau (Radau IIA at 3 fixed steps per sample, a sampled recovery's road solved with the stages: no restart at the road's kinks, no error control; see the README) [default: radau for recover's sampled formulation with a reduced corner, bdf otherwise]
     #[arg(long)]
     pub method: Option<String>,
     /// Relative tolerance [default: 1e-6 for cosim and recover's ode and dae; 1e-8 for simulate, whose accelerations are the product, and recover's sampled formulation: nothing cancels their integration error]
@@ -67,6 +67,17 @@ pub const OFFLINE: Defaults = Defaults { tolerance: 1e-6, velocity_scale_per_s: 
 /// MacPherson corner its drift is 36 times BDF's (README, issue 14).
 pub const SAMPLED: Defaults =
     Defaults { tolerance: SAMPLED_INTEGRATION_TOLERANCE, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, method: Method::Bdf };
+/// recover with a reduced corner (`reduced:M`, sampled): the fixed-step collocation. A reduced
+/// corner stands in for a different vehicle (the full corner, a real car), whose mismatch sets
+/// its error; the collocation's drift is below it and it is 5 times faster. 25 s of ISO C
+/// recorded by the full corners: reduced MacPherson 0.220 mm max in 0.12 s against BDF's 0.230
+/// mm in 0.59 s; reduced double wishbone 0.611 against 0.627 mm (README, issue 11).
+pub const SAMPLED_REDUCED: Defaults = Defaults { method: Method::Radau, ..SAMPLED };
+
+/// The sampled recovery's defaults for a model.
+pub fn sampled_defaults(model: &Chosen) -> Defaults {
+    if matches!(model, Chosen::Reduced(_)) { SAMPLED_REDUCED } else { SAMPLED }
+}
 
 impl IntegratorArgs {
     /// The step budget of a run of `samples` samples.
@@ -484,7 +495,7 @@ pub fn recover_with_plant(
     out: &std::path::Path,
     quiet: bool,
 ) -> CliResult<(Vec<Vec<f64>>, Value)> {
-    let mut config = integrator.config(if formulation == Formulation::Sampled { SAMPLED } else { OFFLINE })?;
+    let mut config = integrator.config(if formulation == Formulation::Sampled { sampled_defaults(model) } else { OFFLINE })?;
     let mut plant = model.plant()?;
     let samples = measured.len() / plant.sensors();
     config.max_steps = integrator.max_steps_for(samples);

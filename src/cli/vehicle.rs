@@ -279,7 +279,11 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     };
     // the integrator settings are checked on every path, those that take none included (a
     // linear model's exact recovery, the smoother): a bad --method is an error, not ignored
-    a.integrator.config(if formulation == Formulation::Sampled { super::coupled::SAMPLED } else { super::coupled::OFFLINE })?;
+    a.integrator.config(if formulation == Formulation::Sampled {
+        super::coupled::sampled_defaults(&chosen)
+    } else {
+        super::coupled::OFFLINE
+    })?;
     if let crate::model_choice::Chosen::Linear(model) = &chosen {
         if estimator == Estimator::Controller
             && formulation != Formulation::HighGainDae

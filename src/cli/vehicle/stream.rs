@@ -4,7 +4,7 @@
 //! record (no `--truth`, `--highpass-hz`, added noise, smoother, or gains tuned on the
 //! recording).
 
-use super::super::coupled::{SAMPLED, partial_path, progress_bar, settling_time_s, statistics_json};
+use super::super::coupled::{partial_path, progress_bar, settling_time_s, statistics_json};
 use super::super::{CliError, CliResult, Kind, Output, usage};
 use super::RecoverArgs;
 use crate::files::RecordingStream;
@@ -124,7 +124,7 @@ pub fn recover_plant_streamed(
     sensors: usize,
     quiet: bool,
 ) -> CliResult<Output> {
-    let config = a.integrator.config(SAMPLED)?;
+    let config = a.integrator.config(super::super::coupled::sampled_defaults(chosen))?;
     let mut plant = chosen.plant()?;
     let h = a.gains.h_per_s.clone().unwrap_or_else(|| roadrec_linear::recovery::THESIS_H_PER_S.to_vec());
     let gains = super::super::estimate::subset_gains(&chosen.gains(a.gains.g_per_s, &h)?, used);

@@ -11,8 +11,9 @@
 //! `atol` weigh the Newton corrections only), the corners' stiff bushing modes are damped rather
 //! than followed, and nothing locates a damper table's kink inside a step. On the MacPherson
 //! corner's sampled recovery it is 2.6-3.2 times faster than BDF at 1e-8 with 1.6 times its
-//! drift; on the reduced corner 36 times the drift ([`STEPS_PER_SAMPLE`], the README), so it is
-//! an option, not a default.
+//! drift; on the reduced corner's own recordings 2-36 times the drift, but not more error than
+//! BDF's where the recording is another vehicle's (the full corner's), so `recover` takes it by
+//! default for reduced corners only ([`STEPS_PER_SAMPLE`], the README).
 //!
 //! The equations for `M y' = f(t, y, u(t))` over a sample interval of `p` steps of length `h`
 //! (`q = 0..p`), with stage increments `W^q_i = Y^q_i - y^q` from each step's start
