@@ -52,10 +52,10 @@ def test_roadrecs_fixed_step_radau_on_the_macpherson_corner(road):
     assert stats["number_of_steps"] == 3 * (p.samples - 1)
     assert stats["number_of_error_test_failures"] == 0
     # against BDF at 1e-10: the stiff bushing modes, damped rather than followed by the fixed
-    # steps, set the error (measured 1e-5 of the peak over 30 s of D-E); the bound is 1e-4 of
-    # the RMS over these 0.25 s
+    # steps, set the error; measured 2.8e-6 and 1.5e-6 of the body and wheel accelerations' RMS
+    # over these 0.25 s, and the bound leaves a factor of 10
     for name in ("body_acc_mps2", "wheel_acc_mps2"):
-        assert relative_rms(radau[name], reference[name]) < 1e-4, name
+        assert relative_rms(radau[name], reference[name]) < 3e-5, name
     with pytest.raises(ValueError, match="radau steps the sample intervals"):
         p.solve("radau", free_steps=True)
 
