@@ -34,14 +34,13 @@
 
 use crate::{LinearError, StateSpace, check_positive};
 use nalgebra::{DMatrix, DVector};
-use std::collections::HashMap;
 use std::f64::consts::PI;
 
 mod likelihood;
+mod passes;
 mod store;
 pub use likelihood::log_likelihood;
 use likelihood::{LOG_GD, LOG_NOISE, Likelihood};
-use store::{OwnedSet, Store, Work, cholesky_inverse, symmetrise};
 
 /// ISO 8608 reference spatial frequency, cycles/m.
 pub const N0_CYCLES_PER_M: f64 = 0.1;
@@ -252,212 +251,6 @@ impl Augmented {
         let p = DMatrix::from_row_slice(3, 3, x.as_slice());
         (&p + p.transpose()) * 0.5
     }
-
-    /// Forward pass over `y` (row-major, `sensors` per sample) at speeds `speed` (one per sample);
-    /// returns the innovation log-likelihood, the sample after which the gains froze and the
-    /// discretisations, and with `store` what the smoother needs.
-    fn filter(&self, y: &[f64], sensors: usize, speed: &[f64], mut store: Option<&mut Store>) -> (f64, Option<usize>, Vec<Discretised>) {
-        let size = self.size();
-        let samples = y.len() / sensors;
-        let mut discs: Vec<Discretised> = Vec::new();
-        let mut bucket_of: HashMap<i64, usize> = HashMap::new();
-        if let Some(st) = store.as_deref_mut() {
-            st.predicted.reserve(samples * size);
-            st.innovation.reserve(samples * sensors);
-            st.cov_of.reserve(samples);
-        }
-        let mut z = DVector::zeros(size);
-        let mut zp = DVector::zeros(size);
-        let mut e = DVector::zeros(sensors);
-        let mut weighted = DVector::zeros(sensors);
-        let mut p = self.prior(speed[0]);
-        let mut pp = p.clone();
-        let mut gain = DMatrix::zeros(size, sensors);
-        let mut work = Work::new(size, sensors);
-        let mut s_inv = DMatrix::zeros(sensors, sensors);
-        let mut log_det_s = 0.0;
-        let mut frozen = false;
-        let mut frozen_after = None;
-        let mut current_disc = usize::MAX;
-        let mut log_likelihood = 0.0;
-        let constant = sensors as f64 * (2.0 * PI).ln();
-        for k in 0..samples {
-            let mut disc_index = usize::MAX;
-            let mut changed = true;
-            if k > 0 {
-                let v = 0.5 * (speed[k - 1] + speed[k]);
-                let key = (v.ln() / SPEED_BUCKET).round() as i64;
-                disc_index = *bucket_of.entry(key).or_insert_with(|| {
-                    discs.push(self.discretise((key as f64 * SPEED_BUCKET).exp()));
-                    discs.len() - 1
-                });
-                changed = disc_index != current_disc;
-                if changed {
-                    frozen = false;
-                    current_disc = disc_index;
-                }
-                zp.gemv(1.0, &discs[disc_index].phi, &z, 0.0);
-            } else {
-                zp.copy_from(&z);
-            }
-            if !frozen {
-                if k > 0 {
-                    // P^- = Phi P Phi^T + Q, into preallocated buffers
-                    let d = &discs[disc_index];
-                    work.nn.gemm(1.0, &d.phi, &p, 0.0);
-                    pp.copy_from(&d.q);
-                    pp.gemm(1.0, &work.nn, &d.phi_t, 1.0);
-                    symmetrise(&mut pp);
-                }
-                work.pht.gemm(1.0, &pp, &self.h_t, 0.0);
-                work.s.gemm(1.0, &self.h, &work.pht, 0.0);
-                for i in 0..sensors {
-                    work.s[(i, i)] += self.r;
-                }
-                let Some(log_det) = cholesky_inverse(&mut work.s, &mut s_inv) else {
-                    return (f64::NEG_INFINITY, None, discs);
-                };
-                log_det_s = log_det;
-                work.previous_gain.copy_from(&gain);
-                gain.gemm(1.0, &work.pht, &s_inv, 0.0);
-                // Joseph form, L P^- L^T + K R K^T with L = I - K H: symmetric and positive
-                // whatever the rounding in the gain; the products with L as rank-l updates
-                // (X = L P^- = P^- - K (P^- H^T)^T, X L^T = X - (X H^T) K^T), O(N^2 l)
-                work.nn.copy_from(&pp);
-                for j in 0..sensors {
-                    work.nn.ger(-1.0, &gain.column(j), &work.pht.column(j), 1.0);
-                }
-                work.xht.gemm(1.0, &work.nn, &self.h_t, 0.0);
-                p.copy_from(&work.nn);
-                for j in 0..sensors {
-                    p.ger(-1.0, &work.xht.column(j), &gain.column(j), 1.0);
-                    p.ger(self.r, &gain.column(j), &gain.column(j), 1.0);
-                }
-                symmetrise(&mut p);
-                let change = gain.iter().zip(work.previous_gain.iter()).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-                if k > 1 && !changed && change <= FREEZE * gain.amax().max(1e-300) {
-                    frozen = true;
-                    frozen_after = Some(k);
-                }
-                if let Some(st) = store.as_deref_mut() {
-                    st.push_set(&pp, &s_inv, &gain, disc_index);
-                }
-            }
-            e.copy_from_slice(&y[k * sensors..(k + 1) * sensors]);
-            e.gemv(-1.0, &self.h, &zp, 1.0);
-            weighted.gemv(1.0, &s_inv, &e, 0.0);
-            log_likelihood -= 0.5 * (weighted.dot(&e) + log_det_s + constant);
-            z.copy_from(&zp);
-            z.gemv(1.0, &gain, &e, 1.0);
-            if let Some(st) = store.as_deref_mut() {
-                st.predicted.extend_from_slice(zp.as_slice());
-                st.innovation.extend_from_slice(e.as_slice());
-                st.cov_of.push((st.sets() - 1) as u32);
-            }
-        }
-        (log_likelihood, frozen_after, discs)
-    }
-
-    /// Backward pass, the modified Bryson-Frazier form of the RTS smoother (Bierman 1973), which
-    /// needs no inverse of `P^-`: with `L_k = I - K_k H`,
-    /// `lambda_k = -H^T S_k^-1 e_k + L_k^T lambda~_k`, `Lambda_k = H^T S_k^-1 H + L_k^T Lambda~_k L_k`,
-    /// `lambda~_{k-1} = Phi^T lambda_k`, `Lambda~_{k-1} = Phi^T Lambda_k Phi`; smoothed
-    /// `z^s_k = z^-_k - P^-_k lambda_k`, `P^s_k = P^-_k - P^-_k Lambda_k P^-_k`. Returns the roads,
-    /// their sigma and the biases at the first sample.
-    fn smooth(&self, store: &Store, discs: &[Discretised], samples: usize, sensors: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
-        let size = self.size();
-        let (n, m) = (self.n, self.m);
-        let mut roads = vec![0.0; samples * m];
-        let mut sigma = vec![0.0; samples * m];
-        let mut lambda_next = DVector::<f64>::zeros(size); // lambda~_k
-        let mut big_next = DMatrix::<f64>::zeros(size, size); // Lambda~_k
-        let mut big = DMatrix::<f64>::zeros(size, size); // Lambda_k
-        let mut next = DMatrix::<f64>::zeros(size, size);
-        let mut nn = DMatrix::<f64>::zeros(size, size);
-        let mut lk = DMatrix::<f64>::zeros(size, sensors);
-        let mut inner = DMatrix::<f64>::zeros(sensors, sensors);
-        let mut inner_h = DMatrix::<f64>::zeros(sensors, size);
-        let mut road_column = DVector::<f64>::zeros(size);
-        let mut road_variance = vec![0.0; m];
-        let mut lambda = DVector::<f64>::zeros(size);
-        let mut weighted = DVector::<f64>::zeros(sensors);
-        let mut zs = DVector::<f64>::zeros(size);
-        let mut first_bias = Vec::new();
-        // the covariance set on which the backward recursion has converged
-        let mut frozen_on: Option<u32> = None;
-        let mut loaded: Option<u32> = None;
-        let mut set = OwnedSet {
-            predicted: DMatrix::zeros(size, size),
-            s_inv: DMatrix::zeros(sensors, sensors),
-            gain: DMatrix::zeros(size, sensors),
-            disc: usize::MAX,
-        };
-        for k in (0..samples).rev() {
-            let set_index = store.cov_of[k];
-            if loaded != Some(set_index) {
-                // the set in owned buffers: a frozen run reuses them sample after sample
-                let view = store.set(set_index as usize, size, sensors);
-                set.predicted.copy_from(&view.predicted);
-                set.s_inv.copy_from(&view.s_inv);
-                set.gain.copy_from(&view.gain);
-                set.disc = view.disc;
-                loaded = Some(set_index);
-            }
-            let e = nalgebra::DVectorView::from_slice(&store.innovation[k * sensors..(k + 1) * sensors], sensors);
-            // lambda_k = lambda~ - H^T (S^-1 e + K^T lambda~), which is L^T lambda~ - H^T S^-1 e
-            weighted.gemv(1.0, &set.s_inv, &e, 0.0);
-            weighted.gemv_tr(1.0, &set.gain, &lambda_next, 1.0);
-            lambda.copy_from(&lambda_next);
-            lambda.gemv_tr(-1.0, &self.h, &weighted, 1.0);
-            if frozen_on != Some(set_index) {
-                frozen_on = None;
-                // Lambda_k = H^T S^-1 H + L^T Lambda~ L
-                //          = Lambda~ - M H - (M H)^T + H^T (S^-1 + K^T M) H, M = Lambda~ K: O(N^2 l)
-                lk.gemm(1.0, &big_next, &set.gain, 0.0);
-                inner.copy_from(&set.s_inv);
-                inner.gemm_tr(1.0, &set.gain, &lk, 1.0);
-                inner_h.gemm(1.0, &inner, &self.h, 0.0);
-                nn.gemm(1.0, &lk, &self.h, 0.0);
-                next.copy_from(&big_next);
-                next.gemm(1.0, &self.h_t, &inner_h, 1.0);
-                for r in 0..size {
-                    for c in 0..size {
-                        next[(r, c)] -= nn[(r, c)] + nn[(c, r)];
-                    }
-                }
-                symmetrise(&mut next);
-                let same_set = k + 1 < samples && store.cov_of[k + 1] == set_index;
-                let change = next.iter().zip(big.iter()).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-                if same_set && change <= FREEZE * next.amax().max(1e-300) {
-                    frozen_on = Some(set_index);
-                }
-                std::mem::swap(&mut big, &mut next);
-                // the roads' variances only: P^s_ii = P^-_ii - P^-_i. Lambda P^-_.i
-                for i in 0..m {
-                    let column = set.predicted.column(n + i);
-                    road_column.gemv(1.0, &big, &column, 0.0);
-                    road_variance[i] = set.predicted[(n + i, n + i)] - column.dot(&road_column);
-                }
-            }
-            zs.copy_from_slice(&store.predicted[k * size..(k + 1) * size]);
-            zs.gemv(-1.0, &set.predicted, &lambda, 1.0);
-            for i in 0..m {
-                roads[k * m + i] = zs[n + i];
-                sigma[k * m + i] = road_variance[i].max(0.0).sqrt();
-            }
-            if k == 0 {
-                first_bias = (0..self.l).map(|i| zs[n + ROAD_STATES * m + i]).collect();
-                break;
-            }
-            let disc = &discs[set.disc];
-            lambda_next.gemv(1.0, &disc.phi_t, &lambda, 0.0);
-            if frozen_on.is_none() {
-                nn.gemm(1.0, &big, &disc.phi, 0.0);
-                big_next.gemm(1.0, &disc.phi_t, &nn, 0.0);
-            }
-        }
-        (roads, sigma, first_bias)
-    }
 }
 
 /// Checks the inputs shared by every entry point.
@@ -504,7 +297,7 @@ pub fn smooth(
     speed_mps: &[f64],
     config: &KalmanConfig,
 ) -> Result<Smoothed, LinearError> {
-    let samples = check(plant, y, sensors, rate_hz, speed_mps)?;
+    check(plant, y, sensors, rate_hz, speed_mps)?;
     if let Some(v) = config.sensor_noise_mps2 {
         check_positive("sensor_noise_mps2", v)?;
     }
@@ -528,12 +321,11 @@ pub fn smooth(
     let best = likelihood::estimate(&problem, &axes)?;
     let (noise, gd) = problem.values(&best);
     let model = Augmented::new(plant, rate_hz, noise, gd, config);
-    let mut store = Store::default();
-    let (log_likelihood, frozen_after, discs) = model.filter(y, sensors, speed_mps, Some(&mut store));
-    if !log_likelihood.is_finite() {
+    let pass = model.run(y, sensors, speed_mps, true);
+    let (Some((roads_m, road_sigma_m, bias_mps2)), true) = (pass.smoothed, pass.log_likelihood.is_finite()) else {
         return Err(LinearError::FilterBreakdown { noise_mps2: noise, gd_n0_m3: gd });
-    }
-    let (roads_m, road_sigma_m, bias_mps2) = model.smooth(&store, &discs, samples, sensors);
+    };
+    let (log_likelihood, frozen_after) = (pass.log_likelihood, pass.frozen_after);
     Ok(Smoothed {
         roads_m,
         road_sigma_m,

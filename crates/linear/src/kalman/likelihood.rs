@@ -23,7 +23,7 @@ pub fn log_likelihood(
     check(plant, y, sensors, rate_hz, speed)?;
     check_positive("sensor_noise_mps2", noise_mps2)?;
     check_positive("road_gd_n0_m3", gd_n0_m3)?;
-    Ok(Augmented::new(plant, rate_hz, noise_mps2, gd_n0_m3, config).filter(y, sensors, speed, None).0)
+    Ok(Augmented::new(plant, rate_hz, noise_mps2, gd_n0_m3, config).run(y, sensors, speed, false).log_likelihood)
 }
 
 pub(super) struct Likelihood<'a> {
@@ -65,7 +65,8 @@ impl Likelihood<'_> {
             return 1e300;
         }
         let (noise, gd) = self.values(p);
-        let value = -Augmented::new(self.plant, self.rate_hz, noise, gd, self.config).filter(self.y, self.sensors, self.speed, None).0;
+        let value =
+            -Augmented::new(self.plant, self.rate_hz, noise, gd, self.config).run(self.y, self.sensors, self.speed, false).log_likelihood;
         if value.is_finite() { value } else { 1e300 }
     }
 }

@@ -1,53 +1,30 @@
 //! What the forward pass keeps for the smoother, and the allocation-free linear algebra of the
 //! covariance recursions.
 
-use nalgebra::{DMatrix, DMatrixView};
+use nalgebra::allocator::Allocator;
+use nalgebra::{DefaultAllocator, Dim, Matrix, OMatrix, StorageMut};
 
-/// The filter quantities of one sample (shared by every sample once frozen), borrowed from
-/// the store's arenas.
-pub(super) struct CovSet<'a> {
+/// A covariance set copied out of the arenas, at the passes' sizes.
+pub(super) struct OwnedSet<D: Dim, S: Dim>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D, S> + Allocator<S, S>,
+{
     /// Predicted covariance `P^-_k`.
-    pub(super) predicted: DMatrixView<'a, f64>,
+    pub(super) predicted: OMatrix<f64, D, D>,
     /// `S_k^-1`, the inverse innovation covariance.
-    pub(super) s_inv: DMatrixView<'a, f64>,
+    pub(super) s_inv: OMatrix<f64, S, S>,
     /// The gain `K_k`.
-    pub(super) gain: DMatrixView<'a, f64>,
+    pub(super) gain: OMatrix<f64, D, S>,
     /// Index of the discretisation that predicted this sample (`usize::MAX` for the first).
     pub(super) disc: usize,
 }
 
-/// A covariance set copied out of the arenas.
-pub(super) struct OwnedSet {
-    pub(super) predicted: DMatrix<f64>,
-    pub(super) s_inv: DMatrix<f64>,
-    pub(super) gain: DMatrix<f64>,
-    pub(super) disc: usize,
-}
-
-/// Scratch of the covariance recursions, allocated once per pass.
-pub(super) struct Work {
-    pub(super) nn: DMatrix<f64>,
-    pub(super) xht: DMatrix<f64>,
-    pub(super) pht: DMatrix<f64>,
-    pub(super) s: DMatrix<f64>,
-    pub(super) previous_gain: DMatrix<f64>,
-}
-
-impl Work {
-    pub(super) fn new(size: usize, sensors: usize) -> Self {
-        Work {
-            nn: DMatrix::zeros(size, size),
-            xht: DMatrix::zeros(size, sensors),
-            pht: DMatrix::zeros(size, sensors),
-            s: DMatrix::zeros(sensors, sensors),
-            previous_gain: DMatrix::zeros(size, sensors),
-        }
-    }
-}
-
 /// `S^-1` into `inverse` through the Cholesky factor of `s` (overwritten by it), without
 /// allocating; returns `ln det S`, `None` when `S` is not positive definite.
-pub(super) fn cholesky_inverse(s: &mut DMatrix<f64>, inverse: &mut DMatrix<f64>) -> Option<f64> {
+pub(super) fn cholesky_inverse<R: Dim, A: StorageMut<f64, R, R>, B: StorageMut<f64, R, R>>(
+    s: &mut Matrix<f64, R, R, A>,
+    inverse: &mut Matrix<f64, R, R, B>,
+) -> Option<f64> {
     let l = s.nrows();
     let mut log_det = 0.0;
     for j in 0..l {
@@ -90,7 +67,7 @@ pub(super) fn cholesky_inverse(s: &mut DMatrix<f64>, inverse: &mut DMatrix<f64>)
 }
 
 /// `M = (M + M^T) / 2` in place.
-pub(super) fn symmetrise(m: &mut DMatrix<f64>) {
+pub(super) fn symmetrise<R: Dim, A: StorageMut<f64, R, R>>(m: &mut Matrix<f64, R, R, A>) {
     for r in 0..m.nrows() {
         for c in r + 1..m.ncols() {
             let v = 0.5 * (m[(r, c)] + m[(c, r)]);
@@ -116,10 +93,22 @@ pub(super) struct Store {
 }
 
 impl Store {
-    pub(super) fn push_set(&mut self, predicted: &DMatrix<f64>, s_inv: &DMatrix<f64>, gain: &DMatrix<f64>, disc: usize) {
-        self.set_predicted.extend_from_slice(predicted.as_slice());
-        self.set_s_inv.extend_from_slice(s_inv.as_slice());
-        self.set_gain.extend_from_slice(gain.as_slice());
+    /// Room for `samples` samples and as many covariance sets (the most a pass can push: one
+    /// per sample until the gains freeze), so that the arenas never move while they grow.
+    pub(super) fn reserve(&mut self, samples: usize, size: usize, sensors: usize) {
+        self.predicted.reserve(samples * size);
+        self.innovation.reserve(samples * sensors);
+        self.cov_of.reserve(samples);
+        self.set_predicted.reserve(samples * size * size);
+        self.set_s_inv.reserve(samples * sensors * sensors);
+        self.set_gain.reserve(samples * size * sensors);
+        self.set_disc.reserve(samples);
+    }
+
+    pub(super) fn push_set(&mut self, predicted: &[f64], s_inv: &[f64], gain: &[f64], disc: usize) {
+        self.set_predicted.extend_from_slice(predicted);
+        self.set_s_inv.extend_from_slice(s_inv);
+        self.set_gain.extend_from_slice(gain);
         self.set_disc.push(disc);
     }
 
@@ -127,20 +116,23 @@ impl Store {
         self.set_disc.len()
     }
 
-    pub(super) fn set(&self, index: usize, size: usize, sensors: usize) -> CovSet<'_> {
-        let (nn, nl, ll) = (size * size, size * sensors, sensors * sensors);
-        CovSet {
-            predicted: DMatrixView::from_slice(&self.set_predicted[index * nn..(index + 1) * nn], size, size),
-            s_inv: DMatrixView::from_slice(&self.set_s_inv[index * ll..(index + 1) * ll], sensors, sensors),
-            gain: DMatrixView::from_slice(&self.set_gain[index * nl..(index + 1) * nl], size, sensors),
-            disc: self.set_disc[index],
-        }
+    /// Copies set `index` into `set`'s buffers.
+    pub(super) fn load<D: Dim, S: Dim>(&self, index: usize, set: &mut OwnedSet<D, S>)
+    where
+        DefaultAllocator: Allocator<D, D> + Allocator<D, S> + Allocator<S, S>,
+    {
+        let (nn, nl, ll) = (set.predicted.len(), set.gain.len(), set.s_inv.len());
+        set.predicted.copy_from_slice(&self.set_predicted[index * nn..(index + 1) * nn]);
+        set.s_inv.copy_from_slice(&self.set_s_inv[index * ll..(index + 1) * ll]);
+        set.gain.copy_from_slice(&self.set_gain[index * nl..(index + 1) * nl]);
+        set.disc = self.set_disc[index];
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::DMatrix;
     use rand_chacha::ChaCha8Rng;
     use rand_core::SeedableRng;
 

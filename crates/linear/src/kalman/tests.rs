@@ -53,3 +53,43 @@ fn plant_block_of_the_transition_is_exact() {
     let reference = crate::discretize::discretize(&plant.a, &plant.b, 1.0 / 512.0, roadrec_signal::Hold::Zero);
     assert!((d.phi.view((0, 0), (4, 4)) - &reference.phi).amax() < 1e-13);
 }
+
+/// The fixed-size passes (the quarter car's 9 states with biases, 2 sensors) give what the
+/// dynamic ones give: the same arithmetic in another order inside the products, so they agree
+/// to rounding: the roads to 1e-9 of their RMS (measured 9e-12), the log-likelihood to 1e-9
+/// relative, the variances to 1e-8 of the largest (measured 1.3e-9: the covariances span
+/// 1e-10 to 1e-3 m^2, and the Riccati recursion magnifies a rounding of 1e-16 by about their
+/// ratio).
+#[test]
+fn fixed_sizes_match_dynamic_sizes() {
+    let plant = QuarterCarParams::default().model().unwrap().state_space();
+    let config = KalmanConfig::default();
+    let model = Augmented::new(&plant, 512.0, 1e-2, 2e-3, &config);
+    assert_eq!(model.size(), 9);
+    let samples = 3000;
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let road: Vec<f64> = (0..samples)
+        .scan(0.0, |w, _| {
+            *w += 1e-4 * normal(&mut rng);
+            Some(*w)
+        })
+        .collect();
+    let clean = crate::recovery::simulate(&plant, &road, 1, 512.0, roadrec_signal::Hold::Linear).unwrap().outputs;
+    let y: Vec<f64> = clean.iter().map(|v| v + 1e-2 * normal(&mut rng)).collect();
+    let speed = vec![10.0; samples];
+    let fixed = model.run(&y, 2, &speed, true);
+    let dynamic = model.run_in(nalgebra::Dyn(9), nalgebra::Dyn(2), &y, &speed, true);
+    let ((roads, sigma, bias), (roads_d, sigma_d, bias_d)) = (fixed.smoothed.unwrap(), dynamic.smoothed.unwrap());
+    let rms = (roads_d.iter().map(|v| v * v).sum::<f64>() / samples as f64).sqrt();
+    let worst = |a: &[f64], b: &[f64]| a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    assert!(worst(&roads, &roads_d) <= 1e-9 * rms, "roads differ by {}", worst(&roads, &roads_d));
+    // the variances, not the sigmas: the variance is a difference of nearly equal terms where
+    // the data pin the road down, and its square root magnifies that difference's rounding
+    let variance = |s: &[f64]| s.iter().map(|v| v * v).collect::<Vec<f64>>();
+    let largest = sigma_d.iter().fold(0.0f64, |m, v| m.max(v * v));
+    let variance_difference = worst(&variance(&sigma), &variance(&sigma_d));
+    assert!(variance_difference <= 1e-8 * largest, "variances differ by {variance_difference:e} of {largest:e}");
+    assert!(worst(&bias, &bias_d) <= 1e-9);
+    assert!((fixed.log_likelihood - dynamic.log_likelihood).abs() <= 1e-9 * dynamic.log_likelihood.abs());
+    eprintln!("road {:e} of RMS {rms:e}, variance {variance_difference:e} of {largest:e}", worst(&roads, &roads_d));
+}
