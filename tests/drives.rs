@@ -269,3 +269,48 @@ fn streamed_recovery_equals_the_in_memory_one() {
         &dir.path().join("z.csv"),
     );
 }
+
+/// The smoother on a reduced corner is relinearised along the road it recovers (an iterated
+/// extended smoother): the JSON says so, with its steps, and `--relinearise 0` keeps the
+/// linearisation about static equilibrium. On 10 s of ISO C with 0.01 m/s^2 of noise, body
+/// only: measured 1.39 mm filtered max along the road against 16.3 mm about rest.
+#[test]
+fn the_smoother_on_a_reduced_corner_follows_its_trajectory() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    json_ok(&["road", "generate", "--class", "C", "--length-m", "100", "--seed", "4", "--out", &p("road.csv")]);
+    json_ok(&["simulate", "--model", "reduced:macpherson", "--road", &p("road.csv"), "--out", &p("acc.csv")]);
+    let run = |relinearise: &str| {
+        json_ok(&[
+            "recover",
+            "--model",
+            "reduced:macpherson",
+            "--sensors",
+            "body",
+            "--accel",
+            &p("acc.csv"),
+            "--noise-rms-mps2",
+            "0.01",
+            "--truth",
+            &p("road.csv"),
+            "--highpass-hz",
+            "0.1",
+            "--relinearise",
+            relinearise,
+            "--out",
+            &p("rec.csv"),
+        ])
+    };
+    let along = run("6");
+    assert_eq!(along["estimator"], "kalman");
+    let linearisation = &along["linearisation"];
+    assert_eq!(linearisation["along"], "the recovered trajectory", "{linearisation}");
+    let steps = linearisation["relinearisations"].as_u64().unwrap();
+    assert!((1..=6).contains(&steps), "{linearisation}");
+    assert_eq!(linearisation["road_changes_m"].as_array().unwrap().len() as u64, steps);
+    let rest = run("0");
+    assert_eq!(rest["linearisation"], "static equilibrium");
+    let (a, r) = (along["max_error_filtered_m"].as_f64().unwrap(), rest["max_error_filtered_m"].as_f64().unwrap());
+    eprintln!("filtered max error: {a:e} m along the road, {r:e} m about rest");
+    assert!(a < 0.3 * r, "along the road {a} m, about rest {r} m");
+}

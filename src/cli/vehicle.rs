@@ -91,7 +91,17 @@ pub struct RecoverArgs {
     /// Give the smoother one accelerometer-bias state per sensor (a constant offset).
     #[arg(long = "estimate-bias")]
     estimate_bias: bool,
+    /// Relinearisations of a nonlinear model (a reduced corner) along the trajectory the
+    /// smoother recovers (an iterated extended smoother; 0: the linearisation about static
+    /// equilibrium only). A multibody mechanism is smoothed about equilibrium.
+    #[arg(long = "relinearise", default_value_t = DEFAULT_RELINEARISATIONS)]
+    relinearise: usize,
 }
+
+/// Relinearisations of the smoother on a reduced corner at most, by default: on 25 s of ISO C
+/// and D-E with 0.01 m/s^2 of noise the iteration converges (the road's change below a tenth of
+/// its sigma) in 3 to 5.
+const DEFAULT_RELINEARISATIONS: usize = 6;
 
 /// Speed assumed for the smoother's road prior when a recording has no speed channel and no
 /// --speed-mps is given, m/s (the thesis's and the study's speed).
@@ -254,7 +264,7 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     let hold = parse_hold(&a.hold)?;
     let params = crate::model_choice::parse_params(a.gains.model.params.as_deref().unwrap_or(""))?;
     let chosen = crate::model_choice::Chosen::resolve(&a.gains.model.model, &params)?;
-    let plant = chosen.plant()?;
+    let mut plant = chosen.plant()?;
     let all_sensors = plant.sensor_names();
     let used = super::estimate::resolve_sensors(&all_sensors, a.sensors.as_deref())?;
     let subset = used.len() < all_sensors.len();
@@ -316,20 +326,52 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     let (roads, extra, settling) = if estimator == Estimator::Kalman {
         let options = KalmanOptions { sensor_noise_mps2: a.sensor_noise_mps2, road_class: a.road_class.clone(), bias: a.estimate_bias };
         let config = options.config()?;
-        let ss = match &chosen {
-            crate::model_choice::Chosen::Linear(model) => model.state_space(),
-            // the corner linearised about its static equilibrium
-            _ => plant.linearised()?,
-        };
         let speed_assumed = recording.speed_mps.is_none().then(|| a.speed_mps.unwrap_or(DEFAULT_SPEED_MPS));
         let speed = recording.speed_mps.clone().unwrap_or_else(|| vec![speed_assumed.unwrap_or(DEFAULT_SPEED_MPS); samples]);
-        let s = super::estimate::kalman(&ss, &used, &measured, recording.rate_hz, &speed, &config)?;
-        let m = ss.inputs();
+        let (s, linearisation) = match &chosen {
+            crate::model_choice::Chosen::Linear(model) => {
+                (super::estimate::kalman(&model.state_space(), &used, &measured, recording.rate_hz, &speed, &config)?, json!("exact"))
+            }
+            _ if a.relinearise == 0 => {
+                let s = super::estimate::kalman(&plant.linearised()?, &used, &measured, recording.rate_hz, &speed, &config)?;
+                (s, json!("static equilibrium"))
+            }
+            _ => {
+                // a mechanism's state is redundant (its bodies' poses tied by the loop
+                // constraints): it is relinearised through its reduced corner
+                let derived = match &chosen {
+                    crate::model_choice::Chosen::Mechanism(m) => Some(roadrec_coupling::reduced::ReducedCorner::derive(m)?),
+                    _ => None,
+                };
+                let mut reduced = derived.clone();
+                let along: &mut dyn roadrec_coupling::plant::Plant = match reduced.as_mut() {
+                    Some(r) => r,
+                    None => plant.as_mut(),
+                };
+                let defaults = if derived.is_some() { super::coupled::SAMPLED_REDUCED } else { super::coupled::sampled_defaults(&chosen) };
+                let simulation = a.integrator.config(defaults)?;
+                let e = roadrec_coupling::smoother::smooth_extended(
+                    along,
+                    &used,
+                    &measured,
+                    recording.rate_hz,
+                    &speed,
+                    &config,
+                    &simulation,
+                    a.relinearise,
+                )?;
+                let info = json!({ "along": "the recovered trajectory", "relinearisations": e.changes_m.len(),
+                    "road_changes_m": e.changes_m, "converged": e.converged,
+                    "model": derived.map(|_| format!("reduced:{}", a.gains.model.model)) });
+                (e.smoothed, info)
+            }
+        };
+        let m = s.roads_m.len() / samples;
         sigma_columns = Some((0..m).map(|i| column(&s.road_sigma_m, m, i)).collect());
         let info = json!({ "estimator": "kalman", "sensor_noise_mps2": s.sensor_noise_mps2, "road_gd_n0_m3": s.road_gd_n0_m3,
             "estimated": s.estimated, "bias_mps2": s.bias_mps2, "log_likelihood": s.log_likelihood,
             "likelihood_evaluations": s.likelihood_evaluations, "speed_assumed_mps": speed_assumed,
-            "linearised": !linear });
+            "linearised": !linear, "linearisation": linearisation });
         ((0..m).map(|i| column(&s.roads_m, m, i)).collect::<Vec<_>>(), info, None)
     } else {
         let measured = super::estimate::widen(&measured, &used, all_sensors.len());

@@ -27,6 +27,7 @@ pub mod metrics;
 pub mod plant;
 pub mod rapier;
 pub mod reduced;
+pub mod smoother;
 
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
@@ -183,13 +184,32 @@ pub enum CouplingError {
     /// Filtering.
     #[error(transparent)]
     Signal(#[from] roadrec_signal::SignalError),
+    /// The Kalman smoother.
+    #[error("{model}: smoother: {source}")]
+    Smoother {
+        /// The model.
+        model: String,
+        /// What failed.
+        source: roadrec_linear::LinearError,
+    },
+    /// The trajectory-linearised smoother asked of a plant whose state is redundant.
+    #[error(
+        "{model}: a multibody mechanism's state is redundant (body poses tied by its loop constraints), so the smoother cannot be relinearised along its trajectory: smooth it on its linearisation about equilibrium, or use its reduced corner (reduced:{model})"
+    )]
+    RedundantState {
+        /// The model.
+        model: String,
+    },
 }
 
 impl CouplingError {
     /// Whether the input is at fault (settings, shapes, gains, a model that cannot be a plant)
     /// rather than a computation that failed on good input.
     pub fn is_input(&self) -> bool {
-        !matches!(self, CouplingError::Dynamics(_) | CouplingError::Statics(_) | CouplingError::Integration(_))
+        match self {
+            CouplingError::Smoother { source, .. } => !source.is_computation(),
+            _ => !matches!(self, CouplingError::Dynamics(_) | CouplingError::Statics(_) | CouplingError::Integration(_)),
+        }
     }
 }
 

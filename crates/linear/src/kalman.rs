@@ -35,6 +35,7 @@
 use crate::{LinearError, StateSpace, check_positive};
 use nalgebra::{DMatrix, DVector};
 use std::f64::consts::PI;
+use std::rc::Rc;
 
 mod likelihood;
 mod passes;
@@ -133,6 +134,30 @@ struct Augmented {
     bias_walk: f64,
     bias_prior: f64,
     dt: f64,
+    /// A model that changes from sample to sample ([`smooth_about`]); `None`: `a` and `h`
+    /// hold at every sample.
+    varying: Option<Rc<Varying>>,
+}
+
+/// A plant linearised along a nominal trajectory, per sample: the discretisation of the
+/// interval into it, its measurement matrix and the transition's known input. Computed once
+/// and shared by every pass of a likelihood search: `Phi` does not depend on the noise or the
+/// road intensity, and `Q` is linear in the intensity (the biases' random walk, which touches
+/// no other state, adds `walk^2 dt` to their diagonal exactly).
+/// Per sample `k`, column-major blocks one after another.
+struct Varying {
+    /// `Phi` over the interval into sample `k` (`k = 0`: not used), `N x N`.
+    phi: Vec<f64>,
+    /// Its transpose.
+    phi_t: Vec<f64>,
+    /// `Q` at unit road intensity (`road_intensity_m2_per_m = 1`) without the biases' walk.
+    q: Vec<f64>,
+    /// `[C_k, D_k, I]`, `l x N`.
+    h: Vec<f64>,
+    /// Its transpose.
+    h_t: Vec<f64>,
+    /// Known input of the transition into sample `k`, `N` (zero outside the plant's rows).
+    input: Vec<f64>,
 }
 
 struct Discretised {
@@ -170,6 +195,7 @@ impl Augmented {
             bias_walk: config.bias_walk_mps2_per_sqrt_s,
             bias_prior: config.bias_prior_mps2,
             dt: 1.0 / rate_hz,
+            varying: None,
         }
     }
 
@@ -179,9 +205,17 @@ impl Augmented {
 
     /// `Phi` and `Q` over one interval at speed `v` (Van Loan 1978).
     fn discretise(&self, v: f64) -> Discretised {
+        self.discretise_with(None, v)
+    }
+
+    /// As [`Augmented::discretise`], with the plant's `[A, B]` replaced by `plant_ab`.
+    fn discretise_with(&self, plant_ab: Option<&DMatrix<f64>>, v: f64) -> Discretised {
         let size = self.size();
         let (n, m) = (self.n, self.m);
         let mut a = self.a.clone();
+        if let Some(ab) = plant_ab {
+            a.view_mut((0, 0), (n, n + m)).copy_from(ab);
+        }
         let mut qc = DMatrix::zeros(size, size);
         let leak = self.alpha_per_m * v;
         let corner = self.beta_per_m * v;
@@ -307,7 +341,7 @@ pub fn smooth(
     check_positive("n_min_cycles_per_m", config.n_min_cycles_per_m)?;
     crate::check_non_negative("bias_prior_mps2", config.bias_prior_mps2)?;
     crate::check_non_negative("bias_walk_mps2_per_sqrt_s", config.bias_walk_mps2_per_sqrt_s)?;
-    let problem = Likelihood { plant, y, sensors, rate_hz, speed: speed_mps, config, evaluations: std::cell::Cell::new(0) };
+    let problem = Likelihood { plant, y, sensors, rate_hz, speed: speed_mps, config, evaluations: std::cell::Cell::new(0), varying: None };
     let mut estimated = Vec::new();
     let mut axes: Vec<(f64, f64)> = Vec::new();
     if config.sensor_noise_mps2.is_none() {
@@ -341,3 +375,147 @@ pub fn smooth(
 
 #[cfg(test)]
 mod tests;
+
+/// A nonlinear plant linearised along a nominal trajectory `(x_k, w_k)`: per sample `k`,
+/// `dx' = A_k dx + B_k (w - w_k)`, `y = y_k + C_k dx + D_k (w - w_k)` for the state's
+/// deviation `dx` from the nominal.
+pub struct Trajectory<'a> {
+    /// `A_k, B_k, C_k, D_k` at each sample's nominal state and road (the sensors used only).
+    pub models: &'a [StateSpace],
+    /// The nominal roads `w_k`, row-major `samples x roads`, m.
+    pub road_m: &'a [f64],
+    /// The nominal sensor accelerations `y_k`, row-major `samples x sensors`, m/s^2.
+    pub acc_mps2: &'a [f64],
+    /// Noise (m/s^2) and road intensity (m^3) that a likelihood search starts from (the
+    /// previous step's estimate) for those the configuration does not give.
+    pub guess: (f64, f64),
+}
+
+/// Smooths the roads from accelerations `y` about a nominal trajectory: one step of an
+/// iterated extended smoother. The road keeps its prior on the whole road `w`, not on the
+/// deviation `w - w_k`, so the step is a Gauss-Newton step of the same estimate that
+/// [`smooth`] makes for a linear plant. Over the interval into sample `k` the plant runs on
+/// the mean of the linearisations at `k - 1` and `k`, discretised exactly with the road state
+/// (Van Loan); the nominal road enters as a known input `-B w(t)`, linear between samples
+/// (first-order hold); the measurement is `y_k - y~_k + D_k w_k = [C_k, D_k, I] z_k + v_k`.
+/// The noise and road intensity not given are estimated by the innovation likelihood, by
+/// Nelder-Mead from `trajectory.guess` (no decade grid: the guess is the previous step's
+/// estimate); each search pass reuses the discretisations.
+///
+/// # Errors
+/// As [`smooth`]; models, nominal roads or accelerations that do not match the samples.
+pub fn smooth_about(
+    trajectory: &Trajectory<'_>,
+    y: &[f64],
+    sensors: usize,
+    rate_hz: f64,
+    speed_mps: &[f64],
+    config: &KalmanConfig,
+) -> Result<Smoothed, LinearError> {
+    let Some(first) = trajectory.models.first() else {
+        return Err(LinearError::Count { what: "linearisations", found: 0, expected: "needs one per sample".into() });
+    };
+    let samples = check(first, y, sensors, rate_hz, speed_mps)?;
+    let (n, m) = (first.states(), first.inputs());
+    if trajectory.models.len() != samples || trajectory.road_m.len() != samples * m || trajectory.acc_mps2.len() != y.len() {
+        return Err(LinearError::Count {
+            what: "linearisations",
+            found: trajectory.models.len(),
+            expected: format!("needs one per sample ({samples}), with as many nominal roads and accelerations"),
+        });
+    }
+    if let Some(bad) = trajectory.models.iter().find(|s| s.states() != n || s.inputs() != m || s.outputs() != sensors) {
+        return Err(LinearError::Count { what: "states", found: bad.states(), expected: format!("has {n} at every sample") });
+    }
+    let (guess_noise, guess_gd) = trajectory.guess;
+    check_positive("sensor_noise_mps2", config.sensor_noise_mps2.unwrap_or(guess_noise))?;
+    check_positive("road_gd_n0_m3", config.road_gd_n0_m3.unwrap_or(guess_gd))?;
+    // the discretisations at unit road intensity, without the biases' walk
+    let mut unit = Augmented::new(first, rate_hz, 1.0, 1.0, config);
+    unit.road_intensity_m2_per_m = 1.0;
+    unit.bias_walk = 0.0;
+    let (size, dt) = (unit.size(), 1.0 / rate_hz);
+    let template = unit.h.clone();
+    let (nn, nl) = (size * size, size * sensors);
+    let mut varying = Varying {
+        phi: Vec::with_capacity(samples * nn),
+        phi_t: Vec::with_capacity(samples * nn),
+        q: Vec::with_capacity(samples * nn),
+        h: Vec::with_capacity(samples * nl),
+        h_t: Vec::with_capacity(samples * nl),
+        input: Vec::with_capacity(samples * size),
+    };
+    let mut measured = y.to_vec();
+    let road = |k: usize| DVector::from_column_slice(&trajectory.road_m[k * m..(k + 1) * m]);
+    let mut ab = DMatrix::zeros(n, n + m);
+    for (k, ss) in trajectory.models.iter().enumerate() {
+        let mut h = template.clone();
+        h.view_mut((0, 0), (sensors, n)).copy_from(&ss.c);
+        h.view_mut((0, n), (sensors, m)).copy_from(&ss.d);
+        varying.h.extend_from_slice(h.as_slice());
+        varying.h_t.extend_from_slice(h.transpose().as_slice());
+        let offset = &ss.d * road(k);
+        for i in 0..sensors {
+            measured[k * sensors + i] += offset[i] - trajectory.acc_mps2[k * sensors + i];
+        }
+        let mut input = DVector::zeros(size);
+        if k > 0 {
+            let before = &trajectory.models[k - 1];
+            let a = (&before.a + &ss.a) * 0.5;
+            let b = (&before.b + &ss.b) * 0.5;
+            let held = crate::discretize::discretize(&a, &b, dt, roadrec_signal::Hold::Linear);
+            let g = -(&held.gamma_now * road(k - 1) + &held.gamma_next * road(k));
+            input.rows_mut(0, n).copy_from(&g);
+            ab.view_mut((0, 0), (n, n)).copy_from(&a);
+            ab.view_mut((0, n), (n, m)).copy_from(&b);
+        }
+        let exact =
+            if k > 0 { unit.discretise_with(Some(&ab), 0.5 * (speed_mps[k - 1] + speed_mps[k])) } else { unit.discretise(speed_mps[0]) };
+        varying.phi.extend_from_slice(exact.phi.as_slice());
+        varying.phi_t.extend_from_slice(exact.phi_t.as_slice());
+        varying.q.extend_from_slice(exact.q.as_slice());
+        varying.input.extend_from_slice(input.as_slice());
+    }
+    let varying = Rc::new(varying);
+    let problem = Likelihood {
+        plant: first,
+        y: &measured,
+        sensors,
+        rate_hz,
+        speed: speed_mps,
+        config,
+        evaluations: std::cell::Cell::new(0),
+        varying: Some(varying.clone()),
+    };
+    let mut estimated = Vec::new();
+    let (mut axes, mut start) = (Vec::new(), Vec::new());
+    if config.sensor_noise_mps2.is_none() {
+        estimated.push("sensor_noise_mps2");
+        axes.push(LOG_NOISE);
+        start.push(guess_noise.log10());
+    }
+    if config.road_gd_n0_m3.is_none() {
+        estimated.push("road_gd_n0_m3");
+        axes.push(LOG_GD);
+        start.push(guess_gd.log10());
+    }
+    let best = likelihood::refine(&problem, &start)?;
+    let (noise, gd) = problem.values(&best);
+    let mut model = Augmented::new(first, rate_hz, noise, gd, config);
+    model.varying = Some(varying);
+    let pass = model.run(&measured, sensors, speed_mps, true);
+    let (Some((roads_m, road_sigma_m, bias_mps2)), true) = (pass.smoothed, pass.log_likelihood.is_finite()) else {
+        return Err(LinearError::FilterBreakdown { noise_mps2: noise, gd_n0_m3: gd });
+    };
+    Ok(Smoothed {
+        roads_m,
+        road_sigma_m,
+        bias_mps2,
+        sensor_noise_mps2: noise,
+        road_gd_n0_m3: gd,
+        log_likelihood: pass.log_likelihood,
+        estimated,
+        likelihood_evaluations: problem.evaluations.get(),
+        frozen_after: None,
+    })
+}

@@ -34,6 +34,8 @@ pub(super) struct Likelihood<'a> {
     pub(super) speed: &'a [f64],
     pub(super) config: &'a KalmanConfig,
     pub(super) evaluations: std::cell::Cell<usize>,
+    /// A model along a trajectory, shared by every pass.
+    pub(super) varying: Option<std::rc::Rc<super::Varying>>,
 }
 
 /// Bounds of the estimated parameters, log10: noise 1e-6..10 m/s^2, G_d(n0) 1e-9..1 m^3.
@@ -65,8 +67,9 @@ impl Likelihood<'_> {
             return 1e300;
         }
         let (noise, gd) = self.values(p);
-        let value =
-            -Augmented::new(self.plant, self.rate_hz, noise, gd, self.config).run(self.y, self.sensors, self.speed, false).log_likelihood;
+        let mut model = Augmented::new(self.plant, self.rate_hz, noise, gd, self.config);
+        model.varying = self.varying.clone();
+        let value = -model.run(self.y, self.sensors, self.speed, false).log_likelihood;
         if value.is_finite() { value } else { 1e300 }
     }
 }
@@ -106,22 +109,37 @@ pub(super) fn estimate(problem: &Likelihood<'_>, axes: &[(f64, f64)]) -> Result<
         if !best_value.is_finite() || best_value >= 1e300 {
             return Err(LinearError::NotFinite { what: "the innovation likelihood", at: "at any noise and road intensity tried" });
         }
-        let mut simplex = vec![best.clone()];
-        for i in 0..best.len() {
-            let mut v = best.clone();
-            v[i] += 0.5;
-            simplex.push(v);
-        }
-        let solver = NelderMead::new(simplex)
-            .with_sd_tolerance(1e-6)
-            .map_err(|e| LinearError::Optimiser { what: "noise and road intensity estimate", message: e.to_string() })?;
-        let result = Executor::new(Cost(problem), solver)
-            .configure(|s| s.max_iters(200))
-            .run()
-            .map_err(|e| LinearError::Optimiser { what: "noise and road intensity estimate", message: e.to_string() })?;
-        if let Some(p) = result.state.best_param {
-            best = p;
-        }
+        best = nelder_mead(problem, best, 0.5, 1e-6, 200)?;
     }
     Ok(best)
+}
+
+/// The free parameters (log10) that maximise the likelihood, by Nelder-Mead from `start`
+/// (steps of 0.1 decades, converged to 0.01 decades, 2 % in the values, well inside the
+/// estimate's own scatter from one recording to the next): for a start near the optimum, such
+/// as the previous step of an iteration; `start` itself when nothing is free.
+///
+/// # Errors
+/// No finite likelihood at the start; the optimiser fails.
+pub(super) fn refine(problem: &Likelihood<'_>, start: &[f64]) -> Result<Vec<f64>, LinearError> {
+    if start.is_empty() {
+        return Ok(Vec::new());
+    }
+    if problem.negative(start) >= 1e300 {
+        return Err(LinearError::NotFinite { what: "the innovation likelihood", at: "at the noise and road intensity it starts from" });
+    }
+    nelder_mead(problem, start.to_vec(), 0.1, 1e-2, 60)
+}
+
+fn nelder_mead(problem: &Likelihood<'_>, start: Vec<f64>, step: f64, tolerance: f64, iterations: u64) -> Result<Vec<f64>, LinearError> {
+    let mut simplex = vec![start.clone()];
+    for i in 0..start.len() {
+        let mut v = start.clone();
+        v[i] += step;
+        simplex.push(v);
+    }
+    let failed = |e: argmin::core::Error| LinearError::Optimiser { what: "noise and road intensity estimate", message: e.to_string() };
+    let solver = NelderMead::new(simplex).with_sd_tolerance(tolerance).map_err(failed)?;
+    let result = Executor::new(Cost(problem), solver).configure(|s| s.max_iters(iterations)).run().map_err(failed)?;
+    Ok(result.state.best_param.unwrap_or(start))
 }

@@ -26,15 +26,120 @@ impl<D: Dim, S: Dim> Alloc<D, S> for DefaultAllocator where
 {
 }
 
-/// The exact discretisation over one interval at one speed, at the passes' sizes.
-struct Disc<D: Dim>
+/// The model of one sample at the passes' sizes: the exact discretisation of the interval into
+/// it at one speed, its measurement matrix and, along a trajectory, the known input.
+struct Disc<D: Dim, S: Dim>
 where
-    DefaultAllocator: Allocator<D, D>,
+    DefaultAllocator: Alloc<D, S>,
 {
     phi: OMatrix<f64, D, D>,
     /// `Phi^T`, kept so that products with it need no transposed copy per sample.
     phi_t: OMatrix<f64, D, D>,
     q: OMatrix<f64, D, D>,
+    h: OMatrix<f64, S, D>,
+    h_t: OMatrix<f64, D, S>,
+    input: Option<OVector<f64, D>>,
+}
+
+/// The models of a pass: one per speed bucket for a fixed model (looked up only when the
+/// speed changes); along a trajectory one buffer, refilled from the trajectory's arrays at
+/// each sample of either pass.
+struct Discs<D: Dim, S: Dim>
+where
+    DefaultAllocator: Alloc<D, S>,
+{
+    all: Vec<Disc<D, S>>,
+    bucket_of: HashMap<i64, usize>,
+    /// The interval's mean speed and its model, last looked up.
+    last_speed: (f64, usize),
+    /// Along a trajectory: the model of the sample last filled in.
+    scratch: Option<Disc<D, S>>,
+}
+
+impl<D: Dim, S: Dim> Discs<D, S>
+where
+    DefaultAllocator: Alloc<D, S>,
+{
+    fn new(model: &Augmented, d: D, s: S) -> Self {
+        let scratch = model.varying.as_ref().map(|_| Disc {
+            phi: zeros(d, d),
+            phi_t: zeros(d, d),
+            q: zeros(d, d),
+            h: zeros(s, d),
+            h_t: zeros(d, s),
+            input: Some(zeros(d, U1)),
+        });
+        Discs { all: Vec::new(), bucket_of: HashMap::new(), last_speed: (f64::NAN, usize::MAX), scratch }
+    }
+
+    /// The model of sample `k` (at `k = 0` its transition is not used), as an index for
+    /// [`Discs::get`].
+    fn at(&mut self, model: &Augmented, d: D, s: S, k: usize, speed: &[f64]) -> usize {
+        if self.scratch.is_some() {
+            self.fill(model, k);
+            return k;
+        }
+        let v = if k == 0 { speed[0] } else { 0.5 * (speed[k - 1] + speed[k]) };
+        if v != self.last_speed.0 {
+            let key = (v.ln() / SPEED_BUCKET).round() as i64;
+            let all = &mut self.all;
+            let index = *self.bucket_of.entry(key).or_insert_with(|| {
+                let exact = model.discretise((key as f64 * SPEED_BUCKET).exp());
+                all.push(Disc::new(&exact, &model.h, &model.h_t, d, s));
+                all.len() - 1
+            });
+            self.last_speed = (v, index);
+        }
+        self.last_speed.1
+    }
+
+    fn get(&self, index: usize) -> &Disc<D, S> {
+        self.scratch.as_ref().unwrap_or_else(|| &self.all[index])
+    }
+
+    /// For the backward pass: the model of `index`, refilled along a trajectory.
+    fn fetch(&mut self, model: &Augmented, index: usize) -> &Disc<D, S> {
+        self.fill(model, index);
+        self.get(index)
+    }
+
+    /// Along a trajectory, the scratch model from sample `k`'s arrays: `Q` scaled from unit
+    /// road intensity, the biases' walk on its diagonal.
+    fn fill(&mut self, model: &Augmented, k: usize) {
+        let (Some(varying), Some(disc)) = (&model.varying, &mut self.scratch) else { return };
+        let (nn, nl) = (disc.phi.len(), disc.h.len());
+        let size = disc.phi.nrows();
+        disc.phi.copy_from_slice(&varying.phi[k * nn..(k + 1) * nn]);
+        disc.phi_t.copy_from_slice(&varying.phi_t[k * nn..(k + 1) * nn]);
+        disc.h.copy_from_slice(&varying.h[k * nl..(k + 1) * nl]);
+        disc.h_t.copy_from_slice(&varying.h_t[k * nl..(k + 1) * nl]);
+        for (q, unit) in disc.q.iter_mut().zip(&varying.q[k * nn..(k + 1) * nn]) {
+            *q = unit * model.road_intensity_m2_per_m;
+        }
+        let bias = model.n + ROAD_STATES * model.m;
+        for i in bias..bias + model.l {
+            disc.q[(i, i)] += model.bias_walk * model.bias_walk * model.dt;
+        }
+        if let Some(input) = &mut disc.input {
+            input.copy_from_slice(&varying.input[k * size..(k + 1) * size]);
+        }
+    }
+}
+
+impl<D: Dim, S: Dim> Disc<D, S>
+where
+    DefaultAllocator: Alloc<D, S>,
+{
+    fn new(exact: &super::Discretised, h: &DMatrix<f64>, h_t: &DMatrix<f64>, d: D, s: S) -> Self {
+        Disc {
+            phi: sized(&exact.phi, d, d),
+            phi_t: sized(&exact.phi_t, d, d),
+            q: sized(&exact.q, d, d),
+            h: sized(h, s, d),
+            h_t: sized(h_t, d, s),
+            input: None,
+        }
+    }
 }
 
 /// What a pass returns.
@@ -107,8 +212,8 @@ impl Augmented {
         DefaultAllocator: Alloc<D, S>,
     {
         let mut store = Store::default();
-        let (log_likelihood, frozen_after, discs) = self.filter(d, s, y, speed, smooth.then_some(&mut store));
-        let smoothed = (smooth && log_likelihood.is_finite()).then(|| self.smooth(d, s, &store, &discs, speed.len()));
+        let (log_likelihood, frozen_after, mut discs) = self.filter(d, s, y, speed, smooth.then_some(&mut store));
+        let smoothed = (smooth && log_likelihood.is_finite()).then(|| self.smooth(d, s, &store, &mut discs, speed.len()));
         Pass { log_likelihood, frozen_after, smoothed }
     }
 
@@ -121,16 +226,13 @@ impl Augmented {
         y: &[f64],
         speed: &[f64],
         mut store: Option<&mut Store>,
-    ) -> (f64, Option<usize>, Vec<Disc<D>>)
+    ) -> (f64, Option<usize>, Discs<D, S>)
     where
         DefaultAllocator: Alloc<D, S>,
     {
         let (size, sensors) = (d.value(), s.value());
         let samples = y.len() / sensors;
-        let h: OMatrix<f64, S, D> = sized(&self.h, s, d);
-        let h_t: OMatrix<f64, D, S> = sized(&self.h_t, d, s);
-        let mut discs: Vec<Disc<D>> = Vec::new();
-        let mut bucket_of: HashMap<i64, usize> = HashMap::new();
+        let mut discs = Discs::new(self, d, s);
         if let Some(st) = store.as_deref_mut() {
             st.reserve(samples, size, sensors);
         }
@@ -151,45 +253,34 @@ impl Augmented {
         let mut frozen = false;
         let mut frozen_after = None;
         let mut current_disc = usize::MAX;
-        // the interval's mean speed and its discretisation, last looked up
-        let mut last_speed = (f64::NAN, usize::MAX);
         let mut log_likelihood = 0.0;
         let constant = sensors as f64 * (2.0 * PI).ln();
         for k in 0..samples {
-            let mut disc_index = usize::MAX;
-            let mut changed = true;
+            let disc_index = discs.at(self, d, s, k, speed);
+            let changed = disc_index != current_disc;
+            if changed {
+                frozen = false;
+                current_disc = disc_index;
+            }
+            let disc = discs.get(disc_index);
             if k > 0 {
-                let v = 0.5 * (speed[k - 1] + speed[k]);
-                if v != last_speed.0 {
-                    let key = (v.ln() / SPEED_BUCKET).round() as i64;
-                    let index = *bucket_of.entry(key).or_insert_with(|| {
-                        let exact = self.discretise((key as f64 * SPEED_BUCKET).exp());
-                        discs.push(Disc { phi: sized(&exact.phi, d, d), phi_t: sized(&exact.phi_t, d, d), q: sized(&exact.q, d, d) });
-                        discs.len() - 1
-                    });
-                    last_speed = (v, index);
+                zp.gemv(1.0, &disc.phi, &z, 0.0);
+                if let Some(input) = &disc.input {
+                    zp += input;
                 }
-                disc_index = last_speed.1;
-                changed = disc_index != current_disc;
-                if changed {
-                    frozen = false;
-                    current_disc = disc_index;
-                }
-                zp.gemv(1.0, &discs[disc_index].phi, &z, 0.0);
             } else {
                 zp.copy_from(&z);
             }
             if !frozen {
                 if k > 0 {
                     // P^- = Phi P Phi^T + Q, into preallocated buffers
-                    let disc = &discs[disc_index];
                     nn.gemm(1.0, &disc.phi, &p, 0.0);
                     pp.copy_from(&disc.q);
                     pp.gemm(1.0, &nn, &disc.phi_t, 1.0);
                     symmetrise(&mut pp);
                 }
-                pht.gemm(1.0, &pp, &h_t, 0.0);
-                s_mat.gemm(1.0, &h, &pht, 0.0);
+                pht.gemm(1.0, &pp, &disc.h_t, 0.0);
+                s_mat.gemm(1.0, &disc.h, &pht, 0.0);
                 for i in 0..sensors {
                     s_mat[(i, i)] += self.r;
                 }
@@ -206,7 +297,7 @@ impl Augmented {
                 for j in 0..sensors {
                     nn.ger(-1.0, &gain.column(j), &pht.column(j), 1.0);
                 }
-                xht.gemm(1.0, &nn, &h_t, 0.0);
+                xht.gemm(1.0, &nn, &disc.h_t, 0.0);
                 p.copy_from(&nn);
                 for j in 0..sensors {
                     p.ger(-1.0, &xht.column(j), &gain.column(j), 1.0);
@@ -223,7 +314,7 @@ impl Augmented {
                 }
             }
             e.copy_from_slice(&y[k * sensors..(k + 1) * sensors]);
-            e.gemv(-1.0, &h, &zp, 1.0);
+            e.gemv(-1.0, &disc.h, &zp, 1.0);
             weighted.gemv(1.0, &s_inv, &e, 0.0);
             log_likelihood -= 0.5 * (weighted.dot(&e) + log_det_s + constant);
             z.copy_from(&zp);
@@ -243,14 +334,12 @@ impl Augmented {
     /// `lambda~_{k-1} = Phi^T lambda_k`, `Lambda~_{k-1} = Phi^T Lambda_k Phi`; smoothed
     /// `z^s_k = z^-_k - P^-_k lambda_k`, `P^s_k = P^-_k - P^-_k Lambda_k P^-_k`. Returns the roads,
     /// their sigma and the biases at the first sample.
-    fn smooth<D: Dim, S: Dim>(&self, d: D, s: S, store: &Store, discs: &[Disc<D>], samples: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>)
+    fn smooth<D: Dim, S: Dim>(&self, d: D, s: S, store: &Store, discs: &mut Discs<D, S>, samples: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>)
     where
         DefaultAllocator: Alloc<D, S>,
     {
         let sensors = s.value();
         let (n, m) = (self.n, self.m);
-        let h: OMatrix<f64, S, D> = sized(&self.h, s, d);
-        let h_t: OMatrix<f64, D, S> = sized(&self.h_t, d, s);
         let mut roads = vec![0.0; samples * m];
         let mut sigma = vec![0.0; samples * m];
         let mut lambda_next: OVector<f64, D> = zeros(d, U1); // lambda~_k
@@ -280,11 +369,12 @@ impl Augmented {
                 loaded = Some(set_index);
             }
             innovation.copy_from_slice(&store.innovation[k * sensors..(k + 1) * sensors]);
+            let disc = discs.fetch(self, set.disc);
             // lambda_k = lambda~ - H^T (S^-1 e + K^T lambda~), which is L^T lambda~ - H^T S^-1 e
             weighted.gemv(1.0, &set.s_inv, &innovation, 0.0);
             weighted.gemv_tr(1.0, &set.gain, &lambda_next, 1.0);
             lambda.copy_from(&lambda_next);
-            lambda.gemv_tr(-1.0, &h, &weighted, 1.0);
+            lambda.gemv_tr(-1.0, &disc.h, &weighted, 1.0);
             if frozen_on != Some(set_index) {
                 frozen_on = None;
                 // Lambda_k = H^T S^-1 H + L^T Lambda~ L
@@ -292,10 +382,10 @@ impl Augmented {
                 lk.gemm(1.0, &big_next, &set.gain, 0.0);
                 inner.copy_from(&set.s_inv);
                 inner.gemm_tr(1.0, &set.gain, &lk, 1.0);
-                inner_h.gemm(1.0, &inner, &h, 0.0);
-                nn.gemm(1.0, &lk, &h, 0.0);
+                inner_h.gemm(1.0, &inner, &disc.h, 0.0);
+                nn.gemm(1.0, &lk, &disc.h, 0.0);
                 next.copy_from(&big_next);
-                next.gemm(1.0, &h_t, &inner_h, 1.0);
+                next.gemm(1.0, &disc.h_t, &inner_h, 1.0);
                 let size = d.value();
                 for r in 0..size {
                     for c in 0..size {
@@ -326,7 +416,6 @@ impl Augmented {
                 first_bias = (0..self.l).map(|i| zs[n + ROAD_STATES * m + i]).collect();
                 break;
             }
-            let disc = &discs[set.disc];
             lambda_next.gemv(1.0, &disc.phi_t, &lambda, 0.0);
             if frozen_on.is_none() {
                 nn.gemm(1.0, &big, &disc.phi, 0.0);

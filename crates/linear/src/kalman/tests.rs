@@ -93,3 +93,48 @@ fn fixed_sizes_match_dynamic_sizes() {
     assert!((fixed.log_likelihood - dynamic.log_likelihood).abs() <= 1e-9 * dynamic.log_likelihood.abs());
     eprintln!("road {:e} of RMS {rms:e}, variance {variance_difference:e} of {largest:e}", worst(&roads, &roads_d));
 }
+
+/// About any nominal trajectory a linear plant's linearisation is the plant itself, so one
+/// step of the trajectory smoother must give the plain smoother's estimate whatever the nominal
+/// road: the known input (the nominal road through a first-order hold) and the measurement
+/// offset cancel it exactly. Agreement to 1e-10 of the road's RMS (rounding through a
+/// discretisation per sample instead of one, and the nominal road's 0.5 m/s^2 of acceleration
+/// subtracted and added back; measured 8e-13), the variances to 1e-9 of the largest (measured
+/// 2e-10: the unit-intensity `Q` scaled, and the Riccati recursion magnifies its rounding).
+#[test]
+fn about_a_trajectory_a_linear_plant_gives_the_plain_smoother() {
+    let plant = QuarterCarParams::default().model().unwrap().state_space();
+    let rate = 512.0;
+    let samples = 2000;
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let road: Vec<f64> = (0..samples)
+        .scan(0.0, |w, _| {
+            *w += 1e-4 * normal(&mut rng);
+            Some(*w)
+        })
+        .collect();
+    let clean = crate::recovery::simulate(&plant, &road, 1, rate, roadrec_signal::Hold::Linear).unwrap().outputs;
+    let y: Vec<f64> = clean.iter().map(|v| v + 1e-2 * normal(&mut rng)).collect();
+    // a speed on the plain smoother's bucket grid (it discretises at the bucket's speed, within
+    // 0.05 % of the speed given; the trajectory smoother at the speed given)
+    let speed = vec![(2303.0 * SPEED_BUCKET).exp(); samples];
+    let config = KalmanConfig { sensor_noise_mps2: Some(1e-2), road_gd_n0_m3: Some(2e-3), bias_prior_mps2: 0.01, ..Default::default() };
+    let plain = smooth(&plant, &y, 2, rate, &speed, &config).unwrap();
+    // a nominal road far from the truth: half of it plus a 5 Hz wave of 2 mm
+    let nominal: Vec<f64> = road.iter().enumerate().map(|(k, w)| 0.5 * w + 2e-3 * (2.0 * PI * 5.0 * k as f64 / rate).sin()).collect();
+    let acc = crate::recovery::simulate(&plant, &nominal, 1, rate, roadrec_signal::Hold::Linear).unwrap().outputs;
+    let models = vec![plant.clone(); samples];
+    let trajectory = Trajectory { models: &models, road_m: &nominal, acc_mps2: &acc, guess: (1e-2, 2e-3) };
+    let about = smooth_about(&trajectory, &y, 2, rate, &speed, &config).unwrap();
+    let rms = (plain.roads_m.iter().map(|v| v * v).sum::<f64>() / samples as f64).sqrt();
+    let worst = plain.roads_m.iter().zip(&about.roads_m).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    let largest = plain.road_sigma_m.iter().fold(0.0f64, |m, v| m.max(v * v));
+    let sigma = plain.road_sigma_m.iter().zip(&about.road_sigma_m).fold(0.0f64, |m, (a, b)| m.max((a * a - b * b).abs()));
+    eprintln!(
+        "road {worst:e} of RMS {rms:e}; variance {sigma:e} of {largest:e}; log-likelihood {} / {}",
+        plain.log_likelihood, about.log_likelihood
+    );
+    assert!(worst <= 1e-10 * rms, "roads differ by {worst:e} of RMS {rms:e}");
+    assert!(sigma <= 1e-9 * largest);
+    assert!((plain.log_likelihood - about.log_likelihood).abs() <= 1e-10 * plain.log_likelihood.abs());
+}
