@@ -10,14 +10,17 @@
 //!    equations), and the smoother about that trajectory
 //!    ([`roadrec_linear::kalman::smooth_about`]), a Gauss-Newton step on the same estimate:
 //!    the road's prior stays on the whole road.
-//! 4. Steps 2 and 3 again until the road changes by less than [`CONVERGED_M`] or
-//!    `iterations` are spent.
+//! 4. Steps 2 and 3 again until no sample's road moves by more than [`CONVERGED_M`] or a
+//!    tenth of its sigma ([`CONVERGED_SIGMA`]), or `iterations` are spent. The noise and
+//!    intensity are estimated again at each step (about rest the smoother reads the plant's
+//!    nonlinearity as noise) until they move by less than the search resolves.
 //!
 //! The plant's state must be minimal (every state free, as the linear models' and the reduced
 //! corners' are). A multibody mechanism's state is redundant (body poses tied by the loop
 //! constraints), and linearising its equations would carry the constraint directions into the
 //! filter as states that neither move nor are observed; such a plant is refused here, and the
-//! command line smooths it on its linearisation about equilibrium.
+//! command line relinearises a mechanism through its reduced corner
+//! ([`crate::reduced::ReducedCorner`]).
 
 use crate::CouplingError;
 use crate::cosim::simulate;
