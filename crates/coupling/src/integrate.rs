@@ -199,7 +199,7 @@ pub trait System {
     /// `f(t, y)`.
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]);
     /// Names of the values recorded per sample, unit-suffixed (`body_acc_mps2`, `road_m`): the
-    /// record's layout, carried into [`Run::channels`].
+    /// record's layout, carried into the run's [`Record::channels`](roadrec_signal::Record::channels).
     fn channels(&self) -> Vec<String>;
     /// The record at time `t`, state `y`; `dy` is scratch of the state's size.
     fn record(&mut self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]);

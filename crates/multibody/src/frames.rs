@@ -2,7 +2,7 @@
 //! opt-in written in the file, the vehicle frame for every link.
 //!
 //! A [`Description`](crate::Description) holds everything in the vehicle frame at design
-//! position. [`Frames`] maps a file's numbers there:
+//! position. `Frames` maps a file's numbers there:
 //!
 //! * [`Convention::Urdf`] (the default, what the URDF specification says): a `<joint>`'s
 //!   `<origin xyz rpy>` is its child link's frame in the parent link's frame, `xyz` then

@@ -96,7 +96,7 @@ impl Profile {
         self.distance_m[self.len() - 1] - self.distance_m[0]
     }
 
-    /// The sample interval if the grid is uniform within [`UNIFORM_TOLERANCE`].
+    /// The sample interval if the grid is uniform within `UNIFORM_TOLERANCE`.
     pub fn uniform_step_m(&self) -> Option<f64> {
         let step = self.length_m() / (self.len() - 1) as f64;
         let uniform = self.distance_m.windows(2).all(|w| ((w[1] - w[0]) - step).abs() <= UNIFORM_TOLERANCE * step);

@@ -8,7 +8,7 @@ use diffsol::{OdeSolverMethod, OdeSolverStopReason, VectorCommon};
 
 /// A system whose inputs ramp linearly over each sample interval, from the values accepted at
 /// its start to unknown end values that make a residual vanish at its end (single shooting per
-/// interval). [`integrate`] integrates the interval, corrects the end values by Broyden's method
+/// interval). [`integrate`](super::integrate) integrates the interval, corrects the end values by Broyden's method
 /// (started from [`Shooting::derivative`]) and integrates the interval again from its start
 /// until the correction is at most [`Shooting::tolerance`].
 pub trait Shooting {
@@ -53,7 +53,7 @@ pub enum ShootingError {
 const MAX_SHOOTING_ITERATIONS: usize = 12;
 
 /// How far above the shooting tolerance a sample's best iterate may stall and still be accepted
-/// (counted in [`Statistics::number_of_relaxed_samples`]). The corrections stall where the
+/// (counted in [`Statistics::number_of_relaxed_samples`](super::Statistics::number_of_relaxed_samples)). The corrections stall where the
 /// integration error of the interval, which the residual carries, outweighs the tolerance: the
 /// double wishbone's offline recovery from a 1e-8 recording stalled at 3 to 12 times its 2e-9 m
 /// tolerance and failed there, at one sample in thousands, while its neighbours converged.

@@ -9,7 +9,7 @@ use argmin::solver::neldermead::NelderMead;
 /// Innovation log-likelihood of the recording for a noise level and road intensity.
 ///
 /// # Errors
-/// As [`smooth`].
+/// As [`smooth`](super::smooth).
 pub fn log_likelihood(
     plant: &StateSpace,
     y: &[f64],
