@@ -172,14 +172,20 @@ pub fn solve(m: &Mechanism, p: &Problem, start: &Configuration) -> Result<Soluti
             let (rm, _, _) = residual(m, p, &layout, &c.perturbed(&expand(&layout, m, &d)), &lambda, &zero, &mut scratch);
             k.set_column(col, &((rp - rm) / (2.0 * FD_STEP)));
         }
-        let size = n + rows;
+        // rows that no free coordinate moves (a held group's own rows) would make the matrix
+        // singular: they are left out of the step, their multipliers unchanged
+        let active: Vec<usize> = (0..rows).filter(|&row| j.row(row).iter().any(|v| *v != 0.0)).collect();
+        let j = j.select_rows(active.iter());
+        let size = n + active.len();
         let mut a = DMatrix::zeros(size, size);
         a.view_mut((0, 0), (n, n)).copy_from(&k);
-        a.view_mut((0, n), (n, rows)).copy_from(&j.transpose());
-        a.view_mut((n, 0), (rows, n)).copy_from(&j);
+        a.view_mut((0, n), (n, active.len())).copy_from(&j.transpose());
+        a.view_mut((n, 0), (active.len(), n)).copy_from(&j);
         let mut b = DVector::zeros(size);
         b.rows_mut(0, n).copy_from(&(-&r));
-        b.rows_mut(n, rows).copy_from(&(-&phi));
+        for (i, &row) in active.iter().enumerate() {
+            b[n + i] = -phi[row];
+        }
         // nalgebra's SVD solve panics on a NaN singular value
         if !(a.iter().all(|v| v.is_finite()) && b.iter().all(|v| v.is_finite())) {
             return Err(SolveError::NotFinite { iteration });
@@ -193,8 +199,8 @@ pub fn solve(m: &Mechanism, p: &Problem, start: &Configuration) -> Result<Soluti
                 .ok_or(SolveError::SingularNewton { iteration, size })?,
         };
         c = c.perturbed(&expand(&layout, m, &step.as_slice()[..n]));
-        for (l, s) in lambda.iter_mut().zip(&step.as_slice()[n..]) {
-            *l += s;
+        for (&row, s) in active.iter().zip(&step.as_slice()[n..]) {
+            lambda[row] += s;
         }
     }
     Err(SolveError::NotConverged { iterations: 60, force_residual_n: force_residual, constraint_residual })
