@@ -109,6 +109,65 @@ fn tuned_gains_beat_the_thesis_gains_on_a_validation_road() {
     assert_eq!(out.status.code(), Some(2));
 }
 
+/// Body-only gains tuned on a road (`tune --sensors body`: the wheel gain held at 0, one gain
+/// searched) against the thesis's body gain alone, on a validation road none of them saw
+/// (250 m of ISO D-E, seed 4, the controller on the body sensor). Measured max error, raw /
+/// after the 0.1 Hz high pass: thesis `[8.998e6, 0]` 0.162 / 0.162 mm, Nelder-Mead
+/// `[1.51e7, 0]` 0.0556 / 0.0556, GA `[9.74e8, 0]` 0.0558 / 0.0557. Both searches must beat
+/// the thesis's body gain raw and filtered. A subset that is not whole kinds, or that cannot
+/// resolve every road, is refused.
+#[test]
+fn body_only_tuned_gains_beat_the_thesis_body_gain() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    json_ok(&["road", "generate", "--class", "C", "--length-m", "50", "--seed", "1", "--out", &p("tune.csv")]);
+    json_ok(&["road", "generate", "--class", "D-E", "--length-m", "250", "--seed", "4", "--out", &p("validation.csv")]);
+    json_ok(&["simulate", "--model", "quarter-car", "--road", &p("validation.csv"), "--out", &p("acc.csv")]);
+    let errors = |gains: &str| {
+        let v = json_ok(&[
+            "recover",
+            "--model",
+            "quarter-car",
+            "--accel",
+            &p("acc.csv"),
+            "--sensors",
+            "body",
+            "--estimator",
+            "controller",
+            "--h-per-s",
+            gains,
+            "--highpass-hz",
+            "0.1",
+            "--truth",
+            &p("validation.csv"),
+            "--out",
+            &p("r.csv"),
+        ]);
+        (v["max_error_m"].as_f64().unwrap(), v["max_error_filtered_m"].as_f64().unwrap())
+    };
+    let thesis = errors("8.998e6,0");
+    for method in ["nelder-mead", "genetic"] {
+        let tuned = json_ok(&["tune", "--model", "quarter-car", "--road", &p("tune.csv"), "--sensors", "body", "--method", method]);
+        assert_eq!(tuned["sensors"], serde_json::json!(["body_acc_mps2"]));
+        let h: Vec<f64> = tuned["h_per_s"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        assert_eq!(h[1], 0.0, "{method}: the wheel gain of a body-only search");
+        let (raw, filtered) = errors(&format!("{:e},0", h[0]));
+        assert!(raw < thesis.0 && filtered < thesis.1, "{method} {h:?}: {raw} / {filtered} m vs thesis {thesis:?}");
+    }
+    for (args, fix) in [
+        (vec!["--model", "half-car-roll", "--sensors", "body_left"], "give body, wheel or body,wheel"),
+        (vec!["--model", "full-car", "--sensors", "body"], "resolve only 3"),
+    ] {
+        let road = p("tune.csv");
+        let mut all = vec!["tune", "--road", &road];
+        all.extend(args);
+        let out = roadrec(&all);
+        assert_eq!(out.status.code(), Some(2));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(fix), "{stderr}");
+    }
+}
+
 /// Gains from the model alone (`tune --method model`, no road) against the tuner's and the
 /// thesis's on a validation road none of them saw (250 m of ISO D-E, seed 4): measured max /
 /// RMS error 0.0242 / 0.0065 mm for the model's, 0.0234 / 0.0063 for the tuned (on 50 m of C),

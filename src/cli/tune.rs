@@ -40,8 +40,8 @@ pub struct TuneArgs {
     /// Bounds of each gain LOW,HIGH, 1/s (default 1e3,1e9; 1e3,1e10 for the model method).
     #[arg(long = "bounds-h-per-s", value_delimiter = ',')]
     bounds_h_per_s: Option<Vec<f64>>,
-    /// Sensors the gains are for (model method): body, wheel, body,wheel or per corner
-    /// (default: every sensor).
+    /// Sensors the gains are for: body, wheel or body,wheel (default: every sensor); the model
+    /// method also takes sensors per corner. The gains of the sensors left out are 0.
     #[arg(long)]
     sensors: Option<String>,
     /// Model method: RMS white noise of each used sensor, m/s^2 (default 0, the twin world).
@@ -86,7 +86,7 @@ pub struct TuneArgs {
 /// the gains: tuned on it the search stops anywhere (the MacPherson and double-wishbone corners'
 /// nonlinear sampled recoveries then failed to converge on ISO D-E), designed on it the gains
 /// run to the bound (double wishbone 0.041 mm max on 250 m of D-E, against 0.0035 from the ODE
-/// design and 0.0025 from the thesis's gains).
+/// design and 0.0036 from the thesis's gains; README, seed 4).
 fn pipeline(formulation: Option<&str>) -> CliResult<Pipeline> {
     match formulation {
         None | Some("ode") => Ok(Pipeline::LinearHold),
@@ -179,7 +179,6 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
         return tune_model(a, &chosen, start);
     };
     for (flag, given) in [
-        ("--sensors", a.sensors.is_some()),
         ("--sensor-noise-mps2", a.sensor_noise_mps2.is_some()),
         ("--road-class", a.road_class.is_some()),
         ("--duration-s", a.duration_s.is_some()),
@@ -187,7 +186,7 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
         ("--tradeoff-out", a.tradeoff_out.is_some()),
     ] {
         if given {
-            return Err(usage(format!("{flag} is an option of --method model; nelder-mead and genetic tune on --road with every sensor")));
+            return Err(usage(format!("{flag} is an option of --method model; nelder-mead and genetic tune on --road")));
         }
     }
     let Some(road_path) = &a.road else {
@@ -201,7 +200,11 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
         "flatness" => [0.0, 0.0, 1.0],
         other => return Err(usage(format!("--penalty {other}: choose all, time, stability or flatness"))),
     };
+    let (ss, names) = tune_state_space(&chosen)?;
+    let used = super::estimate::resolve_sensors(&names, a.sensors.as_deref())?;
+    let axes = search_axes(&ss, &names, &used, a.sensors.as_deref())?;
     let config = TuneConfig {
+        axes,
         pipeline: pipeline(a.formulation.as_deref())?,
         g_per_s: a.gains.g_per_s,
         start_h_per_s: start,
@@ -211,7 +214,6 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
         bounds_h_per_s: bounds(a, TuneConfig::default().bounds_h_per_s)?,
         ..Default::default()
     };
-    let all: Vec<usize> = (0..tune_state_space(&chosen)?.1.len()).collect();
     let tuned = match &chosen {
         crate::model_choice::Chosen::Linear(model) => {
             let inputs = road.model_inputs(model, &road.profile);
@@ -227,7 +229,6 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
             let plant = chosen.plant()?;
             let heights = road.heights();
             let inputs: Vec<f64> = heights.iter().map(|h| h - heights[0]).collect();
-            let ss = plant.linearised()?;
             let run = roadrec_linear::recovery::simulate(&ss, &inputs, 1, road.rate_hz, roadrec_signal::Hold::Linear)?;
             let penalty = roadrec_linear::tune::Penalty::with_accelerations(ss, (1, 2, 1), &inputs, run.outputs, &config)?;
             roadrec_linear::tune::tune_penalty(&penalty, method, &config).map(|r| (r, plant.name()))
@@ -235,13 +236,15 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
     };
     let (result, name) = match tuned {
         Err(roadrec_linear::LinearError::NoStableGains { bounds_h_per_s }) => {
-            return Err(no_stable_gains(&chosen, a.gains.g_per_s, start, &all, bounds_h_per_s));
+            let start = [if axes[0] { start[0] } else { 0.0 }, if axes[1] { start[1] } else { 0.0 }];
+            return Err(no_stable_gains(&chosen, a.gains.g_per_s, start, &used, bounds_h_per_s));
         }
         other => other?,
     };
     if let Some(path) = &a.history_out {
         write_history(path, &result.history, &a.method)?;
     }
+    let used_names: Vec<&str> = used.iter().map(|&j| names[j].as_str()).collect();
     Ok(Output {
         text: format!(
             "G {} 1/s, H [{:.6e}, {:.6e}] 1/s, penalty {:.6e} (time {:.3e}, stability {:.3e}, flatness {:.3e}) after {} evaluations\n",
@@ -254,9 +257,41 @@ pub fn tune(a: &TuneArgs) -> CliResult<Output> {
             result.components[2],
             result.evaluations
         ),
-        json: json!({ "model": name, "method": a.method, "formulation": if config.pipeline == Pipeline::Sampled { "sampled" } else { "ode" }, "g_per_s": result.g_per_s, "h_per_s": result.h_per_s, "penalty": result.penalty,
+        json: json!({ "model": name, "method": a.method, "sensors": used_names, "formulation": if config.pipeline == Pipeline::Sampled { "sampled" } else { "ode" }, "g_per_s": result.g_per_s, "h_per_s": result.h_per_s, "penalty": result.penalty,
             "penalty_time": result.components[0], "penalty_stability": result.components[1], "penalty_flatness": result.components[2], "evaluations": result.evaluations }),
     })
+}
+
+/// The gains a road search varies for `--sensors`: `[h_body, h_wheel]`, one of each kind for
+/// every corner, so the subset must be every body sensor, every wheel sensor or both; the
+/// kind left out is held at 0 (its sensors unused).
+fn search_axes(ss: &roadrec_linear::StateSpace, names: &[String], used: &[usize], spec: Option<&str>) -> CliResult<[bool; 2]> {
+    let is_body = |j: usize| names[j].starts_with("body");
+    let axes = [used.iter().any(|&j| is_body(j)), used.iter().any(|&j| !is_body(j))];
+    let whole_kinds = (0..names.len()).all(|j| used.contains(&j) == axes[usize::from(!is_body(j))]);
+    if !whole_kinds {
+        return Err(usage(format!(
+            "--sensors {}: nelder-mead and genetic tune one body and one wheel gain shared by every corner; give body, wheel or body,wheel (a subset of corners: --method model)",
+            spec.unwrap_or("")
+        )));
+    }
+    check_resolves(ss, used, spec)?;
+    Ok(axes)
+}
+
+/// Refuses a sensor subset that cannot tell every road input apart.
+fn check_resolves(ss: &roadrec_linear::StateSpace, used: &[usize], spec: Option<&str>) -> CliResult<()> {
+    if used.len() < ss.outputs() {
+        let resolved = ss.select_outputs(used).resolved_inputs();
+        if resolved < ss.inputs() {
+            return Err(usage(format!(
+                "--sensors {}: these sensors resolve only {resolved} of the model's {} road inputs; add wheel sensors",
+                spec.unwrap_or(""),
+                ss.inputs()
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// `tune --method model`: gains from the model alone ([`roadrec_linear::model_gains`]).
@@ -272,15 +307,7 @@ fn tune_model(a: &TuneArgs, chosen: &crate::model_choice::Chosen, start: [f64; 2
     let (ss, names) = tune_state_space(chosen)?;
     let used = super::estimate::resolve_sensors(&names, a.sensors.as_deref())?;
     let roads = ss.inputs();
-    if used.len() < names.len() {
-        let resolved = ss.select_outputs(&used).resolved_inputs();
-        if resolved < roads {
-            return Err(usage(format!(
-                "--sensors {}: these sensors resolve only {resolved} of the model's {roads} road inputs; add wheel sensors",
-                a.sensors.as_deref().unwrap_or("")
-            )));
-        }
-    }
+    check_resolves(&ss, &used, a.sensors.as_deref())?;
     if let Some(v) = a.sensor_noise_mps2 {
         if !(v.is_finite() && v >= 0.0) {
             return Err(usage(format!("--sensor-noise-mps2 {v}: give the RMS noise of each sensor as a non-negative number of m/s^2")));

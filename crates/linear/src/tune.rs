@@ -68,6 +68,9 @@ pub struct TuneConfig {
     /// (default: the linear hold) the recovery the time term runs: the ODE recovery's exact
     /// discretisation, or the sampled recursion (what `recover` runs for multibody models).
     pub pipeline: crate::recovery::Pipeline,
+    /// (default: both) which of `[h_body, h_wheel]` are searched; a gain left out is held at 0,
+    /// which is the recovery with that kind of sensor unused (body-only: `[true, false]`).
+    pub axes: [bool; 2],
 }
 
 impl Default for TuneConfig {
@@ -86,7 +89,26 @@ impl Default for TuneConfig {
             seed: 1,
             rate_hz: 512.0,
             pipeline: crate::recovery::Pipeline::LinearHold,
+            axes: [true, true],
         }
+    }
+}
+
+impl TuneConfig {
+    /// The gains searched, as indices into `[h_body, h_wheel]`.
+    fn free(&self) -> Vec<usize> {
+        (0..2).filter(|&i| self.axes[i]).collect()
+    }
+
+    /// `[h_body, h_wheel]` from log-gains `y` of the searched axes (clamped to the bounds);
+    /// the others 0.
+    fn gains_of(&self, y: &[f64]) -> [f64; 2] {
+        let [lo, hi] = self.bounds_h_per_s.map(f64::ln);
+        let mut h = [0.0; 2];
+        for (&i, &v) in self.free().iter().zip(y) {
+            h[i] = v.clamp(lo, hi).exp();
+        }
+        h
     }
 }
 
@@ -221,11 +243,12 @@ impl<'a> Penalty<'a> {
         Some([time, stability, flatness])
     }
 
-    /// Weighted total for log-gains `y = ln h`, with bounds enforced by a quadratic wall.
+    /// Weighted total for log-gains `y = ln h` of the searched axes ([`TuneConfig::axes`]), with
+    /// bounds enforced by a quadratic wall.
     pub fn total(&self, y: &[f64]) -> f64 {
         let [lo, hi] = self.config.bounds_h_per_s.map(f64::ln);
         let wall: f64 = y.iter().map(|&v| ((lo - v).max(0.0) + (v - hi).max(0.0)).powi(2)).sum();
-        let h = [y[0].clamp(lo, hi).exp(), y[1].clamp(lo, hi).exp()];
+        let h = self.config.gains_of(y);
         let penalty = match self.components(h) {
             Some(c) => weighted(c, self.config.weights) + UNSTABLE_PENALTY * wall,
             None => UNSTABLE_PENALTY * (1.0 + wall),
@@ -330,10 +353,22 @@ pub fn tune(model: &VehicleModel, road: &[f64], method: Method, config: &TuneCon
 /// # Errors
 /// No stable gains found; optimiser failure.
 pub fn tune_penalty(penalty: &Penalty, method: Method, config: &TuneConfig) -> Result<TuneResult, LinearError> {
+    if config.free().is_empty() {
+        return Err(LinearError::InvalidParameter { name: "axes".into(), value: 0.0, expected: "at least one gain to search" });
+    }
+    for i in config.free() {
+        check_positive(if i == 0 { "start h_body_per_s" } else { "start h_wheel_per_s" }, config.start_h_per_s[i])?;
+    }
     let best: Vec<f64> = match method {
         Method::NelderMead => {
-            let y0 = config.start_h_per_s.map(f64::ln);
-            let simplex = vec![y0.to_vec(), vec![y0[0] + 0.5, y0[1]], vec![y0[0], y0[1] + 0.5]];
+            let free = config.free();
+            let y0: Vec<f64> = free.iter().map(|&i| config.start_h_per_s[i].ln()).collect();
+            let mut simplex = vec![y0.clone()];
+            for i in 0..y0.len() {
+                let mut vertex = y0.clone();
+                vertex[i] += 0.5;
+                simplex.push(vertex);
+            }
             let solver = NelderMead::new(simplex)
                 .with_sd_tolerance(1e-10)
                 .map_err(|e| LinearError::Optimiser { what: "gain tuning", message: e.to_string() })?;
@@ -345,8 +380,7 @@ pub fn tune_penalty(penalty: &Penalty, method: Method, config: &TuneConfig) -> R
         }
         Method::Genetic => genetic(penalty, config),
     };
-    let [lo, hi] = config.bounds_h_per_s.map(f64::ln);
-    let h = [best[0].clamp(lo, hi).exp(), best[1].clamp(lo, hi).exp()];
+    let h = config.gains_of(&best);
     let components = penalty.components(h).ok_or(LinearError::NoStableGains { bounds_h_per_s: config.bounds_h_per_s })?;
     let total = weighted(components, config.weights);
     Ok(TuneResult {
@@ -363,9 +397,10 @@ fn genetic(penalty: &Penalty, config: &TuneConfig) -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let [lo, hi] = config.bounds_h_per_s.map(f64::ln);
     let size = config.population.max(4);
+    let dims = config.free().len();
     let mut population: Vec<(Vec<f64>, f64)> = (0..size)
         .map(|_| {
-            let y = vec![lo + (hi - lo) * uniform(&mut rng), lo + (hi - lo) * uniform(&mut rng)];
+            let y: Vec<f64> = (0..dims).map(|_| lo + (hi - lo) * uniform(&mut rng)).collect();
             let cost = penalty.total(&y);
             (y, cost)
         })
@@ -385,7 +420,7 @@ fn genetic(penalty: &Penalty, config: &TuneConfig) -> Vec<f64> {
                 best
             };
             let (a, b) = (pick(), pick());
-            let child: Vec<f64> = (0..2)
+            let child: Vec<f64> = (0..dims)
                 .map(|i| {
                     let (x, y) = (population[a].0[i], population[b].0[i]);
                     let (min, max) = (x.min(y), x.max(y));
@@ -427,6 +462,29 @@ mod tests {
         assert!(result.penalty <= start * (1.0 + 1e-12), "{} vs start {start}", result.penalty);
         let system = RecoverySystem::new(&model.state_space(), &Gains::per_corner(&model, 2.0, result.h_per_s)).unwrap();
         system.check_stable().unwrap();
+    }
+
+    /// With the wheel gain left out, the search is one-dimensional: the wheel gain stays 0, the
+    /// result is no worse than the body gain it started from, and stable.
+    #[test]
+    fn a_body_only_search_holds_the_wheel_gain_at_zero() {
+        let model = QuarterCarParams::default().model().unwrap();
+        let w = road();
+        for method in [Method::NelderMead, Method::Genetic] {
+            let config = TuneConfig { max_iterations: 60, population: 8, generations: 4, axes: [true, false], ..Default::default() };
+            let penalty = Penalty::new(&model, &w, &config).unwrap();
+            let start = penalty.total(&[config.start_h_per_s[0].ln()]);
+            let result = tune(&model, &w, method, &config).unwrap();
+            assert_eq!(result.h_per_s[1], 0.0);
+            assert!(result.history.iter().all(|e| e.h_per_s[1] == 0.0));
+            if method == Method::NelderMead {
+                assert!(result.penalty <= start + 1e-12 * start.abs(), "{} vs start {start}", result.penalty);
+            }
+            let system = RecoverySystem::new(&model.state_space(), &Gains::per_corner(&model, 2.0, result.h_per_s)).unwrap();
+            system.check_stable().unwrap();
+        }
+        let none = TuneConfig { axes: [false, false], ..Default::default() };
+        assert!(tune(&model, &w, Method::NelderMead, &none).is_err());
     }
 
     /// The GA is deterministic for a seed and finds stable gains.
