@@ -16,7 +16,7 @@ use roadrec::coupling::Measurement;
 use roadrec::coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, cosim, recover, simulate};
 use roadrec::coupling::integrate::{Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
 use roadrec::coupling::plant::{MechanismPlant, Plant};
-use roadrec::coupling::reduced::ReducedCorner;
+use roadrec::coupling::reduced::{REDUCED_STEPS_PER_SAMPLE, ReducedCorner};
 use roadrec::linear::recovery::Gains;
 use roadrec::multibody::dynamics::Dynamics;
 use roadrec::multibody::forces::{Inputs, applied_into};
@@ -157,7 +157,7 @@ fn multibody(c: &mut Criterion) {
     for (name, formulation, config) in [
         ("ode_rtol_1e-6", Formulation::Ode, loose),
         ("sampled_rtol_1e-8", Formulation::Sampled, tight),
-        ("sampled_radau", Formulation::Sampled, radau),
+        ("sampled_radau", Formulation::Sampled, SolverConfig { radau_steps_per_sample: REDUCED_STEPS_PER_SAMPLE, ..radau }),
     ] {
         let mut run = || recover(&mut reduced, &gains, &accelerations, rate, formulation, &config, &mut |_| {}).expect("recover");
         let once = run();

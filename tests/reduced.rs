@@ -45,3 +45,53 @@ fn reduced_macpherson_recovers_the_full_corners_road() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown model 'no-such-corner'"), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+/// A reduced corner's sampled recovery takes one Radau step per sample by default (it has no
+/// stiff modes), three with `--steps-per-sample 3`; both recover its own recording (4 s of ISO
+/// C) to 0.05 mm (measured on 25 s: 0.0129 and 0.0105 mm max). The option is refused outside 1
+/// to 64 and with an integrator that chooses its own steps.
+#[test]
+fn a_reduced_corner_takes_one_radau_step_per_sample() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    json_ok(&["road", "generate", "--class", "C", "--length-m", "42", "--seed", "11", "--out", &p("road.csv")]);
+    json_ok(&["simulate", "--model", "reduced:macpherson", "--road", &p("road.csv"), "--speed-mps", "10", "--out", &p("acc.csv")]);
+    let samples = std::fs::read_to_string(p("acc.csv")).unwrap().lines().count() - 1;
+    let recover = |extra: &[&str]| {
+        let (accel, truth, out) = (p("acc.csv"), p("road.csv"), p("rec.csv"));
+        let mut args = vec![
+            "--json",
+            "recover",
+            "--model",
+            "reduced:macpherson",
+            "--accel",
+            &accel,
+            "--truth",
+            &truth,
+            "--speed-mps",
+            "10",
+            "--out",
+            &out,
+        ];
+        args.extend(extra);
+        roadrec(&args)
+    };
+    for (extra, steps) in [(vec![], 1), (vec!["--steps-per-sample", "3"], 3)] {
+        let out = recover(&extra);
+        assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["statistics"]["number_of_steps"].as_u64().unwrap() as usize, steps * (samples - 1), "{extra:?}");
+        let max = v["max_error_m"].as_f64().unwrap();
+        assert!(max < 5e-5, "{extra:?}: {max} m");
+    }
+    for (extra, fix) in [
+        (vec!["--steps-per-sample", "0"], "give 1 to 64"),
+        (vec!["--steps-per-sample", "65"], "give 1 to 64"),
+        (vec!["--steps-per-sample", "2", "--method", "bdf"], "an option of --method radau"),
+    ] {
+        let out = recover(&extra);
+        assert_eq!(out.status.code(), Some(2), "{extra:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(fix), "{extra:?}: {stderr}");
+    }
+}

@@ -9,16 +9,17 @@ use roadrec_coupling::CouplingError;
 use roadrec_coupling::Measurement;
 use roadrec_coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, check_gains, cosim, recover, simulate};
 use roadrec_coupling::integrate::{
-    DEFAULT_VELOCITY_ATOL_SCALE_PER_S, Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, Run, SolverConfig, Statistics,
+    DEFAULT_VELOCITY_ATOL_SCALE_PER_S, Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, Run, STEPS_PER_SAMPLE, SolverConfig, Statistics,
 };
 use roadrec_coupling::metrics::{Highpass, compare};
 use roadrec_coupling::plant::Plant;
+use roadrec_coupling::reduced::REDUCED_STEPS_PER_SAMPLE;
 use serde_json::{Value, json};
 
 /// Integrator settings on the command line.
 #[derive(Debug, Args, Clone)]
 pub struct IntegratorArgs {
-    /// Integrator: bdf, esdirk34, tr-bdf2 (error-controlled, diffsol) or radau (Radau IIA at 3 fixed steps per sample, a sampled recovery's road solved with the stages: no restart at the road's kinks, no error control; see the README) [default: radau for recover's sampled formulation with a reduced corner, bdf otherwise]
+    /// Integrator: bdf, esdirk34, tr-bdf2 (error-controlled, diffsol) or radau (Radau IIA at --steps-per-sample fixed steps, a sampled recovery's road solved with the stages: no restart at the road's kinks, no error control; see the README) [default: radau for recover's sampled formulation with a reduced corner, bdf otherwise]
     #[arg(long)]
     pub method: Option<String>,
     /// Relative tolerance [default: 1e-6 for cosim and recover's ode and dae; 1e-8 for simulate, whose accelerations are the product, and recover's sampled formulation: nothing cancels their integration error]
@@ -30,6 +31,9 @@ pub struct IntegratorArgs {
     /// Absolute tolerance of velocities as a multiple of --atol, 1/s (velocities: atol x this, m/s, rad/s) [default: 100 for cosim; 1 for simulate and recover, whose integration error an offline recovery turns into drift]
     #[arg(long = "velocity-atol-scale-per-s")]
     pub velocity_atol_scale_per_s: Option<f64>,
+    /// radau: fixed steps per sample interval, 1 to 64 [default: 1 when every model is a reduced corner, which has no stiff modes; 3 otherwise]
+    #[arg(long = "steps-per-sample")]
+    pub steps_per_sample: Option<usize>,
     /// Step freely and interpolate the outputs instead of stopping at every sample.
     #[arg(long = "free-steps")]
     pub free_steps: bool,
@@ -50,29 +54,60 @@ pub struct Defaults {
     pub tolerance: f64,
     pub velocity_scale_per_s: f64,
     pub method: Method,
+    /// Radau's steps per sample.
+    pub radau_steps: usize,
 }
 
 /// cosim: the pair's identical integration errors cancel.
-pub const COSIM: Defaults = Defaults { tolerance: 1e-6, velocity_scale_per_s: DEFAULT_VELOCITY_ATOL_SCALE_PER_S, method: Method::Bdf };
+pub const COSIM: Defaults = Defaults {
+    tolerance: 1e-6,
+    velocity_scale_per_s: DEFAULT_VELOCITY_ATOL_SCALE_PER_S,
+    method: Method::Bdf,
+    radau_steps: STEPS_PER_SAMPLE,
+};
 /// simulate: the accelerations are the product, and an offline recovery reproduces their
 /// integration error as drift. MacPherson, 60 s of D-E recovered by the sampled formulation:
 /// 4.4 mm max error from a recording at rtol = atol = 1e-6 (velocities at atol), 0.012-0.027 mm
 /// from recordings at 1e-8 to 1e-10; 3 s at 1e-6 with velocities at 100 atol: 1.1 mm.
-pub const RECORDING: Defaults = Defaults { tolerance: 1e-8, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, method: Method::Bdf };
+pub const RECORDING: Defaults = Defaults {
+    tolerance: 1e-8,
+    velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
+    method: Method::Bdf,
+    radau_steps: STEPS_PER_SAMPLE,
+};
 /// recover with the controller ODE or DAE.
-pub const OFFLINE: Defaults = Defaults { tolerance: 1e-6, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, method: Method::Bdf };
+pub const OFFLINE: Defaults = Defaults {
+    tolerance: 1e-6,
+    velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
+    method: Method::Bdf,
+    radau_steps: STEPS_PER_SAMPLE,
+};
 /// recover with the sampled formulation. Error-controlled BDF, not the fixed-step collocation
 /// (`--method radau`, about twice as fast on the full MacPherson corner): the collocation does not
 /// resolve the stiff bushing modes nor locate the damper table's kinks, and on the reduced
 /// MacPherson corner its drift is 36 times BDF's (README, issue 14).
-pub const SAMPLED: Defaults =
-    Defaults { tolerance: SAMPLED_INTEGRATION_TOLERANCE, velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, method: Method::Bdf };
+pub const SAMPLED: Defaults = Defaults {
+    tolerance: SAMPLED_INTEGRATION_TOLERANCE,
+    velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
+    method: Method::Bdf,
+    radau_steps: STEPS_PER_SAMPLE,
+};
 /// recover with a reduced corner (`reduced:M`, sampled): the fixed-step collocation. A reduced
 /// corner stands in for a different vehicle (the full corner, a real car), whose mismatch sets
 /// its error; the collocation's drift is below it and it is 5 times faster. 25 s of ISO C
 /// recorded by the full corners: reduced MacPherson 0.220 mm max in 0.12 s against BDF's 0.230
-/// mm in 0.59 s; reduced double wishbone 0.611 against 0.627 mm (README, issue 11).
-pub const SAMPLED_REDUCED: Defaults = Defaults { method: Method::Radau, ..SAMPLED };
+/// mm in 0.59 s; reduced double wishbone 0.611 against 0.627 mm (README, issue 11). One step per
+/// sample ([`REDUCED_STEPS_PER_SAMPLE`]: a reduced corner has no stiff modes).
+pub const SAMPLED_REDUCED: Defaults = Defaults { method: Method::Radau, radau_steps: REDUCED_STEPS_PER_SAMPLE, ..SAMPLED };
+
+impl Defaults {
+    /// These defaults for runs of `models`: one Radau step per sample when every model is a
+    /// reduced corner (no stiff modes, [`REDUCED_STEPS_PER_SAMPLE`]).
+    pub fn for_models(self, models: &[&Chosen]) -> Defaults {
+        let reduced = models.iter().all(|m| matches!(m, Chosen::Reduced(_)));
+        Defaults { radau_steps: if reduced { REDUCED_STEPS_PER_SAMPLE } else { self.radau_steps }, ..self }
+    }
+}
 
 /// The sampled recovery's defaults for a model.
 pub fn sampled_defaults(model: &Chosen) -> Defaults {
@@ -95,8 +130,12 @@ impl IntegratorArgs {
         if method == Method::Radau && self.free_steps {
             return Err(usage("--free-steps: radau steps the sample intervals themselves; use --method bdf to step freely"));
         }
+        if method != Method::Radau && self.steps_per_sample.is_some() {
+            return Err(usage(format!("--steps-per-sample: {} chooses its own steps; it is an option of --method radau", method.name())));
+        }
         let rtol = self.rtol.unwrap_or(defaults.tolerance);
         let config = SolverConfig {
+            radau_steps_per_sample: self.steps_per_sample.unwrap_or(defaults.radau_steps),
             method,
             rtol,
             atol: self.atol.or(self.rtol).unwrap_or(defaults.tolerance),
@@ -104,7 +143,10 @@ impl IntegratorArgs {
             stop_at_samples: !self.free_steps,
             max_steps: self.max_steps_for(0),
         };
-        config.check().map_err(|e| usage(format!("--rtol/--atol/--velocity-atol-scale-per-s: {e}")))?;
+        config.check().map_err(|e| match e {
+            CouplingError::RadauSteps { .. } => usage(format!("--steps-per-sample: {e}")),
+            e => usage(format!("--rtol/--atol/--velocity-atol-scale-per-s: {e}")),
+        })?;
         Ok(config)
     }
 }
@@ -282,7 +324,7 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
     let recovery_model = Chosen::resolve(&a.recovery_model, &parse_params(a.recovery_params.as_deref().unwrap_or(""))?)?;
     let gains = a.controller.gains(&recovery_model)?;
     let formulation = a.controller.formulation()?;
-    let mut config = a.integrator.config(COSIM)?;
+    let mut config = a.integrator.config(COSIM.for_models(&[&test_model, &recovery_model]))?;
     let measurement = a.measurement.measurement();
     let highpass = a.highpass_hz.map(|cutoff_hz| Highpass { order: a.highpass_order, cutoff_hz });
     let road = a.road.timed()?;
@@ -392,7 +434,7 @@ pub fn simulate_mechanism(
     quiet: bool,
 ) -> CliResult<Output> {
     let mut plant = roadrec_coupling::plant::MechanismPlant::new(m)?;
-    simulate_plant(&mut plant, road, out, integrator, quiet)
+    simulate_plant(&mut plant, road, out, integrator, RECORDING, quiet)
 }
 
 /// Drives any plant over the road and writes its accelerations, road and states; a
@@ -402,9 +444,10 @@ pub fn simulate_plant(
     road: &TimedInput,
     out: &std::path::Path,
     integrator: &IntegratorArgs,
+    defaults: Defaults,
     quiet: bool,
 ) -> CliResult<Output> {
-    let mut config = integrator.config(RECORDING)?;
+    let mut config = integrator.config(defaults)?;
     config.max_steps = integrator.max_steps_for(road.time_s.len());
     let chosen_inputs = road.heights();
     let bar = progress_bar(road.time_s.len(), quiet);
@@ -495,7 +538,8 @@ pub fn recover_with_plant(
     out: &std::path::Path,
     quiet: bool,
 ) -> CliResult<(Vec<Vec<f64>>, Value)> {
-    let mut config = integrator.config(if formulation == Formulation::Sampled { sampled_defaults(model) } else { OFFLINE })?;
+    let mut config =
+        integrator.config(if formulation == Formulation::Sampled { sampled_defaults(model) } else { OFFLINE.for_models(&[model]) })?;
     let mut plant = model.plant()?;
     let samples = measured.len() / plant.sensors();
     config.max_steps = integrator.max_steps_for(samples);

@@ -16,8 +16,12 @@ use roadrec_linear::recovery::Gains;
 use serde_json::json;
 
 /// The reference solution's tolerance: rtol = atol, velocities at atol.
-pub const REFERENCE: super::coupled::Defaults =
-    super::coupled::Defaults { tolerance: 1e-10, velocity_scale_per_s: 1.0, method: roadrec_coupling::integrate::Method::Bdf };
+pub const REFERENCE: super::coupled::Defaults = super::coupled::Defaults {
+    tolerance: 1e-10,
+    velocity_scale_per_s: 1.0,
+    method: roadrec_coupling::integrate::Method::Bdf,
+    radau_steps: roadrec_coupling::integrate::STEPS_PER_SAMPLE,
+};
 
 #[derive(Debug, Args)]
 pub struct ProblemArgs {

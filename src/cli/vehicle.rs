@@ -131,7 +131,8 @@ pub fn simulate(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {
         let params = crate::model_choice::parse_params(a.model.params.as_deref().unwrap_or(""))?;
         let chosen = crate::model_choice::Chosen::resolve(&a.model.model, &params)?;
         let road = a.road.timed()?;
-        return super::coupled::simulate_plant(chosen.plant()?.as_mut(), &road, &a.out, &a.integrator, quiet);
+        let defaults = super::coupled::RECORDING.for_models(&[&chosen]);
+        return super::coupled::simulate_plant(chosen.plant()?.as_mut(), &road, &a.out, &a.integrator, defaults, quiet);
     }
     if !crate::model_choice::LINEAR_MODELS.contains(&a.model.model.as_str()) && !a.model.model.contains(':') {
         let m = super::multibody::mechanism(&a.model)?;
@@ -292,7 +293,7 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     a.integrator.config(if formulation == Formulation::Sampled {
         super::coupled::sampled_defaults(&chosen)
     } else {
-        super::coupled::OFFLINE
+        super::coupled::OFFLINE.for_models(&[&chosen])
     })?;
     if let crate::model_choice::Chosen::Linear(model) = &chosen {
         if estimator == Estimator::Controller

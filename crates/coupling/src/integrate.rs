@@ -35,7 +35,7 @@ pub enum Method {
     Esdirk34,
     /// TR-BDF2.
     TrBdf2,
-    /// Radau IIA (order 5) at fixed steps, [`STEPS_PER_SAMPLE`] per sample, a shooting system's
+    /// Radau IIA (order 5) at fixed steps, [`SolverConfig::radau_steps_per_sample`] per sample, a shooting system's
     /// inputs solved with the stages (`integrate/collocation.rs`); no error estimate: the
     /// tolerances weigh the Newton corrections. It steps the sample intervals themselves
     /// ([`SolverConfig::stop_at_samples`] does not apply).
@@ -97,7 +97,14 @@ pub struct SolverConfig {
     /// (default: true) stop the integrator at every sample (each kink of a linearly held input
     /// is then a step boundary); false: step freely and interpolate the records.
     pub stop_at_samples: bool,
+    /// (default: [`STEPS_PER_SAMPLE`], 3) [`Method::Radau`]'s fixed steps per sample interval,
+    /// 1 to [`MAX_STEPS_PER_SAMPLE`]. A model without stiff modes (a reduced corner,
+    /// [`crate::reduced::REDUCED_STEPS_PER_SAMPLE`]) needs one.
+    pub radau_steps_per_sample: usize,
 }
+
+/// The most [`SolverConfig::radau_steps_per_sample`] takes.
+pub const MAX_STEPS_PER_SAMPLE: usize = 64;
 
 impl Default for SolverConfig {
     fn default() -> Self {
@@ -108,6 +115,7 @@ impl Default for SolverConfig {
             velocity_atol_scale_per_s: DEFAULT_VELOCITY_ATOL_SCALE_PER_S,
             max_steps: 10_000_000,
             stop_at_samples: true,
+            radau_steps_per_sample: STEPS_PER_SAMPLE,
         }
     }
 }
@@ -117,9 +125,12 @@ impl SolverConfig {
     ///
     /// # Errors
     /// `rtol` outside (0, 1), `atol` or the velocity scale not positive and finite, no step
-    /// budget.
+    /// budget, Radau steps per sample outside 1 to [`MAX_STEPS_PER_SAMPLE`].
     pub fn check(&self) -> Result<(), crate::CouplingError> {
         let positive = |x: f64| x > 0.0 && x.is_finite();
+        if !(1..=MAX_STEPS_PER_SAMPLE).contains(&self.radau_steps_per_sample) {
+            return Err(crate::CouplingError::RadauSteps { steps: self.radau_steps_per_sample, max: MAX_STEPS_PER_SAMPLE });
+        }
         if !(self.rtol > 0.0 && self.rtol < 1.0 && positive(self.atol) && positive(self.velocity_atol_scale_per_s) && self.max_steps > 0) {
             return Err(crate::CouplingError::Solver {
                 rtol: self.rtol,

@@ -36,6 +36,14 @@ use rand_distr::Distribution;
 /// Why a coupling computation could not run or failed.
 #[derive(Debug, thiserror::Error)]
 pub enum CouplingError {
+    /// Radau steps per sample outside their range.
+    #[error("{steps} Radau steps per sample: give 1 to {max} (one suffices for a model without stiff modes, 3 for the full corners)")]
+    RadauSteps {
+        /// Steps asked for.
+        steps: usize,
+        /// The most allowed.
+        max: usize,
+    },
     /// Solver settings out of range.
     #[error(
         "rtol {rtol} atol {atol} velocity atol scale {velocity_atol_scale_per_s} 1/s max_steps {max_steps}: rtol must lie in (0, 1), atol and the velocity scale be positive and the step budget at least 1"

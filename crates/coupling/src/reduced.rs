@@ -37,6 +37,14 @@ use roadrec_multibody::statics::{Problem, equilibrium, ground_origin, solve};
 use roadrec_multibody::{Element, Mechanism, Row};
 use std::ops::Range;
 
+/// Radau steps per sample interval for a reduced corner (`SolverConfig::radau_steps_per_sample`).
+/// Its fastest mode is the wheel hop (8.4 Hz, damping ratio 0.15, on the reduced MacPherson), so
+/// one Radau IIA step of 1/512 s (`omega h` = 0.1) resolves it to far below its damper table's
+/// kinks, which set the error. 25 s of ISO C (seed 1), whole `recover` process, 3 -> 1 steps:
+/// from the full MacPherson corner's recording 0.2202 -> 0.2261 mm max (the mismatch), from the
+/// reduced corner's own 0.0105 -> 0.0129 mm; the 10 s bench 34 -> 10 ms.
+pub const REDUCED_STEPS_PER_SAMPLE: usize = 1;
+
 /// Half-width of the tabulated travel, m.
 pub const TRAVEL_RANGE_M: f64 = 0.12;
 /// Step of the travel table, m.
@@ -270,13 +278,15 @@ impl ReducedCorner {
     /// The suspension's force on the wheel `W(d)`, N, and the wheel rate `W'(d)`, N/m:
     /// `k (L0 - L_s(d)) (-L_s'(d)) + s_b W_b(d)`.
     pub fn wheel_force(&self, d: f64) -> (f64, f64) {
-        let w = |d: f64| {
-            let (l, slope) = self.spring_length_m.eval(d);
-            self.spring_stiffness_n_per_m * (self.spring_free_length_m - l) * (-slope)
-                + self.bushing_stiffness_scale * self.bushing_force_n.eval(d).0
-        };
         let h = 1e-6;
-        (w(d), (w(d + h) - w(d - h)) / (2.0 * h))
+        (self.wheel_force_n(d), (self.wheel_force_n(d + h) - self.wheel_force_n(d - h)) / (2.0 * h))
+    }
+
+    /// `W(d)` alone (what the equations of motion need; its rate is three times the work).
+    fn wheel_force_n(&self, d: f64) -> f64 {
+        let (l, slope) = self.spring_length_m.eval(d);
+        self.spring_stiffness_n_per_m * (self.spring_free_length_m - l) * (-slope)
+            + self.bushing_stiffness_scale * self.bushing_force_n.eval(d).0
     }
 
     /// The multibody `--params` values of this corner (the scales relative to its file).
@@ -341,7 +351,7 @@ impl ReducedCorner {
     pub fn accelerations(&self, x: &[f64], road_m: f64) -> [f64; 2] {
         let d = self.equilibrium_travel_m + x[1] - x[0];
         let rate = x[3] - x[2];
-        let (w, _) = self.wheel_force(d);
+        let w = self.wheel_force_n(d);
         let (_, ratio) = self.damper_length_m.eval(d);
         let tension =
             self.damper_force_scale * roadrec_multibody::forces::table_force(&self.damper_velocity_mps, &self.damper_force_n, ratio * rate);

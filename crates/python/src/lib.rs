@@ -228,7 +228,15 @@ impl NativeProblem {
         if method == Method::Radau && free_steps {
             return Err(PyValueError::new_err("free_steps: radau steps the sample intervals themselves; use method='bdf' to step freely"));
         }
-        let config = SolverConfig { method, rtol, atol, velocity_atol_scale_per_s, max_steps, stop_at_samples: !free_steps };
+        let config = SolverConfig {
+            method,
+            rtol,
+            atol,
+            velocity_atol_scale_per_s,
+            max_steps,
+            stop_at_samples: !free_steps,
+            ..SolverConfig::default()
+        };
         let run = py.detach(|| self.with(|p| p.solve(&config, &mut |_| {}))).map_err(failed)?;
         let mut names = vec!["time_s".to_string()];
         names.extend(run.channels.iter().cloned());

@@ -322,6 +322,7 @@ impl StudyConfig {
             atol: self.rtol,
             velocity_atol_scale_per_s: self.velocity_atol_scale_per_s,
             stop_at_samples: self.stop_at_samples,
+            ..Default::default()
         }
     }
 

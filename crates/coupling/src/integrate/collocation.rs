@@ -1,6 +1,6 @@
 //! Fixed-step collocation ([`crate::integrate::Method::Radau`]): the three-stage Radau IIA method
 //! (order 5, L-stable, stiffly accurate; Hairer & Wanner, *Solving ODEs II*, IV.5) at
-//! [`STEPS_PER_SAMPLE`] fixed steps per sample interval, with a [`Shooting`] system's end inputs
+//! fixed steps per sample interval ([`STEPS_PER_SAMPLE`] by default), with a [`Shooting`] system's end inputs
 //! solved in the same Newton iteration as the stages of all of them.
 //!
 //! Why fixed steps on the sample grid: a road held linearly between samples has a kink at every
@@ -49,7 +49,7 @@ const A: [[f64; 3]; 3] = [
     [(16.0 - SQRT6) / 36.0, (16.0 + SQRT6) / 36.0, 1.0 / 9.0],
 ];
 
-/// Radau steps per sample interval. The corners' stiff bushing modes (176-365 Hz, damping ratio
+/// Radau steps per sample interval by default ([`crate::integrate::SolverConfig::radau_steps_per_sample`]). The corners' stiff bushing modes (176-365 Hz, damping ratio
 /// 0.4-0.6 on the MacPherson corner), which every kink of the road excites, are not resolved at
 /// these steps (L-stability damps them) and set the accuracy: MacPherson corner, 156 s of D-E at
 /// 512 Hz recorded at 1e-8 and recovered (sampled), max road error 0.39 / 0.16 / 0.11 mm at 1 /
@@ -185,14 +185,14 @@ fn solve(l: &Linearisation, shape: &Shape, b: &mut Buffers, c: &mut DVector<f64>
     }
 }
 
-/// Steps `system` over the grid, [`STEPS_PER_SAMPLE`] Radau IIA steps per sample, solving a
+/// Steps `system` over the grid, `radau_steps_per_sample` Radau IIA steps per sample, solving a
 /// shooting system's end inputs with the stages; records every sample.
 pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Recorder, grid: &Grid) -> Result<Counts, Failure> {
     let mut guard = adapter.work.borrow_mut();
     let system: &mut S = &mut *guard.system;
     let Grid { samples, rate_hz, config } = *grid;
     let n = system.states();
-    let p = STEPS_PER_SAMPLE;
+    let p = config.radau_steps_per_sample;
     let mass: Vec<f64> = {
         let algebraic = system.algebraic();
         (0..n).map(|k| if algebraic.contains(&k) { 0.0 } else { 1.0 }).collect()
