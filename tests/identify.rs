@@ -254,6 +254,11 @@ fn identify_refuses_what_it_cannot_do() {
 /// drives 8 s of ISO C; its body accelerometer alone, with 0.01 m/s^2 of noise and a 0.05 m/s^2
 /// bias, gives the multibody --params keys through the reduced corner. Measured on 32 s:
 /// spring +0.19 %, damper scale +0.56 %, tire +0.43 %, bias 0.0499 m/s^2; the bound is 3 %.
+/// The reported uncertainty includes the reduced corner's mismatch (the full corner at the
+/// identified values fitted again), so it covers the error (within 2 sigma, where the
+/// statistical sigma alone was 17-59 times too small on the real-car calibration), and
+/// `--correct-mismatch` takes each error at least 3 times closer (measured on the 30 s
+/// calibration: 0.19 / 0.58 / 0.44 % -> 0.003 / 0.013 / 0.003 %).
 #[test]
 fn multibody_corner_parameters_from_one_noisy_body_accelerometer() {
     let dir = tempfile::tempdir().unwrap();
@@ -306,4 +311,72 @@ fn multibody_corner_parameters_from_one_noisy_body_accelerometer() {
     let bias = v["bias_mps2"]["body_acc_mps2"].as_f64().unwrap();
     assert!((bias - 0.05).abs() < 0.005, "bias {bias}");
     assert_eq!(v["held"]["bushing_stiffness_scale"], 1.0);
+    for (key, want) in truth {
+        let (value, sigma) = (v["parameters"][key].as_f64().unwrap(), v["uncertainty"][key].as_f64().unwrap());
+        let (statistical, mismatch) = (v["uncertainty_statistical"][key].as_f64().unwrap(), v["model_mismatch"][key].as_f64().unwrap());
+        eprintln!("{key}: error {:.3e}, sigma {sigma:.3e} (statistical {statistical:.3e}, mismatch {mismatch:+.3e})", value - want);
+        assert!((value - want).abs() <= 2.0 * sigma, "{key}: error {} beyond 2 sigma {sigma}", value - want);
+        assert!(statistical < sigma && (sigma - statistical.hypot(mismatch)).abs() <= 1e-9 * sigma);
+    }
+    let corrected = json_ok(&[
+        "identify",
+        "--model",
+        "macpherson",
+        "--fix",
+        "sprung_mass_kg=450",
+        "--sensors",
+        "body",
+        "--accel",
+        &p("body.csv"),
+        "--road",
+        &p("road.csv"),
+        "--speed-mps",
+        "10",
+        "--correct-mismatch",
+    ]);
+    assert_eq!(corrected["mismatch_corrected"], true);
+    for (key, want) in truth {
+        let (before, after) = (relative_error(&v, key, want), relative_error(&corrected, key, want));
+        eprintln!("{key}: corrected error {:.4} % (uncorrected {:.4} %)", 100.0 * after, 100.0 * before);
+        assert!(after < before / 3.0, "{key}: corrected {after} vs {before}");
+    }
+    let skipped = json_ok(&[
+        "identify",
+        "--model",
+        "macpherson",
+        "--fix",
+        "sprung_mass_kg=450",
+        "--sensors",
+        "body",
+        "--accel",
+        &p("body.csv"),
+        "--road",
+        &p("road.csv"),
+        "--speed-mps",
+        "10",
+        "--skip-mismatch",
+    ]);
+    assert!(skipped["model_mismatch"].is_null());
+    assert_eq!(skipped["uncertainty"], skipped["uncertainty_statistical"]);
+    assert_fails(
+        &[
+            "identify",
+            "--model",
+            "macpherson",
+            "--accel",
+            &p("body.csv"),
+            "--road",
+            &p("road.csv"),
+            "--skip-mismatch",
+            "--correct-mismatch",
+        ],
+        2,
+        "leave out --skip-mismatch",
+    );
+    assert_fails(
+        &["identify", "--model", "reduced:macpherson", "--accel", &p("body.csv"), "--road", &p("road.csv"), "--correct-mismatch"],
+        2,
+        "no mismatch to correct",
+    );
+    assert_fails(&["identify", "--model", "quarter-car", "--accel", &p("body.csv"), "--skip-mismatch"], 2, "options of a multibody corner");
 }

@@ -21,7 +21,7 @@ python3 "$here/drive.py" "$P" real_road_t.csv real_drive.csv 45 11 3 15 478
 "$R" simulate --model macpherson --params $TRUTH --road real_road_t.csv --speed-mps 1 --rate-hz 512 --out real_sim.csv >/dev/null
 python3 "$here/record.py" real_sim.csv real_drive.csv real_rec.csv 0.01 0.05 distance_m
 # the user's part: identify on the calibration drive, recover the real drive, its IRI
-"$R" --json identify --model macpherson --fix sprung_mass_kg=450 --sensors body --accel cal_rec.csv --road cal_profile.csv --plot cal_fit.png > cal_id.json
+"$R" --json identify --model macpherson --fix sprung_mass_kg=450 --sensors body --accel cal_rec.csv --road cal_profile.csv --correct-mismatch --plot cal_fit.png > cal_id.json
 ID=$(python3 -c "import json;p=json.load(open('cal_id.json'))['parameters'];print(','.join(f'{k}={p[k]}' for k in ['sprung_mass_kg','spring_stiffness_n_per_m','damper_force_scale','tire_stiffness_n_per_m']))")
 echo "identified: $ID (truth: $TRUTH)"
 "$R" recover --model reduced:macpherson --params "$ID" --sensors body --accel real_rec.csv --out real_recovered.csv >/dev/null

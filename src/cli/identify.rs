@@ -45,6 +45,17 @@ pub struct IdentifyArgs {
     /// Measured against fitted accelerations, PNG (and SVG beside it).
     #[arg(long)]
     plot: Option<Path>,
+    /// A multibody corner: skip the model-mismatch estimate (the full corner at the identified
+    /// values driven over the road and fitted again through its reduced corner), which roughly
+    /// triples the run time; the uncertainties are then statistical only.
+    #[arg(long = "skip-mismatch")]
+    skip_mismatch: bool,
+    /// A multibody corner: report the identified values less the reduced corner's mismatch
+    /// (one step of indirect inference; the real-car calibration's errors fall from 0.2-0.6 %
+    /// to 0.003-0.013 %). The uncertainty keeps the mismatch in quadrature, a bound on what
+    /// the correction leaves.
+    #[arg(long = "correct-mismatch")]
+    correct_mismatch: bool,
 }
 
 /// A model's parametrisation, its default values and its sensor names.
@@ -91,6 +102,12 @@ pub fn identify_command(a: &IdentifyArgs) -> CliResult<Output> {
     }
     if !crate::model_choice::LINEAR_MODELS.contains(&a.model.as_str()) {
         return identify_multibody(a);
+    }
+    if a.skip_mismatch || a.correct_mismatch {
+        return Err(usage(format!(
+            "--skip-mismatch and --correct-mismatch are options of a multibody corner (fitted through its reduced corner); {} is fitted as itself",
+            a.model
+        )));
     }
     let (model, mut start, sensor_names) = parametrised(&a.model)?;
     let keys = model.keys().to_vec();
@@ -222,6 +239,68 @@ fn road_inputs(
 }
 
 #[allow(clippy::too_many_arguments)]
+/// The reduced corner's mismatch with the full corner at the identified values, per free
+/// parameter: the full corner (`--model` with `--params` and the identified values) is driven
+/// over the same road on the recording's time grid, its noise-free accelerations at the used
+/// sensors are fitted again through the reduced corner from the identified values, and the
+/// refit less the identified value is what the reduced corner makes of a full corner whose
+/// parameters it knows. The fit's Jacobian uncertainty sees the mismatch only as residual
+/// size; as a systematic error it is larger than that (the real-car calibration: 17 to 59
+/// statistical sigmas), so it enters the reported uncertainty in quadrature.
+fn mismatch(
+    a: &IdentifyArgs,
+    params: &[(String, f64)],
+    keys: &[String],
+    fit: &Identification,
+    fitted: &roadrec_coupling::reduced::ReducedFit,
+) -> CliResult<Vec<f64>> {
+    let computation = |e: roadrec_coupling::CouplingError| super::CliError {
+        kind: super::Kind::Computation,
+        message: format!("the model-mismatch estimate (--skip-mismatch leaves it out): {e}"),
+    };
+    let mut at: Vec<(String, f64)> = params.iter().filter(|(k, _)| !keys.contains(k)).cloned().collect();
+    at.extend(keys.iter().cloned().zip(fit.values.iter().copied()));
+    let m = match crate::model_choice::Chosen::resolve(&a.model, &at)? {
+        crate::model_choice::Chosen::Mechanism(m) => m,
+        _ => unreachable!("a multibody model file resolves to a mechanism"),
+    };
+    let mut plant = roadrec_coupling::plant::MechanismPlant::new(&m).map_err(computation)?;
+    let samples = fitted.road_m.len();
+    let config = roadrec_coupling::integrate::SolverConfig {
+        max_steps: 1000 * samples.max(10_000),
+        ..roadrec_coupling::integrate::SolverConfig { rtol: 1e-8, atol: 1e-8, velocity_atol_scale_per_s: 1.0, ..Default::default() }
+    };
+    let run = roadrec_coupling::cosim::simulate(&mut plant, fitted.road_m, fitted.rate_hz, &config, &mut |_| {}).map_err(computation)?;
+    let names = ["body_acc_mps2", "wheel_acc_mps2"];
+    let channels: Vec<Vec<f64>> =
+        fitted.outputs.iter().map(|&i| run.require(names[i]).map_err(|e| computation(e.into()))).collect::<Result<_, _>>()?;
+    let synthetic: Vec<f64> = (0..samples).flat_map(|k| channels.iter().map(move |c| c[k])).collect();
+    let refit = roadrec_coupling::reduced::ReducedFit {
+        base: fitted.base,
+        keys: fitted.keys.clone(),
+        start: fit.values.clone(),
+        free: fitted.free.clone(),
+        road_m: fitted.road_m,
+        measured: &synthetic,
+        outputs: fitted.outputs.clone(),
+        rate_hz: fitted.rate_hz,
+        config: fitted.config,
+    };
+    let width = refit.outputs.len();
+    let again = roadrec_linear::identify::fit(
+        &refit,
+        keys,
+        &fit.values,
+        &refit.free,
+        width,
+        &synthetic,
+        width,
+        &[],
+        Settings { bias: true, patience: 30 },
+    )?;
+    Ok(fit.free.iter().map(|&j| again.values[j] - fit.values[j]).collect())
+}
+
 fn report(
     a: &IdentifyArgs,
     recording: &crate::files::Recording,
@@ -352,6 +431,14 @@ fn identify_multibody(a: &IdentifyArgs) -> CliResult<Output> {
         )));
     };
     let params = crate::model_choice::parse_params(a.params.as_deref().unwrap_or(""))?;
+    let full = matches!(crate::model_choice::Chosen::resolve(&a.model, &params)?, crate::model_choice::Chosen::Mechanism(_));
+    if a.correct_mismatch && (a.skip_mismatch || !full) {
+        return Err(usage(if full {
+            "--correct-mismatch needs the mismatch estimate: leave out --skip-mismatch"
+        } else {
+            "--correct-mismatch: a reduced corner fitted to its own kind of recording has no mismatch to correct; give the multibody model (--model macpherson or a file)"
+        }));
+    }
     let base = match crate::model_choice::Chosen::resolve(&a.model, &params)? {
         crate::model_choice::Chosen::Mechanism(m) => {
             ReducedCorner::derive(&m).map_err(|e| super::CliError { kind: super::Kind::Computation, message: e.to_string() })?
@@ -418,9 +505,57 @@ fn identify_multibody(a: &IdentifyArgs) -> CliResult<Output> {
         start[l0] = corner.spring_free_length_m;
     }
     let samples = recording.time_s.len();
+    // the reduced corner's own error at the identified values, when the recording is a full
+    // corner's (see `mismatch`)
+    let mismatch = if full && !a.skip_mismatch { Some(mismatch(a, &params, &keys, &fit, &residuals)?) } else { None };
+    let statistical = fit.uncertainty.clone();
+    let uncorrected = fit.values.clone();
+    if let Some(m) = &mismatch {
+        for (sigma, bias) in fit.uncertainty.iter_mut().zip(m) {
+            *sigma = sigma.hypot(*bias);
+        }
+        if a.correct_mismatch {
+            for (&j, bias) in free.iter().zip(m) {
+                fit.values[j] -= bias;
+            }
+            if !fixed.contains(&l0) {
+                let theta: Vec<f64> = free.iter().map(|&j| fit.values[j].ln()).collect();
+                let corner =
+                    residuals.corner(&theta).map_err(|e| super::CliError { kind: super::Kind::Computation, message: e.to_string() })?;
+                fit.values[l0] = corner.spring_free_length_m;
+                start[l0] = corner.spring_free_length_m;
+            }
+        }
+    }
     let mut out = report(a, &recording, &fit, &keys, &free, &keys, &start, &fixed, &[], &recording.values, samples)?;
     if let Some(map) = out.json.as_object_mut() {
         map.insert("fitted_through".into(), json!(base.name));
+        let per_key =
+            |v: &[f64]| -> serde_json::Map<String, Value> { free.iter().zip(v).map(|(&j, x)| (keys[j].clone(), json!(x))).collect() };
+        map.insert("uncertainty_statistical".into(), json!(per_key(&statistical)));
+        map.insert("model_mismatch".into(), mismatch.as_deref().map_or(Value::Null, |m| json!(per_key(m))));
+        map.insert("mismatch_corrected".into(), json!(a.correct_mismatch));
+        if a.correct_mismatch {
+            map.insert("parameters_uncorrected".into(), json!(per_key(&free.iter().map(|&j| uncorrected[j]).collect::<Vec<_>>())));
+        }
+    }
+    if let Some(m) = &mismatch {
+        out.text.push_str(if a.correct_mismatch {
+            "  corrected by the reduced corner's mismatch, which the uncertainties keep (refit of the full corner driven over the road at the fitted values):\n"
+        } else {
+            "  the uncertainties include the reduced corner's mismatch at these values (refit of the full corner driven over the road at them; --correct-mismatch subtracts it):\n"
+        });
+        for ((&j, bias), sigma) in free.iter().zip(m).zip(&statistical) {
+            let value = fit.values[j];
+            out.text.push_str(&format!(
+                "    {}: mismatch {:+.3e} ({:+.3} %), statistical {:.2e} ({:.3} %)\n",
+                keys[j],
+                bias,
+                100.0 * bias / value,
+                sigma,
+                100.0 * sigma / value
+            ));
+        }
     }
     out.text = format!("(fitted through {}, the reduced corner of the file)\n{}", base.name, out.text);
     Ok(out)
