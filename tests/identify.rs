@@ -380,3 +380,72 @@ fn multibody_corner_parameters_from_one_noisy_body_accelerometer() {
     );
     assert_fails(&["identify", "--model", "quarter-car", "--accel", &p("body.csv"), "--skip-mismatch"], 2, "options of a multibody corner");
 }
+
+/// With the road unknown, `--road-prior` adds what the road prior can: 30 s of ISO D-E at 10 m/s
+/// with 0.01 m/s^2 of noise on body and wheel. The spring and damper come from the body's
+/// response to the wheel as without a prior (measured +0.05 %, +0.07 %), the tire and the
+/// unsprung mass from the wheel's spectrum under the prior (measured +1.9 %, +1.4 % against
+/// sigmas of 6.6 % and 5.9 %; with the waviness fitted +2.8 %, +1.6 %), each within 3 sigma
+/// and listed as resting on the prior. Bad input is refused with the fix.
+#[test]
+fn the_road_prior_adds_the_tire_and_the_unsprung_mass() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    json_ok(&["road", "generate", "--class", "D-E", "--length-m", "300", "--seed", "7", "--out", &p("road.csv")]);
+    let params: Vec<String> = TRUTH.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    json_ok(&[
+        "simulate",
+        "--model",
+        "quarter-car",
+        "--params",
+        &params.join(","),
+        "--road",
+        &p("road.csv"),
+        "--speed-mps",
+        "10",
+        "--out",
+        &p("sim.csv"),
+    ]);
+    recording(&p("sim.csv"), &p("noisy.csv"), 30.0, 0.01);
+    for prior in ["iso8608", "power-law"] {
+        let v = json_ok(&[
+            "identify",
+            "--model",
+            "quarter-car",
+            "--fix",
+            "sprung_mass_kg=500",
+            "--accel",
+            &p("noisy.csv"),
+            "--road-prior",
+            prior,
+            "--speed-mps",
+            "10",
+        ]);
+        assert_eq!(v["identifiable"].as_array().unwrap().len(), 4, "{v}");
+        assert_eq!(v["prior_dependent"], serde_json::json!(["tire_stiffness_n_per_m", "unsprung_mass_kg"]), "{v}");
+        for (key, want) in TRUTH {
+            let (got, sigma) = (v["parameters"][key].as_f64().unwrap(), v["uncertainty"][key].as_f64().unwrap());
+            eprintln!("road prior {prior}: {key} error {:.3} %, sigma {:.3} %", 100.0 * (got / want - 1.0), 100.0 * sigma / want);
+            if key == "spring_stiffness_n_per_m" || key == "damping_ns_per_m" {
+                // the transmissibility's floor from holding the wheel's acceleration linearly
+                // (+0.05 %) is not in its statistical sigma
+                assert!((got / want - 1.0).abs() < 0.005, "{prior} {key}: {got} vs {want}");
+            } else {
+                assert!((got - want).abs() <= 3.0 * sigma && sigma < 0.15 * want, "{prior} {key}: {got} vs {want}, sigma {sigma}");
+            }
+        }
+    }
+    let noisy = p("noisy.csv");
+    let base = ["identify", "--model", "quarter-car", "--accel", noisy.as_str()];
+    let with =
+        |extra: &[&'static str]| -> Vec<String> { base.iter().map(|s| s.to_string()).chain(extra.iter().map(|s| s.to_string())).collect() };
+    for (args, code, fix) in [
+        (with(&["--fix", "sprung_mass_kg=500", "--road-prior", "iso"]), 2, "choose iso8608"),
+        (with(&["--road-prior", "iso8608"]), 2, "one mass must be held"),
+        (with(&["--fix", "sprung_mass_kg=500", "--road-prior", "iso8608", "--road", "x.csv"]), 2, "leave one of them out"),
+    ] {
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        assert_fails(&refs, code, fix);
+    }
+    assert_fails(&["identify", "--model", "half-car-pitch", "--accel", &noisy, "--road-prior", "iso8608"], 2, "built for the quarter car");
+}

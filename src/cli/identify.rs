@@ -56,6 +56,11 @@ pub struct IdentifyArgs {
     /// the correction leaves.
     #[arg(long = "correct-mismatch")]
     correct_mismatch: bool,
+    /// Without --road: iso8608, the road taken as ISO 8608's random process of waviness 2 (the
+    /// smoother's prior, intensity estimated); every free parameter is then fitted by maximum
+    /// likelihood, the tire and unsprung mass too, from any sensors (quarter car; hold one mass).
+    #[arg(long = "road-prior")]
+    road_prior: Option<String>,
 }
 
 /// A model's parametrisation, its default values and its sensor names.
@@ -117,7 +122,27 @@ pub fn identify_command(a: &IdentifyArgs) -> CliResult<Output> {
     let fixed = set(&keys, &mut start, &fixed_pairs, "--fix")?;
     let used = super::estimate::resolve_sensors(&sensor_names, a.sensors.as_deref())?;
     let used_names: Vec<String> = used.iter().map(|&i| sensor_names[i].clone()).collect();
-    if a.road.is_none() {
+    if let Some(prior) = &a.road_prior {
+        if prior != "iso8608" && prior != "power-law" {
+            return Err(usage(format!(
+                "--road-prior {prior}: choose iso8608 (ISO 8608's random road, waviness 2) or power-law (its waviness fitted too)"
+            )));
+        }
+        if a.road.is_some() {
+            return Err(usage("--road-prior: with --road the road is known and no prior is needed; leave one of them out"));
+        }
+        if a.model != "quarter-car" {
+            return Err(usage(format!(
+                "identify --model {} --road-prior: the road-prior fit is built for the quarter car; give --road for a half or full car",
+                a.model
+            )));
+        }
+        if !fixed.iter().any(|&i| keys[i].ends_with("_mass_kg")) {
+            return Err(usage(
+                "--road-prior: accelerations fix forces per unit mass only, so one mass must be held: --fix sprung_mass_kg=VALUE (the corner load)",
+            ));
+        }
+    } else if a.road.is_none() {
         if a.model != "quarter-car" {
             return Err(usage(format!(
                 "identify --model {} without --road: the body of a half or full car is driven by every wheel at once, so only the quarter car is identified without the road; give the road driven (--road)",
@@ -134,6 +159,9 @@ pub fn identify_command(a: &IdentifyArgs) -> CliResult<Output> {
     let samples = recording.time_s.len();
     let linear_model = crate::model_choice::resolve(&a.model, &params)?;
 
+    if a.road_prior.is_some() {
+        return identify_with_road_prior(a, model.as_ref(), &keys, &start, &fixed, &used, &recording);
+    }
     let (fit, fit_keys, free, not_identifiable, measured) = match &a.road {
         Some(road_path) => {
             // a parameter at zero (the rear anti-roll bar by default) is held: the fit is on a
@@ -155,25 +183,8 @@ pub fn identify_command(a: &IdentifyArgs) -> CliResult<Output> {
             (fit, keys.clone(), free, Vec::new(), recording.values.clone())
         }
         None => {
-            let (wheel_acc, body_acc) = (recording.require("wheel_acc_mps2")?, recording.require("body_acc_mps2")?);
+            let (fit, free, body_acc) = transmissibility_fit(&keys, &start, &fixed, &recording)?;
             let reduced = Transmissibility::default();
-            let value = |key: &str| start[keys.iter().position(|k| k == key).expect("quarter-car key")];
-            let reduced_start = [value("sprung_mass_kg"), value("spring_stiffness_n_per_m"), value("damping_ns_per_m")];
-            let reduced_fixed: Vec<usize> =
-                fixed.iter().filter_map(|&i| reduced.keys().iter().position(|k| *k == keys[i])).filter(|&i| i != 0).collect();
-            let free: Vec<usize> = [1, 2].into_iter().filter(|i| !reduced_fixed.contains(i)).collect();
-            if free.is_empty() {
-                return Err(usage("--fix holds the spring and the damper: without --road they are all the recording can give"));
-            }
-            let record = Record {
-                inputs: &wheel_acc,
-                measured: &body_acc,
-                outputs: vec![0],
-                rate_hz: recording.rate_hz,
-                hold: roadrec_signal::Hold::Linear,
-                weights: Vec::new(),
-            };
-            let fit = identify(&reduced, &reduced_start, &free, &record, Settings::default())?;
             let road_only = "it acts only through the road under the tire: give the road driven (--road) to identify it";
             let unknown: Vec<(String, String)> =
                 ["unsprung_mass_kg", "tire_stiffness_n_per_m"].iter().map(|k| (k.to_string(), road_only.to_string())).collect();
@@ -181,6 +192,185 @@ pub fn identify_command(a: &IdentifyArgs) -> CliResult<Output> {
         }
     };
     report(a, &recording, &fit, &fit_keys, &free, &keys, &start, &fixed, &not_identifiable, &measured, samples)
+}
+
+/// The quarter car's spring and damper from its body driven by its wheel (the road unknown):
+/// the fit, its free keys (of [`Transmissibility`]) and the body's acceleration.
+fn transmissibility_fit(
+    keys: &[String],
+    start: &[f64],
+    fixed: &[usize],
+    recording: &crate::files::Recording,
+) -> CliResult<(Identification, Vec<usize>, Vec<f64>)> {
+    let (wheel_acc, body_acc) = (recording.require("wheel_acc_mps2")?, recording.require("body_acc_mps2")?);
+    let reduced = Transmissibility::default();
+    let value = |key: &str| start[keys.iter().position(|k| k == key).expect("quarter-car key")];
+    let reduced_start = [value("sprung_mass_kg"), value("spring_stiffness_n_per_m"), value("damping_ns_per_m")];
+    let reduced_fixed: Vec<usize> =
+        fixed.iter().filter_map(|&i| reduced.keys().iter().position(|k| *k == keys[i])).filter(|&i| i != 0).collect();
+    let free: Vec<usize> = [1, 2].into_iter().filter(|i| !reduced_fixed.contains(i)).collect();
+    if free.is_empty() {
+        return Err(usage("--fix holds the spring and the damper: without --road they are all the recording can give"));
+    }
+    let record = Record {
+        inputs: &wheel_acc,
+        measured: &body_acc,
+        outputs: vec![0],
+        rate_hz: recording.rate_hz,
+        hold: roadrec_signal::Hold::Linear,
+        weights: Vec::new(),
+    };
+    let fit = identify(&reduced, &reduced_start, &free, &record, Settings::default())?;
+    Ok((fit, free, body_acc))
+}
+
+/// `identify --road-prior iso8608`: every free parameter by maximum likelihood under the road
+/// prior ([`roadrec_linear::identify::identify_with_prior`]); the fitted accelerations are the
+/// identified model driven over the road the smoother recovers at the optimum, plus its bias.
+#[allow(clippy::too_many_arguments)]
+fn identify_with_road_prior(
+    a: &IdentifyArgs,
+    model: &dyn roadrec_linear::identify::Parametrised,
+    keys: &[String],
+    start: &[f64],
+    fixed: &[usize],
+    used: &[usize],
+    recording: &crate::files::Recording,
+) -> CliResult<Output> {
+    use roadrec_linear::identify::identify_with_prior;
+    let samples = recording.time_s.len();
+    let speed_assumed = recording.speed_mps.is_none().then(|| a.speed_mps.unwrap_or(10.0));
+    let speed = recording.speed_mps.clone().unwrap_or_else(|| vec![speed_assumed.unwrap_or(10.0); samples]);
+    let mean_speed = speed.iter().sum::<f64>() / speed.len().max(1) as f64;
+    if let Some(k) = speed.iter().position(|v| (v / mean_speed - 1.0).abs() > 0.02) {
+        return Err(usage(format!(
+            "{}, line {}: the speed is {:.3} m/s against a mean of {mean_speed:.3}: the road-prior fit needs a constant speed (within 2 %), since the road's spectrum in time moves with it; cut the recording to a steady stretch",
+            a.accel.display(),
+            k + 2,
+            speed[k]
+        )));
+    }
+    let free: Vec<usize> = (0..keys.len()).filter(|&i| !fixed.contains(&i) && model.can_free(&keys[i]) && start[i] > 0.0).collect();
+    if free.is_empty() {
+        return Err(usage("--fix holds every parameter: leave at least one free to identify"));
+    }
+    // With body and wheel sensors the spring and damper come from the body's response to the
+    // wheel, which needs no prior and is exact in the time domain; the prior then gives the
+    // tire and the unsprung mass from the wheel's spectrum alone. Fitted on both spectra at
+    // once, the Hann window's leakage around the body's resonance breaks the two channels'
+    // exact proportion, which the fit can only read as noise (0.98 m/s^2 for 0.01 given) and
+    // as a 1.4 % bias in the spring and damper (30 s of ISO D-E).
+    let mut start = start.to_vec();
+    let mut first: Vec<(usize, f64, Option<roadrec_linear::identify::Unidentifiable>)> = Vec::new();
+    let mut prior_outputs = used.to_vec();
+    let mut prior_measured = recording.values.clone();
+    if used.len() == 2 {
+        let (fit, t_free, _) = transmissibility_fit(keys, &start, fixed, recording)?;
+        let t_keys = Transmissibility::default().keys().to_vec();
+        for (slot, &tj) in t_free.iter().enumerate() {
+            let i = keys.iter().position(|k| *k == t_keys[tj]).expect("a quarter-car key");
+            start[i] = fit.values[tj];
+            first.push((i, fit.uncertainty[slot], fit.unidentifiable[slot].clone()));
+        }
+        let wheel = used.iter().position(|&j| j == 1).expect("body and wheel");
+        prior_outputs = vec![used[wheel]];
+        prior_measured = recording.values.iter().skip(wheel).step_by(2).copied().collect();
+    }
+    let start = start.as_slice();
+    let prior_free: Vec<usize> = free.iter().copied().filter(|i| !first.iter().any(|(j, _, _)| j == i)).collect();
+    let prior = if prior_free.is_empty() {
+        return Err(usage(
+            "--fix holds the tire and the unsprung mass: with body and wheel sensors the spring and damper need no road prior; leave --road-prior out",
+        ));
+    } else {
+        let waviness = if a.road_prior.as_deref() == Some("power-law") {
+            roadrec_linear::identify::Waviness::Fitted
+        } else {
+            roadrec_linear::identify::Waviness::Iso
+        };
+        identify_with_prior(model, start, &prior_free, &prior_measured, &prior_outputs, recording.rate_hz, mean_speed, waviness)?
+    };
+    let uncertainty: Vec<f64> = free
+        .iter()
+        .map(|i| match first.iter().find(|(j, _, _)| j == i) {
+            Some((_, sigma, _)) => *sigma,
+            None => prior.uncertainty[prior_free.iter().position(|j| j == i).expect("free")],
+        })
+        .collect();
+    let unidentifiable: Vec<Option<roadrec_linear::identify::Unidentifiable>> = free
+        .iter()
+        .map(|i| match first.iter().find(|(j, _, _)| j == i) {
+            Some((_, _, u)) => u.clone(),
+            None => prior.unidentifiable[prior_free.iter().position(|j| j == i).expect("free")].clone(),
+        })
+        .collect();
+    // the fitted accelerations: the identified model over the road the smoother recovers
+    let (ss, _) = model.system(&prior.values, &[])?;
+    let plant = ss.select_outputs(used);
+    let kalman = roadrec_linear::kalman::KalmanConfig {
+        sensor_noise_mps2: Some(prior.sensor_noise_mps2),
+        road_gd_n0_m3: Some(prior.road_gd_n0_m3),
+        ..Default::default()
+    };
+    let smoothed = roadrec_linear::kalman::smooth(&plant, &recording.values, used.len(), recording.rate_hz, &speed, &kalman)?;
+    let run = roadrec_linear::recovery::simulate(&plant, &smoothed.roads_m, 1, recording.rate_hz, roadrec_signal::Hold::Linear)?;
+    let width = used.len();
+    let bias: Vec<f64> = (0..width).map(|i| smoothed.bias_mps2.get(i).copied().unwrap_or(0.0)).collect();
+    let fitted: Vec<f64> = run.outputs.iter().enumerate().map(|(k, y)| y + bias[k % width]).collect();
+    let residual: Vec<f64> = recording.values.iter().zip(&fitted).map(|(r, f)| r - f).collect();
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
+    let column = |data: &[f64], i: usize| -> Vec<f64> { data.iter().skip(i).step_by(width).copied().collect() };
+    let channel_rms_mps2: Vec<f64> = (0..width).map(|i| rms(&column(&residual, i))).collect();
+    let variance: f64 = (0..width)
+        .map(|i| {
+            let c = column(&recording.values, i);
+            let mean = c.iter().sum::<f64>() / c.len() as f64;
+            c.iter().map(|x| (x - mean).powi(2)).sum::<f64>()
+        })
+        .sum();
+    let fit = Identification {
+        values: prior.values.clone(),
+        free: free.clone(),
+        uncertainty,
+        unidentifiable,
+        fit_rms_mps2: rms(&residual),
+        explained_variance: 1.0 - residual.iter().map(|x| x * x).sum::<f64>() / variance.max(f64::MIN_POSITIVE),
+        channel_rms_mps2,
+        bias_mps2: bias,
+        fitted,
+        evaluations: prior.evaluations,
+        termination: "Whittle likelihood maximised (Nelder-Mead, restarted once)".into(),
+    };
+    let mut out = report(a, recording, &fit, keys, &free, keys, start, fixed, &[], &recording.values, samples)?;
+    if let Some(map) = out.json.as_object_mut() {
+        map.insert("road_prior".into(), json!(a.road_prior));
+        map.insert("road_waviness".into(), json!(prior.waviness));
+        map.insert("sensor_noise_mps2".into(), json!(prior.sensor_noise_mps2));
+        map.insert("road_gd_n0_m3".into(), json!(prior.road_gd_n0_m3));
+        map.insert("log_likelihood".into(), json!(prior.log_likelihood));
+        map.insert("band_hz".into(), json!(prior.band_hz));
+        // what rests on the prior's shape (docs/identify.md: biased tens of percent on a measured
+        // road that is no power law over the band)
+        let prior_dependent: Vec<&String> = prior_free.iter().map(|&i| &keys[i]).collect();
+        map.insert("prior_dependent".into(), json!(prior_dependent));
+        map.insert("segments".into(), json!(prior.segments));
+        map.insert("speed_assumed_mps".into(), json!(speed_assumed));
+    }
+    out.text = format!(
+        "(road unknown: Whittle likelihood under a power-law road prior over {:.2}-{:.2} Hz; road G_d(n0) {:.3e} m^3, waviness {:.3}{}; noise {:.3e} m/s^2)\n{}",
+        prior.band_hz[0],
+        prior.band_hz[1],
+        prior.road_gd_n0_m3,
+        prior.waviness,
+        if a.road_prior.as_deref() == Some("power-law") { " (fitted)" } else { " (ISO 8608)" },
+        prior.sensor_noise_mps2,
+        out.text
+            + &format!(
+                "  resting on the road prior's shape (its uncertainties hold only for a road that follows it): {}\n",
+                prior_free.iter().map(|&i| keys[i].as_str()).collect::<Vec<_>>().join(", ")
+            )
+    );
+    Ok(out)
 }
 
 /// The heights under each tire at each sample.
@@ -361,7 +551,9 @@ fn report(
         text.push_str(&format!("  {key}: not identified: {reason}\n"));
     }
     let width = fit.channel_rms_mps2.len();
-    let channels: Vec<String> = if a.road.is_some() { recording.channels.clone() } else { vec!["body_acc_mps2".to_string()] };
+    // the transmissibility fit (road unknown, no prior) fits the body alone
+    let channels: Vec<String> =
+        if a.road.is_some() || a.road_prior.is_some() { recording.channels.clone() } else { vec!["body_acc_mps2".to_string()] };
     let mut channel_rms = serde_json::Map::new();
     let mut bias = serde_json::Map::new();
     for (i, name) in channels.iter().enumerate() {
@@ -373,7 +565,13 @@ fn report(
         identifiable.len(),
         free.len() + not_identifiable.len(),
         recording.rate_hz,
-        if a.road.is_some() { "road known" } else { "road unknown: the body driven by its wheel" },
+        if a.road.is_some() {
+            "road known"
+        } else if a.road_prior.is_some() {
+            "road unknown, power-law road prior"
+        } else {
+            "road unknown: the body driven by its wheel"
+        },
         fit.fit_rms_mps2,
         fit.evaluations
     );

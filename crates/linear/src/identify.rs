@@ -62,7 +62,9 @@ pub const MAX_RELATIVE_UNCERTAINTY: f64 = 0.3;
 pub const NOT_EXCITED: f64 = 1e-9;
 
 mod parameters;
+mod prior;
 pub use parameters::{Derivative, ModelParams, Parametrised, Transmissibility, VehicleParameters};
+pub use prior::{PriorFit, Waviness, identify_with_prior};
 
 /// A recording to fit.
 #[derive(Debug, Clone)]

@@ -70,10 +70,112 @@ pub fn welch(x: &[f64], step: f64, segment_len: usize) -> Result<Spectrum, Signa
     Ok(Spectrum { frequency, density, segments })
 }
 
+/// One-sided cross-spectral density matrices of several channels on a uniform grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CrossSpectrum {
+    /// Frequencies, from 0 to Nyquist, in cycles per unit of the sample interval.
+    pub frequency: Vec<f64>,
+    /// Per frequency, the `channels x channels` matrix `G_ij` row-major: `G_ii` is channel
+    /// `i`'s [`welch`] density, `G_ij = conj(G_ji)`.
+    pub density: Vec<Vec<realfft::num_complex::Complex<f64>>>,
+    /// Channels.
+    pub channels: usize,
+    /// Number of segments averaged.
+    pub segments: usize,
+}
+
+/// Welch cross-spectral densities of `channels` (each sampled every `step`, equal lengths)
+/// with segments of `segment_len` samples, half overlapping, as [`welch`] scales them:
+/// `G_ij = 2 X_i conj(X_j) / (fs sum w^2)`, averaged.
+///
+/// # Errors
+/// No channel, channels of different lengths, or as [`welch`].
+pub fn cross_welch(channels: &[&[f64]], step: f64, segment_len: usize) -> Result<CrossSpectrum, SignalError> {
+    if !(step.is_finite() && step > 0.0) {
+        return Err(SignalError::InvalidStep { step });
+    }
+    let Some(first) = channels.first() else { return Err(SignalError::TooShort { len: 0, needed: 8 }) };
+    let len = first.len();
+    if let Some(other) = channels.iter().find(|c| c.len() != len) {
+        return Err(SignalError::TooShort { len: other.len().min(len), needed: other.len().max(len) });
+    }
+    for c in channels {
+        crate::check_finite(c)?;
+    }
+    let segment_len = segment_len.min(len);
+    if segment_len < 8 {
+        return Err(SignalError::TooShort { len, needed: 8 });
+    }
+    let l = channels.len();
+    let hop = segment_len / 2;
+    let window: Vec<f64> =
+        (0..segment_len).map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / segment_len as f64).cos()).collect();
+    let window_power: f64 = window.iter().map(|w| w * w).sum();
+    let rate = 1.0 / step;
+    let mut planner = RealFftPlanner::<f64>::new();
+    let fft = planner.plan_fft_forward(segment_len);
+    let mut input = fft.make_input_vec();
+    let mut spectra: Vec<Vec<realfft::num_complex::Complex<f64>>> = (0..l).map(|_| fft.make_output_vec()).collect();
+    let bins = segment_len / 2 + 1;
+    let zero = realfft::num_complex::Complex::new(0.0, 0.0);
+    let mut density = vec![vec![zero; l * l]; bins];
+    let mut segments = 0;
+    let mut start = 0;
+    while start + segment_len <= len {
+        for (c, out) in channels.iter().zip(spectra.iter_mut()) {
+            let segment = &c[start..start + segment_len];
+            let mean = segment.iter().sum::<f64>() / segment_len as f64;
+            for ((slot, &v), &w) in input.iter_mut().zip(segment).zip(&window) {
+                *slot = (v - mean) * w;
+            }
+            fft.process(&mut input, out).map_err(|_| SignalError::TooShort { len: segment_len, needed: segment_len })?;
+        }
+        for (k, matrix) in density.iter_mut().enumerate() {
+            for i in 0..l {
+                for j in 0..l {
+                    matrix[i * l + j] += spectra[i][k] * spectra[j][k].conj();
+                }
+            }
+        }
+        segments += 1;
+        start += hop.max(1);
+    }
+    let last = bins - 1;
+    for (k, matrix) in density.iter_mut().enumerate() {
+        let one_sided = if k == 0 || (segment_len.is_multiple_of(2) && k == last) { 1.0 } else { 2.0 };
+        for v in matrix.iter_mut() {
+            *v *= one_sided / (rate * window_power * segments as f64);
+        }
+    }
+    let df = rate / segment_len as f64;
+    let frequency = (0..bins).map(|k| k as f64 * df).collect();
+    Ok(CrossSpectrum { frequency, density, channels: l, segments })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    /// The cross spectrum's diagonal is each channel's Welch density (to rounding), and a
+    /// channel against a copy of itself delayed by one sample has the phase `-2 pi f step`.
+    #[test]
+    fn cross_spectrum_diagonal_is_the_welch_density() {
+        let x: Vec<f64> =
+            (0..4096).map(|k| ((k as f64 * 0.37).sin() + (k as f64 * 0.011).cos() * 0.3) * (1.0 + 0.1 * (k % 7) as f64)).collect();
+        let delayed: Vec<f64> = std::iter::once(0.0).chain(x.iter().copied()).take(x.len()).collect();
+        let c = cross_welch(&[&x, &delayed], 0.01, 512).unwrap();
+        let w = welch(&x, 0.01, 512).unwrap();
+        for (k, d) in w.density.iter().enumerate() {
+            assert!((c.density[k][0].re - d).abs() <= 1e-12 * d.abs().max(1e-30), "bin {k}");
+            assert!(c.density[k][0].im.abs() <= 1e-12 * d.abs().max(1e-30));
+        }
+        // the bin of the 0.37 rad/sample sine: phase of G_01 = X conj(X e^{-i w}) is +w
+        let k = (0.37 / (2.0 * std::f64::consts::PI) * 512.0).round() as usize;
+        let phase = c.density[k][1].arg();
+        let expected = 2.0 * std::f64::consts::PI * k as f64 / 512.0;
+        assert!((phase - expected).abs() < 0.02, "phase {phase} vs {expected}");
+    }
 
     proptest! {
         // Law: a PSD integrates to the variance. For a sine on an exact bin the Hann-windowed

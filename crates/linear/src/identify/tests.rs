@@ -113,3 +113,79 @@ fn transmissibility_gives_spring_and_damping_without_the_road() {
     assert!((fit.values[1] / 24000.0 - 1.0).abs() < 1e-3, "{:?}", fit.values);
     assert!((fit.values[2] / 1200.0 - 1.0).abs() < 1e-3, "{:?}", fit.values);
 }
+
+/// A waviness-2 random road (sines on a `1/L` grid from 0.011 to 2.83 cycles/m, amplitudes
+/// `sqrt(2 G_d(n) dn)`, phases from a seeded stream), its heights at `speed` and `rate`.
+fn random_road(length_m: f64, speed: f64, rate: f64, gd_n0: f64, seed: u64) -> Vec<f64> {
+    use rand_core::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let dn = 1.0 / length_m;
+    let lines: Vec<(f64, f64, f64)> = (0..((2.83 - 0.011) / dn) as usize)
+        .map(|i| {
+            let n = 0.011 + (i as f64 + 0.5) * dn;
+            let phase = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 * std::f64::consts::PI;
+            (2.0 * std::f64::consts::PI * n, (2.0 * gd_n0 * (n / 0.1).powi(-2) * dn).sqrt(), phase)
+        })
+        .collect();
+    let samples = (length_m / speed * rate) as usize;
+    (0..samples)
+        .map(|k| {
+            let x = k as f64 / rate * speed;
+            lines.iter().map(|(k, a, p)| a * (k * x + p).sin()).sum()
+        })
+        .collect()
+}
+
+/// With the road unknown, the road prior identifies the tire and the unsprung mass from the
+/// wheel's spectrum (the spring and damper held, as the transmissibility gives them): on 30 s
+/// of a waviness-2 road at the D-E boundary with 0.01 m/s^2 of noise, both within 3 of their
+/// own sigmas (measured through the CLI on ISO D-E: +1.9 % and +1.4 % against sigmas of 6.6 %
+/// and 5.9 %), the intensity within 20 % (one road's scatter). The fitted waviness comes back
+/// within 0.15 of 2.
+#[test]
+fn the_road_prior_identifies_the_tire_from_the_wheel_spectrum() {
+    let rate = 512.0;
+    let road = random_road(300.0, 10.0, rate, 2.048e-3, 7);
+    let truth = QuarterCarParams { unsprung_mass_kg: 42.0, tire_stiffness_n_per_m: 195_000.0, ..Default::default() };
+    let sim = simulate(&truth.model().unwrap().state_space(), &road, 1, rate, Hold::Linear).unwrap();
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut gauss = move || {
+        let mut u = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (a, b) = (u().max(1e-300), u());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    };
+    let wheel: Vec<f64> = sim.outputs.chunks(2).map(|y| y[1] + 0.01 * gauss()).collect();
+    let model = VehicleParameters::new(QuarterCarParams::default()).unwrap();
+    let mut start = truth_values(&model, &truth);
+    for (j, key) in model.keys().iter().enumerate() {
+        if key == "unsprung_mass_kg" || key == "tire_stiffness_n_per_m" {
+            start[j] *= 1.3;
+        }
+    }
+    let free = indices(&model, &["unsprung_mass_kg", "tire_stiffness_n_per_m"]);
+    for waviness in [Waviness::Iso, Waviness::Fitted] {
+        let fit = identify_with_prior(&model, &start, &free, &wheel, &[1], rate, 10.0, waviness).unwrap();
+        for (slot, &j) in free.iter().enumerate() {
+            let want = truth_values(&model, &truth)[j];
+            let (got, sigma) = (fit.values[j], fit.uncertainty[slot]);
+            assert!(fit.unidentifiable[slot].is_none(), "{waviness:?} {}", model.keys()[j]);
+            assert!((got - want).abs() <= 3.0 * sigma, "{waviness:?} {}: {got} vs {want}, sigma {sigma}", model.keys()[j]);
+            assert!(sigma / want < 0.15, "{waviness:?} {}: sigma {sigma}", model.keys()[j]);
+        }
+        assert!((fit.road_gd_n0_m3 / 2.048e-3 - 1.0).abs() < 0.2, "{waviness:?}: G_d {}", fit.road_gd_n0_m3);
+        assert!((fit.waviness - 2.0).abs() < 0.15, "{waviness:?}: waviness {}", fit.waviness);
+    }
+    // too short for two segments
+    assert!(identify_with_prior(&model, &start, &free, &wheel[..2000], &[1], rate, 10.0, Waviness::Iso).is_err());
+}
+
+/// Every key's value of `params` in `model`'s key order.
+fn truth_values(model: &dyn Parametrised, params: &QuarterCarParams) -> Vec<f64> {
+    let json = serde_json::to_value(params).unwrap();
+    model.keys().iter().map(|k| json[k.as_str()].as_f64().unwrap()).collect()
+}
