@@ -26,48 +26,8 @@ pub struct Spectrum {
 /// # Errors
 /// Fewer than 8 samples, `segment_len < 8`, a non-finite sample or a bad `step`.
 pub fn welch(x: &[f64], step: f64, segment_len: usize) -> Result<Spectrum, SignalError> {
-    if !(step.is_finite() && step > 0.0) {
-        return Err(SignalError::InvalidStep { step });
-    }
-    crate::check_finite(x)?;
-    let segment_len = segment_len.min(x.len());
-    if segment_len < 8 {
-        return Err(SignalError::TooShort { len: x.len(), needed: 8 });
-    }
-    let hop = segment_len / 2;
-    let window: Vec<f64> =
-        (0..segment_len).map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / segment_len as f64).cos()).collect();
-    let window_power: f64 = window.iter().map(|w| w * w).sum();
-    let rate = 1.0 / step;
-    let mut planner = RealFftPlanner::<f64>::new();
-    let fft = planner.plan_fft_forward(segment_len);
-    let mut input = fft.make_input_vec();
-    let mut output = fft.make_output_vec();
-    let mut density = vec![0.0; segment_len / 2 + 1];
-    let mut segments = 0;
-    let mut start = 0;
-    while start + segment_len <= x.len() {
-        let segment = &x[start..start + segment_len];
-        let mean = segment.iter().sum::<f64>() / segment_len as f64;
-        for ((slot, &v), &w) in input.iter_mut().zip(segment).zip(&window) {
-            *slot = (v - mean) * w;
-        }
-        // lengths match by construction: make_input_vec / make_output_vec
-        fft.process(&mut input, &mut output).map_err(|_| SignalError::TooShort { len: segment_len, needed: segment_len })?;
-        for (d, c) in density.iter_mut().zip(&output) {
-            *d += c.norm_sqr();
-        }
-        segments += 1;
-        start += hop.max(1);
-    }
-    let last = density.len() - 1;
-    for (k, d) in density.iter_mut().enumerate() {
-        let one_sided = if k == 0 || (segment_len.is_multiple_of(2) && k == last) { 1.0 } else { 2.0 };
-        *d *= one_sided / (rate * window_power * segments as f64);
-    }
-    let df = rate / segment_len as f64;
-    let frequency = (0..density.len()).map(|k| k as f64 * df).collect();
-    Ok(Spectrum { frequency, density, segments })
+    let cross = cross_welch(&[x], step, segment_len)?;
+    Ok(Spectrum { density: cross.density.iter().map(|m| m[0].re).collect(), frequency: cross.frequency, segments: cross.segments })
 }
 
 /// One-sided cross-spectral density matrices of several channels on a uniform grid.
@@ -157,24 +117,24 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    /// The cross spectrum's diagonal is each channel's Welch density (to rounding), and a
-    /// channel against a copy of itself delayed by one sample has the phase `-2 pi f step`.
+    /// The cross spectrum is Hermitian with a real, non-negative diagonal, and a channel against
+    /// a copy of itself delayed by one sample has the phase `2 pi f step` at a sine's bin.
     #[test]
-    fn cross_spectrum_diagonal_is_the_welch_density() {
+    fn cross_spectrum_is_hermitian_and_carries_the_delay() {
         let x: Vec<f64> =
             (0..4096).map(|k| ((k as f64 * 0.37).sin() + (k as f64 * 0.011).cos() * 0.3) * (1.0 + 0.1 * (k % 7) as f64)).collect();
         let delayed: Vec<f64> = std::iter::once(0.0).chain(x.iter().copied()).take(x.len()).collect();
         let c = cross_welch(&[&x, &delayed], 0.01, 512).unwrap();
-        let w = welch(&x, 0.01, 512).unwrap();
-        for (k, d) in w.density.iter().enumerate() {
-            assert!((c.density[k][0].re - d).abs() <= 1e-12 * d.abs().max(1e-30), "bin {k}");
-            assert!(c.density[k][0].im.abs() <= 1e-12 * d.abs().max(1e-30));
+        for m in &c.density {
+            let scale = m[0].re.abs().max(1e-300);
+            assert!(m[0].im.abs() <= 1e-12 * scale && m[0].re >= 0.0 && m[3].re >= 0.0);
+            assert!((m[1] - m[2].conj()).norm() <= 1e-12 * scale);
         }
-        // the bin of the 0.37 rad/sample sine: phase of G_01 = X conj(X e^{-i w}) is +w
         let k = (0.37 / (2.0 * std::f64::consts::PI) * 512.0).round() as usize;
         let phase = c.density[k][1].arg();
         let expected = 2.0 * std::f64::consts::PI * k as f64 / 512.0;
         assert!((phase - expected).abs() < 0.02, "phase {phase} vs {expected}");
+        assert!(cross_welch(&[&x, &x[..100]], 0.01, 512).is_err());
     }
 
     proptest! {
