@@ -25,10 +25,9 @@ pub trait Plant {
     fn inputs(&self) -> usize;
     /// Sensor column names (`body_acc_mps2`, `wheel_acc_mps2`, ...).
     fn sensor_names(&self) -> Vec<String>;
-    /// Number of sensors.
-    fn sensors(&self) -> usize {
-        self.sensor_names().len()
-    }
+    /// Number of sensors (called per evaluation by the recovery systems: implementations
+    /// count without allocating the names).
+    fn sensors(&self) -> usize;
     /// State names with units.
     fn state_names(&self) -> Vec<String>;
     /// The state at rest in static equilibrium on constant road heights `road_m`.
@@ -99,6 +98,9 @@ impl Plant for LinearPlant {
     }
     fn sensor_names(&self) -> Vec<String> {
         self.sensor_names.clone()
+    }
+    fn sensors(&self) -> usize {
+        self.sensor_names.len()
     }
     fn state_names(&self) -> Vec<String> {
         self.state_names.clone()
@@ -175,6 +177,9 @@ impl Plant for MechanismPlant<'_> {
     }
     fn sensor_names(&self) -> Vec<String> {
         vec!["body_acc_mps2".into(), "wheel_acc_mps2".into()]
+    }
+    fn sensors(&self) -> usize {
+        2
     }
     fn state_names(&self) -> Vec<String> {
         self.dynamics.state_names()

@@ -77,25 +77,56 @@ impl Curve {
 
     /// Value and slope at `x`.
     pub fn eval(&self, x: f64) -> (f64, f64) {
+        self.at(&self.locate(x))
+    }
+
+    /// Where `x` falls on this curve's grid, with the cubic Hermite weights there (shared by
+    /// every curve on the same grid: [`Curve::same_grid`]).
+    fn locate(&self, x: f64) -> Knot {
         let n = self.values.len();
         let end = self.start + (n - 1) as f64 * self.step;
         if x <= self.start {
-            return (self.values[0] + self.slopes[0] * (x - self.start), self.slopes[0]);
+            return Knot::Below(x - self.start);
         }
         if x >= end {
-            return (self.values[n - 1] + self.slopes[n - 1] * (x - end), self.slopes[n - 1]);
+            return Knot::Above(x - end);
         }
+        // x > start: truncation is the floor
         let u = (x - self.start) / self.step;
-        let i = (u.floor() as usize).min(n - 2);
+        let i = (u as usize).min(n - 2);
         let t = u - i as f64;
-        let h = self.step;
-        let (p0, p1, m0, m1) = (self.values[i], self.values[i + 1], self.slopes[i] * h, self.slopes[i + 1] * h);
         let (t2, t3) = (t * t, t * t * t);
-        let value = (2.0 * t3 - 3.0 * t2 + 1.0) * p0 + (t3 - 2.0 * t2 + t) * m0 + (-2.0 * t3 + 3.0 * t2) * p1 + (t3 - t2) * m1;
-        let slope =
-            ((6.0 * t2 - 6.0 * t) * p0 + (3.0 * t2 - 4.0 * t + 1.0) * m0 + (-6.0 * t2 + 6.0 * t) * p1 + (3.0 * t2 - 2.0 * t) * m1) / h;
-        (value, slope)
+        let value = [2.0 * t3 - 3.0 * t2 + 1.0, t3 - 2.0 * t2 + t, -2.0 * t3 + 3.0 * t2, t3 - t2];
+        let slope = [6.0 * t2 - 6.0 * t, 3.0 * t2 - 4.0 * t + 1.0, -6.0 * t2 + 6.0 * t, 3.0 * t2 - 2.0 * t];
+        Knot::Inside { i, value, slope }
     }
+
+    /// Value and slope at a point located on this curve's grid.
+    fn at(&self, knot: &Knot) -> (f64, f64) {
+        let n = self.values.len();
+        match *knot {
+            Knot::Below(dx) => (self.values[0] + self.slopes[0] * dx, self.slopes[0]),
+            Knot::Above(dx) => (self.values[n - 1] + self.slopes[n - 1] * dx, self.slopes[n - 1]),
+            Knot::Inside { i, value: v, slope: s } => {
+                let h = self.step;
+                let (p0, p1, m0, m1) = (self.values[i], self.values[i + 1], self.slopes[i] * h, self.slopes[i + 1] * h);
+                (v[0] * p0 + v[1] * m0 + v[2] * p1 + v[3] * m1, (s[0] * p0 + s[1] * m0 + s[2] * p1 + s[3] * m1) / h)
+            }
+        }
+    }
+
+    /// Whether `other` has this curve's grid (so a [`Knot`] of one is the other's).
+    fn same_grid(&self, other: &Curve) -> bool {
+        self.start == other.start && self.step == other.step && self.values.len() == other.values.len()
+    }
+}
+
+/// A point on a [`Curve`]'s grid: beyond an end (by how much), or in cell `i` with the Hermite
+/// basis weights of its value and (times the step) its slope.
+enum Knot {
+    Below(f64),
+    Above(f64),
+    Inside { i: usize, value: [f64; 4], slope: [f64; 4] },
 }
 
 /// A reduced corner (see the module documentation).
@@ -141,6 +172,18 @@ pub struct ReducedCorner {
     pub gravity_mps2: f64,
     /// The full corner's linearised body and wheel-hop frequencies, Hz.
     pub full_frequencies_hz: [f64; 2],
+    /// The damper table's segment of the last evaluation (where the next one starts looking).
+    damper_segment: Segment,
+}
+
+/// A table segment hint: state of an evaluation, not of the corner (equal whatever its value).
+#[derive(Debug, Clone, Copy, Default)]
+struct Segment(usize);
+
+impl PartialEq for Segment {
+    fn eq(&self, _: &Segment) -> bool {
+        true
+    }
 }
 
 fn plant_error(m: &Mechanism, problem: impl Into<PlantProblem>) -> CouplingError {
@@ -239,6 +282,7 @@ impl ReducedCorner {
             lift_off: tire.lift_off,
             gravity_mps2: m.gravity_mps2.norm(),
             full_frequencies_hz: [0.0; 2],
+            damper_segment: Segment::default(),
         };
         let (load, rate) = corner.wheel_force(equilibrium_travel_m);
         if !(load > 0.0 && rate > 0.0) {
@@ -284,9 +328,18 @@ impl ReducedCorner {
 
     /// `W(d)` alone (what the equations of motion need; its rate is three times the work).
     fn wheel_force_n(&self, d: f64) -> f64 {
-        let (l, slope) = self.spring_length_m.eval(d);
-        self.spring_stiffness_n_per_m * (self.spring_free_length_m - l) * (-slope)
-            + self.bushing_stiffness_scale * self.bushing_force_n.eval(d).0
+        self.travel_terms(d).0
+    }
+
+    /// `W(d)` and the damper's motion ratio `L'(d)`: the three curves located once on their
+    /// common grid (the derivation tabulates them on one; each apart otherwise).
+    fn travel_terms(&self, d: f64) -> (f64, f64) {
+        let knot = self.spring_length_m.locate(d);
+        let on_grid = |c: &Curve| if self.spring_length_m.same_grid(c) { c.at(&knot) } else { c.eval(d) };
+        let (l, slope) = self.spring_length_m.at(&knot);
+        let wheel = self.spring_stiffness_n_per_m * (self.spring_free_length_m - l) * (-slope)
+            + self.bushing_stiffness_scale * on_grid(&self.bushing_force_n).0;
+        (wheel, on_grid(&self.damper_length_m).1)
     }
 
     /// The multibody `--params` values of this corner (the scales relative to its file).
@@ -349,12 +402,17 @@ impl ReducedCorner {
 
     /// Body and wheel accelerations at state `[z_b, z_w, z_b', z_w']` and road height `road_m`.
     pub fn accelerations(&self, x: &[f64], road_m: f64) -> [f64; 2] {
+        let mut segment = self.damper_segment.0;
+        self.accelerations_from(x, road_m, &mut segment)
+    }
+
+    /// [`ReducedCorner::accelerations`], the damper table searched from `segment` (updated).
+    fn accelerations_from(&self, x: &[f64], road_m: f64, segment: &mut usize) -> [f64; 2] {
         let d = self.equilibrium_travel_m + x[1] - x[0];
         let rate = x[3] - x[2];
-        let w = self.wheel_force_n(d);
-        let (_, ratio) = self.damper_length_m.eval(d);
-        let tension =
-            self.damper_force_scale * roadrec_multibody::forces::table_force(&self.damper_velocity_mps, &self.damper_force_n, ratio * rate);
+        let (w, ratio) = self.travel_terms(d);
+        let table = roadrec_multibody::forces::table_force_from(&self.damper_velocity_mps, &self.damper_force_n, ratio * rate, segment);
+        let tension = self.damper_force_scale * table;
         // generalised force of the suspension on the travel coordinate, N
         let suspension = -w - tension * ratio;
         let mut tire = self.tire_stiffness_n_per_m * (self.tire_deflection_m() + road_m - x[1]) - self.tire_damping_ns_per_m * x[3];
@@ -391,6 +449,9 @@ impl Plant for ReducedCorner {
     fn sensor_names(&self) -> Vec<String> {
         vec!["body_acc_mps2".into(), "wheel_acc_mps2".into()]
     }
+    fn sensors(&self) -> usize {
+        2
+    }
     fn state_names(&self) -> Vec<String> {
         ["body_z_m", "wheel_z_m", "body_z_rate_mps", "wheel_z_rate_mps"].map(String::from).to_vec()
     }
@@ -398,7 +459,9 @@ impl Plant for ReducedCorner {
         Ok(vec![road_m[0], road_m[0], 0.0, 0.0])
     }
     fn evaluate(&mut self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64 {
-        let a = self.accelerations(x, road_m[0]);
+        let mut segment = self.damper_segment.0;
+        let a = self.accelerations_from(x, road_m[0], &mut segment);
+        self.damper_segment.0 = segment;
         dx[0] = x[2];
         dx[1] = x[3];
         dx[2] = a[0];

@@ -40,6 +40,21 @@ pub fn table_force(velocity: &[f64], force: &[f64], v: f64) -> f64 {
     f0 + (f1 - f0) * (v - v0) / (v1 - v0)
 }
 
+/// [`table_force`] trying first the segment of the last call along a trajectory (`segment`,
+/// updated; any value is a valid start): consecutive evaluations mostly share it, and the
+/// check replaces the binary search. The result is `table_force`'s, bit for bit.
+pub fn table_force_from(velocity: &[f64], force: &[f64], v: f64, segment: &mut usize) -> f64 {
+    let n = velocity.len();
+    let k = *segment;
+    // the clamped partition point is `k` exactly when v lies in [velocity[k-1], velocity[k]),
+    // the first segment open below and the last open above
+    let inside = (1..n).contains(&k) && (k == 1 || velocity[k - 1] <= v) && (k == n - 1 || velocity[k] > v);
+    let k = if inside { k } else { velocity.partition_point(|&x| x <= v).clamp(1, n - 1) };
+    *segment = k;
+    let (v0, v1, f0, f1) = (velocity[k - 1], velocity[k], force[k - 1], force[k]);
+    f0 + (f1 - f0) * (v - v0) / (v1 - v0)
+}
+
 /// The table's slope at `v`, N s/m: its segment's; at an inner node, the mean of the two
 /// segments that meet there (the symmetric derivative: what a linearisation at rest, where the
 /// damper's velocity is the table's 0 node, takes as the equivalent linear damper).

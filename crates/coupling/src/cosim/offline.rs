@@ -156,6 +156,12 @@ impl Shooting for Sampled<'_> {
         self.plant.evaluate(y, end, &mut self.dx, &mut self.acc);
         controller(self.gains, end, &self.measured[k * s..(k + 1) * s], &self.acc, out);
     }
+    /// `rhs` keeps the accelerations it evaluated in `acc`.
+    fn residual_after_rhs(&mut self, k: usize, end: &[f64], out: &mut [f64]) -> bool {
+        let s = self.plant.sensors();
+        controller(self.gains, end, &self.measured[k * s..(k + 1) * s], &self.acc, out);
+        true
+    }
     /// `-G - H dy/du` by forward differences; refused when the roads do not act on the
     /// accelerations (`H dy/du` singular: a wheel off the ground).
     fn derivative(&mut self, k: usize, y: &[f64], end: &[f64], residual: &[f64]) -> Result<nalgebra::DMatrix<f64>, ShootingError> {

@@ -152,7 +152,11 @@ fn residuals<S: System + ?Sized>(
             b.base[j] += w[at + 2 * n + j];
         }
     }
-    if let Some(s) = system.shooting() {
+    // the last stage (`c_3 = 1`) was evaluated at the interval's end, `b.base`, on the end
+    // inputs: its outputs are the residual's (a quarter of the evaluations at one step)
+    if let Some(s) = system.shooting()
+        && !s.residual_after_rhs(k, end, g)
+    {
         s.residual(k, &b.base, end, g);
         counts.evaluations += 1;
     }

@@ -20,6 +20,14 @@ pub trait Shooting {
     fn set_ramp(&mut self, k: usize, start: &[f64], end: &[f64]);
     /// The residual at sample `k` for state `y` and end inputs `end`.
     fn residual(&mut self, k: usize, y: &[f64], end: &[f64], out: &mut [f64]);
+    /// The residual at sample `k` for end inputs `end` from the outputs of the system's last
+    /// [`System::rhs`] call, which the caller made at the interval's end state with those end
+    /// inputs (a stiffly accurate collocation's last stage): `residual` without evaluating the
+    /// plant again. `false` (the default) when the system keeps no such outputs; the caller
+    /// then calls `residual`.
+    fn residual_after_rhs(&mut self, _k: usize, _end: &[f64], _out: &mut [f64]) -> bool {
+        false
+    }
     /// The residual's derivative in the end inputs with the state held (`residual` is the
     /// residual at `end`).
     ///

@@ -68,3 +68,32 @@ fn reduced_wheel_rate_is_the_full_corners_over_the_travel() {
         assert!(worst < 0.005, "{name}: {worst}");
     }
 }
+
+/// The equations of motion locate the three travel curves once on their common grid: the
+/// result is each curve's own evaluation, bit for bit, inside, at nodes and beyond both ends;
+/// and a curve on another grid is evaluated on its own. The sensor count is the names'.
+#[test]
+fn the_shared_travel_lookup_is_each_curves_own() {
+    let (text, path) = roadrec_multibody::models::builtin("macpherson").unwrap();
+    let m = Mechanism::assemble(&roadrec_multibody::parse(text, path).unwrap()).unwrap();
+    let mut r = ReducedCorner::derive(&m).unwrap();
+    assert_eq!(r.sensors(), r.sensor_names().len());
+    let separate = |r: &ReducedCorner, d: f64| {
+        let (l, slope) = r.spring_length_m.eval(d);
+        let w =
+            r.spring_stiffness_n_per_m * (r.spring_free_length_m - l) * (-slope) + r.bushing_stiffness_scale * r.bushing_force_n.eval(d).0;
+        (w, r.damper_length_m.eval(d).1)
+    };
+    let travels: Vec<f64> = (-70..=70).map(|i| f64::from(i) * 0.0021).chain([-TRAVEL_RANGE_M, 0.0, TRAVEL_RANGE_M]).collect();
+    for &d in &travels {
+        let (a, b) = (r.travel_terms(d), separate(&r, d));
+        assert!(a.0.to_bits() == b.0.to_bits() && a.1.to_bits() == b.1.to_bits(), "{d}: {a:?} against {b:?}");
+    }
+    // the damper curve on a finer grid of the same line: evaluated on its own
+    let fine = Curve::new(-0.1, 0.001, (0..=200).map(|i| 0.5 + 0.9 * (-0.1 + f64::from(i) * 0.001)).collect());
+    r.damper_length_m = fine;
+    for &d in &travels {
+        let (a, b) = (r.travel_terms(d), separate(&r, d));
+        assert!(a.0.to_bits() == b.0.to_bits() && a.1.to_bits() == b.1.to_bits(), "{d}: {a:?} against {b:?}");
+    }
+}

@@ -150,3 +150,23 @@ fn damper_table_interpolates_and_extrapolates_linearly() {
     assert_eq!(table_force(&v, &f, 2.0), 600.0);
     assert_eq!(table_force(&v, &f, -3.0), -300.0);
 }
+
+/// The segment-hinted lookup is the binary search's, bit for bit, from every start (valid or
+/// not) and at every velocity: nodes, between them, beyond both ends, NaN.
+#[test]
+fn the_hinted_damper_lookup_is_the_binary_search() {
+    let v = [-1.5, -0.4, -0.1, 0.0, 0.1, 0.4, 1.5];
+    let f = [-441.0, -150.0, -40.0, 0.0, 90.0, 250.0, 600.0];
+    let mut probes: Vec<f64> = (-400..=400).map(|i| f64::from(i) * 0.005).collect();
+    probes.extend(v);
+    probes.push(f64::NAN);
+    for start in 0..v.len() + 2 {
+        for &x in &probes {
+            let mut segment = start;
+            let hinted = table_force_from(&v, &f, x, &mut segment);
+            let searched = table_force(&v, &f, x);
+            assert!(hinted.to_bits() == searched.to_bits(), "start {start}, v {x}: {hinted} against {searched}");
+            assert!((1..v.len()).contains(&segment), "start {start}, v {x}: segment {segment}");
+        }
+    }
+}
