@@ -196,6 +196,87 @@ pub fn recover_case_measured(
     solver: &SolverConfig,
     measurement: &Measurement,
 ) -> Result<(Vec<f64>, Statistics), StudyError> {
+    recover_case_recorded(case, truth, rate_hz, gains, solver, measurement, None)
+}
+
+/// The MacPherson test corner's recording of a road for the offline cases: its clean
+/// accelerations (body, wheel interleaved), the integration's statistics and wall time, and the
+/// settings it was taken at.
+#[derive(Debug, Clone)]
+pub struct Recording {
+    /// Body and wheel accelerations per sample, m/s^2.
+    pub accelerations_mps2: Vec<f64>,
+    /// The recording integration's statistics.
+    pub statistics: Statistics,
+    /// Its wall time, s.
+    pub wall_time_s: f64,
+    /// The settings it was taken at.
+    pub solver: SolverConfig,
+}
+
+/// An offline case's recording and recovery settings from the study's `solver` (`None` for
+/// the cases that record nothing). Both offline cases record at 1e-8 with velocities held to
+/// the position tolerance, so at the study's default 1e-6 they share one recording per road.
+pub fn offline_solvers(case: Case, solver: &SolverConfig) -> Option<(SolverConfig, SolverConfig)> {
+    // both hold velocities to the position tolerance (OFFLINE_VELOCITY_ATOL_SCALE_PER_S):
+    // nothing cancels a recovery's integration error, which drifts. The recording's step budget
+    // is the sampled case's in both (a cap, not a setting: drivable roads take 12-15 steps per
+    // sample at 1e-8)
+    let budget = solver.max_steps * SAMPLED_STEP_BUDGET_FACTOR;
+    match case {
+        Case::MacphersonOffline => {
+            // recording and recovery at the sampled formulation's tolerance; a tighter recording
+            // changes nothing (0.012-0.027 mm on 60 s of D-E from recordings at 1e-8, 1e-9 and
+            // 1e-10); its ~30 steps per sample (every interval integrated about 2.5 times) need
+            // their own step budget
+            let t = SAMPLED_INTEGRATION_TOLERANCE;
+            let s = SolverConfig {
+                rtol: t,
+                atol: t,
+                velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
+                max_steps: budget,
+                ..*solver
+            };
+            Some((s, s))
+        }
+        Case::MacphersonOfflineOde => {
+            // the recording plays the measurement: taken 100 times tighter than the recovery, so
+            // the figures are the recovery's (at the recovery's own tolerance the recording's
+            // error turns into drift: 0.70 mm instead of 0.47 mm on D-E)
+            let s = SolverConfig { velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, ..*solver };
+            Some((SolverConfig { rtol: s.rtol * 1e-2, atol: s.atol * 1e-2, max_steps: budget, ..s }, s))
+        }
+        _ => None,
+    }
+}
+
+/// Records the MacPherson test corner over `truth` at `solver` (an offline case's recording).
+///
+/// # Errors
+/// Model or integrator failures.
+pub fn record_offline(truth: &[f64], rate_hz: f64, solver: &SolverConfig) -> Result<Recording, StudyError> {
+    let clock = std::time::Instant::now();
+    let m = crate::builtin_mechanism("macpherson")?;
+    let mut test = MechanismPlant::new(&m).map_err(coupling)?;
+    let recorded: Run = simulate(&mut test, truth, rate_hz, solver, &mut |_| {}).map_err(coupling)?;
+    let accelerations_mps2 = recorded.interleaved(&test.sensor_names()).map_err(coupling)?;
+    Ok(Recording { accelerations_mps2, statistics: recorded.statistics, wall_time_s: clock.elapsed().as_secs_f64(), solver: *solver })
+}
+
+/// [`recover_case_measured`] with an offline case's recording taken already (used when its
+/// settings are the case's, [`offline_solvers`]; recorded anew otherwise).
+///
+/// # Errors
+/// As [`recover_case`].
+pub fn recover_case_recorded(
+    case: Case,
+    truth: &[f64],
+    rate_hz: f64,
+    gains: &Gains,
+    solver: &SolverConfig,
+    measurement: &Measurement,
+    recording: Option<&Recording>,
+) -> Result<(Vec<f64>, Statistics), StudyError> {
     let quarter = QuarterCarParams::default().model()?;
     let formulation = if case == Case::MacphersonPairDae { Formulation::HighGainDae } else { Formulation::Ode };
     let pair = |test: &mut dyn Plant, recovery: &mut dyn Plant| -> Result<(Vec<f64>, Statistics), StudyError> {
@@ -214,39 +295,21 @@ pub fn recover_case_measured(
             pair(&mut MechanismPlant::new(&m).map_err(coupling)?, &mut MechanismPlant::new(&m).map_err(coupling)?)
         }
         Case::MacphersonOffline | Case::MacphersonOfflineOde => {
-            let m = crate::builtin_mechanism("macpherson")?;
-            let mut test = MechanismPlant::new(&m).map_err(coupling)?;
-            // both hold velocities to the position tolerance (OFFLINE_VELOCITY_ATOL_SCALE_PER_S):
-            // nothing cancels a recovery's integration error, which drifts
-            let sampled = case == Case::MacphersonOffline;
-            let (recording, solver) = if sampled {
-                // recording and recovery at the sampled formulation's tolerance; a tighter
-                // recording changes nothing (0.012-0.027 mm on 60 s of D-E from recordings at
-                // 1e-8, 1e-9 and 1e-10); its ~30 steps per sample (every interval integrated
-                // about 2.5 times) need their own step budget
-                let t = SAMPLED_INTEGRATION_TOLERANCE;
-                let solver = SolverConfig {
-                    rtol: t,
-                    atol: t,
-                    velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
-                    max_steps: solver.max_steps * SAMPLED_STEP_BUDGET_FACTOR,
-                    ..*solver
-                };
-                (solver, solver)
-            } else {
-                // the recording plays the measurement: taken 100 times tighter than the
-                // recovery, so the figures are the recovery's (at the recovery's own tolerance
-                // the recording's error turns into drift: 0.70 mm instead of 0.47 mm on D-E)
-                let solver = SolverConfig { velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, ..*solver };
-                (SolverConfig { rtol: solver.rtol * 1e-2, atol: solver.atol * 1e-2, ..solver }, solver)
+            let Some((recording_solver, solver)) = offline_solvers(case, solver) else { unreachable!("an offline case") };
+            let own;
+            let recording = match recording {
+                Some(r) if r.solver == recording_solver => r,
+                _ => {
+                    own = record_offline(truth, rate_hz, &recording_solver)?;
+                    &own
+                }
             };
-            let recorded: Run = simulate(&mut test, truth, rate_hz, &recording, &mut |_| {}).map_err(coupling)?;
-            let clean = recorded.interleaved(&test.sensor_names()).map_err(coupling)?;
-            let accelerations = measurement.apply(&clean, 2).map_err(coupling)?;
+            let accelerations = measurement.apply(&recording.accelerations_mps2, 2).map_err(coupling)?;
+            let m = crate::builtin_mechanism("macpherson")?;
             let mut recovery = MechanismPlant::new(&m).map_err(coupling)?;
-            let formulation = if sampled { Formulation::Sampled } else { Formulation::Ode };
+            let formulation = if case == Case::MacphersonOffline { Formulation::Sampled } else { Formulation::Ode };
             let run = recover(&mut recovery, gains, &accelerations, rate_hz, formulation, &solver, &mut |_| {}).map_err(coupling)?;
-            Ok((run.require("road_m").map_err(coupling)?, sum(recorded.statistics, run.statistics)))
+            Ok((run.require("road_m").map_err(coupling)?, sum(recording.statistics, run.statistics)))
         }
     }
 }
@@ -255,7 +318,9 @@ pub fn recover_case_measured(
 /// times tighter and it integrates each interval about 2.5 times.
 pub const SAMPLED_STEP_BUDGET_FACTOR: usize = 5;
 
-/// Runs a case on a road and writes its CSV and plots into `out`.
+/// Runs a case on a road and writes its CSV and plots into `out`; an offline case uses
+/// `recording` when it was taken at its settings ([`record_offline`], [`offline_solvers`]), and
+/// its wall time then includes the recording's.
 ///
 /// # Errors
 /// As [`recover_case`]; output files.
@@ -266,19 +331,24 @@ pub fn run_case(
     truth: &[f64],
     config: &StudyConfig,
     out: &Path,
+    recording: Option<&Recording>,
 ) -> Result<CaseResult, StudyError> {
     let gains = Gains::per_corner_sized(1, 2, 1, config.g_per_s, config.h_per_s);
     let clock = std::time::Instant::now();
-    let (recovered, statistics) = match recover_case(case, truth, config.rate_hz, &gains, &config.solver(truth.len())) {
+    let solver = config.solver(truth.len());
+    // a shared recording's time counts in each case that uses it, as if it had recorded alone
+    let shared_s = recording.filter(|r| offline_solvers(case, &solver).is_some_and(|(s, _)| s == r.solver)).map_or(0.0, |r| r.wall_time_s);
+    let outcome = recover_case_recorded(case, truth, config.rate_hz, &gains, &solver, &Measurement::default(), recording);
+    let (recovered, statistics) = match outcome {
         Ok(r) => r,
         Err(e) => {
             // reported in the table, not fatal for the study
             let mut r = CaseResult::not_run(case, road, truth.len(), e.to_string());
-            r.wall_time_s = clock.elapsed().as_secs_f64();
+            r.wall_time_s = clock.elapsed().as_secs_f64() + shared_s;
             return Ok(r);
         }
     };
-    let wall_time_s = clock.elapsed().as_secs_f64();
+    let wall_time_s = clock.elapsed().as_secs_f64() + shared_s;
     let c = compare(truth, &recovered, config.rate_hz, Some(Highpass { order: config.highpass_order, cutoff_hz: config.highpass_hz }))?;
     let filtered = c.filtered.unwrap_or_default();
     let (tf, rf) = (c.truth_filtered.unwrap_or_default(), c.recovered_filtered.unwrap_or_default());

@@ -136,7 +136,11 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
     plots::bode(&out.join("bode.png"), &bode)?;
     let mut roads = Vec::new();
     let mut timed_roads = Vec::new();
-    let total = config.roads.len() + config.roads.len() * config.cases.len() + usize::from(config.accuracy.is_some());
+    let total = config.roads.len()
+        + config.roads.len() * config.cases.len()
+        + usize::from(config.accuracy.is_some())
+        + usize::from(config.noise.is_some())
+        + usize::from(config.knowing.is_some());
     for (index, road_config) in config.roads.iter().enumerate() {
         progress(index, total, &road_config.name);
         let profile = build_profile(&road_config.source, config.speed_mps / config.rate_hz)?;
@@ -221,29 +225,12 @@ pub fn run(config: &StudyConfig, out: &Path, progress: &(dyn Fn(usize, usize, &s
             recovery_time_s,
         });
     }
-    let (cases, accuracy, simulation_accuracy) = run_cases(config, out, &timed_roads, total, progress)?;
-    let noise = match &config.noise {
-        Some(n) => {
-            let r = config
-                .roads
-                .iter()
-                .position(|x| x.name == n.road)
-                .ok_or_else(|| StudyError::UnknownRoad { key: "noise.road", road: n.road.clone() })?;
-            let levels: Vec<(f64, f64)> = n.levels.iter().map(|l| (l[0], l[1])).collect();
-            crate::nonlinear::noise_study(n.case, &timed_roads[r].elevation_m, config, &levels, n.seed)?
-        }
-        None => Vec::new(),
-    };
+    let pooled = run_pool(config, out, &timed_roads, total, progress)?;
+    let (cases, accuracy, simulation_accuracy, noise, knowing) =
+        (pooled.cases, pooled.accuracy, pooled.simulation_accuracy, pooled.noise, pooled.knowing);
     let drives = match &config.drives {
         Some(d) => run_drives(d, config, out, progress)?,
         None => crate::drives::Drives::default(),
-    };
-    let knowing = match &config.knowing {
-        Some(k) => {
-            progress(total, total, "knowing the vehicle");
-            crate::knowing::run(k, out, config.rate_hz, config.h_per_s, config.g_per_s)?
-        }
-        None => crate::knowing::Knowing::default(),
     };
     let magnitude_at_0_015_hz = system.overall_response(&ss, 0.015)[(0, 0)].norm();
     let report = Report {
@@ -314,28 +301,128 @@ fn run_drives(
 
 type CaseOutcome = Result<crate::nonlinear::CaseResult, StudyError>;
 
-/// The section 6.2 cases and the accuracy study on worker threads (each builds its own models).
-/// Section 6.2 rows, the work-precision points and their test-model-alone part.
-type Cases = (Vec<crate::nonlinear::CaseResult>, Vec<crate::nonlinear::AccuracyPoint>, Vec<crate::nonlinear::SimulationPoint>);
+/// What the worker pool returns: the section 6.2 rows, the work-precision points and their
+/// test-model-alone part, the noise study, the "knowing the vehicle" section.
+struct Pooled {
+    cases: Vec<crate::nonlinear::CaseResult>,
+    accuracy: Vec<crate::nonlinear::AccuracyPoint>,
+    simulation_accuracy: Vec<crate::nonlinear::SimulationPoint>,
+    noise: Vec<crate::nonlinear::NoisePoint>,
+    knowing: crate::knowing::Knowing,
+}
 
-fn run_cases(
+/// A unit of work of the study's pool.
+#[derive(Debug, Clone, Copy)]
+enum Unit {
+    /// The MacPherson corner's recording of a road for its offline cases.
+    Record {
+        road: usize,
+        solver: roadrec_coupling::integrate::SolverConfig,
+    },
+    /// A case on a road, and the recording unit it uses.
+    Case {
+        road: usize,
+        case: crate::nonlinear::Case,
+        recording: Option<usize>,
+    },
+    Accuracy,
+    Noise,
+    Knowing,
+}
+
+impl Unit {
+    /// Estimated cost, s, to order the units (costliest first, so the workers finish
+    /// together): seconds per simulated second of each kind measured on this machine (the 1560 m
+    /// D-E cases, 2026-12-21), fixed figures for the sections.
+    fn cost(self, timed: &[roadrec_road::TimedRoad], rate_hz: f64) -> f64 {
+        use crate::nonlinear::Case;
+        let seconds = |r: usize| timed[r].elevation_m.len() as f64 / rate_hz;
+        match self {
+            Unit::Record { road, .. } => 0.16 * seconds(road),
+            Unit::Case { road, case, .. } => {
+                let per_s = match case {
+                    Case::LinearPair => 0.01,
+                    Case::DoubleWishboneEquivalentLinear => 0.08,
+                    Case::DoubleWishbonePair | Case::MacphersonPair | Case::MacphersonPairDae => 0.12,
+                    Case::MacphersonOffline => 0.33,
+                    Case::MacphersonOfflineOde => 0.15,
+                };
+                per_s * seconds(road)
+            }
+            Unit::Accuracy => 26.0,
+            Unit::Knowing => 21.0,
+            Unit::Noise => 1.0,
+        }
+    }
+}
+
+/// Runs units `0..after.len()` on `threads` workers, in index order, each once the unit it
+/// depends on (`after[i]`, an earlier index) has finished; a worker takes the first ready unit.
+fn pool(threads: usize, after: &[Option<usize>], work: &(dyn Fn(usize) + Sync)) {
+    use std::sync::{Condvar, Mutex};
+    struct State {
+        started: Vec<bool>,
+        finished: Vec<bool>,
+    }
+    let state = Mutex::new(State { started: vec![false; after.len()], finished: vec![false; after.len()] });
+    let changed = Condvar::new();
+    // marks a unit finished even when its work panics, so no worker waits for it for ever (the
+    // scope then propagates the panic)
+    struct Finish<'a>(&'a Mutex<State>, &'a Condvar, usize);
+    impl Drop for Finish<'_> {
+        fn drop(&mut self) {
+            self.0.lock().unwrap_or_else(|e| e.into_inner()).finished[self.2] = true;
+            self.1.notify_all();
+        }
+    }
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let next = {
+                        let mut s = state.lock().unwrap_or_else(|e| e.into_inner());
+                        loop {
+                            if s.started.iter().all(|x| *x) {
+                                break None;
+                            }
+                            let ready = (0..after.len()).find(|&i| !s.started[i] && after[i].is_none_or(|d| s.finished[d]));
+                            if let Some(i) = ready {
+                                s.started[i] = true;
+                                break Some(i);
+                            }
+                            s = changed.wait(s).unwrap_or_else(|e| e.into_inner());
+                        }
+                    };
+                    let Some(i) = next else { break };
+                    let _finish = Finish(&state, &changed, i);
+                    work(i);
+                }
+            });
+        }
+    });
+}
+
+/// The section 6.2 cases, the accuracy study, the noise study and the "knowing the vehicle"
+/// section on worker threads (each unit builds its own models). The two MacPherson offline
+/// cases of a road share one recording when they record at the same settings (the default).
+fn run_pool(
     config: &StudyConfig,
     out: &Path,
     timed: &[roadrec_road::TimedRoad],
     total: usize,
     progress: &(dyn Fn(usize, usize, &str) + Sync),
-) -> Result<Cases, StudyError> {
+) -> Result<Pooled, StudyError> {
+    use crate::nonlinear::{Case, Recording, offline_solvers, record_offline};
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicUsize, Ordering};
-    let mut jobs: Vec<(usize, crate::nonlinear::Case)> = Vec::new();
     let travel = crate::nonlinear::travel_estimates(timed, config.rate_hz)?;
     let mut skipped = Vec::new();
-    // longest first so the two workers finish together
-    let mut order: Vec<usize> = (0..timed.len()).collect();
-    order.sort_by_key(|&i| std::cmp::Reverse(timed[i].elevation_m.len()));
-    for &r in &order {
+    let mut records: Vec<Unit> = Vec::new();
+    let mut rest: Vec<Unit> = Vec::new();
+    for r in 0..timed.len() {
+        let solver = config.solver(timed[r].elevation_m.len());
         for &case in &config.cases {
-            if case != crate::nonlinear::Case::LinearPair && travel[r] > config.max_travel_m {
+            if case != Case::LinearPair && travel[r] > config.max_travel_m {
                 skipped.push(crate::nonlinear::CaseResult::not_run(
                     case,
                     &config.roads[r].name,
@@ -347,7 +434,35 @@ fn run_cases(
                 ));
                 continue;
             }
-            jobs.push((r, case));
+            // an offline case shares a recording with the road's other offline case when their
+            // settings agree; the recording unit is created by the first
+            let recording = offline_solvers(case, &solver).map(|(recording, _)| {
+                let same = |u: &Unit| matches!(u, Unit::Record { road, solver } if *road == r && *solver == recording);
+                match records.iter().position(same) {
+                    Some(i) => i,
+                    None => {
+                        records.push(Unit::Record { road: r, solver: recording });
+                        records.len() - 1
+                    }
+                }
+            });
+            rest.push(Unit::Case { road: r, case, recording });
+        }
+    }
+    // a recording used by one case only is that case's own work
+    let uses = |i: usize| rest.iter().filter(|u| matches!(u, Unit::Case { recording: Some(j), .. } if *j == i)).count();
+    let shared: Vec<bool> = (0..records.len()).map(|i| uses(i) > 1).collect();
+    let mut kept = Vec::new();
+    let mut index = vec![None; records.len()];
+    for (i, u) in records.iter().enumerate() {
+        if shared[i] {
+            index[i] = Some(kept.len());
+            kept.push(*u);
+        }
+    }
+    for u in &mut rest {
+        if let Unit::Case { recording, .. } = u {
+            *recording = recording.and_then(|i| index[i]);
         }
     }
     let accuracy_job = match &config.accuracy {
@@ -364,44 +479,100 @@ fn run_cases(
                     expected: "duration_s must be positive and every rtol in (0, 1)",
                 });
             }
+            rest.push(Unit::Accuracy);
             Some((r, a.clone()))
         }
         None => None,
     };
+    let noise_job = match &config.noise {
+        Some(n) => {
+            let r = config
+                .roads
+                .iter()
+                .position(|x| x.name == n.road)
+                .ok_or_else(|| StudyError::UnknownRoad { key: "noise.road", road: n.road.clone() })?;
+            rest.push(Unit::Noise);
+            Some((r, n.clone()))
+        }
+        None => None,
+    };
+    if config.knowing.is_some() {
+        rest.push(Unit::Knowing);
+    }
+    // the recordings first (the cases wait for theirs), then costliest first
+    let rate = config.rate_hz;
+    kept.sort_by(|a, b| b.cost(timed, rate).total_cmp(&a.cost(timed, rate)));
+    rest.sort_by(|a, b| b.cost(timed, rate).total_cmp(&a.cost(timed, rate)));
+    let recording_units = kept.len();
+    let units: Vec<Unit> = kept.into_iter().chain(rest).collect();
+    // the recording indices above are into the unsorted list: map them to the sorted one
+    let record_at = |road: usize, solver: &roadrec_coupling::integrate::SolverConfig| {
+        units[..recording_units].iter().position(|u| matches!(u, Unit::Record { road: r, solver: s } if *r == road && s == solver))
+    };
+    let after: Vec<Option<usize>> = units
+        .iter()
+        .map(|u| match u {
+            Unit::Case { road, case, recording: Some(_) } => {
+                offline_solvers(*case, &config.solver(timed[*road].elevation_m.len())).and_then(|(s, _)| record_at(*road, &s))
+            }
+            _ => None,
+        })
+        .collect();
     let threads = if config.threads == 0 { std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) } else { config.threads };
-    let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(config.roads.len());
-    let results: Mutex<Vec<Option<CaseOutcome>>> = Mutex::new((0..jobs.len()).map(|_| None).collect());
+    // each recording, or why it failed
+    type Shared = Option<Result<std::sync::Arc<Recording>, String>>;
+    let recordings: Mutex<Vec<Shared>> = Mutex::new(vec![None; recording_units]);
+    let results: Mutex<Vec<Option<CaseOutcome>>> = Mutex::new((0..units.len()).map(|_| None).collect());
     type AccuracyOutcome = Result<(Vec<crate::nonlinear::AccuracyPoint>, Vec<crate::nonlinear::SimulationPoint>), StudyError>;
     let accuracy: Mutex<Option<AccuracyOutcome>> = Mutex::new(None);
-    let units = jobs.len() + usize::from(accuracy_job.is_some());
-    std::thread::scope(|scope| {
-        for _ in 0..threads.max(1) {
-            scope.spawn(|| {
-                loop {
-                    let k = next.fetch_add(1, Ordering::SeqCst);
-                    if k >= units {
-                        break;
-                    }
-                    if k == jobs.len() {
-                        if let Some((r, a)) = &accuracy_job {
-                            let n = ((a.duration_s * config.rate_hz) as usize + 1).min(timed[*r].elevation_m.len());
-                            let truth = &timed[*r].elevation_m[..n];
-                            let points = crate::nonlinear::accuracy(a.case, truth, config, &a.rtols).and_then(|p| {
-                                Ok((p, crate::nonlinear::simulation_accuracy(a.case, truth, config, &a.rtols, &a.rapier_substeps)?))
-                            });
-                            *accuracy.lock().unwrap_or_else(|e| e.into_inner()) = Some(points);
-                            progress(done.fetch_add(1, Ordering::SeqCst) + 1, total, "accuracy study");
-                        }
-                        continue;
-                    }
-                    let (r, case) = jobs[k];
-                    let road = &timed[r];
-                    let outcome = crate::nonlinear::run_case(case, &config.roads[r].name, &road.distance_m, &road.elevation_m, config, out);
-                    results.lock().unwrap_or_else(|e| e.into_inner())[k] = Some(outcome);
-                    progress(done.fetch_add(1, Ordering::SeqCst) + 1, total, &format!("{} on {}", case.name(), config.roads[r].name));
+    let noise: Mutex<Option<Result<Vec<crate::nonlinear::NoisePoint>, StudyError>>> = Mutex::new(None);
+    let knowing: Mutex<Option<Result<crate::knowing::Knowing, StudyError>>> = Mutex::new(None);
+    let report = |what: &str| progress(done.fetch_add(1, Ordering::SeqCst) + 1, total, what);
+    pool(threads, &after, &|k| match units[k] {
+        Unit::Record { road, solver } => {
+            let outcome =
+                record_offline(&timed[road].elevation_m, config.rate_hz, &solver).map(std::sync::Arc::new).map_err(|e| e.to_string());
+            recordings.lock().unwrap_or_else(|e| e.into_inner())[k] = Some(outcome);
+        }
+        Unit::Case { road: r, case, recording } => {
+            let road = &timed[r];
+            let shared = recording.and(after[k]).and_then(|i| recordings.lock().unwrap_or_else(|e| e.into_inner())[i].clone());
+            let outcome = match shared {
+                // a failed recording fails its cases as their own would have
+                Some(Err(reason)) => Ok(crate::nonlinear::CaseResult::not_run(case, &config.roads[r].name, road.elevation_m.len(), reason)),
+                Some(Ok(rec)) => {
+                    crate::nonlinear::run_case(case, &config.roads[r].name, &road.distance_m, &road.elevation_m, config, out, Some(&rec))
                 }
-            });
+                None => crate::nonlinear::run_case(case, &config.roads[r].name, &road.distance_m, &road.elevation_m, config, out, None),
+            };
+            results.lock().unwrap_or_else(|e| e.into_inner())[k] = Some(outcome);
+            report(&format!("{} on {}", case.name(), config.roads[r].name));
+        }
+        Unit::Accuracy => {
+            if let Some((r, a)) = &accuracy_job {
+                let n = ((a.duration_s * config.rate_hz) as usize + 1).min(timed[*r].elevation_m.len());
+                let truth = &timed[*r].elevation_m[..n];
+                let points = crate::nonlinear::accuracy(a.case, truth, config, &a.rtols)
+                    .and_then(|p| Ok((p, crate::nonlinear::simulation_accuracy(a.case, truth, config, &a.rtols, &a.rapier_substeps)?)));
+                *accuracy.lock().unwrap_or_else(|e| e.into_inner()) = Some(points);
+                report("accuracy study");
+            }
+        }
+        Unit::Noise => {
+            if let Some((r, n)) = &noise_job {
+                let levels: Vec<(f64, f64)> = n.levels.iter().map(|l| (l[0], l[1])).collect();
+                *noise.lock().unwrap_or_else(|e| e.into_inner()) =
+                    Some(crate::nonlinear::noise_study(n.case, &timed[*r].elevation_m, config, &levels, n.seed));
+                report("noise study");
+            }
+        }
+        Unit::Knowing => {
+            if let Some(s) = &config.knowing {
+                *knowing.lock().unwrap_or_else(|e| e.into_inner()) =
+                    Some(crate::knowing::run(s, out, config.rate_hz, config.h_per_s, config.g_per_s));
+                report("knowing the vehicle");
+            }
         }
     });
     let mut cases = skipped;
@@ -448,7 +619,39 @@ fn run_cases(
             &series,
         )?;
     }
-    Ok((cases, points, simulation_points))
+    let noise = noise.into_inner().unwrap_or_else(|e| e.into_inner()).transpose()?.unwrap_or_default();
+    let knowing = knowing.into_inner().unwrap_or_else(|e| e.into_inner()).transpose()?.unwrap_or_default();
+    Ok(Pooled { cases, accuracy: points, simulation_accuracy: simulation_points, noise, knowing })
 }
 
 mod report;
+
+#[cfg(test)]
+mod tests {
+    use super::pool;
+    use std::sync::Mutex;
+
+    /// Every unit runs once, and none before the unit it waits for has finished: on one, two and
+    /// four workers, with a chain, a fan-out and free units (the free ones fill the wait).
+    #[test]
+    fn the_pool_runs_every_unit_once_after_its_dependency() {
+        let after = [None, Some(0), Some(0), None, Some(1), None, Some(4)];
+        for threads in [1, 2, 4] {
+            let log: Mutex<Vec<(usize, bool)>> = Mutex::new(Vec::new());
+            pool(threads, &after, &|i| {
+                log.lock().unwrap().push((i, true));
+                std::thread::sleep(std::time::Duration::from_millis(2));
+                log.lock().unwrap().push((i, false));
+            });
+            let log = log.into_inner().unwrap();
+            for (i, dep) in after.iter().enumerate() {
+                let start = log.iter().position(|&e| e == (i, true)).expect("started");
+                assert_eq!(log.iter().filter(|e| e.0 == i && e.1).count(), 1, "{threads} workers: unit {i} runs once");
+                if let Some(d) = dep {
+                    let finished = log.iter().position(|&e| e == (*d, false)).expect("finished");
+                    assert!(finished < start, "{threads} workers: unit {i} started before {d} finished: {log:?}");
+                }
+            }
+        }
+    }
+}
