@@ -8,12 +8,36 @@
 //! quarter of one 131-state LU and a solve half of one. The blocks are found from the matrix
 //! itself at every factorisation: the finest partition into leading diagonal blocks, in the
 //! given order, whose rows have no entry to the right of their block. A matrix without such
-//! structure is one block, factorised exactly as a plain partial-pivoting LU.
+//! structure is one block.
+//!
+//! Pivots: a row that dominates the rest of its active row, `|a_ii| > sum_{j>i} |a_ij|`, is
+//! its own pivot; any other takes partial pivoting. Eliminating a dominant row cannot grow the
+//! 1-norm of any other active row (row `r` loses `|a_ri|` and gains at most
+//! `|a_ri| / |a_ii| sum_{j>i} |a_ij| < |a_ri|`), and `|L| |U|` stays within `|A|` in its column,
+//! so the choice is as stable as partial pivoting; what it keeps is sparsity. The multibody
+//! Newton matrix's pose rows (`p' = v`, `q' = 1/2 [0, omega] q`: 1 on the diagonal, entries of
+//! order `h` elsewhere) are such rows, while partial pivoting swapped in a dense twist row
+//! (stiff bushings put `h k / m` of 10-100 in the pose columns) and filled the factor: with them
+//! as pivots the pose columns cost a few column updates each, and the dense work is the twists'.
 
 use diffsol::{
     Context, LaError, LaLinearOp as LinearOp, Matrix, MatrixCommon, NalgebraContext, NalgebraMat, NalgebraVec, Vector, VectorCommon,
 };
 use diffsol_la::LinearSolver;
+
+/// Whether row `i` of the active columns `i..e` dominates itself, `|a_ii| > sum_{j>i} |a_ij|`
+/// (stopping as soon as it does not).
+fn dominates(a: &[f64], n: usize, i: usize, e: usize) -> bool {
+    let diagonal = a[i * n + i].abs();
+    let mut rest = 0.0;
+    for c in i + 1..e {
+        rest += a[c * n + i].abs();
+        if rest >= diagonal {
+            return false;
+        }
+    }
+    diagonal > 0.0
+}
 
 /// Block-by-block partial-pivoting LU (see the module documentation).
 #[derive(Default)]
@@ -26,8 +50,9 @@ pub struct BlockTriangularLu {
     swaps: Vec<(usize, usize)>,
     /// A zero pivot was met: solves fail.
     singular: bool,
-    /// `last[i]`: the largest column with a non-zero entry in row `i` (scratch of `factor`).
-    last: Vec<usize>,
+    /// The first row with a non-zero entry in each column, then its minimum over the columns
+    /// from there to the right (scratch of `factor`).
+    first: Vec<usize>,
 }
 
 impl BlockTriangularLu {
@@ -39,22 +64,19 @@ impl BlockTriangularLu {
     /// Finds the blocks of the column-major `n x n` matrix `a` and factorises their diagonal
     /// blocks in place.
     fn factor(&mut self, a: &mut [f64], n: usize) {
-        let last = &mut self.last;
-        last.clear();
-        last.resize(n, 0);
-        for c in 0..n {
-            for (r, l) in last.iter_mut().enumerate() {
-                if a[c * n + r] != 0.0 {
-                    *l = c;
-                }
-            }
+        // a block ends after row k when no column right of k has an entry in rows 0..=k: the
+        // first non-zero row of every column, scanned from the top (a dense column stops at
+        // once), and its minimum over the columns right of k
+        let first = &mut self.first;
+        first.clear();
+        first.extend((0..n).map(|c| a[c * n..(c + 1) * n].iter().position(|x| *x != 0.0).unwrap_or(n)));
+        for c in (0..n.saturating_sub(1)).rev() {
+            first[c] = first[c].min(first[c + 1]);
         }
         self.bounds.clear();
         self.bounds.push(0);
-        let mut reach = 0;
-        for (k, l) in last.iter().enumerate() {
-            reach = reach.max(*l);
-            if reach <= k {
+        for k in 0..n {
+            if k + 1 == n || first[k + 1] > k {
                 self.bounds.push(k + 1);
             }
         }
@@ -63,12 +85,17 @@ impl BlockTriangularLu {
         for w in 1..self.bounds.len() {
             let (s, e) = (self.bounds[w - 1], self.bounds[w]);
             for i in s..e {
-                let mut p = i;
-                for r in i + 1..e {
-                    if a[i * n + r].abs() > a[i * n + p].abs() {
-                        p = r;
+                let p = if dominates(a, n, i, e) {
+                    i
+                } else {
+                    let mut p = i;
+                    for r in i + 1..e {
+                        if a[i * n + r].abs() > a[i * n + p].abs() {
+                            p = r;
+                        }
                     }
-                }
+                    p
+                };
                 let pivot = a[i * n + p];
                 if pivot == 0.0 || !pivot.is_finite() {
                     self.singular = true;
@@ -80,8 +107,9 @@ impl BlockTriangularLu {
                         a.swap(c * n + i, c * n + p);
                     }
                 }
-                for r in i + 1..e {
-                    a[i * n + r] /= pivot;
+                let inverse = 1.0 / pivot;
+                for x in &mut a[i * n + i + 1..i * n + e] {
+                    *x *= inverse;
                 }
                 for c in i + 1..e {
                     let f = a[c * n + i];
@@ -272,6 +300,46 @@ mod tests {
             }
             assert_eq!(blocks, expected);
         }
+    }
+
+    /// A multibody-like Newton matrix `I - c J` (pose rows: 1 on the diagonal, `-c` to their
+    /// twist and small pose couplings; twist rows dense with pose-column entries up to 300): the
+    /// solves match nalgebra's LU to 1e-10 of the solution, and no pose row is swapped.
+    #[test]
+    fn dominant_pose_rows_are_their_own_pivots() {
+        let (poses, twists) = (35, 30);
+        let n = poses + twists;
+        let random = structured(&[n], 9);
+        let c = 1.6e-4;
+        let a = DMatrix::from_fn(n, n, |r, k| {
+            let diagonal = if r == k { 1.0 } else { 0.0 };
+            if r < poses {
+                // p' = v (its twist), q' = 1/2 [0, omega] q: within its group of 7 and to its twist
+                let twist = poses + (r % twists);
+                let group = r / 7 == k / 7 && k < poses;
+                diagonal
+                    - if k == twist {
+                        c
+                    } else if group {
+                        c * random[(r, k)]
+                    } else {
+                        0.0
+                    }
+            } else {
+                diagonal - c * 2e6 * random[(r, k)]
+            }
+        });
+        let b = DVector::from_fn(n, |i, _| (i as f64 * 0.37).cos());
+        let reference = a.clone().lu().solve(&b).unwrap();
+        let (x, _) = solve(&a, &b, false);
+        assert!((&x - &reference).amax() <= 1e-10 * reference.amax(), "{}", (&x - &reference).amax());
+        let reference_t = a.transpose().lu().solve(&b).unwrap();
+        let (xt, _) = solve(&a, &b, true);
+        assert!((&xt - &reference_t).amax() <= 1e-10 * reference_t.amax(), "{}", (&xt - &reference_t).amax());
+        let mut lu = BlockTriangularLu::default();
+        let mut f = a.clone();
+        lu.factor(f.as_mut_slice(), n);
+        assert!(lu.swaps.iter().all(|&(i, _)| i >= poses), "pose rows swapped: {:?}", lu.swaps);
     }
 
     /// A zero pivot makes the solve an error, not a NaN.
