@@ -42,7 +42,8 @@ use std::ops::Range;
 /// one Radau IIA step of 1/512 s (`omega h` = 0.1) resolves it to far below its damper table's
 /// kinks, which set the error. 25 s of ISO C (seed 1), whole `recover` process, 3 -> 1 steps:
 /// from the full MacPherson corner's recording 0.2202 -> 0.2261 mm max (the mismatch), from the
-/// reduced corner's own 0.0105 -> 0.0129 mm; the 10 s bench 34 -> 10 ms.
+/// reduced corner's own 0.0105 -> 0.0129 mm; the 10 s bench 34 -> 10 ms (7.3 ms since the
+/// residual reuses the last stage and the damper lookup starts from its last segment).
 pub const REDUCED_STEPS_PER_SAMPLE: usize = 1;
 
 /// Half-width of the tabulated travel, m.
