@@ -402,6 +402,11 @@ fn pool(threads: usize, after: &[Option<usize>], work: &(dyn Fn(usize) + Sync)) 
     });
 }
 
+/// The index of the study's road `name`, which the setting `key` names.
+fn road_named(config: &StudyConfig, name: &str, key: &'static str) -> Result<usize, StudyError> {
+    config.roads.iter().position(|x| x.name == name).ok_or_else(|| StudyError::UnknownRoad { key, road: name.to_string() })
+}
+
 /// The section 6.2 cases, the accuracy study, the noise study and the "knowing the vehicle"
 /// section on worker threads (each unit builds its own models). The two MacPherson offline
 /// cases of a road share one recording when they record at the same settings (the default).
@@ -467,11 +472,7 @@ fn run_pool(
     }
     let accuracy_job = match &config.accuracy {
         Some(a) => {
-            let r = config
-                .roads
-                .iter()
-                .position(|x| x.name == a.road)
-                .ok_or_else(|| StudyError::UnknownRoad { key: "accuracy.road", road: a.road.clone() })?;
+            let r = road_named(config, &a.road, "accuracy.road")?;
             if !(a.duration_s > 0.0) || a.rtols.iter().any(|t| !(*t > 0.0 && *t < 1.0)) {
                 return Err(StudyError::Setting {
                     key: "accuracy",
@@ -486,11 +487,7 @@ fn run_pool(
     };
     let noise_job = match &config.noise {
         Some(n) => {
-            let r = config
-                .roads
-                .iter()
-                .position(|x| x.name == n.road)
-                .ok_or_else(|| StudyError::UnknownRoad { key: "noise.road", road: n.road.clone() })?;
+            let r = road_named(config, &n.road, "noise.road")?;
             rest.push(Unit::Noise);
             Some((r, n.clone()))
         }
