@@ -319,11 +319,11 @@ enum Unit {
         road: usize,
         solver: roadrec_coupling::integrate::SolverConfig,
     },
-    /// A case on a road, and the recording unit it uses.
+    /// A case on a road; `shared`: it waits for a recording unit.
     Case {
         road: usize,
         case: crate::nonlinear::Case,
-        recording: Option<usize>,
+        shared: bool,
     },
     Accuracy,
     Noise,
@@ -407,25 +407,30 @@ fn road_named(config: &StudyConfig, name: &str, key: &'static str) -> Result<usi
     config.roads.iter().position(|x| x.name == name).ok_or_else(|| StudyError::UnknownRoad { key, road: name.to_string() })
 }
 
-/// The section 6.2 cases, the accuracy study, the noise study and the "knowing the vehicle"
-/// section on worker threads (each unit builds its own models). The two MacPherson offline
-/// cases of a road share one recording when they record at the same settings (the default).
-fn run_pool(
+/// The recording an offline case needs (its road and settings); `None` for other units.
+fn needs_recording(
     config: &StudyConfig,
-    out: &Path,
     timed: &[roadrec_road::TimedRoad],
-    total: usize,
-    progress: &(dyn Fn(usize, usize, &str) + Sync),
-) -> Result<Pooled, StudyError> {
-    use crate::nonlinear::{Case, Recording, offline_solvers, record_offline};
-    use std::sync::Mutex;
-    use std::sync::atomic::{AtomicUsize, Ordering};
-    let travel = crate::nonlinear::travel_estimates(timed, config.rate_hz)?;
+    unit: &Unit,
+) -> Option<(usize, roadrec_coupling::integrate::SolverConfig)> {
+    match *unit {
+        Unit::Case { road, case, .. } => {
+            crate::nonlinear::offline_solvers(case, &config.solver(timed[road].elevation_m.len())).map(|(s, _)| (road, s))
+        }
+        _ => None,
+    }
+}
+
+type Planned = (Vec<crate::nonlinear::CaseResult>, Vec<Unit>, Vec<Unit>);
+
+/// The cases of every road (those a road's travel rules out, as not run), and the recording
+/// units they share: a recording two cases need is a unit of its own, which they wait for; one
+/// that one case needs stays that case's work.
+fn plan_cases(config: &StudyConfig, timed: &[roadrec_road::TimedRoad], travel: &[f64]) -> Planned {
+    use crate::nonlinear::Case;
     let mut skipped = Vec::new();
-    let mut records: Vec<Unit> = Vec::new();
     let mut rest: Vec<Unit> = Vec::new();
     for r in 0..timed.len() {
-        let solver = config.solver(timed[r].elevation_m.len());
         for &case in &config.cases {
             if case != Case::LinearPair && travel[r] > config.max_travel_m {
                 skipped.push(crate::nonlinear::CaseResult::not_run(
@@ -439,37 +444,47 @@ fn run_pool(
                 ));
                 continue;
             }
-            // an offline case shares a recording with the road's other offline case when their
-            // settings agree; the recording unit is created by the first
-            let recording = offline_solvers(case, &solver).map(|(recording, _)| {
-                let same = |u: &Unit| matches!(u, Unit::Record { road, solver } if *road == r && *solver == recording);
-                match records.iter().position(same) {
-                    Some(i) => i,
-                    None => {
-                        records.push(Unit::Record { road: r, solver: recording });
-                        records.len() - 1
-                    }
-                }
-            });
-            rest.push(Unit::Case { road: r, case, recording });
+            rest.push(Unit::Case { road: r, case, shared: false });
         }
     }
-    // a recording used by one case only is that case's own work
-    let uses = |i: usize| rest.iter().filter(|u| matches!(u, Unit::Case { recording: Some(j), .. } if *j == i)).count();
-    let shared: Vec<bool> = (0..records.len()).map(|i| uses(i) > 1).collect();
-    let mut kept = Vec::new();
-    let mut index = vec![None; records.len()];
-    for (i, u) in records.iter().enumerate() {
-        if shared[i] {
-            index[i] = Some(kept.len());
-            kept.push(*u);
+    let needs = |u: &Unit| needs_recording(config, timed, u);
+    // a recording that two cases need is a unit of its own; one that one case needs is its work
+    let mut records: Vec<Unit> = Vec::new();
+    for u in &rest {
+        if let Some((road, solver)) = needs(u) {
+            let same = |v: &Unit| matches!(v, Unit::Record { road: r, solver: s } if *r == road && *s == solver);
+            if rest.iter().filter(|v| needs(v) == Some((road, solver))).count() > 1 && !records.iter().any(same) {
+                records.push(Unit::Record { road, solver });
+            }
         }
     }
-    for u in &mut rest {
-        if let Unit::Case { recording, .. } = u {
-            *recording = recording.and_then(|i| index[i]);
+    for i in 0..rest.len() {
+        let on_record = needs(&rest[i]).is_some_and(|(road, solver)| {
+            records.iter().any(|v| matches!(v, Unit::Record { road: r, solver: s } if *r == road && *s == solver))
+        });
+        if let Unit::Case { shared, .. } = &mut rest[i] {
+            *shared = on_record;
         }
     }
+    (skipped, records, rest)
+}
+
+/// The section 6.2 cases, the accuracy study, the noise study and the "knowing the vehicle"
+/// section on worker threads (each unit builds its own models). The two MacPherson offline
+/// cases of a road share one recording when they record at the same settings (the default).
+fn run_pool(
+    config: &StudyConfig,
+    out: &Path,
+    timed: &[roadrec_road::TimedRoad],
+    total: usize,
+    progress: &(dyn Fn(usize, usize, &str) + Sync),
+) -> Result<Pooled, StudyError> {
+    use crate::nonlinear::{Recording, record_offline};
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let travel = crate::nonlinear::travel_estimates(timed, config.rate_hz)?;
+    let (skipped, mut records, mut rest) = plan_cases(config, timed, &travel);
+    let needs = |u: &Unit| needs_recording(config, timed, u);
     let accuracy_job = match &config.accuracy {
         Some(a) => {
             let r = road_named(config, &a.road, "accuracy.road")?;
@@ -498,19 +513,16 @@ fn run_pool(
     }
     // the recordings first (the cases wait for theirs), then costliest first
     let rate = config.rate_hz;
-    kept.sort_by(|a, b| b.cost(timed, rate).total_cmp(&a.cost(timed, rate)));
+    records.sort_by(|a, b| b.cost(timed, rate).total_cmp(&a.cost(timed, rate)));
     rest.sort_by(|a, b| b.cost(timed, rate).total_cmp(&a.cost(timed, rate)));
-    let recording_units = kept.len();
-    let units: Vec<Unit> = kept.into_iter().chain(rest).collect();
-    // the recording indices above are into the unsorted list: map them to the sorted one
-    let record_at = |road: usize, solver: &roadrec_coupling::integrate::SolverConfig| {
-        units[..recording_units].iter().position(|u| matches!(u, Unit::Record { road: r, solver: s } if *r == road && s == solver))
-    };
+    let recording_units = records.len();
+    let units: Vec<Unit> = records.into_iter().chain(rest).collect();
+    // the recording unit a case waits for
     let after: Vec<Option<usize>> = units
         .iter()
-        .map(|u| match u {
-            Unit::Case { road, case, recording: Some(_) } => {
-                offline_solvers(*case, &config.solver(timed[*road].elevation_m.len())).and_then(|(s, _)| record_at(*road, &s))
+        .map(|u| match (u, needs(u)) {
+            (Unit::Case { shared: true, .. }, Some((road, solver))) => {
+                units[..recording_units].iter().position(|v| matches!(v, Unit::Record { road: r, solver: s } if *r == road && *s == solver))
             }
             _ => None,
         })
@@ -532,9 +544,9 @@ fn run_pool(
                 record_offline(&timed[road].elevation_m, config.rate_hz, &solver).map(std::sync::Arc::new).map_err(|e| e.to_string());
             recordings.lock().unwrap_or_else(|e| e.into_inner())[k] = Some(outcome);
         }
-        Unit::Case { road: r, case, recording } => {
+        Unit::Case { road: r, case, .. } => {
             let road = &timed[r];
-            let shared = recording.and(after[k]).and_then(|i| recordings.lock().unwrap_or_else(|e| e.into_inner())[i].clone());
+            let shared = after[k].and_then(|i| recordings.lock().unwrap_or_else(|e| e.into_inner())[i].clone());
             let outcome = match shared {
                 // a failed recording fails its cases as their own would have
                 Some(Err(reason)) => Ok(crate::nonlinear::CaseResult::not_run(case, &config.roads[r].name, road.elevation_m.len(), reason)),
@@ -625,8 +637,44 @@ mod report;
 
 #[cfg(test)]
 mod tests {
-    use super::pool;
+    use super::{Unit, plan_cases, pool};
+    use crate::StudyConfig;
+    use crate::nonlinear::Case;
     use std::sync::Mutex;
+
+    /// Both offline cases of a road wait for one recording unit of it; a road with one offline
+    /// case records within that case; a road ruled out by its travel gets no unit; the other
+    /// cases wait for nothing.
+    #[test]
+    fn offline_cases_share_one_recording_per_road() {
+        let road = |n: usize| roadrec_road::TimedRoad {
+            time_s: vec![0.0; n],
+            distance_m: vec![0.0; n],
+            elevation_m: vec![0.0; n],
+            rate_hz: 512.0,
+            speed_mps: 10.0,
+        };
+        let timed = [road(100), road(200), road(300)];
+        let travel = [0.01, 0.01, 1.0];
+        let mut config =
+            StudyConfig { cases: vec![Case::MacphersonPair, Case::MacphersonOffline, Case::MacphersonOfflineOde], ..Default::default() };
+        config.roads.truncate(3);
+        let (skipped, records, cases) = plan_cases(&config, &timed, &travel);
+        assert_eq!(skipped.len(), 3, "the third road's cases are not run");
+        assert!(matches!(records.as_slice(), [Unit::Record { road: 0, .. }, Unit::Record { road: 1, .. }]), "{records:?}");
+        let shared: Vec<(usize, Case, bool)> = cases
+            .iter()
+            .filter_map(|u| if let Unit::Case { road, case, shared } = *u { Some((road, case, shared)) } else { None })
+            .collect();
+        for (road, case, is_shared) in &shared {
+            assert_eq!(*is_shared, *case != Case::MacphersonPair, "road {road}, {case:?}");
+        }
+        // with the sampled case alone, its recording is its own
+        config.cases = vec![Case::MacphersonOffline];
+        let (_, records, cases) = plan_cases(&config, &timed, &travel);
+        assert!(records.is_empty());
+        assert!(cases.iter().all(|u| matches!(u, Unit::Case { shared: false, .. })));
+    }
 
     /// Every unit runs once, and none before the unit it waits for has finished: on one, two and
     /// four workers, with a chain, a fan-out and free units (the free ones fill the wait).
