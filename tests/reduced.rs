@@ -49,7 +49,7 @@ fn reduced_macpherson_recovers_the_full_corners_road() {
 /// A reduced corner's sampled recovery takes one Radau step per sample by default (it has no
 /// stiff modes), three with `--steps-per-sample 3`; both recover its own recording (4 s of ISO
 /// C) to 0.05 mm (measured on 25 s: 0.0129 and 0.0105 mm max). The option is refused outside 1
-/// to 64 and with an integrator that chooses its own steps.
+/// to 64 and with an integrator that chooses its own steps; `--jacobian-steps` is BDF's.
 #[test]
 fn a_reduced_corner_takes_one_radau_step_per_sample() {
     let dir = tempfile::tempdir().unwrap();
@@ -84,10 +84,28 @@ fn a_reduced_corner_takes_one_radau_step_per_sample() {
         let max = v["max_error_m"].as_f64().unwrap();
         assert!(max < 5e-5, "{extra:?}: {max} m");
     }
+    // BDF: refreshing the Jacobian every 10 steps instead of the default 1000 builds many more
+    // (fewer than one per 10 steps: a shooting restart hands diffsol the kept one) and recovers
+    // the same road to the drift of the 1e-8 integration, which the Newton matrix moves
+    // (measured 0.095 and 0.065 um max, 0.46 um refreshing every step; bound 2 um)
+    let bdf = |steps: &str| {
+        let out = recover(&["--method", "bdf", "--jacobian-steps", steps]);
+        assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let (often, default) = (bdf("10"), bdf("1000"));
+    let jacobians = |v: &serde_json::Value| v["statistics"]["number_of_jacobian_evaluations"].as_u64().unwrap();
+    assert!(jacobians(&often) > 10 * jacobians(&default), "{} {}", jacobians(&often), jacobians(&default));
+    for v in [&often, &default] {
+        let max = v["max_error_m"].as_f64().unwrap();
+        assert!(max < 2e-6, "{max} m");
+    }
     for (extra, fix) in [
         (vec!["--steps-per-sample", "0"], "give 1 to 64"),
         (vec!["--steps-per-sample", "65"], "give 1 to 64"),
         (vec!["--steps-per-sample", "2", "--method", "bdf"], "an option of --method radau"),
+        (vec!["--jacobian-steps", "10"], "an option of bdf"),
+        (vec!["--jacobian-steps", "0", "--method", "bdf"], "give at least 1"),
     ] {
         let out = recover(&extra);
         assert_eq!(out.status.code(), Some(2), "{extra:?}");

@@ -9,7 +9,8 @@ use roadrec_coupling::CouplingError;
 use roadrec_coupling::Measurement;
 use roadrec_coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, check_gains, cosim, recover, simulate};
 use roadrec_coupling::integrate::{
-    DEFAULT_VELOCITY_ATOL_SCALE_PER_S, Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, Run, STEPS_PER_SAMPLE, SolverConfig, Statistics,
+    DEFAULT_VELOCITY_ATOL_SCALE_PER_S, JACOBIAN_REFRESH_STEPS, Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, Run, STEPS_PER_SAMPLE,
+    SolverConfig, Statistics,
 };
 use roadrec_coupling::metrics::{Highpass, compare};
 use roadrec_coupling::plant::Plant;
@@ -37,6 +38,9 @@ pub struct IntegratorArgs {
     /// Step freely and interpolate the outputs instead of stopping at every sample.
     #[arg(long = "free-steps")]
     pub free_steps: bool,
+    /// bdf, esdirk34, tr-bdf2: steps between fresh (finite-difference) Jacobians of the model; a Newton failure refreshes it at once [default: 1000]
+    #[arg(long = "jacobian-steps")]
+    pub jacobian_steps: Option<usize>,
     /// Step budget of the whole run [default: 10,000,000 or 1,000 per sample, whichever is larger]: the integration fails (exit 1, partial records kept) beyond it.
     #[arg(long = "max-steps")]
     pub max_steps: Option<usize>,
@@ -133,6 +137,11 @@ impl IntegratorArgs {
         if method != Method::Radau && self.steps_per_sample.is_some() {
             return Err(usage(format!("--steps-per-sample: {} chooses its own steps; it is an option of --method radau", method.name())));
         }
+        if method == Method::Radau && self.jacobian_steps.is_some() {
+            return Err(usage(
+                "--jacobian-steps: radau refreshes its Jacobian when Newton contracts slowly; it is an option of bdf, esdirk34 and tr-bdf2",
+            ));
+        }
         let rtol = self.rtol.unwrap_or(defaults.tolerance);
         let config = SolverConfig {
             radau_steps_per_sample: self.steps_per_sample.unwrap_or(defaults.radau_steps),
@@ -142,9 +151,11 @@ impl IntegratorArgs {
             velocity_atol_scale_per_s: self.velocity_atol_scale_per_s.unwrap_or(defaults.velocity_scale_per_s),
             stop_at_samples: !self.free_steps,
             max_steps: self.max_steps_for(0),
+            jacobian_refresh_steps: self.jacobian_steps.unwrap_or(JACOBIAN_REFRESH_STEPS),
         };
         config.check().map_err(|e| match e {
             CouplingError::RadauSteps { .. } => usage(format!("--steps-per-sample: {e}")),
+            CouplingError::JacobianRefresh => usage(format!("--jacobian-steps: {e}")),
             e => usage(format!("--rtol/--atol/--velocity-atol-scale-per-s: {e}")),
         })?;
         Ok(config)

@@ -101,7 +101,21 @@ pub struct SolverConfig {
     /// 1 to [`MAX_STEPS_PER_SAMPLE`]. A model without stiff modes (a reduced corner,
     /// [`crate::reduced::REDUCED_STEPS_PER_SAMPLE`]) needs one.
     pub radau_steps_per_sample: usize,
+    /// (default: [`JACOBIAN_REFRESH_STEPS`], 1000) the diffsol methods' steps between fresh
+    /// finite-difference Jacobians of the right-hand side (diffsol's
+    /// `update_rhs_jacobian_after_steps`). A Newton failure still gets a fresh one at once, and
+    /// the Newton matrix is refactorised as diffsol decides (step size, order, error-test
+    /// failures). Radau refreshes on slow contraction instead.
+    pub jacobian_refresh_steps: usize,
 }
+
+/// [`SolverConfig::jacobian_refresh_steps`]'s default. diffsol's own, 50 steps, spent 47 % of
+/// `simulate`'s evaluations on MacPherson Jacobian columns (3,041 Jacobians of 66 columns in
+/// 152k steps over 25 s of ISO C) and 70 % of the MacPherson pair's on ISO D. The corners'
+/// Jacobians change little along a road: at 1000 steps the Newton iterations grow by 0.6 %
+/// (267,211 -> 268,855) and the records move by 8e-6 of their RMS, the integration's own error
+/// at 1e-8 (README, issue 14).
+pub const JACOBIAN_REFRESH_STEPS: usize = 1000;
 
 /// The most [`SolverConfig::radau_steps_per_sample`] takes.
 pub const MAX_STEPS_PER_SAMPLE: usize = 64;
@@ -116,6 +130,7 @@ impl Default for SolverConfig {
             max_steps: 10_000_000,
             stop_at_samples: true,
             radau_steps_per_sample: STEPS_PER_SAMPLE,
+            jacobian_refresh_steps: JACOBIAN_REFRESH_STEPS,
         }
     }
 }
@@ -125,11 +140,15 @@ impl SolverConfig {
     ///
     /// # Errors
     /// `rtol` outside (0, 1), `atol` or the velocity scale not positive and finite, no step
-    /// budget, Radau steps per sample outside 1 to [`MAX_STEPS_PER_SAMPLE`].
+    /// budget or Jacobian refresh interval, Radau steps per sample outside 1 to
+    /// [`MAX_STEPS_PER_SAMPLE`].
     pub fn check(&self) -> Result<(), crate::CouplingError> {
         let positive = |x: f64| x > 0.0 && x.is_finite();
         if !(1..=MAX_STEPS_PER_SAMPLE).contains(&self.radau_steps_per_sample) {
             return Err(crate::CouplingError::RadauSteps { steps: self.radau_steps_per_sample, max: MAX_STEPS_PER_SAMPLE });
+        }
+        if self.jacobian_refresh_steps == 0 {
+            return Err(crate::CouplingError::JacobianRefresh);
         }
         if !(self.rtol > 0.0 && self.rtol < 1.0 && positive(self.atol) && positive(self.velocity_atol_scale_per_s) && self.max_steps > 0) {
             return Err(crate::CouplingError::Solver {
@@ -518,12 +537,14 @@ pub fn integrate<S: System + ?Sized>(
         .init(move |_p, _t, y| y.copy_from_slice(&y0), states);
     let grid = Grid { samples, rate_hz, config };
     let built = |r: &Recorder, e| r.fail(0.0, solver_failed(e));
+    let refresh = |o: &mut diffsol::OdeSolverOptions<f64>| o.update_rhs_jacobian_after_steps = config.jacobian_refresh_steps;
     let solver_statistics = if algebraic.is_empty() {
-        let problem = builder.build().map_err(|e| built(&recorder, e))?;
+        let mut problem = builder.build().map_err(|e| built(&recorder, e))?;
+        refresh(&mut problem.ode_options);
         by_method(&problem, &adapter, &mut recorder, &grid)?
     } else {
         let mass_diagonal: Vec<f64> = (0..states).map(|k| if algebraic.contains(&k) { 0.0 } else { 1.0 }).collect();
-        let problem = builder
+        let mut problem = builder
             .mass(move |v, _p, _t, beta, y| {
                 for k in 0..v.len() {
                     y[k] = mass_diagonal[k] * v[k] + beta * y[k];
@@ -531,6 +552,7 @@ pub fn integrate<S: System + ?Sized>(
             })
             .build()
             .map_err(|e| built(&recorder, e))?;
+        refresh(&mut problem.ode_options);
         by_method(&problem, &adapter, &mut recorder, &grid)?
     };
     let work = adapter.work.into_inner();

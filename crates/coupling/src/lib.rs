@@ -44,6 +44,9 @@ pub enum CouplingError {
         /// The most allowed.
         max: usize,
     },
+    /// A Jacobian refresh interval of zero steps.
+    #[error("a Jacobian refresh interval of 0 steps: give at least 1 (every step)")]
+    JacobianRefresh,
     /// Solver settings out of range.
     #[error(
         "rtol {rtol} atol {atol} velocity atol scale {velocity_atol_scale_per_s} 1/s max_steps {max_steps}: rtol must lie in (0, 1), atol and the velocity scale be positive and the step budget at least 1"
