@@ -5,7 +5,9 @@
 //! recovery model or the controller: the top-right block of the Newton matrix `M - c J` is
 //! exactly zero (a Jacobian column of a recovery state leaves every test row untouched, bit for
 //! bit). Factorising the two diagonal blocks (65 and 66 states for a MacPherson pair) costs a
-//! quarter of one 131-state LU and a solve half of one. The blocks are found from the matrix
+//! quarter of one 131-state LU and a solve half of one; of the second block's rows only the
+//! controller's sees the test model, so the forward substitution updates that one row from
+//! the first block (a third of the solve's work saved again). The blocks are found from the matrix
 //! itself at every factorisation: the finest partition into leading diagonal blocks, in the
 //! given order, whose rows have no entry to the right of their block. A matrix without such
 //! structure is one block.
@@ -53,6 +55,12 @@ pub struct BlockTriangularLu {
     /// The first row with a non-zero entry in each column, then its minimum over the columns
     /// from there to the right (scratch of `factor`).
     first: Vec<usize>,
+    /// The rows of each block with an entry left of it (the pair's controller row: the recovery
+    /// model's own rows do not see the test model), block `w`'s at
+    /// `coupled[coupled_start[w - 1]..coupled_start[w]]`; the forward substitution updates only
+    /// these.
+    coupled: Vec<usize>,
+    coupled_start: Vec<usize>,
 }
 
 impl BlockTriangularLu {
@@ -79,6 +87,14 @@ impl BlockTriangularLu {
             if k + 1 == n || first[k + 1] > k {
                 self.bounds.push(k + 1);
             }
+        }
+        self.coupled.clear();
+        self.coupled_start.clear();
+        self.coupled_start.push(0);
+        for w in 1..self.bounds.len() {
+            let (s, e) = (self.bounds[w - 1], self.bounds[w]);
+            self.coupled.extend((s..e).filter(|&r| (0..s).any(|c| a[c * n + r] != 0.0)));
+            self.coupled_start.push(self.coupled.len());
         }
         self.swaps.clear();
         self.singular = false;
@@ -130,14 +146,13 @@ impl BlockTriangularLu {
         let mut swaps = self.swaps.iter().peekable();
         for w in 1..self.bounds.len() {
             let (s, e) = (self.bounds[w - 1], self.bounds[w]);
-            // x_b -= A[b, <s] x_<s  (original row order)
-            for c in 0..s {
-                let xc = x[c];
-                if xc != 0.0 {
-                    for (r, m) in (s..e).zip(&a[c * n + s..c * n + e]) {
-                        x[r] -= m * xc;
-                    }
+            // x_b -= A[b, <s] x_<s  (original row order), over the rows that have such entries
+            for &r in &self.coupled[self.coupled_start[w - 1]..self.coupled_start[w]] {
+                let mut dot = 0.0;
+                for c in 0..s {
+                    dot += a[c * n + r] * x[c];
                 }
+                x[r] -= dot;
             }
             while let Some(&&(i, p)) = swaps.peek() {
                 if i >= e {
@@ -340,6 +355,28 @@ mod tests {
         let mut f = a.clone();
         lu.factor(f.as_mut_slice(), n);
         assert!(lu.swaps.iter().all(|&(i, _)| i >= poses), "pose rows swapped: {:?}", lu.swaps);
+    }
+
+    /// The pair's shape: of the second block's rows only the last (the controller's) sees the
+    /// first block. The forward substitution updates that row alone and still matches
+    /// nalgebra's LU to 1e-10 of the solution.
+    #[test]
+    fn only_the_coupled_rows_see_the_blocks_before_them() {
+        let mut a = structured(&[5, 6], 5);
+        for r in 5..10 {
+            for c in 0..5 {
+                a[(r, c)] = 0.0;
+            }
+        }
+        let b = DVector::from_fn(11, |i, _| (i as f64 * 0.61).sin());
+        let reference = a.clone().lu().solve(&b).unwrap();
+        let (x, blocks) = solve(&a, &b, false);
+        assert_eq!(blocks, vec![(0, 5), (5, 11)]);
+        assert!((&x - &reference).amax() <= 1e-10 * reference.amax(), "{}", (&x - &reference).amax());
+        let mut lu = BlockTriangularLu::default();
+        let mut f = a.clone();
+        lu.factor(f.as_mut_slice(), 11);
+        assert_eq!((lu.coupled.as_slice(), lu.coupled_start.as_slice()), (&[10usize][..], &[0usize, 0, 1][..]));
     }
 
     /// A zero pivot makes the solve an error, not a NaN.
