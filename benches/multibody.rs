@@ -2,7 +2,8 @@
 //! Jacobian), one full derivative of the equations of motion, 25 s of ISO 8608 class C road with
 //! the MacPherson corner at rtol 1e-6 (simulated seconds per wall second = 25 / reported time),
 //! and the MacPherson/MacPherson co-simulation over 1560 m of ISO C-D road at 10 m/s (156 s,
-//! 512 Hz output; simulated seconds per wall second = 156 / reported time), and the sampled
+//! 512 Hz output; simulated seconds per wall second = 156 / reported time) and over 1560 m of
+//! ISO D at the cosim command's defaults (issue 14's 30x target), and the sampled
 //! offline recovery of 10 s of it at rtol = atol = 1e-8 (10 / reported time). Solver statistics
 //! of each run are printed once. (The class-G road needs 0.8 m of suspension travel, far beyond
 //! the corner's range: not a benchmark of anything useful.)
@@ -116,6 +117,35 @@ fn multibody(c: &mut Criterion) {
     group.sample_size(10);
     group.measurement_time(std::time::Duration::from_secs(60));
     group.bench_function("macpherson_pair_c-d_156s_rtol_1e-6", |b| b.iter(&mut run));
+    // issue 14's target (30x real time): the pair on 1560 m of ISO D (seed 1, as `road generate
+    // --class D --length-m 1560 --seed 1`) at the cosim command's defaults, which are these
+    let d_road = IsoRoad::for_class(RoadClass::parse("D").expect("class"), 1)
+        .generate(1560.0, 10.0 / rate)
+        .expect("road")
+        .on_time_grid(10.0, rate)
+        .expect("grid");
+    let mut run_d = || {
+        cosim(
+            &mut plant,
+            &mut recovery,
+            &gains,
+            &d_road.elevation_m,
+            rate,
+            Formulation::Ode,
+            &Measurement::default(),
+            &SolverConfig::default(),
+            &mut |_| {},
+        )
+        .expect("cosim")
+    };
+    let once = run_d();
+    eprintln!(
+        "macpherson pair ISO D 156 s: {:?}, {:.3} s wall ({:.1} x real time)",
+        once.statistics,
+        once.wall_time_s,
+        156.0 / once.wall_time_s
+    );
+    group.bench_function("macpherson_pair_iso_d_156s_command_default", |b| b.iter(&mut run_d));
     group.finish();
     // offline, sampled formulation: 10 s of the same road recorded and recovered at its default
     // tolerance (simulated seconds per wall second = 10 / reported time)
