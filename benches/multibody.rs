@@ -92,60 +92,36 @@ fn multibody(c: &mut Criterion) {
         .expect("grid");
     let mut recovery = MechanismPlant::new(&m).expect("plant");
     let gains = Gains::thesis_quarter_car();
-    let mut run = || {
-        cosim(
-            &mut plant,
-            &mut recovery,
-            &gains,
-            &long_road.elevation_m,
-            rate,
-            Formulation::Ode,
-            &Measurement::default(),
-            &SolverConfig::default(),
-            &mut |_| {},
-        )
-        .expect("cosim")
-    };
-    let once = run();
-    eprintln!(
-        "macpherson pair C-D 156 s: {:?}, {:.3} s wall ({:.1} x real time)",
-        once.statistics,
-        once.wall_time_s,
-        156.0 / once.wall_time_s
-    );
-    let mut group = c.benchmark_group("cosimulation");
-    group.sample_size(10);
-    group.measurement_time(std::time::Duration::from_secs(60));
-    group.bench_function("macpherson_pair_c-d_156s_rtol_1e-6", |b| b.iter(&mut run));
-    // issue 14's target (30x real time): the pair on 1560 m of ISO D (seed 1, as `road generate
-    // --class D --length-m 1560 --seed 1`) at the cosim command's defaults, which are these
+    // the pair over C-D, and over 1560 m of ISO D (seed 1, as `road generate --class D
+    // --length-m 1560 --seed 1`: issue 14's 30x target); both at the cosim command's defaults,
+    // which are these
     let d_road = IsoRoad::for_class(RoadClass::parse("D").expect("class"), 1)
         .generate(1560.0, 10.0 / rate)
         .expect("road")
         .on_time_grid(10.0, rate)
         .expect("grid");
-    let mut run_d = || {
-        cosim(
-            &mut plant,
-            &mut recovery,
-            &gains,
-            &d_road.elevation_m,
-            rate,
-            Formulation::Ode,
-            &Measurement::default(),
-            &SolverConfig::default(),
-            &mut |_| {},
-        )
-        .expect("cosim")
-    };
-    let once = run_d();
-    eprintln!(
-        "macpherson pair ISO D 156 s: {:?}, {:.3} s wall ({:.1} x real time)",
-        once.statistics,
-        once.wall_time_s,
-        156.0 / once.wall_time_s
-    );
-    group.bench_function("macpherson_pair_iso_d_156s_command_default", |b| b.iter(&mut run_d));
+    let mut group = c.benchmark_group("cosimulation");
+    group.sample_size(10);
+    group.measurement_time(std::time::Duration::from_secs(60));
+    for (name, road) in [("macpherson_pair_c-d_156s_rtol_1e-6", &long_road), ("macpherson_pair_iso_d_156s_command_default", &d_road)] {
+        let mut run = || {
+            cosim(
+                &mut plant,
+                &mut recovery,
+                &gains,
+                &road.elevation_m,
+                rate,
+                Formulation::Ode,
+                &Measurement::default(),
+                &SolverConfig::default(),
+                &mut |_| {},
+            )
+            .expect("cosim")
+        };
+        let once = run();
+        eprintln!("{name}: {:?}, {:.3} s wall ({:.1} x real time)", once.statistics, once.wall_time_s, 156.0 / once.wall_time_s);
+        group.bench_function(name, |b| b.iter(&mut run));
+    }
     group.finish();
     // offline, sampled formulation: 10 s of the same road recorded and recovered at its default
     // tolerance (simulated seconds per wall second = 10 / reported time)
