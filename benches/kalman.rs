@@ -76,7 +76,8 @@ fn kalman(c: &mut Criterion) {
     add_noise(&mut body);
     let speed = vec![SPEED_MPS; short.len()];
     let estimated = KalmanConfig { bias_prior_mps2: 0.0, ..Default::default() };
-    let collocation = SolverConfig { method: Method::Radau, radau_steps_per_sample: REDUCED_STEPS_PER_SAMPLE, ..simulation };
+    let collocation =
+        SolverConfig { method: Method::Radau, radau_steps_per_sample: REDUCED_STEPS_PER_SAMPLE, radau_error_control: false, ..simulation };
     let mut group = c.benchmark_group("kalman_smoother_relinearised");
     group.throughput(Throughput::Elements(short.len() as u64));
     group.sample_size(10);

@@ -14,7 +14,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use roadrec::coupling::Measurement;
-use roadrec::coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, cosim, recover, simulate};
+use roadrec::coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, cosim, recover, simulate};
 use roadrec::coupling::integrate::{Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
 use roadrec::coupling::plant::{MechanismPlant, Plant};
 use roadrec::coupling::reduced::{REDUCED_STEPS_PER_SAMPLE, ReducedCorner};
@@ -134,9 +134,17 @@ fn multibody(c: &mut Criterion) {
     let short = &long_road.elevation_m[..5121];
     let recorded = simulate(&mut plant, short, rate, &tight, &mut |_| {}).expect("simulate");
     let accelerations = recorded.interleaved(&plant.sensor_names()).expect("sensors");
-    // by error-controlled BDF and by the fixed-step collocation that `recover` uses by default
-    let radau = SolverConfig { method: Method::Radau, ..tight };
-    for (name, config) in [("macpherson_sampled_c-d_10s_rtol_1e-8", tight), ("macpherson_sampled_radau_c-d_10s", radau)] {
+    // by error-controlled BDF, by the collocation at three fixed steps per sample, and by the
+    // collocation at one step with its error estimate refining an interval (`recover`'s default
+    // for the full corners since 2026-12-21, issue 14)
+    let radau = SolverConfig { method: Method::Radau, radau_error_control: false, ..tight };
+    let default =
+        SolverConfig { method: Method::Radau, radau_steps_per_sample: SAMPLED_STEPS_PER_SAMPLE, radau_error_control: true, ..tight };
+    for (name, config) in [
+        ("macpherson_sampled_c-d_10s_rtol_1e-8", tight),
+        ("macpherson_sampled_radau_c-d_10s", radau),
+        ("macpherson_sampled_command_default_c-d_10s", default),
+    ] {
         let mut offline =
             || recover(&mut recovery, &gains, &accelerations, rate, Formulation::Sampled, &config, &mut |_| {}).expect("recover");
         let once = offline();

@@ -71,10 +71,11 @@ fn cosim_linear_pair_writes_the_contract_files() {
 
 /// The thesis's failed case, section 6.2.2: MacPherson accelerations recorded by `simulate`,
 /// recovered offline by the MacPherson model, 3 s of D-E. The default, sampled formulation holds
-/// the road as the recording did and matches the samples themselves: measured 0.2 um max error
-/// (the bound, 2 um, leaves room for the integration error at rtol = atol = 1e-8 on other
-/// platforms; the target is 1 mm). The controller ODE, which interpolates the
-/// accelerations between samples, measured 56 um.
+/// the road as the recording did and matches the samples themselves: measured 0.44 um max error
+/// by its default Radau collocation (BDF 0.13 um, which repeats the BDF recording's own
+/// integration error; from a recording at 1e-10 0.13 and 0.32 um). The bound, 2 um, leaves room
+/// for the integration error at rtol = atol = 1e-8 on other platforms; the target is
+/// 1 mm. The controller ODE, which interpolates the accelerations between samples, measured 56 um.
 #[test]
 fn macpherson_offline_recovery_from_recorded_accelerations() {
     let dir = tempfile::tempdir().unwrap();
@@ -86,8 +87,15 @@ fn macpherson_offline_recovery_from_recorded_accelerations() {
     let rec = dir.path().join("rec.csv").display().to_string();
     let sampled = json_ok(&["recover", "--model", "macpherson", "--accel", &accel, "--out", &rec, "--truth", &road]);
     assert_eq!(sampled["formulation"], "sampled", "{sampled}");
-    // every interval integrated, most of them again after their correction (measured 2.45 per interval on 156 s)
-    assert!(sampled["statistics"]["number_of_interval_integrations"].as_u64().unwrap() > 1536 * 3 / 2, "{sampled}");
+    // by Radau collocation with its error estimate: every interval solved once at one step,
+    // those the estimate rejects (a damper table's kink, a stiff transient) again at 4 and 16
+    // steps (measured on 156 s of D-E: 2.6 steps and 1.4 solutions per interval)
+    assert_eq!(sampled["method"], "radau", "{sampled}");
+    let statistics = &sampled["statistics"];
+    let (solved, rejected) =
+        (statistics["number_of_interval_integrations"].as_u64().unwrap(), statistics["number_of_error_test_failures"].as_u64().unwrap());
+    assert!(rejected > 0 && solved >= 1536 + rejected, "{sampled}");
+    assert!(statistics["number_of_steps"].as_u64().unwrap() > 1536 + 3 * rejected, "{sampled}");
     assert!(std::fs::read_to_string(&rec).unwrap().starts_with("time_s,road_m\n"));
     let ode = json_ok(&["recover", "--model", "macpherson", "--accel", &accel, "--out", &rec, "--truth", &road, "--formulation", "ode"]);
     let (sampled, ode) = (sampled["max_error_m"].as_f64().unwrap(), ode["max_error_m"].as_f64().unwrap());
@@ -173,7 +181,7 @@ fn bad_input_and_failures_are_reported() {
 }
 
 /// The offline recovery does not give up on good data: the double wishbone's recording of
-/// 250 m of ISO D-E, recovered with gains `[5.23e8, 2.14e6]` at the default settings, once
+/// 250 m of ISO D-E, recovered with gains `[5.23e8, 2.14e6]` by BDF's shooting, once
 /// failed at sample 9559 ("did not converge in 12 integrations of its interval", the
 /// correction stalled at 2.3e-8 against its 2e-9 m tolerance, the recording's own integration
 /// error). The shooting now accepts a sample whose best iterate stalls within 100 times the
@@ -194,6 +202,8 @@ fn offline_recovery_accepts_samples_that_stall_at_the_integration_floor() {
         &p("road.csv"),
         "--h-per-s",
         "5.22959e8,2.13789e6",
+        "--method",
+        "bdf",
         "--out",
         &p("rec.csv"),
     ]);

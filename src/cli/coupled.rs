@@ -20,7 +20,7 @@ use serde_json::{Value, json};
 /// Integrator settings on the command line.
 #[derive(Debug, Args, Clone)]
 pub struct IntegratorArgs {
-    /// Integrator: bdf, esdirk34, tr-bdf2 (error-controlled, diffsol) or radau (Radau IIA at --steps-per-sample fixed steps, a sampled recovery's road solved with the stages: no restart at the road's kinks, no error control; see the README) [default: radau for recover's sampled formulation with a reduced corner, bdf otherwise]
+    /// Integrator: bdf, esdirk34, tr-bdf2 (error-controlled, diffsol) or radau (Radau IIA at --steps-per-sample steps per sample interval, a sampled recovery's road solved with the stages: no restart at the road's kinks; an interval whose error estimate exceeds the tolerances is solved again at more steps; see the README) [default: radau for recover's sampled formulation (one step per sample, refined where needed; a reduced corner at one fixed step), bdf otherwise]
     #[arg(long)]
     pub method: Option<String>,
     /// Relative tolerance [default: 1e-6 for cosim and recover's ode and dae; 1e-8 for simulate, whose accelerations are the product, and recover's sampled formulation: nothing cancels their integration error]
@@ -32,9 +32,15 @@ pub struct IntegratorArgs {
     /// Absolute tolerance of velocities as a multiple of --atol, 1/s (velocities: atol x this, m/s, rad/s) [default: 100 for cosim; 1 for simulate and recover, whose integration error an offline recovery turns into drift]
     #[arg(long = "velocity-atol-scale-per-s")]
     pub velocity_atol_scale_per_s: Option<f64>,
-    /// radau: fixed steps per sample interval, 1 to 64 [default: 1 when every model is a reduced corner, which has no stiff modes; 3 otherwise]
+    /// radau: steps per sample interval, 1 to 64 [default: 1 for recover's sampled formulation and when every model is a reduced corner, which has no stiff modes; 3 otherwise]; an interval whose error estimate exceeds the tolerances is solved again at 4, then 16 times these steps (up to 64) unless --fixed-steps
     #[arg(long = "steps-per-sample")]
     pub steps_per_sample: Option<usize>,
+    /// radau: exactly --steps-per-sample steps in every interval, without the error estimate [default for reduced corners]
+    #[arg(long = "fixed-steps", conflicts_with = "adaptive_steps")]
+    pub fixed_steps: bool,
+    /// radau: the error estimate and its refinement of an interval (4 and 16 times the steps) [default except for reduced corners]
+    #[arg(long = "adaptive-steps")]
+    pub adaptive_steps: bool,
     /// Step freely and interpolate the outputs instead of stopping at every sample.
     #[arg(long = "free-steps")]
     pub free_steps: bool,
@@ -60,6 +66,8 @@ pub struct Defaults {
     pub method: Method,
     /// Radau's steps per sample.
     pub radau_steps: usize,
+    /// Radau's error estimate and refinement ([`SolverConfig::radau_error_control`]).
+    pub radau_error_control: bool,
 }
 
 /// cosim: the pair's identical integration errors cancel.
@@ -68,6 +76,7 @@ pub const COSIM: Defaults = Defaults {
     velocity_scale_per_s: DEFAULT_VELOCITY_ATOL_SCALE_PER_S,
     method: Method::Bdf,
     radau_steps: STEPS_PER_SAMPLE,
+    radau_error_control: true,
 };
 /// simulate: the accelerations are the product, and an offline recovery reproduces their
 /// integration error as drift. MacPherson, 60 s of D-E recovered by the sampled formulation:
@@ -78,6 +87,7 @@ pub const RECORDING: Defaults = Defaults {
     velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
     method: Method::Bdf,
     radau_steps: STEPS_PER_SAMPLE,
+    radau_error_control: true,
 };
 /// recover with the controller ODE or DAE.
 pub const OFFLINE: Defaults = Defaults {
@@ -85,16 +95,22 @@ pub const OFFLINE: Defaults = Defaults {
     velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
     method: Method::Bdf,
     radau_steps: STEPS_PER_SAMPLE,
+    radau_error_control: true,
 };
-/// recover with the sampled formulation. Error-controlled BDF, not the fixed-step collocation
-/// (`--method radau`, about twice as fast on the full MacPherson corner): the collocation does not
-/// resolve the stiff bushing modes nor locate the damper table's kinks, and on the reduced
-/// MacPherson corner its drift is 36 times BDF's (README, issue 14).
+/// recover with the sampled formulation: Radau collocation at one step per sample with its error
+/// estimate, an interval refined to 4 and 16 steps where it exceeds the tolerances (a damper
+/// table's kink, a stiff transient). Against error-controlled BDF at the same 1e-8, on 156 s of
+/// D-E (seed 6) recorded by the MacPherson corner at 1e-10: 2.2 times faster (20 s against 43
+/// s, 1.9M against 4.1M evaluations), 0.075 against 0.082 um RMS after the 0.1 Hz high pass
+/// (0.85 against 0.27 um max), 0.23 against 0.35 mm of drift unfiltered. From BDF's own 1e-8
+/// recording BDF drifts less (0.065 against 0.80 mm): it repeats the recording's integration
+/// error, which no independent recording shares (README, issue 14).
 pub const SAMPLED: Defaults = Defaults {
     tolerance: SAMPLED_INTEGRATION_TOLERANCE,
     velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
-    method: Method::Bdf,
-    radau_steps: STEPS_PER_SAMPLE,
+    method: Method::Radau,
+    radau_steps: roadrec_coupling::cosim::SAMPLED_STEPS_PER_SAMPLE,
+    radau_error_control: true,
 };
 /// recover with a reduced corner (`reduced:M`, sampled): the fixed-step collocation. A reduced
 /// corner stands in for a different vehicle (the full corner, a real car), whose mismatch sets
@@ -102,14 +118,15 @@ pub const SAMPLED: Defaults = Defaults {
 /// recorded by the full corners: reduced MacPherson 0.220 mm max in 0.12 s against BDF's 0.230
 /// mm in 0.59 s; reduced double wishbone 0.611 against 0.627 mm (README, issue 11). One step per
 /// sample ([`REDUCED_STEPS_PER_SAMPLE`]: a reduced corner has no stiff modes).
-pub const SAMPLED_REDUCED: Defaults = Defaults { method: Method::Radau, radau_steps: REDUCED_STEPS_PER_SAMPLE, ..SAMPLED };
+pub const SAMPLED_REDUCED: Defaults =
+    Defaults { method: Method::Radau, radau_steps: REDUCED_STEPS_PER_SAMPLE, radau_error_control: false, ..SAMPLED };
 
 impl Defaults {
     /// These defaults for runs of `models`: one Radau step per sample when every model is a
     /// reduced corner (no stiff modes, [`REDUCED_STEPS_PER_SAMPLE`]).
     pub fn for_models(self, models: &[&Chosen]) -> Defaults {
         let reduced = models.iter().all(|m| matches!(m, Chosen::Reduced(_)));
-        Defaults { radau_steps: if reduced { REDUCED_STEPS_PER_SAMPLE } else { self.radau_steps }, ..self }
+        if reduced { Defaults { radau_steps: REDUCED_STEPS_PER_SAMPLE, radau_error_control: false, ..self } } else { self }
     }
 }
 
@@ -137,6 +154,10 @@ impl IntegratorArgs {
         if method != Method::Radau && self.steps_per_sample.is_some() {
             return Err(usage(format!("--steps-per-sample: {} chooses its own steps; it is an option of --method radau", method.name())));
         }
+        if method != Method::Radau && (self.fixed_steps || self.adaptive_steps) {
+            let flag = if self.fixed_steps { "--fixed-steps" } else { "--adaptive-steps" };
+            return Err(usage(format!("{flag}: {} controls its own steps; it is an option of --method radau", method.name())));
+        }
         if method == Method::Radau && self.jacobian_steps.is_some() {
             return Err(usage(
                 "--jacobian-steps: radau refreshes its Jacobian when Newton contracts slowly; it is an option of bdf, esdirk34 and tr-bdf2",
@@ -145,6 +166,7 @@ impl IntegratorArgs {
         let rtol = self.rtol.unwrap_or(defaults.tolerance);
         let config = SolverConfig {
             radau_steps_per_sample: self.steps_per_sample.unwrap_or(defaults.radau_steps),
+            radau_error_control: if self.fixed_steps { false } else { self.adaptive_steps || defaults.radau_error_control },
             method,
             rtol,
             atol: self.atol.or(self.rtol).unwrap_or(defaults.tolerance),

@@ -21,6 +21,7 @@ pub const REFERENCE: super::coupled::Defaults = super::coupled::Defaults {
     velocity_scale_per_s: 1.0,
     method: roadrec_coupling::integrate::Method::Bdf,
     radau_steps: roadrec_coupling::integrate::STEPS_PER_SAMPLE,
+    radau_error_control: true,
 };
 
 #[derive(Debug, Args)]

@@ -1,7 +1,7 @@
 //! The one diffsol driver: a first-order [`System`] (optionally with algebraic states, i.e. a
 //! singular diagonal mass matrix) integrated over a uniform sample grid, with a record taken at
 //! every sample time. The only module that names diffsol's types. [`Method::Radau`] is roadrec's
-//! own fixed-step collocation on the same grid (`integrate/collocation.rs`).
+//! own collocation on the same grid (`integrate/collocation.rs`).
 //!
 //! The integrator stops at every sample (`set_stop_time`) by default, so each kink of a linearly
 //! held input is a step boundary; otherwise it steps freely and the records are interpolated.
@@ -18,7 +18,7 @@
 use crate::block_lu::BlockTriangularLu;
 mod collocation;
 mod shooting;
-pub use collocation::STEPS_PER_SAMPLE;
+pub use collocation::{REFINEMENT, REFINEMENTS, STEPS_PER_SAMPLE};
 use diffsol::{NalgebraMat, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
 use roadrec_signal::Record;
 use serde::Serialize;
@@ -35,9 +35,10 @@ pub enum Method {
     Esdirk34,
     /// TR-BDF2.
     TrBdf2,
-    /// Radau IIA (order 5) at fixed steps, [`SolverConfig::radau_steps_per_sample`] per sample, a shooting system's
-    /// inputs solved with the stages (`integrate/collocation.rs`); no error estimate: the
-    /// tolerances weigh the Newton corrections. It steps the sample intervals themselves
+    /// Radau IIA (order 5) at [`SolverConfig::radau_steps_per_sample`] equal steps per sample, a
+    /// shooting system's inputs solved with the stages (`integrate/collocation.rs`); with
+    /// [`SolverConfig::radau_error_control`] an interval whose local error estimate exceeds the
+    /// tolerances is solved again at more steps. It steps the sample intervals themselves
     /// ([`SolverConfig::stop_at_samples`] does not apply).
     Radau,
 }
@@ -97,10 +98,15 @@ pub struct SolverConfig {
     /// (default: true) stop the integrator at every sample (each kink of a linearly held input
     /// is then a step boundary); false: step freely and interpolate the records.
     pub stop_at_samples: bool,
-    /// (default: [`STEPS_PER_SAMPLE`], 3) [`Method::Radau`]'s fixed steps per sample interval,
-    /// 1 to [`MAX_STEPS_PER_SAMPLE`]. A model without stiff modes (a reduced corner,
-    /// [`crate::reduced::REDUCED_STEPS_PER_SAMPLE`]) needs one.
+    /// (default: [`STEPS_PER_SAMPLE`], 3) [`Method::Radau`]'s steps per sample interval (where
+    /// the error estimate holds), 1 to [`MAX_STEPS_PER_SAMPLE`]. A model without stiff modes (a
+    /// reduced corner, [`crate::reduced::REDUCED_STEPS_PER_SAMPLE`]) needs one.
     pub radau_steps_per_sample: usize,
+    /// (default: true) [`Method::Radau`] estimates each interval's local error and solves an
+    /// interval whose estimate exceeds the tolerances again at more steps
+    /// ([`REFINEMENT`] times, at most [`REFINEMENTS`] times); false:
+    /// exactly `radau_steps_per_sample` steps in every interval, no estimate.
+    pub radau_error_control: bool,
     /// (default: [`JACOBIAN_REFRESH_STEPS`], 1000) the diffsol methods' steps between fresh
     /// finite-difference Jacobians of the right-hand side (diffsol's
     /// `update_rhs_jacobian_after_steps`). A Newton failure still gets a fresh one at once, and
@@ -130,6 +136,7 @@ impl Default for SolverConfig {
             max_steps: 10_000_000,
             stop_at_samples: true,
             radau_steps_per_sample: STEPS_PER_SAMPLE,
+            radau_error_control: true,
             jacobian_refresh_steps: JACOBIAN_REFRESH_STEPS,
         }
     }
@@ -267,7 +274,7 @@ pub enum Reason {
     },
     /// A collocation step's Newton iteration diverged with a fresh Jacobian.
     #[error(
-        "the collocation steps of sample {sample} did not converge in {iterations} Newton iterations with a fresh Jacobian: the fixed steps are too long for the model's dynamics there; use --method bdf"
+        "the collocation steps of sample {sample} did not converge in {iterations} Newton iterations with a fresh Jacobian: the steps are too long for the model's dynamics there; use --method bdf"
     )]
     CollocationFailed {
         /// The sample.
@@ -517,7 +524,7 @@ pub fn integrate<S: System + ?Sized>(
         let mut run = recorder.run;
         run.statistics = Statistics {
             number_of_steps: counts.steps,
-            number_of_error_test_failures: 0,
+            number_of_error_test_failures: counts.rejected_intervals,
             number_of_nonlinear_solver_iterations: counts.newton_iterations,
             number_of_nonlinear_solver_fails: counts.newton_failures,
             number_of_linear_solver_setups: counts.factorisations,

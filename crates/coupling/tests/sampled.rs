@@ -89,8 +89,15 @@ fn radau_collocation_meets_the_exact_discretisation_recording_and_recovering() {
     let road = road();
     let exact = simulate(&model.state_space(), &road, 1, RATE_HZ, Hold::Linear).unwrap();
     let mut plant = LinearPlant::new(&model);
-    let config =
-        SolverConfig { method: Method::Radau, rtol: 1e-10, atol: 1e-10, velocity_atol_scale_per_s: 1.0, ..SolverConfig::default() };
+    // the fixed steps (no error estimate: every interval at STEPS_PER_SAMPLE steps)
+    let config = SolverConfig {
+        method: Method::Radau,
+        rtol: 1e-10,
+        atol: 1e-10,
+        velocity_atol_scale_per_s: 1.0,
+        radau_error_control: false,
+        ..SolverConfig::default()
+    };
     // Known inputs: the fixed steps against the exact first-order-hold discretisation.
     // Tolerance: the quarter car's fastest mode (wheel hop, about 60 rad/s) at h = 1/1536 s has
     // h w = 0.04; order 5 gives a relative error of order (h w)^5 / 100 per period, 1e-9 of the

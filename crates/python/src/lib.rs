@@ -235,6 +235,9 @@ impl NativeProblem {
             velocity_atol_scale_per_s,
             max_steps,
             stop_at_samples: !free_steps,
+            // radau at its fixed steps per sample (the problem's reference integrators are
+            // error-controlled; this one is the fixed-step baseline)
+            radau_error_control: false,
             ..SolverConfig::default()
         };
         let run = py.detach(|| self.with(|p| p.solve(&config, &mut |_| {}))).map_err(failed)?;

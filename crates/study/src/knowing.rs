@@ -5,7 +5,7 @@
 
 use crate::{StudyError, plots};
 use roadrec_coupling::Measurement;
-use roadrec_coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, recover, simulate};
+use roadrec_coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, recover, simulate};
 use roadrec_coupling::integrate::{Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
 use roadrec_coupling::plant::{MechanismPlant, Plant, equivalent_quarter_car, fitted_quarter_car};
 use roadrec_coupling::reduced::{REDUCED_STEPS_PER_SAMPLE, ReducedCorner};
@@ -229,7 +229,8 @@ pub fn run(s: &KnowingSettings, out: &Path, rate_hz: f64, gains: [f64; 2], g_per
             let u = linear(&fitted)?;
             result.recovery.push(score("fitted linear equivalent", &u, clock.elapsed().as_secs_f64()));
             // each model at `recover`'s default for it: the multibody corner by BDF, the reduced
-            // corner by collocation at one step per sample (what a user of the command gets)
+            // corner by collocation at one step per sample without the error estimate, the
+            // multibody corner with it (what a user of the command gets)
             let nonlinear = |plant: &mut dyn Plant, solver: &SolverConfig| -> Result<Vec<f64>, StudyError> {
                 let g = Gains::per_corner_sized(1, 2, 1, g_per_s, gains);
                 recover(plant, &g, &acc, rate_hz, Formulation::Sampled, solver, &mut |_| {})
@@ -238,11 +239,22 @@ pub fn run(s: &KnowingSettings, out: &Path, rate_hz: f64, gains: [f64; 2], g_per
             };
             let clock = std::time::Instant::now();
             let mut reduced = ReducedCorner::derive(&m).map_err(coupling)?;
-            let collocation = SolverConfig { method: Method::Radau, radau_steps_per_sample: REDUCED_STEPS_PER_SAMPLE, ..solver };
+            let collocation = SolverConfig {
+                method: Method::Radau,
+                radau_steps_per_sample: REDUCED_STEPS_PER_SAMPLE,
+                radau_error_control: false,
+                ..solver
+            };
             let u = nonlinear(&mut reduced, &collocation)?;
             result.recovery.push(score("reduced corner", &u, clock.elapsed().as_secs_f64()));
             let clock = std::time::Instant::now();
-            let u = nonlinear(&mut MechanismPlant::new(&m).map_err(coupling)?, &solver)?;
+            let sampled = SolverConfig {
+                method: Method::Radau,
+                radau_steps_per_sample: SAMPLED_STEPS_PER_SAMPLE,
+                radau_error_control: true,
+                ..solver
+            };
+            let u = nonlinear(&mut MechanismPlant::new(&m).map_err(coupling)?, &sampled)?;
             result.recovery.push(score("identical multibody", &u, clock.elapsed().as_secs_f64()));
         }
     }
@@ -334,7 +346,7 @@ impl Knowing {
                 cell("tire_stiffness_n_per_m")
             ));
         }
-        s.push_str("\n### Recovering the multibody corners\n\nThe full corner's accelerations (sampled at 512 Hz, recorded at 1e-8) recovered by four models with the thesis gains; linear models through the exact discretisation, the nonlinear ones by the sampled formulation at `recover`'s defaults (the multibody corner by BDF at 1e-8, the reduced corner by Radau IIA collocation at one step per sample); errors against the road relative to its first sample; wall time includes deriving the model.\n\n| corner | class | recovery model | max mm | RMS mm | wall s |\n|---|---|---|---|---|---|\n");
+        s.push_str("\n### Recovering the multibody corners\n\nThe full corner's accelerations (sampled at 512 Hz, recorded at 1e-8) recovered by four models with the thesis gains; linear models through the exact discretisation, the nonlinear ones by the sampled formulation at `recover`'s defaults (the multibody corner by Radau IIA collocation at 1e-8, one step per sample with its error estimate refining an interval to 4 and 16 steps, the reduced corner by the collocation at one fixed step per sample); errors against the road relative to its first sample; wall time includes deriving the model.\n\n| corner | class | recovery model | max mm | RMS mm | wall s |\n|---|---|---|---|---|---|\n");
         for r in &self.recovery {
             s.push_str(&format!(
                 "| {} | {} | {} | {:.4} | {:.4} | {:.2} |\n",

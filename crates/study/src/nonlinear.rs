@@ -5,7 +5,7 @@
 
 use crate::{StudyConfig, StudyError, plots};
 use roadrec_coupling::Measurement;
-use roadrec_coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, cosim, recover, simulate};
+use roadrec_coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, cosim, recover, simulate};
 use roadrec_coupling::integrate::{Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, Run, SolverConfig, Statistics};
 use roadrec_coupling::metrics::{Highpass, compare};
 use roadrec_coupling::plant::{LinearPlant, MechanismPlant, Plant, equivalent_quarter_car};
@@ -237,7 +237,11 @@ pub fn offline_solvers(case: Case, solver: &SolverConfig) -> Option<(SolverConfi
                 max_steps: budget,
                 ..*solver
             };
-            Some((s, s))
+            // recovered as `recover` does by default: Radau collocation, one step per sample
+            // with its error estimate refining an interval to 4 and 16 steps
+            let recovery =
+                SolverConfig { method: Method::Radau, radau_steps_per_sample: SAMPLED_STEPS_PER_SAMPLE, radau_error_control: true, ..s };
+            Some((s, recovery))
         }
         Case::MacphersonOfflineOde => {
             // the recording plays the measurement: taken 100 times tighter than the recovery, so

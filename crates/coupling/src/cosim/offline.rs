@@ -66,6 +66,14 @@ impl System for Offline<'_> {
 /// 1e-8 (and 0.012-0.019 mm from recordings at 1e-9 and 1e-10).
 pub const SAMPLED_INTEGRATION_TOLERANCE: f64 = 1e-8;
 
+/// The sampled recovery's Radau steps per sample by default, with the error estimate on
+/// ([`SolverConfig::radau_error_control`](crate::integrate::SolverConfig::radau_error_control)):
+/// one step where it meets the tolerances, 4 or 16 in the intervals it refines (a damper
+/// table's kink, a stiff transient). The CLI's default for the full corners: 2.2 times faster
+/// than BDF at 1e-8 on 156 s of D-E with the same RMS error after the drift filter (README,
+/// issue 14).
+pub const SAMPLED_STEPS_PER_SAMPLE: usize = 1;
+
 /// The sampled recovery's largest accepted correction of a road sample, as a fraction of the
 /// integrator's error weight of a position of 1 m, `atol + rtol x 1 m` (the multibody states are
 /// absolute coordinates of that order). The residual comes from an integration no more accurate

@@ -1,19 +1,22 @@
-//! Fixed-step collocation ([`crate::integrate::Method::Radau`]): the three-stage Radau IIA method
-//! (order 5, L-stable, stiffly accurate; Hairer & Wanner, *Solving ODEs II*, IV.5) at
-//! fixed steps per sample interval ([`STEPS_PER_SAMPLE`] by default), with a [`Shooting`] system's end inputs
-//! solved in the same Newton iteration as the stages of all of them.
+//! Collocation on the sample grid ([`crate::integrate::Method::Radau`]): the three-stage Radau
+//! IIA method (order 5, L-stable, stiffly accurate; Hairer & Wanner, *Solving ODEs II*, IV.5) at
+//! `p` equal steps per sample interval, with a [`Shooting`] system's end inputs solved in the same
+//! Newton iteration as the stages of all of them, and (by default) RADAU5's local error estimate
+//! per step: an interval whose estimate exceeds the tolerances is solved again at
+//! [`REFINEMENT`] times the steps, at most [`REFINEMENTS`] times ([`collocate`]).
 //!
-//! Why fixed steps on the sample grid: a road held linearly between samples has a kink at every
+//! Why steps on the sample grid: a road held linearly between samples has a kink at every
 //! sample, so an adaptive multistep method restarts at low order there and re-integrates the
 //! interval at every shooting iteration (the MacPherson corner's sampled recovery took about 30
 //! BDF steps and 2.4 integrations per sample). Within one interval the input is a straight line
-//! and each interval is solved once. What it gives up: there is no error estimate (`rtol` and
-//! `atol` weigh the Newton corrections only), the corners' stiff bushing modes are damped rather
-//! than followed, and nothing locates a damper table's kink inside a step. On the MacPherson
-//! corner's sampled recovery it is 2.6-3.2 times faster than BDF at 1e-8 with 1.6 times its
-//! drift; on the reduced corner's own recordings 2-36 times the drift, but not more error than
-//! BDF's where the recording is another vehicle's (the full corner's), so `recover` takes it by
-//! default for reduced corners only ([`STEPS_PER_SAMPLE`], the README).
+//! and each interval is solved once. What the fixed steps gave up is what the estimate adds: a
+//! damper table's kink inside a step, which no polynomial follows, cost the MacPherson corner's
+//! sampled recovery at one fixed step per sample 8.4 um of error after the 0.1 Hz high pass on
+//! 40 s of D-E recorded at 1e-10 (3 fixed steps 0.94 um, BDF 0.24 um); with the estimate, at one
+//! step where it holds and 4 or 16 where it does not (40 % of the intervals), 0.46 um (0.075 um
+//! RMS against BDF's 0.088). A step past the kink still has the kink's low order; the top level
+//! is accepted without an estimate. Where the long step's Newton iteration does not converge
+//! (across a kink at high gains) the interval is refined too, before a fresh Jacobian.
 //!
 //! The equations for `M y' = f(t, y, u(t))` over a sample interval of `p` steps of length `h`
 //! (`q = 0..p`), with stage increments `W^q_i = Y^q_i - y^q` from each step's start
@@ -35,7 +38,7 @@
 //! ```
 //! Each iteration is `p` solves with `K` and one with the `m x m` Schur complement.
 
-use super::{Adapter, Failure, Grid, Reason, Recorder, System};
+use super::{Adapter, Failure, Grid, MAX_STEPS_PER_SAMPLE, Reason, Recorder, System};
 use crate::integrate::ShootingError;
 use nalgebra::{DMatrix, DVector};
 
@@ -49,14 +52,29 @@ const A: [[f64; 3]; 3] = [
     [(16.0 - SQRT6) / 36.0, (16.0 + SQRT6) / 36.0, 1.0 / 9.0],
 ];
 
-/// Radau steps per sample interval by default ([`crate::integrate::SolverConfig::radau_steps_per_sample`]). The corners' stiff bushing modes (176-365 Hz, damping ratio
-/// 0.4-0.6 on the MacPherson corner), which every kink of the road excites, are not resolved at
-/// these steps (L-stability damps them) and set the accuracy: MacPherson corner, 156 s of D-E at
-/// 512 Hz recorded at 1e-8 and recovered (sampled), max road error 0.39 / 0.16 / 0.11 mm at 1 /
-/// 2 / 3 steps per sample in 12 / 24 / 28 s, against 0.064 mm in 73-86 s by error-controlled
-/// BDF at 1e-8 (after the 0.1 Hz high-pass: 9.6 / 3.5 / 1.3 um against 0.15 um). Not the
-/// default for that reason (and the damper tables' kinks, which no step locates).
+/// Radau steps per sample interval by default ([`crate::integrate::SolverConfig::radau_steps_per_sample`])
+/// where a command sets none (`simulate` and `cosim` with `--method radau`; the sampled recovery
+/// takes [`crate::cosim::SAMPLED_STEPS_PER_SAMPLE`], a reduced corner
+/// [`crate::reduced::REDUCED_STEPS_PER_SAMPLE`]). At fixed steps the corners' stiff bushing modes
+/// (176-365 Hz, damping ratio 0.4-0.6 on the MacPherson corner) are damped rather than followed
+/// and the damper tables' kinks are not located: MacPherson corner, 156 s of D-E recorded at 1e-8
+/// and recovered (sampled), max road error 0.39 / 0.16 / 0.11 mm at 1 / 2 / 3 fixed steps per
+/// sample (after the 0.1 Hz high pass 9.6 / 3.5 / 1.3 um).
 pub const STEPS_PER_SAMPLE: usize = 3;
+
+/// `gamma0`, the real eigenvalue of [`A`] (`1 / u1` of RADAU5): the error estimate's matrix is
+/// `M - h gamma0 J`.
+const GAMMA0: f64 = 0.274_888_829_595_677_3;
+/// The error estimate's weights of the stage increments (RADAU5's `DD1..DD3`): with them
+/// `h f(t0, y0) + sum_i d_i W_i` vanishes for solutions that are cubic over the step, so the
+/// estimate is the difference from an embedded third-order solution.
+const DD: [f64; 3] = [-(13.0 + 7.0 * SQRT6) / 3.0, (-13.0 + 7.0 * SQRT6) / 3.0, -1.0 / 3.0];
+/// Steps per interval multiply by this at each refinement of an interval whose error estimate
+/// exceeds the tolerances.
+pub const REFINEMENT: usize = 4;
+/// Refinements of one interval at most (at one step per sample: 1, 4, 16 steps); the last
+/// level is accepted without an estimate.
+pub const REFINEMENTS: usize = 2;
 
 /// Newton iterations of one interval before its Jacobian is refreshed (or, fresh, it fails).
 const MAX_NEWTON_ITERATIONS: usize = 8;
@@ -77,6 +95,8 @@ pub(crate) struct Counts {
     pub(crate) factorisations: usize,
     pub(crate) jacobians: usize,
     pub(crate) evaluations: usize,
+    /// Intervals solved again at more steps (their error estimate above the tolerances).
+    pub(crate) rejected_intervals: usize,
 }
 
 /// The frozen linearisation and its factorisations.
@@ -92,6 +112,8 @@ struct Linearisation {
     gy: DMatrix<f64>,
     /// The Schur complement's factorisation (m x m); `None` without inputs.
     s: Option<nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>>,
+    /// `M - h gamma0 J`'s factorisation (the error estimate's, [`error_estimate`]).
+    estimate: nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
 }
 
 /// The shape of the steps: states, steps per interval, step length, mass diagonal.
@@ -112,6 +134,10 @@ struct Buffers {
     sum_a: DVector<f64>,
     j_sum: DVector<f64>,
     block: DVector<f64>,
+    /// `f` at each step's last stage (its end) in the last [`residuals`], n per step.
+    step_end_f: Vec<f64>,
+    /// The error estimate of a step.
+    estimate: DVector<f64>,
 }
 
 /// `F` of every step (into `out`) and the shooting residual `g` at the iterate `w`, `end`.
@@ -142,6 +168,7 @@ fn residuals<S: System + ?Sized>(
             system.rhs(t0 + (q as f64 + C[i]) * h, &b.stage_y, fi);
         }
         counts.evaluations += 3;
+        b.step_end_f[q * n..(q + 1) * n].copy_from_slice(&b.f[2]);
         for i in 0..3 {
             for j in 0..n {
                 let sum = A[i][0] * b.f[0][j] + A[i][1] * b.f[1][j] + A[i][2] * b.f[2][j];
@@ -190,18 +217,30 @@ fn solve(l: &Linearisation, shape: &Shape, b: &mut Buffers, c: &mut DVector<f64>
 }
 
 /// Steps `system` over the grid, `radau_steps_per_sample` Radau IIA steps per sample, solving a
-/// shooting system's end inputs with the stages; records every sample.
+/// shooting system's end inputs with the stages. With [`SolverConfig::radau_error_control`]
+/// (the default) each interval's local error is estimated ([`error_estimate`]) and an interval
+/// whose estimate exceeds the tolerances is solved again at [`REFINEMENT`] times the steps
+/// (twice at most, [`REFINEMENTS`]): the kink of a damper table inside an interval, which no
+/// polynomial follows, gets the short steps, the rest of the road the long ones.
+///
+/// [`SolverConfig::radau_error_control`]: crate::integrate::SolverConfig::radau_error_control
 pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Recorder, grid: &Grid) -> Result<Counts, Failure> {
     let mut guard = adapter.work.borrow_mut();
     let system: &mut S = &mut *guard.system;
     let Grid { samples, rate_hz, config } = *grid;
     let n = system.states();
-    let p = config.radau_steps_per_sample;
     let mass: Vec<f64> = {
         let algebraic = system.algebraic();
         (0..n).map(|k| if algebraic.contains(&k) { 0.0 } else { 1.0 }).collect()
     };
-    let shape = Shape { n, p, h: 1.0 / (rate_hz * p as f64), mass: &mass };
+    // the steps per interval of each refinement level
+    let ladder: Vec<usize> = {
+        let base = config.radau_steps_per_sample;
+        let levels = if config.radau_error_control { 1 + REFINEMENTS } else { 1 };
+        (0..levels).map(|l| (base * REFINEMENT.pow(l as u32)).min(MAX_STEPS_PER_SAMPLE.max(base))).collect()
+    };
+    let top = ladder.len() - 1;
+    let shapes: Vec<Shape> = ladder.iter().map(|&p| Shape { n, p, h: 1.0 / (rate_hz * p as f64), mass: &mass }).collect();
     let atol = system.absolute_tolerances(config);
     let (m, mut start, tolerance) = system.shooting().map_or((0, Vec::new(), f64::INFINITY), |s| (s.unknowns(), s.start(), s.tolerance()));
     let mut counts = Counts::default();
@@ -209,14 +248,19 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     rec.state.copy_from_slice(&y0);
     rec.push_system(system, 0.0, 0)?;
 
-    let extrapolation = extrapolation(p);
     let mut previous = start.clone();
     let mut end = start.clone();
-    let mut w = DVector::<f64>::zeros(3 * n * p);
-    let mut last_w: Option<DVector<f64>> = None;
-    let mut correction = DVector::<f64>::zeros(3 * n * p);
+    let mut coarse_end = start.clone();
+    // stage increments and corrections of each level
+    let mut ws: Vec<DVector<f64>> = ladder.iter().map(|&p| DVector::zeros(3 * n * p)).collect();
+    let mut corrections: Vec<DVector<f64>> = ladder.iter().map(|&p| DVector::zeros(3 * n * p)).collect();
+    // the last accepted interval's stage increments at each level, and its level (the next
+    // interval's predictor)
+    let mut lasts: Vec<DVector<f64>> = ladder.iter().map(|&p| DVector::zeros(3 * n * p)).collect();
+    let mut last: Option<usize> = None;
     let mut g = vec![0.0; m];
     let mut du = DVector::<f64>::zeros(m);
+    let p_max = ladder[top];
     let mut buffers = Buffers {
         f: [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
         stage_y: vec![0.0; n],
@@ -224,103 +268,187 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
         sum_a: DVector::zeros(n),
         j_sum: DVector::zeros(n),
         block: DVector::zeros(3 * n),
+        step_end_f: vec![0.0; n * p_max],
+        estimate: DVector::zeros(n),
     };
     let mut scale = vec![0.0; n];
+    // the error estimate's weights: RADAU5's tolerances, `rtol' = 0.1 rtol^(2/3)` with `atol`
+    // scaled alike (the estimate is of the embedded third-order solution's error, the method's
+    // own of order five: Hairer & Wanner's code takes user tolerances to these)
+    let estimate_rtol = 0.1 * config.rtol.powf(2.0 / 3.0);
+    let mut estimate_scale = vec![0.0; n];
     let mut work = LinearisationWork::new(n, m);
-    let mut lin: Option<Linearisation> = None;
+    // the frozen Jacobians and each level's factorisations of them
+    let mut jacobians: Option<Jacobians> = None;
+    let mut lins: Vec<Option<Linearisation>> = ladder.iter().map(|_| None).collect();
     // the contraction estimate carried from interval to interval; 1 until one is measured
     let mut eta_last = 1.0_f64;
+    // `f` at the interval's start (the previous interval's last stage, or evaluated at t = 0)
+    let mut start_f = vec![0.0; n];
+    if config.radau_error_control {
+        set_ramp(system, 1, &start, &start);
+        system.rhs(0.0, &y0, &mut start_f);
+        counts.evaluations += 1;
+    }
 
     for k in 1..samples {
         let t0 = (k - 1) as f64 / rate_hz;
         let t = k as f64 / rate_hz;
-        if counts.steps + p > config.max_steps {
-            return Err(rec.fail(t0, Reason::StepBudget { max_steps: config.max_steps }));
-        }
         for (s, (a, y)) in scale.iter_mut().zip(atol.iter().zip(&y0)) {
             *s = a + config.rtol * y.abs();
         }
-        let mut fresh = false;
+        for (s, (a, y)) in estimate_scale.iter_mut().zip(atol.iter().zip(&y0)) {
+            *s = estimate_rtol * (a / config.rtol + y.abs());
+        }
+        let mut level = 0;
+        // whether the level below converged (its solution then predicts the refined level's)
+        let mut coarse_converged = false;
         loop {
-            // predictors: the inputs on the line through the last two samples, the stages on
-            // the previous interval's last collocation polynomial
-            for i in 0..m {
-                end[i] = 2.0 * start[i] - previous[i];
+            let shape = &shapes[level];
+            let p = shape.p;
+            if counts.steps + p > config.max_steps {
+                return Err(rec.fail(t0, Reason::StepBudget { max_steps: config.max_steps }));
             }
-            predict(&mut w, last_w.as_ref(), &extrapolation, n, p);
-            if lin.is_none() {
-                lin = Some(
-                    work.linearise(system, &shape, k, t0, &y0, &w, &start, &end, &mut counts)
-                        .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?,
-                );
-                fresh = true;
-            }
-            let Some(l) = lin.as_ref() else { unreachable!("linearised above") };
-            let mut last_norm = f64::NAN;
-            let mut rate = 0.0_f64;
-            let mut converged = false;
-            // a fresh Jacobian may still contract slowly: across a kink of a damper table the
-            // slope at the interval's end is not the step's (rate 0.44 on the double wishbone
-            // at high gains); it gets more iterations while it contracts
-            let limit = if fresh { FRESH_NEWTON_ITERATIONS } else { MAX_NEWTON_ITERATIONS };
-            for iteration in 0..limit {
-                counts.newton_iterations += 1;
-                residuals(system, &shape, &mut buffers, k, t0, &y0, &start, &end, &w, &mut correction, &mut g, &mut counts);
-                solve(l, &shape, &mut buffers, &mut correction, &g, &mut du);
-                let norm = weighted_rms(&correction, &scale, n);
-                let input_step = du.amax();
-                if !(norm.is_finite() && input_step.is_finite()) {
-                    break;
+            let mut fresh = false;
+            let mut newton_failed = false;
+            loop {
+                // predictors: the inputs on the line through the last two samples; the stages on
+                // the previous interval's last collocation polynomial, or, refining, on this
+                // interval's solution at the level below
+                if level == 0 || !coarse_converged {
+                    for i in 0..m {
+                        end[i] = 2.0 * start[i] - previous[i];
+                    }
+                    match last {
+                        Some(l) => resample(&lasts[l], ladder[l], 1.0, &mut ws[level], p, n),
+                        None => ws[level].fill(0.0),
+                    }
+                } else {
+                    // the level below's converged end inputs
+                    end.copy_from_slice(&coarse_end);
+                    let (below, here) = ws.split_at_mut(level);
+                    resample(&below[level - 1], ladder[level - 1], 0.0, &mut here[0], p, n);
                 }
-                w -= &correction;
-                for i in 0..m {
-                    end[i] -= du[i];
+                if lins[level].is_none() {
+                    if jacobians.is_none() {
+                        jacobians = Some(
+                            work.jacobians(system, k, t, &y0, &ws[level], p, &start, &end, &mut counts)
+                                .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?,
+                        );
+                        fresh = true;
+                    }
+                    let Some(j) = jacobians.as_ref() else { unreachable!("evaluated above") };
+                    lins[level] =
+                        Some(factor(j, shape, k, &mut counts).map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?);
                 }
-                if iteration > 0 {
-                    rate = norm / last_norm;
-                    if !(rate < 1.0) {
+                let Some(l) = lins[level].as_ref() else { unreachable!("factorised above") };
+                let w = &mut ws[level];
+                let correction = &mut corrections[level];
+                let mut last_norm = f64::NAN;
+                let mut rate = 0.0_f64;
+                let mut converged = false;
+                // a fresh Jacobian may still contract slowly: across a kink of a damper table the
+                // slope at the interval's end is not the step's (rate 0.44 on the double wishbone
+                // at high gains); it gets more iterations while it contracts
+                let limit = if fresh { FRESH_NEWTON_ITERATIONS } else { MAX_NEWTON_ITERATIONS };
+                for iteration in 0..limit {
+                    counts.newton_iterations += 1;
+                    residuals(system, shape, &mut buffers, k, t0, &y0, &start, &end, w, correction, &mut g, &mut counts);
+                    solve(l, shape, &mut buffers, correction, &g, &mut du);
+                    let norm = weighted_rms(correction, &scale, n);
+                    let input_step = du.amax();
+                    if !(norm.is_finite() && input_step.is_finite()) {
+                        break;
+                    }
+                    *w -= &*correction;
+                    for i in 0..m {
+                        end[i] -= du[i];
+                    }
+                    if iteration > 0 {
+                        rate = norm / last_norm;
+                        if !(rate < 1.0) {
+                            break;
+                        }
+                    }
+                    last_norm = norm;
+                    // the first iteration's contraction is the last interval's (Hairer & Wanner's
+                    // eta), later ones their own
+                    let eta = if iteration == 0 { eta_last.max(f64::EPSILON).powf(0.8) } else { rate / (1.0 - rate) };
+                    if eta * norm <= NEWTON_KAPPA && eta * input_step <= tolerance {
+                        converged = true;
                         break;
                     }
                 }
-                last_norm = norm;
-                // the first iteration's contraction is the last interval's (Hairer & Wanner's
-                // eta), later ones their own
-                let eta = if iteration == 0 { eta_last.max(f64::EPSILON).powf(0.8) } else { rate / (1.0 - rate) };
-                if eta * norm <= NEWTON_KAPPA && eta * input_step <= tolerance {
-                    converged = true;
+                if converged {
+                    if rate > 0.0 {
+                        eta_last = rate / (1.0 - rate);
+                    }
+                    if rate > SLOW_RATE {
+                        // refreshed before the next interval
+                        jacobians = None;
+                        lins.iter_mut().for_each(|l| *l = None);
+                    }
                     break;
                 }
+                counts.newton_failures += 1;
+                if level < top {
+                    // shorter steps, which contract faster, before a fresh Jacobian (across a
+                    // damper table's kink no Jacobian contracts well at the long step)
+                    newton_failed = true;
+                    break;
+                }
+                if fresh {
+                    return Err(rec.fail(t, Reason::CollocationFailed { sample: k, iterations: FRESH_NEWTON_ITERATIONS }));
+                }
+                // a stale Jacobian: refresh it and start the interval again
+                jacobians = None;
+                lins.iter_mut().for_each(|l| *l = None);
             }
-            if converged {
-                if rate > 0.0 {
-                    eta_last = rate / (1.0 - rate);
-                }
-                if rate > SLOW_RATE {
-                    // refreshed before the next interval
-                    lin = None;
-                }
+            if newton_failed {
+                counts.rejected_intervals += 1;
+                coarse_converged = false;
+                level += 1;
+                continue;
+            }
+            if level == top {
                 break;
             }
-            counts.newton_failures += 1;
-            if fresh {
-                return Err(rec.fail(t, Reason::CollocationFailed { sample: k, iterations: FRESH_NEWTON_ITERATIONS }));
+            // the factorisation may have been dropped for a refresh; the estimate needs one
+            let estimate = match lins[level].as_ref() {
+                Some(l) => error_estimate(system, l, shape, &mut buffers, t0, &y0, &start_f, &ws[level], &estimate_scale, &mut counts),
+                None => {
+                    let j = work
+                        .jacobians(system, k, t, &y0, &ws[level], p, &start, &end, &mut counts)
+                        .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?;
+                    let l = factor(&j, shape, k, &mut counts).map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?;
+                    let e = error_estimate(system, &l, shape, &mut buffers, t0, &y0, &start_f, &ws[level], &estimate_scale, &mut counts);
+                    jacobians = Some(j);
+                    lins[level] = Some(l);
+                    e
+                }
+            };
+            if estimate <= 1.0 {
+                break;
             }
-            // a stale Jacobian: refresh it and start the interval again
-            lin = None;
+            counts.rejected_intervals += 1;
+            coarse_end.copy_from_slice(&end);
+            coarse_converged = true;
+            level += 1;
         }
+        let p = ladder[level];
         counts.steps += p;
+        let w = &ws[level];
         for q in 0..p {
             for j in 0..n {
                 y0[j] += w[3 * n * q + 2 * n + j];
             }
         }
-        match &mut last_w {
-            Some(l) => l.copy_from(&w),
-            None => last_w = Some(w.clone()),
-        }
+        start_f.copy_from_slice(&buffers.step_end_f[(p - 1) * n..p * n]);
+        lasts[level].copy_from(w);
+        last = Some(level);
         set_ramp(system, k, &start, &end);
         rec.state.copy_from_slice(&y0);
-        rec.interval_integrations += usize::from(m > 0);
+        rec.interval_integrations += usize::from(m > 0) * (1 + level);
         rec.push_system(system, t, k)?;
         previous.copy_from_slice(&start);
         start.copy_from_slice(&end);
@@ -328,44 +456,97 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     Ok(counts)
 }
 
-/// `E[q][i][j]`: the weight of the previous interval's last-step stage `j` in the prediction of
-/// step `q`'s stage `i`: that step's collocation polynomial (through 0 at its start and its three
-/// stages, in units of the step) at `1 + q + c_i`, less its value at `1 + q` (step `q`'s start).
-fn extrapolation(p: usize) -> Vec<[[f64; 3]; 3]> {
-    let nodes = [0.0, C[0], C[1], C[2]];
-    let lagrange = |j: usize, s: f64| {
-        let mut l = 1.0;
-        for (q, &x) in nodes.iter().enumerate() {
-            if q != j + 1 {
-                l *= (s - x) / (nodes[j + 1] - x);
+/// The local error estimate of the steps of an interval, the largest weighted RMS over its
+/// steps (at most 1 where the steps meet the tolerances): RADAU5's (Hairer & Wanner, *Solving
+/// ODEs II*, IV.8, (8.19)-(8.20), code `ESTRAD`), the difference between the collocation
+/// solution and an embedded third-order one filtered by `(M - h gamma0 J)^-1`,
+/// ```text
+/// err = (M - h gamma0 J)^-1 gamma0 (h f(t^q, y^q) + M sum_i d_i W^q_i)
+/// ```
+/// with `f` at each step's start taken from the previous step's last stage (stiffly accurate:
+/// it is the step's start). Where the first estimate exceeds 1 it is taken again with `f` at
+/// `y^q + err` (RADAU5's second estimate, which keeps stiff components from overestimating it).
+#[allow(clippy::too_many_arguments)]
+fn error_estimate<S: System + ?Sized>(
+    system: &mut S,
+    l: &Linearisation,
+    shape: &Shape,
+    b: &mut Buffers,
+    t0: f64,
+    y0: &[f64],
+    start_f: &[f64],
+    w: &DVector<f64>,
+    scale: &[f64],
+    counts: &mut Counts,
+) -> f64 {
+    let Shape { n, p, h, mass } = *shape;
+    let mut worst = 0.0_f64;
+    b.base.copy_from_slice(y0);
+    for q in 0..p {
+        let at = 3 * n * q;
+        let f0 = if q == 0 { start_f } else { &b.step_end_f[(q - 1) * n..q * n] };
+        let filtered = |f0: &[f64], out: &mut DVector<f64>| {
+            for j in 0..n {
+                let embedded = DD[0] * w[at + j] + DD[1] * w[at + n + j] + DD[2] * w[at + 2 * n + j];
+                out[j] = GAMMA0 * (h * f0[j] + mass[j] * embedded);
             }
+            l.estimate.solve_mut(out);
+        };
+        filtered(f0, &mut b.estimate);
+        let mut err = weighted_rms(&b.estimate, scale, n);
+        if err > 1.0 {
+            for j in 0..n {
+                b.stage_y[j] = b.base[j] + b.estimate[j];
+            }
+            system.rhs(t0 + q as f64 * h, &b.stage_y, &mut b.f[0]);
+            counts.evaluations += 1;
+            let f = std::mem::take(&mut b.f[0]);
+            filtered(&f, &mut b.estimate);
+            b.f[0] = f;
+            err = weighted_rms(&b.estimate, scale, n);
         }
-        l
-    };
-    (0..p)
-        .map(|q| {
-            let mut e = [[0.0; 3]; 3];
-            for (i, row) in e.iter_mut().enumerate() {
-                for (j, x) in row.iter_mut().enumerate() {
-                    *x = lagrange(j, 1.0 + q as f64 + C[i]) - lagrange(j, 1.0 + q as f64);
-                }
-            }
-            e
-        })
-        .collect()
+        worst = worst.max(err);
+        for j in 0..n {
+            b.base[j] += w[at + 2 * n + j];
+        }
+    }
+    worst
 }
 
-/// The stage increments predicted from the previous interval's (zero at the first).
-fn predict(w: &mut DVector<f64>, last: Option<&DVector<f64>>, e: &[[[f64; 3]; 3]], n: usize, p: usize) {
-    let Some(last) = last else {
-        w.fill(0.0);
-        return;
+/// Stage increments `dst` of `p` steps over an interval, from a source interval's `ps` steps
+/// `src` (each step's collocation polynomial through 0 at its start and its three stages),
+/// the target interval starting at `offset` in units of the source interval: 1 for the next
+/// interval (the source's last step continued), 0 for the same interval at more steps.
+fn resample(src: &DVector<f64>, ps: usize, offset: f64, dst: &mut DVector<f64>, p: usize, n: usize) {
+    let nodes = [0.0, C[0], C[1], C[2]];
+    // the source step at interval time `t` and the weights of its stages there
+    let at = |t: f64| -> (usize, [f64; 3]) {
+        let x = t * ps as f64;
+        let q = (x.floor().max(0.0) as usize).min(ps - 1);
+        let s = x - q as f64;
+        let mut weights = [0.0; 3];
+        for (j, l) in weights.iter_mut().enumerate() {
+            *l = 1.0;
+            for (r, &x) in nodes.iter().enumerate() {
+                if r != j + 1 {
+                    *l *= (s - x) / (nodes[j + 1] - x);
+                }
+            }
+        }
+        (q, weights)
     };
-    let at = 3 * n * (p - 1);
-    for (q, eq) in e.iter().enumerate() {
+    for q in 0..p {
+        let (qa, la) = at(offset + q as f64 / p as f64);
         for i in 0..3 {
+            let (qb, lb) = at(offset + (q as f64 + C[i]) / p as f64);
             for j in 0..n {
-                w[3 * n * q + i * n + j] = eq[i][0] * last[at + j] + eq[i][1] * last[at + n + j] + eq[i][2] * last[at + 2 * n + j];
+                let poly = |step: usize, l: &[f64; 3]| {
+                    let s = 3 * n * step;
+                    l[0] * src[s + j] + l[1] * src[s + n + j] + l[2] * src[s + 2 * n + j]
+                };
+                // the source steps' whole increments between the two points
+                let between: f64 = (qa..qb).map(|r| src[3 * n * r + 2 * n + j]).sum();
+                dst[3 * n * q + i * n + j] = between + poly(qb, &lb) - poly(qa, &la);
             }
         }
     }
@@ -407,24 +588,23 @@ impl LinearisationWork {
         }
     }
 
-    /// `J`, `B`, `Gy`, `Gu` by forward differences at the predicted end of the interval, and
-    /// the factorisations of `K` and of the inputs' Schur complement.
+    /// `J`, `B`, `Gy`, `Gu` by forward differences at the predicted end of the interval
+    /// (`y0` and the `p` steps' increments `w`).
     #[allow(clippy::too_many_arguments)]
-    fn linearise<S: System + ?Sized>(
+    fn jacobians<S: System + ?Sized>(
         &mut self,
         system: &mut S,
-        shape: &Shape,
         k: usize,
-        t0: f64,
+        t: f64,
         y0: &[f64],
         w: &DVector<f64>,
+        p: usize,
         start: &[f64],
         end: &[f64],
         counts: &mut Counts,
-    ) -> Result<Linearisation, ShootingError> {
-        let Shape { n, p, h, mass } = *shape;
+    ) -> Result<Jacobians, ShootingError> {
+        let n = y0.len();
         let m = end.len();
-        let t = t0 + h * p as f64;
         counts.jacobians += 1;
         self.y.copy_from_slice(y0);
         for q in 0..p {
@@ -477,46 +657,75 @@ impl LinearisationWork {
                 counts.evaluations += 1 + n + m;
             }
         }
-        let hj = &self.jacobian * h;
-        // K = I (x) M - h A (x) J
-        let mut big = DMatrix::zeros(3 * n, 3 * n);
-        for bi in 0..3 {
-            for bj in 0..3 {
-                big.view_mut((bi * n, bj * n), (n, n)).copy_from(&(&hj * -A[bi][bj]));
-            }
-            for r in 0..n {
-                big[(bi * n + r, bi * n + r)] += mass[r];
-            }
-        }
-        counts.factorisations += 1;
-        let singular = || ShootingError::SingularDerivative { sample: k };
-        let k_inverse = big.lu().try_inverse().ok_or_else(singular)?;
-        // X^q = K^-1 (E^q + h c (x) J sum_{r<q} X^r_3)
-        let mut x = DMatrix::zeros(3 * n * p, m);
-        let mut sum_x = DMatrix::<f64>::zeros(n, m);
-        for q in 0..p {
-            let j_sum = &hj * &sum_x;
-            let mut block = DMatrix::zeros(3 * n, m);
-            for i in 0..3 {
-                let weight = -h / p as f64 * (q as f64 * C[i] + C[i] * C[i] / 2.0);
-                block.rows_mut(i * n, n).copy_from(&(&self.b * weight + &j_sum * C[i]));
-            }
-            let block = &k_inverse * block;
-            sum_x += block.rows(2 * n, n);
-            x.rows_mut(3 * n * q, 3 * n).copy_from(&block);
-        }
-        let s = match gu {
-            Some(gu) => {
-                let s = (gu - &gy * &sum_x).lu();
-                if !s.is_invertible() {
-                    return Err(singular());
-                }
-                Some(s)
-            }
-            None => None,
-        };
-        Ok(Linearisation { k_inverse, hj, x, gy, s })
+        Ok(Jacobians { j: self.jacobian.clone(), b: self.b.clone(), gy, gu })
     }
+}
+
+/// The Jacobians of an interval's linearisation ([`LinearisationWork::jacobians`]), which every
+/// refinement level's factorisation ([`factor`]) shares.
+struct Jacobians {
+    /// `J = df/dy`.
+    j: DMatrix<f64>,
+    /// `B = df/du` (n x m).
+    b: DMatrix<f64>,
+    /// `Gy` (m x n).
+    gy: DMatrix<f64>,
+    /// `Gu` (m x m); `None` without inputs.
+    gu: Option<DMatrix<f64>>,
+}
+
+/// The factorisations of `K` and of the inputs' Schur complement for steps of `shape`, and of
+/// the error estimate's `M - h gamma0 J`.
+fn factor(jac: &Jacobians, shape: &Shape, k: usize, counts: &mut Counts) -> Result<Linearisation, ShootingError> {
+    let Shape { n, p, h, mass } = *shape;
+    let m = jac.b.ncols();
+    let hj = &jac.j * h;
+    // K = I (x) M - h A (x) J
+    let mut big = DMatrix::zeros(3 * n, 3 * n);
+    for bi in 0..3 {
+        for bj in 0..3 {
+            big.view_mut((bi * n, bj * n), (n, n)).copy_from(&(&hj * -A[bi][bj]));
+        }
+        for r in 0..n {
+            big[(bi * n + r, bi * n + r)] += mass[r];
+        }
+    }
+    counts.factorisations += 1;
+    let singular = || ShootingError::SingularDerivative { sample: k };
+    let k_inverse = big.lu().try_inverse().ok_or_else(singular)?;
+    // X^q = K^-1 (E^q + h c (x) J sum_{r<q} X^r_3)
+    let mut x = DMatrix::zeros(3 * n * p, m);
+    let mut sum_x = DMatrix::<f64>::zeros(n, m);
+    for q in 0..p {
+        let j_sum = &hj * &sum_x;
+        let mut block = DMatrix::zeros(3 * n, m);
+        for i in 0..3 {
+            let weight = -h / p as f64 * (q as f64 * C[i] + C[i] * C[i] / 2.0);
+            block.rows_mut(i * n, n).copy_from(&(&jac.b * weight + &j_sum * C[i]));
+        }
+        let block = &k_inverse * block;
+        sum_x += block.rows(2 * n, n);
+        x.rows_mut(3 * n * q, 3 * n).copy_from(&block);
+    }
+    let s = match &jac.gu {
+        Some(gu) => {
+            let s = (gu - &jac.gy * &sum_x).lu();
+            if !s.is_invertible() {
+                return Err(singular());
+            }
+            Some(s)
+        }
+        None => None,
+    };
+    let mut e = &hj * -GAMMA0;
+    for r in 0..n {
+        e[(r, r)] += mass[r];
+    }
+    let estimate = e.lu();
+    if !estimate.is_invertible() {
+        return Err(singular());
+    }
+    Ok(Linearisation { k_inverse, hj, x, gy: jac.gy.clone(), s, estimate })
 }
 
 /// Sets a shooting system's ramp (nothing for other systems).
@@ -543,28 +752,59 @@ mod tests {
         }
     }
 
-    /// The predictor is the previous step's cubic continued: for increments from a cubic
-    /// `w(s)` with `w(0) = 0` (one state, `p` steps of unit length), it returns the next
-    /// interval's increments exactly, to rounding.
+    /// The predictor is the source steps' cubic continued or refined: for increments from a
+    /// cubic `w(s)` with `w(0) = 0` (one state, the source interval of `ps` steps), it returns
+    /// the next interval's increments at `p` steps (offset 1) and the same interval's at `p`
+    /// steps (offset 0) exactly, to rounding.
     #[test]
-    fn the_predictor_continues_a_cubic_exactly() {
+    fn the_predictor_continues_and_refines_a_cubic_exactly() {
         let cubic = |s: f64| 0.3 * s - 1.2 * s * s + 0.7 * s * s * s;
-        for p in 1..=3 {
-            let e = extrapolation(p);
-            // the previous interval's last step runs from s = -1 to 0 (its start at -1)
-            let mut last = DVector::zeros(3 * p);
-            let at = 3 * (p - 1);
-            for i in 0..3 {
-                last[at + i] = cubic(-1.0 + C[i]) - cubic(-1.0);
-            }
-            let mut w = DVector::zeros(3 * p);
-            predict(&mut w, Some(&last), &e, 1, p);
-            for q in 0..p {
-                for i in 0..3 {
-                    let want = cubic(q as f64 + C[i]) - cubic(q as f64);
-                    assert!((w[3 * q + i] - want).abs() < 1e-12, "p {p} q {q} i {i}: {} against {want}", w[3 * q + i]);
+        for ps in 1..=4 {
+            // the source interval runs from s = -1 to 0 (offset 1) or 0 to 1 (offset 0)
+            for (offset, origin) in [(1.0, -1.0), (0.0, 0.0)] {
+                let mut source = DVector::zeros(3 * ps);
+                for q in 0..ps {
+                    let step_start = origin + q as f64 / ps as f64;
+                    for i in 0..3 {
+                        source[3 * q + i] = cubic(step_start + C[i] / ps as f64) - cubic(step_start);
+                    }
+                }
+                for p in [1, 2, 4, 16] {
+                    let mut w = DVector::zeros(3 * p);
+                    resample(&source, ps, offset, &mut w, p, 1);
+                    let start = origin + offset;
+                    for q in 0..p {
+                        for i in 0..3 {
+                            let (a, b) = (start + q as f64 / p as f64, start + (q as f64 + C[i]) / p as f64);
+                            let want = cubic(b) - cubic(a);
+                            assert!(
+                                (w[3 * q + i] - want).abs() < 1e-12,
+                                "ps {ps} offset {offset} p {p} q {q} i {i}: {} against {want}",
+                                w[3 * q + i]
+                            );
+                        }
+                    }
                 }
             }
         }
+    }
+
+    /// The error estimate's constants: `gamma0` is the real eigenvalue of `A`, and the weights
+    /// annihilate solutions cubic over the step (`h f(0) + sum_i d_i W_i = 0` for `y = t`, `t^2`,
+    /// `t^3`), so the estimate measures the difference from the embedded third-order solution.
+    #[test]
+    fn the_error_estimate_vanishes_on_cubics() {
+        let a = nalgebra::Matrix3::from_fn(|i, j| A[i][j]);
+        let det = (a - nalgebra::Matrix3::identity() * GAMMA0).determinant();
+        assert!(det.abs() < 1e-15, "det(A - gamma0 I) = {det:e}");
+        // y = t^q over a unit step: W_i = c_i^q, h f(0) = q 0^(q-1)
+        for q in 1..=3 {
+            let f0 = if q == 1 { 1.0 } else { 0.0 };
+            let sum: f64 = f0 + (0..3).map(|i| DD[i] * C[i].powi(q)).sum::<f64>();
+            assert!(sum.abs() < 1e-13, "q {q}: {sum:e}");
+        }
+        // and a quartic is not annihilated (the estimate sees fourth-order terms)
+        let quartic: f64 = (0..3).map(|i| DD[i] * C[i].powi(4)).sum();
+        assert!(quartic.abs() > 1e-3, "{quartic}");
     }
 }

@@ -35,7 +35,7 @@ impl Report {
         let mut s = String::new();
         if !self.cases.is_empty() {
             s.push_str(&format!(
-                "## Section 6.2: test and recovery models in one integrator\n\n{}, rtol = atol = {} (velocities: atol x {} 1/s; the offline cases: atol x 1; macpherson-offline, the sampled formulation, records and recovers at rtol = atol = {}), {}; errors unfiltered and after the {}th-order zero-phase high pass at {} Hz on both roads; roads relative to their first sample.\n\n\
+                "## Section 6.2: test and recovery models in one integrator\n\n{}, rtol = atol = {} (velocities: atol x {} 1/s; the offline cases: atol x 1; macpherson-offline, the sampled formulation, records at rtol = atol = {} and recovers at that tolerance by Radau IIA collocation, one step per sample with its error estimate refining an interval to 4 and 16 steps), {}; errors unfiltered and after the {}th-order zero-phase high pass at {} Hz on both roads; roads relative to their first sample.\n\n\
                  | case | road | max mm | RMS mm | max filtered mm | RMS filtered mm | IRI true | IRI recovered | steps | RHS | Jacobians | LU setups | wall s | x real time |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
                 self.config.method,
                 self.config.rtol,
