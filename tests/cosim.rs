@@ -191,7 +191,10 @@ fn offline_recovery_accepts_samples_that_stall_at_the_integration_floor() {
     let dir = tempfile::tempdir().unwrap();
     let p = |n: &str| dir.path().join(n).display().to_string();
     json_ok(&["road", "generate", "--class", "D-E", "--length-m", "250", "--seed", "4", "--out", &p("road.csv")]);
-    json_ok(&["simulate", "--model", "double-wishbone", "--road", &p("road.csv"), "--out", &p("acc.csv")]);
+    // recorded by BDF too, as when it failed: BDF's recovery repeats its recording's integration
+    // error, which keeps this case's error at micrometres (from `simulate`'s default recording by
+    // the collocation it is 0.13 mm, BDF's own drift)
+    json_ok(&["simulate", "--model", "double-wishbone", "--road", &p("road.csv"), "--out", &p("acc.csv"), "--method", "bdf"]);
     let v = json_ok(&[
         "recover",
         "--model",

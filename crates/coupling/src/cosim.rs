@@ -17,7 +17,10 @@
 
 mod offline;
 mod problem;
-pub use offline::{Resume, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, SAMPLED_TOLERANCE, recover, recover_sampled_from};
+pub use offline::{
+    RECORDING_STEPS_PER_SAMPLE, Resume, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, SAMPLED_TOLERANCE, recover,
+    recover_sampled_from,
+};
 pub use problem::{Counts, JACOBIAN_STEP, OwnedPlant, Problem};
 
 use crate::integrate::{Failure, Run, SolverConfig, System, integrate};

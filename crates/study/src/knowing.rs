@@ -5,7 +5,9 @@
 
 use crate::{StudyError, plots};
 use roadrec_coupling::Measurement;
-use roadrec_coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, recover, simulate};
+use roadrec_coupling::cosim::{
+    Formulation, RECORDING_STEPS_PER_SAMPLE, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, recover, simulate,
+};
 use roadrec_coupling::integrate::{Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
 use roadrec_coupling::plant::{MechanismPlant, Plant, equivalent_quarter_car, fitted_quarter_car};
 use roadrec_coupling::reduced::{REDUCED_STEPS_PER_SAMPLE, ReducedCorner};
@@ -199,7 +201,14 @@ pub fn run(s: &KnowingSettings, out: &Path, rate_hz: f64, gains: [f64; 2], g_per
         for class in &s.recovery_classes {
             let truth = road(class, s.recovery_duration_s, 10.0, rate_hz, s.seed + 1)?;
             let truth: Vec<f64> = truth.iter().map(|h| h - truth[0]).collect();
-            let recorded = simulate(&mut test, &truth, rate_hz, &solver, &mut |_| {}).map_err(coupling)?;
+            // recorded as `simulate` does by default: Radau collocation at two steps per sample
+            let recording = SolverConfig {
+                method: Method::Radau,
+                radau_steps_per_sample: RECORDING_STEPS_PER_SAMPLE,
+                radau_error_control: true,
+                ..solver
+            };
+            let recorded = simulate(&mut test, &truth, rate_hz, &recording, &mut |_| {}).map_err(coupling)?;
             let acc = recorded.interleaved(&test.sensor_names()).map_err(coupling)?;
             let score = |model: &str, recovered: &[f64], wall_s: f64| {
                 let d: Vec<f64> = recovered.iter().zip(&truth).map(|(u, w)| u - w).collect();
@@ -346,7 +355,7 @@ impl Knowing {
                 cell("tire_stiffness_n_per_m")
             ));
         }
-        s.push_str("\n### Recovering the multibody corners\n\nThe full corner's accelerations (sampled at 512 Hz, recorded at 1e-8) recovered by four models with the thesis gains; linear models through the exact discretisation, the nonlinear ones by the sampled formulation at `recover`'s defaults (the multibody corner by Radau IIA collocation at 1e-8, one step per sample with its error estimate refining an interval to 4 and 16 steps, the reduced corner by the collocation at one fixed step per sample); errors against the road relative to its first sample; wall time includes deriving the model.\n\n| corner | class | recovery model | max mm | RMS mm | wall s |\n|---|---|---|---|---|---|\n");
+        s.push_str("\n### Recovering the multibody corners\n\nThe full corner's accelerations (sampled at 512 Hz, recorded at 1e-8 as `simulate` does, by Radau collocation at two steps per sample) recovered by four models with the thesis gains; linear models through the exact discretisation, the nonlinear ones by the sampled formulation at `recover`'s defaults (the multibody corner by Radau IIA collocation at 1e-8, one step per sample with its error estimate refining an interval to 4 and 16 steps, the reduced corner by the collocation at one fixed step per sample); errors against the road relative to its first sample; wall time includes deriving the model.\n\n| corner | class | recovery model | max mm | RMS mm | wall s |\n|---|---|---|---|---|---|\n");
         for r in &self.recovery {
             s.push_str(&format!(
                 "| {} | {} | {} | {:.4} | {:.4} | {:.2} |\n",

@@ -5,7 +5,9 @@
 
 use crate::{StudyConfig, StudyError, plots};
 use roadrec_coupling::Measurement;
-use roadrec_coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, cosim, recover, simulate};
+use roadrec_coupling::cosim::{
+    Formulation, RECORDING_STEPS_PER_SAMPLE, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, cosim, recover, simulate,
+};
 use roadrec_coupling::integrate::{Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, Run, SolverConfig, Statistics};
 use roadrec_coupling::metrics::{Highpass, compare};
 use roadrec_coupling::plant::{LinearPlant, MechanismPlant, Plant, equivalent_quarter_car};
@@ -216,7 +218,8 @@ pub struct Recording {
 
 /// An offline case's recording and recovery settings from the study's `solver` (`None` for
 /// the cases that record nothing). Both offline cases record at 1e-8 with velocities held to
-/// the position tolerance, so at the study's default 1e-6 they share one recording per road.
+/// the position tolerance, by `simulate`'s default integration of a multibody corner, so at the
+/// study's default 1e-6 they share one recording per road.
 pub fn offline_solvers(case: Case, solver: &SolverConfig) -> Option<(SolverConfig, SolverConfig)> {
     // both hold velocities to the position tolerance (OFFLINE_VELOCITY_ATOL_SCALE_PER_S):
     // nothing cancels a recovery's integration error, which drifts. The recording's step budget
@@ -225,16 +228,18 @@ pub fn offline_solvers(case: Case, solver: &SolverConfig) -> Option<(SolverConfi
     let budget = solver.max_steps * SAMPLED_STEP_BUDGET_FACTOR;
     match case {
         Case::MacphersonOffline => {
-            // recording and recovery at the sampled formulation's tolerance; a tighter recording
-            // changes nothing (0.012-0.027 mm on 60 s of D-E from recordings at 1e-8, 1e-9 and
-            // 1e-10); its ~30 steps per sample (every interval integrated about 2.5 times) need
-            // their own step budget
+            // recording and recovery at the sampled formulation's tolerance, the recording as
+            // `simulate` takes it (Radau collocation at two steps per sample, refined where its
+            // error estimate asks); the step budget is the study's five times over
             let t = SAMPLED_INTEGRATION_TOLERANCE;
             let s = SolverConfig {
                 rtol: t,
                 atol: t,
                 velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
                 max_steps: budget,
+                method: Method::Radau,
+                radau_steps_per_sample: RECORDING_STEPS_PER_SAMPLE,
+                radau_error_control: true,
                 ..*solver
             };
             // recovered as `recover` does by default: Radau collocation, one step per sample
@@ -248,7 +253,16 @@ pub fn offline_solvers(case: Case, solver: &SolverConfig) -> Option<(SolverConfi
             // the figures are the recovery's (at the recovery's own tolerance the recording's
             // error turns into drift: 0.70 mm instead of 0.47 mm on D-E)
             let s = SolverConfig { velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, ..*solver };
-            Some((SolverConfig { rtol: s.rtol * 1e-2, atol: s.atol * 1e-2, max_steps: budget, ..s }, s))
+            let recording = SolverConfig {
+                rtol: s.rtol * 1e-2,
+                atol: s.atol * 1e-2,
+                max_steps: budget,
+                method: Method::Radau,
+                radau_steps_per_sample: RECORDING_STEPS_PER_SAMPLE,
+                radau_error_control: true,
+                ..s
+            };
+            Some((recording, s))
         }
         _ => None,
     }

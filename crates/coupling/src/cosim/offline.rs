@@ -74,6 +74,14 @@ pub const SAMPLED_INTEGRATION_TOLERANCE: f64 = 1e-8;
 /// issue 14).
 pub const SAMPLED_STEPS_PER_SAMPLE: usize = 1;
 
+/// A multibody corner's recording (`simulate`) by default: Radau collocation at this many steps
+/// per sample with the error estimate refining an interval to 8 and 32 steps, at
+/// [`SAMPLED_INTEGRATION_TOLERANCE`]. Faster than BDF at 1e-8 and closer to BDF at 1e-10 on both
+/// corners (25 s of ISO C: MacPherson 3.3e-6 / 3.0e-6 of the body / wheel accelerations' RMS
+/// against 6.8e-6 / 9.7e-6; README, issue 14); one step is faster still but 3 times BDF's error
+/// at the worst sample.
+pub const RECORDING_STEPS_PER_SAMPLE: usize = 2;
+
 /// The sampled recovery's largest accepted correction of a road sample, as a fraction of the
 /// integrator's error weight of a position of 1 m, `atol + rtol x 1 m` (the multibody states are
 /// absolute coordinates of that order). The residual comes from an integration no more accurate

@@ -281,8 +281,9 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     // the frozen Jacobians and each level's factorisations of them
     let mut jacobians: Option<Jacobians> = None;
     let mut lins: Vec<Option<Linearisation>> = ladder.iter().map(|_| None).collect();
-    // the contraction estimate carried from interval to interval; 1 until one is measured
-    let mut eta_last = 1.0_f64;
+    // each level's contraction estimate carried from interval to interval; 1 until one is
+    // measured
+    let mut eta_last = vec![1.0_f64; ladder.len()];
     // `f` at the interval's start (the previous interval's last stage, or evaluated at t = 0)
     let mut start_f = vec![0.0; n];
     if config.radau_error_control {
@@ -371,17 +372,20 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                         }
                     }
                     last_norm = norm;
-                    // the first iteration's contraction is the last interval's (Hairer & Wanner's
-                    // eta), later ones their own
-                    let eta = if iteration == 0 { eta_last.max(f64::EPSILON).powf(0.8) } else { rate / (1.0 - rate) };
-                    if eta * norm <= NEWTON_KAPPA && eta * input_step <= tolerance {
+                    // the first iteration's contraction is the last interval's at this level
+                    // (Hairer & Wanner's eta; it depends on the step length: a rate carried from
+                    // the short steps of a refined interval accepted a long step's first
+                    // iterate 9 mm off on the MacPherson pair), later ones their own; a first
+                    // iterate is accepted only within the tolerances
+                    let eta = if iteration == 0 { eta_last[level].max(f64::EPSILON).powf(0.8) } else { rate / (1.0 - rate) };
+                    if eta * norm <= NEWTON_KAPPA && eta * input_step <= tolerance && (iteration > 0 || norm <= 1.0) {
                         converged = true;
                         break;
                     }
                 }
                 if converged {
                     if rate > 0.0 {
-                        eta_last = rate / (1.0 - rate);
+                        eta_last[level] = rate / (1.0 - rate);
                     }
                     if rate > SLOW_RATE {
                         // refreshed before the next interval
