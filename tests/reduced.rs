@@ -84,6 +84,15 @@ fn a_reduced_corner_takes_one_radau_step_per_sample() {
         let max = v["max_error_m"].as_f64().unwrap();
         assert!(max < 5e-5, "{extra:?}: {max} m");
     }
+    // with the error estimate (the full corners' default) the intervals across the damper
+    // table's kinks are solved again at 4 and 16 steps (on 25 s of ISO C: 1,336 of 12,800)
+    let out = recover(&["--adaptive-steps"]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let refined = v["statistics"]["number_of_error_test_failures"].as_u64().unwrap() as usize;
+    let steps = v["statistics"]["number_of_steps"].as_u64().unwrap() as usize;
+    assert!(refined > 0 && steps >= samples - 1 + 3 * refined, "{v}");
+    assert!(v["max_error_m"].as_f64().unwrap() < 5e-5, "{v}");
     // BDF: refreshing the Jacobian every 10 steps instead of the default 1000 builds many more
     // (fewer than one per 10 steps: a shooting restart hands diffsol the kept one) and recovers
     // the same road to the drift of the 1e-8 integration, which the Newton matrix moves
@@ -104,6 +113,8 @@ fn a_reduced_corner_takes_one_radau_step_per_sample() {
         (vec!["--steps-per-sample", "0"], "give 1 to 64"),
         (vec!["--steps-per-sample", "65"], "give 1 to 64"),
         (vec!["--steps-per-sample", "2", "--method", "bdf"], "an option of --method radau"),
+        (vec!["--fixed-steps", "--method", "bdf"], "an option of --method radau"),
+        (vec!["--adaptive-steps", "--fixed-steps"], "cannot be used with"),
         (vec!["--jacobian-steps", "10"], "an option of bdf"),
         (vec!["--jacobian-steps", "0", "--method", "bdf"], "give at least 1"),
     ] {
