@@ -36,11 +36,18 @@
 //! X^q  = K^-1 (E^q + h c (x) J sum_{r<q} X^r_3),    E^q_i = -(h / p) (q c_i + c_i^2 / 2) B
 //! (Gu - Gy sum_q X^q_3) due = g - Gy sum_q a^q_3      (the inputs' Schur complement)
 //! ```
-//! Each iteration is `p` solves with `K` and one with the `m x m` Schur complement.
+//! Each iteration is `p` solves with `K` and one with the `m x m` Schur complement. `K` is not
+//! formed: as in RADAU5 (Hairer & Wanner IV.8, (8.15)-(8.19)) `A = T L T^-1` with `L` the real
+//! eigenvalue `gamma0` and the 2 x 2 block of the complex pair `alpha +- i beta`, so
+//! `K = (T (x) I) (I (x) M - h L (x) J) (T^-1 (x) I)`, whose middle factor is the real
+//! `M - h gamma0 J` (the error estimate's matrix too) and the complex `M - h (alpha - i beta) J`
+//! ([`StageSolver`]): two `n x n` factorisations instead of one `3n x 3n`, about 5 times cheaper
+//! to factorise and about half the work per solve.
 
 use super::{Adapter, Failure, Grid, MAX_STEPS_PER_SAMPLE, Reason, Recorder, System};
 use crate::integrate::ShootingError;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{Complex, DMatrix, DVector, Dyn, LU, Matrix3};
+use std::sync::LazyLock;
 
 const SQRT6: f64 = 2.449_489_742_783_178;
 /// Radau IIA nodes.
@@ -99,11 +106,101 @@ pub(crate) struct Counts {
     pub(crate) rejected_intervals: usize,
 }
 
+/// Radau IIA's coefficients diagonalised: `A T = T L`, `L = [gamma0 0 0; 0 alpha beta;
+/// 0 -beta alpha]`, the columns of `T` the real eigenvector and the real and imaginary parts of
+/// the eigenvector of `alpha + i beta`.
+struct Diagonalised {
+    t: [[f64; 3]; 3],
+    t_inverse: [[f64; 3]; 3],
+    alpha: f64,
+    beta: f64,
+}
+
+static DIAGONALISED: LazyLock<Diagonalised> = LazyLock::new(diagonalise);
+
+/// [`Diagonalised`] from [`A`]: `alpha` and `beta` from its trace and determinant, each
+/// eigenvector the cross product of two rows of `A - lambda I` (a null vector of a rank-2
+/// 3 x 3 matrix; bilinear, so it holds for the complex one too).
+fn diagonalise() -> Diagonalised {
+    fn cross<T: Copy + std::ops::Mul<Output = T> + std::ops::Sub<Output = T>>(a: [T; 3], b: [T; 3]) -> [T; 3] {
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    }
+    let a = Matrix3::from_fn(|i, j| A[i][j]);
+    let alpha = (a.trace() - GAMMA0) / 2.0;
+    let beta = (a.determinant() / GAMMA0 - alpha * alpha).sqrt();
+    let row = |lambda: Complex<f64>, i: usize| -> [Complex<f64>; 3] {
+        std::array::from_fn(|j| Complex::new(A[i][j], 0.0) - if i == j { lambda } else { Complex::new(0.0, 0.0) })
+    };
+    let real = cross(row(Complex::new(GAMMA0, 0.0), 0), row(Complex::new(GAMMA0, 0.0), 1));
+    let pair = cross(row(Complex::new(alpha, beta), 0), row(Complex::new(alpha, beta), 1));
+    let t = Matrix3::from_fn(|i, j| match j {
+        0 => real[i].re,
+        1 => pair[i].re,
+        _ => pair[i].im,
+    });
+    let t_inverse = t.try_inverse().expect("Radau IIA's eigenvectors are independent");
+    Diagonalised {
+        t: std::array::from_fn(|i| std::array::from_fn(|j| t[(i, j)])),
+        t_inverse: std::array::from_fn(|i| std::array::from_fn(|j| t_inverse[(i, j)])),
+        alpha,
+        beta,
+    }
+}
+
+/// `K^-1` through the factorisations of `M - h gamma0 J` and `M - h (alpha - i beta) J`
+/// (the module documentation).
+struct StageSolver {
+    real: LU<f64, Dyn, Dyn>,
+    complex: LU<Complex<f64>, Dyn, Dyn>,
+}
+
+/// The transformed right-hand sides of a [`StageSolver`] (allocated once).
+struct StageScratch {
+    real: DVector<f64>,
+    complex: DVector<Complex<f64>>,
+}
+
+impl StageScratch {
+    fn new(n: usize) -> Self {
+        StageScratch { real: DVector::zeros(n), complex: DVector::from_element(n, Complex::new(0.0, 0.0)) }
+    }
+}
+
+impl StageSolver {
+    /// Factorises the two matrices for `h J` and the mass diagonal; `None` if one is singular.
+    fn new(hj: &DMatrix<f64>, mass: &[f64]) -> Option<Self> {
+        let Diagonalised { alpha, beta, .. } = *DIAGONALISED;
+        let n = mass.len();
+        let real = DMatrix::from_fn(n, n, |i, j| if i == j { mass[i] } else { 0.0 } - GAMMA0 * hj[(i, j)]).lu();
+        let complex =
+            DMatrix::from_fn(n, n, |i, j| Complex::new(if i == j { mass[i] } else { 0.0 } - alpha * hj[(i, j)], beta * hj[(i, j)])).lu();
+        (real.is_invertible() && complex.is_invertible()).then_some(StageSolver { real, complex })
+    }
+
+    /// `r <- K^-1 r` for the three stacked stage blocks `r` (3 n).
+    fn apply(&self, r: &mut [f64], s: &mut StageScratch) {
+        let Diagonalised { t, t_inverse: ti, .. } = &*DIAGONALISED;
+        let n = r.len() / 3;
+        for j in 0..n {
+            let (r0, r1, r2) = (r[j], r[n + j], r[2 * n + j]);
+            s.real[j] = ti[0][0] * r0 + ti[0][1] * r1 + ti[0][2] * r2;
+            s.complex[j] = Complex::new(ti[1][0] * r0 + ti[1][1] * r1 + ti[1][2] * r2, ti[2][0] * r0 + ti[2][1] * r1 + ti[2][2] * r2);
+        }
+        self.real.solve_mut(&mut s.real);
+        self.complex.solve_mut(&mut s.complex);
+        for j in 0..n {
+            let (x0, x1, x2) = (s.real[j], s.complex[j].re, s.complex[j].im);
+            for (i, ti) in t.iter().enumerate() {
+                r[i * n + j] = ti[0] * x0 + ti[1] * x1 + ti[2] * x2;
+            }
+        }
+    }
+}
+
 /// The frozen linearisation and its factorisations.
 struct Linearisation {
-    /// `K^-1`: formed once per refresh, it is applied by a matrix-vector product, several
-    /// times cheaper than the triangular solves of its factorisation (`p` per iteration).
-    k_inverse: DMatrix<f64>,
+    /// `K^-1` (its real factor is the error estimate's `M - h gamma0 J`, [`error_estimate`]).
+    stages: StageSolver,
     /// `h J`.
     hj: DMatrix<f64>,
     /// `X^q` stacked (3 n p x m).
@@ -111,9 +208,7 @@ struct Linearisation {
     /// `Gy` (m x n).
     gy: DMatrix<f64>,
     /// The Schur complement's factorisation (m x m); `None` without inputs.
-    s: Option<nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>>,
-    /// `M - h gamma0 J`'s factorisation (the error estimate's, [`error_estimate`]).
-    estimate: nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+    s: Option<LU<f64, Dyn, Dyn>>,
 }
 
 /// The shape of the steps: states, steps per interval, step length, mass diagonal.
@@ -133,7 +228,7 @@ struct Buffers {
     /// `sum_{r<q} a^r_3`, `h J` of it.
     sum_a: DVector<f64>,
     j_sum: DVector<f64>,
-    block: DVector<f64>,
+    scratch: StageScratch,
     /// `f` at each step's last stage (its end) in the last [`residuals`], n per step.
     step_end_f: Vec<f64>,
     /// The error estimate of a step.
@@ -204,9 +299,11 @@ fn solve(l: &Linearisation, shape: &Shape, b: &mut Buffers, c: &mut DVector<f64>
                 }
             }
         }
-        b.block.gemv(1.0, &l.k_inverse, &c.rows(at, 3 * n), 0.0);
-        c.rows_mut(at, 3 * n).copy_from(&b.block);
-        b.sum_a += b.block.rows(2 * n, n);
+        let block = &mut c.as_mut_slice()[at..at + 3 * n];
+        l.stages.apply(block, &mut b.scratch);
+        for (sum, x) in b.sum_a.iter_mut().zip(&block[2 * n..]) {
+            *sum += x;
+        }
     }
     if let Some(s) = &l.s {
         du.copy_from_slice(g);
@@ -267,7 +364,7 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
         base: vec![0.0; n],
         sum_a: DVector::zeros(n),
         j_sum: DVector::zeros(n),
-        block: DVector::zeros(3 * n),
+        scratch: StageScratch::new(n),
         step_end_f: vec![0.0; n * p_max],
         estimate: DVector::zeros(n),
     };
@@ -494,7 +591,7 @@ fn error_estimate<S: System + ?Sized>(
                 let embedded = DD[0] * w[at + j] + DD[1] * w[at + n + j] + DD[2] * w[at + 2 * n + j];
                 out[j] = GAMMA0 * (h * f0[j] + mass[j] * embedded);
             }
-            l.estimate.solve_mut(out);
+            l.stages.real.solve_mut(out);
         };
         filtered(f0, &mut b.estimate);
         let mut err = weighted_rms(&b.estimate, scale, n);
@@ -678,36 +775,29 @@ struct Jacobians {
     gu: Option<DMatrix<f64>>,
 }
 
-/// The factorisations of `K` and of the inputs' Schur complement for steps of `shape`, and of
-/// the error estimate's `M - h gamma0 J`.
+/// The factorisations of `K` ([`StageSolver`]) and of the inputs' Schur complement for steps of
+/// `shape`.
 fn factor(jac: &Jacobians, shape: &Shape, k: usize, counts: &mut Counts) -> Result<Linearisation, ShootingError> {
     let Shape { n, p, h, mass } = *shape;
     let m = jac.b.ncols();
     let hj = &jac.j * h;
-    // K = I (x) M - h A (x) J
-    let mut big = DMatrix::zeros(3 * n, 3 * n);
-    for bi in 0..3 {
-        for bj in 0..3 {
-            big.view_mut((bi * n, bj * n), (n, n)).copy_from(&(&hj * -A[bi][bj]));
-        }
-        for r in 0..n {
-            big[(bi * n + r, bi * n + r)] += mass[r];
-        }
-    }
     counts.factorisations += 1;
     let singular = || ShootingError::SingularDerivative { sample: k };
-    let k_inverse = big.lu().try_inverse().ok_or_else(singular)?;
+    let stages = StageSolver::new(&hj, mass).ok_or_else(singular)?;
+    let mut scratch = StageScratch::new(n);
     // X^q = K^-1 (E^q + h c (x) J sum_{r<q} X^r_3)
     let mut x = DMatrix::zeros(3 * n * p, m);
     let mut sum_x = DMatrix::<f64>::zeros(n, m);
     for q in 0..p {
         let j_sum = &hj * &sum_x;
-        let mut block = DMatrix::zeros(3 * n, m);
+        let mut block = DMatrix::<f64>::zeros(3 * n, m);
         for i in 0..3 {
             let weight = -h / p as f64 * (q as f64 * C[i] + C[i] * C[i] / 2.0);
             block.rows_mut(i * n, n).copy_from(&(&jac.b * weight + &j_sum * C[i]));
         }
-        let block = &k_inverse * block;
+        for column in block.as_mut_slice().chunks_exact_mut(3 * n) {
+            stages.apply(column, &mut scratch);
+        }
         sum_x += block.rows(2 * n, n);
         x.rows_mut(3 * n * q, 3 * n).copy_from(&block);
     }
@@ -721,15 +811,7 @@ fn factor(jac: &Jacobians, shape: &Shape, k: usize, counts: &mut Counts) -> Resu
         }
         None => None,
     };
-    let mut e = &hj * -GAMMA0;
-    for r in 0..n {
-        e[(r, r)] += mass[r];
-    }
-    let estimate = e.lu();
-    if !estimate.is_invertible() {
-        return Err(singular());
-    }
-    Ok(Linearisation { k_inverse, hj, x, gy: jac.gy.clone(), s, estimate })
+    Ok(Linearisation { stages, hj, x, gy: jac.gy.clone(), s })
 }
 
 /// Sets a shooting system's ramp (nothing for other systems).
@@ -754,6 +836,47 @@ mod tests {
                 assert!((sum - want).abs() < 1e-15, "i {i} q {q}: {sum} against {want}");
             }
         }
+    }
+
+    /// The diagonalisation holds: `A T = T L` and `T T^-1 = I` to rounding, and `K^-1` applied
+    /// through it inverts `K = I (x) M - h A (x) J` formed explicitly, for a random `J` and a
+    /// mass diagonal with an algebraic row.
+    #[test]
+    fn the_transformed_stage_solve_inverts_the_stage_matrix() {
+        let d = &*DIAGONALISED;
+        let l = [[GAMMA0, 0.0, 0.0], [0.0, d.alpha, d.beta], [0.0, -d.beta, d.alpha]];
+        for i in 0..3 {
+            for j in 0..3 {
+                let at: f64 = (0..3).map(|k| A[i][k] * d.t[k][j]).sum();
+                let tl: f64 = (0..3).map(|k| d.t[i][k] * l[k][j]).sum();
+                assert!((at - tl).abs() < 1e-14, "A T - T L at ({i}, {j}): {:e}", at - tl);
+                let identity: f64 = (0..3).map(|k| d.t[i][k] * d.t_inverse[k][j]).sum();
+                assert!((identity - f64::from(u8::from(i == j))).abs() < 1e-13, "T T^-1 at ({i}, {j}): {identity}");
+            }
+        }
+        let n = 5;
+        // a fixed pseudo-random J (a linear congruential sequence), scaled like h J of a stiff mode
+        let mut seed = 12345_u64;
+        let hj = DMatrix::from_fn(n, n, |_, _| {
+            seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 3.0
+        });
+        let mass = [1.0, 1.0, 0.0, 1.0, 1.0];
+        let mut k = DMatrix::zeros(3 * n, 3 * n);
+        for bi in 0..3 {
+            for bj in 0..3 {
+                k.view_mut((bi * n, bj * n), (n, n)).copy_from(&(&hj * -A[bi][bj]));
+            }
+            for r in 0..n {
+                k[(bi * n + r, bi * n + r)] += mass[r];
+            }
+        }
+        let solver = StageSolver::new(&hj, &mass).expect("invertible");
+        let rhs = DVector::from_fn(3 * n, |i, _| (i as f64 * 0.7).sin());
+        let mut x = rhs.clone();
+        solver.apply(x.as_mut_slice(), &mut StageScratch::new(n));
+        let residual = (&k * &x - &rhs).amax();
+        assert!(residual < 1e-12, "K x - r: {residual:e}");
     }
 
     /// The predictor is the source steps' cubic continued or refined: for increments from a
