@@ -72,6 +72,9 @@ struct Work {
     c: Configuration,
     forces: Vec<f64>,
     j: DMatrix<f64>,
+    /// `J^T` (6 moving x rows): each row's gradient contiguous, for `S = J W`. Only the blocks
+    /// of a row's own groups are written and read.
+    jt: Vec<f64>,
     /// `M^-1 J^T`, 6 moving x rows.
     w: DMatrix<f64>,
     s: DMatrix<f64>,
@@ -171,6 +174,7 @@ impl<'a> Dynamics<'a> {
             c: design,
             forces: vec![0.0; 6 * n],
             j: DMatrix::zeros(rows, 6 * n),
+            jt: vec![0.0; 6 * n * rows],
             w: DMatrix::zeros(6 * n, rows),
             s: DMatrix::zeros(rows, rows),
             rhs: DVector::zeros(rows),
@@ -404,24 +408,30 @@ fn position_terms(m: &Mechanism, baumgarte_per_s: f64, structure: &Structure, y:
         }
         // W = M^-1 J^T by blocks: column k is non-zero only in the blocks of row k's groups
         w.w.as_mut_slice().fill(0.0);
+        let width = 6 * n;
         for (k, groups) in structure.row_groups.iter().enumerate() {
             for &i in groups {
                 let mass_inv = 1.0 / m.groups[i + 1].mass_kg;
-                let rr = w.inertia_inv[i] * Vector3::new(w.j[(k, 6 * i + 3)], w.j[(k, 6 * i + 4)], w.j[(k, 6 * i + 5)]);
+                let gradient = &mut w.jt[k * width + 6 * i..k * width + 6 * i + 6];
+                for (a, g) in gradient.iter_mut().enumerate() {
+                    *g = w.j[(k, 6 * i + a)];
+                }
+                let rr = w.inertia_inv[i] * Vector3::new(gradient[3], gradient[4], gradient[5]);
                 for a in 0..3 {
-                    w.w[(6 * i + a, k)] = w.j[(k, 6 * i + a)] * mass_inv;
+                    w.w[(6 * i + a, k)] = gradient[a] * mass_inv;
                     w.w[(6 * i + 3 + a, k)] = rr[a];
                 }
             }
         }
         // S = J W over the groups each pair of rows shares (rows touch at most two groups)
         w.s.as_mut_slice().fill(0.0);
+        let weighted = w.w.as_slice();
         for (k, l, groups) in &structure.shared {
             let mut x = 0.0;
             for &i in groups {
-                for a in 0..6 {
-                    x += w.j[(*k, 6 * i + a)] * w.w[(6 * i + a, *l)];
-                }
+                let block = 6 * i..6 * i + 6;
+                let (a, b) = (&w.jt[k * width..][block.clone()], &weighted[l * width..][block]);
+                x += a.iter().zip(b).map(|(a, b)| a * b).sum::<f64>();
             }
             w.s[(*k, *l)] = x;
             w.s[(*l, *k)] = x;
@@ -442,28 +452,28 @@ fn read(layout: StateLayout, y: &[f64], c: &mut Configuration) {
     }
 }
 
-/// Overwrites the lower triangle of a symmetric positive definite `S` by its Cholesky factor
-/// `L` (`S = L L^T`); false when `S` is not positive definite (a pivot within `1e-14` of its
-/// largest diagonal entry).
+/// Overwrites a symmetric positive definite `S` by its Cholesky factor `L` (`S = L L^T`); false
+/// when `S` is not positive definite (a pivot within `1e-14` of its largest diagonal entry).
+/// `L`'s rows are kept in the storage's columns (its upper triangle): `S` is symmetric, so its
+/// column-major storage is also its row-major one, and each dot product runs over contiguous
+/// entries.
 fn cholesky_factor_in_place(s: &mut DMatrix<f64>) -> bool {
     let n = s.nrows();
     let scale = (0..n).map(|i| s[(i, i)].abs()).fold(0.0, f64::max);
+    // a[i n + k] = L[i, k] for k <= i
+    let a = s.as_mut_slice();
+    let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(x, y)| x * y).sum::<f64>();
     for j in 0..n {
-        let mut d = s[(j, j)];
-        for k in 0..j {
-            d -= s[(j, k)] * s[(j, k)];
-        }
+        let row_j = &a[j * n..j * n + j];
+        let d = a[j * n + j] - dot(row_j, row_j);
         if d <= 1e-14 * scale || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();
-        s[(j, j)] = d;
+        a[j * n + j] = d;
         for i in j + 1..n {
-            let mut x = s[(i, j)];
-            for k in 0..j {
-                x -= s[(i, k)] * s[(j, k)];
-            }
-            s[(i, j)] = x / d;
+            let x = a[i * n + j] - dot(&a[i * n..i * n + j], &a[j * n..j * n + j]);
+            a[i * n + j] = x / d;
         }
     }
     true
@@ -472,19 +482,18 @@ fn cholesky_factor_in_place(s: &mut DMatrix<f64>) -> bool {
 /// Solves `L L^T x = b` in place with the factor of [`cholesky_factor_in_place`].
 fn cholesky_solve_factored(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     let n = l.nrows();
+    let a = l.as_slice();
+    let b = b.as_mut_slice();
     for i in 0..n {
-        let mut x = b[i];
-        for k in 0..i {
-            x -= l[(i, k)] * b[k];
-        }
-        b[i] = x / l[(i, i)];
+        let x = b[i] - a[i * n..i * n + i].iter().zip(&b[..i]).map(|(l, y)| l * y).sum::<f64>();
+        b[i] = x / a[i * n + i];
     }
     for i in (0..n).rev() {
-        let mut x = b[i];
-        for k in i + 1..n {
-            x -= l[(k, i)] * b[k];
+        let x = b[i] / a[i * n + i];
+        b[i] = x;
+        for (y, l) in b[..i].iter_mut().zip(&a[i * n..i * n + i]) {
+            *y -= l * x;
         }
-        b[i] = x / l[(i, i)];
     }
 }
 

@@ -77,7 +77,12 @@ const GAMMA0: f64 = 0.274_888_829_595_677_3;
 /// estimate is the difference from an embedded third-order solution.
 const DD: [f64; 3] = [-(13.0 + 7.0 * SQRT6) / 3.0, (-13.0 + 7.0 * SQRT6) / 3.0, -1.0 / 3.0];
 /// Steps per interval multiply by this at each refinement of an interval whose error estimate
-/// exceeds the tolerances.
+/// exceeds the tolerances. Measured against 3 (the MacPherson corner's sampled recovery, 156 s
+/// of D-E recorded at 1e-10): the ladder 1, 3, 9 took 14 % less time (1.69M against 1.95M
+/// evaluations) for 9 % more raw drift (0.25 against 0.23 mm) and 16 % more RMS error after the
+/// 0.1 Hz high pass (0.088 against 0.076 um), and on `y' = |sin w t|` (`tests/collocation.rs`)
+/// twice the error (1.5e-6 against 7.0e-7): a trade of accuracy for time, not a gain, so 4
+/// stays; 1, 2, 4, 8 drifted 0.55 mm (a halved step passes the estimate just below it).
 pub const REFINEMENT: usize = 4;
 /// Refinements of one interval at most (at one step per sample: 1, 4, 16 steps); the last
 /// level is accepted without an estimate.
@@ -147,22 +152,129 @@ fn diagonalise() -> Diagonalised {
     }
 }
 
+/// An LU factorisation (nalgebra's, partial pivoting) packed for solves that vectorise: the
+/// factors in one column-major array (unit lower `L` below the diagonal, `U` on and above),
+/// complex ones with their real and imaginary parts apart, the diagonal inverted and the row
+/// permutation as indices. nalgebra's generic triangular solves took 20 % of the MacPherson
+/// corner's sampled recovery, about twice what these do.
+struct PackedLu {
+    n: usize,
+    /// Row `i` of the permuted system is row `rows[i]` of the original.
+    rows: Vec<usize>,
+    re: Vec<f64>,
+    /// Empty for a real factorisation.
+    im: Vec<f64>,
+    /// `1 / U_ii` (real and imaginary parts).
+    diagonal_re: Vec<f64>,
+    diagonal_im: Vec<f64>,
+}
+
+impl PackedLu {
+    /// Factorises `a` (its entries' real and imaginary parts by `parts`; `complex` keeps the
+    /// imaginary ones); `None` if it is singular.
+    fn new<T: nalgebra::ComplexField>(a: DMatrix<T>, complex: bool, parts: impl Fn(&T) -> (f64, f64)) -> Option<Self> {
+        let n = a.nrows();
+        let lu = a.lu();
+        if !lu.is_invertible() {
+            return None;
+        }
+        let mut order = DVector::from_fn(n, |i, _| i as f64);
+        lu.p().permute_rows(&mut order);
+        let (_, l, u) = lu.unpack();
+        let (mut re, mut im) = (vec![0.0; n * n], vec![0.0; n * n]);
+        for j in 0..n {
+            for i in 0..n {
+                let (r, m) = if i > j { parts(&l[(i, j)]) } else { parts(&u[(i, j)]) };
+                re[j * n + i] = r;
+                im[j * n + i] = m;
+            }
+        }
+        let (mut diagonal_re, mut diagonal_im) = (vec![0.0; n], vec![0.0; n]);
+        for i in 0..n {
+            let (r, m) = (re[i * n + i], im[i * n + i]);
+            let norm = r * r + m * m;
+            diagonal_re[i] = r / norm;
+            diagonal_im[i] = -m / norm;
+        }
+        if !complex {
+            im.clear();
+        }
+        Some(PackedLu { n, rows: order.iter().map(|&i| i as usize).collect(), re, im, diagonal_re, diagonal_im })
+    }
+
+    /// `x = A^-1 b` for a real factorisation.
+    fn solve(&self, b: &[f64], x: &mut [f64]) {
+        let (n, a) = (self.n, &self.re);
+        for (xi, &r) in x.iter_mut().zip(&self.rows) {
+            *xi = b[r];
+        }
+        for i in 0..n {
+            let c = x[i];
+            if c != 0.0 {
+                for (xj, l) in x[i + 1..].iter_mut().zip(&a[i * n + i + 1..(i + 1) * n]) {
+                    *xj -= c * l;
+                }
+            }
+        }
+        for i in (0..n).rev() {
+            let c = x[i] * self.diagonal_re[i];
+            x[i] = c;
+            if c != 0.0 {
+                for (xj, u) in x[..i].iter_mut().zip(&a[i * n..i * n + i]) {
+                    *xj -= c * u;
+                }
+            }
+        }
+    }
+
+    /// `x = A^-1 b` for a complex factorisation, real and imaginary parts apart.
+    fn solve_complex(&self, b: (&[f64], &[f64]), x: (&mut [f64], &mut [f64])) {
+        let (n, ar, ai) = (self.n, &self.re, &self.im);
+        let (xr, xi) = x;
+        for (i, &r) in self.rows.iter().enumerate() {
+            xr[i] = b.0[r];
+            xi[i] = b.1[r];
+        }
+        for i in 0..n {
+            let (cr, ci) = (xr[i], xi[i]);
+            let column = i * n + i + 1..(i + 1) * n;
+            for (((yr, yi), lr), li) in xr[i + 1..].iter_mut().zip(xi[i + 1..].iter_mut()).zip(&ar[column.clone()]).zip(&ai[column]) {
+                *yr -= cr * lr - ci * li;
+                *yi -= cr * li + ci * lr;
+            }
+        }
+        for i in (0..n).rev() {
+            let (dr, di) = (self.diagonal_re[i], self.diagonal_im[i]);
+            let (cr, ci) = (xr[i] * dr - xi[i] * di, xr[i] * di + xi[i] * dr);
+            xr[i] = cr;
+            xi[i] = ci;
+            let column = i * n..i * n + i;
+            for (((yr, yi), ur), ui) in xr[..i].iter_mut().zip(xi[..i].iter_mut()).zip(&ar[column.clone()]).zip(&ai[column]) {
+                *yr -= cr * ur - ci * ui;
+                *yi -= cr * ui + ci * ur;
+            }
+        }
+    }
+}
+
 /// `K^-1` through the factorisations of `M - h gamma0 J` and `M - h (alpha - i beta) J`
 /// (the module documentation).
 struct StageSolver {
-    real: LU<f64, Dyn, Dyn>,
-    complex: LU<Complex<f64>, Dyn, Dyn>,
+    real: PackedLu,
+    complex: PackedLu,
 }
 
-/// The transformed right-hand sides of a [`StageSolver`] (allocated once).
+/// The transformed right-hand sides and solutions of a [`StageSolver`] (allocated once).
 struct StageScratch {
-    real: DVector<f64>,
-    complex: DVector<Complex<f64>>,
+    real: Vec<f64>,
+    real_x: Vec<f64>,
+    pair: [Vec<f64>; 2],
+    pair_x: [Vec<f64>; 2],
 }
 
 impl StageScratch {
     fn new(n: usize) -> Self {
-        StageScratch { real: DVector::zeros(n), complex: DVector::from_element(n, Complex::new(0.0, 0.0)) }
+        StageScratch { real: vec![0.0; n], real_x: vec![0.0; n], pair: [vec![0.0; n], vec![0.0; n]], pair_x: [vec![0.0; n], vec![0.0; n]] }
     }
 }
 
@@ -171,25 +283,38 @@ impl StageSolver {
     fn new(hj: &DMatrix<f64>, mass: &[f64]) -> Option<Self> {
         let Diagonalised { alpha, beta, .. } = *DIAGONALISED;
         let n = mass.len();
-        let real = DMatrix::from_fn(n, n, |i, j| if i == j { mass[i] } else { 0.0 } - GAMMA0 * hj[(i, j)]).lu();
-        let complex =
-            DMatrix::from_fn(n, n, |i, j| Complex::new(if i == j { mass[i] } else { 0.0 } - alpha * hj[(i, j)], beta * hj[(i, j)])).lu();
-        (real.is_invertible() && complex.is_invertible()).then_some(StageSolver { real, complex })
+        let diagonal = |i: usize, j: usize| if i == j { mass[i] } else { 0.0 };
+        let real = PackedLu::new(DMatrix::from_fn(n, n, |i, j| diagonal(i, j) - GAMMA0 * hj[(i, j)]), false, |&v| (v, 0.0))?;
+        let complex = PackedLu::new(
+            DMatrix::from_fn(n, n, |i, j| Complex::new(diagonal(i, j) - alpha * hj[(i, j)], beta * hj[(i, j)])),
+            true,
+            |v| (v.re, v.im),
+        )?;
+        Some(StageSolver { real, complex })
+    }
+
+    /// `r <- (M - h gamma0 J)^-1 r` (the error estimate's solve).
+    fn solve_real(&self, r: &mut [f64], s: &mut StageScratch) {
+        s.real.copy_from_slice(r);
+        self.real.solve(&s.real, r);
     }
 
     /// `r <- K^-1 r` for the three stacked stage blocks `r` (3 n).
     fn apply(&self, r: &mut [f64], s: &mut StageScratch) {
         let Diagonalised { t, t_inverse: ti, .. } = &*DIAGONALISED;
         let n = r.len() / 3;
+        let [pr, pi] = &mut s.pair;
         for j in 0..n {
             let (r0, r1, r2) = (r[j], r[n + j], r[2 * n + j]);
             s.real[j] = ti[0][0] * r0 + ti[0][1] * r1 + ti[0][2] * r2;
-            s.complex[j] = Complex::new(ti[1][0] * r0 + ti[1][1] * r1 + ti[1][2] * r2, ti[2][0] * r0 + ti[2][1] * r1 + ti[2][2] * r2);
+            pr[j] = ti[1][0] * r0 + ti[1][1] * r1 + ti[1][2] * r2;
+            pi[j] = ti[2][0] * r0 + ti[2][1] * r1 + ti[2][2] * r2;
         }
-        self.real.solve_mut(&mut s.real);
-        self.complex.solve_mut(&mut s.complex);
+        self.real.solve(&s.real, &mut s.real_x);
+        let [xr, xi] = &mut s.pair_x;
+        self.complex.solve_complex((pr, pi), (xr, xi));
         for j in 0..n {
-            let (x0, x1, x2) = (s.real[j], s.complex[j].re, s.complex[j].im);
+            let (x0, x1, x2) = (s.real_x[j], xr[j], xi[j]);
             for (i, ti) in t.iter().enumerate() {
                 r[i * n + j] = ti[0] * x0 + ti[1] * x1 + ti[2] * x2;
             }
@@ -586,14 +711,14 @@ fn error_estimate<S: System + ?Sized>(
     for q in 0..p {
         let at = 3 * n * q;
         let f0 = if q == 0 { start_f } else { &b.step_end_f[(q - 1) * n..q * n] };
-        let filtered = |f0: &[f64], out: &mut DVector<f64>| {
+        let filtered = |f0: &[f64], out: &mut DVector<f64>, scratch: &mut StageScratch| {
             for j in 0..n {
                 let embedded = DD[0] * w[at + j] + DD[1] * w[at + n + j] + DD[2] * w[at + 2 * n + j];
                 out[j] = GAMMA0 * (h * f0[j] + mass[j] * embedded);
             }
-            l.stages.real.solve_mut(out);
+            l.stages.solve_real(out.as_mut_slice(), scratch);
         };
-        filtered(f0, &mut b.estimate);
+        filtered(f0, &mut b.estimate, &mut b.scratch);
         let mut err = weighted_rms(&b.estimate, scale, n);
         if err > 1.0 {
             for j in 0..n {
@@ -602,7 +727,7 @@ fn error_estimate<S: System + ?Sized>(
             system.rhs(t0 + q as f64 * h, &b.stage_y, &mut b.f[0]);
             counts.evaluations += 1;
             let f = std::mem::take(&mut b.f[0]);
-            filtered(&f, &mut b.estimate);
+            filtered(&f, &mut b.estimate, &mut b.scratch);
             b.f[0] = f;
             err = weighted_rms(&b.estimate, scale, n);
         }
