@@ -264,3 +264,69 @@ fn a_streamed_multibody_recovery_equals_the_in_memory_one() {
     eprintln!("streamed against in-memory: {worst:.3e} m (in-memory error to the road {} m)", whole["max_error_m"]);
     assert!(worst < 1e-5, "{worst}");
 }
+
+/// The named columns of a CSV file written by roadrec.
+fn csv_columns(path: &str, names: &[&str]) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let at: Vec<usize> = names.iter().map(|n| header.iter().position(|h| h == n).unwrap_or_else(|| panic!("{path} lacks {n}"))).collect();
+    let mut columns = vec![Vec::new(); names.len()];
+    for line in lines {
+        let fields: Vec<&str> = line.split(',').collect();
+        for (column, &k) in columns.iter_mut().zip(&at) {
+            column.push(fields[k].parse::<f64>().unwrap());
+        }
+    }
+    columns
+}
+
+/// `simulate` streams a road longer than one piece (16,384 samples, 32 s at 512 Hz; here 34 s
+/// of ISO C, two pieces): every sample is written once on the uniform grid, the road column is
+/// the road, and the restart of the collocation at the piece boundary adds nothing above its
+/// integration error. Against BDF at rtol 1e-10, relative to each signal's RMS: measured 3.6e-6
+/// (body) and 3.3e-6 (wheel) RMS over the run, the largest difference within 50 samples of the
+/// boundary 6.3e-6 and 3.0e-6 (elsewhere up to 3.0e-5); bounds three times those.
+#[test]
+fn simulate_streams_a_road_longer_than_a_piece() {
+    let dir = tempfile::tempdir().unwrap();
+    let road = dir.path().join("road.csv").display().to_string();
+    json_ok(&[
+        "road",
+        "generate",
+        "--class",
+        "C",
+        "--length-m",
+        "340",
+        "--speed-mps",
+        "10",
+        "--rate-hz",
+        "512",
+        "--seed",
+        "1",
+        "--out",
+        &road,
+    ]);
+    let out = dir.path().join("acc.csv").display().to_string();
+    let reference = dir.path().join("ref.csv").display().to_string();
+    let v = json_ok(&["simulate", "--model", "macpherson", "--road", &road, "--out", &out]);
+    assert_eq!(v["samples"], 17409, "{v}");
+    assert_eq!(v["pieces"], 2, "{v}");
+    json_ok(&["simulate", "--model", "macpherson", "--road", &road, "--method", "bdf", "--rtol", "1e-10", "--out", &reference]);
+    let names = ["time_s", "road_m", "body_acc_mps2", "wheel_acc_mps2"];
+    let (got, want) = (csv_columns(&out, &names), csv_columns(&reference, &names));
+    let elevation = &csv_columns(&road, &["elevation_m"])[0];
+    assert_eq!(got[0].len(), 17409);
+    for (k, t) in got[0].iter().enumerate() {
+        assert!((t - k as f64 / 512.0).abs() < 1e-9, "sample {k} at {t} s");
+    }
+    assert!(got[1].iter().zip(elevation).all(|(a, b)| a == b), "the road column is the road");
+    let boundary = 16_384;
+    for (k, (rms_bound, window_bound)) in [(2, (1.1e-5, 1.9e-5)), (3, (1e-5, 9e-6))] {
+        let scale = (want[k].iter().map(|v| v * v).sum::<f64>() / want[k].len() as f64).sqrt();
+        let d: Vec<f64> = got[k].iter().zip(&want[k]).map(|(a, b)| (a - b) / scale).collect();
+        let rms = (d.iter().map(|v| v * v).sum::<f64>() / d.len() as f64).sqrt();
+        let window = d[boundary - 50..boundary + 50].iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        assert!(rms < rms_bound && window < window_bound, "{}: rms {rms:e}, near the boundary {window:e}", names[k]);
+    }
+}

@@ -7,7 +7,7 @@ use crate::model_choice::{Chosen, parse_params};
 use clap::Args;
 use roadrec_coupling::CouplingError;
 use roadrec_coupling::Measurement;
-use roadrec_coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, check_gains, cosim, recover, simulate};
+use roadrec_coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, check_gains, cosim, recover};
 use roadrec_coupling::integrate::{
     DEFAULT_VELOCITY_ATOL_SCALE_PER_S, JACOBIAN_REFRESH_STEPS, Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, Run, STEPS_PER_SAMPLE,
     SolverConfig, Statistics,
@@ -479,8 +479,101 @@ pub fn simulate_mechanism(
     simulate_plant(&mut plant, road, out, integrator, MECHANISM_RECORDING, quiet)
 }
 
+/// Samples per piece of a streamed run (32 s at 512 Hz): `simulate` and the streamed multibody
+/// recovery hold one piece's records in memory, whatever the length.
+pub const PIECE_SAMPLES: usize = 16_384;
+
+/// What `simulate` writes per sample, from a record of [`simulate`]'s layout (sensors, roads,
+/// `constraint_residual`, the plant's states): those channels with a mechanism's sensor heights
+/// and element forces between the residual and the states.
+struct SimulationRows {
+    writer: roadrec_road::io::CsvWriter,
+    states_from: usize,
+    road_at: Option<usize>,
+    row: Vec<f64>,
+    scratch: Vec<(String, f64)>,
+    /// Peak and sum of squares of the body and wheel accelerations, the largest constraint
+    /// residual, and the rows written.
+    sensors: [(usize, f64, f64); 2],
+    residual: (usize, f64),
+    written: usize,
+}
+
+impl SimulationRows {
+    fn create(
+        path: &std::path::Path,
+        record: &roadrec_signal::Record,
+        dynamics: Option<&roadrec_multibody::dynamics::Dynamics>,
+    ) -> CliResult<Self> {
+        let states_from = record.index("constraint_residual").map_or(record.width(), |k| k + 1);
+        let road_at = record.index("road_m");
+        let mut headers = vec!["time_s".to_string()];
+        headers.extend(record.channels[..states_from].iter().cloned());
+        let mut scratch = Vec::new();
+        if let (Some(d), Some(first)) = (dynamics, record.rows().next()) {
+            headers.extend(["body_z_m".to_string(), "wheel_z_m".to_string()]);
+            d.element_forces(&first[states_from..], road_at.map_or(0.0, |k| first[k]), &mut scratch);
+            headers.extend(scratch.iter().map(|(name, _)| name.clone()));
+        }
+        headers.extend(record.channels[states_from..].iter().cloned());
+        let sensor = |name: &str| record.require_index(name).map(|k| (k, 0.0, 0.0));
+        Ok(SimulationRows {
+            writer: roadrec_road::io::CsvWriter::create(path, &headers)?,
+            states_from,
+            road_at,
+            row: vec![0.0; headers.len()],
+            scratch,
+            sensors: [sensor("body_acc_mps2")?, sensor("wheel_acc_mps2")?],
+            residual: (record.require_index("constraint_residual")?, 0.0),
+            written: 0,
+        })
+    }
+
+    /// Writes `record`'s rows from `skip` on, sample `first` of the run being its first row.
+    fn write(
+        &mut self,
+        record: &roadrec_signal::Record,
+        skip: usize,
+        first: usize,
+        rate_hz: f64,
+        dynamics: Option<&roadrec_multibody::dynamics::Dynamics>,
+    ) -> CliResult<()> {
+        let from = self.states_from;
+        for (k, values) in record.rows().enumerate().skip(skip) {
+            self.row[0] = (first + k) as f64 / rate_hz;
+            self.row[1..=from].copy_from_slice(&values[..from]);
+            let mut at = from + 1;
+            if let Some(d) = dynamics {
+                let mut h = [0.0; 2];
+                d.sensor_heights(&values[from..], &mut h);
+                d.element_forces(&values[from..], self.road_at.map_or(0.0, |k| values[k]), &mut self.scratch);
+                self.row[at..at + 2].copy_from_slice(&h);
+                at += 2;
+                for (v, (_, force)) in self.row[at..].iter_mut().zip(&self.scratch) {
+                    *v = *force;
+                }
+                at += self.scratch.len();
+            }
+            self.row[at..].copy_from_slice(&values[from..]);
+            self.writer.row(&self.row)?;
+            for (k, peak, squares) in &mut self.sensors {
+                *peak = peak.max(values[*k].abs());
+                *squares += values[*k] * values[*k];
+            }
+            self.residual.1 = self.residual.1.max(values[self.residual.0].abs());
+            self.written += 1;
+        }
+        Ok(())
+    }
+}
+
 /// Drives any plant over the road and writes its accelerations, road and states; a
-/// mechanism's sensor heights and element forces too ([`Plant::multibody`]).
+/// mechanism's sensor heights and element forces too ([`Plant::multibody`]). Streamed: the road
+/// is integrated in pieces of [`PIECE_SAMPLES`], each from the last one's final state, and
+/// written as it goes, so memory holds the road and one piece whatever the length (one hour of
+/// the MacPherson corner: 1.9 GB resident before). A road shorter than a piece is one run; on
+/// longer ones each piece restarts the integrator, which moves the records by the integration
+/// tolerance. A failure keeps the rows up to it in `*.incomplete.csv`.
 pub fn simulate_plant(
     plant: &mut dyn Plant,
     road: &TimedInput,
@@ -490,82 +583,104 @@ pub fn simulate_plant(
     quiet: bool,
 ) -> CliResult<Output> {
     let mut config = integrator.config(defaults)?;
-    config.max_steps = integrator.max_steps_for(road.time_s.len());
+    let samples = road.time_s.len();
+    let budget = integrator.max_steps_for(samples);
     let chosen_inputs = road.heights();
-    let bar = progress_bar(road.time_s.len(), quiet);
-    let result = simulate(plant, &chosen_inputs, road.rate_hz, &config, &mut |k| {
-        if k % 256 == 0 {
-            bar.set_position(k as u64)
+    let m = plant.inputs();
+    let bar = progress_bar(samples, quiet);
+    let mut rows: Option<SimulationRows> = None;
+    let (mut start, mut statistics, mut wall_time_s) = (None::<Vec<f64>>, Statistics::default(), 0.0);
+    let mut first = 0;
+    loop {
+        // a piece: the last sample of the previous piece, then up to PIECE_SAMPLES new ones
+        let last = (first + PIECE_SAMPLES).min(samples.max(1) - 1);
+        let piece = &chosen_inputs[first * m..((last + 1) * m).min(chosen_inputs.len())];
+        config.max_steps = budget.saturating_sub(statistics.number_of_steps).max(1);
+        let result = roadrec_coupling::cosim::simulate_from(
+            plant,
+            piece,
+            road.rate_hz,
+            &config,
+            &mut |k| {
+                if k % 256 == 0 {
+                    bar.set_position((first + k) as u64)
+                }
+            },
+            start.as_deref(),
+        );
+        // the first record of a later piece repeats the previous piece's last
+        let skip = usize::from(first > 0);
+        let run = match result {
+            Ok(run) => run,
+            Err(CouplingError::Integration(f)) if first > 0 || f.partial.time_s.len() > 1 => {
+                bar.finish_and_clear();
+                let partial = partial_path(out);
+                let mut kept = String::new();
+                let mut written = match rows.take() {
+                    Some(r) => Ok(r),
+                    None => SimulationRows::create(out, &f.partial, plant.multibody()),
+                };
+                if let Ok(r) = &mut written
+                    && r.write(&f.partial, skip, first, road.rate_hz, plant.multibody()).is_ok()
+                {
+                    let n = r.written;
+                    if let Ok(r) = written
+                        && r.writer.finish_as(&partial).is_ok()
+                    {
+                        kept = format!("; the {n} samples up to there are kept, marked incomplete, in {}", partial.display());
+                    }
+                }
+                let mut f = f;
+                f.time_s += first as f64 / road.rate_hz;
+                // the piece's budget was what the earlier pieces left of the run's
+                if let roadrec_coupling::integrate::Reason::StepBudget { max_steps } = &mut f.reason {
+                    *max_steps = budget;
+                }
+                return Err(CliError { kind: Kind::Computation, message: format!("{f}{kept}") });
+            }
+            Err(e) => {
+                bar.finish_and_clear();
+                return Err(e.into());
+            }
+        };
+        let dynamics = plant.multibody();
+        let r = match &mut rows {
+            Some(r) => r,
+            None => rows.insert(SimulationRows::create(out, &run.record, dynamics)?),
+        };
+        r.write(&run.record, skip, first, road.rate_hz, dynamics)?;
+        statistics.add(&run.statistics);
+        wall_time_s += run.wall_time_s;
+        start = Some(run.final_state.clone());
+        if last + 1 >= samples {
+            break;
         }
-    });
+        first = last;
+    }
     bar.finish_and_clear();
-    let run = finish(result, &partial_path(out))?;
-    // the records: sensors, roads, the constraint residual, then the plant's states
-    let states_from = run.states_start();
-    let road_at = run.index("road_m");
-    let mut heights = [Vec::new(), Vec::new()];
-    let mut forces: Vec<(String, Vec<f64>)> = Vec::new();
-    let mut scratch = Vec::new();
-    let mechanism = plant.multibody();
-    if let Some(dynamics) = mechanism {
-        for row in run.rows() {
-            let mut h = [0.0; 2];
-            dynamics.sensor_heights(&row[states_from..], &mut h);
-            heights[0].push(h[0]);
-            heights[1].push(h[1]);
-            dynamics.element_forces(&row[states_from..], road_at.map_or(0.0, |k| row[k]), &mut scratch);
-            if forces.is_empty() {
-                forces = scratch.iter().map(|(name, _)| (name.clone(), Vec::with_capacity(run.time_s.len()))).collect();
-            }
-            for ((_, column), (_, value)) in forces.iter_mut().zip(&scratch) {
-                column.push(*value);
-            }
-        }
-    }
-    let mut headers = vec!["time_s".to_string()];
-    let mut data: Vec<Vec<f64>> = vec![run.time_s.clone()];
-    for k in 0..states_from {
-        headers.push(run.channels[k].clone());
-        data.push(run.column(k));
-    }
-    if mechanism.is_some() {
-        headers.push("body_z_m".into());
-        data.push(heights[0].clone());
-        headers.push("wheel_z_m".into());
-        data.push(heights[1].clone());
-    }
-    for (name, column) in forces {
-        headers.push(name);
-        data.push(column);
-    }
-    for k in states_from..run.width() {
-        headers.push(run.channels[k].clone());
-        data.push(run.column(k));
-    }
-    let refs: Vec<&[f64]> = data.iter().map(|c| c.as_slice()).collect();
-    write_columns(out, &headers, &refs)?;
+    let Some(rows) = rows else { unreachable!("the loop runs at least once") };
+    let (written, sensors_seen, residual) = (rows.written, rows.sensors, rows.residual.1);
+    rows.writer.finish()?;
     let mut sensors = serde_json::Map::new();
-    let t_end = run.time_s.last().copied().unwrap_or(0.0);
+    let t_end = (written.max(1) - 1) as f64 / road.rate_hz;
     let mut text = format!(
-        "wrote {} samples of {} to {} in {:.2} s ({:.1} x real time)\n",
-        run.time_s.len(),
+        "wrote {written} samples of {} to {} in {wall_time_s:.2} s ({:.1} x real time)\n",
         plant.name(),
         out.display(),
-        run.wall_time_s,
-        t_end / run.wall_time_s.max(1e-12)
+        t_end / wall_time_s.max(1e-12)
     );
-    for name in ["body", "wheel"] {
-        let (peak, rms) = roadrec_signal::peak_rms(&run.require(&format!("{name}_acc_mps2"))?);
+    for (name, (_, peak, squares)) in ["body", "wheel"].iter().zip(sensors_seen) {
+        let rms = (squares / written.max(1) as f64).sqrt();
         text.push_str(&format!("  {name}_acc_mps2: peak {peak:.4} rms {rms:.4}\n"));
         sensors.insert(format!("{name}_acc_peak_mps2"), json!(peak));
         sensors.insert(format!("{name}_acc_rms_mps2"), json!(rms));
     }
-    let residual = roadrec_signal::peak_rms(&run.require("constraint_residual")?).0;
     Ok(Output {
         text,
-        json: json!({ "out": out, "model": plant.name(), "samples": run.time_s.len(), "rate_hz": road.rate_hz, "accelerations": sensors,
-            "max_constraint_residual": residual, "wall_time_s": run.wall_time_s, "real_time_factor": t_end / run.wall_time_s.max(1e-12),
-            "method": config.method.name(), "rtol": config.rtol, "atol": config.atol, "atol_velocity": config.atol_velocity(), "statistics": statistics_json(&run.statistics) }),
+        json: json!({ "out": out, "model": plant.name(), "samples": written, "rate_hz": road.rate_hz, "accelerations": sensors,
+            "max_constraint_residual": residual, "wall_time_s": wall_time_s, "real_time_factor": t_end / wall_time_s.max(1e-12),
+            "method": config.method.name(), "rtol": config.rtol, "atol": config.atol, "atol_velocity": config.atol_velocity(), "statistics": statistics_json(&statistics),
+            "pieces": samples.saturating_sub(2) / PIECE_SAMPLES + 1 }),
     })
 }
 

@@ -195,8 +195,40 @@ pub fn simulate(
     config: &SolverConfig,
     progress: &mut dyn FnMut(usize),
 ) -> Result<Run, CouplingError> {
+    simulate_from(plant, road, rate_hz, config, progress, None)
+}
+
+/// [`simulate`] from the plant's state `from` (a previous run's [`Run::final_state`], the road
+/// continuing from that run's last sample) instead of the static equilibrium: a long road in
+/// pieces.
+///
+/// # Errors
+/// As [`simulate`]; a start state of the wrong length.
+pub fn simulate_from(
+    plant: &mut dyn Plant,
+    road: &[f64],
+    rate_hz: f64,
+    config: &SolverConfig,
+    progress: &mut dyn FnMut(usize),
+    from: Option<&[f64]>,
+) -> Result<Run, CouplingError> {
     config.check()?;
-    let start = simulation_start(plant, road)?;
+    let start = match from {
+        Some(state) => {
+            if state.len() != plant.states() {
+                return Err(CouplingError::SeriesLength {
+                    series: "start state",
+                    found: state.len(),
+                    per_sample: plant.states(),
+                    per: "states",
+                    min_samples: 1,
+                });
+            }
+            check_road(plant, road)?;
+            state.to_vec()
+        }
+        None => simulation_start(plant, road)?,
+    };
     let samples = road.len() / plant.inputs();
     let mut system = Driven::new(plant, road, rate_hz, &start);
     Ok(integrate(&mut system, samples, rate_hz, config, progress)?)
@@ -205,11 +237,17 @@ pub fn simulate(
 /// Checks a road against `plant`'s inputs and returns the plant's static equilibrium on its
 /// first sample, where [`simulate`] starts.
 fn simulation_start(plant: &dyn Plant, road: &[f64]) -> Result<Vec<f64>, CouplingError> {
+    check_road(plant, road)?;
+    plant.equilibrium(&road[..plant.inputs()])
+}
+
+/// A road of whole samples of `plant`'s inputs, at least one.
+fn check_road(plant: &dyn Plant, road: &[f64]) -> Result<(), CouplingError> {
     let m = plant.inputs();
     if road.len() < m || !road.len().is_multiple_of(m) {
         return Err(CouplingError::SeriesLength { series: "road", found: road.len(), per_sample: m, per: "inputs", min_samples: 1 });
     }
-    plant.equilibrium(&road[..m])
+    Ok(())
 }
 
 /// `du = -G u + H (r - y)`.

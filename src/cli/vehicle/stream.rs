@@ -16,8 +16,7 @@ use roadrec_road::io::CsvWriter;
 use roadrec_signal::Hold;
 use serde_json::json;
 
-/// Samples per piece of a streamed multibody recovery (32 s at 512 Hz): what is held in memory.
-pub const PIECE_SAMPLES: usize = 16_384;
+use super::super::coupled::PIECE_SAMPLES;
 
 /// What `recover` chose before streaming: the linear model and which of its sensors it reads.
 pub struct Picked<'a> {
@@ -188,8 +187,11 @@ pub fn recover_plant_streamed(
         let (run, next) = match result {
             Ok(pair) => pair,
             Err(roadrec_coupling::CouplingError::Integration(mut f)) => {
-                // the piece's time from the recording's start
+                // the piece's time from the recording's start, and the run's step budget
                 f.time_s += times[0] - first_time;
+                if let roadrec_coupling::integrate::Reason::StepBudget { max_steps } = &mut f.reason {
+                    *max_steps = a.integrator.max_steps_for(samples + times.len());
+                }
                 // the rows before the failure, marked incomplete
                 let kept = f.partial.rows().skip(carried.min(1)).count();
                 let at = roads_in(&f.partial)?;
