@@ -14,7 +14,12 @@ fn exit_code(args: &[&str], code: i32, needle: &str) -> String {
     stderr
 }
 
+/// An ISO road of `class` at 10 m/s and 512 Hz (seed 4) in `dir`; its path.
 fn generate(dir: &std::path::Path, class: &str, length_m: &str) -> String {
+    generate_seeded(dir, class, length_m, "4")
+}
+
+fn generate_seeded(dir: &std::path::Path, class: &str, length_m: &str, seed: &str) -> String {
     let road = dir.join(format!("road_{class}.csv")).display().to_string();
     json_ok(&[
         "road",
@@ -28,7 +33,7 @@ fn generate(dir: &std::path::Path, class: &str, length_m: &str) -> String {
         "--rate-hz",
         "512",
         "--seed",
-        "4",
+        seed,
         "--out",
         &road,
     ]);
@@ -290,23 +295,7 @@ fn csv_columns(path: &str, names: &[&str]) -> Vec<Vec<f64>> {
 #[test]
 fn simulate_streams_a_road_longer_than_a_piece() {
     let dir = tempfile::tempdir().unwrap();
-    let road = dir.path().join("road.csv").display().to_string();
-    json_ok(&[
-        "road",
-        "generate",
-        "--class",
-        "C",
-        "--length-m",
-        "340",
-        "--speed-mps",
-        "10",
-        "--rate-hz",
-        "512",
-        "--seed",
-        "1",
-        "--out",
-        &road,
-    ]);
+    let road = generate_seeded(dir.path(), "C", "340", "1");
     let out = dir.path().join("acc.csv").display().to_string();
     let reference = dir.path().join("ref.csv").display().to_string();
     let v = json_ok(&["simulate", "--model", "macpherson", "--road", &road, "--out", &out]);
