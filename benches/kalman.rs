@@ -13,7 +13,7 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use roadrec::coupling::cosim;
-use roadrec::coupling::integrate::{Method, SolverConfig};
+use roadrec::coupling::integrate::SolverConfig;
 use roadrec::coupling::plant::{MechanismPlant, Plant};
 use roadrec::coupling::reduced::{REDUCED_STEPS_PER_SAMPLE, ReducedCorner};
 use roadrec::coupling::smoother::smooth_extended;
@@ -76,8 +76,7 @@ fn kalman(c: &mut Criterion) {
     add_noise(&mut body);
     let speed = vec![SPEED_MPS; short.len()];
     let estimated = KalmanConfig { bias_prior_mps2: 0.0, ..Default::default() };
-    let collocation =
-        SolverConfig { method: Method::Radau, radau_steps_per_sample: REDUCED_STEPS_PER_SAMPLE, radau_error_control: false, ..simulation };
+    let collocation = simulation.collocation(REDUCED_STEPS_PER_SAMPLE, false);
     let mut group = c.benchmark_group("kalman_smoother_relinearised");
     group.throughput(Throughput::Elements(short.len() as u64));
     group.sample_size(10);

@@ -15,7 +15,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use roadrec::coupling::Measurement;
 use roadrec::coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, cosim, recover, simulate};
-use roadrec::coupling::integrate::{Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
+use roadrec::coupling::integrate::{OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
 use roadrec::coupling::plant::{MechanismPlant, Plant};
 use roadrec::coupling::reduced::{REDUCED_STEPS_PER_SAMPLE, ReducedCorner};
 use roadrec::linear::recovery::Gains;
@@ -137,9 +137,8 @@ fn multibody(c: &mut Criterion) {
     // by error-controlled BDF, by the collocation at three fixed steps per sample, and by the
     // collocation at one step with its error estimate refining an interval (`recover`'s default
     // for the full corners since 2026-12-21, issue 14)
-    let radau = SolverConfig { method: Method::Radau, radau_error_control: false, ..tight };
-    let default =
-        SolverConfig { method: Method::Radau, radau_steps_per_sample: SAMPLED_STEPS_PER_SAMPLE, radau_error_control: true, ..tight };
+    let radau = tight.collocation(tight.radau_steps_per_sample, false);
+    let default = tight.collocation(SAMPLED_STEPS_PER_SAMPLE, true);
     for (name, config) in [
         ("macpherson_sampled_c-d_10s_rtol_1e-8", tight),
         ("macpherson_sampled_radau_c-d_10s", radau),

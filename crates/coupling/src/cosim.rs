@@ -216,13 +216,7 @@ pub fn simulate_from(
     let start = match from {
         Some(state) => {
             if state.len() != plant.states() {
-                return Err(CouplingError::SeriesLength {
-                    series: "start state",
-                    found: state.len(),
-                    per_sample: plant.states(),
-                    per: "states",
-                    min_samples: 1,
-                });
+                return Err(CouplingError::StartState { found: state.len(), states: plant.states() });
             }
             check_road(plant, road)?;
             state.to_vec()
@@ -490,5 +484,37 @@ mod tests {
         assert_eq!(out, [2.0, 40.0]);
         hold_linear(&v, 2, 2.0, -1.0, &mut out);
         assert_eq!(out, [0.0, 10.0]);
+    }
+
+    /// A run resumed from another's final state continues it: the linear quarter car over a
+    /// 2 Hz sine road in two halves (the second starting on the first's last sample), at rtol
+    /// 1e-10, is as close to the exact response (the exact discretisation) over the second half
+    /// as one run is (measured: 2.14e-6 and 2.15e-6 of the peak body acceleration; bound 1.5
+    /// times the one run's); a start state of the wrong size is refused.
+    #[test]
+    fn a_resumed_simulation_continues_the_run() {
+        let model = roadrec_linear::models::QuarterCarParams::default().model().expect("model");
+        let mut plant = crate::plant::LinearPlant::new(&model);
+        let rate = 512.0;
+        let road: Vec<f64> = (0..1025).map(|k| 0.01 * (2.0 * std::f64::consts::PI * 2.0 * k as f64 / rate).sin()).collect();
+        let config = SolverConfig { rtol: 1e-10, atol: 1e-10, ..SolverConfig::default() };
+        let whole = simulate(&mut plant, &road, rate, &config, &mut |_| {}).expect("whole");
+        let first = simulate(&mut plant, &road[..513], rate, &config, &mut |_| {}).expect("first half");
+        let second = simulate_from(&mut plant, &road[512..], rate, &config, &mut |_| {}, Some(&first.final_state)).expect("second half");
+        // the exact response of the linearly held road (the exact discretisation)
+        let exact = roadrec_linear::recovery::simulate(&model.state_space(), &road, 1, rate, roadrec_signal::Hold::Linear).expect("exact");
+        let name = "body_acc_mps2";
+        let (whole, first, second) = (whole.require(name).unwrap(), first.require(name).unwrap(), second.require(name).unwrap());
+        let exact: Vec<f64> = exact.outputs.iter().step_by(2).copied().collect();
+        let peak = exact.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let joined: Vec<f64> = first.iter().chain(&second[1..]).copied().collect();
+        assert_eq!(joined.len(), whole.len());
+        // over the second half, where the resumed run restarted
+        let off = |a: &[f64]| a[512..].iter().zip(&exact[512..]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) / peak;
+        let (resumed, single) = (off(&joined), off(&whole));
+        println!("against the exact response, relative to its peak: resumed {resumed:e}, one run {single:e}");
+        assert!(resumed < 1.5 * single, "resumed run off by {resumed:e} against {single:e} for one run");
+        let wrong = simulate_from(&mut plant, &road, rate, &config, &mut |_| {}, Some(&[0.0]));
+        assert!(matches!(wrong, Err(CouplingError::StartState { found: 1, .. })), "{wrong:?}");
     }
 }

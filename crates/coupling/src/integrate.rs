@@ -143,6 +143,13 @@ impl Default for SolverConfig {
 }
 
 impl SolverConfig {
+    /// These settings integrated by the Radau collocation ([`Method::Radau`]) at
+    /// `steps_per_sample` steps per sample interval, with or without its error estimate
+    /// ([`SolverConfig::radau_error_control`]).
+    pub fn collocation(self, steps_per_sample: usize, error_control: bool) -> Self {
+        SolverConfig { method: Method::Radau, radau_steps_per_sample: steps_per_sample, radau_error_control: error_control, ..self }
+    }
+
     /// Checks the tolerances.
     ///
     /// # Errors

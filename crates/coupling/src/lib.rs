@@ -75,6 +75,16 @@ pub enum CouplingError {
         /// Fewest samples the path takes.
         min_samples: usize,
     },
+    /// A run resumed from a state that is not of the plant's size.
+    #[error(
+        "a start state of {found} values for a plant of {states} states (or roads not one per input): resume from a run of the same plant"
+    )]
+    StartState {
+        /// Values given.
+        found: usize,
+        /// The plant's states.
+        states: usize,
+    },
     /// Test and recovery models with different inputs or sensors.
     #[error(
         "test model '{test}' has {test_inputs} road inputs and {test_sensors} sensors, recovery model '{recovery}' {recovery_inputs} and {recovery_sensors}: they must match"

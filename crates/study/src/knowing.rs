@@ -8,7 +8,7 @@ use roadrec_coupling::Measurement;
 use roadrec_coupling::cosim::{
     Formulation, RECORDING_STEPS_PER_SAMPLE, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, recover, simulate,
 };
-use roadrec_coupling::integrate::{Method, OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
+use roadrec_coupling::integrate::{OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
 use roadrec_coupling::plant::{MechanismPlant, Plant, equivalent_quarter_car, fitted_quarter_car};
 use roadrec_coupling::reduced::{REDUCED_STEPS_PER_SAMPLE, ReducedCorner};
 use roadrec_linear::identify::{Parametrised, Record, Settings, Transmissibility, VehicleParameters, identify};
@@ -202,12 +202,7 @@ pub fn run(s: &KnowingSettings, out: &Path, rate_hz: f64, gains: [f64; 2], g_per
             let truth = road(class, s.recovery_duration_s, 10.0, rate_hz, s.seed + 1)?;
             let truth: Vec<f64> = truth.iter().map(|h| h - truth[0]).collect();
             // recorded as `simulate` does by default: Radau collocation at two steps per sample
-            let recording = SolverConfig {
-                method: Method::Radau,
-                radau_steps_per_sample: RECORDING_STEPS_PER_SAMPLE,
-                radau_error_control: true,
-                ..solver
-            };
+            let recording = solver.collocation(RECORDING_STEPS_PER_SAMPLE, true);
             let recorded = simulate(&mut test, &truth, rate_hz, &recording, &mut |_| {}).map_err(coupling)?;
             let acc = recorded.interleaved(&test.sensor_names()).map_err(coupling)?;
             let score = |model: &str, recovered: &[f64], wall_s: f64| {
@@ -248,21 +243,11 @@ pub fn run(s: &KnowingSettings, out: &Path, rate_hz: f64, gains: [f64; 2], g_per
             };
             let clock = std::time::Instant::now();
             let mut reduced = ReducedCorner::derive(&m).map_err(coupling)?;
-            let collocation = SolverConfig {
-                method: Method::Radau,
-                radau_steps_per_sample: REDUCED_STEPS_PER_SAMPLE,
-                radau_error_control: false,
-                ..solver
-            };
+            let collocation = solver.collocation(REDUCED_STEPS_PER_SAMPLE, false);
             let u = nonlinear(&mut reduced, &collocation)?;
             result.recovery.push(score("reduced corner", &u, clock.elapsed().as_secs_f64()));
             let clock = std::time::Instant::now();
-            let sampled = SolverConfig {
-                method: Method::Radau,
-                radau_steps_per_sample: SAMPLED_STEPS_PER_SAMPLE,
-                radau_error_control: true,
-                ..solver
-            };
+            let sampled = solver.collocation(SAMPLED_STEPS_PER_SAMPLE, true);
             let u = nonlinear(&mut MechanismPlant::new(&m).map_err(coupling)?, &sampled)?;
             result.recovery.push(score("identical multibody", &u, clock.elapsed().as_secs_f64()));
         }

@@ -237,15 +237,12 @@ pub fn offline_solvers(case: Case, solver: &SolverConfig) -> Option<(SolverConfi
                 atol: t,
                 velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
                 max_steps: budget,
-                method: Method::Radau,
-                radau_steps_per_sample: RECORDING_STEPS_PER_SAMPLE,
-                radau_error_control: true,
                 ..*solver
-            };
+            }
+            .collocation(RECORDING_STEPS_PER_SAMPLE, true);
             // recovered as `recover` does by default: Radau collocation, one step per sample
             // with its error estimate refining an interval to 4 and 16 steps
-            let recovery =
-                SolverConfig { method: Method::Radau, radau_steps_per_sample: SAMPLED_STEPS_PER_SAMPLE, radau_error_control: true, ..s };
+            let recovery = s.collocation(SAMPLED_STEPS_PER_SAMPLE, true);
             Some((s, recovery))
         }
         Case::MacphersonOfflineOde => {
@@ -253,15 +250,8 @@ pub fn offline_solvers(case: Case, solver: &SolverConfig) -> Option<(SolverConfi
             // the figures are the recovery's (at the recovery's own tolerance the recording's
             // error turns into drift: 0.70 mm instead of 0.47 mm on D-E)
             let s = SolverConfig { velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S, ..*solver };
-            let recording = SolverConfig {
-                rtol: s.rtol * 1e-2,
-                atol: s.atol * 1e-2,
-                max_steps: budget,
-                method: Method::Radau,
-                radau_steps_per_sample: RECORDING_STEPS_PER_SAMPLE,
-                radau_error_control: true,
-                ..s
-            };
+            let recording = SolverConfig { rtol: s.rtol * 1e-2, atol: s.atol * 1e-2, max_steps: budget, ..s }
+                .collocation(RECORDING_STEPS_PER_SAMPLE, true);
             Some((recording, s))
         }
         _ => None,

@@ -287,6 +287,9 @@ pub fn recover_sampled_from(
         check_length(plant, measured_mps2)?;
     }
     let (start, road) = match from {
+        Some(r) if r.state.len() != plant.states() || r.road_m.len() != plant.inputs() => {
+            return Err(CouplingError::StartState { found: r.state.len(), states: plant.states() });
+        }
         Some(r) => (r.state.clone(), r.road_m.clone()),
         None => (plant.equilibrium(&vec![0.0; plant.inputs()])?, vec![0.0; plant.inputs()]),
     };
