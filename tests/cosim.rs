@@ -169,7 +169,7 @@ fn bad_input_and_failures_are_reported() {
     // recording: the budget is the whole recovery's, so it runs out in the second piece)
     let long = generate(dir.path(), "D", "500");
     let accel = d("acc-long.csv");
-    json_ok(&["simulate", "--model", "reduced:macpherson", "--road", &long, "--out", &accel]);
+    let simulated = json_ok(&["simulate", "--model", "reduced:macpherson", "--road", &long, "--out", &accel]);
     let done = json_ok(&["recover", "--model", "reduced:macpherson", "--accel", &accel, "--out", &d("rec-long.csv")]);
     // a reduced corner recovers by the fixed-step collocation by default
     assert_eq!(done["method"], "radau", "{done}");
@@ -183,6 +183,24 @@ fn bad_input_and_failures_are_reported() {
     let partial = std::fs::read_to_string(d("rec-fail.incomplete.csv")).unwrap();
     assert!(partial.lines().count() > 16_385, "{stderr}");
     assert!(!std::path::Path::new(&d("rec-fail.csv")).exists());
+    // the message names the recovery's budget, not what the failing piece had left of it
+    assert!(stderr.contains(&format!("step budget of {budget} steps")), "{stderr}");
+    // and `simulate`, which streams in the same pieces: the rows of the first piece and of the
+    // failing one up to the failure are kept, in the complete file's layout
+    assert_eq!(simulated["pieces"], 2, "{simulated}");
+    let steps = simulated["statistics"]["number_of_steps"].as_u64().unwrap();
+    let budget = (steps * 4 / 5).to_string();
+    let stderr = exit_code(
+        &["simulate", "--model", "reduced:macpherson", "--road", &long, "--out", &d("sim-fail.csv"), "--max-steps", &budget],
+        1,
+        "integration failed at t =",
+    );
+    assert!(stderr.contains(&format!("step budget of {budget} steps")), "{stderr}");
+    let partial = std::fs::read_to_string(d("sim-fail.incomplete.csv")).unwrap();
+    let complete = std::fs::read_to_string(&accel).unwrap();
+    assert_eq!(partial.lines().next(), complete.lines().next(), "the complete file's columns");
+    assert!(partial.lines().count() > 16_385 && partial.lines().count() < complete.lines().count(), "{stderr}");
+    assert!(!std::path::Path::new(&d("sim-fail.csv")).exists());
 }
 
 /// The offline recovery does not give up on good data: the double wishbone's recording of

@@ -567,6 +567,27 @@ impl SimulationRows {
     }
 }
 
+/// Writes a failed piece's rows after those written so far (or alone, for a first piece) to
+/// `out`'s `*.incomplete.csv`; the samples kept.
+fn keep_incomplete(
+    rows: Option<SimulationRows>,
+    out: &std::path::Path,
+    partial: &roadrec_signal::Record,
+    skip: usize,
+    first: usize,
+    rate_hz: f64,
+    dynamics: Option<&roadrec_multibody::dynamics::Dynamics>,
+) -> CliResult<usize> {
+    let mut r = match rows {
+        Some(r) => r,
+        None => SimulationRows::create(out, partial, dynamics)?,
+    };
+    r.write(partial, skip, first, rate_hz, dynamics)?;
+    let kept = r.written;
+    r.writer.finish_as(&partial_path(out))?;
+    Ok(kept)
+}
+
 /// Drives any plant over the road and writes its accelerations, road and states; a
 /// mechanism's sensor heights and element forces too ([`Plant::multibody`]). Streamed: the road
 /// is integrated in pieces of [`PIECE_SAMPLES`], each from the last one's final state, and
@@ -612,25 +633,12 @@ pub fn simulate_plant(
         let skip = usize::from(first > 0);
         let run = match result {
             Ok(run) => run,
-            Err(CouplingError::Integration(f)) if first > 0 || f.partial.time_s.len() > 1 => {
+            Err(CouplingError::Integration(mut f)) if first > 0 || f.partial.time_s.len() > 1 => {
                 bar.finish_and_clear();
-                let partial = partial_path(out);
-                let mut kept = String::new();
-                let mut written = match rows.take() {
-                    Some(r) => Ok(r),
-                    None => SimulationRows::create(out, &f.partial, plant.multibody()),
+                let kept = match keep_incomplete(rows.take(), out, &f.partial.record, skip, first, road.rate_hz, plant.multibody()) {
+                    Ok(n) => format!("; the {n} samples up to there are kept, marked incomplete, in {}", partial_path(out).display()),
+                    Err(_) => String::new(),
                 };
-                if let Ok(r) = &mut written
-                    && r.write(&f.partial, skip, first, road.rate_hz, plant.multibody()).is_ok()
-                {
-                    let n = r.written;
-                    if let Ok(r) = written
-                        && r.writer.finish_as(&partial).is_ok()
-                    {
-                        kept = format!("; the {n} samples up to there are kept, marked incomplete, in {}", partial.display());
-                    }
-                }
-                let mut f = f;
                 f.time_s += first as f64 / road.rate_hz;
                 // the piece's budget was what the earlier pieces left of the run's
                 if let roadrec_coupling::integrate::Reason::StepBudget { max_steps } = &mut f.reason {
@@ -658,7 +666,7 @@ pub fn simulate_plant(
         first = last;
     }
     bar.finish_and_clear();
-    let Some(rows) = rows else { unreachable!("the loop runs at least once") };
+    let rows = rows.ok_or_else(|| usage(format!("{}: no samples to simulate", out.display())))?;
     let (written, sensors_seen, residual) = (rows.written, rows.sensors, rows.residual.1);
     rows.writer.finish()?;
     let mut sensors = serde_json::Map::new();

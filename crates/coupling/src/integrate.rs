@@ -273,7 +273,7 @@ pub enum Reason {
         /// Why.
         source: ShootingError,
     },
-    /// The step budget ran out (the fixed-step collocation's; diffsol reports its own).
+    /// The step budget ran out (the collocation's count, or diffsol's step limit).
     #[error("the step budget of {max_steps} steps is spent; raise --max-steps")]
     StepBudget {
         /// The budget.
@@ -486,8 +486,14 @@ impl Recorder<'_> {
     }
 }
 
+/// diffsol's error as a reason; its step limit is the run's step budget ([`Reason::StepBudget`],
+/// as the collocation reports it), which says what to raise.
 pub(crate) fn solver_failed(e: diffsol::error::DiffsolError) -> Reason {
-    Reason::Solver(e.to_string())
+    use diffsol::error::{DiffsolError, OdeSolverError};
+    match e {
+        DiffsolError::OdeSolverError(OdeSolverError::TooManyTimesteps { num_steps, .. }) => Reason::StepBudget { max_steps: num_steps },
+        e => Reason::Solver(e.to_string()),
+    }
 }
 
 /// Integrates `system` from `t = 0` over `samples` samples at `rate_hz`, recording at each;
