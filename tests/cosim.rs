@@ -307,9 +307,9 @@ fn csv_columns(path: &str, names: &[&str]) -> Vec<Vec<f64>> {
 /// `simulate` streams a road longer than one piece (16,384 samples, 32 s at 512 Hz; here 34 s
 /// of ISO C, two pieces): every sample is written once on the uniform grid, the road column is
 /// the road, and the restart of the collocation at the piece boundary adds nothing above its
-/// integration error. Against BDF at rtol 1e-10, relative to each signal's RMS: measured 3.6e-6
-/// (body) and 3.3e-6 (wheel) RMS over the run, the largest difference within 50 samples of the
-/// boundary 6.3e-6 and 3.0e-6 (elsewhere up to 3.0e-5); bounds three times those.
+/// integration error. Against BDF at rtol 1e-10, relative to each signal's RMS: measured 3.3e-6
+/// (body) and 3.0e-6 (wheel) RMS over the run, the largest difference within 50 samples of the
+/// boundary 8.5e-6 and 3.4e-6 (elsewhere up to 2.9e-5 and 1.7e-5); bounds 2.2 to 3.3 times those.
 #[test]
 fn simulate_streams_a_road_longer_than_a_piece() {
     let dir = tempfile::tempdir().unwrap();
