@@ -156,7 +156,8 @@ fn diagonalise() -> Diagonalised {
 /// factors in one column-major array (unit lower `L` below the diagonal, `U` on and above),
 /// complex ones with their real and imaginary parts apart, the diagonal inverted and the row
 /// permutation as indices. nalgebra's generic triangular solves took 20 % of the MacPherson
-/// corner's sampled recovery, about twice what these do.
+/// corner's sampled recovery; these, with the transformation around them, 17 % (perf), and the
+/// recovery 6 % less time.
 struct PackedLu {
     n: usize,
     /// Row `i` of the permuted system is row `rows[i]` of the original.
