@@ -108,14 +108,14 @@ fn vector_motion(c: &Configuration, f: &Fixed, v: &[f64]) -> [Vector3<f64>; 3] {
     [u, rate, omega.cross(&rate)]
 }
 
-fn add(j: &mut DMatrix<f64>, row: usize, group: usize, translation: Vector3<f64>, rotation: Vector3<f64>, sign: f64) {
+fn add(j: &mut DMatrix<f64>, row: usize, group: usize, translation: Vector3<f64>, rotation: Vector3<f64>) {
     if group == 0 {
         return;
     }
     let base = 6 * (group - 1);
     for k in 0..3 {
-        j[(row, base + k)] += sign * translation[k];
-        j[(row, base + 3 + k)] += sign * rotation[k];
+        j[(row, base + k)] += translation[k];
+        j[(row, base + 3 + k)] += rotation[k];
     }
 }
 
@@ -132,19 +132,76 @@ impl Row {
 
     /// The row's value (m or dimensionless).
     pub fn value(&self, c: &Configuration) -> f64 {
-        // the ground's points are stored as offsets from the origin
-        let origin = Vector3::zeros();
         match self {
-            Row::Point { ends, axis } => (world_point(c, &ends[1], origin).0 - world_point(c, &ends[0], origin).0)[*axis],
-            Row::Dot { u, w } => (rotation(c, u.group) * u.vector).dot(&(rotation(c, w.group) * w.vector)),
-            Row::Line { ends, direction } => {
-                let e = world_point(c, &ends[1], origin).0 - world_point(c, &ends[0], origin).0;
-                e.dot(&(rotation(c, direction.group) * direction.vector))
+            Row::Twist { groups, bisector } => twist_value(c, *groups, bisector),
+            _ => self.value_and_gradient(c, |_, _, _| {}),
+        }
+    }
+
+    /// The row's value, with its gradient handed over end by end as
+    /// `block(group, translation, rotation)` (ground included, a group possibly more than once:
+    /// the blocks add). The groups handed over depend on the row alone, not on `c`.
+    pub fn value_and_gradient(&self, c: &Configuration, block: impl FnMut(usize, Vector3<f64>, Vector3<f64>)) -> f64 {
+        self.value_and_gradient_with(c, &mut |ends| end_points(c, ends), block)
+    }
+
+    /// [`Row::value_and_gradient`] with the ends' world points and arms from `ends_of`.
+    fn value_and_gradient_with(
+        &self,
+        c: &Configuration,
+        ends_of: &mut impl FnMut(&[Attachment; 2]) -> EndPoints,
+        mut block: impl FnMut(usize, Vector3<f64>, Vector3<f64>),
+    ) -> f64 {
+        match self {
+            Row::Point { ends, axis } => {
+                let ((p1, a1), (p2, a2)) = ends_of(ends);
+                let mut e = Vector3::zeros();
+                e[*axis] = 1.0;
+                block(ends[0].group, -e, -a1.cross(&e));
+                block(ends[1].group, e, a2.cross(&e));
+                p2[*axis] - p1[*axis]
             }
-            Row::Distance { ends, length_m } => (world_point(c, &ends[1], origin).0 - world_point(c, &ends[0], origin).0).norm() - length_m,
+            Row::Dot { u, w } => {
+                let (uu, ww) = (rotation(c, u.group) * u.vector, rotation(c, w.group) * w.vector);
+                let cross = uu.cross(&ww);
+                block(u.group, Vector3::zeros(), cross);
+                block(w.group, Vector3::zeros(), -cross);
+                uu.dot(&ww)
+            }
+            Row::Line { ends, direction } => {
+                let d = rotation(c, direction.group) * direction.vector;
+                let ((p1, a1), (p2, a2)) = ends_of(ends);
+                let e = p2 - p1;
+                block(ends[0].group, -d, -a1.cross(&d));
+                block(ends[1].group, d, a2.cross(&d));
+                block(direction.group, Vector3::zeros(), d.cross(&e));
+                e.dot(&d)
+            }
+            Row::Distance { ends, length_m } => {
+                let ((p1, a1), (p2, a2)) = ends_of(ends);
+                let e = p2 - p1;
+                let length = e.norm();
+                let n = e / length;
+                block(ends[0].group, -n, -a1.cross(&n));
+                block(ends[1].group, n, a2.cross(&n));
+                length - length_m
+            }
             Row::Twist { groups, bisector } => {
-                let relative = rotation(c, groups[0]).inverse() * rotation(c, groups[1]);
-                relative.as_ref().imag().dot(bisector)
+                // central differences over the two groups' rotations (h = 1e-6 rad: error ~h^2)
+                let h = 1e-6;
+                for &g in groups.iter().filter(|g| **g != 0) {
+                    for k in 0..3 {
+                        let mut delta = vec![0.0; 6 * c.position_m.len()];
+                        delta[6 * (g - 1) + 3 + k] = h;
+                        let plus = twist_value(&c.perturbed(&delta), *groups, bisector);
+                        delta[6 * (g - 1) + 3 + k] = -h;
+                        let minus = twist_value(&c.perturbed(&delta), *groups, bisector);
+                        let mut rotation = Vector3::zeros();
+                        rotation[k] = (plus - minus) / (2.0 * h);
+                        block(g, Vector3::zeros(), rotation);
+                    }
+                }
+                twist_value(c, *groups, bisector)
             }
         }
     }
@@ -154,10 +211,11 @@ impl Row {
     /// `J a + Jdot v = 0`. Analytic for every row but `Twist` (a central difference of its
     /// gradient along the motion, step 1e-6 s).
     pub fn acceleration_bias(&self, c: &Configuration, v: &[f64]) -> f64 {
-        let ends_motion = |ends: &[Attachment; 2]| {
-            let ([p1, v1, a1], [p2, v2, a2]) = (point_motion(c, &ends[0], v), point_motion(c, &ends[1], v));
-            (p2 - p1, v2 - v1, a2 - a1)
-        };
+        self.acceleration_bias_with(c, v, &mut |ends| relative_motion(c, ends, v))
+    }
+
+    /// [`Row::acceleration_bias`] with the ends' relative motion from `ends_motion`.
+    fn acceleration_bias_with(&self, c: &Configuration, v: &[f64], ends_motion: &mut impl FnMut(&[Attachment; 2]) -> Motion) -> f64 {
         match self {
             Row::Point { ends, axis } => ends_motion(ends).2[*axis],
             Row::Dot { u, w } => {
@@ -192,52 +250,78 @@ impl Row {
 
     /// Writes the gradient into row `row` of `j`.
     pub fn gradient_into(&self, c: &Configuration, j: &mut DMatrix<f64>, row: usize) {
-        let origin = Vector3::zeros();
-        match self {
-            Row::Point { ends, axis } => {
-                let mut e = Vector3::zeros();
-                e[*axis] = 1.0;
-                for (end, sign) in ends.iter().zip([-1.0, 1.0]) {
-                    let (_, arm) = world_point(c, end, origin);
-                    add(j, row, end.group, e, arm.cross(&e), sign);
-                }
-            }
-            Row::Dot { u, w } => {
-                let (uu, ww) = (rotation(c, u.group) * u.vector, rotation(c, w.group) * w.vector);
-                add(j, row, u.group, Vector3::zeros(), uu.cross(&ww), 1.0);
-                add(j, row, w.group, Vector3::zeros(), ww.cross(&uu), 1.0);
-            }
-            Row::Line { ends, direction } => {
-                let d = rotation(c, direction.group) * direction.vector;
-                let (p1, a1) = world_point(c, &ends[0], origin);
-                let (p2, a2) = world_point(c, &ends[1], origin);
-                add(j, row, ends[0].group, d, a1.cross(&d), -1.0);
-                add(j, row, ends[1].group, d, a2.cross(&d), 1.0);
-                add(j, row, direction.group, Vector3::zeros(), d.cross(&(p2 - p1)), 1.0);
-            }
-            Row::Distance { ends, .. } => {
-                let (p1, a1) = world_point(c, &ends[0], origin);
-                let (p2, a2) = world_point(c, &ends[1], origin);
-                let n = (p2 - p1).normalize();
-                add(j, row, ends[0].group, n, a1.cross(&n), -1.0);
-                add(j, row, ends[1].group, n, a2.cross(&n), 1.0);
-            }
-            Row::Twist { groups, .. } => {
-                // central differences over the two groups' rotations (h = 1e-6 rad: error ~h^2)
-                let h = 1e-6;
-                for &g in groups.iter().filter(|g| **g != 0) {
-                    for k in 0..3 {
-                        let mut delta = vec![0.0; 6 * c.position_m.len()];
-                        delta[6 * (g - 1) + 3 + k] = h;
-                        let plus = self.value(&c.perturbed(&delta));
-                        delta[6 * (g - 1) + 3 + k] = -h;
-                        let minus = self.value(&c.perturbed(&delta));
-                        j[(row, 6 * (g - 1) + 3 + k)] += (plus - minus) / (2.0 * h);
-                    }
-                }
-            }
-        }
+        self.value_and_gradient(c, |group, translation, rotation| add(j, row, group, translation, rotation));
     }
+}
+
+/// The world points `P = p + R s` and arms `R s` of two ends.
+type EndPoints = ((Vector3<f64>, Vector3<f64>), (Vector3<f64>, Vector3<f64>));
+
+/// The relative position, velocity and zero-acceleration acceleration of two ends, `P2 - P1`.
+type Motion = (Vector3<f64>, Vector3<f64>, Vector3<f64>);
+
+fn end_points(c: &Configuration, ends: &[Attachment; 2]) -> EndPoints {
+    // the ground's points are stored as offsets from the origin
+    (world_point(c, &ends[0], Vector3::zeros()), world_point(c, &ends[1], Vector3::zeros()))
+}
+
+fn relative_motion(c: &Configuration, ends: &[Attachment; 2], v: &[f64]) -> Motion {
+    let ([p1, v1, a1], [p2, v2, a2]) = (point_motion(c, &ends[0], v), point_motion(c, &ends[1], v));
+    (p2 - p1, v2 - v1, a2 - a1)
+}
+
+/// What was computed for the last pair of ends, kept for the next row with the same ends (a
+/// joint's rows are consecutive and share theirs).
+struct LastEnds<T> {
+    ends: Option<[Attachment; 2]>,
+    value: T,
+}
+
+impl<T: Copy> LastEnds<T> {
+    fn new(value: T) -> Self {
+        LastEnds { ends: None, value }
+    }
+
+    fn get(&mut self, ends: &[Attachment; 2], compute: impl FnOnce() -> T) -> T {
+        if self.ends.as_ref() != Some(ends) {
+            self.value = compute();
+            self.ends = Some(*ends);
+        }
+        self.value
+    }
+}
+
+/// Every row's value and gradient in turn ([`Row::value_and_gradient`]): `value(k, value)` and
+/// `block(k, group, translation, rotation)` for row `k`, the world points of ends shared by
+/// consecutive rows computed once.
+pub fn values_and_gradients<'r>(
+    rows: impl IntoIterator<Item = &'r Row>,
+    c: &Configuration,
+    mut value: impl FnMut(usize, f64),
+    mut block: impl FnMut(usize, usize, Vector3<f64>, Vector3<f64>),
+) {
+    let zero = Vector3::zeros();
+    let mut last = LastEnds::new(((zero, zero), (zero, zero)));
+    for (k, row) in rows.into_iter().enumerate() {
+        let x = row.value_and_gradient_with(c, &mut |ends| last.get(ends, || end_points(c, ends)), |g, t, r| block(k, g, t, r));
+        value(k, x);
+    }
+}
+
+/// Every row's [`Row::acceleration_bias`] into `out`, the motion of ends shared by consecutive
+/// rows computed once.
+pub fn acceleration_biases<'r>(rows: impl IntoIterator<Item = &'r Row>, c: &Configuration, v: &[f64], out: &mut [f64]) {
+    let zero = Vector3::zeros();
+    let mut last = LastEnds::new((zero, zero, zero));
+    for (row, o) in rows.into_iter().zip(out) {
+        *o = row.acceleration_bias_with(c, v, &mut |ends| last.get(ends, || relative_motion(c, ends, v)));
+    }
+}
+
+/// A constant-velocity joint's row: the vector part of the relative rotation along the bisector.
+fn twist_value(c: &Configuration, groups: [usize; 2], bisector: &Vector3<f64>) -> f64 {
+    let relative = rotation(c, groups[0]).inverse() * rotation(c, groups[1]);
+    relative.as_ref().imag().dot(bisector)
 }
 
 /// Two unit vectors perpendicular to `axis` and to each other.

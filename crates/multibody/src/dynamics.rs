@@ -71,16 +71,15 @@ pub const DEFAULT_BAUMGARTE_PER_S: f64 = 60.0;
 struct Work {
     c: Configuration,
     forces: Vec<f64>,
-    j: DMatrix<f64>,
-    /// `J^T` (6 moving x rows): each row's gradient contiguous, for `S = J W`. Only the blocks
-    /// of a row's own groups are written and read.
-    jt: Vec<f64>,
-    /// `M^-1 J^T`, 6 moving x rows.
-    w: DMatrix<f64>,
+    /// `J` by blocks: row `k`'s gradient in the twist of its groups' `b`-th, `j[BLOCKS k + b]`.
+    j: Vec<[f64; 6]>,
+    /// `W = M^-1 J^T` by the same blocks (column `k` of `W` in row `k`'s groups).
+    w: Vec<[f64; 6]>,
     s: DMatrix<f64>,
     rhs: DVector<f64>,
-    velocity: DVector<f64>,
-    acc: DVector<f64>,
+    /// `Jdot v` per row.
+    bias: Vec<f64>,
+    acc: Vec<f64>,
     /// Rotated inverse inertias, world frame, per moving group.
     inertia_inv: Vec<Matrix3<f64>>,
     inertia: Vec<Matrix3<f64>>,
@@ -105,16 +104,22 @@ pub struct Dynamics<'a> {
     work: Work,
 }
 
+/// Blocks of `J` kept per row: a row involves at most three groups ([`crate::constraints::Row::groups`]).
+const BLOCKS: usize = 3;
+
 /// What the mechanism fixes once: body-frame inverse inertias, the reported sensors and the
 /// sparsity of `J` and `S`.
 struct Structure {
     inverse_inertia_body: Vec<Matrix3<f64>>,
     /// Sensors reported as accelerations, indices into `mechanism.sensors`.
     sensors: Vec<usize>,
-    /// Per constraint row, the moving groups (0-based) it involves, deduplicated.
+    /// Per constraint row, the moving groups (0-based) of its gradient's blocks, in block order
+    /// (the groups [`crate::constraints::Row::value_and_gradient`] hands over, deduplicated).
     row_groups: Vec<Vec<usize>>,
-    /// Per pair of rows `(k, l)` with `k <= l`, the moving groups they share.
-    shared: Vec<(usize, usize, Vec<usize>)>,
+    /// `S`'s terms: per pair of rows `(k, l)`, `k <= l`, and group they share, the
+    /// column-major indices of `S[k, l]` and `S[l, k]` and those of the group's blocks in `J`'s
+    /// row `k` and `W`'s column `l`.
+    shared: Vec<[usize; 4]>,
 }
 
 /// Why a mechanism cannot be run as dynamics.
@@ -173,13 +178,12 @@ impl<'a> Dynamics<'a> {
         let work = Work {
             c: design,
             forces: vec![0.0; 6 * n],
-            j: DMatrix::zeros(rows, 6 * n),
-            jt: vec![0.0; 6 * n * rows],
-            w: DMatrix::zeros(6 * n, rows),
+            j: vec![[0.0; 6]; BLOCKS * rows],
+            w: vec![[0.0; 6]; BLOCKS * rows],
             s: DMatrix::zeros(rows, rows),
             rhs: DVector::zeros(rows),
-            velocity: DVector::zeros(6 * n),
-            acc: DVector::zeros(6 * n),
+            bias: vec![0.0; rows],
+            acc: vec![0.0; 6 * n],
             inertia_inv: vec![Matrix3::zeros(); n],
             inertia: vec![Matrix3::zeros(); n],
             position_rhs: DVector::zeros(rows),
@@ -188,22 +192,28 @@ impl<'a> Dynamics<'a> {
             position_key: Vec::with_capacity(StateLayout { groups: n }.poses().len()),
             position_valid: false,
         };
+        // the blocks are the groups the gradient is handed over in, recorded from it (they
+        // depend on the row, not the configuration)
         let row_groups: Vec<Vec<usize>> = m
             .rows
             .iter()
             .map(|(row, _)| {
-                let mut g: Vec<usize> = row.groups().iter().filter(|&&g| g > 0).map(|g| g - 1).collect();
-                g.sort_unstable();
-                g.dedup();
+                let mut g = Vec::with_capacity(BLOCKS);
+                row.value_and_gradient(&work.c, |group, _, _| {
+                    if group > 0 && !g.contains(&(group - 1)) {
+                        g.push(group - 1);
+                    }
+                });
                 g
             })
             .collect();
         let mut shared = Vec::new();
         for k in 0..rows {
             for l in k..rows {
-                let common: Vec<usize> = row_groups[k].iter().filter(|g| row_groups[l].contains(g)).copied().collect();
-                if !common.is_empty() {
-                    shared.push((k, l, common));
+                for (bk, g) in row_groups[k].iter().enumerate() {
+                    if let Some(bl) = row_groups[l].iter().position(|h| h == g) {
+                        shared.push([k + rows * l, l + rows * k, BLOCKS * k + bk, BLOCKS * l + bl]);
+                    }
                 }
             }
         }
@@ -282,7 +292,6 @@ impl<'a> Dynamics<'a> {
         if !(w.position_valid && w.position_key.as_slice() == &y[layout.poses()]) {
             position_terms(m, alpha, structure, y, w);
         }
-        w.velocity.as_mut_slice().copy_from_slice(v);
         applied_into(m, &w.c, v, &Inputs { road_m, gravity: true, tire: true }, &mut w.forces);
         for i in 0..n {
             let omega = Vector3::new(v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
@@ -303,28 +312,36 @@ impl<'a> Dynamics<'a> {
         }
         if rows > 0 {
             // rhs = -alpha^2 Phi - Jdot v - 2 alpha J v;  b = J a0 - rhs  ->  lambda = S^-1 b
-            for (k, (row, _)) in m.rows.iter().enumerate() {
-                w.rhs[k] = w.position_rhs[k] - row.acceleration_bias(&w.c, v);
+            crate::constraints::acceleration_biases(m.rows.iter().map(|(row, _)| row), &w.c, v, w.bias.as_mut_slice());
+            for (k, groups) in structure.row_groups.iter().enumerate() {
+                let blocks = &w.j[BLOCKS * k..BLOCKS * k + groups.len()];
+                let (jv, ja) = (block_dot(blocks, groups, v), block_dot(blocks, groups, &w.acc));
+                w.rhs[k] = ja - (w.position_rhs[k] - w.bias[k] - 2.0 * alpha * jv);
             }
-            w.rhs.gemv(-2.0 * alpha, &w.j, &w.velocity, 1.0);
-            let mut b = std::mem::replace(&mut w.rhs, DVector::zeros(0));
-            b.gemv(1.0, &w.j, &w.acc, -1.0);
             if w.factored {
-                cholesky_solve_factored(&w.s, &mut b);
+                cholesky_solve_factored(&w.s, &mut w.rhs);
             } else {
                 // redundant constraint rows: least squares (rare; allocates)
                 // (nalgebra's SVD solve panics on a NaN singular value: a non-finite state gives a
                 // non-finite derivative, which the integrator reports)
-                let s = &w.j * &w.w;
-                let finite = s.iter().chain(b.iter()).all(|v| v.is_finite());
-                b = Some(s)
+                let mut s = DMatrix::zeros(rows, rows);
+                assemble_schur(structure, &w.j, &w.w, &mut s);
+                let finite = s.iter().chain(w.rhs.iter()).all(|v| v.is_finite());
+                w.rhs = Some(s)
                     .filter(|_| finite)
                     .and_then(|s| s.try_svd_unordered(true, true, f64::EPSILON, roadrec_linear::modal::MAX_ITERATIONS))
-                    .and_then(|svd| svd.solve(&b, 1e-12).ok())
+                    .and_then(|svd| svd.solve(&w.rhs, 1e-12).ok())
                     .unwrap_or_else(|| DVector::from_element(rows, f64::NAN));
             }
-            w.acc.gemv(-1.0, &w.w, &b, 1.0);
-            w.rhs = b;
+            // a = a0 - W lambda
+            for (k, groups) in structure.row_groups.iter().enumerate() {
+                let lambda = w.rhs[k];
+                for (block, &i) in w.w[BLOCKS * k..].iter().zip(groups) {
+                    for (a, x) in w.acc[6 * i..6 * i + 6].iter_mut().zip(block) {
+                        *a -= x * lambda;
+                    }
+                }
+            }
         }
         let residual = w.residual;
         for i in 0..n {
@@ -334,7 +351,7 @@ impl<'a> Dynamics<'a> {
             let dq = (omega * q) * 0.5;
             dy[layout.quaternion(i)].copy_from_slice(&[dq.w, dq.i, dq.j, dq.k]);
         }
-        dy[layout.twists()].copy_from_slice(w.acc.as_slice());
+        dy[layout.twists()].copy_from_slice(&w.acc);
         for (out, &s) in sensor_acc_mps2.iter_mut().zip(&structure.sensors) {
             let a = &m.sensors[s].1;
             *out = if a.group == 0 {
@@ -399,48 +416,59 @@ fn position_terms(m: &Mechanism, baumgarte_per_s: f64, structure: &Structure, y:
     w.residual = 0.0;
     w.factored = true;
     if !m.rows.is_empty() {
-        w.j.as_mut_slice().fill(0.0);
-        for (k, (row, _)) in m.rows.iter().enumerate() {
-            row.gradient_into(&w.c, &mut w.j, k);
-            let value = row.value(&w.c);
-            w.residual = w.residual.max(value.abs());
-            w.position_rhs[k] = -baumgarte_per_s * baumgarte_per_s * value;
-        }
-        // W = M^-1 J^T by blocks: column k is non-zero only in the blocks of row k's groups
-        w.w.as_mut_slice().fill(0.0);
-        let width = 6 * n;
+        w.j.fill([0.0; 6]);
+        let (j, residual, position_rhs) = (&mut w.j, &mut w.residual, &mut w.position_rhs);
+        crate::constraints::values_and_gradients(
+            m.rows.iter().map(|(row, _)| row),
+            &w.c,
+            |k, value| {
+                *residual = residual.max(value.abs());
+                position_rhs[k] = -baumgarte_per_s * baumgarte_per_s * value;
+            },
+            |k, group, translation, rotation| {
+                // the row's groups were recorded from these very calls: every moving group is in them
+                if let Some(b) = structure.row_groups[k].iter().position(|&g| g + 1 == group) {
+                    let block = &mut j[BLOCKS * k + b];
+                    for a in 0..3 {
+                        block[a] += translation[a];
+                        block[3 + a] += rotation[a];
+                    }
+                }
+            },
+        );
+        // W = M^-1 J^T, block by block
         for (k, groups) in structure.row_groups.iter().enumerate() {
-            for &i in groups {
+            for (b, &i) in groups.iter().enumerate() {
+                let gradient = &w.j[BLOCKS * k + b];
                 let mass_inv = 1.0 / m.groups[i + 1].mass_kg;
-                let gradient = &mut w.jt[k * width + 6 * i..k * width + 6 * i + 6];
-                for (a, g) in gradient.iter_mut().enumerate() {
-                    *g = w.j[(k, 6 * i + a)];
-                }
                 let rr = w.inertia_inv[i] * Vector3::new(gradient[3], gradient[4], gradient[5]);
-                for a in 0..3 {
-                    w.w[(6 * i + a, k)] = gradient[a] * mass_inv;
-                    w.w[(6 * i + 3 + a, k)] = rr[a];
-                }
+                w.w[BLOCKS * k + b] = [gradient[0] * mass_inv, gradient[1] * mass_inv, gradient[2] * mass_inv, rr[0], rr[1], rr[2]];
             }
         }
-        // S = J W over the groups each pair of rows shares (rows touch at most two groups)
-        w.s.as_mut_slice().fill(0.0);
-        let weighted = w.w.as_slice();
-        for (k, l, groups) in &structure.shared {
-            let mut x = 0.0;
-            for &i in groups {
-                let block = 6 * i..6 * i + 6;
-                let (a, b) = (&w.jt[k * width..][block.clone()], &weighted[l * width..][block]);
-                x += a.iter().zip(b).map(|(a, b)| a * b).sum::<f64>();
-            }
-            w.s[(*k, *l)] = x;
-            w.s[(*l, *k)] = x;
-        }
+        assemble_schur(structure, &w.j, &w.w, &mut w.s);
         w.factored = cholesky_factor_in_place(&mut w.s);
     }
     w.position_key.clear();
     w.position_key.extend_from_slice(&y[StateLayout { groups: n }.poses()]);
     w.position_valid = true;
+}
+
+/// `S = J W` from the blocks (rows share at most the groups of their blocks), both triangles.
+fn assemble_schur(structure: &Structure, j: &[[f64; 6]], w: &[[f64; 6]], s: &mut DMatrix<f64>) {
+    let s = s.as_mut_slice();
+    s.fill(0.0);
+    for &[kl, lk, jk, wl] in &structure.shared {
+        let x: f64 = j[jk].iter().zip(&w[wl]).map(|(a, b)| a * b).sum();
+        s[kl] += x;
+        if kl != lk {
+            s[lk] += x;
+        }
+    }
+}
+
+/// A row's gradient blocks (of `groups`) times the stacked twists `x` (6 per moving group).
+fn block_dot(blocks: &[[f64; 6]], groups: &[usize], x: &[f64]) -> f64 {
+    blocks.iter().zip(groups).map(|(b, &i)| b.iter().zip(&x[6 * i..6 * i + 6]).map(|(a, b)| a * b).sum::<f64>()).sum()
 }
 
 fn read(layout: StateLayout, y: &[f64], c: &mut Configuration) {
@@ -456,27 +484,43 @@ fn read(layout: StateLayout, y: &[f64], c: &mut Configuration) {
 /// when `S` is not positive definite (a pivot within `1e-14` of its largest diagonal entry).
 /// `L`'s rows are kept in the storage's columns (its upper triangle): `S` is symmetric, so its
 /// column-major storage is also its row-major one, and each dot product runs over contiguous
-/// entries.
+/// entries. The diagonal keeps `1 / L[i, i]`: the solves multiply instead of dividing, which
+/// each substitution would wait on in turn.
 fn cholesky_factor_in_place(s: &mut DMatrix<f64>) -> bool {
     let n = s.nrows();
     let scale = (0..n).map(|i| s[(i, i)].abs()).fold(0.0, f64::max);
     // a[i n + k] = L[i, k] for k <= i
     let a = s.as_mut_slice();
-    let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(x, y)| x * y).sum::<f64>();
     for j in 0..n {
         let row_j = &a[j * n..j * n + j];
         let d = a[j * n + j] - dot(row_j, row_j);
         if d <= 1e-14 * scale || !d.is_finite() {
             return false;
         }
-        let d = d.sqrt();
-        a[j * n + j] = d;
+        let inverse = 1.0 / d.sqrt();
+        a[j * n + j] = inverse;
         for i in j + 1..n {
             let x = a[i * n + j] - dot(&a[i * n..i * n + j], &a[j * n..j * n + j]);
-            a[i * n + j] = x / d;
+            a[i * n + j] = x * inverse;
         }
     }
     true
+}
+
+/// `x . y` over their common length in four running sums: the factorisation's dot products are
+/// short (at most the rows), and one running sum waits on each addition in turn.
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len().min(y.len());
+    let (x, y) = (&x[..n], &y[..n]);
+    let mut sums = [0.0; 4];
+    let (xc, yc) = (x.chunks_exact(4), y.chunks_exact(4));
+    let tail: f64 = xc.remainder().iter().zip(yc.remainder()).map(|(a, b)| a * b).sum();
+    for (a, b) in xc.zip(yc) {
+        for k in 0..4 {
+            sums[k] += a[k] * b[k];
+        }
+    }
+    (sums[0] + sums[1]) + (sums[2] + sums[3]) + tail
 }
 
 /// Solves `L L^T x = b` in place with the factor of [`cholesky_factor_in_place`].
@@ -485,11 +529,11 @@ fn cholesky_solve_factored(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     let a = l.as_slice();
     let b = b.as_mut_slice();
     for i in 0..n {
-        let x = b[i] - a[i * n..i * n + i].iter().zip(&b[..i]).map(|(l, y)| l * y).sum::<f64>();
-        b[i] = x / a[i * n + i];
+        let x = b[i] - dot(&a[i * n..i * n + i], &b[..i]);
+        b[i] = x * a[i * n + i];
     }
     for i in (0..n).rev() {
-        let x = b[i] / a[i * n + i];
+        let x = b[i] * a[i * n + i];
         b[i] = x;
         for (y, l) in b[..i].iter_mut().zip(&a[i * n..i * n + i]) {
             *y -= l * x;

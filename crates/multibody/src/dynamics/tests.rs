@@ -142,3 +142,46 @@ fn derivative_matches_dense_saddle_point_solve() {
         assert!((a - x[k]).abs() <= 1e-9 * scale, "acceleration {k}: {a} vs {}", x[k]);
     }
 }
+
+/// The batch row evaluations, which keep the ends that consecutive rows share, give every
+/// row's own value, gradient and `Jdot v` bit for bit, on the three models (a joint's rows
+/// share their ends; consecutive joints do not).
+#[test]
+fn batch_row_evaluations_equal_each_rows_own() {
+    for (text, name) in [
+        (crate::models::MACPHERSON, "macpherson"),
+        (crate::models::DOUBLE_WISHBONE, "double-wishbone"),
+        (crate::models::QUARTER_CAR, "quarter-car"),
+    ] {
+        let m = Mechanism::assemble(&crate::parse(text, name).unwrap()).unwrap();
+        let d = Dynamics::new(&m).unwrap();
+        let mut y = d.equilibrium_state(0.02).unwrap();
+        y[d.layout().quaternion(0).start + 1] += 1e-3;
+        let c = d.configuration(&y);
+        let n = m.moving();
+        let v: Vec<f64> = (0..6 * n).map(|k| (k as f64 * 0.7).sin()).collect();
+        let rows = m.rows.len();
+        let (mut values, mut gradients, mut biases) = (vec![0.0; rows], DMatrix::zeros(rows, 6 * n), vec![0.0; rows]);
+        crate::constraints::values_and_gradients(
+            m.rows.iter().map(|(row, _)| row),
+            &c,
+            |k, value| values[k] = value,
+            |k, group, translation, rotation| {
+                if group > 0 {
+                    for a in 0..3 {
+                        gradients[(k, 6 * (group - 1) + a)] += translation[a];
+                        gradients[(k, 6 * (group - 1) + 3 + a)] += rotation[a];
+                    }
+                }
+            },
+        );
+        crate::constraints::acceleration_biases(m.rows.iter().map(|(row, _)| row), &c, &v, &mut biases);
+        for (k, (row, _)) in m.rows.iter().enumerate() {
+            let mut own = DMatrix::zeros(rows, 6 * n);
+            row.gradient_into(&c, &mut own, k);
+            assert_eq!(values[k], row.value(&c), "{name} row {k}");
+            assert_eq!(gradients.row(k), own.row(k), "{name} row {k}");
+            assert_eq!(biases[k], row.acceleration_bias(&c, &v), "{name} row {k}");
+        }
+    }
+}
