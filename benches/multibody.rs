@@ -14,7 +14,9 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use roadrec::coupling::Measurement;
-use roadrec::coupling::cosim::{Formulation, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, cosim, recover, simulate};
+use roadrec::coupling::cosim::{
+    Formulation, RECORDING_STEPS_PER_SAMPLE, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, cosim, recover, simulate,
+};
 use roadrec::coupling::integrate::{OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
 use roadrec::coupling::plant::{MechanismPlant, Plant};
 use roadrec::coupling::reduced::{REDUCED_STEPS_PER_SAMPLE, ReducedCorner};
@@ -76,13 +78,27 @@ fn multibody(c: &mut Criterion) {
     group.bench_function("macpherson_iso_c_25s_rtol_1e-6", |b| {
         b.iter(|| simulate(&mut plant, black_box(&road.elevation_m), rate, &SolverConfig::default(), &mut |_| {}).expect("simulate"))
     });
-    // the simulate command's defaults (issue 14's target: 50x real time): rtol = atol = 1e-8,
-    // velocities at atol (the recorded accelerations are the product; nothing cancels their error)
+    // the simulate command's tolerances (issue 14's target: 50x real time): rtol = atol = 1e-8,
+    // velocities at atol (the recorded accelerations are the product; nothing cancels their
+    // error), by BDF, the command's default until 2026-12-21
     let command_default = SolverConfig { rtol: 1e-8, atol: 1e-8, velocity_atol_scale_per_s: 1.0, ..SolverConfig::default() };
     let once = simulate(&mut plant, &road.elevation_m, rate, &command_default, &mut |_| {}).expect("simulate");
-    eprintln!("macpherson ISO C 25 s at the command's defaults: {:?}, {:.3} s wall", once.statistics, once.wall_time_s);
+    eprintln!("macpherson ISO C 25 s at the command's tolerances by BDF: {:?}, {:.3} s wall", once.statistics, once.wall_time_s);
     group.bench_function("macpherson_iso_c_25s_command_default_rtol_1e-8", |b| {
         b.iter(|| simulate(&mut plant, black_box(&road.elevation_m), rate, &command_default, &mut |_| {}).expect("simulate"))
+    });
+    // and the command's default since: the Radau collocation at two steps per sample with its
+    // error estimate (`MECHANISM_RECORDING` in src/cli/coupled.rs)
+    let collocation = command_default.collocation(RECORDING_STEPS_PER_SAMPLE, true);
+    let once = simulate(&mut plant, &road.elevation_m, rate, &collocation, &mut |_| {}).expect("simulate");
+    eprintln!(
+        "macpherson ISO C 25 s at the command's default (collocation): {:?}, {:.3} s wall ({:.1} x real time)",
+        once.statistics,
+        once.wall_time_s,
+        25.0 / once.wall_time_s
+    );
+    group.bench_function("macpherson_iso_c_25s_simulate_default_collocation", |b| {
+        b.iter(|| simulate(&mut plant, black_box(&road.elevation_m), rate, &collocation, &mut |_| {}).expect("simulate"))
     });
     group.finish();
     let long_road = IsoRoad::for_class(RoadClass::parse("C-D").expect("class"), 8608)
