@@ -9,18 +9,23 @@ fn perturb_into(c: &Configuration, v: &[f64], dt: f64, out: &mut Configuration) 
     }
 }
 
+/// Both corners and the reference quarter car, assembled, with their names.
+fn models() -> [(Mechanism, &'static str); 3] {
+    [
+        (crate::models::MACPHERSON, "macpherson"),
+        (crate::models::DOUBLE_WISHBONE, "double-wishbone"),
+        (crate::models::QUARTER_CAR, "quarter-car"),
+    ]
+    .map(|(text, name)| (Mechanism::assemble(&crate::parse(text, name).unwrap()).unwrap(), name))
+}
+
 /// Each row's analytic `Jdot v` agrees with a central difference of `J v` along the motion
 /// (step 1e-5 s: truncation ~h^2 |v|^3, rounding ~1e-16 / h; both below 1e-6 here) at
 /// twists of order 1 m/s and 3 rad/s, for every row of both corners and of the reference
 /// quarter car.
 #[test]
 fn analytic_acceleration_bias_matches_difference_of_the_jacobian() {
-    for (text, name) in [
-        (crate::models::MACPHERSON, "macpherson"),
-        (crate::models::DOUBLE_WISHBONE, "double-wishbone"),
-        (crate::models::QUARTER_CAR, "quarter-car"),
-    ] {
-        let m = Mechanism::assemble(&crate::parse(text, name).unwrap()).unwrap();
+    for (m, name) in models() {
         let d = Dynamics::new(&m).unwrap();
         let y = d.equilibrium_state(0.02).unwrap();
         let n = m.moving();
@@ -148,12 +153,7 @@ fn derivative_matches_dense_saddle_point_solve() {
 /// share their ends; consecutive joints do not).
 #[test]
 fn batch_row_evaluations_equal_each_rows_own() {
-    for (text, name) in [
-        (crate::models::MACPHERSON, "macpherson"),
-        (crate::models::DOUBLE_WISHBONE, "double-wishbone"),
-        (crate::models::QUARTER_CAR, "quarter-car"),
-    ] {
-        let m = Mechanism::assemble(&crate::parse(text, name).unwrap()).unwrap();
+    for (m, name) in models() {
         let d = Dynamics::new(&m).unwrap();
         let mut y = d.equilibrium_state(0.02).unwrap();
         y[d.layout().quaternion(0).start + 1] += 1e-3;
