@@ -185,3 +185,107 @@ fn batch_row_evaluations_equal_each_rows_own() {
         }
     }
 }
+
+/// Redundant constraint rows (two shafts on revolute bearings coupled by a Cardan joint: 14 rows
+/// of rank 11) make `S` singular: the derivative takes the least-squares path, with `S`
+/// assembled from the row blocks, and its accelerations are the unique constrained ones, those
+/// of the (singular but consistent) saddle-point system solved by SVD, to 1e-9 of the largest.
+#[test]
+fn redundant_rows_take_the_least_squares_path() {
+    let text = r#"<robot name="shafts" xmlns:roadrec="https://github.com/roadrec/roadrec/model">
+  <link name="ground"/><roadrec:frames convention="vehicle"/>
+  <link name="input"><inertial><origin xyz="0 0 0.25"/><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
+  <link name="output"><inertial><origin xyz="0 0.125 0.7165063509461097"/><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
+  <joint name="input_bearing" type="revolute"><parent link="ground"/><child link="input"/>
+    <origin xyz="0 0 0"/><axis xyz="0 0 1"/></joint>
+  <joint name="output_bearing" type="revolute"><parent link="ground"/><child link="output"/>
+    <origin xyz="0 0.25 0.9330127018922193"/><axis xyz="0 0.5 0.8660254037844386"/></joint>
+  <roadrec:joint name="cardan" type="universal" parent="input" child="output" xyz="0 0 0.5" axis1="1 0 0" axis2="0 0.8660254037844386 -0.5"/>
+</robot>"#;
+    let m = Mechanism::assemble(&crate::parse(text, "shafts").unwrap()).unwrap();
+    let mut d = Dynamics::new(&m).unwrap();
+    let layout = d.layout();
+    let twists = layout.twists();
+    // the input turned 0.4 rad about its bearing, the output about its own to where the Cardan
+    // joint's row (the last) vanishes, by secant steps: away from the angles where the speed
+    // ratio is extremal, so a steady input spin accelerates the output
+    let axis_out = Vector3::new(0.0, 0.5, 0.8660254037844386);
+    let pivot_out = Vector3::new(0.0, 0.25, 0.9330127018922193);
+    let turned = |input_rad: f64, output_rad: f64| {
+        let mut c = m.design();
+        for (g, axis, pivot, angle) in [(0, Vector3::z(), Vector3::zeros(), input_rad), (1, axis_out, pivot_out, output_rad)] {
+            let r = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle);
+            c.position_m[g] = pivot + r * (c.position_m[g] - pivot);
+            c.rotation[g] = r * c.rotation[g];
+        }
+        c
+    };
+    let cardan = |c: &Configuration| *m.constraint_values(c).last().unwrap();
+    let (mut a0, mut a1) = (0.3, 0.4);
+    for _ in 0..50 {
+        let (f0, f1) = (cardan(&turned(0.4, a0)), cardan(&turned(0.4, a1)));
+        if f1.abs() < 1e-15 || f1 == f0 {
+            break;
+        }
+        (a0, a1) = (a1, a1 - f1 * (a1 - a0) / (f1 - f0));
+    }
+    let c = turned(0.4, a1);
+    let phi_max = m.constraint_values(&c).iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    assert!(phi_max < 1e-12, "the loop closes: {phi_max}");
+    // the input spinning at 2 rad/s; the output's rate from the Cardan row's gradient
+    let j = m.constraint_jacobian(&c);
+    let last = j.nrows() - 1;
+    let along = |g: usize, axis: Vector3<f64>| (0..3).map(|k| j[(last, 6 * g + 3 + k)] * axis[k]).sum::<f64>();
+    let rate = -2.0 * along(0, Vector3::z()) / along(1, axis_out);
+    let mut y = vec![0.0; d.states()];
+    for i in 0..m.moving() {
+        let (p, q) = (c.position_m[i], c.rotation[i].quaternion());
+        y[layout.position(i)].copy_from_slice(&[p.x, p.y, p.z]);
+        y[layout.quaternion(i)].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+    }
+    y[twists.start + 5] = 2.0;
+    for k in 0..3 {
+        y[twists.start + 9 + k] = rate * axis_out[k];
+    }
+    let c = d.configuration(&y);
+    let v = DVector::from_column_slice(&y[twists.clone()]);
+    assert!((&j * &v).amax() < 1e-12, "the twists are consistent: {}", (&j * &v).amax());
+    let (mut dy, mut acc) = (vec![0.0; d.states()], vec![]);
+    d.derivative(&y, 0.0, &mut dy, &mut acc);
+    assert!(!d.work.factored, "S is singular: the least-squares path");
+    // the saddle-point system, solved by SVD
+    let n = m.moving();
+    let mut f = Vec::new();
+    applied_into(&m, &c, &y[twists.clone()], &Inputs { road_m: 0.0, gravity: true, tire: true }, &mut f);
+    let mass = m.mass_matrix(&c);
+    for i in 0..n {
+        let omega = Vector3::new(v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
+        let inertia = mass.fixed_view::<3, 3>(6 * i + 3, 6 * i + 3).into_owned();
+        let g = omega.cross(&(inertia * omega));
+        for k in 0..3 {
+            f[6 * i + 3 + k] -= g[k];
+        }
+    }
+    let rows = j.nrows();
+    let bias: Vec<f64> = m.rows.iter().map(|(row, _)| row.acceleration_bias(&c, &y[twists.clone()])).collect();
+    let phi = DVector::from_vec(m.constraint_values(&c));
+    let alpha = DEFAULT_BAUMGARTE_PER_S;
+    let mut a = DMatrix::zeros(6 * n + rows, 6 * n + rows);
+    a.view_mut((0, 0), (6 * n, 6 * n)).copy_from(&mass);
+    a.view_mut((0, 6 * n), (6 * n, rows)).copy_from(&j.transpose());
+    a.view_mut((6 * n, 0), (rows, 6 * n)).copy_from(&j);
+    let mut b = DVector::zeros(6 * n + rows);
+    b.rows_mut(0, 6 * n).copy_from(&DVector::from_vec(f));
+    b.rows_mut(6 * n, rows).copy_from(&(-DVector::from_vec(bias) - &j * &v * (2.0 * alpha) - phi * (alpha * alpha)));
+    let x = a.svd(true, true).solve(&b, 1e-12).unwrap();
+    let scale = x.rows(0, 6 * n).amax();
+    // the output's angular acceleration, of order the spin squared times the speed ratio's slope
+    // (0.54 rad/s^2): not a comparison of zeros
+    assert!(scale > 0.1, "the shafts accelerate: {scale}");
+    for k in 0..6 * n {
+        let a = dy[twists.start + k];
+        assert!((a - x[k]).abs() <= 1e-9 * scale, "acceleration {k}: {a} vs {}", x[k]);
+    }
+}
