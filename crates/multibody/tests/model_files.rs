@@ -400,20 +400,7 @@ fn a_loop_that_does_not_close_is_reported() {
 /// meet by the `joint` element (the coupling's point rows are then redundant: this checks
 /// positions, not dynamics).
 fn shafts(joint: &str) -> roadrec_multibody::Mechanism {
-    let text = format!(
-        r#"<robot name="shafts" xmlns:roadrec="https://github.com/roadrec/roadrec/model">
-  <link name="ground"/><roadrec:frames convention="vehicle"/>
-  <link name="input"><inertial><origin xyz="0 0 0.25"/><mass value="1"/>
-    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
-  <link name="output"><inertial><origin xyz="0 0.125 0.7165063509461097"/><mass value="1"/>
-    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
-  <joint name="input_bearing" type="revolute"><parent link="ground"/><child link="input"/>
-    <origin xyz="0 0 0"/><axis xyz="0 0 1"/></joint>
-  <joint name="output_bearing" type="revolute"><parent link="ground"/><child link="output"/>
-    <origin xyz="0 0.25 0.9330127018922193"/><axis xyz="0 0.5 0.8660254037844386"/></joint>
-  {joint}
-</robot>"#
-    );
+    let text = include_str!("shafts.urdf.in").replace("{joint}", joint);
     roadrec_multibody::Mechanism::assemble(&parse(&text, "shafts.urdf").unwrap()).unwrap()
 }
 

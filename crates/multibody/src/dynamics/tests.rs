@@ -93,6 +93,36 @@ fn kept_position_terms_equal_a_fresh_evaluation() {
     check(&y);
 }
 
+/// The index-1 saddle-point system of the module documentation at configuration `c` and twists
+/// `v`, with `Jdot v` given: `[M J^T; J 0]` and its right-hand side, dense.
+fn saddle_point(m: &Mechanism, c: &Configuration, v: &[f64], jdot_v: DVector<f64>) -> (DMatrix<f64>, DVector<f64>) {
+    let n = m.moving();
+    let mut f = Vec::new();
+    applied_into(m, c, v, &Inputs { road_m: 0.0, gravity: true, tire: true }, &mut f);
+    let mass = m.mass_matrix(c);
+    for i in 0..n {
+        let omega = Vector3::new(v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
+        let inertia = mass.fixed_view::<3, 3>(6 * i + 3, 6 * i + 3).into_owned();
+        let g = omega.cross(&(inertia * omega));
+        for k in 0..3 {
+            f[6 * i + 3 + k] -= g[k];
+        }
+    }
+    let j = m.constraint_jacobian(c);
+    let rows = j.nrows();
+    let vv = DVector::from_column_slice(v);
+    let phi = DVector::from_vec(m.constraint_values(c));
+    let alpha = DEFAULT_BAUMGARTE_PER_S;
+    let mut a = DMatrix::zeros(6 * n + rows, 6 * n + rows);
+    a.view_mut((0, 0), (6 * n, 6 * n)).copy_from(&mass);
+    a.view_mut((0, 6 * n), (6 * n, rows)).copy_from(&j.transpose());
+    a.view_mut((6 * n, 0), (rows, 6 * n)).copy_from(&j);
+    let mut b = DVector::zeros(6 * n + rows);
+    b.rows_mut(0, 6 * n).copy_from(&DVector::from_vec(f));
+    b.rows_mut(6 * n, rows).copy_from(&(-jdot_v - &j * &vv * (2.0 * alpha) - phi * (alpha * alpha)));
+    (a, b)
+}
+
 /// The derivative agrees with a direct dense solve of the index-1 saddle-point system.
 #[test]
 fn derivative_matches_dense_saddle_point_solve() {
@@ -107,22 +137,9 @@ fn derivative_matches_dense_saddle_point_solve() {
     let mut dy = vec![0.0; d.states()];
     let mut acc = vec![0.0; 2];
     d.derivative(&y, 0.0, &mut dy, &mut acc);
-    // dense reference
+    // dense reference, `Jdot v` by central differences of `J v` along the motion
     let c = d.configuration(&y);
     let v = &y[twists.clone()];
-    let mut f = Vec::new();
-    applied_into(&m, &c, v, &Inputs { road_m: 0.0, gravity: true, tire: true }, &mut f);
-    let mass = m.mass_matrix(&c);
-    for i in 0..n {
-        let omega = Vector3::new(v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
-        let inertia = mass.fixed_view::<3, 3>(6 * i + 3, 6 * i + 3).into_owned();
-        let g = omega.cross(&(inertia * omega));
-        for k in 0..3 {
-            f[6 * i + 3 + k] -= g[k];
-        }
-    }
-    let j = m.constraint_jacobian(&c);
-    let rows = j.nrows();
     let vv = DVector::from_column_slice(v);
     let h = 1e-6;
     let mut cp = c.clone();
@@ -130,15 +147,7 @@ fn derivative_matches_dense_saddle_point_solve() {
     perturb_into(&c, v, h, &mut cp);
     perturb_into(&c, v, -h, &mut cm);
     let jdot_v = (m.constraint_jacobian(&cp) * &vv - m.constraint_jacobian(&cm) * &vv) / (2.0 * h);
-    let phi = DVector::from_vec(m.constraint_values(&c));
-    let alpha = DEFAULT_BAUMGARTE_PER_S;
-    let mut a = DMatrix::zeros(6 * n + rows, 6 * n + rows);
-    a.view_mut((0, 0), (6 * n, 6 * n)).copy_from(&mass);
-    a.view_mut((0, 6 * n), (6 * n, rows)).copy_from(&j.transpose());
-    a.view_mut((6 * n, 0), (rows, 6 * n)).copy_from(&j);
-    let mut b = DVector::zeros(6 * n + rows);
-    b.rows_mut(0, 6 * n).copy_from(&DVector::from_vec(f));
-    b.rows_mut(6 * n, rows).copy_from(&(-jdot_v - &j * &vv * (2.0 * alpha) - phi * (alpha * alpha)));
+    let (a, b) = saddle_point(&m, &c, v, jdot_v);
     let x = a.lu().solve(&b).unwrap();
     let scale = x.rows(0, 6 * n).amax();
     for k in 0..6 * n {
@@ -192,19 +201,11 @@ fn batch_row_evaluations_equal_each_rows_own() {
 /// of the (singular but consistent) saddle-point system solved by SVD, to 1e-9 of the largest.
 #[test]
 fn redundant_rows_take_the_least_squares_path() {
-    let text = r#"<robot name="shafts" xmlns:roadrec="https://github.com/roadrec/roadrec/model">
-  <link name="ground"/><roadrec:frames convention="vehicle"/>
-  <link name="input"><inertial><origin xyz="0 0 0.25"/><mass value="1"/>
-    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
-  <link name="output"><inertial><origin xyz="0 0.125 0.7165063509461097"/><mass value="1"/>
-    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
-  <joint name="input_bearing" type="revolute"><parent link="ground"/><child link="input"/>
-    <origin xyz="0 0 0"/><axis xyz="0 0 1"/></joint>
-  <joint name="output_bearing" type="revolute"><parent link="ground"/><child link="output"/>
-    <origin xyz="0 0.25 0.9330127018922193"/><axis xyz="0 0.5 0.8660254037844386"/></joint>
-  <roadrec:joint name="cardan" type="universal" parent="input" child="output" xyz="0 0 0.5" axis1="1 0 0" axis2="0 0.8660254037844386 -0.5"/>
-</robot>"#;
-    let m = Mechanism::assemble(&crate::parse(text, "shafts").unwrap()).unwrap();
+    let text = include_str!("../../tests/shafts.urdf.in").replace(
+        "{joint}",
+        r#"<roadrec:joint name="cardan" type="universal" parent="input" child="output" xyz="0 0 0.5" axis1="1 0 0" axis2="0 0.8660254037844386 -0.5"/>"#,
+    );
+    let m = Mechanism::assemble(&crate::parse(&text, "shafts").unwrap()).unwrap();
     let mut d = Dynamics::new(&m).unwrap();
     let layout = d.layout();
     let twists = layout.twists();
@@ -257,28 +258,8 @@ fn redundant_rows_take_the_least_squares_path() {
     assert!(!d.work.factored, "S is singular: the least-squares path");
     // the saddle-point system, solved by SVD
     let n = m.moving();
-    let mut f = Vec::new();
-    applied_into(&m, &c, &y[twists.clone()], &Inputs { road_m: 0.0, gravity: true, tire: true }, &mut f);
-    let mass = m.mass_matrix(&c);
-    for i in 0..n {
-        let omega = Vector3::new(v[6 * i + 3], v[6 * i + 4], v[6 * i + 5]);
-        let inertia = mass.fixed_view::<3, 3>(6 * i + 3, 6 * i + 3).into_owned();
-        let g = omega.cross(&(inertia * omega));
-        for k in 0..3 {
-            f[6 * i + 3 + k] -= g[k];
-        }
-    }
-    let rows = j.nrows();
-    let bias: Vec<f64> = m.rows.iter().map(|(row, _)| row.acceleration_bias(&c, &y[twists.clone()])).collect();
-    let phi = DVector::from_vec(m.constraint_values(&c));
-    let alpha = DEFAULT_BAUMGARTE_PER_S;
-    let mut a = DMatrix::zeros(6 * n + rows, 6 * n + rows);
-    a.view_mut((0, 0), (6 * n, 6 * n)).copy_from(&mass);
-    a.view_mut((0, 6 * n), (6 * n, rows)).copy_from(&j.transpose());
-    a.view_mut((6 * n, 0), (rows, 6 * n)).copy_from(&j);
-    let mut b = DVector::zeros(6 * n + rows);
-    b.rows_mut(0, 6 * n).copy_from(&DVector::from_vec(f));
-    b.rows_mut(6 * n, rows).copy_from(&(-DVector::from_vec(bias) - &j * &v * (2.0 * alpha) - phi * (alpha * alpha)));
+    let bias = m.rows.iter().map(|(row, _)| row.acceleration_bias(&c, &y[twists.clone()])).collect();
+    let (a, b) = saddle_point(&m, &c, &y[twists.clone()], DVector::from_vec(bias));
     let x = a.svd(true, true).solve(&b, 1e-12).unwrap();
     let scale = x.rows(0, 6 * n).amax();
     // the output's angular acceleration, of order the spin squared times the speed ratio's slope
