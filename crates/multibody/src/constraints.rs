@@ -120,16 +120,6 @@ fn add(j: &mut DMatrix<f64>, row: usize, group: usize, translation: Vector3<f64>
 }
 
 impl Row {
-    /// The groups the row depends on (0 = ground, repeated entries possible).
-    pub fn groups(&self) -> [usize; 3] {
-        match self {
-            Row::Point { ends, .. } | Row::Distance { ends, .. } => [ends[0].group, ends[1].group, ends[1].group],
-            Row::Dot { u, w } => [u.group, w.group, w.group],
-            Row::Line { ends, direction } => [ends[0].group, ends[1].group, direction.group],
-            Row::Twist { groups, .. } => [groups[0], groups[1], groups[1]],
-        }
-    }
-
     /// The row's value (m or dimensionless).
     pub fn value(&self, c: &Configuration) -> f64 {
         match self {

@@ -104,7 +104,8 @@ pub struct Dynamics<'a> {
     work: Work,
 }
 
-/// Blocks of `J` kept per row: a row involves at most three groups ([`crate::constraints::Row::groups`]).
+/// Blocks of `J` kept per row: [`crate::constraints::Row::value_and_gradient`] hands a row's
+/// gradient over in at most three blocks (a Line row's two ends and its direction's group).
 const BLOCKS: usize = 3;
 
 /// What the mechanism fixes once: body-frame inverse inertias, the reported sensors and the
