@@ -87,8 +87,9 @@ fn multibody(c: &mut Criterion) {
     group.bench_function("macpherson_iso_c_25s_command_default_rtol_1e-8", |b| {
         b.iter(|| simulate(&mut plant, black_box(&road.elevation_m), rate, &command_default, &mut |_| {}).expect("simulate"))
     });
-    // and the command's default since: the Radau collocation at two steps per sample with its
-    // error estimate (`MECHANISM_RECORDING` in src/cli/coupled.rs)
+    // and the command's default since: the Radau collocation (`MECHANISM_RECORDING` in
+    // src/cli/coupled.rs; two steps per sample refined at an error estimate until 2026-12-23,
+    // one step refined around the damper table's kinks since)
     let collocation = command_default.collocation(RECORDING_STEPS_PER_SAMPLE, true);
     let once = simulate(&mut plant, &road.elevation_m, rate, &collocation, &mut |_| {}).expect("simulate");
     eprintln!(
@@ -151,8 +152,8 @@ fn multibody(c: &mut Criterion) {
     let recorded = simulate(&mut plant, short, rate, &tight, &mut |_| {}).expect("simulate");
     let accelerations = recorded.interleaved(&plant.sensor_names()).expect("sensors");
     // by error-controlled BDF, by the collocation at three fixed steps per sample, and by the
-    // collocation at one step with its error estimate refining an interval (`recover`'s default
-    // for the full corners since 2026-12-21, issue 14)
+    // collocation at one step refining an interval (`recover`'s default for the full corners
+    // since 2026-12-21, issue 14; around the damper table's kinks since 2026-12-23)
     let radau = tight.collocation(tight.radau_steps_per_sample, false);
     let default = tight.collocation(SAMPLED_STEPS_PER_SAMPLE, true);
     for (name, config) in [

@@ -20,7 +20,7 @@ use serde_json::{Value, json};
 /// Integrator settings on the command line.
 #[derive(Debug, Args, Clone)]
 pub struct IntegratorArgs {
-    /// Integrator: bdf, esdirk34, tr-bdf2 (error-controlled, diffsol) or radau (Radau IIA at --steps-per-sample steps per sample interval, a sampled recovery's road solved with the stages: no restart at the road's kinks; an interval whose error estimate exceeds the tolerances is solved again at more steps; see the README) [default: radau for simulate of a multibody corner (two steps per sample, refined where needed) and recover's sampled formulation (one step per sample, refined where needed; a reduced corner at one fixed step), bdf otherwise]
+    /// Integrator: bdf, esdirk34, tr-bdf2 (error-controlled, diffsol) or radau (Radau IIA at --steps-per-sample steps per sample interval, a sampled recovery's road solved with the stages: no restart at the road's kinks; an interval that crosses a damper table's kink is solved again with short steps around the kink, one whose error estimate exceeds the tolerances (three times them on the multibody corners, which report their kinks) at more steps; see the README) [default: radau for simulate of a multibody corner and recover's sampled formulation (one step per sample, refined where needed; a reduced corner at one fixed step), bdf otherwise]
     #[arg(long)]
     pub method: Option<String>,
     /// Relative tolerance [default: 1e-6 for cosim and recover's ode and dae; 1e-8 for simulate, whose accelerations are the product, and recover's sampled formulation: nothing cancels their integration error]
@@ -32,13 +32,13 @@ pub struct IntegratorArgs {
     /// Absolute tolerance of velocities as a multiple of --atol, 1/s (velocities: atol x this, m/s, rad/s) [default: 100 for cosim; 1 for simulate and recover, whose integration error an offline recovery turns into drift]
     #[arg(long = "velocity-atol-scale-per-s")]
     pub velocity_atol_scale_per_s: Option<f64>,
-    /// radau: steps per sample interval, 1 to 64 [default: 2 for simulate of a multibody corner; 1 for recover's sampled formulation and when every model is a reduced corner, which has no stiff modes; 3 otherwise]; an interval whose error estimate exceeds the tolerances is solved again at 4, then 16 times these steps (up to 64) unless --fixed-steps
+    /// radau: steps per sample interval, 1 to 64 [default: 1 for simulate of a multibody corner, recover's sampled formulation and when every model is a reduced corner, which has no stiff modes; 3 otherwise]; in an interval that crosses a damper table's kink the step that holds it is split into 4, and the one of those that holds it into 4 again; an interval whose error estimate exceeds the tolerances is solved again at 4, then 16 times these steps (up to 64); unless --fixed-steps
     #[arg(long = "steps-per-sample")]
     pub steps_per_sample: Option<usize>,
-    /// radau: exactly --steps-per-sample steps in every interval, without the error estimate [default for reduced corners]
+    /// radau: exactly --steps-per-sample steps in every interval, without refinement [default for reduced corners]
     #[arg(long = "fixed-steps", conflicts_with = "adaptive_steps")]
     pub fixed_steps: bool,
-    /// radau: the error estimate and its refinement of an interval (4 and 16 times the steps) [default except for reduced corners]
+    /// radau: refinement of an interval around a damper table's kink and where the error estimate asks (4 and 16 times the steps) [default except for reduced corners]
     #[arg(long = "adaptive-steps")]
     pub adaptive_steps: bool,
     /// Step freely and interpolate the outputs instead of stopping at every sample.
@@ -90,11 +90,10 @@ pub const RECORDING: Defaults = Defaults {
     radau_error_control: true,
 };
 /// simulate for a multibody corner: [`RECORDING`]'s tolerance, integrated by Radau collocation
-/// at two steps per sample with its error estimate refining an interval to 8 and 32 steps.
-/// Against BDF at 1e-10, 25 s of ISO C (seed 1), integration wall time on one core: MacPherson
-/// 1.9 s against BDF's 3.2 s at 3.3e-6 / 3.0e-6 of the body / wheel accelerations' RMS (BDF at 1e-8:
-/// 6.8e-6 / 9.7e-6; max 3.8e-5 / 1.9e-5 against 4.3e-5 / 3.2e-5); double wishbone 2.6 s against
-/// 3.9 s at 2.7e-6 / 2.6e-6 (BDF 1.1e-5 / 1.5e-5) (README, issue 14).
+/// at one step per sample refined around the damper tables' kinks
+/// ([`roadrec_coupling::cosim::RECORDING_STEPS_PER_SAMPLE`]). Against BDF at 1e-10, 25 s of ISO
+/// C (seed 1): MacPherson 1.3e-6 / 2.5e-7 of the body / wheel accelerations' RMS (max 1.0e-5 /
+/// 1.5e-6), where BDF at 1e-8 is 6.8e-6 / 9.7e-6 off (max 4.3e-5 / 3.2e-5) (README, issue 14).
 pub const MECHANISM_RECORDING: Defaults =
     Defaults { method: Method::Radau, radau_steps: roadrec_coupling::cosim::RECORDING_STEPS_PER_SAMPLE, ..RECORDING };
 

@@ -147,6 +147,13 @@ impl<'p> Driven<'p> {
 }
 
 impl System for Driven<'_> {
+    fn locates_kinks(&self) -> bool {
+        self.plant.locates_kinks()
+    }
+    fn kink_signature(&mut self, t: f64, y: &[f64]) -> u64 {
+        hold_linear(self.road, self.plant.inputs(), self.rate_hz, t, &mut self.input);
+        self.plant.kink_signature(y, &self.input)
+    }
     fn states(&self) -> usize {
         self.plant.states()
     }
@@ -349,6 +356,16 @@ impl System for Coupled<'_> {
     }
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) {
         self.evaluate(t, y, dy);
+    }
+    fn locates_kinks(&self) -> bool {
+        self.test.plant.locates_kinks() && self.recovery.plant.locates_kinks()
+    }
+    fn kink_signature(&mut self, t: f64, y: &[f64]) -> u64 {
+        let (nt, nr, _) = self.sizes();
+        hold_linear(&self.inputs.road, self.test.plant.inputs(), self.rate_hz, t, &mut self.road_now);
+        let test = self.test.plant.kink_signature(&y[..nt], &self.road_now);
+        let recovery = self.recovery.plant.kink_signature(&y[nt..nt + nr], &y[nt + nr..]);
+        test.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ recovery
     }
     fn channels(&self) -> Vec<String> {
         cosim_columns(self.recovery.plant)

@@ -18,7 +18,7 @@
 use crate::block_lu::BlockTriangularLu;
 mod collocation;
 mod shooting;
-pub use collocation::{REFINEMENT, REFINEMENTS, STEPS_PER_SAMPLE};
+pub use collocation::{REFINEMENT, REFINEMENTS, SMOOTH_ESTIMATE_LIMIT, STEPS_PER_SAMPLE};
 use diffsol::{NalgebraMat, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
 use roadrec_signal::Record;
 use serde::Serialize;
@@ -37,8 +37,9 @@ pub enum Method {
     TrBdf2,
     /// Radau IIA (order 5) at [`SolverConfig::radau_steps_per_sample`] equal steps per sample, a
     /// shooting system's inputs solved with the stages (`integrate/collocation.rs`); with
-    /// [`SolverConfig::radau_error_control`] an interval whose local error estimate exceeds the
-    /// tolerances is solved again at more steps. It steps the sample intervals themselves
+    /// [`SolverConfig::radau_error_control`] an interval that crosses a kink the system reports
+    /// is solved again with short steps around it, and one whose local error estimate exceeds
+    /// the tolerances at more steps. It steps the sample intervals themselves
     /// ([`SolverConfig::stop_at_samples`] does not apply).
     Radau,
 }
@@ -102,10 +103,12 @@ pub struct SolverConfig {
     /// the error estimate holds), 1 to [`MAX_STEPS_PER_SAMPLE`]. A model without stiff modes (a
     /// reduced corner, [`crate::reduced::REDUCED_STEPS_PER_SAMPLE`]) needs one.
     pub radau_steps_per_sample: usize,
-    /// (default: true) [`Method::Radau`] estimates each interval's local error and solves an
-    /// interval whose estimate exceeds the tolerances again at more steps
-    /// ([`REFINEMENT`] times, at most [`REFINEMENTS`] times); false:
-    /// exactly `radau_steps_per_sample` steps in every interval, no estimate.
+    /// (default: true) [`Method::Radau`] solves an interval that crosses a kink the system
+    /// reports ([`System::kink_signature`]) again with the steps around the kink split
+    /// [`REFINEMENT`] ways, at most [`REFINEMENTS`] times, and an interval whose local error
+    /// estimate exceeds the tolerances ([`SMOOTH_ESTIMATE_LIMIT`] times them where the system
+    /// reports its kinks) again at [`REFINEMENT`] times the steps, as often; false: exactly
+    /// `radau_steps_per_sample` steps in every interval, no refinement.
     pub radau_error_control: bool,
     /// (default: [`JACOBIAN_REFRESH_STEPS`], 1000) the diffsol methods' steps between fresh
     /// finite-difference Jacobians of the right-hand side (diffsol's
@@ -240,6 +243,18 @@ pub trait System {
     fn initial(&self) -> Vec<f64>;
     /// Absolute tolerances per state.
     fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64>;
+    /// Whether the system reports the kinks of its right-hand side in the state
+    /// ([`System::kink_signature`]): the collocation then refines the intervals that cross one
+    /// around the kink, and holds its error estimate elsewhere to
+    /// [`SMOOTH_ESTIMATE_LIMIT`] times the tolerances.
+    fn locates_kinks(&self) -> bool {
+        false
+    }
+    /// Which side of each kink of the right-hand side the state `y` is on at time `t`, as one
+    /// number (equal at two states: no kink between them); 0 for systems that report none.
+    fn kink_signature(&mut self, _t: f64, _y: &[f64]) -> u64 {
+        0
+    }
     /// `f(t, y)`.
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]);
     /// Names of the values recorded per sample, unit-suffixed (`body_acc_mps2`, `road_m`): the

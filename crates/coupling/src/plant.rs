@@ -58,6 +58,16 @@ pub trait Plant {
     fn multibody(&self) -> Option<&Dynamics<'_>> {
         None
     }
+    /// Whether the plant reports the kinks of its force laws ([`Plant::kink_signature`]).
+    fn locates_kinks(&self) -> bool {
+        false
+    }
+    /// Which side of each kink of its force laws (a damper table's nodes, a tire's lift-off)
+    /// state `x` is on with road heights `road_m` ([`Dynamics::kink_signature`]); 0 for plants
+    /// that report none.
+    fn kink_signature(&mut self, _x: &[f64], _road_m: &[f64]) -> u64 {
+        0
+    }
 }
 
 /// A linear model (thesis eq. 4.4): `x' = A x + B w`, `y = C x + D w`, `x` measured from static
@@ -101,6 +111,10 @@ impl Plant for LinearPlant {
     }
     fn sensors(&self) -> usize {
         self.sensor_names.len()
+    }
+    /// A linear model has no kinks to report.
+    fn locates_kinks(&self) -> bool {
+        true
     }
     fn state_names(&self) -> Vec<String> {
         self.state_names.clone()
@@ -198,6 +212,12 @@ impl Plant for MechanismPlant<'_> {
     }
     fn multibody(&self) -> Option<&Dynamics<'_>> {
         Some(&self.dynamics)
+    }
+    fn locates_kinks(&self) -> bool {
+        true
+    }
+    fn kink_signature(&mut self, x: &[f64], road_m: &[f64]) -> u64 {
+        self.dynamics.kink_signature(x, road_m[0])
     }
 }
 

@@ -1,29 +1,39 @@
-//! The collocation's error control (`--method radau`, [`SolverConfig::radau_error_control`])
+//! The collocation's refinement (`--method radau`, [`SolverConfig::radau_error_control`])
 //! against an analytic solution with kinks inside the sample intervals, as a damper table's
 //! kinks fall: `y' = |sin(w t)|`, whose right-hand side has a slope jump of `2 w` wherever
 //! `sin(w t)` crosses zero, `y(t) = (2 floor(w t / pi) + 1 - cos(w t mod pi)) / w`.
 
-use roadrec_coupling::integrate::{Method, SolverConfig, System, integrate};
+use roadrec_coupling::integrate::{Method, SolverConfig, Statistics, System, integrate};
 
 const RATE_HZ: f64 = 512.0;
 
-/// `y' = |sin(w t)|` from `y(0) = 0`.
+/// `y' = |sin(w t)|` from `y(0) = 0`, with time as the second state; `report` says where the
+/// kinks are ([`System::kink_signature`]: the sign of `sin(w t)`), as the multibody corners do
+/// for their damper tables.
 struct Kinked {
     w: f64,
+    report: bool,
 }
 
 impl System for Kinked {
     fn states(&self) -> usize {
-        1
+        2
     }
     fn initial(&self) -> Vec<f64> {
-        vec![0.0]
+        vec![0.0, 0.0]
     }
     fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64> {
-        vec![config.atol]
+        vec![config.atol; 2]
     }
-    fn rhs(&mut self, t: f64, _y: &[f64], dy: &mut [f64]) {
-        dy[0] = (self.w * t).sin().abs();
+    fn locates_kinks(&self) -> bool {
+        self.report
+    }
+    fn kink_signature(&mut self, _t: f64, y: &[f64]) -> u64 {
+        u64::from(self.report && (self.w * y[1]).sin() < 0.0)
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dy: &mut [f64]) {
+        dy[0] = (self.w * y[1]).sin().abs();
+        dy[1] = 1.0;
     }
     fn channels(&self) -> Vec<String> {
         vec!["y_m".into()]
@@ -39,10 +49,13 @@ fn exact(w: f64, t: f64) -> f64 {
     (2.0 * half_periods + 1.0 - (x - half_periods * std::f64::consts::PI).cos()) / w
 }
 
+/// 7.3 Hz: 14.6 kinks a second, none on the sample grid.
+const W: f64 = 2.0 * std::f64::consts::PI * 7.3;
+/// Kinks in the first second: `sin(w t)` crosses zero at `t = k pi / w`, k = 1..14.
+const KINKS: usize = 14;
+
 /// Max error of one run over 1 s, and its statistics.
-fn run(error_control: bool, steps_per_sample: usize) -> (f64, roadrec_coupling::integrate::Statistics) {
-    // 7.3 Hz: 14.6 kinks a second, none on the sample grid
-    let w = 2.0 * std::f64::consts::PI * 7.3;
+fn run(error_control: bool, steps_per_sample: usize, report: bool) -> (f64, Statistics) {
     let config = SolverConfig {
         method: Method::Radau,
         rtol: 1e-8,
@@ -52,25 +65,38 @@ fn run(error_control: bool, steps_per_sample: usize) -> (f64, roadrec_coupling::
         ..SolverConfig::default()
     };
     let samples = 513;
-    let run = integrate(&mut Kinked { w }, samples, RATE_HZ, &config, &mut |_| {}).unwrap();
+    let run = integrate(&mut Kinked { w: W, report }, samples, RATE_HZ, &config, &mut |_| {}).unwrap();
     let y = run.channel("y_m").unwrap();
-    let error = y.iter().enumerate().map(|(k, v)| (v - exact(w, k as f64 / RATE_HZ)).abs()).fold(0.0, f64::max);
+    let error = y.iter().enumerate().map(|(k, v)| (v - exact(W, k as f64 / RATE_HZ)).abs()).fold(0.0, f64::max);
     (error, run.statistics)
 }
 
-/// Fixed steps cannot follow a kink inside a step (order five drops to the kink's own); the
-/// error estimate finds the intervals that hold one and solves them at 4 and 16 times the
-/// steps. Measured: fixed one step per sample 1.3e-8... see the assertions' comments.
+/// A located kink: the interval that holds one is solved again with the step around it split
+/// twice (7 steps: three quarters and four sixteenths), every other interval at its one step.
+/// Measured: fixed one step per sample 1.3e-7 of error (see the output), located 1.5e-9.
 #[test]
-fn error_control_refines_the_intervals_that_hold_a_kink() {
-    let (fixed, fixed_stats) = run(false, 1);
-    let (controlled, stats) = run(true, 1);
-    println!("fixed: {fixed:.3e} ({fixed_stats:?}); controlled: {controlled:.3e} ({stats:?})");
+fn a_reported_kink_is_solved_with_short_steps_around_it_only() {
+    let (fixed, fixed_stats) = run(false, 1, true);
+    let (located, stats) = run(true, 1, true);
+    println!("fixed: {fixed:.3e} ({fixed_stats:?}); located: {located:.3e} ({stats:?})");
     assert_eq!(fixed_stats.number_of_steps, 512);
     assert_eq!(fixed_stats.number_of_error_test_failures, 0);
-    // 14 kinks in the second: the intervals refined are those, not all of them
+    // the intervals refined are exactly the kinks' (the estimate, held to ten times the
+    // tolerances elsewhere, refines none of this smooth motion)
+    assert_eq!(stats.number_of_error_test_failures, KINKS, "{stats:?}");
+    assert_eq!(stats.number_of_steps, 512 + 6 * KINKS, "{stats:?}");
+    assert!(located < fixed / 50.0, "located {located:e} against fixed {fixed:e}");
+}
+
+/// Without kinks reported the error estimate finds the intervals that hold one where it
+/// exceeds ten times the tolerances, and solves them at 4 and 16 times the steps.
+#[test]
+fn unreported_kinks_are_refined_by_the_error_estimate() {
+    let (fixed, _) = run(false, 1, false);
+    let (controlled, stats) = run(true, 1, false);
+    println!("fixed: {fixed:.3e}; controlled: {controlled:.3e} ({stats:?})");
     let rejected = stats.number_of_error_test_failures;
-    assert!((14..=3 * 15).contains(&rejected), "{rejected} intervals refined");
+    assert!((1..=3 * (KINKS + 1)).contains(&rejected), "{rejected} intervals refined");
     assert!(stats.number_of_steps > 512 && stats.number_of_steps < 512 + 16 * rejected, "{stats:?}");
     assert!(controlled < fixed / 10.0, "controlled {controlled:e} against fixed {fixed:e}");
 }

@@ -102,6 +102,9 @@ pub struct Dynamics<'a> {
     pub baumgarte_per_s: f64,
     structure: Structure,
     work: Work,
+    /// The configuration of [`Dynamics::kink_signature`]'s state (apart from `work`'s, whose
+    /// position terms it must not touch).
+    probe: Configuration,
 }
 
 /// Blocks of `J` kept per row: [`crate::constraints::Row::value_and_gradient`] hands a row's
@@ -222,6 +225,7 @@ impl<'a> Dynamics<'a> {
             mechanism: m,
             baumgarte_per_s: DEFAULT_BAUMGARTE_PER_S,
             structure: Structure { inverse_inertia_body, sensors, row_groups, shared },
+            probe: work.c.clone(),
             work,
         })
     }
@@ -285,7 +289,7 @@ impl<'a> Dynamics<'a> {
     /// removed) and returns the largest constraint violation (m or rad).
     pub fn derivative(&mut self, y: &[f64], road_m: f64, dy: &mut [f64], sensor_acc_mps2: &mut [f64]) -> f64 {
         let layout = self.layout();
-        let Dynamics { mechanism: m, baumgarte_per_s, structure, work: w } = self;
+        let Dynamics { mechanism: m, baumgarte_per_s, structure, work: w, .. } = self;
         let (m, alpha) = (*m, *baumgarte_per_s);
         let n = m.moving();
         let rows = m.rows.len();
@@ -393,6 +397,18 @@ impl<'a> Dynamics<'a> {
     /// Element forces at state `y` with the road at `road_m` ([`crate::forces::element_forces`]).
     pub fn element_forces(&self, y: &[f64], road_m: f64, out: &mut Vec<(String, f64)>) {
         crate::forces::element_forces(self.mechanism, &self.configuration(y), &y[self.layout().twists()], road_m, out);
+    }
+
+    /// Which side of each kink of the force laws (a damper table's nodes, a tire's lift-off,
+    /// [`crate::forces::Element::kink_side`]) the state `y` is on with the road at `road_m`, as
+    /// one number: equal numbers at two states mean no element crossed a kink between them (on
+    /// a path that crosses each at most once).
+    pub fn kink_signature(&mut self, y: &[f64], road_m: f64) -> u64 {
+        let layout = self.layout();
+        read(layout, y, &mut self.probe);
+        let (m, c, v) = (self.mechanism, &self.probe, &y[layout.twists()]);
+        // FNV-1a's prime: distinct sides give distinct numbers but for collisions of 2^-64
+        m.elements.iter().filter_map(|e| e.kink_side(m, c, v, road_m)).fold(0, |s, k| (s ^ k).wrapping_mul(0x0100_0000_01b3))
     }
 
     /// The states that are twists (m/s, rad/s): for absolute tolerances.

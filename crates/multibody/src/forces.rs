@@ -40,6 +40,18 @@ pub fn table_force(velocity: &[f64], force: &[f64], v: f64) -> f64 {
     f0 + (f1 - f0) * (v - v0) / (v1 - v0)
 }
 
+/// Which of the table's kinks lie below `v`: the number of inner nodes at or below `v` where
+/// the slope changes by more than [`KINK_SLOPE_CHANGE`] of the larger slope.
+pub fn table_kinks_below(velocity: &[f64], force: &[f64], v: f64) -> usize {
+    let slope = |k: usize| (force[k] - force[k - 1]) / (velocity[k] - velocity[k - 1]);
+    (1..velocity.len() - 1)
+        .filter(|&k| velocity[k] <= v && (slope(k + 1) - slope(k)).abs() > KINK_SLOPE_CHANGE * slope(k).abs().max(slope(k + 1).abs()))
+        .count()
+}
+
+/// A table node whose slopes differ by less than this fraction is not a kink.
+pub const KINK_SLOPE_CHANGE: f64 = 1e-3;
+
 /// [`table_force`] trying first the segment of the last call along a trajectory (`segment`,
 /// updated; any value is a valid start): consecutive evaluations mostly share it, and the
 /// check replaces the binary search. The result is `table_force`'s, bit for bit.
@@ -433,6 +445,25 @@ impl TireElement {
 }
 
 impl Element {
+    /// Which side of its law's kinks the element is on: a damper, how many of its table's
+    /// kinks lie below its rate ([`table_kinks_below`]); a tire that may lift off, whether it
+    /// pushes (1) or not (0); `None` for the smooth laws.
+    pub fn kink_side(&self, m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64) -> Option<u64> {
+        match self {
+            Element::Damper { ends, velocity_mps, force_n, .. } => {
+                let (_, rate, _) = length_and_rate(m, c, velocity, ends);
+                Some(table_kinks_below(velocity_mps, force_n, rate) as u64)
+            }
+            Element::Tire(tire) if tire.lift_off => {
+                let pushing = tire.stiffness_n_per_m * tire.deflection_m(m, c, road_m)
+                    - tire.damping_ns_per_m * m.point_velocity(c, velocity, &tire.centre).z
+                    > 0.0;
+                Some(u64::from(pushing))
+            }
+            _ => None,
+        }
+    }
+
     /// Adds the element's wrenches on its bodies to `out` (6 per moving group).
     pub fn add_wrenches(&self, m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64, out: &mut [f64]) {
         match self {

@@ -201,7 +201,7 @@ pub fn run(s: &KnowingSettings, out: &Path, rate_hz: f64, gains: [f64; 2], g_per
         for class in &s.recovery_classes {
             let truth = road(class, s.recovery_duration_s, 10.0, rate_hz, s.seed + 1)?;
             let truth: Vec<f64> = truth.iter().map(|h| h - truth[0]).collect();
-            // recorded as `simulate` does by default: Radau collocation at two steps per sample
+            // recorded as `simulate` does by default: Radau collocation at one step per sample
             let recording = solver.collocation(RECORDING_STEPS_PER_SAMPLE, true);
             let recorded = simulate(&mut test, &truth, rate_hz, &recording, &mut |_| {}).map_err(coupling)?;
             let acc = recorded.interleaved(&test.sensor_names()).map_err(coupling)?;
@@ -340,7 +340,7 @@ impl Knowing {
                 cell("tire_stiffness_n_per_m")
             ));
         }
-        s.push_str("\n### Recovering the multibody corners\n\nThe full corner's accelerations (sampled at 512 Hz, recorded at 1e-8 as `simulate` does, by Radau collocation at two steps per sample) recovered by four models with the thesis gains; linear models through the exact discretisation, the nonlinear ones by the sampled formulation at `recover`'s defaults (the multibody corner by Radau IIA collocation at 1e-8, one step per sample with its error estimate refining an interval to 4 and 16 steps, the reduced corner by the collocation at one fixed step per sample); errors against the road relative to its first sample; wall time includes deriving the model.\n\n| corner | class | recovery model | max mm | RMS mm | wall s |\n|---|---|---|---|---|---|\n");
+        s.push_str("\n### Recovering the multibody corners\n\nThe full corner's accelerations (sampled at 512 Hz, recorded at 1e-8 as `simulate` does, by Radau collocation at one step per sample refined around the damper's kinks) recovered by four models with the thesis gains; linear models through the exact discretisation, the nonlinear ones by the sampled formulation at `recover`'s defaults (the multibody corner by Radau IIA collocation at 1e-8, one step per sample refined around the damper's kinks, the reduced corner by the collocation at one fixed step per sample); errors against the road relative to its first sample; wall time includes deriving the model.\n\n| corner | class | recovery model | max mm | RMS mm | wall s |\n|---|---|---|---|---|---|\n");
         for r in &self.recovery {
             s.push_str(&format!(
                 "| {} | {} | {} | {:.4} | {:.4} | {:.2} |\n",

@@ -229,8 +229,8 @@ pub fn offline_solvers(case: Case, solver: &SolverConfig) -> Option<(SolverConfi
     match case {
         Case::MacphersonOffline => {
             // recording and recovery at the sampled formulation's tolerance, the recording as
-            // `simulate` takes it (Radau collocation at two steps per sample, refined where its
-            // error estimate asks); the step budget is the study's five times over
+            // `simulate` takes it (Radau collocation at one step per sample, refined around the
+            // damper's kinks); the step budget is the study's five times over
             let t = SAMPLED_INTEGRATION_TOLERANCE;
             let s = SolverConfig {
                 rtol: t,
@@ -240,8 +240,8 @@ pub fn offline_solvers(case: Case, solver: &SolverConfig) -> Option<(SolverConfi
                 ..*solver
             }
             .collocation(RECORDING_STEPS_PER_SAMPLE, true);
-            // recovered as `recover` does by default: Radau collocation, one step per sample
-            // with its error estimate refining an interval to 4 and 16 steps
+            // recovered as `recover` does by default: Radau collocation, one step per sample,
+            // refined around the damper's kinks
             let recovery = s.collocation(SAMPLED_STEPS_PER_SAMPLE, true);
             Some((s, recovery))
         }

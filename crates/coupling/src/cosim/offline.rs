@@ -66,21 +66,21 @@ impl System for Offline<'_> {
 /// 1e-8 (and 0.012-0.019 mm from recordings at 1e-9 and 1e-10).
 pub const SAMPLED_INTEGRATION_TOLERANCE: f64 = 1e-8;
 
-/// The sampled recovery's Radau steps per sample by default, with the error estimate on
+/// The sampled recovery's Radau steps per sample by default, with refinement on
 /// ([`SolverConfig::radau_error_control`](crate::integrate::SolverConfig::radau_error_control)):
-/// one step where it meets the tolerances, 4 or 16 in the intervals it refines (a damper
-/// table's kink, a stiff transient). The CLI's default for the full corners: 2.2 times faster
-/// than BDF at 1e-8 on 156 s of D-E with the same RMS error after the drift filter (README,
-/// issue 14).
+/// one step per interval, and in an interval that crosses a damper table's kink the quarter
+/// that holds it at four steps and the other quarters at one (README, issue 14).
 pub const SAMPLED_STEPS_PER_SAMPLE: usize = 1;
 
 /// A multibody corner's recording (`simulate`) by default: Radau collocation at this many steps
-/// per sample with the error estimate refining an interval to 8 and 32 steps, at
-/// [`SAMPLED_INTEGRATION_TOLERANCE`]. Faster than BDF at 1e-8 and closer to BDF at 1e-10 on both
-/// corners (25 s of ISO C: MacPherson 3.3e-6 / 3.0e-6 of the body / wheel accelerations' RMS
-/// against 6.8e-6 / 9.7e-6; README, issue 14); one step is faster still but 3 times BDF's error
-/// at the worst sample.
-pub const RECORDING_STEPS_PER_SAMPLE: usize = 2;
+/// per sample, refined around a damper table's kink as the sampled recovery is, at
+/// [`SAMPLED_INTEGRATION_TOLERANCE`]. Against BDF at 1e-10 on 156 s of D-E, the MacPherson
+/// corner's body / wheel accelerations are 1.1e-6 / 2.2e-7 of their RMS off (5.8e-6 / 1.3e-6 at
+/// the worst sample), where two steps refined over the whole interval at an error estimate (the
+/// default until 2026-12-23) were 2.0e-6 / 1.8e-6 off (1.8e-5 / 1.4e-5) for 1.6 times the
+/// evaluations; two steps with the kinks located are 7.6e-8 / 4.9e-8 off for 1.5 times (README,
+/// issue 14).
+pub const RECORDING_STEPS_PER_SAMPLE: usize = 1;
 
 /// The sampled recovery's largest accepted correction of a road sample, as a fraction of the
 /// integrator's error weight of a position of 1 m, `atol + rtol x 1 m` (the multibody states are
@@ -126,6 +126,13 @@ fn ramp(start_s: f64, from: &[f64], to: &[f64], rate_hz: f64, t: f64, out: &mut 
 }
 
 impl System for Sampled<'_> {
+    fn locates_kinks(&self) -> bool {
+        self.plant.locates_kinks()
+    }
+    fn kink_signature(&mut self, t: f64, y: &[f64]) -> u64 {
+        ramp(self.ramp_start_s, &self.ramp_from_m, &self.ramp_to_m, self.rate_hz, t, &mut self.road);
+        self.plant.kink_signature(y, &self.road)
+    }
     fn states(&self) -> usize {
         self.plant.states()
     }

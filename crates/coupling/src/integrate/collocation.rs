@@ -88,6 +88,18 @@ pub const REFINEMENT: usize = 4;
 /// level is accepted without an estimate.
 pub const REFINEMENTS: usize = 2;
 
+/// Where the system reports its kinks ([`System::locates_kinks`]), an interval that crosses
+/// none is refined only where its error estimate exceeds this many times the tolerances. The
+/// estimate is of the embedded third-order solution, and what it flags there is not a kink: on
+/// the MacPherson corner's sampled recovery (40 s of D-E recorded at 1e-10) it exceeded the
+/// tolerances on 35 % of the intervals, less than 10 times over in every case, where the
+/// bushing modes ring after the road's kinks at the samples. Refining those (a limit of 1) took
+/// 43 % more evaluations for no gain (after the 0.1 Hz high pass 0.106 um max and 0.037 um RMS
+/// against 0.089 and 0.030); 10 gave the high-passed error of 3 and more raw drift (156 s:
+/// 0.171 against 0.047 mm). With the damper table made linear and no located kinks, refining
+/// them made the recovery worse: 14.4 um of error against 1.96 um at one step throughout.
+pub const SMOOTH_ESTIMATE_LIMIT: f64 = 3.0;
+
 /// Newton iterations of one interval before its Jacobian is refreshed (or, fresh, it fails).
 const MAX_NEWTON_ITERATIONS: usize = 8;
 /// Newton iterations with a fresh Jacobian before the interval fails.
@@ -323,13 +335,17 @@ impl StageSolver {
     }
 }
 
-/// The frozen linearisation and its factorisations.
-struct Linearisation {
+/// A level's frozen linearisation: `K^-1` at its step length and `h J`.
+struct Factors {
     /// `K^-1` (its real factor is the error estimate's `M - h gamma0 J`, [`error_estimate`]).
     stages: StageSolver,
     /// `h J`.
     hj: DMatrix<f64>,
-    /// `X^q` stacked (3 n p x m).
+}
+
+/// How a plan's end inputs act on its stages.
+struct Sensitivities {
+    /// `X^q` stacked (3 n steps x m).
     x: DMatrix<f64>,
     /// `Gy` (m x n).
     gy: DMatrix<f64>,
@@ -337,12 +353,34 @@ struct Linearisation {
     s: Option<LU<f64, Dyn, Dyn>>,
 }
 
-/// The shape of the steps: states, steps per interval, step length, mass diagonal.
+/// A level's factors and the sensitivities of its uniform steps.
+struct Linearisation {
+    factors: Factors,
+    sensitivities: Sensitivities,
+}
+
+/// The shape of a level's steps: states, steps per interval, step length, mass diagonal.
 struct Shape<'a> {
     n: usize,
     p: usize,
     h: f64,
     mass: &'a [f64],
+}
+
+/// One step of an interval: its level, whose step length it has, and its place among that
+/// level's steps (it starts at `index / p` of the interval, `p` the level's steps).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Step {
+    level: usize,
+    index: usize,
+}
+
+impl Step {
+    /// Where the step starts and how long it is, as fractions of the interval.
+    fn span(self, shapes: &[Shape]) -> (f64, f64) {
+        let p = shapes[self.level].p as f64;
+        (self.index as f64 / p, 1.0 / p)
+    }
 }
 
 /// The buffers of the Newton iteration (allocated once).
@@ -365,7 +403,8 @@ struct Buffers {
 #[allow(clippy::too_many_arguments)]
 fn residuals<S: System + ?Sized>(
     system: &mut S,
-    shape: &Shape,
+    shapes: &[Shape],
+    steps: &[Step],
     b: &mut Buffers,
     k: usize,
     t0: f64,
@@ -377,16 +416,17 @@ fn residuals<S: System + ?Sized>(
     g: &mut [f64],
     counts: &mut Counts,
 ) {
-    let Shape { n, p, h, mass } = *shape;
+    let (n, mass) = (shapes[0].n, shapes[0].mass);
     set_ramp(system, k, start, end);
     b.base.copy_from_slice(y0);
-    for q in 0..p {
+    for (q, step) in steps.iter().enumerate() {
+        let h = shapes[step.level].h;
         let at = 3 * n * q;
         for (i, fi) in b.f.iter_mut().enumerate() {
             for j in 0..n {
                 b.stage_y[j] = b.base[j] + w[at + i * n + j];
             }
-            system.rhs(t0 + (q as f64 + C[i]) * h, &b.stage_y, fi);
+            system.rhs(t0 + (step.index as f64 + C[i]) * h, &b.stage_y, fi);
         }
         counts.evaluations += 3;
         b.step_end_f[q * n..(q + 1) * n].copy_from_slice(&b.f[2]);
@@ -410,15 +450,33 @@ fn residuals<S: System + ?Sized>(
     }
 }
 
+/// The factors of a level (factorised before they are asked for).
+fn factors(lins: &[Option<Linearisation>], level: usize) -> &Factors {
+    match &lins[level] {
+        Some(l) => &l.factors,
+        None => unreachable!("level {level} is factorised before its steps are solved"),
+    }
+}
+
 /// The Newton correction from the residuals in `c` (replaced by the stage corrections) and `g`
-/// (the input corrections into `du`).
-fn solve(l: &Linearisation, shape: &Shape, b: &mut Buffers, c: &mut DVector<f64>, g: &[f64], du: &mut DVector<f64>) {
-    let Shape { n, p, .. } = *shape;
+/// (the input corrections into `du`), each step by its level's factors.
+#[allow(clippy::too_many_arguments)]
+fn solve(
+    lins: &[Option<Linearisation>],
+    steps: &[Step],
+    sensitivities: &Sensitivities,
+    b: &mut Buffers,
+    c: &mut DVector<f64>,
+    g: &[f64],
+    du: &mut DVector<f64>,
+) {
+    let n = b.sum_a.len();
     b.sum_a.fill(0.0);
-    for q in 0..p {
+    for (q, step) in steps.iter().enumerate() {
+        let f = factors(lins, step.level);
         let at = 3 * n * q;
         if q > 0 {
-            b.j_sum.gemv(1.0, &l.hj, &b.sum_a, 0.0);
+            b.j_sum.gemv(1.0, &f.hj, &b.sum_a, 0.0);
             for i in 0..3 {
                 for j in 0..n {
                     c[at + i * n + j] += C[i] * b.j_sum[j];
@@ -426,25 +484,27 @@ fn solve(l: &Linearisation, shape: &Shape, b: &mut Buffers, c: &mut DVector<f64>
             }
         }
         let block = &mut c.as_mut_slice()[at..at + 3 * n];
-        l.stages.apply(block, &mut b.scratch);
+        f.stages.apply(block, &mut b.scratch);
         for (sum, x) in b.sum_a.iter_mut().zip(&block[2 * n..]) {
             *sum += x;
         }
     }
-    if let Some(s) = &l.s {
+    if let Some(s) = &sensitivities.s {
         du.copy_from_slice(g);
-        du.gemv(-1.0, &l.gy, &b.sum_a, 1.0);
+        du.gemv(-1.0, &sensitivities.gy, &b.sum_a, 1.0);
         s.solve_mut(du);
-        c.gemv(-1.0, &l.x, du, 1.0);
+        c.gemv(-1.0, &sensitivities.x, du, 1.0);
     }
 }
 
 /// Steps `system` over the grid, `radau_steps_per_sample` Radau IIA steps per sample, solving a
 /// shooting system's end inputs with the stages. With [`SolverConfig::radau_error_control`]
-/// (the default) each interval's local error is estimated ([`error_estimate`]) and an interval
-/// whose estimate exceeds the tolerances is solved again at [`REFINEMENT`] times the steps
-/// (twice at most, [`REFINEMENTS`]): the kink of a damper table inside an interval, which no
-/// polynomial follows, gets the short steps, the rest of the road the long ones.
+/// (the default) an interval is solved again at shorter steps where one step crosses a kink
+/// of the right-hand side ([`System::kink_signature`]): the steps around the kink, located on
+/// the finest level's grid, are split into [`REFINEMENT`] steps twice at most
+/// ([`REFINEMENTS`]), the others kept ([`locate`]). An interval without a kink is solved again at
+/// [`REFINEMENT`] times the steps where its error estimate ([`error_estimate`]) exceeds
+/// [`SMOOTH_ESTIMATE_LIMIT`] times the tolerances.
 ///
 /// [`SolverConfig::radau_error_control`]: crate::integrate::SolverConfig::radau_error_control
 pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Recorder, grid: &Grid) -> Result<Counts, Failure> {
@@ -464,6 +524,13 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     };
     let top = ladder.len() - 1;
     let shapes: Vec<Shape> = ladder.iter().map(|&p| Shape { n, p, h: 1.0 / (rate_hz * p as f64), mass: &mass }).collect();
+    let uniform: Vec<Vec<Step>> =
+        ladder.iter().enumerate().map(|(level, &p)| (0..p).map(|index| Step { level, index }).collect()).collect();
+    // kinks are located where each level's steps split into the next one's (not where the
+    // largest steps per sample cut the ladder short)
+    let locating = top > 0 && ladder.windows(2).all(|pair| pair[1] % pair[0] == 0);
+    // the attempts' buffers: the uniform levels', then the located steps'
+    let located_slot = top + 1;
     let atol = system.absolute_tolerances(config);
     let (m, mut start, tolerance) = system.shooting().map_or((0, Vec::new(), f64::INFINITY), |s| (s.unknowns(), s.start(), s.tolerance()));
     let mut counts = Counts::default();
@@ -474,13 +541,16 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     let mut previous = start.clone();
     let mut end = start.clone();
     let mut coarse_end = start.clone();
-    // stage increments and corrections of each level
-    let mut ws: Vec<DVector<f64>> = ladder.iter().map(|&p| DVector::zeros(3 * n * p)).collect();
-    let mut corrections: Vec<DVector<f64>> = ladder.iter().map(|&p| DVector::zeros(3 * n * p)).collect();
-    // the last accepted interval's stage increments at each level, and its level (the next
-    // interval's predictor)
-    let mut lasts: Vec<DVector<f64>> = ladder.iter().map(|&p| DVector::zeros(3 * n * p)).collect();
-    let mut last: Option<usize> = None;
+    // stage increments and corrections of each attempt (the located steps' sized per plan)
+    let mut ws: Vec<DVector<f64>> = ladder.iter().map(|&p| DVector::zeros(3 * n * p)).chain([DVector::zeros(0)]).collect();
+    let mut corrections: Vec<DVector<f64>> = ws.clone();
+    let mut located: Vec<Step> = Vec::with_capacity(ladder[top]);
+    let mut located_sensitivities: Option<Sensitivities> = None;
+    let mut kinked_cells = Vec::with_capacity(ladder[top]);
+    // the last accepted interval's steps and stage increments (the next interval's
+    // predictor), and a converged coarser solution of this interval (a finer attempt's)
+    let (mut last_steps, mut last_w) = (Vec::<Step>::with_capacity(ladder[top]), Vec::<f64>::with_capacity(3 * n * ladder[top]));
+    let (mut coarse_steps, mut coarse_w) = (last_steps.clone(), last_w.clone());
     let mut g = vec![0.0; m];
     let mut du = DVector::<f64>::zeros(m);
     let p_max = ladder[top];
@@ -500,13 +570,16 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     // own of order five: Hairer & Wanner's code takes user tolerances to these)
     let estimate_rtol = 0.1 * config.rtol.powf(2.0 / 3.0);
     let mut estimate_scale = vec![0.0; n];
+    // where the system does not report its kinks the estimate, held to the tolerances, finds
+    // them
+    let estimate_limit = if locating && system.locates_kinks() { SMOOTH_ESTIMATE_LIMIT } else { 1.0 };
     let mut work = LinearisationWork::new(n, m);
     // the frozen Jacobians and each level's factorisations of them
     let mut jacobians: Option<Jacobians> = None;
     let mut lins: Vec<Option<Linearisation>> = ladder.iter().map(|_| None).collect();
     // each level's contraction estimate carried from interval to interval; 1 until one is
-    // measured
-    let mut eta_last = vec![1.0_f64; ladder.len()];
+    // measured (the located steps are mostly the second level's)
+    let mut eta_last = vec![1.0_f64; ladder.len() + 1];
     // `f` at the interval's start (the previous interval's last stage, or evaluated at t = 0)
     let mut start_f = vec![0.0; n];
     if config.radau_error_control {
@@ -524,13 +597,15 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
         for (s, (a, y)) in estimate_scale.iter_mut().zip(atol.iter().zip(&y0)) {
             *s = estimate_rtol * (a / config.rtol + y.abs());
         }
-        let mut level = 0;
-        // whether the level below converged (its solution then predicts the refined level's)
+        // the attempt: a uniform level, or `located_slot`
+        let mut slot = 0;
+        let mut attempts = 0;
+        // whether a coarser attempt converged (its solution then predicts this one's)
         let mut coarse_converged = false;
         loop {
-            let shape = &shapes[level];
-            let p = shape.p;
-            if counts.steps + p > config.max_steps {
+            attempts += 1;
+            let steps: &[Step] = if slot == located_slot { &located } else { &uniform[slot] };
+            if counts.steps + steps.len() > config.max_steps {
                 return Err(rec.fail(t0, Reason::StepBudget { max_steps: config.max_steps }));
             }
             let mut fresh = false;
@@ -538,36 +613,51 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
             loop {
                 // predictors: the inputs on the line through the last two samples; the stages on
                 // the previous interval's last collocation polynomial, or, refining, on this
-                // interval's solution at the level below
-                if level == 0 || !coarse_converged {
+                // interval's coarser solution
+                if coarse_converged {
+                    end.copy_from_slice(&coarse_end);
+                    resample(&coarse_w, &coarse_steps, 0.0, &mut ws[slot], steps, &shapes, n);
+                } else {
                     for i in 0..m {
                         end[i] = 2.0 * start[i] - previous[i];
                     }
-                    match last {
-                        Some(l) => resample(&lasts[l], ladder[l], 1.0, &mut ws[level], p, n),
-                        None => ws[level].fill(0.0),
+                    if last_steps.is_empty() {
+                        ws[slot].fill(0.0);
+                    } else {
+                        resample(&last_w, &last_steps, 1.0, &mut ws[slot], steps, &shapes, n);
                     }
-                } else {
-                    // the level below's converged end inputs
-                    end.copy_from_slice(&coarse_end);
-                    let (below, here) = ws.split_at_mut(level);
-                    resample(&below[level - 1], ladder[level - 1], 0.0, &mut here[0], p, n);
                 }
-                if lins[level].is_none() {
+                for level in 0..=top {
+                    if lins[level].is_some() || !steps.iter().any(|s| s.level == level) {
+                        continue;
+                    }
                     if jacobians.is_none() {
                         jacobians = Some(
-                            work.jacobians(system, k, t, &y0, &ws[level], p, &start, &end, &mut counts)
+                            work.jacobians(system, k, t, &y0, &ws[slot], steps.len(), &start, &end, &mut counts)
                                 .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?,
                         );
                         fresh = true;
                     }
                     let Some(j) = jacobians.as_ref() else { unreachable!("evaluated above") };
-                    lins[level] =
-                        Some(factor(j, shape, k, &mut counts).map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?);
+                    lins[level] = Some(
+                        factor(j, &shapes, &uniform[level], k, &mut counts)
+                            .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?,
+                    );
                 }
-                let Some(l) = lins[level].as_ref() else { unreachable!("factorised above") };
-                let w = &mut ws[level];
-                let correction = &mut corrections[level];
+                if slot == located_slot && located_sensitivities.is_none() {
+                    let Some(j) = jacobians.as_ref() else { unreachable!("evaluated with the factors") };
+                    located_sensitivities = Some(
+                        sensitivities(j, &shapes, steps, |level| factors(&lins, level), k)
+                            .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?,
+                    );
+                }
+                let sens = match (slot == located_slot, &located_sensitivities, &lins[slot.min(top)]) {
+                    (true, Some(s), _) => s,
+                    (false, _, Some(l)) => &l.sensitivities,
+                    _ => unreachable!("the attempt's sensitivities are formed above"),
+                };
+                let w = &mut ws[slot];
+                let correction = &mut corrections[slot];
                 let mut last_norm = f64::NAN;
                 let mut rate = 0.0_f64;
                 let mut converged = false;
@@ -577,8 +667,8 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                 let limit = if fresh { FRESH_NEWTON_ITERATIONS } else { MAX_NEWTON_ITERATIONS };
                 for iteration in 0..limit {
                     counts.newton_iterations += 1;
-                    residuals(system, shape, &mut buffers, k, t0, &y0, &start, &end, w, correction, &mut g, &mut counts);
-                    solve(l, shape, &mut buffers, correction, &g, &mut du);
+                    residuals(system, &shapes, steps, &mut buffers, k, t0, &y0, &start, &end, w, correction, &mut g, &mut counts);
+                    solve(&lins, steps, sens, &mut buffers, correction, &g, &mut du);
                     let norm = weighted_rms(correction, &scale, n);
                     let input_step = du.amax();
                     if !(norm.is_finite() && input_step.is_finite()) {
@@ -595,12 +685,12 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                         }
                     }
                     last_norm = norm;
-                    // the first iteration's contraction is the last interval's at this level
-                    // (Hairer & Wanner's eta; it depends on the step length: a rate carried from
-                    // the short steps of a refined interval accepted a long step's first
+                    // the first iteration's contraction is the last interval's at this attempt's
+                    // level (Hairer & Wanner's eta; it depends on the step length: a rate carried
+                    // from the short steps of a refined interval accepted a long step's first
                     // iterate 9 mm off on the MacPherson pair), later ones their own; a first
                     // iterate is accepted only within the tolerances
-                    let eta = if iteration == 0 { eta_last[level].max(f64::EPSILON).powf(0.8) } else { rate / (1.0 - rate) };
+                    let eta = if iteration == 0 { eta_last[slot].max(f64::EPSILON).powf(0.8) } else { rate / (1.0 - rate) };
                     if eta * norm <= NEWTON_KAPPA && eta * input_step <= tolerance && (iteration > 0 || norm <= 1.0) {
                         converged = true;
                         break;
@@ -608,17 +698,18 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                 }
                 if converged {
                     if rate > 0.0 {
-                        eta_last[level] = rate / (1.0 - rate);
+                        eta_last[slot] = rate / (1.0 - rate);
                     }
                     if rate > SLOW_RATE {
                         // refreshed before the next interval
                         jacobians = None;
                         lins.iter_mut().for_each(|l| *l = None);
+                        located_sensitivities = None;
                     }
                     break;
                 }
                 counts.newton_failures += 1;
-                if level < top {
+                if slot != top {
                     // shorter steps, which contract faster, before a fresh Jacobian (across a
                     // damper table's kink no Jacobian contracts well at the long step)
                     newton_failed = true;
@@ -630,52 +721,106 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                 // a stale Jacobian: refresh it and start the interval again
                 jacobians = None;
                 lins.iter_mut().for_each(|l| *l = None);
+                located_sensitivities = None;
             }
             if newton_failed {
                 counts.rejected_intervals += 1;
                 coarse_converged = false;
-                level += 1;
+                slot = if slot == located_slot { top } else { slot + 1 };
                 continue;
             }
-            if level == top {
+            if slot == top {
                 break;
             }
-            // the factorisation may have been dropped for a refresh; the estimate needs one
-            let estimate = match lins[level].as_ref() {
-                Some(l) => error_estimate(system, l, shape, &mut buffers, t0, &y0, &start_f, &ws[level], &estimate_scale, &mut counts),
-                None => {
-                    let j = work
-                        .jacobians(system, k, t, &y0, &ws[level], p, &start, &end, &mut counts)
-                        .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?;
-                    let l = factor(&j, shape, k, &mut counts).map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?;
-                    let e = error_estimate(system, &l, shape, &mut buffers, t0, &y0, &start_f, &ws[level], &estimate_scale, &mut counts);
-                    jacobians = Some(j);
-                    lins[level] = Some(l);
-                    e
+            let refined = if slot == located_slot {
+                // a kink the coarse solution placed in a neighbouring cell: the top level's steps
+                if !crosses_kink(system, &shapes, t0, &y0, &ws[slot], steps, &mut buffers.base, &mut buffers.stage_y) {
+                    break;
                 }
+                top
+            } else if locating && crosses_kink(system, &shapes, t0, &y0, &ws[slot], &uniform[slot], &mut buffers.base, &mut buffers.stage_y)
+            {
+                if !locate(
+                    system,
+                    &shapes,
+                    &ladder,
+                    t0,
+                    &y0,
+                    &ws[slot],
+                    &uniform[slot],
+                    &mut buffers.stage_y,
+                    &mut kinked_cells,
+                    &mut located,
+                ) {
+                    // crossed and crossed back between two points of the finest grid
+                    break;
+                }
+                ws[located_slot] = DVector::zeros(3 * n * located.len());
+                corrections[located_slot] = ws[located_slot].clone();
+                located_sensitivities = None;
+                located_slot
+            } else {
+                // the factorisation may have been dropped for a refresh; the estimate needs one
+                let shape = &shapes[slot];
+                let estimate = match lins[slot].as_ref() {
+                    Some(l) => {
+                        error_estimate(system, &l.factors, shape, &mut buffers, t0, &y0, &start_f, &ws[slot], &estimate_scale, &mut counts)
+                    }
+                    None => {
+                        let j = work
+                            .jacobians(system, k, t, &y0, &ws[slot], steps.len(), &start, &end, &mut counts)
+                            .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?;
+                        let l = factor(&j, &shapes, &uniform[slot], k, &mut counts)
+                            .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?;
+                        let e = error_estimate(
+                            system,
+                            &l.factors,
+                            shape,
+                            &mut buffers,
+                            t0,
+                            &y0,
+                            &start_f,
+                            &ws[slot],
+                            &estimate_scale,
+                            &mut counts,
+                        );
+                        jacobians = Some(j);
+                        lins[slot] = Some(l);
+                        e
+                    }
+                };
+                if estimate <= estimate_limit {
+                    break;
+                }
+                slot + 1
             };
-            if estimate <= 1.0 {
-                break;
-            }
             counts.rejected_intervals += 1;
             coarse_end.copy_from_slice(&end);
+            let steps: &[Step] = if slot == located_slot { &located } else { &uniform[slot] };
+            coarse_steps.clear();
+            coarse_steps.extend_from_slice(steps);
+            coarse_w.clear();
+            coarse_w.extend_from_slice(ws[slot].as_slice());
             coarse_converged = true;
-            level += 1;
+            slot = refined;
         }
-        let p = ladder[level];
+        let steps: &[Step] = if slot == located_slot { &located } else { &uniform[slot] };
+        let p = steps.len();
         counts.steps += p;
-        let w = &ws[level];
+        let w = &ws[slot];
         for q in 0..p {
             for j in 0..n {
                 y0[j] += w[3 * n * q + 2 * n + j];
             }
         }
         start_f.copy_from_slice(&buffers.step_end_f[(p - 1) * n..p * n]);
-        lasts[level].copy_from(w);
-        last = Some(level);
+        last_steps.clear();
+        last_steps.extend_from_slice(steps);
+        last_w.clear();
+        last_w.extend_from_slice(w.as_slice());
         set_ramp(system, k, &start, &end);
         rec.state.copy_from_slice(&y0);
-        rec.interval_integrations += usize::from(m > 0) * (1 + level);
+        rec.interval_integrations += usize::from(m > 0) * attempts;
         rec.push_system(system, t, k)?;
         previous.copy_from_slice(&start);
         start.copy_from_slice(&end);
@@ -696,7 +841,7 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
 #[allow(clippy::too_many_arguments)]
 fn error_estimate<S: System + ?Sized>(
     system: &mut S,
-    l: &Linearisation,
+    l: &Factors,
     shape: &Shape,
     b: &mut Buffers,
     t0: f64,
@@ -740,43 +885,141 @@ fn error_estimate<S: System + ?Sized>(
     worst
 }
 
-/// Stage increments `dst` of `p` steps over an interval, from a source interval's `ps` steps
-/// `src` (each step's collocation polynomial through 0 at its start and its three stages),
-/// the target interval starting at `offset` in units of the source interval: 1 for the next
-/// interval (the source's last step continued), 0 for the same interval at more steps.
-fn resample(src: &DVector<f64>, ps: usize, offset: f64, dst: &mut DVector<f64>, p: usize, n: usize) {
+/// The source step that holds interval time `t` (the first or last beyond the ends) and the
+/// weights of its three stages at `t` on its collocation polynomial (through 0 at its start).
+fn on_polynomial(steps: &[Step], shapes: &[Shape], t: f64) -> (usize, [f64; 3]) {
     let nodes = [0.0, C[0], C[1], C[2]];
-    // the source step at interval time `t` and the weights of its stages there
-    let at = |t: f64| -> (usize, [f64; 3]) {
-        let x = t * ps as f64;
-        let q = (x.floor().max(0.0) as usize).min(ps - 1);
-        let s = x - q as f64;
-        let mut weights = [0.0; 3];
-        for (j, l) in weights.iter_mut().enumerate() {
-            *l = 1.0;
-            for (r, &x) in nodes.iter().enumerate() {
-                if r != j + 1 {
-                    *l *= (s - x) / (nodes[j + 1] - x);
-                }
-            }
-        }
-        (q, weights)
-    };
-    for q in 0..p {
-        let (qa, la) = at(offset + q as f64 / p as f64);
-        for i in 0..3 {
-            let (qb, lb) = at(offset + (q as f64 + C[i]) / p as f64);
-            for j in 0..n {
-                let poly = |step: usize, l: &[f64; 3]| {
-                    let s = 3 * n * step;
-                    l[0] * src[s + j] + l[1] * src[s + n + j] + l[2] * src[s + 2 * n + j]
-                };
-                // the source steps' whole increments between the two points
-                let between: f64 = (qa..qb).map(|r| src[3 * n * r + 2 * n + j]).sum();
-                dst[3 * n * q + i * n + j] = between + poly(qb, &lb) - poly(qa, &la);
+    let q = steps.iter().rposition(|s| s.span(shapes).0 <= t).unwrap_or(0);
+    let (begin, length) = steps[q].span(shapes);
+    let s = (t - begin) / length;
+    let mut weights = [0.0; 3];
+    for (j, l) in weights.iter_mut().enumerate() {
+        *l = 1.0;
+        for (r, &x) in nodes.iter().enumerate() {
+            if r != j + 1 {
+                *l *= (s - x) / (nodes[j + 1] - x);
             }
         }
     }
+    (q, weights)
+}
+
+/// The increment of state `j` on the source's polynomials from interval time `a` to `b`.
+fn increment(src: &[f64], at_a: (usize, [f64; 3]), at_b: (usize, [f64; 3]), n: usize, j: usize) -> f64 {
+    let poly = |(step, l): (usize, [f64; 3])| {
+        let s = 3 * n * step;
+        l[0] * src[s + j] + l[1] * src[s + n + j] + l[2] * src[s + 2 * n + j]
+    };
+    // the source steps' whole increments between the two points
+    let between: f64 = (at_a.0..at_b.0).map(|r| src[3 * n * r + 2 * n + j]).sum();
+    between + poly(at_b) - poly(at_a)
+}
+
+/// Stage increments `dst` of the steps `dst_steps` of an interval, from a source interval's
+/// steps `src_steps` and their increments `src` (each step's collocation polynomial through 0
+/// at its start and its three stages), the target interval starting at `offset` in units of
+/// the source interval: 1 for the next interval (the source's last step continued), 0 for the
+/// same interval at other steps.
+fn resample(src: &[f64], src_steps: &[Step], offset: f64, dst: &mut DVector<f64>, dst_steps: &[Step], shapes: &[Shape], n: usize) {
+    for (q, step) in dst_steps.iter().enumerate() {
+        let (begin, length) = step.span(shapes);
+        let at_a = on_polynomial(src_steps, shapes, offset + begin);
+        for i in 0..3 {
+            let at_b = on_polynomial(src_steps, shapes, offset + begin + C[i] * length);
+            for j in 0..n {
+                dst[3 * n * q + i * n + j] = increment(src, at_a, at_b, n, j);
+            }
+        }
+    }
+}
+
+/// Whether a kink of the right-hand side lies inside one of `steps` below the top level (the
+/// interval from `t0`, `y0`): the system's [`System::kink_signature`] at one of the step's
+/// stages differs from its start's.
+#[allow(clippy::too_many_arguments)]
+fn crosses_kink<S: System + ?Sized>(
+    system: &mut S,
+    shapes: &[Shape],
+    t0: f64,
+    y0: &[f64],
+    w: &DVector<f64>,
+    steps: &[Step],
+    base: &mut [f64],
+    y: &mut [f64],
+) -> bool {
+    let (n, top) = (y0.len(), shapes.len() - 1);
+    base.copy_from_slice(y0);
+    for (q, step) in steps.iter().enumerate() {
+        let at = 3 * n * q;
+        if step.level < top {
+            let h = shapes[step.level].h;
+            let start = system.kink_signature(t0 + step.index as f64 * h, base);
+            for i in 0..3 {
+                for j in 0..n {
+                    y[j] = base[j] + w[at + i * n + j];
+                }
+                if system.kink_signature(t0 + (step.index as f64 + C[i]) * h, y) != start {
+                    return true;
+                }
+            }
+        }
+        for j in 0..n {
+            base[j] += w[at + 2 * n + j];
+        }
+    }
+    false
+}
+
+/// The steps of an interval whose solution `w` on `steps` crosses a kink, located on the top
+/// level's grid: the system's kink signature at each grid point of the solution's polynomials;
+/// a step that holds a grid cell whose ends differ is split into the next level's steps, down
+/// to the top level's, and the others are kept (`ladder`: each level's steps, each a multiple
+/// of the one before). Returns whether a step was split.
+#[allow(clippy::too_many_arguments)]
+fn locate<S: System + ?Sized>(
+    system: &mut S,
+    shapes: &[Shape],
+    ladder: &[usize],
+    t0: f64,
+    y0: &[f64],
+    w: &DVector<f64>,
+    steps: &[Step],
+    y: &mut [f64],
+    kinked: &mut Vec<bool>,
+    plan: &mut Vec<Step>,
+) -> bool {
+    fn split(level: usize, index: usize, ladder: &[usize], kinked: &[bool], plan: &mut Vec<Step>) {
+        let top = ladder.len() - 1;
+        let cells = ladder[top] / ladder[level];
+        if level == top || !kinked[index * cells..(index + 1) * cells].iter().any(|&k| k) {
+            plan.push(Step { level, index });
+            return;
+        }
+        let ratio = ladder[level + 1] / ladder[level];
+        for child in 0..ratio {
+            split(level + 1, index * ratio + child, ladder, kinked, plan);
+        }
+    }
+    let n = y0.len();
+    let cells = ladder[ladder.len() - 1];
+    let origin = on_polynomial(steps, shapes, 0.0);
+    let interval = shapes[0].h * shapes[0].p as f64;
+    let mut previous = system.kink_signature(t0, y0);
+    kinked.clear();
+    for c in 1..=cells {
+        let at = on_polynomial(steps, shapes, c as f64 / cells as f64);
+        for j in 0..n {
+            y[j] = y0[j] + increment(w.as_slice(), origin, at, n, j);
+        }
+        let signature = system.kink_signature(t0 + c as f64 / cells as f64 * interval, y);
+        kinked.push(signature != previous);
+        previous = signature;
+    }
+    plan.clear();
+    for step in steps {
+        split(step.level, step.index, ladder, kinked, plan);
+    }
+    plan.len() != steps.len()
 }
 
 /// The weighted RMS of the stage corrections.
@@ -901,28 +1144,46 @@ struct Jacobians {
     gu: Option<DMatrix<f64>>,
 }
 
-/// The factorisations of `K` ([`StageSolver`]) and of the inputs' Schur complement for steps of
-/// `shape`.
-fn factor(jac: &Jacobians, shape: &Shape, k: usize, counts: &mut Counts) -> Result<Linearisation, ShootingError> {
-    let Shape { n, p, h, mass } = *shape;
-    let m = jac.b.ncols();
+/// Factorises the stage matrices of a level for the Jacobians `jac`, with the sensitivities of
+/// its uniform steps.
+fn factor(jac: &Jacobians, shapes: &[Shape], uniform: &[Step], k: usize, counts: &mut Counts) -> Result<Linearisation, ShootingError> {
+    let Shape { h, mass, .. } = shapes[uniform[0].level];
     let hj = &jac.j * h;
     counts.factorisations += 1;
-    let singular = || ShootingError::SingularDerivative { sample: k };
-    let stages = StageSolver::new(&hj, mass).ok_or_else(singular)?;
+    let stages = StageSolver::new(&hj, mass).ok_or(ShootingError::SingularDerivative { sample: k })?;
+    let factors = Factors { stages, hj };
+    let sensitivities = sensitivities(jac, shapes, uniform, |_| &factors, k)?;
+    Ok(Linearisation { factors, sensitivities })
+}
+
+/// How the end inputs act on the stages of `steps`, each factorised by its level's factors
+/// (`factors_of`):
+/// `X^q = K_q^-1 (E^q + h_q c (x) J sum_{r<q} X^r_3)`, `E^q_i = -h_q (s_q c_i + c_i^2 / 2p_q) B`
+/// for a step of length `h_q` starting at the interval fraction `s_q` (its level's `p_q`
+/// steps), and the Schur complement `Gu - Gy sum_q X^q_3` factorised.
+fn sensitivities<'f>(
+    jac: &Jacobians,
+    shapes: &[Shape],
+    steps: &[Step],
+    factors_of: impl Fn(usize) -> &'f Factors,
+    k: usize,
+) -> Result<Sensitivities, ShootingError> {
+    let n = shapes[0].n;
+    let m = jac.b.ncols();
     let mut scratch = StageScratch::new(n);
-    // X^q = K^-1 (E^q + h c (x) J sum_{r<q} X^r_3)
-    let mut x = DMatrix::zeros(3 * n * p, m);
+    let mut x = DMatrix::zeros(3 * n * steps.len(), m);
     let mut sum_x = DMatrix::<f64>::zeros(n, m);
-    for q in 0..p {
-        let j_sum = &hj * &sum_x;
+    for (q, step) in steps.iter().enumerate() {
+        let Shape { p, h, .. } = shapes[step.level];
+        let f = factors_of(step.level);
+        let j_sum = &f.hj * &sum_x;
         let mut block = DMatrix::<f64>::zeros(3 * n, m);
         for i in 0..3 {
-            let weight = -h / p as f64 * (q as f64 * C[i] + C[i] * C[i] / 2.0);
+            let weight = -h / p as f64 * (step.index as f64 * C[i] + C[i] * C[i] / 2.0);
             block.rows_mut(i * n, n).copy_from(&(&jac.b * weight + &j_sum * C[i]));
         }
         for column in block.as_mut_slice().chunks_exact_mut(3 * n) {
-            stages.apply(column, &mut scratch);
+            f.stages.apply(column, &mut scratch);
         }
         sum_x += block.rows(2 * n, n);
         x.rows_mut(3 * n * q, 3 * n).copy_from(&block);
@@ -931,13 +1192,13 @@ fn factor(jac: &Jacobians, shape: &Shape, k: usize, counts: &mut Counts) -> Resu
         Some(gu) => {
             let s = (gu - &jac.gy * &sum_x).lu();
             if !s.is_invertible() {
-                return Err(singular());
+                return Err(ShootingError::SingularDerivative { sample: k });
             }
             Some(s)
         }
         None => None,
     };
-    Ok(Linearisation { stages, hj, x, gy: jac.gy.clone(), s })
+    Ok(Sensitivities { x, gy: jac.gy.clone(), s })
 }
 
 /// Sets a shooting system's ramp (nothing for other systems).
@@ -1024,7 +1285,10 @@ mod tests {
                 }
                 for p in [1, 2, 4, 16] {
                     let mut w = DVector::zeros(3 * p);
-                    resample(&source, ps, offset, &mut w, p, 1);
+                    let mass = [1.0];
+                    let shapes = [Shape { n: 1, p: ps, h: 1.0, mass: &mass }, Shape { n: 1, p, h: 1.0, mass: &mass }];
+                    let steps = |level: usize, p: usize| (0..p).map(|index| Step { level, index }).collect::<Vec<_>>();
+                    resample(source.as_slice(), &steps(0, ps), offset, &mut w, &steps(1, p), &shapes, 1);
                     let start = origin + offset;
                     for q in 0..p {
                         for i in 0..3 {
@@ -1040,6 +1304,89 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The predictor follows a cubic exactly across steps of mixed lengths too: from a source
+    /// interval of one level's steps with a kink's steps split twice (the plans [`locate`]
+    /// builds) to uniform steps, and back.
+    #[test]
+    fn the_predictor_resamples_mixed_steps_exactly() {
+        let cubic = |s: f64| 0.3 * s - 1.2 * s * s + 0.7 * s * s * s;
+        let mass = [1.0];
+        let shapes = [1, 4, 16].map(|p| Shape { n: 1, p, h: 1.0, mass: &mass });
+        let mixed: Vec<Step> =
+            [(1, 0), (2, 4), (2, 5), (2, 6), (2, 7), (1, 2), (1, 3)].map(|(level, index)| Step { level, index }).to_vec();
+        let uniform: Vec<Step> = (0..4).map(|index| Step { level: 1, index }).collect();
+        let increments = |steps: &[Step]| {
+            let mut w = DVector::zeros(3 * steps.len());
+            for (q, step) in steps.iter().enumerate() {
+                let (begin, length) = step.span(&shapes);
+                for i in 0..3 {
+                    w[3 * q + i] = cubic(begin + C[i] * length) - cubic(begin);
+                }
+            }
+            w
+        };
+        for (from, to) in [(&mixed, &uniform), (&uniform, &mixed), (&mixed, &mixed)] {
+            let mut w = DVector::zeros(3 * to.len());
+            resample(increments(from).as_slice(), from, 0.0, &mut w, to, &shapes, 1);
+            let want = increments(to);
+            assert!((&w - &want).amax() < 1e-14, "{from:?} -> {to:?}: {w} against {want}");
+        }
+    }
+
+    /// A system whose right-hand side has one kink where its state passes 0.3 (`y' = 1`).
+    struct Ramp;
+
+    impl System for Ramp {
+        fn states(&self) -> usize {
+            1
+        }
+        fn initial(&self) -> Vec<f64> {
+            vec![0.0]
+        }
+        fn absolute_tolerances(&self, config: &crate::integrate::SolverConfig) -> Vec<f64> {
+            vec![config.atol]
+        }
+        fn locates_kinks(&self) -> bool {
+            true
+        }
+        fn kink_signature(&mut self, _t: f64, y: &[f64]) -> u64 {
+            u64::from(y[0] > 0.3)
+        }
+        fn rhs(&mut self, _t: f64, _y: &[f64], dy: &mut [f64]) {
+            dy[0] = 1.0;
+        }
+        fn channels(&self) -> Vec<String> {
+            vec!["y".into()]
+        }
+        fn record(&mut self, _t: f64, y: &[f64], _dy: &mut [f64], out: &mut [f64]) {
+            out[0] = y[0];
+        }
+    }
+
+    /// [`locate`] splits the step that holds the kink, twice, and only that one: `y = t` over
+    /// one step passes 0.3 in the fifth sixteenth, the second of the four quarters.
+    #[test]
+    fn a_kink_is_located_on_the_finest_grid() {
+        let mass = [1.0];
+        let ladder = [1, 4, 16];
+        let shapes = ladder.map(|p| Shape { n: 1, p, h: 1.0 / p as f64, mass: &mass });
+        let one = [Step { level: 0, index: 0 }];
+        let w = DVector::from_vec(C.to_vec());
+        let (mut y, mut kinked, mut plan) = (vec![0.0], Vec::new(), Vec::new());
+        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &one, &mut y, &mut kinked, &mut plan));
+        let want: Vec<Step> = [(1, 0), (2, 4), (2, 5), (2, 6), (2, 7), (1, 2), (1, 3)].map(|(level, index)| Step { level, index }).to_vec();
+        assert_eq!(plan, want);
+        assert_eq!(kinked.iter().position(|&k| k), Some(4), "{kinked:?}");
+        // from the quarters, only the second one splits
+        let quarters: Vec<Step> = (0..4).map(|index| Step { level: 1, index }).collect();
+        let w = DVector::from_fn(12, |i, _| C[i % 3] / 4.0);
+        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &quarters, &mut y, &mut kinked, &mut plan));
+        assert_eq!(plan, want);
+        // no kink: nothing split
+        assert!(!locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.5], &w, &quarters, &mut y, &mut kinked, &mut plan));
+        assert_eq!(plan, quarters);
     }
 
     /// The error estimate's constants: `gamma0` is the real eigenvalue of `A`, and the weights

@@ -170,3 +170,22 @@ fn the_hinted_damper_lookup_is_the_binary_search() {
         }
     }
 }
+
+/// A table's kinks are the nodes where its slope changes: the MacPherson corner's table
+/// (models/macpherson.urdf) has 15 inner nodes but three kinks, at -0.1, 0 and 0.1 m/s; its
+/// other nodes join segments whose slopes differ by the rounding of the forces to 1 mN (7e-5
+/// of the slope), below [`KINK_SLOPE_CHANGE`]. A node counts as below a velocity equal to it.
+#[test]
+fn a_tables_kinks_are_where_its_slope_changes() {
+    let v = [-1.5, -1.0, -0.5, -0.3, -0.2, -0.1, -0.05, -0.025, 0.0, 0.025, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0, 1.5];
+    let f = [
+        -441.407, -305.357, -169.307, -114.887, -87.677, -60.467, -30.233, -15.117, 0.0, 35.222, 70.444, 140.888, 204.287, 267.686,
+        394.485, 711.482, 1028.479,
+    ];
+    for (x, kinks) in [(-2.0, 0), (-0.11, 0), (-0.1, 1), (-0.05, 1), (-1e-9, 1), (0.0, 2), (0.099, 2), (0.1, 3), (5.0, 3)] {
+        assert_eq!(table_kinks_below(&v, &f, x), kinks, "v {x}");
+    }
+    // a straight table has none
+    let straight = v.map(|x| 800.0 * x);
+    assert!(v.iter().all(|&x| table_kinks_below(&v, &straight, x) == 0));
+}
