@@ -20,7 +20,7 @@ use serde_json::{Value, json};
 /// Integrator settings on the command line.
 #[derive(Debug, Args, Clone)]
 pub struct IntegratorArgs {
-    /// Integrator: bdf, esdirk34, tr-bdf2 (error-controlled, diffsol) or radau (Radau IIA at --steps-per-sample steps per sample interval, a sampled recovery's road solved with the stages: no restart at the road's kinks; an interval that crosses a damper table's kink is solved again with short steps around the kink, one whose error estimate exceeds the tolerances (three times them on the multibody corners, which report their kinks) at more steps; see the README) [default: radau for simulate of a multibody corner and recover's sampled formulation (one step per sample, refined where needed; a reduced corner at one fixed step), bdf otherwise]
+    /// Integrator: bdf, esdirk34, tr-bdf2 (error-controlled, diffsol) or radau (Radau IIA at --steps-per-sample steps per sample interval, a sampled recovery's road solved with the stages: no restart at the road's kinks; an interval that crosses a damper table's kink is solved again with short steps around the kink, a step whose error estimate exceeds the tolerances (three times them in a multibody corner's sampled recovery) at more steps; see the README) [default: radau for simulate of a multibody corner (steps of at most 1/512 s: one per sample at 512 Hz) and recover's sampled formulation (one step per sample; a reduced corner at one fixed step), both refined where needed; bdf otherwise]
     #[arg(long)]
     pub method: Option<String>,
     /// Relative tolerance [default: 1e-6 for cosim and recover's ode and dae; 1e-8 for simulate, whose accelerations are the product, and recover's sampled formulation: nothing cancels their integration error]
@@ -32,7 +32,7 @@ pub struct IntegratorArgs {
     /// Absolute tolerance of velocities as a multiple of --atol, 1/s (velocities: atol x this, m/s, rad/s) [default: 100 for cosim; 1 for simulate and recover, whose integration error an offline recovery turns into drift]
     #[arg(long = "velocity-atol-scale-per-s")]
     pub velocity_atol_scale_per_s: Option<f64>,
-    /// radau: steps per sample interval, 1 to 64 [default: 1 for simulate of a multibody corner, recover's sampled formulation and when every model is a reduced corner, which has no stiff modes; 3 otherwise]; in an interval that crosses a damper table's kink the step that holds it is split into 4, and the one of those that holds it into 4 again; an interval whose error estimate exceeds the tolerances is solved again at 4, then 16 times these steps (up to 64); unless --fixed-steps
+    /// radau: steps per sample interval, 1 to 64 [default: for simulate of a multibody corner as many as keep a step within 1/512 s (1 at 512 Hz); 1 for recover's sampled formulation and when every model is a reduced corner, which has no stiff modes; 3 otherwise]; a step that crosses a damper table's kink is split into 4, and the one of those that holds it into 4 again; a step whose error estimate exceeds the tolerances is split into 4, and so again (up to 16 times these steps, at most 64); unless --fixed-steps
     #[arg(long = "steps-per-sample")]
     pub steps_per_sample: Option<usize>,
     /// radau: exactly --steps-per-sample steps in every interval, without refinement [default for reduced corners]
@@ -66,6 +66,8 @@ pub struct Defaults {
     pub method: Method,
     /// Radau's steps per sample.
     pub radau_steps: usize,
+    /// Radau's steps per sample from the sample rate instead ([`IntegratorArgs::config_at`]).
+    pub radau_steps_at: Option<fn(f64) -> usize>,
     /// Radau's error estimate and refinement ([`SolverConfig::radau_error_control`]).
     pub radau_error_control: bool,
 }
@@ -77,6 +79,7 @@ pub const COSIM: Defaults = Defaults {
     method: Method::Bdf,
     radau_steps: STEPS_PER_SAMPLE,
     radau_error_control: true,
+    radau_steps_at: None,
 };
 /// simulate: the accelerations are the product, and an offline recovery reproduces their
 /// integration error as drift. MacPherson, 60 s of D-E recovered by the sampled formulation:
@@ -88,14 +91,15 @@ pub const RECORDING: Defaults = Defaults {
     method: Method::Bdf,
     radau_steps: STEPS_PER_SAMPLE,
     radau_error_control: true,
+    radau_steps_at: None,
 };
 /// simulate for a multibody corner: [`RECORDING`]'s tolerance, integrated by Radau collocation
-/// at one step per sample refined around the damper tables' kinks
-/// ([`roadrec_coupling::cosim::RECORDING_STEPS_PER_SAMPLE`]). Against BDF at 1e-10, 25 s of ISO
+/// at steps of at most 1/512 s refined around the damper tables' kinks (one per sample at 512 Hz,
+/// [`roadrec_coupling::cosim::recording_steps_per_sample`]). Against BDF at 1e-10, 25 s of ISO
 /// C (seed 1): MacPherson 1.3e-6 / 2.5e-7 of the body / wheel accelerations' RMS (max 1.0e-5 /
 /// 1.5e-6), where BDF at 1e-8 is 6.8e-6 / 9.7e-6 off (max 4.3e-5 / 3.2e-5) (README, issue 14).
 pub const MECHANISM_RECORDING: Defaults =
-    Defaults { method: Method::Radau, radau_steps: roadrec_coupling::cosim::RECORDING_STEPS_PER_SAMPLE, ..RECORDING };
+    Defaults { method: Method::Radau, radau_steps_at: Some(roadrec_coupling::cosim::recording_steps_per_sample), ..RECORDING };
 
 /// recover with the controller ODE or DAE.
 pub const OFFLINE: Defaults = Defaults {
@@ -104,21 +108,22 @@ pub const OFFLINE: Defaults = Defaults {
     method: Method::Bdf,
     radau_steps: STEPS_PER_SAMPLE,
     radau_error_control: true,
+    radau_steps_at: None,
 };
-/// recover with the sampled formulation: Radau collocation at one step per sample with its error
-/// estimate, an interval refined to 4 and 16 steps where it exceeds the tolerances (a damper
-/// table's kink, a stiff transient). Against error-controlled BDF at the same 1e-8, on 156 s of
-/// D-E (seed 6) recorded by the MacPherson corner at 1e-10: 2.2 times faster (20 s against 43
-/// s, 1.9M against 4.1M evaluations), 0.075 against 0.082 um RMS after the 0.1 Hz high pass
-/// (0.85 against 0.27 um max), 0.23 against 0.35 mm of drift unfiltered. From BDF's own 1e-8
-/// recording BDF drifts less (0.065 against 0.80 mm): it repeats the recording's integration
-/// error, which no independent recording shares (README, issue 14).
+/// recover with the sampled formulation: Radau collocation at one step per sample, an interval
+/// refined around a damper table's kink (the quarter that holds it at four steps) and where its
+/// error estimate exceeds three times the tolerances. On 156 s of D-E (seed 6) recorded by the
+/// MacPherson corner at 1e-10: 0.116 um max and 0.031 um RMS after the 0.1 Hz high pass, 0.047
+/// mm of drift unfiltered, in 1.2M evaluations; refining whole intervals at the estimate (the
+/// default until 2026-12-23) gave 0.85 um, 0.076 um and 0.23 mm in 2.0M, and error-controlled
+/// BDF at 1e-8 0.27 um, 0.082 um and 0.35 mm in 4.1M (README, issue 14).
 pub const SAMPLED: Defaults = Defaults {
     tolerance: SAMPLED_INTEGRATION_TOLERANCE,
     velocity_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
     method: Method::Radau,
     radau_steps: roadrec_coupling::cosim::SAMPLED_STEPS_PER_SAMPLE,
     radau_error_control: true,
+    radau_steps_at: None,
 };
 /// recover with a reduced corner (`reduced:M`, sampled): the fixed-step collocation. A reduced
 /// corner stands in for a different vehicle (the full corner, a real car), whose mismatch sets
@@ -151,6 +156,16 @@ impl IntegratorArgs {
 
     /// The settings, with `defaults` for what is not given (the step budget for a short run:
     /// set it with [`IntegratorArgs::max_steps_for`] once the length is known).
+    /// [`IntegratorArgs::config`] for samples at `rate_hz`: Radau's steps per sample from the rate
+    /// where the defaults take them so and `--steps-per-sample` is not given.
+    pub fn config_at(&self, defaults: Defaults, rate_hz: f64) -> CliResult<SolverConfig> {
+        let mut config = self.config(defaults)?;
+        if let (None, Some(steps)) = (self.steps_per_sample, defaults.radau_steps_at) {
+            config.radau_steps_per_sample = steps(rate_hz).min(roadrec_coupling::integrate::MAX_STEPS_PER_SAMPLE);
+        }
+        Ok(config)
+    }
+
     pub fn config(&self, defaults: Defaults) -> CliResult<SolverConfig> {
         let method = match &self.method {
             None => defaults.method,
@@ -602,7 +617,7 @@ pub fn simulate_plant(
     defaults: Defaults,
     quiet: bool,
 ) -> CliResult<Output> {
-    let mut config = integrator.config(defaults)?;
+    let mut config = integrator.config_at(defaults, road.rate_hz)?;
     let samples = road.time_s.len();
     let budget = integrator.max_steps_for(samples);
     let chosen_inputs = road.heights();

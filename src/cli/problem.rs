@@ -22,6 +22,7 @@ pub const REFERENCE: super::coupled::Defaults = super::coupled::Defaults {
     method: roadrec_coupling::integrate::Method::Bdf,
     radau_steps: roadrec_coupling::integrate::STEPS_PER_SAMPLE,
     radau_error_control: true,
+    radau_steps_at: None,
 };
 
 #[derive(Debug, Args)]

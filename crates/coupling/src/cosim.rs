@@ -18,8 +18,8 @@
 mod offline;
 mod problem;
 pub use offline::{
-    RECORDING_STEPS_PER_SAMPLE, Resume, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, SAMPLED_TOLERANCE, recover,
-    recover_sampled_from,
+    RECORDING_STEP_RATE_HZ, RECORDING_STEPS_PER_SAMPLE, Resume, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, SAMPLED_TOLERANCE,
+    recording_steps_per_sample, recover, recover_sampled_from,
 };
 pub use problem::{Counts, JACOBIAN_STEP, OwnedPlant, Problem};
 

@@ -245,8 +245,8 @@ pub trait System {
     fn absolute_tolerances(&self, config: &SolverConfig) -> Vec<f64>;
     /// Whether the system reports the kinks of its right-hand side in the state
     /// ([`System::kink_signature`]): the collocation then refines the intervals that cross one
-    /// around the kink, and holds its error estimate elsewhere to
-    /// [`SMOOTH_ESTIMATE_LIMIT`] times the tolerances.
+    /// around the kink (and, for a shooting system, holds its error estimate elsewhere to
+    /// [`SMOOTH_ESTIMATE_LIMIT`] times the tolerances).
     fn locates_kinks(&self) -> bool {
         false
     }

@@ -81,15 +81,15 @@ fn a_reported_kink_is_solved_with_short_steps_around_it_only() {
     println!("fixed: {fixed:.3e} ({fixed_stats:?}); located: {located:.3e} ({stats:?})");
     assert_eq!(fixed_stats.number_of_steps, 512);
     assert_eq!(fixed_stats.number_of_error_test_failures, 0);
-    // the intervals refined are exactly the kinks' (the estimate, held to ten times the
-    // tolerances elsewhere, refines none of this smooth motion)
+    // the intervals refined are exactly the kinks' (the estimate, held to the tolerances,
+    // refines none of this smooth motion)
     assert_eq!(stats.number_of_error_test_failures, KINKS, "{stats:?}");
     assert_eq!(stats.number_of_steps, 512 + 6 * KINKS, "{stats:?}");
     assert!(located < fixed / 50.0, "located {located:e} against fixed {fixed:e}");
 }
 
-/// Without kinks reported the error estimate finds the intervals that hold one where it
-/// exceeds ten times the tolerances, and solves them at 4 and 16 times the steps.
+/// Without kinks reported the error estimate finds the intervals that hold one, where it
+/// exceeds the tolerances, and splits their steps into 4 and 16.
 #[test]
 fn unreported_kinks_are_refined_by_the_error_estimate() {
     let (fixed, _) = run(false, 1, false);

@@ -72,14 +72,28 @@ pub const SAMPLED_INTEGRATION_TOLERANCE: f64 = 1e-8;
 /// that holds it at four steps and the other quarters at one (README, issue 14).
 pub const SAMPLED_STEPS_PER_SAMPLE: usize = 1;
 
-/// A multibody corner's recording (`simulate`) by default: Radau collocation at this many steps
-/// per sample, refined around a damper table's kink as the sampled recovery is, at
-/// [`SAMPLED_INTEGRATION_TOLERANCE`]. Against BDF at 1e-10 on 156 s of D-E, the MacPherson
-/// corner's body / wheel accelerations are 1.1e-6 / 2.2e-7 of their RMS off (5.8e-6 / 1.3e-6 at
-/// the worst sample), where two steps refined over the whole interval at an error estimate (the
-/// default until 2026-12-23) were 2.0e-6 / 1.8e-6 off (1.8e-5 / 1.4e-5) for 1.6 times the
-/// evaluations; two steps with the kinks located are 7.6e-8 / 4.9e-8 off for 1.5 times (README,
-/// issue 14).
+/// A multibody corner's recording (`simulate`) by default: Radau collocation at steps of at
+/// most `1 / RECORDING_STEP_RATE_HZ` ([`recording_steps_per_sample`]), refined around a damper
+/// table's kinks and where the error estimate exceeds the tolerances, at
+/// [`SAMPLED_INTEGRATION_TOLERANCE`]. MacPherson corner, against BDF at 1e-10:
+/// - 156 s of D-E at 512 Hz: the body / wheel accelerations 6.4e-7 / 1.9e-7 of their RMS off
+///   (3.2e-6 / 1.4e-6 at the worst sample) in 1.66M evaluations. The default until 2026-12-23,
+///   two steps refined over the whole interval at an error estimate, was 2.0e-6 / 1.8e-6 off
+///   (1.8e-5 / 1.4e-5) in 1.89M.
+/// - 25 s of ISO C at 64 Hz: the body 8.8e-6 of its RMS off at one step per sample (15.6 ms),
+///   7.8e-7 at eight (1.95 ms), where the old default was 3.5e-6; at 128 Hz 2.8e-6 at one step,
+///   1.0e-6 at four (the old default 3.5e-6).
+///
+/// So the step is held to 1.95 ms (README, issue 14).
+pub const RECORDING_STEP_RATE_HZ: f64 = 512.0;
+
+/// `simulate`'s Radau steps per sample at `rate_hz` by default: steps no longer than
+/// `1 / RECORDING_STEP_RATE_HZ`, one at 512 Hz and above.
+pub fn recording_steps_per_sample(rate_hz: f64) -> usize {
+    ((RECORDING_STEP_RATE_HZ / rate_hz) * (1.0 - 1e-12)).ceil().max(1.0) as usize
+}
+
+/// [`recording_steps_per_sample`] at 512 Hz, the study's and the benches' rate.
 pub const RECORDING_STEPS_PER_SAMPLE: usize = 1;
 
 /// The sampled recovery's largest accepted correction of a road sample, as a fraction of the

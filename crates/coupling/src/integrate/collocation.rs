@@ -1,21 +1,25 @@
 //! Collocation on the sample grid ([`crate::integrate::Method::Radau`]): the three-stage Radau
 //! IIA method (order 5, L-stable, stiffly accurate; Hairer & Wanner, *Solving ODEs II*, IV.5) at
 //! `p` equal steps per sample interval, with a [`Shooting`] system's end inputs solved in the same
-//! Newton iteration as the stages of all of them, and (by default) RADAU5's local error estimate
-//! per step: an interval whose estimate exceeds the tolerances is solved again at
-//! [`REFINEMENT`] times the steps, at most [`REFINEMENTS`] times ([`collocate`]).
+//! Newton iteration as the stages of all of them. By default an interval is solved again at
+//! shorter steps where it needs them ([`collocate`]): around a kink of the right-hand side that
+//! the system reports ([`System::kink_signature`], located by [`locate`]), and where RADAU5's
+//! local error estimate exceeds the tolerances ([`REFINEMENT`] times the steps, at most
+//! [`REFINEMENTS`] times).
 //!
 //! Why steps on the sample grid: a road held linearly between samples has a kink at every
 //! sample, so an adaptive multistep method restarts at low order there and re-integrates the
 //! interval at every shooting iteration (the MacPherson corner's sampled recovery took about 30
 //! BDF steps and 2.4 integrations per sample). Within one interval the input is a straight line
-//! and each interval is solved once. What the fixed steps gave up is what the estimate adds: a
-//! damper table's kink inside a step, which no polynomial follows, cost the MacPherson corner's
-//! sampled recovery at one fixed step per sample 8.4 um of error after the 0.1 Hz high pass on
-//! 40 s of D-E recorded at 1e-10 (3 fixed steps 0.94 um, BDF 0.24 um); with the estimate, at one
-//! step where it holds and 4 or 16 where it does not (40 % of the intervals), 0.46 um (0.075 um
-//! RMS against BDF's 0.088). A step past the kink still has the kink's low order; the top level
-//! is accepted without an estimate. Where the long step's Newton iteration does not converge
+//! and each interval is solved once. What fixed steps give up is a damper table's kink inside a
+//! step, which no polynomial follows: it cost the MacPherson corner's sampled recovery at one
+//! fixed step per sample 8.4 um of error after the 0.1 Hz high pass on 40 s of D-E recorded at
+//! 1e-10 (3 fixed steps 0.94 um, BDF 0.24 um). Refining every interval whose error estimate
+//! exceeded the tolerances to 4 and 16 steps gave 0.46 um, but most of those intervals held no
+//! kink (the bushing modes ringing after the road's kinks), and those that did were refined
+//! whole. With the kink located, the quarter of the interval that holds it is split into
+//! sixteenths and the other quarters kept: 0.089 um on that road (0.030 um RMS against BDF's
+//! 0.088), for 38 % fewer evaluations. Where the long step's Newton iteration does not converge
 //! (across a kink at high gains) the interval is refined too, before a fresh Jacobian.
 //!
 //! The equations for `M y' = f(t, y, u(t))` over a sample interval of `p` steps of length `h`
@@ -36,6 +40,8 @@
 //! X^q  = K^-1 (E^q + h c (x) J sum_{r<q} X^r_3),    E^q_i = -(h / p) (q c_i + c_i^2 / 2) B
 //! (Gu - Gy sum_q X^q_3) due = g - Gy sum_q a^q_3      (the inputs' Schur complement)
 //! ```
+//! The steps of a located kink ([`Step`]) have different lengths: each takes its own level's
+//! `h` and `K`, and `q / p` in `E^q` is where it starts in the interval.
 //! Each iteration is `p` solves with `K` and one with the `m x m` Schur complement. `K` is not
 //! formed: as in RADAU5 (Hairer & Wanner IV.8, (8.15)-(8.19)) `A = T L T^-1` with `L` the real
 //! eigenvalue `gamma0` and the 2 x 2 block of the complex pair `alpha +- i beta`, so
@@ -88,16 +94,21 @@ pub const REFINEMENT: usize = 4;
 /// level is accepted without an estimate.
 pub const REFINEMENTS: usize = 2;
 
-/// Where the system reports its kinks ([`System::locates_kinks`]), an interval that crosses
-/// none is refined only where its error estimate exceeds this many times the tolerances. The
-/// estimate is of the embedded third-order solution, and what it flags there is not a kink: on
-/// the MacPherson corner's sampled recovery (40 s of D-E recorded at 1e-10) it exceeded the
+/// In a shooting system that reports its kinks ([`System::locates_kinks`]; the sampled
+/// recovery, whose end inputs are solved so that each sample's residual vanishes), a step
+/// that crosses none is refined only where its error estimate exceeds this many times the
+/// tolerances; elsewhere the limit is 1. The estimate is of the embedded third-order solution.
+/// On the MacPherson corner's sampled recovery (40 s of D-E recorded at 1e-10) it exceeded the
 /// tolerances on 35 % of the intervals, less than 10 times over in every case, where the
-/// bushing modes ring after the road's kinks at the samples. Refining those (a limit of 1) took
-/// 43 % more evaluations for no gain (after the 0.1 Hz high pass 0.106 um max and 0.037 um RMS
-/// against 0.089 and 0.030); 10 gave the high-passed error of 3 and more raw drift (156 s:
-/// 0.171 against 0.047 mm). With the damper table made linear and no located kinks, refining
-/// them made the recovery worse: 14.4 um of error against 1.96 um at one step throughout.
+/// bushing modes ring after the road's kinks at the samples:
+/// - refining those (a limit of 1) took 43 % more evaluations for no gain (after the 0.1 Hz high
+///   pass 0.106 um max and 0.037 um RMS against 0.089 and 0.030); at 128 Hz (ISO C) 34 % more
+///   for 0.130 against 0.156 um max;
+/// - a limit of 10 gave the high-passed error of 3 and more raw drift (156 s: 0.171 against
+///   0.047 mm).
+///
+/// `simulate` has no residual to pin its samples, and there the same limit cost accuracy: at
+/// 128 Hz and two steps per sample 1.4e-5 of the body acceleration's RMS against 2.6e-6.
 pub const SMOOTH_ESTIMATE_LIMIT: f64 = 3.0;
 
 /// Newton iterations of one interval before its Jacobian is refreshed (or, fresh, it fails).
@@ -337,7 +348,7 @@ impl StageSolver {
 
 /// A level's frozen linearisation: `K^-1` at its step length and `h J`.
 struct Factors {
-    /// `K^-1` (its real factor is the error estimate's `M - h gamma0 J`, [`error_estimate`]).
+    /// `K^-1` (its real factor is the error estimate's `M - h gamma0 J`, [`error_estimates`]).
     stages: StageSolver,
     /// `h J`.
     hj: DMatrix<f64>,
@@ -499,12 +510,14 @@ fn solve(
 
 /// Steps `system` over the grid, `radau_steps_per_sample` Radau IIA steps per sample, solving a
 /// shooting system's end inputs with the stages. With [`SolverConfig::radau_error_control`]
-/// (the default) an interval is solved again at shorter steps where one step crosses a kink
-/// of the right-hand side ([`System::kink_signature`]): the steps around the kink, located on
-/// the finest level's grid, are split into [`REFINEMENT`] steps twice at most
-/// ([`REFINEMENTS`]), the others kept ([`locate`]). An interval without a kink is solved again at
-/// [`REFINEMENT`] times the steps where its error estimate ([`error_estimate`]) exceeds
-/// [`SMOOTH_ESTIMATE_LIMIT`] times the tolerances.
+/// (the default) an interval is solved again at shorter steps ([`locate`]) where a step crosses
+/// a kink of the right-hand side ([`System::kink_signature`]; the steps around the kink,
+/// located on the finest level's grid, split into [`REFINEMENT`] steps, at most [`REFINEMENTS`]
+/// times) and where a step's error estimate ([`error_estimates`]) exceeds the tolerances
+/// ([`SMOOTH_ESTIMATE_LIMIT`] times them in a shooting system that reports its kinks; the step
+/// split once), the other steps kept; the split steps are checked again in turn. The finest
+/// level is accepted without checks. An attempt whose Newton iteration does not converge is
+/// solved again on the next uniform level (a located plan, on the finest).
 ///
 /// [`SolverConfig::radau_error_control`]: crate::integrate::SolverConfig::radau_error_control
 pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Recorder, grid: &Grid) -> Result<Counts, Failure> {
@@ -547,6 +560,8 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     let mut located: Vec<Step> = Vec::with_capacity(ladder[top]);
     let mut located_sensitivities: Option<Sensitivities> = None;
     let mut kinked_cells = Vec::with_capacity(ladder[top]);
+    // each step's error estimate, and whether it failed
+    let (mut step_estimates, mut failed_steps) = (Vec::with_capacity(ladder[top]), Vec::with_capacity(ladder[top]));
     // the last accepted interval's steps and stage increments (the next interval's
     // predictor), and a converged coarser solution of this interval (a finer attempt's)
     let (mut last_steps, mut last_w) = (Vec::<Step>::with_capacity(ladder[top]), Vec::<f64>::with_capacity(3 * n * ladder[top]));
@@ -570,15 +585,15 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     // own of order five: Hairer & Wanner's code takes user tolerances to these)
     let estimate_rtol = 0.1 * config.rtol.powf(2.0 / 3.0);
     let mut estimate_scale = vec![0.0; n];
-    // where the system does not report its kinks the estimate, held to the tolerances, finds
-    // them
-    let estimate_limit = if locating && system.locates_kinks() { SMOOTH_ESTIMATE_LIMIT } else { 1.0 };
+    // held to the tolerances, except in a shooting system that reports its kinks (the sampled
+    // recovery, whose residual pins each sample: SMOOTH_ESTIMATE_LIMIT)
+    let estimate_limit = if locating && m > 0 && system.locates_kinks() { SMOOTH_ESTIMATE_LIMIT } else { 1.0 };
     let mut work = LinearisationWork::new(n, m);
     // the frozen Jacobians and each level's factorisations of them
     let mut jacobians: Option<Jacobians> = None;
     let mut lins: Vec<Option<Linearisation>> = ladder.iter().map(|_| None).collect();
-    // each level's contraction estimate carried from interval to interval; 1 until one is
-    // measured (the located steps are mostly the second level's)
+    // each attempt's contraction estimate (the uniform levels' and the located steps')
+    // carried from interval to interval; 1 until one is measured
     let mut eta_last = vec![1.0_f64; ladder.len() + 1];
     // `f` at the interval's start (the previous interval's last stage, or evaluated at t = 0)
     let mut start_f = vec![0.0; n];
@@ -732,22 +747,64 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
             if slot == top {
                 break;
             }
-            let refined = if slot == located_slot {
-                // a kink the coarse solution placed in a neighbouring cell: the top level's steps
-                if !crosses_kink(system, &shapes, t0, &y0, &ws[slot], steps, &mut buffers.base, &mut buffers.stage_y) {
-                    break;
+            // the solution as the coarse one of a refined attempt
+            let steps: &[Step] = if slot == located_slot { &located } else { &uniform[slot] };
+            coarse_steps.clear();
+            coarse_steps.extend_from_slice(steps);
+            coarse_w.clear();
+            coarse_w.extend_from_slice(ws[slot].as_slice());
+            // which of its steps below the top level cross a kink, and their error estimates;
+            // the factorisations may have been dropped for a refresh, and the estimate needs them
+            let kinks =
+                locating && crosses_kink(system, &shapes, t0, &y0, &ws[slot], &coarse_steps, &mut buffers.base, &mut buffers.stage_y);
+            for level in 0..top {
+                if lins[level].is_some() || !coarse_steps.iter().any(|s| s.level == level) {
+                    continue;
                 }
-                top
-            } else if locating && crosses_kink(system, &shapes, t0, &y0, &ws[slot], &uniform[slot], &mut buffers.base, &mut buffers.stage_y)
-            {
+                if jacobians.is_none() {
+                    jacobians = Some(
+                        work.jacobians(system, k, t, &y0, &ws[slot], coarse_steps.len(), &start, &end, &mut counts)
+                            .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?,
+                    );
+                }
+                let Some(j) = jacobians.as_ref() else { unreachable!("evaluated above") };
+                lins[level] = Some(
+                    factor(j, &shapes, &uniform[level], k, &mut counts)
+                        .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?,
+                );
+                located_sensitivities = None;
+            }
+            error_estimates(
+                system,
+                &lins,
+                &shapes,
+                &coarse_steps,
+                &mut buffers,
+                t0,
+                &y0,
+                &start_f,
+                &ws[slot],
+                &estimate_scale,
+                &mut counts,
+                &mut step_estimates,
+            );
+            failed_steps.clear();
+            failed_steps.extend(step_estimates.iter().map(|&e| e > estimate_limit));
+            if !kinks && !failed_steps.iter().any(|&f| f) {
+                break;
+            }
+            if locating {
+                // around the kinks and where the estimate failed, the next levels' steps
                 if !locate(
                     system,
                     &shapes,
                     &ladder,
                     t0,
                     &y0,
-                    &ws[slot],
-                    &uniform[slot],
+                    &coarse_w,
+                    &coarse_steps,
+                    kinks,
+                    &failed_steps,
                     &mut buffers.stage_y,
                     &mut kinked_cells,
                     &mut located,
@@ -758,51 +815,14 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                 ws[located_slot] = DVector::zeros(3 * n * located.len());
                 corrections[located_slot] = ws[located_slot].clone();
                 located_sensitivities = None;
-                located_slot
+                slot = located_slot;
             } else {
-                // the factorisation may have been dropped for a refresh; the estimate needs one
-                let shape = &shapes[slot];
-                let estimate = match lins[slot].as_ref() {
-                    Some(l) => {
-                        error_estimate(system, &l.factors, shape, &mut buffers, t0, &y0, &start_f, &ws[slot], &estimate_scale, &mut counts)
-                    }
-                    None => {
-                        let j = work
-                            .jacobians(system, k, t, &y0, &ws[slot], steps.len(), &start, &end, &mut counts)
-                            .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?;
-                        let l = factor(&j, &shapes, &uniform[slot], k, &mut counts)
-                            .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?;
-                        let e = error_estimate(
-                            system,
-                            &l.factors,
-                            shape,
-                            &mut buffers,
-                            t0,
-                            &y0,
-                            &start_f,
-                            &ws[slot],
-                            &estimate_scale,
-                            &mut counts,
-                        );
-                        jacobians = Some(j);
-                        lins[slot] = Some(l);
-                        e
-                    }
-                };
-                if estimate <= estimate_limit {
-                    break;
-                }
-                slot + 1
-            };
+                // the next level's steps throughout
+                slot += 1;
+            }
             counts.rejected_intervals += 1;
             coarse_end.copy_from_slice(&end);
-            let steps: &[Step] = if slot == located_slot { &located } else { &uniform[slot] };
-            coarse_steps.clear();
-            coarse_steps.extend_from_slice(steps);
-            coarse_w.clear();
-            coarse_w.extend_from_slice(ws[slot].as_slice());
             coarse_converged = true;
-            slot = refined;
         }
         let steps: &[Step] = if slot == located_slot { &located } else { &uniform[slot] };
         let p = steps.len();
@@ -828,8 +848,9 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     Ok(counts)
 }
 
-/// The local error estimate of the steps of an interval, the largest weighted RMS over its
-/// steps (at most 1 where the steps meet the tolerances): RADAU5's (Hairer & Wanner, *Solving
+/// The local error estimate of each step of an interval below the top level, as a weighted RMS
+/// (at most 1 where the step meets the tolerances; 0 for the top level's steps) into `out`,
+/// each step by its level's factors: RADAU5's (Hairer & Wanner, *Solving
 /// ODEs II*, IV.8, (8.19)-(8.20), code `ESTRAD`), the difference between the collocation
 /// solution and an embedded third-order one filtered by `(M - h gamma0 J)^-1`,
 /// ```text
@@ -839,10 +860,11 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
 /// it is the step's start). Where the first estimate exceeds 1 it is taken again with `f` at
 /// `y^q + err` (RADAU5's second estimate, which keeps stiff components from overestimating it).
 #[allow(clippy::too_many_arguments)]
-fn error_estimate<S: System + ?Sized>(
+fn error_estimates<S: System + ?Sized>(
     system: &mut S,
-    l: &Factors,
-    shape: &Shape,
+    lins: &[Option<Linearisation>],
+    shapes: &[Shape],
+    steps: &[Step],
     b: &mut Buffers,
     t0: f64,
     y0: &[f64],
@@ -850,39 +872,45 @@ fn error_estimate<S: System + ?Sized>(
     w: &DVector<f64>,
     scale: &[f64],
     counts: &mut Counts,
-) -> f64 {
-    let Shape { n, p, h, mass } = *shape;
-    let mut worst = 0.0_f64;
+    out: &mut Vec<f64>,
+) {
+    let (n, mass, top) = (shapes[0].n, shapes[0].mass, shapes.len() - 1);
+    out.clear();
     b.base.copy_from_slice(y0);
-    for q in 0..p {
+    for (q, step) in steps.iter().enumerate() {
         let at = 3 * n * q;
-        let f0 = if q == 0 { start_f } else { &b.step_end_f[(q - 1) * n..q * n] };
-        let filtered = |f0: &[f64], out: &mut DVector<f64>, scratch: &mut StageScratch| {
-            for j in 0..n {
-                let embedded = DD[0] * w[at + j] + DD[1] * w[at + n + j] + DD[2] * w[at + 2 * n + j];
-                out[j] = GAMMA0 * (h * f0[j] + mass[j] * embedded);
+        if step.level < top {
+            let h = shapes[step.level].h;
+            let l = factors(lins, step.level);
+            let f0 = if q == 0 { start_f } else { &b.step_end_f[(q - 1) * n..q * n] };
+            let filtered = |f0: &[f64], out: &mut DVector<f64>, scratch: &mut StageScratch| {
+                for j in 0..n {
+                    let embedded = DD[0] * w[at + j] + DD[1] * w[at + n + j] + DD[2] * w[at + 2 * n + j];
+                    out[j] = GAMMA0 * (h * f0[j] + mass[j] * embedded);
+                }
+                l.stages.solve_real(out.as_mut_slice(), scratch);
+            };
+            filtered(f0, &mut b.estimate, &mut b.scratch);
+            let mut err = weighted_rms(&b.estimate, scale, n);
+            if err > 1.0 {
+                for j in 0..n {
+                    b.stage_y[j] = b.base[j] + b.estimate[j];
+                }
+                system.rhs(t0 + step.index as f64 * h, &b.stage_y, &mut b.f[0]);
+                counts.evaluations += 1;
+                let f = std::mem::take(&mut b.f[0]);
+                filtered(&f, &mut b.estimate, &mut b.scratch);
+                b.f[0] = f;
+                err = weighted_rms(&b.estimate, scale, n);
             }
-            l.stages.solve_real(out.as_mut_slice(), scratch);
-        };
-        filtered(f0, &mut b.estimate, &mut b.scratch);
-        let mut err = weighted_rms(&b.estimate, scale, n);
-        if err > 1.0 {
-            for j in 0..n {
-                b.stage_y[j] = b.base[j] + b.estimate[j];
-            }
-            system.rhs(t0 + q as f64 * h, &b.stage_y, &mut b.f[0]);
-            counts.evaluations += 1;
-            let f = std::mem::take(&mut b.f[0]);
-            filtered(&f, &mut b.estimate, &mut b.scratch);
-            b.f[0] = f;
-            err = weighted_rms(&b.estimate, scale, n);
+            out.push(err);
+        } else {
+            out.push(0.0);
         }
-        worst = worst.max(err);
         for j in 0..n {
             b.base[j] += w[at + 2 * n + j];
         }
     }
-    worst
 }
 
 /// The source step that holds interval time `t` (the first or last beyond the ends) and the
@@ -970,11 +998,15 @@ fn crosses_kink<S: System + ?Sized>(
     false
 }
 
-/// The steps of an interval whose solution `w` on `steps` crosses a kink, located on the top
-/// level's grid: the system's kink signature at each grid point of the solution's polynomials;
-/// a step that holds a grid cell whose ends differ is split into the next level's steps, down
-/// to the top level's, and the others are kept (`ladder`: each level's steps, each a multiple
-/// of the one before). Returns whether a step was split.
+/// The refined steps of an interval solved on `steps` (stage increments `w`; `ladder`: each
+/// level's steps, each a multiple of the one before), into `plan`:
+/// - with `kinks`, the system's kink signature is taken at each point of the top level's grid on
+///   the solution's polynomials, and a step that holds a grid cell whose ends differ is split
+///   into the next level's steps, down to the top level's;
+/// - a step whose error estimate failed (`failed`) is split into the next level's steps;
+/// - the others are kept.
+///
+/// Returns whether a step was split.
 #[allow(clippy::too_many_arguments)]
 fn locate<S: System + ?Sized>(
     system: &mut S,
@@ -982,42 +1014,48 @@ fn locate<S: System + ?Sized>(
     ladder: &[usize],
     t0: f64,
     y0: &[f64],
-    w: &DVector<f64>,
+    w: &[f64],
     steps: &[Step],
+    kinks: bool,
+    failed: &[bool],
     y: &mut [f64],
     kinked: &mut Vec<bool>,
     plan: &mut Vec<Step>,
 ) -> bool {
-    fn split(level: usize, index: usize, ladder: &[usize], kinked: &[bool], plan: &mut Vec<Step>) {
+    fn split(level: usize, index: usize, failed: bool, ladder: &[usize], kinked: &[bool], plan: &mut Vec<Step>) {
         let top = ladder.len() - 1;
         let cells = ladder[top] / ladder[level];
-        if level == top || !kinked[index * cells..(index + 1) * cells].iter().any(|&k| k) {
+        let holds_kink = level < top && kinked[index * cells..(index + 1) * cells].iter().any(|&k| k);
+        if level == top || !(holds_kink || failed) {
             plan.push(Step { level, index });
             return;
         }
         let ratio = ladder[level + 1] / ladder[level];
         for child in 0..ratio {
-            split(level + 1, index * ratio + child, ladder, kinked, plan);
+            split(level + 1, index * ratio + child, false, ladder, kinked, plan);
         }
     }
     let n = y0.len();
     let cells = ladder[ladder.len() - 1];
-    let origin = on_polynomial(steps, shapes, 0.0);
-    let interval = shapes[0].h * shapes[0].p as f64;
-    let mut previous = system.kink_signature(t0, y0);
     kinked.clear();
-    for c in 1..=cells {
-        let at = on_polynomial(steps, shapes, c as f64 / cells as f64);
-        for j in 0..n {
-            y[j] = y0[j] + increment(w.as_slice(), origin, at, n, j);
+    kinked.resize(cells, false);
+    if kinks {
+        let origin = on_polynomial(steps, shapes, 0.0);
+        let interval = shapes[0].h * shapes[0].p as f64;
+        let mut previous = system.kink_signature(t0, y0);
+        for c in 1..=cells {
+            let at = on_polynomial(steps, shapes, c as f64 / cells as f64);
+            for j in 0..n {
+                y[j] = y0[j] + increment(w, origin, at, n, j);
+            }
+            let signature = system.kink_signature(t0 + c as f64 / cells as f64 * interval, y);
+            kinked[c - 1] = signature != previous;
+            previous = signature;
         }
-        let signature = system.kink_signature(t0 + c as f64 / cells as f64 * interval, y);
-        kinked.push(signature != previous);
-        previous = signature;
     }
     plan.clear();
-    for step in steps {
-        split(step.level, step.index, ladder, kinked, plan);
+    for (step, &failed) in steps.iter().zip(failed) {
+        split(step.level, step.index, failed, ladder, kinked, plan);
     }
     plan.len() != steps.len()
 }
@@ -1366,27 +1404,46 @@ mod tests {
     }
 
     /// [`locate`] splits the step that holds the kink, twice, and only that one: `y = t` over
-    /// one step passes 0.3 in the fifth sixteenth, the second of the four quarters.
+    /// one step passes 0.3 in the fifth sixteenth, the second of the four quarters. A step whose
+    /// estimate failed is split once.
     #[test]
     fn a_kink_is_located_on_the_finest_grid() {
         let mass = [1.0];
         let ladder = [1, 4, 16];
         let shapes = ladder.map(|p| Shape { n: 1, p, h: 1.0 / p as f64, mass: &mass });
         let one = [Step { level: 0, index: 0 }];
-        let w = DVector::from_vec(C.to_vec());
+        let w = C.to_vec();
         let (mut y, mut kinked, mut plan) = (vec![0.0], Vec::new(), Vec::new());
-        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &one, &mut y, &mut kinked, &mut plan));
+        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &one, true, &[false], &mut y, &mut kinked, &mut plan));
         let want: Vec<Step> = [(1, 0), (2, 4), (2, 5), (2, 6), (2, 7), (1, 2), (1, 3)].map(|(level, index)| Step { level, index }).to_vec();
         assert_eq!(plan, want);
         assert_eq!(kinked.iter().position(|&k| k), Some(4), "{kinked:?}");
         // from the quarters, only the second one splits
         let quarters: Vec<Step> = (0..4).map(|index| Step { level: 1, index }).collect();
-        let w = DVector::from_fn(12, |i, _| C[i % 3] / 4.0);
-        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &quarters, &mut y, &mut kinked, &mut plan));
+        let w: Vec<f64> = (0..12).map(|i| C[i % 3] / 4.0).collect();
+        let none = [false; 4];
+        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &quarters, true, &none, &mut y, &mut kinked, &mut plan));
         assert_eq!(plan, want);
-        // no kink: nothing split
-        assert!(!locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.5], &w, &quarters, &mut y, &mut kinked, &mut plan));
+        // no kink: nothing split, unless an estimate failed
+        assert!(!locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.5], &w, &quarters, true, &none, &mut y, &mut kinked, &mut plan));
         assert_eq!(plan, quarters);
+        assert!(locate(
+            &mut Ramp,
+            &shapes,
+            &ladder,
+            0.0,
+            &[0.5],
+            &w,
+            &quarters,
+            false,
+            &[false, false, true, false],
+            &mut y,
+            &mut kinked,
+            &mut plan
+        ));
+        let want: Vec<Step> =
+            [(1, 0), (1, 1), (2, 8), (2, 9), (2, 10), (2, 11), (1, 3)].map(|(level, index)| Step { level, index }).to_vec();
+        assert_eq!(plan, want);
     }
 
     /// The error estimate's constants: `gamma0` is the real eigenvalue of `A`, and the weights
