@@ -18,8 +18,8 @@
 //! exceeded the tolerances to 4 and 16 steps gave 0.46 um, but most of those intervals held no
 //! kink (the bushing modes ringing after the road's kinks), and those that did were refined
 //! whole. With the kink located, the quarter of the interval that holds it is split into
-//! sixteenths and the other quarters kept: 0.089 um on that road (0.030 um RMS against BDF's
-//! 0.088), for 38 % fewer evaluations. Where the long step's Newton iteration does not converge
+//! sixteenths and the other quarters kept: 0.091 um on that road (0.030 um RMS against BDF's
+//! 0.088), for 37 % fewer evaluations. Where the long step's Newton iteration does not converge
 //! (across a kink at high gains) the interval is refined too, before a fresh Jacobian.
 //!
 //! The equations for `M y' = f(t, y, u(t))` over a sample interval of `p` steps of length `h`
