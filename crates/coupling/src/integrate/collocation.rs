@@ -557,6 +557,8 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     // stage increments and corrections of each attempt (the located steps' sized per plan)
     let mut ws: Vec<DVector<f64>> = ladder.iter().map(|&p| DVector::zeros(3 * n * p)).chain([DVector::zeros(0)]).collect();
     let mut corrections: Vec<DVector<f64>> = ws.clone();
+    // the located steps' buffers not in use, by plan length (each length allocated once)
+    let mut spare: Vec<(DVector<f64>, DVector<f64>)> = (0..=ladder[top]).map(|_| (DVector::zeros(0), DVector::zeros(0))).collect();
     let mut located: Vec<Step> = Vec::with_capacity(ladder[top]);
     let mut located_sensitivities: Option<Sensitivities> = None;
     let mut kinked_cells = Vec::with_capacity(ladder[top]);
@@ -812,8 +814,16 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                     // crossed and crossed back between two points of the finest grid
                     break;
                 }
-                ws[located_slot] = DVector::zeros(3 * n * located.len());
-                corrections[located_slot] = ws[located_slot].clone();
+                // the buffers of the new plan's length, the old plan's put aside
+                let (was, length) = (ws[located_slot].len().checked_div(3 * n).unwrap_or(0), located.len());
+                std::mem::swap(&mut ws[located_slot], &mut spare[was].0);
+                std::mem::swap(&mut corrections[located_slot], &mut spare[was].1);
+                std::mem::swap(&mut ws[located_slot], &mut spare[length].0);
+                std::mem::swap(&mut corrections[located_slot], &mut spare[length].1);
+                if ws[located_slot].len() != 3 * n * length {
+                    ws[located_slot] = DVector::zeros(3 * n * length);
+                    corrections[located_slot] = DVector::zeros(3 * n * length);
+                }
                 located_sensitivities = None;
                 slot = located_slot;
             } else {
