@@ -111,7 +111,7 @@ pub const OFFLINE: Defaults = Defaults {
     radau_steps_at: None,
 };
 /// recover with the sampled formulation: Radau collocation at one step per sample, an interval
-/// refined around a damper table's kink (the quarter that holds it at four steps) and where its
+/// refined around a damper table's kink (halved down to the sixteenth that holds it) and where its
 /// error estimate exceeds three times the tolerances. On 156 s of D-E (seed 6) recorded by the
 /// MacPherson corner at 1e-10: 0.116 um max and 0.031 um RMS after the 0.1 Hz high pass, 0.047
 /// mm of drift unfiltered, in 1.2M evaluations; refining whole intervals at the estimate (the

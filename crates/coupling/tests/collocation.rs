@@ -71,9 +71,10 @@ fn run(error_control: bool, steps_per_sample: usize, report: bool) -> (f64, Stat
     (error, run.statistics)
 }
 
-/// A located kink: the interval that holds one is solved again with the step around it split
-/// twice (7 steps: three quarters and four sixteenths), every other interval at its one step.
-/// Measured: fixed one step per sample 1.3e-7 of error (see the output), located 1.5e-9.
+/// A located kink: the interval that holds one is solved again with the step around it halved
+/// down to the sixteenth that holds the kink (5 steps: a half, a quarter, an eighth and two
+/// sixteenths), every other interval at its one step. Measured: fixed one step per sample
+/// 8.5e-6 of error (see the output), located 2.6e-8.
 #[test]
 fn a_reported_kink_is_solved_with_short_steps_around_it_only() {
     let (fixed, fixed_stats) = run(false, 1, true);
@@ -84,12 +85,12 @@ fn a_reported_kink_is_solved_with_short_steps_around_it_only() {
     // the intervals refined are exactly the kinks' (the estimate, held to the tolerances,
     // refines none of this smooth motion)
     assert_eq!(stats.number_of_error_test_failures, KINKS, "{stats:?}");
-    assert_eq!(stats.number_of_steps, 512 + 6 * KINKS, "{stats:?}");
+    assert_eq!(stats.number_of_steps, 512 + 4 * KINKS, "{stats:?}");
     assert!(located < fixed / 50.0, "located {located:e} against fixed {fixed:e}");
 }
 
 /// Without kinks reported the error estimate finds the intervals that hold one, where it
-/// exceeds the tolerances, and splits their steps into 4 and 16.
+/// exceeds the tolerances, and splits their steps into 4 and 16 (`ESTIMATE_SPLIT`).
 #[test]
 fn unreported_kinks_are_refined_by_the_error_estimate() {
     let (fixed, _) = run(false, 1, false);

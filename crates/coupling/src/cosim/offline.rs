@@ -68,8 +68,9 @@ pub const SAMPLED_INTEGRATION_TOLERANCE: f64 = 1e-8;
 
 /// The sampled recovery's Radau steps per sample by default, with refinement on
 /// ([`SolverConfig::radau_error_control`](crate::integrate::SolverConfig::radau_error_control)):
-/// one step per interval, and in an interval that crosses a damper table's kink the quarter
-/// that holds it at four steps and the other quarters at one (README, issue 14).
+/// one step per interval, and in an interval that crosses a damper table's kink the step
+/// halved down to the sixteenth that holds it (a half, a quarter, an eighth and two
+/// sixteenths; README, issue 14).
 pub const SAMPLED_STEPS_PER_SAMPLE: usize = 1;
 
 /// A multibody corner's recording (`simulate`) by default: Radau collocation at steps of at

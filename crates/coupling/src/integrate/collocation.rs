@@ -4,8 +4,9 @@
 //! Newton iteration as the stages of all of them. By default an interval is solved again at
 //! shorter steps where it needs them ([`collocate`]): around a kink of the right-hand side that
 //! the system reports ([`System::kink_signature`], located by [`locate`]), and where RADAU5's
-//! local error estimate exceeds the tolerances ([`REFINEMENT`] times the steps, at most
-//! [`REFINEMENTS`] times).
+//! local error estimate exceeds the tolerances (a kink's step halved down to the finest level,
+//! [`REFINEMENTS`] times at most; a step that fails its estimate halved, or where the system
+//! reports no kinks split into [`ESTIMATE_SPLIT`]).
 //!
 //! Why steps on the sample grid: a road held linearly between samples has a kink at every
 //! sample, so an adaptive multistep method restarts at low order there and re-integrates the
@@ -17,10 +18,13 @@
 //! 1e-10 (3 fixed steps 0.94 um, BDF 0.24 um). Refining every interval whose error estimate
 //! exceeded the tolerances to 4 and 16 steps gave 0.46 um, but most of those intervals held no
 //! kink (the bushing modes ringing after the road's kinks), and those that did were refined
-//! whole. With the kink located, the quarter of the interval that holds it is split into
+//! whole. With the kink located, the quarter of the interval that holds it was split into
 //! sixteenths and the other quarters kept: 0.091 um on that road (0.030 um RMS against BDF's
-//! 0.088), for 37 % fewer evaluations. Where the long step's Newton iteration does not converge
-//! (across a kink at high gains) the interval is refined too, before a fresh Jacobian.
+//! 0.088), for 37 % fewer evaluations. Now the step that holds it is halved down to its
+//! sixteenth ([`REFINEMENT`]: a half, a quarter, an eighth and two sixteenths, 5 steps instead
+//! of 7), for the same accuracy in 6-21 % fewer evaluations (README). Where the long step's Newton
+//! iteration does not converge (across a kink at high gains) the interval is refined too,
+//! before a fresh Jacobian.
 //!
 //! The equations for `M y' = f(t, y, u(t))` over a sample interval of `p` steps of length `h`
 //! (`q = 0..p`), with stage increments `W^q_i = Y^q_i - y^q` from each step's start
@@ -82,17 +86,36 @@ const GAMMA0: f64 = 0.274_888_829_595_677_3;
 /// `h f(t0, y0) + sum_i d_i W_i` vanishes for solutions that are cubic over the step, so the
 /// estimate is the difference from an embedded third-order solution.
 const DD: [f64; 3] = [-(13.0 + 7.0 * SQRT6) / 3.0, (-13.0 + 7.0 * SQRT6) / 3.0, -1.0 / 3.0];
-/// Steps per interval multiply by this at each refinement of an interval whose error estimate
-/// exceeds the tolerances. Measured against 3 (the MacPherson corner's sampled recovery, 156 s
-/// of D-E recorded at 1e-10): the ladder 1, 3, 9 took 14 % less time (1.69M against 1.95M
-/// evaluations) for 9 % more raw drift (0.25 against 0.23 mm) and 16 % more RMS error after the
-/// 0.1 Hz high pass (0.088 against 0.076 um), and on `y' = |sin w t|` (`tests/collocation.rs`)
-/// twice the error (1.5e-6 against 7.0e-7): a trade of accuracy for time, not a gain, so 4
-/// stays; 1, 2, 4, 8 drifted 0.55 mm (a halved step passes the estimate just below it).
-pub const REFINEMENT: usize = 4;
-/// Refinements of one interval at most (at one step per sample: 1, 4, 16 steps); the last
-/// level is accepted without an estimate.
-pub const REFINEMENTS: usize = 2;
+/// Steps per interval multiply by this at each refinement: a kink's step is halved down to the
+/// finest level, so a located kink costs `1 + REFINEMENTS` steps where quartering it twice cost
+/// 7, and a step whose error estimate fails is halved. Measured against 4 (with two
+/// refinements, the same finest step; 2026-12-23, the final binary of each):
+/// - the MacPherson corner's `simulate` over 25 s of ISO C: 133,163 against 149,663
+///   evaluations and 17,619 against 20,432 steps, the body / wheel accelerations 1.17e-6 /
+///   2.39e-7 of their RMS off BDF at 1e-10 for both;
+/// - its sampled recovery of 156 s of D-E recorded at 1e-10: 1.134M against 1.219M
+///   evaluations, max raw error 0.050 against 0.048 mm, after the 0.1 Hz high pass 0.115
+///   against 0.117 um (0.030 against 0.031 um RMS).
+///
+/// Before kinks were located and each step estimated, halving drifted (1, 2, 4, 8: 0.55 mm on
+/// that recovery, a halved step passing the estimate just below it); with them it does not.
+pub const REFINEMENT: usize = 2;
+/// Refinements of one interval at most (at one step per sample: 1, 2, 4, 8, 16 steps); the
+/// last level is accepted without an estimate.
+pub const REFINEMENTS: usize = 4;
+
+/// In a system that does not report its kinks ([`System::locates_kinks`]), a step whose error
+/// estimate exceeds its limit is split into steps this many times shorter (two refinements),
+/// and those are estimated again: the failure may be a kink, whose error falls only with the
+/// square of the step, and a halved step passes the estimate just below the limit. On
+/// `y' = |sin w t|` with its kinks not reported (`tests/collocation.rs`), 2.9e-6 of error at
+/// halves against 3.7e-7 at quarters, with fixed steps 8.5e-6. In a system that reports its
+/// kinks a failing estimate is the smooth solution's, which halving the step cuts about
+/// 16-fold (the embedded solution's local error is of order four), and the step is halved:
+/// the MacPherson corner's `simulate` over 25 s of ISO C took 133,163 evaluations halving
+/// against 136,361 quartering, for the same accelerations (1.17e-6 / 2.39e-7 of their RMS off
+/// BDF at 1e-10).
+pub const ESTIMATE_SPLIT: usize = 4;
 
 /// In a shooting system that reports its kinks ([`System::locates_kinks`]; the sampled
 /// recovery, whose end inputs are solved so that each sample's residual vanishes), a step
@@ -175,12 +198,14 @@ fn diagonalise() -> Diagonalised {
     }
 }
 
-/// An LU factorisation (nalgebra's, partial pivoting) packed for solves that vectorise: the
-/// factors in one column-major array (unit lower `L` below the diagonal, `U` on and above),
-/// complex ones with their real and imaginary parts apart, the diagonal inverted and the row
-/// permutation as indices. nalgebra's generic triangular solves took 20 % of the MacPherson
-/// corner's sampled recovery; these, with the transformation around them, 17 % (perf), and the
-/// recovery 6 % less time.
+/// An LU factorisation (partial pivoting) packed for solves that vectorise: the factors in one
+/// column-major array (unit lower `L` below the diagonal, `U` on and above), complex ones with
+/// their real and imaginary parts apart, the diagonal inverted and the row permutation as
+/// indices. nalgebra's generic triangular solves took 20 % of the MacPherson corner's sampled
+/// recovery; these, with the transformation around them, 17 % (perf), and the recovery 6 % less
+/// time. The factorisation is done in place on the same split layout, where its column updates
+/// vectorise too: nalgebra's generic LU over `Complex<f64>`, which this replaced, took about 4
+/// instructions per flop (callgrind).
 struct PackedLu {
     n: usize,
     /// Row `i` of the permuted system is row `rows[i]` of the original.
@@ -194,36 +219,73 @@ struct PackedLu {
 }
 
 impl PackedLu {
-    /// Factorises `a` (its entries' real and imaginary parts by `parts`; `complex` keeps the
-    /// imaginary ones); `None` if it is singular.
-    fn new<T: nalgebra::ComplexField>(a: DMatrix<T>, complex: bool, parts: impl Fn(&T) -> (f64, f64)) -> Option<Self> {
-        let n = a.nrows();
-        let lu = a.lu();
-        if !lu.is_invertible() {
-            return None;
-        }
-        let mut order = DVector::from_fn(n, |i, _| i as f64);
-        lu.p().permute_rows(&mut order);
-        let (_, l, u) = lu.unpack();
-        let (mut re, mut im) = (vec![0.0; n * n], vec![0.0; n * n]);
-        for j in 0..n {
-            for i in 0..n {
-                let (r, m) = if i > j { parts(&l[(i, j)]) } else { parts(&u[(i, j)]) };
-                re[j * n + i] = r;
-                im[j * n + i] = m;
+    /// Factorises the `n x n` matrix whose column-major entries are `re` (and `im`, empty for a
+    /// real matrix) in place, by Gaussian elimination with partial pivoting (Golub & Van Loan,
+    /// Algorithm 3.4.1); `None` if a pivot vanishes or is not finite.
+    fn new(n: usize, mut re: Vec<f64>, mut im: Vec<f64>) -> Option<Self> {
+        let complex = !im.is_empty();
+        let mut rows: Vec<usize> = (0..n).collect();
+        let magnitude = |re: &[f64], im: &[f64], at: usize| re[at] * re[at] + if complex { im[at] * im[at] } else { 0.0 };
+        for k in 0..n {
+            let pivot = (k..n).max_by(|&a, &b| magnitude(&re, &im, k * n + a).total_cmp(&magnitude(&re, &im, k * n + b)))?;
+            let size = magnitude(&re, &im, k * n + pivot);
+            if !(size > 0.0 && size.is_finite()) {
+                return None;
+            }
+            if pivot != k {
+                rows.swap(k, pivot);
+                for j in 0..n {
+                    re.swap(j * n + k, j * n + pivot);
+                    if complex {
+                        im.swap(j * n + k, j * n + pivot);
+                    }
+                }
+            }
+            // the multipliers l = a_ik / a_kk below the pivot
+            let (pr, pi) = (re[k * n + k] / size, if complex { -im[k * n + k] / size } else { 0.0 });
+            for i in k + 1..n {
+                let (ar, ai) = (re[k * n + i], if complex { im[k * n + i] } else { 0.0 });
+                re[k * n + i] = ar * pr - ai * pi;
+                if complex {
+                    im[k * n + i] = ar * pi + ai * pr;
+                }
+            }
+            // the trailing columns less l u_kj
+            let (head, tail) = re.split_at_mut((k + 1) * n);
+            let l_re = &head[k * n + k + 1..(k + 1) * n];
+            if complex {
+                let (head_im, tail_im) = im.split_at_mut((k + 1) * n);
+                let l_im = &head_im[k * n + k + 1..(k + 1) * n];
+                for (column, column_im) in tail.chunks_exact_mut(n).zip(tail_im.chunks_exact_mut(n)) {
+                    let (ur, ui) = (column[k], column_im[k]);
+                    if ur == 0.0 && ui == 0.0 {
+                        continue;
+                    }
+                    for (((yr, yi), lr), li) in column[k + 1..].iter_mut().zip(column_im[k + 1..].iter_mut()).zip(l_re).zip(l_im) {
+                        *yr -= lr * ur - li * ui;
+                        *yi -= lr * ui + li * ur;
+                    }
+                }
+            } else {
+                for column in tail.chunks_exact_mut(n) {
+                    let u = column[k];
+                    if u == 0.0 {
+                        continue;
+                    }
+                    for (y, l) in column[k + 1..].iter_mut().zip(l_re) {
+                        *y -= l * u;
+                    }
+                }
             }
         }
         let (mut diagonal_re, mut diagonal_im) = (vec![0.0; n], vec![0.0; n]);
         for i in 0..n {
-            let (r, m) = (re[i * n + i], im[i * n + i]);
+            let (r, m) = (re[i * n + i], if complex { im[i * n + i] } else { 0.0 });
             let norm = r * r + m * m;
             diagonal_re[i] = r / norm;
             diagonal_im[i] = -m / norm;
         }
-        if !complex {
-            im.clear();
-        }
-        Some(PackedLu { n, rows: order.iter().map(|&i| i as usize).collect(), re, im, diagonal_re, diagonal_im })
+        Some(PackedLu { n, rows, re, im, diagonal_re, diagonal_im })
     }
 
     /// `x = A^-1 b` for a real factorisation.
@@ -307,13 +369,19 @@ impl StageSolver {
     fn new(hj: &DMatrix<f64>, mass: &[f64]) -> Option<Self> {
         let Diagonalised { alpha, beta, .. } = *DIAGONALISED;
         let n = mass.len();
-        let diagonal = |i: usize, j: usize| if i == j { mass[i] } else { 0.0 };
-        let real = PackedLu::new(DMatrix::from_fn(n, n, |i, j| diagonal(i, j) - GAMMA0 * hj[(i, j)]), false, |&v| (v, 0.0))?;
-        let complex = PackedLu::new(
-            DMatrix::from_fn(n, n, |i, j| Complex::new(diagonal(i, j) - alpha * hj[(i, j)], beta * hj[(i, j)])),
-            true,
-            |v| (v.re, v.im),
-        )?;
+        // column-major, as `hj`'s own storage
+        let hj = hj.as_slice();
+        let scaled = |weight: f64, diagonal: bool| -> Vec<f64> {
+            let mut a: Vec<f64> = hj.iter().map(|x| weight * x).collect();
+            if diagonal {
+                for (i, m) in mass.iter().enumerate() {
+                    a[i * n + i] += m;
+                }
+            }
+            a
+        };
+        let real = PackedLu::new(n, scaled(-GAMMA0, true), Vec::new())?;
+        let complex = PackedLu::new(n, scaled(-alpha, true), scaled(beta, false))?;
         Some(StageSolver { real, complex })
     }
 
@@ -453,10 +521,18 @@ fn residuals<S: System + ?Sized>(
     }
     // the last stage (`c_3 = 1`) was evaluated at the interval's end, `b.base`, on the end
     // inputs: its outputs are the residual's (a quarter of the evaluations at one step)
+    residual_after_rhs(system, k, &b.base, end, g, counts);
+}
+
+/// A shooting system's residual at sample `k` (into `out`) just after an [`System::rhs`] at the
+/// interval's end, state `y`, on the end inputs `end`: from that evaluation's outputs where the
+/// system keeps them ([`crate::integrate::Shooting::residual_after_rhs`]), else evaluated.
+/// Nothing for other systems.
+fn residual_after_rhs<S: System + ?Sized>(system: &mut S, k: usize, y: &[f64], end: &[f64], out: &mut [f64], counts: &mut Counts) {
     if let Some(s) = system.shooting()
-        && !s.residual_after_rhs(k, end, g)
+        && !s.residual_after_rhs(k, end, out)
     {
-        s.residual(k, &b.base, end, g);
+        s.residual(k, y, end, out);
         counts.evaluations += 1;
     }
 }
@@ -515,7 +591,7 @@ fn solve(
 /// located on the finest level's grid, split into [`REFINEMENT`] steps, at most [`REFINEMENTS`]
 /// times) and where a step's error estimate ([`error_estimates`]) exceeds the tolerances
 /// ([`SMOOTH_ESTIMATE_LIMIT`] times them in a shooting system that reports its kinks; the step
-/// split once), the other steps kept; the split steps are checked again in turn. The finest
+/// halved, or split into [`ESTIMATE_SPLIT`] where the system reports no kinks), the other steps kept; the split steps are checked again in turn. The finest
 /// level is accepted without checks. An attempt whose Newton iteration does not converge is
 /// solved again on the next uniform level (a located plan, on the finest).
 ///
@@ -532,8 +608,10 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     // the steps per interval of each refinement level
     let ladder: Vec<usize> = {
         let base = config.radau_steps_per_sample;
-        let levels = if config.radau_error_control { 1 + REFINEMENTS } else { 1 };
-        (0..levels).map(|l| (base * REFINEMENT.pow(l as u32)).min(MAX_STEPS_PER_SAMPLE.max(base))).collect()
+        let (levels, most) = (if config.radau_error_control { 1 + REFINEMENTS } else { 1 }, MAX_STEPS_PER_SAMPLE.max(base));
+        let mut ladder: Vec<usize> = (0..levels).map(|l| (base * REFINEMENT.pow(l as u32)).min(most)).collect();
+        ladder.dedup();
+        ladder
     };
     let top = ladder.len() - 1;
     let shapes: Vec<Shape> = ladder.iter().map(|&p| Shape { n, p, h: 1.0 / (rate_hz * p as f64), mass: &mass }).collect();
@@ -590,6 +668,8 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     // held to the tolerances, except in a shooting system that reports its kinks (the sampled
     // recovery, whose residual pins each sample: SMOOTH_ESTIMATE_LIMIT)
     let estimate_limit = if locating && m > 0 && system.locates_kinks() { SMOOTH_ESTIMATE_LIMIT } else { 1.0 };
+    // a failing step halved, or where a failure may be an unreported kink, split further
+    let estimate_split = if system.locates_kinks() { REFINEMENT } else { ESTIMATE_SPLIT };
     let mut work = LinearisationWork::new(n, m);
     // the frozen Jacobians and each level's factorisations of them
     let mut jacobians: Option<Jacobians> = None;
@@ -807,6 +887,7 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                     &coarse_steps,
                     kinks,
                     &failed_steps,
+                    estimate_split,
                     &mut buffers.stage_y,
                     &mut kinked_cells,
                     &mut located,
@@ -1013,7 +1094,8 @@ fn crosses_kink<S: System + ?Sized>(
 /// - with `kinks`, the system's kink signature is taken at each point of the top level's grid on
 ///   the solution's polynomials, and a step that holds a grid cell whose ends differ is split
 ///   into the next level's steps, down to the top level's;
-/// - a step whose error estimate failed (`failed`) is split into the next level's steps;
+/// - a step whose error estimate failed (`failed`) and holds no kink is split into steps
+///   `estimate_split` times shorter (or the top level's);
 /// - the others are kept.
 ///
 /// Returns whether a step was split.
@@ -1028,21 +1110,26 @@ fn locate<S: System + ?Sized>(
     steps: &[Step],
     kinks: bool,
     failed: &[bool],
+    estimate_split: usize,
     y: &mut [f64],
     kinked: &mut Vec<bool>,
     plan: &mut Vec<Step>,
 ) -> bool {
-    fn split(level: usize, index: usize, failed: bool, ladder: &[usize], kinked: &[bool], plan: &mut Vec<Step>) {
-        let top = ladder.len() - 1;
-        let cells = ladder[top] / ladder[level];
-        let holds_kink = level < top && kinked[index * cells..(index + 1) * cells].iter().any(|&k| k);
-        if level == top || !(holds_kink || failed) {
+    // whether the step holds a kink on the top level's grid
+    fn holds_kink(level: usize, index: usize, ladder: &[usize], kinked: &[bool]) -> bool {
+        let (top, cells) = (ladder.len() - 1, ladder[ladder.len() - 1] / ladder[level]);
+        level < top && kinked[index * cells..(index + 1) * cells].iter().any(|&k| k)
+    }
+    // a step is split into the next level's steps while it holds a kink or its level is above
+    // `until`
+    fn split(level: usize, index: usize, until: usize, ladder: &[usize], kinked: &[bool], plan: &mut Vec<Step>) {
+        if level == ladder.len() - 1 || !(holds_kink(level, index, ladder, kinked) || level < until) {
             plan.push(Step { level, index });
             return;
         }
         let ratio = ladder[level + 1] / ladder[level];
         for child in 0..ratio {
-            split(level + 1, index * ratio + child, false, ladder, kinked, plan);
+            split(level + 1, index * ratio + child, until, ladder, kinked, plan);
         }
     }
     let n = y0.len();
@@ -1065,7 +1152,14 @@ fn locate<S: System + ?Sized>(
     }
     plan.clear();
     for (step, &failed) in steps.iter().zip(failed) {
-        split(step.level, step.index, failed, ladder, kinked, plan);
+        // a failed step into steps `estimate_split` times shorter; one that holds a kink around
+        // the kink only (the kink fails its estimate; the split steps are estimated again)
+        let until = if failed && !holds_kink(step.level, step.index, ladder, kinked) {
+            ladder.iter().position(|&p| p >= estimate_split * ladder[step.level]).unwrap_or(ladder.len() - 1)
+        } else {
+            0
+        };
+        split(step.level, step.index, until, ladder, kinked, plan);
     }
     plan.len() != steps.len()
 }
@@ -1133,17 +1227,28 @@ impl LinearisationWork {
         set_ramp(system, k, start, end);
         system.rhs(t, &self.y, &mut self.base_f);
         counts.evaluations += 1 + n;
+        // a shooting system's residual from the same evaluations (`Gy` by the same columns)
+        let shooting = m > 0 && system.shooting().is_some();
+        let mut gy = DMatrix::zeros(m, n);
+        if shooting {
+            residual_after_rhs(system, k, &self.y, end, &mut self.base_g, counts);
+        }
         for j in 0..n {
             let yj = self.y[j];
             let step = 1e-7 * (1.0 + yj.abs());
             self.y[j] = yj + step;
             system.rhs(t, &self.y, &mut self.shifted_f);
+            if shooting {
+                residual_after_rhs(system, k, &self.y, end, &mut self.shifted_g, counts);
+                for i in 0..m {
+                    gy[(i, j)] = (self.shifted_g[i] - self.base_g[i]) / step;
+                }
+            }
             self.y[j] = yj;
             for i in 0..n {
                 self.jacobian[(i, j)] = (self.shifted_f[i] - self.base_f[i]) / step;
             }
         }
-        let mut gy = DMatrix::zeros(m, n);
         let mut gu = None;
         if m > 0 {
             self.shifted_u.copy_from_slice(end);
@@ -1160,19 +1265,8 @@ impl LinearisationWork {
             counts.evaluations += m;
             set_ramp(system, k, start, end);
             if let Some(s) = system.shooting() {
-                s.residual(k, &self.y, end, &mut self.base_g);
-                for j in 0..n {
-                    let yj = self.y[j];
-                    let step = 1e-7 * (1.0 + yj.abs());
-                    self.y[j] = yj + step;
-                    s.residual(k, &self.y, end, &mut self.shifted_g);
-                    self.y[j] = yj;
-                    for i in 0..m {
-                        gy[(i, j)] = (self.shifted_g[i] - self.base_g[i]) / step;
-                    }
-                }
                 gu = Some(s.derivative(k, &self.y, end, &self.base_g)?);
-                counts.evaluations += 1 + n + m;
+                counts.evaluations += m;
             }
         }
         Ok(Jacobians { j: self.jacobian.clone(), b: self.b.clone(), gy, gu })
@@ -1415,7 +1509,9 @@ mod tests {
 
     /// [`locate`] splits the step that holds the kink, twice, and only that one: `y = t` over
     /// one step passes 0.3 in the fifth sixteenth, the second of the four quarters. A step whose
-    /// estimate failed is split once.
+    /// estimate failed is split into 4 (as [`ESTIMATE_SPLIT`]). On the default ladder, by halves,
+    /// the kink's steps are halved down to its sixteenth and a failed step split into quarters
+    /// (or halved).
     #[test]
     fn a_kink_is_located_on_the_finest_grid() {
         let mass = [1.0];
@@ -1424,7 +1520,7 @@ mod tests {
         let one = [Step { level: 0, index: 0 }];
         let w = C.to_vec();
         let (mut y, mut kinked, mut plan) = (vec![0.0], Vec::new(), Vec::new());
-        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &one, true, &[false], &mut y, &mut kinked, &mut plan));
+        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &one, true, &[false], 4, &mut y, &mut kinked, &mut plan));
         let want: Vec<Step> = [(1, 0), (2, 4), (2, 5), (2, 6), (2, 7), (1, 2), (1, 3)].map(|(level, index)| Step { level, index }).to_vec();
         assert_eq!(plan, want);
         assert_eq!(kinked.iter().position(|&k| k), Some(4), "{kinked:?}");
@@ -1432,10 +1528,10 @@ mod tests {
         let quarters: Vec<Step> = (0..4).map(|index| Step { level: 1, index }).collect();
         let w: Vec<f64> = (0..12).map(|i| C[i % 3] / 4.0).collect();
         let none = [false; 4];
-        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &quarters, true, &none, &mut y, &mut kinked, &mut plan));
+        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &quarters, true, &none, 4, &mut y, &mut kinked, &mut plan));
         assert_eq!(plan, want);
         // no kink: nothing split, unless an estimate failed
-        assert!(!locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.5], &w, &quarters, true, &none, &mut y, &mut kinked, &mut plan));
+        assert!(!locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.5], &w, &quarters, true, &none, 4, &mut y, &mut kinked, &mut plan));
         assert_eq!(plan, quarters);
         assert!(locate(
             &mut Ramp,
@@ -1447,12 +1543,27 @@ mod tests {
             &quarters,
             false,
             &[false, false, true, false],
+            4,
             &mut y,
             &mut kinked,
             &mut plan
         ));
         let want: Vec<Step> =
             [(1, 0), (1, 1), (2, 8), (2, 9), (2, 10), (2, 11), (1, 3)].map(|(level, index)| Step { level, index }).to_vec();
+        assert_eq!(plan, want);
+        // halves: the sixteenth [0.25, 0.3125) holds the kink
+        let ladder: Vec<usize> = (0..=REFINEMENTS).map(|l| REFINEMENT.pow(l as u32)).collect();
+        assert_eq!(ladder, [1, 2, 4, 8, 16]);
+        let shapes: Vec<Shape> = ladder.iter().map(|&p| Shape { n: 1, p, h: 1.0 / p as f64, mass: &mass }).collect();
+        let w = C.to_vec();
+        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &one, true, &[false], 4, &mut y, &mut kinked, &mut plan));
+        let want: Vec<Step> = [(2, 0), (4, 4), (4, 5), (3, 3), (1, 1)].map(|(level, index)| Step { level, index }).to_vec();
+        assert_eq!(plan, want);
+        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.5], &w, &one, false, &[true], 4, &mut y, &mut kinked, &mut plan));
+        let want: Vec<Step> = (0..4).map(|index| Step { level: 2, index }).collect();
+        assert_eq!(plan, want);
+        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.5], &w, &one, false, &[true], 2, &mut y, &mut kinked, &mut plan));
+        let want: Vec<Step> = (0..2).map(|index| Step { level: 1, index }).collect();
         assert_eq!(plan, want);
     }
 
