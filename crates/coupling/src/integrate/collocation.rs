@@ -88,7 +88,8 @@ const GAMMA0: f64 = 0.274_888_829_595_677_3;
 const DD: [f64; 3] = [-(13.0 + 7.0 * SQRT6) / 3.0, (-13.0 + 7.0 * SQRT6) / 3.0, -1.0 / 3.0];
 /// Steps per interval multiply by this at each refinement: a kink's step is halved down to the
 /// finest level, so a located kink costs `1 + REFINEMENTS` steps where quartering it twice cost
-/// 7, and a step whose error estimate fails is halved. Measured against 4 (with two
+/// 7, and in a system that reports its kinks a step whose error estimate fails is halved
+/// ([`ESTIMATE_SPLIT`]). Measured against 4 (with two
 /// refinements, the same finest step; 2026-12-23, the final binary of each):
 /// - the MacPherson corner's `simulate` over 25 s of ISO C: 133,163 against 149,663
 ///   evaluations and 17,619 against 20,432 steps, the body / wheel accelerations 1.17e-6 /
@@ -591,8 +592,9 @@ fn solve(
 /// located on the finest level's grid, split into [`REFINEMENT`] steps, at most [`REFINEMENTS`]
 /// times) and where a step's error estimate ([`error_estimates`]) exceeds the tolerances
 /// ([`SMOOTH_ESTIMATE_LIMIT`] times them in a shooting system that reports its kinks; the step
-/// halved, or split into [`ESTIMATE_SPLIT`] where the system reports no kinks), the other steps kept; the split steps are checked again in turn. The finest
-/// level is accepted without checks. An attempt whose Newton iteration does not converge is
+/// halved, or split into [`ESTIMATE_SPLIT`] where the system reports no kinks), the other
+/// steps kept; the split steps are checked again in turn. The finest level is accepted without
+/// checks. An attempt whose Newton iteration does not converge is
 /// solved again on the next uniform level (a located plan, on the finest).
 ///
 /// [`SolverConfig::radau_error_control`]: crate::integrate::SolverConfig::radau_error_control
