@@ -1372,6 +1372,35 @@ mod tests {
     /// The diagonalisation holds: `A T = T L` and `T T^-1 = I` to rounding, and `K^-1` applied
     /// through it inverts `K = I (x) M - h A (x) J` formed explicitly, for a random `J` and a
     /// mass diagonal with an algebraic row.
+    /// [`PackedLu::new`] pivots (a zero leading entry), solves real and complex systems exactly
+    /// to rounding, and refuses singular and non-finite matrices.
+    #[test]
+    fn the_packed_lu_pivots_and_refuses_singular_matrices() {
+        // column-major [[0, 2, 1], [1, 1, 0], [3, 0, 1]]
+        let a = vec![0.0, 1.0, 3.0, 2.0, 1.0, 0.0, 1.0, 0.0, 1.0];
+        let lu = PackedLu::new(3, a.clone(), Vec::new()).expect("invertible");
+        let want = [1.0, -2.0, 0.5];
+        let b: Vec<f64> = (0..3).map(|i| (0..3).map(|j| a[j * 3 + i] * want[j]).sum()).collect();
+        let mut x = vec![0.0; 3];
+        lu.solve(&b, &mut x);
+        assert!(x.iter().zip(&want).all(|(x, w)| (x - w).abs() < 1e-14), "{x:?}");
+        // complex: (a + i a^T) x = b, x = want (1 - i)
+        let im: Vec<f64> = (0..9).map(|k| a[(k % 3) * 3 + k / 3]).collect();
+        let lu = PackedLu::new(3, a.clone(), im.clone()).expect("invertible");
+        let (xr, xi): (Vec<f64>, Vec<f64>) = (want.to_vec(), want.iter().map(|w| -w).collect());
+        let br: Vec<f64> = (0..3).map(|i| (0..3).map(|j| a[j * 3 + i] * xr[j] - im[j * 3 + i] * xi[j]).sum()).collect();
+        let bi: Vec<f64> = (0..3).map(|i| (0..3).map(|j| a[j * 3 + i] * xi[j] + im[j * 3 + i] * xr[j]).sum()).collect();
+        let (mut yr, mut yi) = (vec![0.0; 3], vec![0.0; 3]);
+        lu.solve_complex((&br, &bi), (&mut yr, &mut yi));
+        for j in 0..3 {
+            assert!((yr[j] - xr[j]).abs() < 1e-13 && (yi[j] - xi[j]).abs() < 1e-13, "{yr:?} {yi:?}");
+        }
+        // two equal rows; a zero column (complex); a NaN
+        assert!(PackedLu::new(3, vec![1.0, 1.0, 0.0, 2.0, 2.0, 1.0, 3.0, 3.0, 5.0], Vec::new()).is_none());
+        assert!(PackedLu::new(2, vec![1.0, 2.0, 0.0, 0.0], vec![0.5, 1.0, 0.0, 0.0]).is_none());
+        assert!(PackedLu::new(2, vec![1.0, f64::NAN, 0.0, 1.0], Vec::new()).is_none());
+    }
+
     #[test]
     fn the_transformed_stage_solve_inverts_the_stage_matrix() {
         let d = &*DIAGONALISED;
