@@ -18,7 +18,7 @@ use roadrec::coupling::cosim::{
     Formulation, RECORDING_STEPS_PER_SAMPLE, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, cosim, recover, simulate,
 };
 use roadrec::coupling::integrate::{OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
-use roadrec::coupling::plant::{MechanismPlant, Plant};
+use roadrec::coupling::plant::{MechanismPlant, MinimalPlant, Plant};
 use roadrec::coupling::reduced::{REDUCED_STEPS_PER_SAMPLE, ReducedCorner};
 use roadrec::linear::recovery::Gains;
 use roadrec::multibody::dynamics::Dynamics;
@@ -67,6 +67,19 @@ fn multibody(c: &mut Criterion) {
             dynamics.derivative(black_box(if flip { &y } else { &y_faster }), 0.001, &mut dy, &mut acc)
         })
     });
+    // the same in minimal coordinates (roadrec_multibody::minimal): a position change solves the
+    // loops by Newton's method and forms Kane's equations
+    let mut minimal = roadrec::multibody::minimal::Minimal::with_sensors(&m, &["body", "wheel"]).expect("minimal");
+    let x = minimal.equilibrium_state(0.0).expect("equilibrium");
+    let mut x_moved = x.clone();
+    x_moved[0] += 1e-6;
+    let mut dx = vec![0.0; x.len()];
+    c.bench_function("multibody/derivative_macpherson_minimal", |b| {
+        b.iter(|| {
+            flip = !flip;
+            minimal.derivative(black_box(if flip { &x } else { &x_moved }), 0.001, &mut dx, &mut acc)
+        })
+    });
     let rate = 512.0;
     let road =
         IsoRoad::for_class(RoadClass::Class(2), 8608).generate(250.0, 10.0 / rate).expect("road").on_time_grid(10.0, rate).expect("grid");
@@ -100,6 +113,13 @@ fn multibody(c: &mut Criterion) {
     );
     group.bench_function("macpherson_iso_c_25s_simulate_default_collocation", |b| {
         b.iter(|| simulate(&mut plant, black_box(&road.elevation_m), rate, &collocation, &mut |_| {}).expect("simulate"))
+    });
+    // in minimal coordinates (not yet the command's: README, "Minimal coordinates, measured")
+    let mut minimal_plant = MinimalPlant::new(&m).expect("plant");
+    let once = simulate(&mut minimal_plant, &road.elevation_m, rate, &collocation, &mut |_| {}).expect("simulate");
+    eprintln!("macpherson ISO C 25 s in minimal coordinates: {:?}, {:.3} s wall", once.statistics, once.wall_time_s);
+    group.bench_function("macpherson_iso_c_25s_simulate_default_collocation_minimal", |b| {
+        b.iter(|| simulate(&mut minimal_plant, black_box(&road.elevation_m), rate, &collocation, &mut |_| {}).expect("simulate"))
     });
     group.finish();
     let long_road = IsoRoad::for_class(RoadClass::parse("C-D").expect("class"), 8608)

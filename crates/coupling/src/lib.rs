@@ -289,6 +289,9 @@ pub enum PlantProblem {
     /// A joint rapier does not have.
     #[error("rapier: joint '{0}' is constant-velocity, which rapier does not have")]
     RapierJoint(String),
+    /// Minimal coordinates.
+    #[error(transparent)]
+    Minimal(#[from] roadrec_multibody::minimal::MinimalError),
 }
 
 /// A [`CouplingError::Plant`] of model `model`.

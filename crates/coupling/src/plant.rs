@@ -399,3 +399,68 @@ pub fn fitted_quarter_car(m: &Mechanism) -> Result<(roadrec_linear::models::Quar
     let relative_rms = [fit.channel_rms_mps2[0] / body_rms, fit.channel_rms_mps2[1] / wheel_rms];
     Ok((params, EquivalentFit { explained_variance: fit.explained_variance, relative_rms }))
 }
+
+/// A multibody mechanism in minimal coordinates ([`roadrec_multibody::minimal`]): the same
+/// mechanics as [`MechanismPlant`] with `2 d` states and the constraints held exactly. Not yet
+/// what the commands run: as built it costs more per evaluation than the maximal form saves
+/// in the integrator (README, "Minimal coordinates, measured").
+pub struct MinimalPlant<'a> {
+    minimal: roadrec_multibody::minimal::Minimal<'a>,
+}
+
+impl<'a> MinimalPlant<'a> {
+    /// The plant of a mechanism in minimal coordinates; it needs sensors named `body` and `wheel`.
+    ///
+    /// # Errors
+    /// A missing sensor; a singular inertia; redundant constraint rows.
+    pub fn new(m: &'a Mechanism) -> Result<Self, CouplingError> {
+        let minimal =
+            roadrec_multibody::minimal::Minimal::with_sensors(m, &["body", "wheel"]).map_err(|e| crate::plant_error(&m.name, e))?;
+        Ok(MinimalPlant { minimal })
+    }
+
+    /// The equations of motion in minimal coordinates (for the maximal state of a minimal
+    /// one, [`roadrec_multibody::minimal::Minimal::full_state`]).
+    pub fn minimal(&mut self) -> &mut roadrec_multibody::minimal::Minimal<'a> {
+        &mut self.minimal
+    }
+}
+
+impl Plant for MinimalPlant<'_> {
+    fn name(&self) -> String {
+        self.minimal.dynamics().mechanism.name.clone()
+    }
+    fn states(&self) -> usize {
+        self.minimal.states()
+    }
+    fn inputs(&self) -> usize {
+        1
+    }
+    fn sensor_names(&self) -> Vec<String> {
+        vec!["body_acc_mps2".into(), "wheel_acc_mps2".into()]
+    }
+    fn sensors(&self) -> usize {
+        2
+    }
+    fn state_names(&self) -> Vec<String> {
+        self.minimal.state_names()
+    }
+    fn velocity_states(&self) -> Range<usize> {
+        self.minimal.velocity_states()
+    }
+    fn equilibrium(&self, road_m: &[f64]) -> Result<Vec<f64>, CouplingError> {
+        Ok(self.minimal.equilibrium_state(road_m[0])?)
+    }
+    fn evaluate(&mut self, x: &[f64], road_m: &[f64], dx: &mut [f64], acc_mps2: &mut [f64]) -> f64 {
+        self.minimal.derivative(x, road_m[0], dx, acc_mps2)
+    }
+    fn linearised(&self) -> Result<StateSpace, CouplingError> {
+        mechanism_state_space(self.minimal.dynamics().mechanism)
+    }
+    fn locates_kinks(&self) -> bool {
+        true
+    }
+    fn kink_signature(&mut self, x: &[f64], road_m: &[f64]) -> u64 {
+        self.minimal.kink_signature(x, road_m[0])
+    }
+}

@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::run_mechanism as simulate;
+use common::{energy_drift, run_mechanism as simulate, run_minimal};
 use roadrec_coupling::integrate::{Method, SolverConfig};
 use roadrec_multibody::{Mechanism, models, parse};
 
@@ -96,9 +96,75 @@ fn energy_is_conserved_without_damping() {
         let m = Mechanism::assemble(&parse(text, "e").unwrap()).unwrap().without_damping();
         let road: Vec<f64> = (0..(2.0 * rate) as usize).map(|k| if k == 0 { 0.0 } else { 0.01 }).collect();
         let rec = simulate(&m, &road, rate, &SolverConfig { rtol: 1e-9, atol: 1e-12, ..Default::default() });
-        let after = &rec.energy_j[1..];
-        let input = (after[0] - rec.energy_j[0]).abs();
-        let drift = after.iter().map(|e| (e - after[0]).abs()).fold(0.0, f64::max);
+        let (input, drift) = energy_drift(&rec);
+        eprintln!("{}: energy input {input:.4e} J, drift {drift:.3e} J ({:.2e} relative)", m.name, drift / input);
+        assert!(drift < 1e-5 * input, "{}: drift {drift} J of {input} J", m.name);
+    }
+}
+
+/// The minimal-coordinate form ([`roadrec_coupling::plant::MinimalPlant`]) against independent
+/// references:
+/// - the URDF quarter car against the exact linear quarter car, as in
+///   `quarter_car_urdf_matches_linear_quarter_car_response` (tolerance 2e-6 relative RMS, 200
+///   rtol; measured 1.2e-7);
+/// - the MacPherson and double-wishbone corners over the bump against their maximal form (index-1
+///   with Baumgarte terms: different equations, the same mechanics), both by BDF at rtol 1e-11:
+///   they agree to 1e-8 relative RMS per channel (measured 2.8e-10 on the MacPherson body; the
+///   tolerance is the accumulated local error of two tight runs with margin);
+/// - at `simulate`'s settings (Radau, rtol = atol = 1e-8) the minimal form is within twice the
+///   maximal form's error of that reference (its error norm averages over 14 states, not 52, so
+///   the same tolerances hold it tighter);
+/// - energy is held without damping as in `energy_is_conserved_without_damping` (1e-5 of the
+///   input), the constraints to the position tolerance (1e-11) at every sample.
+#[test]
+fn minimal_coordinates_match_the_references() {
+    let rate = 512.0;
+    let rms = |x: &[f64]| (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt();
+    let relative = |a: &[[f64; 2]], b: &[[f64; 2]], channel: usize| {
+        let diff: Vec<f64> = a.iter().zip(b).map(|(x, y)| x[channel] - y[channel]).collect();
+        rms(&diff) / rms(&b.iter().map(|y| y[channel]).collect::<Vec<_>>())
+    };
+    let road = bump(1024, rate);
+    let config = SolverConfig { rtol: 1e-8, atol: 1e-10, velocity_atol_scale_per_s: 1.0, ..Default::default() };
+    let q = Mechanism::assemble(&parse(models::QUARTER_CAR, "q").unwrap()).unwrap();
+    let rec = run_minimal(&q, &road, rate, &config);
+    let ss = roadrec_linear::models::QuarterCarParams::default().model().unwrap().state_space();
+    let linear = roadrec_linear::recovery::simulate(&ss, &road, 1, rate, roadrec_signal::Hold::Linear).unwrap();
+    let exact: Vec<[f64; 2]> = linear.outputs.chunks_exact(2).map(|o| [o[0], o[1]]).collect();
+    for channel in 0..2 {
+        let e = relative(&rec.accelerations_mps2, &exact, channel);
+        eprintln!("quarter car, channel {channel}: {e:.2e} against the exact linear model");
+        assert!(e < 2e-6, "quarter car channel {channel}: {e:e}");
+    }
+    let tight = SolverConfig { method: Method::Bdf, rtol: 1e-11, atol: 1e-12, velocity_atol_scale_per_s: 1.0, ..Default::default() };
+    // simulate's defaults for a corner: rtol = atol = 1e-8, velocities at atol, Radau at one
+    // error-controlled step per 512 Hz sample
+    let default = SolverConfig { rtol: 1e-8, atol: 1e-8, velocity_atol_scale_per_s: 1.0, ..Default::default() }
+        .collocation(roadrec_coupling::cosim::RECORDING_STEPS_PER_SAMPLE, true);
+    for text in [models::MACPHERSON, models::DOUBLE_WISHBONE] {
+        let m = Mechanism::assemble(&parse(text, "m").unwrap()).unwrap();
+        let reference = simulate(&m, &road, rate, &tight);
+        let tight_minimal = run_minimal(&m, &road, rate, &tight);
+        let (minimal, maximal) = (run_minimal(&m, &road, rate, &default), simulate(&m, &road, rate, &default));
+        for channel in 0..2 {
+            let agreement = relative(&tight_minimal.accelerations_mps2, &reference.accelerations_mps2, channel);
+            let (e_min, e_max) = (
+                relative(&minimal.accelerations_mps2, &reference.accelerations_mps2, channel),
+                relative(&maximal.accelerations_mps2, &reference.accelerations_mps2, channel),
+            );
+            eprintln!(
+                "{}, channel {channel}: the two forms at rtol 1e-11 {agreement:.2e}; at the defaults minimal {e_min:.2e}, maximal {e_max:.2e}",
+                m.name
+            );
+            assert!(agreement < 1e-8, "{} channel {channel}: {agreement:e}", m.name);
+            assert!(e_min < 2.0 * e_max, "{} channel {channel}: {e_min:e} against {e_max:e}", m.name);
+        }
+        eprintln!("{}: minimal {:?}; maximal {:?}", m.name, minimal.statistics, maximal.statistics);
+        assert!(minimal.max_constraint_residual < 1e-11, "{}: {}", m.name, minimal.max_constraint_residual);
+        let m = m.without_damping();
+        let step: Vec<f64> = (0..(2.0 * rate) as usize).map(|k| if k == 0 { 0.0 } else { 0.01 }).collect();
+        let rec = run_minimal(&m, &step, rate, &SolverConfig { rtol: 1e-9, atol: 1e-12, ..Default::default() });
+        let (input, drift) = energy_drift(&rec);
         eprintln!("{}: energy input {input:.4e} J, drift {drift:.3e} J ({:.2e} relative)", m.name, drift / input);
         assert!(drift < 1e-5 * input, "{}: drift {drift} J of {input} J", m.name);
     }

@@ -8,7 +8,8 @@
 //!
 //! A [`Mechanism`] is assembled from it (loops closed, fixed joints merged); [`statics`] finds
 //! static equilibrium, prescribed-travel kinematics and the linearisation; [`dynamics`] gives the
-//! equations of motion as a first-order system (integrated by `roadrec-coupling` with diffsol);
+//! equations of motion as a first-order system (integrated by `roadrec-coupling` with diffsol),
+//! [`minimal`] the same in minimal coordinates;
 //! [`envelope`] computes a tire-enveloped effective road with parry3d.
 //!
 //! ```
@@ -27,6 +28,7 @@ pub mod forces;
 pub mod frames;
 pub mod kinematics;
 mod mechanism;
+pub mod minimal;
 pub mod models;
 pub mod params;
 mod parse;
