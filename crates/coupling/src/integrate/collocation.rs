@@ -52,7 +52,9 @@
 //! `K = (T (x) I) (I (x) M - h L (x) J) (T^-1 (x) I)`, whose middle factor is the real
 //! `M - h gamma0 J` (the error estimate's matrix too) and the complex `M - h (alpha - i beta) J`
 //! ([`StageSolver`]): two `n x n` factorisations instead of one `3n x 3n`, about 5 times cheaper
-//! to factorise and about half the work per solve.
+//! to factorise and about half the work per solve. Each is factorised by block elimination of
+//! its sparse, diagonally dominant rows where it has them (a multibody system's poses,
+//! [`blocks`]), which leaves the twists' Schur complement dense.
 
 use super::{Adapter, Failure, Grid, MAX_STEPS_PER_SAMPLE, Reason, Recorder, System};
 use crate::integrate::ShootingError;
@@ -344,11 +346,44 @@ impl PackedLu {
     }
 }
 
+mod blocks;
+
+/// A stage matrix's factorisation: by block elimination of its sparse, diagonally dominant rows
+/// where it has enough of them (a multibody system's poses, [`blocks`]), dense otherwise.
+enum StageLu {
+    Dense(PackedLu),
+    Blocks(Box<blocks::BlockLu>),
+}
+
+impl StageLu {
+    /// As [`PackedLu::new`].
+    fn new(n: usize, re: Vec<f64>, im: Vec<f64>) -> Option<Self> {
+        if let Some(lu) = blocks::BlockLu::new(n, &re, &im) {
+            return Some(StageLu::Blocks(Box::new(lu)));
+        }
+        PackedLu::new(n, re, im).map(StageLu::Dense)
+    }
+
+    fn solve(&self, b: &[f64], x: &mut [f64]) {
+        match self {
+            StageLu::Dense(lu) => lu.solve(b, x),
+            StageLu::Blocks(lu) => lu.solve(b, x),
+        }
+    }
+
+    fn solve_complex(&self, b: (&[f64], &[f64]), x: (&mut [f64], &mut [f64])) {
+        match self {
+            StageLu::Dense(lu) => lu.solve_complex(b, x),
+            StageLu::Blocks(lu) => lu.solve_complex(b, x),
+        }
+    }
+}
+
 /// `K^-1` through the factorisations of `M - h gamma0 J` and `M - h (alpha - i beta) J`
 /// (the module documentation).
 struct StageSolver {
-    real: PackedLu,
-    complex: PackedLu,
+    real: StageLu,
+    complex: StageLu,
 }
 
 /// The transformed right-hand sides and solutions of a [`StageSolver`] (allocated once).
@@ -381,8 +416,8 @@ impl StageSolver {
             }
             a
         };
-        let real = PackedLu::new(n, scaled(-GAMMA0, true), Vec::new())?;
-        let complex = PackedLu::new(n, scaled(-alpha, true), scaled(beta, false))?;
+        let real = StageLu::new(n, scaled(-GAMMA0, true), Vec::new())?;
+        let complex = StageLu::new(n, scaled(-alpha, true), scaled(beta, false))?;
         Some(StageSolver { real, complex })
     }
 

@@ -1,0 +1,385 @@
+//! The stage matrices by block elimination of their sparse, diagonally dominant rows.
+//!
+//! A multibody state is poses and twists: a pose's derivative (`p' = v`, `q' = 1/2 w q`) reads
+//! its own group's pose and twist only, so the rows of `M - c h J` for the 28 pose states of the
+//! MacPherson corner have at most 6 entries off the diagonal and are dominated by it, and among
+//! themselves they form blocks of at most 4 (a quaternion). Eliminating them first leaves a
+//! dense Schur complement of the 24 twists:
+//!
+//! ```text
+//! [ A_aa A_ab ] [ x_a ]   [ r_a ]      S = A_bb - A_ba A_aa^-1 A_ab,
+//! [ A_ba A_bb ] [ x_b ] = [ r_b ],     S x_b = r_b - A_ba A_aa^-1 r_a,  x_a = A_aa^-1 (r_a - A_ab x_b)
+//! ```
+//!
+//! `A_aa` is block diagonal and diagonally dominant, so the elimination is as stable as the
+//! partial pivoting of the whole matrix it replaces ([`PackedLu`] on `S`). Which rows qualify
+//! is read from the matrix itself (exact zeros: a finite-difference column of a pose derivative
+//! is exactly zero in the other groups' states), so any system gets it where its rows allow.
+//! For the MacPherson corner the factorisation costs about a fifth and a solve about a third of
+//! the dense one's flops.
+
+use super::PackedLu;
+use std::cell::RefCell;
+
+/// Below this many states the dense factorisation is kept.
+const MIN_STATES: usize = 16;
+/// A row is eliminated first if it has at most this many entries off the diagonal...
+const MAX_ROW_ENTRIES: usize = 8;
+/// ... and its block (rows linked by entries among themselves) at most this many rows.
+const MAX_BLOCK: usize = 8;
+
+/// A factorisation by block elimination (module documentation); real when `im` is empty.
+pub(super) struct BlockLu {
+    n: usize,
+    complex: bool,
+    /// The kept states (the Schur complement's), in order.
+    kept: Vec<usize>,
+    blocks: Vec<Block>,
+    /// `A_ba` by eliminated state: for block `k`'s row `i`, the column `blocks[k].rows[i]` of
+    /// `A` at the kept rows (re, im), in block order.
+    ba_re: Vec<f64>,
+    ba_im: Vec<f64>,
+    schur: PackedLu,
+    scratch: RefCell<Scratch>,
+}
+
+/// A block of eliminated rows: their states, the block's inverse, and `E = A_aa^-1 A_ab` on the
+/// kept columns their rows touch.
+struct Block {
+    rows: Vec<usize>,
+    /// `A_PP^-1`, column-major (re, im).
+    inverse_re: Vec<f64>,
+    inverse_im: Vec<f64>,
+    /// Positions in `kept` of the columns of `A_ab` that are nonzero in these rows.
+    columns: Vec<usize>,
+    /// `E` on those columns, column-major (rows x columns), re and im.
+    e_re: Vec<f64>,
+    e_im: Vec<f64>,
+}
+
+/// A solve's intermediate vectors, sized at the factorisation.
+struct Scratch {
+    /// `A_aa^-1 r_a`, in block order (re, im).
+    y_re: Vec<f64>,
+    y_im: Vec<f64>,
+    /// The kept part (re, im), and its solution.
+    b_re: Vec<f64>,
+    b_im: Vec<f64>,
+    x_re: Vec<f64>,
+    x_im: Vec<f64>,
+}
+
+impl BlockLu {
+    /// The factorisation of the column-major `n x n` matrix `re` (+ i `im`; `im` empty for a
+    /// real one), or `None` where too few rows qualify or a factor is singular.
+    pub(super) fn new(n: usize, re: &[f64], im: &[f64]) -> Option<Self> {
+        let complex = !im.is_empty();
+        let blocks = eliminated_blocks(n, re, im)?;
+        let mut eliminated = vec![false; n];
+        for &i in blocks.iter().flatten() {
+            eliminated[i] = true;
+        }
+        let kept: Vec<usize> = (0..n).filter(|&i| !eliminated[i]).collect();
+        let nb = kept.len();
+        let at = |part: &[f64], i: usize, j: usize| if part.is_empty() { 0.0 } else { part[j * n + i] };
+        // S starts as A_bb
+        let mut s_re: Vec<f64> = (0..nb * nb).map(|x| at(re, kept[x % nb], kept[x / nb])).collect();
+        let mut s_im: Vec<f64> = if complex { (0..nb * nb).map(|x| at(im, kept[x % nb], kept[x / nb])).collect() } else { Vec::new() };
+        let (mut ba_re, mut ba_im) = (Vec::new(), Vec::new());
+        let mut factored = Vec::with_capacity(blocks.len());
+        for rows in blocks {
+            let s = rows.len();
+            let block_re: Vec<f64> = (0..s * s).map(|x| at(re, rows[x % s], rows[x / s])).collect();
+            let block_im: Vec<f64> = if complex { (0..s * s).map(|x| at(im, rows[x % s], rows[x / s])).collect() } else { Vec::new() };
+            let lu = PackedLu::new(s, block_re, block_im)?;
+            let (mut inverse_re, mut inverse_im) = (vec![0.0; s * s], vec![0.0; if complex { s * s } else { 0 }]);
+            for c in 0..s {
+                let unit: Vec<f64> = (0..s).map(|r| f64::from(u8::from(r == c))).collect();
+                if complex {
+                    lu.solve_complex((&unit, &vec![0.0; s]), (&mut inverse_re[c * s..c * s + s], &mut inverse_im[c * s..c * s + s]));
+                } else {
+                    lu.solve(&unit, &mut inverse_re[c * s..c * s + s]);
+                }
+            }
+            let columns: Vec<usize> = kept
+                .iter()
+                .enumerate()
+                .filter(|&(_, &j)| rows.iter().any(|&i| at(re, i, j) != 0.0 || at(im, i, j) != 0.0))
+                .map(|(k, _)| k)
+                .collect();
+            // E = A_aa^-1 A_ab on those columns
+            let (mut e_re, mut e_im) = (vec![0.0; s * columns.len()], vec![0.0; if complex { s * columns.len() } else { 0 }]);
+            for (c, &k) in columns.iter().enumerate() {
+                let b_re: Vec<f64> = rows.iter().map(|&i| at(re, i, kept[k])).collect();
+                if complex {
+                    let b_im: Vec<f64> = rows.iter().map(|&i| at(im, i, kept[k])).collect();
+                    lu.solve_complex((&b_re, &b_im), (&mut e_re[c * s..c * s + s], &mut e_im[c * s..c * s + s]));
+                } else {
+                    lu.solve(&b_re, &mut e_re[c * s..c * s + s]);
+                }
+            }
+            // S -= A_ba E, column by column of E
+            for &i in &rows {
+                for &j in &kept {
+                    ba_re.push(at(re, j, i));
+                    if complex {
+                        ba_im.push(at(im, j, i));
+                    }
+                }
+            }
+            let first = ba_re.len() - s * nb;
+            for (c, &k) in columns.iter().enumerate() {
+                for r in 0..s {
+                    let (er, ei) = (e_re[c * s + r], if complex { e_im[c * s + r] } else { 0.0 });
+                    if er == 0.0 && ei == 0.0 {
+                        continue;
+                    }
+                    let column = first + r * nb..first + (r + 1) * nb;
+                    let target = &mut s_re[k * nb..(k + 1) * nb];
+                    if complex {
+                        let target_im = &mut s_im[k * nb..(k + 1) * nb];
+                        for (((tr, ti), ar), ai) in
+                            target.iter_mut().zip(target_im.iter_mut()).zip(&ba_re[column.clone()]).zip(&ba_im[column.clone()])
+                        {
+                            *tr -= ar * er - ai * ei;
+                            *ti -= ar * ei + ai * er;
+                        }
+                    } else {
+                        for (t, a) in target.iter_mut().zip(&ba_re[column.clone()]) {
+                            *t -= a * er;
+                        }
+                    }
+                }
+            }
+            factored.push(Block { rows, inverse_re, inverse_im, columns, e_re, e_im });
+        }
+        let schur = PackedLu::new(nb, s_re, s_im)?;
+        let (na, imaginary) = (n - nb, if complex { 1 } else { 0 });
+        let scratch = Scratch {
+            y_re: vec![0.0; na],
+            y_im: vec![0.0; na * imaginary],
+            b_re: vec![0.0; nb],
+            b_im: vec![0.0; nb * imaginary],
+            x_re: vec![0.0; nb],
+            x_im: vec![0.0; nb * imaginary],
+        };
+        Some(BlockLu { n, complex, kept, blocks: factored, ba_re, ba_im, schur, scratch: RefCell::new(scratch) })
+    }
+
+    /// `x = A^-1 b` for a real factorisation.
+    pub(super) fn solve(&self, b: &[f64], x: &mut [f64]) {
+        self.solve_parts((b, None), (x, None));
+    }
+
+    /// `x = A^-1 b` for a complex factorisation, real and imaginary parts apart.
+    pub(super) fn solve_complex(&self, b: (&[f64], &[f64]), x: (&mut [f64], &mut [f64])) {
+        self.solve_parts((b.0, Some(b.1)), (x.0, Some(x.1)));
+    }
+
+    fn solve_parts(&self, b: (&[f64], Option<&[f64]>), x: (&mut [f64], Option<&mut [f64]>)) {
+        let complex = self.complex;
+        let nb = self.kept.len();
+        let eliminated = self.n - nb;
+        let mut guard = self.scratch.borrow_mut();
+        let Scratch { y_re, y_im, b_re, b_im, x_re: kx_re, x_im: kx_im } = &mut *guard;
+        let (r_re, r_im) = (b.0, b.1.unwrap_or(&[]));
+        // y = A_aa^-1 r_a, block by block
+        let mut offset = 0;
+        for block in &self.blocks {
+            let size = block.rows.len();
+            let y = &mut y_re[offset..offset + size];
+            y.fill(0.0);
+            if complex {
+                let yi = &mut y_im[offset..offset + size];
+                yi.fill(0.0);
+                for (c, &i) in block.rows.iter().enumerate() {
+                    let (br, bi) = (r_re[i], r_im[i]);
+                    let column = c * size..(c + 1) * size;
+                    for (((yr, yi), ar), ai) in
+                        y.iter_mut().zip(yi.iter_mut()).zip(&block.inverse_re[column.clone()]).zip(&block.inverse_im[column])
+                    {
+                        *yr += ar * br - ai * bi;
+                        *yi += ar * bi + ai * br;
+                    }
+                }
+            } else {
+                for (c, &i) in block.rows.iter().enumerate() {
+                    let br = r_re[i];
+                    for (yr, a) in y.iter_mut().zip(&block.inverse_re[c * size..(c + 1) * size]) {
+                        *yr += a * br;
+                    }
+                }
+            }
+            offset += size;
+        }
+        // r_b - A_ba y
+        for (k, &j) in self.kept.iter().enumerate() {
+            b_re[k] = r_re[j];
+            if complex {
+                b_im[k] = r_im[j];
+            }
+        }
+        for p in 0..eliminated {
+            let column = p * nb..(p + 1) * nb;
+            if complex {
+                let (yr, yi) = (y_re[p], y_im[p]);
+                for (((tr, ti), ar), ai) in b_re.iter_mut().zip(b_im.iter_mut()).zip(&self.ba_re[column.clone()]).zip(&self.ba_im[column]) {
+                    *tr -= ar * yr - ai * yi;
+                    *ti -= ar * yi + ai * yr;
+                }
+            } else {
+                let yr = y_re[p];
+                if yr != 0.0 {
+                    for (t, a) in b_re.iter_mut().zip(&self.ba_re[column]) {
+                        *t -= a * yr;
+                    }
+                }
+            }
+        }
+        if complex {
+            self.schur.solve_complex((b_re, b_im), (kx_re, kx_im));
+        } else {
+            self.schur.solve(b_re, kx_re);
+        }
+        let (x_re, mut x_im) = x;
+        for (k, &j) in self.kept.iter().enumerate() {
+            x_re[j] = kx_re[k];
+            if let Some(xi) = x_im.as_deref_mut() {
+                xi[j] = kx_im[k];
+            }
+        }
+        // x_a = y - E x_b
+        let mut offset = 0;
+        for block in &self.blocks {
+            let size = block.rows.len();
+            for (r, &i) in block.rows.iter().enumerate() {
+                let (mut vr, mut vi) = (y_re[offset + r], if complex { y_im[offset + r] } else { 0.0 });
+                for (c, &k) in block.columns.iter().enumerate() {
+                    let (er, xr) = (block.e_re[c * size + r], kx_re[k]);
+                    if complex {
+                        let (ei, xi) = (block.e_im[c * size + r], kx_im[k]);
+                        vr -= er * xr - ei * xi;
+                        vi -= er * xi + ei * xr;
+                    } else {
+                        vr -= er * xr;
+                    }
+                }
+                x_re[i] = vr;
+                if let Some(xi) = x_im.as_deref_mut() {
+                    xi[i] = vi;
+                }
+            }
+            offset += size;
+        }
+    }
+}
+
+/// The blocks of rows to eliminate first (module documentation), or `None` where fewer than a
+/// quarter of the rows qualify.
+fn eliminated_blocks(n: usize, re: &[f64], im: &[f64]) -> Option<Vec<Vec<usize>>> {
+    if n < MIN_STATES {
+        return None;
+    }
+    let magnitude = |i: usize, j: usize| {
+        let (r, m) = (re[j * n + i], if im.is_empty() { 0.0 } else { im[j * n + i] });
+        (r * r + m * m).sqrt()
+    };
+    // sparse rows dominated by their diagonal
+    let candidate: Vec<bool> = (0..n)
+        .map(|i| {
+            let (mut entries, mut off) = (0, 0.0);
+            for j in (0..n).filter(|&j| j != i) {
+                let a = magnitude(i, j);
+                if a != 0.0 {
+                    entries += 1;
+                    off += a;
+                }
+            }
+            entries <= MAX_ROW_ENTRIES && magnitude(i, i) > off
+        })
+        .collect();
+    // blocks: candidates linked by entries between them (union-find)
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for i in (0..n).filter(|&i| candidate[i]) {
+        for j in (0..n).filter(|&j| j != i && candidate[j]) {
+            if magnitude(i, j) != 0.0 {
+                let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                parent[a] = b;
+            }
+        }
+    }
+    let mut blocks: Vec<Vec<usize>> = Vec::new();
+    let mut block_of = vec![usize::MAX; n];
+    for i in (0..n).filter(|&i| candidate[i]) {
+        let r = root(&mut parent, i);
+        if block_of[r] == usize::MAX {
+            block_of[r] = blocks.len();
+            blocks.push(Vec::new());
+        }
+        blocks[block_of[r]].push(i);
+    }
+    blocks.retain(|b| b.len() <= MAX_BLOCK);
+    let eliminated: usize = blocks.iter().map(Vec::len).sum();
+    (4 * eliminated >= n).then_some(blocks)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 20-state matrix shaped like a multibody stage matrix (8 sparse rows in blocks of 1 and
+    /// 3, dominated by their diagonal; 12 dense rows): the block elimination's solutions equal
+    /// the dense factorisation's to 1e-13, real and complex.
+    #[test]
+    fn block_elimination_solves_as_the_dense_factorisation() {
+        let n = 20;
+        let mut re = vec![0.0; n * n];
+        let mut im = vec![0.0; n * n];
+        let value = |i: usize, j: usize| ((i * 7 + j * 13) % 17) as f64 / 17.0 - 0.4;
+        for i in 0..n {
+            for j in 0..n {
+                let sparse = i < 8;
+                let linked = match i {
+                    0..=4 => j == i || j == 8 + i,
+                    5..=7 => (5..=7).contains(&j) || j == 14 || j == 15,
+                    _ => true,
+                };
+                if !sparse || linked {
+                    re[j * n + i] = if i == j { 4.0 + value(i, j) } else { 0.3 * value(i, j) };
+                    im[j * n + i] = if sparse { 0.1 * value(j, i) } else { 0.2 * value(j, i) };
+                }
+            }
+        }
+        let blocks = eliminated_blocks(n, &re, &[]).expect("structured");
+        assert_eq!(blocks.iter().map(Vec::len).sum::<usize>(), 8);
+        assert!(blocks.iter().any(|b| b.len() == 3));
+        let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+        let c: Vec<f64> = (0..n).map(|i| (i as f64 * 1.3).cos()).collect();
+        let dense = PackedLu::new(n, re.clone(), Vec::new()).unwrap();
+        let blocked = BlockLu::new(n, &re, &[]).unwrap();
+        let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);
+        dense.solve(&b, &mut x);
+        blocked.solve(&b, &mut y);
+        for (p, q) in x.iter().zip(&y) {
+            assert!((p - q).abs() < 1e-13, "{p} {q}");
+        }
+        let dense = PackedLu::new(n, re.clone(), im.clone()).unwrap();
+        let blocked = BlockLu::new(n, &re, &im).unwrap();
+        let (mut xr, mut xi, mut yr, mut yi) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        dense.solve_complex((&b, &c), (&mut xr, &mut xi));
+        blocked.solve_complex((&b, &c), (&mut yr, &mut yi));
+        for k in 0..n {
+            assert!((xr[k] - yr[k]).abs() < 1e-13 && (xi[k] - yi[k]).abs() < 1e-13, "{k}: {} {} / {} {}", xr[k], xi[k], yr[k], yi[k]);
+        }
+        // too few sparse rows, or too small: dense
+        assert!(eliminated_blocks(n, &vec![1.0; n * n], &[]).is_none());
+        assert!(eliminated_blocks(8, &re[..64], &[]).is_none());
+    }
+}
