@@ -32,13 +32,13 @@ pub struct IntegratorArgs {
     /// Absolute tolerance of velocities as a multiple of --atol, 1/s (velocities: atol x this, m/s, rad/s) [default: 100 for cosim; 1 for simulate and recover, whose integration error an offline recovery turns into drift]
     #[arg(long = "velocity-atol-scale-per-s")]
     pub velocity_atol_scale_per_s: Option<f64>,
-    /// radau: steps per sample interval, 1 to 64 [default: for simulate of a multibody corner as many as keep a step within 1/512 s (1 at 512 Hz); 1 for recover's sampled formulation and when every model is a reduced corner, which has no stiff modes; 3 otherwise]; a step that crosses a damper table's kink is split into 4, and the one of those that holds it into 4 again; a step whose error estimate exceeds the tolerances is split into 4, and so again (up to 16 times these steps, at most 64); unless --fixed-steps
+    /// radau: steps per sample interval, 1 to 64 [default: for simulate of a multibody corner as many as keep a step within 1/512 s (1 at 512 Hz); 1 for recover's sampled formulation and when every model is a reduced corner, which has no stiff modes; 3 otherwise]; a step that crosses a damper table's kink is halved, and the half that holds it halved again, down to a sixteenth of the step; a step whose error estimate exceeds the tolerances is halved (split into 4 in a model that reports no kinks), and so again (up to 16 times these steps, at most 64); unless --fixed-steps
     #[arg(long = "steps-per-sample")]
     pub steps_per_sample: Option<usize>,
     /// radau: exactly --steps-per-sample steps in every interval, without refinement [default for reduced corners]
     #[arg(long = "fixed-steps", conflicts_with = "adaptive_steps")]
     pub fixed_steps: bool,
-    /// radau: refinement of an interval around a damper table's kink and where the error estimate asks (4 and 16 times the steps) [default except for reduced corners]
+    /// radau: refinement of an interval around a damper table's kink and where the error estimate asks (steps halved, down to 16 times the steps) [default except for reduced corners]
     #[arg(long = "adaptive-steps")]
     pub adaptive_steps: bool,
     /// Step freely and interpolate the outputs instead of stopping at every sample.

@@ -115,6 +115,8 @@ const BLOCKS: usize = 3;
 /// sparsity of `J` and `S`.
 struct Structure {
     inverse_inertia_body: Vec<Matrix3<f64>>,
+    /// `1 / m` per moving group (kg^-1).
+    inverse_mass: Vec<f64>,
     /// Sensors reported as accelerations, indices into `mechanism.sensors`.
     sensors: Vec<usize>,
     /// Per constraint row, the moving groups (0-based) of its gradient's blocks, in block order
@@ -224,7 +226,13 @@ impl<'a> Dynamics<'a> {
         Ok(Dynamics {
             mechanism: m,
             baumgarte_per_s: DEFAULT_BAUMGARTE_PER_S,
-            structure: Structure { inverse_inertia_body, sensors, row_groups, shared },
+            structure: Structure {
+                inverse_inertia_body,
+                inverse_mass: m.groups[1..].iter().map(|g| 1.0 / g.mass_kg).collect(),
+                sensors,
+                row_groups,
+                shared,
+            },
             probe: work.c.clone(),
             work,
         })
@@ -307,7 +315,7 @@ impl<'a> Dynamics<'a> {
         }
         // a0 = M^-1 f
         for i in 0..n {
-            let mass_inv = 1.0 / m.groups[i + 1].mass_kg;
+            let mass_inv = structure.inverse_mass[i];
             let torque = Vector3::new(w.forces[6 * i + 3], w.forces[6 * i + 4], w.forces[6 * i + 5]);
             let alpha = w.inertia_inv[i] * torque;
             for a in 0..3 {
@@ -457,7 +465,7 @@ fn position_terms(m: &Mechanism, baumgarte_per_s: f64, structure: &Structure, y:
         for (k, groups) in structure.row_groups.iter().enumerate() {
             for (b, &i) in groups.iter().enumerate() {
                 let gradient = &w.j[BLOCKS * k + b];
-                let mass_inv = 1.0 / m.groups[i + 1].mass_kg;
+                let mass_inv = structure.inverse_mass[i];
                 let rr = w.inertia_inv[i] * Vector3::new(gradient[3], gradient[4], gradient[5]);
                 w.w[BLOCKS * k + b] = [gradient[0] * mass_inv, gradient[1] * mass_inv, gradient[2] * mass_inv, rr[0], rr[1], rr[2]];
             }

@@ -1203,10 +1203,13 @@ fn locate<S: System + ?Sized>(
 
 /// The weighted RMS of the stage corrections.
 fn weighted_rms(c: &DVector<f64>, scale: &[f64], n: usize) -> f64 {
+    debug_assert_eq!(c.len() % n, 0, "whole stages of n states");
     let mut sum = 0.0;
-    for (i, x) in c.iter().enumerate() {
-        let x = x / scale[i % n];
-        sum += x * x;
+    for stage in c.as_slice().chunks_exact(n) {
+        for (x, s) in stage.iter().zip(scale) {
+            let x = x / s;
+            sum += x * x;
+        }
     }
     (sum / c.len() as f64).sqrt()
 }

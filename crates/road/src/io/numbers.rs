@@ -25,13 +25,46 @@ fn scaled(a: f64, k: i32) -> Option<(f64, f64)> {
     Some((s, s * roundings * f64::EPSILON))
 }
 
-/// `s` rounded to an integer when the rounding is certain despite an error of `bound`.
+/// `s >= 0` rounded to an integer when the rounding is certain despite an error of `bound`
+/// (by truncation, exact below 2^53: without SSE4.1 `floor` and `round` are library calls).
 fn certain_round(s: f64, bound: f64) -> Option<u64> {
-    let fraction = s - s.floor();
-    if (fraction - 0.5).abs() <= 2.0 * bound + 1e-300 || !(s < 9.0e15) {
+    if !(s < 9.0e15) {
         return None;
     }
-    Some(s.round() as u64)
+    let whole = s as u64;
+    let fraction = s - whole as f64;
+    if (fraction - 0.5).abs() <= 2.0 * bound + 1e-300 {
+        return None;
+    }
+    Some(whole + u64::from(fraction > 0.5))
+}
+
+/// `floor(log10 a)` for a positive normal `a`, or one less: from the binary exponent, as
+/// `floor(e log10 2)` (`1233 / 4096` is `log10 2` to 5e-6, which over `|e| <= 1023` moves it by
+/// less than one), plus one where the mantissa carries `a` past the next power of ten (within
+/// the powers tabulated). [`scientific_parts`] corrects it by its digit count.
+fn decimal_exponent(a: f64) -> i32 {
+    let binary = ((a.to_bits() >> 52) & 0x7ff) as i32 - 1023;
+    let k = (binary * 1233) >> 12;
+    match usize::try_from(k + 1) {
+        Ok(next) if next < POWERS.len() && a >= POWERS[next] => k + 1,
+        _ => k,
+    }
+}
+
+/// Appends the decimal digits of `n`.
+fn push_integer(out: &mut Vec<u8>, mut n: u64) {
+    let mut buffer = [0u8; 20];
+    let mut at = buffer.len();
+    loop {
+        at -= 1;
+        buffer[at] = b'0' + (n % 10) as u8;
+        n /= 10;
+        if n == 0 {
+            break;
+        }
+    }
+    out.extend_from_slice(&buffer[at..]);
 }
 
 fn digits(mut m: u64, buffer: &mut [u8]) {
@@ -48,7 +81,7 @@ fn scientific_parts(v: f64) -> Option<(u64, i32)> {
         return None;
     }
     let a = v.abs();
-    let mut exponent = a.log10().floor() as i32;
+    let mut exponent = decimal_exponent(a);
     for _ in 0..3 {
         let m = scaled(a, 12 - exponent).and_then(|(s, bound)| certain_round(s, bound))?;
         if m >= 10_000_000_000_000 {
@@ -75,8 +108,11 @@ pub fn write_scientific(out: &mut Vec<u8>, v: f64) {
         out.push(buffer[0]);
         out.push(b'.');
         out.extend_from_slice(&buffer[1..]);
-        // writing into a Vec<u8> cannot fail
-        let _ = write!(out, "e{exponent}");
+        out.push(b'e');
+        if exponent < 0 {
+            out.push(b'-');
+        }
+        push_integer(out, u64::from(exponent.unsigned_abs()));
         return;
     }
     let _ = write!(out, "{v:.12e}");
@@ -122,7 +158,8 @@ pub fn write_fixed9(out: &mut Vec<u8>, v: f64) {
         if v < 0.0 {
             out.push(b'-');
         }
-        let _ = write!(out, "{}.", q / 1_000_000_000);
+        push_integer(out, q / 1_000_000_000);
+        out.push(b'.');
         let mut buffer = [0u8; 9];
         digits(q % 1_000_000_000, &mut buffer);
         out.extend_from_slice(&buffer);
