@@ -505,7 +505,9 @@ struct SimulationRows {
     states_from: usize,
     road_at: Option<usize>,
     row: Vec<f64>,
-    scratch: Vec<(String, f64)>,
+    /// A mechanism's configuration and element forces of the row being written.
+    configuration: Option<roadrec_multibody::Configuration>,
+    forces: Vec<f64>,
     /// Peak and sum of squares of the body and wheel accelerations, the largest constraint
     /// residual, and the rows written.
     sensors: [(usize, f64, f64); 2],
@@ -523,11 +525,11 @@ impl SimulationRows {
         let road_at = record.index("road_m");
         let mut headers = vec!["time_s".to_string()];
         headers.extend(record.channels[..states_from].iter().cloned());
-        let mut scratch = Vec::new();
+        let mut configuration = None;
         if let (Some(d), Some(first)) = (dynamics, record.rows().next()) {
             headers.extend(["body_z_m".to_string(), "wheel_z_m".to_string()]);
-            d.element_forces(&first[states_from..], road_at.map_or(0.0, |k| first[k]), &mut scratch);
-            headers.extend(scratch.iter().map(|(name, _)| name.clone()));
+            headers.extend(d.element_force_names());
+            configuration = Some(d.configuration(&first[states_from..]));
         }
         headers.extend(record.channels[states_from..].iter().cloned());
         let sensor = |name: &str| record.require_index(name).map(|k| (k, 0.0, 0.0));
@@ -536,7 +538,8 @@ impl SimulationRows {
             states_from,
             road_at,
             row: vec![0.0; headers.len()],
-            scratch,
+            configuration,
+            forces: Vec::new(),
             sensors: [sensor("body_acc_mps2")?, sensor("wheel_acc_mps2")?],
             residual: (record.require_index("constraint_residual")?, 0.0),
             written: 0,
@@ -557,16 +560,14 @@ impl SimulationRows {
             self.row[0] = (first + k) as f64 / rate_hz;
             self.row[1..=from].copy_from_slice(&values[..from]);
             let mut at = from + 1;
-            if let Some(d) = dynamics {
+            if let (Some(d), Some(c)) = (dynamics, self.configuration.as_mut()) {
                 let mut h = [0.0; 2];
                 d.sensor_heights(&values[from..], &mut h);
-                d.element_forces(&values[from..], self.road_at.map_or(0.0, |k| values[k]), &mut self.scratch);
+                d.element_forces(&values[from..], self.road_at.map_or(0.0, |k| values[k]), c, &mut self.forces);
                 self.row[at..at + 2].copy_from_slice(&h);
                 at += 2;
-                for (v, (_, force)) in self.row[at..].iter_mut().zip(&self.scratch) {
-                    *v = *force;
-                }
-                at += self.scratch.len();
+                self.row[at..at + self.forces.len()].copy_from_slice(&self.forces);
+                at += self.forces.len();
             }
             self.row[at..].copy_from_slice(&values[from..]);
             self.writer.row(&self.row)?;

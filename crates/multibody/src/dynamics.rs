@@ -381,19 +381,34 @@ impl<'a> Dynamics<'a> {
         residual
     }
 
-    /// Vertical positions of the reported sensors at state `y`, m.
+    /// Vertical positions of the reported sensors at state `y`, m (each from its group's pose
+    /// alone: nothing allocated).
     pub fn sensor_heights(&self, y: &[f64], out: &mut [f64]) {
-        let c = self.configuration(y);
+        let layout = self.layout();
         for (o, &s) in out.iter_mut().zip(&self.structure.sensors) {
-            *o = self.mechanism.point(&c, &self.mechanism.sensors[s].1).z;
+            let a = &self.mechanism.sensors[s].1;
+            *o = if a.group == 0 {
+                a.offset_m.z
+            } else {
+                let i = a.group - 1;
+                let (p, q) = (&y[layout.position(i)], &y[layout.quaternion(i)]);
+                let rotation = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
+                p[2] + (rotation * a.offset_m).z
+            };
         }
     }
 
     /// The configuration (positions, normalised rotations) of state `y`.
     pub fn configuration(&self, y: &[f64]) -> Configuration {
         let mut c = self.mechanism.design();
-        read(self.layout(), y, &mut c);
+        self.read_configuration(y, &mut c);
         c
+    }
+
+    /// Overwrites `c` (a configuration of this mechanism, from [`Dynamics::configuration`]) with
+    /// that of state `y`.
+    pub fn read_configuration(&self, y: &[f64], c: &mut Configuration) {
+        read(self.layout(), y, c);
     }
 
     /// Total mechanical energy at state `y` with the road at `road_m`, J
@@ -402,9 +417,18 @@ impl<'a> Dynamics<'a> {
         crate::forces::energy(self.mechanism, &self.configuration(y), &y[self.layout().twists()], road_m)
     }
 
-    /// Element forces at state `y` with the road at `road_m` ([`crate::forces::element_forces`]).
-    pub fn element_forces(&self, y: &[f64], road_m: f64, out: &mut Vec<(String, f64)>) {
-        crate::forces::element_forces(self.mechanism, &self.configuration(y), &y[self.layout().twists()], road_m, out);
+    /// Element forces at state `y` with the road at `road_m` into `out`
+    /// ([`crate::forces::element_forces`]; their names [`Dynamics::element_force_names`]), `c`
+    /// overwritten with the state's configuration (a buffer kept from row to row: nothing is
+    /// allocated then).
+    pub fn element_forces(&self, y: &[f64], road_m: f64, c: &mut Configuration, out: &mut Vec<f64>) {
+        self.read_configuration(y, c);
+        crate::forces::element_forces(self.mechanism, c, &y[self.layout().twists()], road_m, out);
+    }
+
+    /// The names of [`Dynamics::element_forces`]' values.
+    pub fn element_force_names(&self) -> Vec<String> {
+        crate::forces::element_force_names(self.mechanism)
     }
 
     /// Which side of each kink of the force laws (a damper table's nodes, a tire's lift-off,

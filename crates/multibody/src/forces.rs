@@ -259,11 +259,22 @@ pub fn applied_into(m: &Mechanism, c: &Configuration, velocity: &[f64], inputs: 
 /// (`{name}_force_n`, positive compressing), per damper its tension force (positive in rebound),
 /// per bushing the magnitudes of its force and moment (`{name}_force_n`, `{name}_moment_nm`), and
 /// the tire's vertical force (`tire_force_n`, positive pushing the wheel up).
-pub fn element_forces(m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64, out: &mut Vec<(String, f64)>) {
+/// Their names are [`element_force_names`]; the values go into `out` (cleared: a buffer reused
+/// from row to row allocates nothing).
+pub fn element_forces(m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64, out: &mut Vec<f64>) {
     out.clear();
     for element in &m.elements {
         element.push_outputs(m, c, velocity, road_m, out);
     }
+}
+
+/// The names of [`element_forces`]' values, in their order.
+pub fn element_force_names(m: &Mechanism) -> Vec<String> {
+    let mut names = Vec::new();
+    for element in &m.elements {
+        element.push_output_names(&mut names);
+    }
+    names
 }
 
 /// Total mechanical energy, J: kinetic `v^T M v / 2`, gravity `-m g . p`, and what each element
@@ -535,23 +546,31 @@ impl Element {
         }
     }
 
-    /// The element's output channels (see [`element_forces`]).
-    pub fn push_outputs(&self, m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64, out: &mut Vec<(String, f64)>) {
+    /// The element's output values (see [`element_forces`]).
+    pub fn push_outputs(&self, m: &Mechanism, c: &Configuration, velocity: &[f64], road_m: f64, out: &mut Vec<f64>) {
         match self {
-            Element::Spring { name, ends, stiffness_n_per_m, free_length_m } => {
+            Element::Spring { ends, stiffness_n_per_m, free_length_m, .. } => {
                 let (length, _, _) = length_and_rate(m, c, velocity, ends);
-                out.push((format!("{name}_force_n"), spring_force(*stiffness_n_per_m, *free_length_m, length)));
+                out.push(spring_force(*stiffness_n_per_m, *free_length_m, length));
             }
-            Element::Damper { name, ends, velocity_mps, force_n } => {
+            Element::Damper { ends, velocity_mps, force_n, .. } => {
                 let (_, rate, _) = length_and_rate(m, c, velocity, ends);
-                out.push((format!("{name}_force_n"), table_force(velocity_mps, force_n, rate)));
+                out.push(table_force(velocity_mps, force_n, rate));
             }
-            Element::Bushing { name, ends, frame, stiffness, damping } => {
+            Element::Bushing { ends, frame, stiffness, damping, .. } => {
                 let (f, t) = bushing_wrench(m, c, velocity, ends, frame, stiffness, damping);
-                out.push((format!("{name}_force_n"), f.norm()));
-                out.push((format!("{name}_moment_nm"), t.norm()));
+                out.extend([f.norm(), t.norm()]);
             }
-            Element::Tire(tire) => out.push(("tire_force_n".into(), tire.vertical_force_n(m, c, velocity, road_m))),
+            Element::Tire(tire) => out.push(tire.vertical_force_n(m, c, velocity, road_m)),
+        }
+    }
+
+    /// The names of [`Element::push_outputs`]' values, unit-suffixed.
+    pub fn push_output_names(&self, out: &mut Vec<String>) {
+        match self {
+            Element::Spring { name, .. } | Element::Damper { name, .. } => out.push(format!("{name}_force_n")),
+            Element::Bushing { name, .. } => out.extend([format!("{name}_force_n"), format!("{name}_moment_nm")]),
+            Element::Tire(_) => out.push("tire_force_n".into()),
         }
     }
 
