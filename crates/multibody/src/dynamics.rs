@@ -122,10 +122,12 @@ struct Structure {
     /// Per constraint row, the moving groups (0-based) of its gradient's blocks, in block order
     /// (the groups [`crate::constraints::Row::value_and_gradient`] hands over, deduplicated).
     row_groups: Vec<Vec<usize>>,
-    /// `S`'s terms: per pair of rows `(k, l)`, `k <= l`, and group they share, the
-    /// column-major indices of `S[k, l]` and `S[l, k]` and those of the group's blocks in `J`'s
-    /// row `k` and `W`'s column `l`.
-    shared: Vec<[usize; 4]>,
+    /// `S`'s entries: per pair of rows `(k, l)`, `k <= l`, that share a group, the column-major
+    /// indices of `S[k, l]` and `S[l, k]` and the range of its terms in `terms`.
+    pairs: Vec<(usize, usize, std::ops::Range<usize>)>,
+    /// Per shared group of a pair, the indices of the group's blocks in `J`'s row `k` and `W`'s
+    /// column `l`.
+    terms: Vec<[usize; 2]>,
 }
 
 /// Why a mechanism cannot be run as dynamics.
@@ -213,13 +215,17 @@ impl<'a> Dynamics<'a> {
                 g
             })
             .collect();
-        let mut shared = Vec::new();
+        let (mut pairs, mut terms) = (Vec::new(), Vec::new());
         for k in 0..rows {
             for l in k..rows {
+                let first = terms.len();
                 for (bk, g) in row_groups[k].iter().enumerate() {
                     if let Some(bl) = row_groups[l].iter().position(|h| h == g) {
-                        shared.push([k + rows * l, l + rows * k, BLOCKS * k + bk, BLOCKS * l + bl]);
+                        terms.push([BLOCKS * k + bk, BLOCKS * l + bl]);
                     }
+                }
+                if terms.len() > first {
+                    pairs.push((k + rows * l, l + rows * k, first..terms.len()));
                 }
             }
         }
@@ -231,7 +237,8 @@ impl<'a> Dynamics<'a> {
                 inverse_mass: m.groups[1..].iter().map(|g| 1.0 / g.mass_kg).collect(),
                 sensors,
                 row_groups,
-                shared,
+                pairs,
+                terms,
             },
             probe: work.c.clone(),
             work,
@@ -506,12 +513,16 @@ fn position_terms(m: &Mechanism, baumgarte_per_s: f64, structure: &Structure, y:
 fn assemble_schur(structure: &Structure, j: &[[f64; 6]], w: &[[f64; 6]], s: &mut DMatrix<f64>) {
     let s = s.as_mut_slice();
     s.fill(0.0);
-    for &[kl, lk, jk, wl] in &structure.shared {
-        let x: f64 = j[jk].iter().zip(&w[wl]).map(|(a, b)| a * b).sum();
-        s[kl] += x;
-        if kl != lk {
-            s[lk] += x;
+    // each entry summed in a register over its groups (in the order `+=` on the zeroed entry
+    // summed them, so the same value), then stored once: accumulating in `s` made each term
+    // wait on the last one's store
+    for (kl, lk, range) in &structure.pairs {
+        let mut x = 0.0;
+        for &[jk, wl] in &structure.terms[range.clone()] {
+            x += j[jk].iter().zip(&w[wl]).map(|(a, b)| a * b).sum::<f64>();
         }
+        s[*kl] = x;
+        s[*lk] = x;
     }
 }
 
