@@ -162,14 +162,17 @@ impl System for Sampled<'_> {
         self.plant.evaluate(y, &self.road, dy, &mut self.acc);
     }
     fn channels(&self) -> Vec<String> {
-        recovery_columns(self.plant)
+        road_columns(self.plant)
     }
-    fn record(&mut self, t: f64, y: &[f64], dy: &mut [f64], out: &mut [f64]) {
-        let m = self.plant.inputs();
-        let (road, rest) = out.split_at_mut(m);
-        self.road_at(t, road);
-        let (acc, rest) = rest.split_at_mut(self.plant.sensors());
-        rest[0] = self.plant.evaluate(y, road, dy, acc);
+    /// The roads alone: the model's accelerations and constraint residual at each sample cost
+    /// an evaluation per sample (7 % of the MacPherson corner's evaluations), and nothing read
+    /// them (the command line, the study and the Python package take the roads). A non-finite
+    /// state records a non-finite road, which the integrator reports.
+    fn record(&mut self, t: f64, y: &[f64], _dy: &mut [f64], out: &mut [f64]) {
+        self.road_at(t, out);
+        if !y.iter().all(|v| v.is_finite()) {
+            out.fill(f64::NAN);
+        }
     }
     fn shooting(&mut self) -> Option<&mut dyn Shooting> {
         Some(self)
@@ -233,11 +236,15 @@ impl Shooting for Sampled<'_> {
     }
 }
 
-/// Layout of [`recover`]'s records: recovered roads, the recovery model's accelerations, its
-/// constraint residual.
+/// The recovered roads' names: `road_m`, or `road0_m`, `road1_m`, ...
+fn road_columns(plant: &dyn Plant) -> Vec<String> {
+    (0..plant.inputs()).map(|i| if plant.inputs() == 1 { "road_m".to_string() } else { format!("road{i}_m") }).collect()
+}
+
+/// Layout of [`recover`]'s records in the ODE formulation: recovered roads, the recovery
+/// model's accelerations, its constraint residual.
 fn recovery_columns(plant: &dyn Plant) -> Vec<String> {
-    let mut names: Vec<String> =
-        (0..plant.inputs()).map(|i| if plant.inputs() == 1 { "road_m".to_string() } else { format!("road{i}_m") }).collect();
+    let mut names = road_columns(plant);
     names.extend(plant.sensor_names().iter().map(|s| format!("model_{s}")));
     names.push("constraint_residual".into());
     names
@@ -245,8 +252,8 @@ fn recovery_columns(plant: &dyn Plant) -> Vec<String> {
 
 /// Recovers the road from recorded accelerations `measured_mps2` (row-major, the plant's
 /// sensors per sample, at `rate_hz`) with a recovery plant and gains (checked for stability
-/// first); records, by name, the recovered road (`road_m`), the recovery model's sensors
-/// (`model_*`) and its `constraint_residual`.
+/// first); records, by name, the recovered road (`road_m`, or `road0_m`, ...) and, in the ODE
+/// formulation, the recovery model's sensors (`model_*`) and its `constraint_residual`.
 ///
 /// # Errors
 /// Unstable gains, a failed static start, integrator failure (with the partial records).
@@ -317,7 +324,7 @@ pub fn recover_sampled_from(
     };
     let m = plant.inputs();
     let run = sampled(plant, gains, measured_mps2, rate_hz, config, progress, start, road)?;
-    // this module's own layout: the records start with the roads ([`recovery_columns`])
+    // this module's own layout: the records are the roads ([`road_columns`])
     let last = run.rows().last().map(|row| row[..m].to_vec()).unwrap_or_default();
     let resume = Resume { state: run.final_state.clone(), road_m: last };
     Ok((run, resume))
