@@ -180,10 +180,16 @@ impl System for Driven<'_> {
     }
 }
 
+/// The names of `inputs` road channels in every record and file: `road_m` for one, else
+/// `road0_m`, `road1_m`, ...
+pub fn road_names(inputs: usize) -> Vec<String> {
+    (0..inputs).map(|i| if inputs == 1 { "road_m".to_string() } else { format!("road{i}_m") }).collect()
+}
+
 /// Layout of [`simulate`]'s records: sensors, road inputs, constraint residual, states.
 fn simulation_columns(plant: &dyn Plant) -> Vec<String> {
     let mut names = plant.sensor_names();
-    names.extend((0..plant.inputs()).map(|i| if plant.inputs() == 1 { "road_m".to_string() } else { format!("road{i}_m") }));
+    names.extend(road_names(plant.inputs()));
     names.push("constraint_residual".into());
     names.extend(plant.state_names());
     names

@@ -136,7 +136,7 @@ pub fn recover_plant_streamed(
         headers.push("distance_m".into());
     }
     let first_road = headers.len();
-    let road_names: Vec<String> = (0..m).map(|i| if m == 1 { "road_m".to_string() } else { format!("road{i}_m") }).collect();
+    let road_names = roadrec_coupling::cosim::road_names(m);
     headers.extend(road_names.iter().cloned());
     let mut out = CsvWriter::create(&a.out, &headers)?;
     let bar = progress_bar(0, quiet);

@@ -2,7 +2,7 @@
 //! accelerations, as the controller ODE (`Offline`) or sampled, with the road held as the
 //! recording did and solved sample by sample (`Sampled`, a [`Shooting`] system).
 
-use super::{Formulation, check_gains, controller, hold_linear};
+use super::{Formulation, check_gains, controller, hold_linear, road_names};
 use crate::CouplingError;
 use crate::integrate::{Run, Shooting, ShootingError, SolverConfig, System, integrate};
 use crate::plant::Plant;
@@ -162,7 +162,7 @@ impl System for Sampled<'_> {
         self.plant.evaluate(y, &self.road, dy, &mut self.acc);
     }
     fn channels(&self) -> Vec<String> {
-        road_columns(self.plant)
+        road_names(self.plant.inputs())
     }
     /// The roads alone: the model's accelerations and constraint residual at each sample cost
     /// an evaluation per sample (7 % of the MacPherson corner's evaluations), and nothing read
@@ -236,15 +236,10 @@ impl Shooting for Sampled<'_> {
     }
 }
 
-/// The recovered roads' names: `road_m`, or `road0_m`, `road1_m`, ...
-fn road_columns(plant: &dyn Plant) -> Vec<String> {
-    (0..plant.inputs()).map(|i| if plant.inputs() == 1 { "road_m".to_string() } else { format!("road{i}_m") }).collect()
-}
-
 /// Layout of [`recover`]'s records in the ODE formulation: recovered roads, the recovery
 /// model's accelerations, its constraint residual.
 fn recovery_columns(plant: &dyn Plant) -> Vec<String> {
-    let mut names = road_columns(plant);
+    let mut names = road_names(plant.inputs());
     names.extend(plant.sensor_names().iter().map(|s| format!("model_{s}")));
     names.push("constraint_residual".into());
     names
@@ -324,7 +319,7 @@ pub fn recover_sampled_from(
     };
     let m = plant.inputs();
     let run = sampled(plant, gains, measured_mps2, rate_hz, config, progress, start, road)?;
-    // this module's own layout: the records are the roads ([`road_columns`])
+    // this module's own layout: the records are the roads ([`road_names`])
     let last = run.rows().last().map(|row| row[..m].to_vec()).unwrap_or_default();
     let resume = Resume { state: run.final_state.clone(), road_m: last };
     Ok((run, resume))

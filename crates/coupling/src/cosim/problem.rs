@@ -16,7 +16,7 @@
 //! is exact. Every evaluation is counted, those inside Jacobians apart, so work is measured
 //! deterministically as well as in wall time.
 
-use super::{Coupled, Driven, Formulation, PairInputs, simulation_start};
+use super::{Coupled, Driven, Formulation, PairInputs, road_names, simulation_start};
 use crate::integrate::{Run, SolverConfig, System, integrate};
 use crate::plant::Plant;
 use crate::{CouplingError, Measurement};
@@ -139,7 +139,7 @@ impl<'p> Problem<'p> {
                 let m = recovery.inputs();
                 let mut names: Vec<String> = test.state_names().iter().map(|s| format!("test_{s}")).collect();
                 names.extend(recovery.state_names().iter().map(|s| format!("recovery_{s}")));
-                names.extend((0..m).map(|i| if m == 1 { "road_m".to_string() } else { format!("road{i}_m") }));
+                names.extend(road_names(m));
                 names
             }
         }
