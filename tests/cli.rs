@@ -303,6 +303,34 @@ fn study_writes_report_summary_csvs_and_plots() {
     assert!(max(0) < max(2) && max(2) < max(3), "{noise:?}");
 }
 
+/// A corner's `simulate` reads its road as it goes (`TimedHeights`), but checks the whole file
+/// first: a bad row near the end of a road three pieces long is refused, with its line, before
+/// anything is integrated or written.
+#[test]
+fn a_corner_checks_its_whole_road_before_it_starts() {
+    let dir = Dir::new();
+    let out = dir.file("out.csv");
+    // row `bad` moved on by `late` s and raised to `z` m
+    let road = |bad: usize, late: f64, z: f64| {
+        let mut text = String::from("time_s,distance_m,elevation_m\n");
+        for i in 0..40_000 {
+            let t = i as f64 / 512.0 + if i == bad { late } else { 0.0 };
+            let z = if i == bad { z } else { 0.0 };
+            text.push_str(&format!("{t:.9},{:.9},{z:e}\n", 10.0 * t));
+        }
+        text
+    };
+    let high = dir.write("high.csv", &road(39_990, 0.0, 2e4));
+    assert_bad_input(&["simulate", "--model", "macpherson", "--road", &high, "--out", &out], "line 39992", Some(Path::new(&out)));
+    // 0.9 ms late: the interval before it departs from the mean by 46 %, no time goes back
+    let late = dir.write("late.csv", &road(39_995, 0.9e-3, 0.0));
+    assert_bad_input(&["simulate", "--model", "macpherson", "--road", &late, "--out", &out], "line 39997", Some(Path::new(&out)));
+    let stderr =
+        String::from_utf8_lossy(&roadrec(&["simulate", "--model", "macpherson", "--road", &late, "--out", &out]).stderr).to_string();
+    assert!(stderr.contains("uniformly"), "{stderr}");
+    assert!(!Path::new(&out).exists());
+}
+
 #[test]
 fn bad_inputs_exit_2_with_a_message_and_no_file() {
     let dir = Dir::new();

@@ -1,6 +1,6 @@
 //! The integrator-driven commands: `cosim`, and `simulate` / `recover` with multibody models.
 
-use super::road::{RoadArgs, TimedInput};
+use super::road::{RoadArgs, TimedHeights, TimedInput};
 use super::{CliError, CliResult, Kind, Output, Path, usage};
 use crate::files::write_columns;
 use crate::model_choice::{Chosen, parse_params};
@@ -484,7 +484,7 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
 /// and every state.
 pub fn simulate_mechanism(
     m: &roadrec_multibody::Mechanism,
-    road: &TimedInput,
+    road: &mut TimedHeights,
     out: &std::path::Path,
     integrator: &IntegratorArgs,
     quiet: bool,
@@ -606,36 +606,41 @@ fn keep_incomplete(
 /// Drives any plant over the road and writes its accelerations, road and states; a
 /// mechanism's sensor heights and element forces too ([`Plant::multibody`]). Streamed: the road
 /// is integrated in pieces of [`PIECE_SAMPLES`], each from the last one's final state, and
-/// written as it goes, so memory holds the road and one piece whatever the length (one hour of
-/// the MacPherson corner: 1.9 GB resident before). A road shorter than a piece is one run; on
+/// written as it goes, and a road CSV is read piece by piece too ([`TimedHeights`]), so memory
+/// holds one piece whatever the length (one hour of the MacPherson corner: 1.9 GB resident on
+/// 2026-12-21, 136 MB with the road read whole). A road shorter than a piece is one run; on
 /// longer ones each piece restarts the integrator, which moves the records by the integration
 /// tolerance. A failure keeps the rows up to it in `*.incomplete.csv`.
 pub fn simulate_plant(
     plant: &mut dyn Plant,
-    road: &TimedInput,
+    road: &mut TimedHeights,
     out: &std::path::Path,
     integrator: &IntegratorArgs,
     defaults: Defaults,
     quiet: bool,
 ) -> CliResult<Output> {
-    let mut config = integrator.config_at(defaults, road.rate_hz)?;
-    let samples = road.time_s.len();
+    let rate_hz = road.rate_hz();
+    let mut config = integrator.config_at(defaults, rate_hz)?;
+    let samples = road.samples();
     let budget = integrator.max_steps_for(samples);
-    let chosen_inputs = road.heights();
-    let m = plant.inputs();
+    if plant.inputs() != 1 {
+        return Err(usage(format!("{}: simulate drives one road input; this model has {}", plant.name(), plant.inputs())));
+    }
     let bar = progress_bar(samples, quiet);
     let mut rows: Option<SimulationRows> = None;
     let (mut start, mut statistics, mut wall_time_s) = (None::<Vec<f64>>, Statistics::default(), 0.0);
     let mut first = 0;
+    // the road of a piece, read as the pieces come
+    let mut piece = Vec::with_capacity(PIECE_SAMPLES + 1);
+    road.read(PIECE_SAMPLES + 1, &mut piece)?;
     loop {
         // a piece: the last sample of the previous piece, then up to PIECE_SAMPLES new ones
         let last = (first + PIECE_SAMPLES).min(samples.max(1) - 1);
-        let piece = &chosen_inputs[first * m..((last + 1) * m).min(chosen_inputs.len())];
         config.max_steps = budget.saturating_sub(statistics.number_of_steps).max(1);
         let result = roadrec_coupling::cosim::simulate_from(
             plant,
-            piece,
-            road.rate_hz,
+            &piece,
+            rate_hz,
             &config,
             &mut |k| {
                 if k % 256 == 0 {
@@ -650,11 +655,11 @@ pub fn simulate_plant(
             Ok(run) => run,
             Err(CouplingError::Integration(mut f)) if first > 0 || f.partial.time_s.len() > 1 => {
                 bar.finish_and_clear();
-                let kept = match keep_incomplete(rows.take(), out, &f.partial.record, skip, first, road.rate_hz, plant.multibody()) {
+                let kept = match keep_incomplete(rows.take(), out, &f.partial.record, skip, first, rate_hz, plant.multibody()) {
                     Ok(n) => format!("; the {n} samples up to there are kept, marked incomplete, in {}", partial_path(out).display()),
                     Err(_) => String::new(),
                 };
-                f.time_s += first as f64 / road.rate_hz;
+                f.time_s += first as f64 / rate_hz;
                 // the piece's budget was what the earlier pieces left of the run's
                 if let roadrec_coupling::integrate::Reason::StepBudget { max_steps } = &mut f.reason {
                     *max_steps = budget;
@@ -671,7 +676,7 @@ pub fn simulate_plant(
             Some(r) => r,
             None => rows.insert(SimulationRows::create(out, &run.record, dynamics)?),
         };
-        r.write(&run.record, skip, first, road.rate_hz, dynamics)?;
+        r.write(&run.record, skip, first, rate_hz, dynamics)?;
         statistics.add(&run.statistics);
         wall_time_s += run.wall_time_s;
         start = Some(run.final_state.clone());
@@ -679,13 +684,17 @@ pub fn simulate_plant(
             break;
         }
         first = last;
+        let end = piece[piece.len() - 1];
+        piece.clear();
+        piece.push(end);
+        road.read(PIECE_SAMPLES, &mut piece)?;
     }
     bar.finish_and_clear();
     let rows = rows.ok_or_else(|| usage(format!("{}: no samples to simulate", out.display())))?;
     let (written, sensors_seen, residual) = (rows.written, rows.sensors, rows.residual.1);
     rows.writer.finish()?;
     let mut sensors = serde_json::Map::new();
-    let t_end = (written.max(1) - 1) as f64 / road.rate_hz;
+    let t_end = (written.max(1) - 1) as f64 / rate_hz;
     let mut text = format!(
         "wrote {written} samples of {} to {} in {wall_time_s:.2} s ({:.1} x real time)\n",
         plant.name(),
@@ -700,7 +709,7 @@ pub fn simulate_plant(
     }
     Ok(Output {
         text,
-        json: json!({ "out": out, "model": plant.name(), "samples": written, "rate_hz": road.rate_hz, "accelerations": sensors,
+        json: json!({ "out": out, "model": plant.name(), "samples": written, "rate_hz": rate_hz, "accelerations": sensors,
             "max_constraint_residual": residual, "wall_time_s": wall_time_s, "real_time_factor": t_end / wall_time_s.max(1e-12),
             "method": config.method.name(), "rtol": config.rtol, "atol": config.atol, "atol_velocity": config.atol_velocity(), "statistics": statistics_json(&statistics),
             "pieces": samples.saturating_sub(2) / PIECE_SAMPLES + 1 }),

@@ -245,6 +245,79 @@ impl RoadArgs {
     pub fn timed(&self) -> CliResult<TimedInput> {
         timed_road(&self.road, self.speed_mps, self.rate_hz)
     }
+
+    /// The heights under the wheel on the road's time grid, read as they are needed
+    /// ([`timed_heights`]).
+    pub fn timed_heights(&self) -> CliResult<TimedHeights> {
+        timed_heights(&self.road, self.speed_mps, self.rate_hz)
+    }
+}
+
+/// The heights under the reference wheel on a road's time grid ([`TimedInput::heights`]),
+/// read piece by piece: a road CSV streamed from its file, so that memory does not grow with
+/// its length; the other formats read whole.
+pub enum TimedHeights {
+    /// A road CSV.
+    Streamed(Box<roadrec_road::io::TimedRoadCsv>),
+    /// Any other road file.
+    Whole {
+        /// Every height, m.
+        heights: Vec<f64>,
+        /// The grid's rate, Hz.
+        rate_hz: f64,
+        /// Heights read so far.
+        read: usize,
+    },
+}
+
+impl TimedHeights {
+    /// Samples on the grid.
+    pub fn samples(&self) -> usize {
+        match self {
+            TimedHeights::Streamed(road) => road.samples(),
+            TimedHeights::Whole { heights, .. } => heights.len(),
+        }
+    }
+
+    /// The grid's rate, Hz.
+    pub fn rate_hz(&self) -> f64 {
+        match self {
+            TimedHeights::Streamed(road) => road.rate_hz(),
+            TimedHeights::Whole { rate_hz, .. } => *rate_hz,
+        }
+    }
+
+    /// Appends the next `count` heights (m) to `out`, fewer at the grid's end; returns how many.
+    ///
+    /// # Errors
+    /// A streamed file that cannot be read again or changed since it was checked.
+    pub fn read(&mut self, count: usize, out: &mut Vec<f64>) -> CliResult<usize> {
+        match self {
+            TimedHeights::Streamed(road) => Ok(road.read(count, out)?),
+            TimedHeights::Whole { heights, read, .. } => {
+                let next = &heights[*read..(*read + count).min(heights.len())];
+                out.extend_from_slice(next);
+                *read += next.len();
+                Ok(next.len())
+            }
+        }
+    }
+}
+
+/// The heights of the road at `path` on its time grid, as [`timed_road`] and
+/// [`TimedInput::heights`] give them, bit for bit: a road CSV is checked in one pass (the same
+/// errors) and then read as the heights are asked for.
+pub fn timed_heights(path: &Path, speed_mps: Option<f64>, rate_hz: f64) -> CliResult<TimedHeights> {
+    if roadrec_road::io::detect(path)? == roadrec_road::io::Format::RoadCsv {
+        let scan = roadrec_road::io::RoadCsvScan::open(path, speed_mps, crate::files::RATE_TOLERANCE)?;
+        if let Some(road) = scan.on_file_grid(speed_mps)? {
+            return Ok(TimedHeights::Streamed(Box::new(road)));
+        }
+        let speed = speed_mps.ok_or_else(|| usage(format!("{}: distance-only road: give --speed-mps", path.display())))?;
+        return Ok(TimedHeights::Streamed(Box::new(scan.on_time_grid(speed, rate_hz)?)));
+    }
+    let road = timed_road(path, speed_mps, rate_hz)?;
+    Ok(TimedHeights::Whole { heights: road.heights(), rate_hz: road.rate_hz, read: 0 })
 }
 
 /// A road file on a time grid: the file's own grid when it has `time_s` (it must be

@@ -130,14 +130,14 @@ pub fn simulate(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {
     if a.model.model.starts_with("reduced:") {
         let params = crate::model_choice::parse_params(a.model.params.as_deref().unwrap_or(""))?;
         let chosen = crate::model_choice::Chosen::resolve(&a.model.model, &params)?;
-        let road = a.road.timed()?;
+        let mut road = a.road.timed_heights()?;
         let defaults = super::coupled::RECORDING.for_models(&[&chosen]);
-        return super::coupled::simulate_plant(chosen.plant()?.as_mut(), &road, &a.out, &a.integrator, defaults, quiet);
+        return super::coupled::simulate_plant(chosen.plant()?.as_mut(), &mut road, &a.out, &a.integrator, defaults, quiet);
     }
     if !crate::model_choice::LINEAR_MODELS.contains(&a.model.model.as_str()) && !a.model.model.contains(':') {
         let m = super::multibody::mechanism(&a.model)?;
-        let road = a.road.timed()?;
-        return simulate_mechanism(&m, &road, &a.out, &a.integrator, quiet);
+        let mut road = a.road.timed_heights()?;
+        return simulate_mechanism(&m, &mut road, &a.out, &a.integrator, quiet);
     }
     let model = a.model.build()?;
     let left = a.road.timed()?;

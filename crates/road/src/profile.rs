@@ -160,23 +160,7 @@ impl Profile {
     /// # Errors
     /// Non-positive speed or rate; fewer than 2 time samples.
     pub fn on_time_grid(&self, speed_mps: f64, rate_hz: f64) -> Result<TimedRoad, RoadError> {
-        check_positive("speed_mps", speed_mps)?;
-        check_positive("rate_hz", rate_hz)?;
-        let duration = self.length_m() / speed_mps;
-        let intervals = (duration * rate_hz * (1.0 + 1e-12)).floor();
-        if !(intervals <= MAX_TIME_SAMPLES as f64) {
-            return Err(RoadError::InvalidProfile(format!(
-                "{:.6e} m at {speed_mps} m/s and {rate_hz} Hz would be {intervals:.3e} samples, more than the {MAX_TIME_SAMPLES} a timed road may hold: check the distances for a typo, or lower the rate",
-                self.length_m()
-            )));
-        }
-        let count = intervals as usize + 1;
-        if count < 2 {
-            return Err(RoadError::InvalidProfile(format!(
-                "{:.3} m at {speed_mps} m/s lasts less than one sample at {rate_hz} Hz",
-                self.length_m()
-            )));
-        }
+        let count = time_grid_samples(self.length_m(), speed_mps, rate_hz)?;
         let d0 = self.distance_m[0];
         let time_s: Vec<f64> = (0..count).map(|k| k as f64 / rate_hz).collect();
         let distance_m: Vec<f64> = time_s.iter().map(|t| d0 + speed_mps * t).collect();
@@ -208,6 +192,28 @@ impl TimedRoad {
         let distance_m = time_s.iter().map(|t| speed_mps * t).collect();
         Ok(TimedRoad { time_s, distance_m, elevation_m, rate_hz, speed_mps })
     }
+}
+
+/// Samples of a road `length_m` long driven at `speed_mps` on a grid at `rate_hz` from its
+/// start ([`Profile::on_time_grid`]).
+///
+/// # Errors
+/// A non-positive speed or rate; more than [`MAX_TIME_SAMPLES`]; less than one sample.
+pub(crate) fn time_grid_samples(length_m: f64, speed_mps: f64, rate_hz: f64) -> Result<usize, RoadError> {
+    check_positive("speed_mps", speed_mps)?;
+    check_positive("rate_hz", rate_hz)?;
+    let duration = length_m / speed_mps;
+    let intervals = (duration * rate_hz * (1.0 + 1e-12)).floor();
+    if !(intervals <= MAX_TIME_SAMPLES as f64) {
+        return Err(RoadError::InvalidProfile(format!(
+            "{length_m:.6e} m at {speed_mps} m/s and {rate_hz} Hz would be {intervals:.3e} samples, more than the {MAX_TIME_SAMPLES} a timed road may hold: check the distances for a typo, or lower the rate"
+        )));
+    }
+    let count = intervals as usize + 1;
+    if count < 2 {
+        return Err(RoadError::InvalidProfile(format!("{length_m:.3} m at {speed_mps} m/s lasts less than one sample at {rate_hz} Hz")));
+    }
+    Ok(count)
 }
 
 #[cfg(test)]

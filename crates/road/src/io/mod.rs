@@ -13,11 +13,13 @@ pub mod capture;
 pub mod crg;
 pub mod erd;
 pub mod numbers;
+pub mod stream;
 pub mod table;
 pub mod text;
 
 use crate::{Profile, RoadError, TimedRoad};
 use std::path::Path;
+pub use stream::{RoadCsvScan, TimedRoadCsv};
 pub use table::{Rows, Table, is_provided, provide, read_table, withdraw_all};
 
 /// A road read from a file: the profile, and the time column when the file had one.
@@ -245,8 +247,12 @@ pub fn detect(path: &Path) -> Result<Format, RoadError> {
         return Ok(Format::RoadCsv);
     }
     let name = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| RoadError::file(&name, None, format!("cannot read: {e}")))?;
-    let head = String::from_utf8_lossy(&bytes[..bytes.len().min(4096)]).to_string();
+    // the first 4096 bytes only: a road of an hour is 90 MB
+    let mut bytes = Vec::with_capacity(4096);
+    std::fs::File::open(path)
+        .and_then(|f| std::io::Read::read_to_end(&mut std::io::Read::take(f, 4096), &mut bytes))
+        .map_err(|e| RoadError::file(&name, None, format!("cannot read: {e}")))?;
+    let head = String::from_utf8_lossy(&bytes).to_string();
     let first = head.lines().map(str::trim).find(|l| !l.is_empty()).ok_or_else(|| RoadError::file(&name, Some(1), "the file is empty"))?;
     if head.contains("$ROAD_CRG") || first.starts_with("$CT") || first.starts_with('$') {
         Ok(Format::Crg)

@@ -18,7 +18,7 @@ pub struct Table {
 
 thread_local! {
     /// Tables provided in memory on this thread, by path ([`provide`]).
-    static PROVIDED: std::cell::RefCell<Vec<Table>> = const { std::cell::RefCell::new(Vec::new()) };
+    static PROVIDED: std::cell::RefCell<Vec<std::rc::Rc<Table>>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Provides a table in memory under `table.path` for the calls made on this thread until
@@ -47,7 +47,7 @@ pub fn provide(headers: Vec<String>, columns: Vec<Vec<f64>>, path: &str) -> Resu
     PROVIDED.with(|p| {
         let mut p = p.borrow_mut();
         p.retain(|t| t.path != path);
-        p.push(table);
+        p.push(std::rc::Rc::new(table));
     });
     Ok(())
 }
@@ -79,7 +79,8 @@ pub struct Rows {
 
 enum Source {
     File(Box<csv::Reader<std::io::BufReader<std::fs::File>>>),
-    Provided(Table),
+    /// Shared, not copied: a streamed road opens its table more than once.
+    Provided(std::rc::Rc<Table>),
 }
 
 impl Rows {
@@ -211,7 +212,7 @@ impl Rows {
 pub fn read_table(path: &Path) -> Result<Table, RoadError> {
     let mut rows = Rows::open(path)?;
     if let Source::Provided(table) = &rows.source {
-        return Ok(table.clone());
+        return Ok(Table::clone(table));
     }
     let mut columns = vec![Vec::new(); rows.headers.len()];
     let mut lines = Vec::new();
