@@ -303,6 +303,41 @@ fn study_writes_report_summary_csvs_and_plots() {
     assert!(max(0) < max(2) && max(2) < max(3), "{noise:?}");
 }
 
+/// `simulate` streams a road CSV (a linear model's wheels each at their offset on their track, a
+/// corner's one wheel) and reads other formats whole: the same road as CSV and as two-column
+/// text gives the same files, byte for byte, on a full car with a second track and on the
+/// MacPherson corner.
+#[test]
+fn streamed_and_whole_roads_simulate_alike() {
+    let dir = Dir::new();
+    let (mut csv, mut text, mut right_csv, mut right_text) =
+        ("distance_m,elevation_m\n".to_string(), String::new(), "distance_m,elevation_m\n".to_string(), String::new());
+    for i in 0..1500 {
+        let d = 0.013 * i as f64 + 1e-3 * (i as f64).sqrt();
+        let (z, zr) = (0.01 * (0.21 * i as f64).sin(), 0.008 * (0.17 * i as f64).cos());
+        csv.push_str(&format!("{d:.6},{z:e}\n"));
+        text.push_str(&format!("{d:.6} {z:e}\n"));
+        right_csv.push_str(&format!("{:.6},{zr:e}\n", d - 0.5));
+        right_text.push_str(&format!("{:.6} {zr:e}\n", d - 0.5));
+    }
+    let (csv, text) = (dir.write("road.csv", &csv), dir.write("road.txt", &text));
+    let (right_csv, right_text) = (dir.write("right.csv", &right_csv), dir.write("right.txt", &right_text));
+    for model in ["full-car", "macpherson"] {
+        let mut outputs = Vec::new();
+        for (road, right) in [(&csv, &right_csv), (&text, &right_text)] {
+            let out = dir.file(&format!("{model}_{}.csv", outputs.len()));
+            let mut args = vec!["simulate", "--model", model, "--road", road, "--speed-mps", "9", "--out", &out];
+            if model == "full-car" {
+                args.extend(["--road-right", right]);
+            }
+            json_ok(&args);
+            outputs.push(std::fs::read(&out).expect("output"));
+        }
+        assert!(outputs[0].len() > 10_000, "{model}: {} bytes", outputs[0].len());
+        assert!(outputs[0] == outputs[1], "{model}: the streamed road CSV and the text file differ");
+    }
+}
+
 /// A corner's `simulate` reads its road as it goes (`TimedHeights`), but checks the whole file
 /// first: a bad row near the end of a road three pieces long is refused, with its line, before
 /// anything is integrated or written.

@@ -304,6 +304,124 @@ impl TimedHeights {
     }
 }
 
+/// The road inputs of a linear model on the time grid of its road, a sample at a time
+/// ([`ModelInputs::next`]), as [`TimedInput::model_inputs`] gives them, bit for bit: road CSVs
+/// streamed from their files (each input its own reader, at its offset), other formats whole.
+pub enum ModelInputs {
+    /// Road CSVs: the grid on the first track's file, the second track's file when there is
+    /// one, and per input its file (0 the first, 1 the second), cursor and offset (m).
+    Streamed {
+        /// The grid, reading the first track.
+        grid: Box<roadrec_road::io::TimedRoadCsv>,
+        /// The second track's file.
+        right: Option<Box<roadrec_road::io::Tracks>>,
+        /// Per input: file, cursor, offset along the road (m).
+        wheels: Vec<(usize, usize, f64)>,
+    },
+    /// Any other road files.
+    Whole {
+        /// The grid.
+        road: TimedInput,
+        /// Every input, row-major.
+        inputs: Vec<f64>,
+        /// Samples given so far.
+        read: usize,
+    },
+}
+
+impl ModelInputs {
+    /// The grid's rate, Hz.
+    pub fn rate_hz(&self) -> f64 {
+        match self {
+            ModelInputs::Streamed { grid, .. } => grid.rate_hz(),
+            ModelInputs::Whole { road, .. } => road.rate_hz,
+        }
+    }
+
+    /// The speed, m/s.
+    pub fn speed_mps(&self) -> f64 {
+        match self {
+            ModelInputs::Streamed { grid, .. } => grid.speed_mps(),
+            ModelInputs::Whole { road, .. } => road.speed_mps,
+        }
+    }
+
+    /// The next sample's inputs into `row` (one per model road input) and its time (s), `None`
+    /// past the grid's end.
+    ///
+    /// # Errors
+    /// A streamed file that cannot be read again or changed since it was checked.
+    pub fn next(&mut self, row: &mut [f64]) -> CliResult<Option<f64>> {
+        match self {
+            ModelInputs::Streamed { grid, right, wheels } => {
+                let Some(t) = grid.next_time()? else { return Ok(None) };
+                // `TimedInput::model_inputs`' distance, in its order
+                let at = grid.start_m() + grid.speed_mps() * t;
+                for (value, &(file, cursor, offset_m)) in row.iter_mut().zip(wheels.iter()) {
+                    let tracks = match (file, right.as_deref_mut()) {
+                        (1, Some(right)) => right,
+                        _ => grid.tracks(),
+                    };
+                    *value = tracks.elevation_at(cursor, at + offset_m)?;
+                }
+                Ok(Some(t))
+            }
+            ModelInputs::Whole { road, inputs, read } => {
+                let Some(&t) = road.time_s.get(*read) else { return Ok(None) };
+                let m = row.len();
+                row.copy_from_slice(&inputs[*read * m..(*read + 1) * m]);
+                *read += 1;
+                Ok(Some(t))
+            }
+        }
+    }
+}
+
+/// The inputs of `model` driven over `left` (and `right`, the second track, else `left` again)
+/// as the linear `simulate` takes them ([`ModelInputs`]).
+pub fn model_inputs(left: &RoadArgs, right: Option<&std::path::Path>, model: &roadrec_linear::VehicleModel) -> CliResult<ModelInputs> {
+    let is_csv = |path: &std::path::Path| -> CliResult<bool> { Ok(roadrec_road::io::detect(path)? == roadrec_road::io::Format::RoadCsv) };
+    if is_csv(&left.road)? && right.map_or(Ok(true), is_csv)? {
+        let scan = roadrec_road::io::RoadCsvScan::open(&left.road, left.speed_mps, crate::files::RATE_TOLERANCE)?;
+        let grid = match scan.on_file_grid(left.speed_mps)? {
+            Some(grid) => grid,
+            None => {
+                let speed =
+                    left.speed_mps.ok_or_else(|| usage(format!("{}: distance-only road: give --speed-mps", left.road.display())))?;
+                scan.on_time_grid(speed, left.rate_hz)?
+            }
+        };
+        // the second track is read as a timed road at the first one's speed and rate
+        let mut right = match right {
+            Some(path) => {
+                let right = roadrec_road::io::RoadCsvScan::open(path, Some(grid.speed_mps()), crate::files::RATE_TOLERANCE)?;
+                if right.on_file_grid(Some(grid.speed_mps()))?.is_none() {
+                    right.on_time_grid(grid.speed_mps(), grid.rate_hz())?;
+                }
+                Some(Box::new(right.tracks()?))
+            }
+            None => None,
+        };
+        let mut grid = Box::new(grid);
+        let wheels = (0..model.roads())
+            .map(|i| {
+                Ok(match (model.road_track[i], right.as_deref_mut()) {
+                    (0, _) | (_, None) => (0, grid.tracks().cursor()?, model.road_offsets_m[i]),
+                    (_, Some(right)) => (1, right.cursor()?, model.road_offsets_m[i]),
+                })
+            })
+            .collect::<CliResult<Vec<_>>>()?;
+        return Ok(ModelInputs::Streamed { grid, right, wheels });
+    }
+    let road = left.timed()?;
+    let right = match right {
+        Some(path) => timed_road(&path.to_path_buf(), Some(road.speed_mps), road.rate_hz)?.profile,
+        None => road.profile.clone(),
+    };
+    let inputs = road.model_inputs(model, &right);
+    Ok(ModelInputs::Whole { road, inputs, read: 0 })
+}
+
 /// The heights of the road at `path` on its time grid, as [`timed_road`] and
 /// [`TimedInput::heights`] give them, bit for bit: a road CSV is checked in one pass (the same
 /// errors) and then read as the heights are asked for.

@@ -4,10 +4,10 @@ use super::coupled::{IntegratorArgs, MeasurementArgs, recover_with_plant, settli
 use super::estimate::{Estimator, KalmanOptions};
 use super::road::{RoadArgs, timed_road};
 use super::{CliResult, GainArgs, ModelArgs, Output, Path, check_output, usage};
-use crate::files::{read_recording, write_columns, write_record};
+use crate::files::{read_recording, write_columns};
 use clap::Args;
 use roadrec_coupling::cosim::Formulation;
-use roadrec_linear::recovery::{LinearRecovery, SampledLinearRecovery, simulate_vehicle};
+use roadrec_linear::recovery::{LinearRecovery, SampledLinearRecovery};
 use roadrec_signal::Hold;
 use roadrec_signal::butterworth::{Pass, digital};
 use roadrec_signal::peak_rms;
@@ -140,18 +140,53 @@ pub fn simulate(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {
         return simulate_mechanism(&m, &mut road, &a.out, &a.integrator, quiet);
     }
     let model = a.model.build()?;
-    let left = a.road.timed()?;
-    let right = match &a.road_right {
-        Some(path) => timed_road(path, Some(left.speed_mps), left.rate_hz)?.profile,
-        None => left.profile.clone(),
-    };
-    let roads = left.model_inputs(&model, &right);
-    let record = simulate_vehicle(&model, &left.time_s, &roads, left.rate_hz, Hold::Linear)?;
-    write_record(&a.out, &record)?;
+    simulate_linear(&model, &mut super::road::model_inputs(&a.road, a.road_right.as_deref(), &model)?, &a.out)
+}
+
+/// A linear model over its road inputs, written sample by sample as it goes (memory does not
+/// grow with the road): the record of [`roadrec_linear::recovery::simulate_vehicle`] (sensors, roads, states), bit for
+/// bit, by the same exact discretisation and stepper.
+fn simulate_linear(model: &roadrec_linear::VehicleModel, inputs: &mut super::road::ModelInputs, out: &Path) -> CliResult<Output> {
+    let rate_hz = inputs.rate_hz();
+    let ss = model.state_space();
+    let discrete = roadrec_linear::discretize::discretize(&ss.a, &ss.b, 1.0 / rate_hz, Hold::Linear);
+    let (n, l, m) = (ss.states(), ss.outputs(), model.roads());
+    let mut stepper = roadrec_linear::stepper::state_stepper(&discrete, m);
+    let mut headers = vec!["time_s".to_string()];
+    headers.extend(model.sensor_names.iter().cloned());
+    headers.extend(model.road_names.iter().cloned());
+    headers.extend(model.state_names());
+    let mut writer = roadrec_road::io::CsvWriter::create(out, &headers)?;
+    let mut row = vec![0.0; 1 + l + m + n];
+    let mut w = vec![0.0; m];
+    let (mut peaks, mut squares) = (vec![0.0_f64; l], vec![0.0_f64; l]);
+    let mut samples = 0;
+    while let Some(t) = inputs.next(&mut w)? {
+        let x = stepper.step(&w);
+        row[0] = t;
+        for i in 0..l {
+            // `simulate`'s sum, in its order
+            let mut y = 0.0;
+            for j in 0..n {
+                y += ss.c[(i, j)] * x[j];
+            }
+            for j in 0..m {
+                y += ss.d[(i, j)] * w[j];
+            }
+            row[1 + i] = y;
+            peaks[i] = peaks[i].max(y.abs());
+            squares[i] += y * y;
+        }
+        row[1 + l..1 + l + m].copy_from_slice(&w);
+        row[1 + l + m..].copy_from_slice(x);
+        writer.row(&row)?;
+        samples += 1;
+    }
+    writer.finish()?;
     let mut sensors = serde_json::Map::new();
-    let mut text = format!("wrote {} samples at {} Hz to {}\n", left.time_s.len(), left.rate_hz, a.out.display());
-    for name in &model.sensor_names {
-        let (peak, rms) = peak_rms(&record.require(name)?);
+    let mut text = format!("wrote {samples} samples at {rate_hz} Hz to {}\n", out.display());
+    for (i, name) in model.sensor_names.iter().enumerate() {
+        let (peak, rms) = (peaks[i], (squares[i] / samples.max(1) as f64).sqrt());
         text.push_str(&format!("  {name}: peak {peak:.4} rms {rms:.4}\n"));
         let key = name.trim_end_matches("_mps2");
         sensors.insert(format!("{key}_peak_mps2"), json!(peak));
@@ -159,7 +194,7 @@ pub fn simulate(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {
     }
     Ok(Output {
         text,
-        json: json!({ "out": a.out, "model": model.name, "samples": left.time_s.len(), "rate_hz": left.rate_hz, "speed_mps": left.speed_mps, "accelerations": sensors }),
+        json: json!({ "out": out, "model": model.name, "samples": samples, "rate_hz": rate_hz, "speed_mps": inputs.speed_mps(), "accelerations": sensors }),
     })
 }
 

@@ -19,7 +19,7 @@ pub mod text;
 
 use crate::{Profile, RoadError, TimedRoad};
 use std::path::Path;
-pub use stream::{RoadCsvScan, TimedRoadCsv};
+pub use stream::{RoadCsvScan, TimedRoadCsv, Tracks};
 pub use table::{Rows, Table, is_provided, provide, read_table, withdraw_all};
 
 /// A road read from a file: the profile, and the time column when the file had one.

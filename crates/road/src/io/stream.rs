@@ -1,9 +1,11 @@
 //! A road CSV on its time grid, read row by row: [`RoadCsvScan`] checks the file in one pass
 //! as [`super::read_road_csv`] and a timed read of it do (the same errors, in the same order),
-//! and [`TimedRoadCsv`] then interpolates its heights on the time grid as they are asked for.
-//! Memory does not grow with the file: the checks keep running extremes, not columns, and read
-//! the file again only to name the line of a failure they found (or, where the distance steps
-//! span more than [`MAX_STEP_RATIO`], to find their median).
+//! and [`Tracks`] then reads it forward once for every wheel on it, each at its own cursor, as
+//! [`TimedRoadCsv`] does for one wheel on the file's time grid. Memory does not grow with the
+//! file: the checks keep running extremes, not columns, and read the file again only to name
+//! the line of a failure they found (or, where the distance steps span more than
+//! [`MAX_STEP_RATIO`], to find their median); the readers keep the rows between their rearmost
+//! and foremost cursors.
 
 use super::{MAX_ELEVATION_M, MAX_STEP_RATIO, Rows};
 use crate::{RoadError, check_positive};
@@ -310,7 +312,7 @@ fn first_time_departure(scan: &RoadCsvScan, name: &str, step: f64, departs: impl
             Some(line),
             format!("time_s is not uniformly sampled: interval {d} here, {step} on average (resample the file to a uniform rate)"),
         ),
-        Ok(None) => RoadError::file(name, None, "the file changed while it was read"),
+        Ok(None) => changed(name),
         Err(e) => e,
     }
 }
@@ -324,53 +326,180 @@ enum Grid {
     Uniform,
 }
 
-/// A checked road CSV's heights on a time grid, interpolated linearly between its samples (and
-/// held beyond its ends) as they are read ([`TimedRoadCsv::read`]), as
-/// [`crate::Profile::elevation_at`] gives them at the distance driven: the same numbers as the
-/// whole file would give, bit for bit.
-pub struct TimedRoadCsv {
+/// A row of a road CSV: its time (0 without a time column), distance and elevation.
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    time_s: f64,
+    distance_m: f64,
+    elevation_m: f64,
+}
+
+/// A checked road CSV read forward once for several cursors at once ([`Tracks::elevation_at`]
+/// along its distance, [`TimedRoadCsv::next_time`] down its rows): the rows from the earliest a
+/// cursor still needs to the latest read are kept, so memory follows the cursors' spread (a
+/// wheelbase), not the file. The elevations are [`crate::Profile::elevation_at`]'s, bit for bit.
+pub struct Tracks {
     scan: RoadCsvScan,
-    grid: Grid,
+    rows: Rows,
+    first: Node,
+    buffer: std::collections::VecDeque<Node>,
+    /// File row of `buffer[0]`.
+    base: usize,
+    /// Per cursor, the file row it stands at (the lower node of its last interpolation).
+    cursors: Vec<usize>,
+}
+
+impl std::fmt::Debug for Tracks {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Tracks").field("path", &self.scan.path).field("cursors", &self.cursors).finish()
+    }
+}
+
+impl Tracks {
+    /// Adds a cursor at the first row; returns its index. Cursors are added before any reads:
+    /// the rows behind the cursors are dropped as they move.
+    ///
+    /// # Errors
+    /// Rows were dropped already.
+    pub fn cursor(&mut self) -> Result<usize, RoadError> {
+        if self.base > 0 {
+            return Err(RoadError::file(self.rows.path(), None, "a wheel added after the road was read past its start"));
+        }
+        self.cursors.push(0);
+        Ok(self.cursors.len() - 1)
+    }
+
+    /// File row `i`, reading forward as needed; `None` past the end.
+    fn row(&mut self, i: usize) -> Result<Option<Node>, RoadError> {
+        while self.base + self.buffer.len() <= i {
+            let Some((_, v)) = self.rows.next_row()? else { return Ok(None) };
+            let node = node_of(&self.scan, v);
+            self.buffer.push_back(node);
+        }
+        Ok(Some(self.buffer[i - self.base]))
+    }
+
+    /// Moves `cursor` to row `i` and drops the rows no cursor needs.
+    fn set(&mut self, cursor: usize, i: usize) {
+        self.cursors[cursor] = i;
+        let least = self.cursors.iter().copied().min().unwrap_or(i);
+        while self.base < least && !self.buffer.is_empty() {
+            self.buffer.pop_front();
+            self.base += 1;
+        }
+    }
+
+    /// The elevation at distance `x` for `cursor` (linear between samples, held beyond the ends,
+    /// as [`roadrec_signal::hold::interpolate_linear`]); each cursor's `x` at least its last.
+    ///
+    /// # Errors
+    /// The file cannot be read again, or changed since it was checked.
+    pub fn elevation_at(&mut self, cursor: usize, x: f64) -> Result<f64, RoadError> {
+        if x <= self.first.distance_m {
+            return Ok(self.first.elevation_m);
+        }
+        let mut lower = self.cursors[cursor];
+        let lower_node = loop {
+            let here = self.row(lower)?.ok_or_else(|| changed(self.rows.path()))?;
+            match self.row(lower + 1)? {
+                Some(upper) if upper.distance_m <= x => lower += 1,
+                Some(upper) => {
+                    let fraction = (x - here.distance_m) / (upper.distance_m - here.distance_m);
+                    break here.elevation_m + fraction * (upper.elevation_m - here.elevation_m);
+                }
+                None => break here.elevation_m,
+            }
+        };
+        self.set(cursor, lower);
+        Ok(lower_node)
+    }
+}
+
+fn node_of(scan: &RoadCsvScan, v: &[f64]) -> Node {
+    // the selected cells: time (when the file has it), distance (when it has it), elevation
+    let c = &scan.columns;
+    let time_s = if c.time.is_some() { v[0] } else { 0.0 };
+    let distance_m = match c.distance {
+        Some(_) => v[usize::from(c.time.is_some())],
+        None => (time_s - scan.first_time_s) * scan.time_only_speed_mps,
+    };
+    Node { time_s, distance_m, elevation_m: v[v.len() - 1] }
+}
+
+fn changed(path: &str) -> RoadError {
+    RoadError::file(path, None, "the file changed while it was read: read it again")
+}
+
+impl RoadCsvScan {
+    /// The file read forward for cursors ([`Tracks::cursor`]), from its first row.
+    ///
+    /// # Errors
+    /// The file cannot be read again, or changed since it was checked.
+    pub fn tracks(&self) -> Result<Tracks, RoadError> {
+        let mut rows = Rows::open(&self.path)?;
+        let Columns { time, distance, elevation } = self.columns;
+        let selected: Vec<usize> = time.into_iter().chain(distance).chain([elevation]).collect();
+        rows.select(&selected);
+        let name = self.path.display().to_string();
+        let first = match rows.next_row()? {
+            Some((_, v)) => node_of(self, v),
+            None => return Err(changed(&name)),
+        };
+        let mut tracks = Tracks { scan: self.clone(), rows, first, buffer: [first].into(), base: 0, cursors: Vec::new() };
+        if tracks.row(1)?.is_none() {
+            return Err(changed(&name));
+        }
+        Ok(tracks)
+    }
+
+    /// The distance of the first row, m.
+    pub fn first_distance_m(&self) -> f64 {
+        self.first_distance_m
+    }
+}
+
+/// A checked road CSV on a time grid: its times ([`TimedRoadCsv::next_time`]) and the heights
+/// under the wheel there ([`TimedRoadCsv::read`]), the profile driven from its first sample at
+/// the grid's speed; more wheels on the same file by [`TimedRoadCsv::tracks`].
+pub struct TimedRoadCsv {
     rate_hz: f64,
     speed_mps: f64,
     samples: usize,
-    /// The file's rows as interpolation nodes (distance, elevation).
-    nodes: Rows,
-    /// The file's time column, for [`Grid::File`].
-    times: Option<Rows>,
-    first: (f64, f64),
-    lower: (f64, f64),
-    upper: (f64, f64),
-    /// Heights read so far.
+    start_m: f64,
+    first_time_s: f64,
+    tracks: Tracks,
+    /// The wheel of [`TimedRoadCsv::read`] (added by its first call) and, on the file's own
+    /// grid, the times' cursor.
+    wheel: Option<usize>,
+    time: Option<usize>,
+    /// Times given so far.
     read: usize,
 }
 
 impl std::fmt::Debug for TimedRoadCsv {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("TimedRoadCsv").field("path", &self.scan.path).field("samples", &self.samples).field("read", &self.read).finish()
+        f.debug_struct("TimedRoadCsv").field("tracks", &self.tracks).field("samples", &self.samples).field("read", &self.read).finish()
     }
 }
 
 impl TimedRoadCsv {
     fn new(scan: &RoadCsvScan, grid: Grid, rate_hz: f64, speed_mps: f64, samples: usize) -> Result<Self, RoadError> {
-        let mut nodes = Rows::open(&scan.path)?;
-        let times = match (grid, scan.columns.time) {
-            (Grid::File, Some(t)) => {
-                let mut rows = Rows::open(&scan.path)?;
-                rows.select(&[t]);
-                Some(rows)
-            }
-            _ => None,
+        let mut tracks = scan.tracks()?;
+        let time = match grid {
+            Grid::File => Some(tracks.cursor()?),
+            Grid::Uniform => None,
         };
-        let node = |rows: &mut Rows| -> Result<(f64, f64), RoadError> {
-            match rows.next_row()? {
-                Some((_, values)) => Ok((scan.distance(values), values[scan.columns.elevation])),
-                None => Err(RoadError::file(rows.path(), None, "the file changed while it was read")),
-            }
-        };
-        let first = node(&mut nodes)?;
-        let upper = node(&mut nodes)?;
-        Ok(TimedRoadCsv { scan: scan.clone(), grid, rate_hz, speed_mps, samples, nodes, times, first, lower: first, upper, read: 0 })
+        Ok(TimedRoadCsv {
+            rate_hz,
+            speed_mps,
+            samples,
+            start_m: scan.first_distance_m,
+            first_time_s: scan.first_time_s,
+            tracks,
+            wheel: None,
+            time,
+            read: 0,
+        })
     }
 
     /// Samples on the grid.
@@ -388,44 +517,55 @@ impl TimedRoadCsv {
         self.speed_mps
     }
 
-    /// Appends the next `count` heights (m) to `out` (fewer at the grid's end); returns how many.
+    /// The distance the grid starts at (the file's first), m.
+    pub fn start_m(&self) -> f64 {
+        self.start_m
+    }
+
+    /// The file read for more wheels: add a cursor ([`Tracks::cursor`]) per wheel before the
+    /// first time is read (and use them instead of [`TimedRoadCsv::read`]).
+    pub fn tracks(&mut self) -> &mut Tracks {
+        &mut self.tracks
+    }
+
+    /// The next time of the grid from its start (s), `None` past its end.
+    ///
+    /// # Errors
+    /// The file cannot be read again, or changed since it was checked.
+    pub fn next_time(&mut self) -> Result<Option<f64>, RoadError> {
+        if self.read == self.samples {
+            return Ok(None);
+        }
+        let t = match self.time {
+            Some(cursor) => {
+                let node = self.tracks.row(self.read)?.ok_or_else(|| changed(self.tracks.rows.path()))?;
+                self.tracks.set(cursor, self.read);
+                node.time_s - self.first_time_s
+            }
+            None => self.read as f64 / self.rate_hz,
+        };
+        self.read += 1;
+        Ok(Some(t))
+    }
+
+    /// Appends the heights (m) under the wheel at the next `count` times to `out` (fewer at the
+    /// grid's end); returns how many.
     ///
     /// # Errors
     /// The file cannot be read again, or changed since it was checked.
     pub fn read(&mut self, count: usize, out: &mut Vec<f64>) -> Result<usize, RoadError> {
-        let count = count.min(self.samples - self.read);
-        for _ in 0..count {
-            let t = match (self.grid, &mut self.times) {
-                (Grid::File, Some(rows)) => match rows.next_row()? {
-                    Some((_, values)) => values[0] - self.scan.first_time_s,
-                    None => return Err(RoadError::file(rows.path(), None, "the file changed while it was read")),
-                },
-                _ => self.read as f64 / self.rate_hz,
-            };
-            let height = self.height_at(self.scan.first_distance_m + self.speed_mps * t)?;
-            out.push(height);
-            self.read += 1;
+        let wheel = match self.wheel {
+            Some(wheel) => wheel,
+            None => *self.wheel.insert(self.tracks.cursor()?),
+        };
+        let mut read = 0;
+        while read < count
+            && let Some(t) = self.next_time()?
+        {
+            out.push(self.tracks.elevation_at(wheel, self.start_m + self.speed_mps * t)?);
+            read += 1;
         }
-        Ok(count)
-    }
-
-    /// [`roadrec_signal::hold::interpolate_linear`] at `x`, the queries increasing.
-    fn height_at(&mut self, x: f64) -> Result<f64, RoadError> {
-        if x <= self.first.0 {
-            return Ok(self.first.1);
-        }
-        while self.upper.0 <= x {
-            match self.nodes.next_row()? {
-                Some((_, values)) => {
-                    self.lower = self.upper;
-                    self.upper = (self.scan.distance(values), values[self.scan.columns.elevation]);
-                }
-                None => return Ok(self.upper.1),
-            }
-        }
-        let (lower, upper) = (self.lower, self.upper);
-        let fraction = (x - lower.0) / (upper.0 - lower.0);
-        Ok(lower.1 + fraction * (upper.1 - lower.1))
+        Ok(read)
     }
 }
 
