@@ -626,13 +626,13 @@ pub fn simulate_plant(
     if plant.inputs() != 1 {
         return Err(usage(format!("{}: simulate drives one road input; this model has {}", plant.name(), plant.inputs())));
     }
+    // the road of a piece, read as the pieces come
+    let mut piece = Vec::with_capacity(PIECE_SAMPLES + 1);
+    road.read(PIECE_SAMPLES + 1, &mut piece)?;
     let bar = progress_bar(samples, quiet);
     let mut rows: Option<SimulationRows> = None;
     let (mut start, mut statistics, mut wall_time_s) = (None::<Vec<f64>>, Statistics::default(), 0.0);
     let mut first = 0;
-    // the road of a piece, read as the pieces come
-    let mut piece = Vec::with_capacity(PIECE_SAMPLES + 1);
-    road.read(PIECE_SAMPLES + 1, &mut piece)?;
     loop {
         // a piece: the last sample of the previous piece, then up to PIECE_SAMPLES new ones
         let last = (first + PIECE_SAMPLES).min(samples.max(1) - 1);
@@ -687,7 +687,11 @@ pub fn simulate_plant(
         let end = piece[piece.len() - 1];
         piece.clear();
         piece.push(end);
-        road.read(PIECE_SAMPLES, &mut piece)?;
+        // a road file changed since it was checked: no output (the writer is dropped unfinished)
+        if let Err(e) = road.read(PIECE_SAMPLES, &mut piece) {
+            bar.finish_and_clear();
+            return Err(e);
+        }
     }
     bar.finish_and_clear();
     let rows = rows.ok_or_else(|| usage(format!("{}: no samples to simulate", out.display())))?;

@@ -369,10 +369,14 @@ impl Tracks {
         Ok(self.cursors.len() - 1)
     }
 
-    /// File row `i`, reading forward as needed; `None` past the end.
+    /// File row `i`, reading forward as needed; `None` past the end the check saw (a file cut
+    /// shorter since is an error; rows added since are not read).
     fn row(&mut self, i: usize) -> Result<Option<Node>, RoadError> {
         while self.base + self.buffer.len() <= i {
-            let Some((_, v)) = self.rows.next_row()? else { return Ok(None) };
+            if self.base + self.buffer.len() == self.scan.rows {
+                return Ok(None);
+            }
+            let Some((_, v)) = self.rows.next_row()? else { return Err(changed(self.rows.path())) };
             let node = node_of(&self.scan, v);
             self.buffer.push_back(node);
         }
@@ -644,6 +648,24 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A file cut short after its check is an error naming it, not a road held at its new end;
+    /// a wheel added after reading began is refused.
+    #[test]
+    fn a_file_changed_after_its_check_is_an_error() {
+        let dir = tempfile::tempdir().expect("temporary directory");
+        let rows: Vec<String> = (0..100).map(|i| format!("{},{:e}\n", i as f64 * 0.1, 0.01 * i as f64)).collect();
+        let path = write(dir.path(), "road.csv", &format!("distance_m,elevation_m\n{}", rows.concat()));
+        let scan = RoadCsvScan::open(&path, None, 1e-3).expect("a valid road");
+        let mut road = scan.on_time_grid(1.0, 100.0).expect("a grid");
+        let mut out = Vec::new();
+        assert_eq!(road.read(50, &mut out).expect("the start is there"), 50);
+        assert!(road.tracks().cursor().is_err());
+        std::fs::write(&path, format!("distance_m,elevation_m\n{}", rows[..20].concat())).expect("write");
+        let mut road = scan.on_time_grid(1.0, 100.0).expect("a grid");
+        let e = road.read(road.samples(), &mut out).expect_err("a file cut short").to_string();
+        assert!(e.contains("road.csv") && e.contains("changed"), "{e}");
     }
 
     /// Every bad file the whole-file reader refuses, the scan refuses with the same message.
