@@ -144,8 +144,8 @@ pub fn simulate(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {
 }
 
 /// A linear model over its road inputs, written sample by sample as it goes (memory does not
-/// grow with the road): the record of [`roadrec_linear::recovery::simulate_vehicle`] (sensors, roads, states), bit for
-/// bit, by the same exact discretisation and stepper.
+/// grow with the road): the record of [`roadrec_linear::recovery::simulate_vehicle`] (sensors,
+/// roads, states), bit for bit, by the same exact discretisation, stepper and output sum.
 fn simulate_linear(model: &roadrec_linear::VehicleModel, inputs: &mut super::road::ModelInputs, out: &Path) -> CliResult<Output> {
     let rate_hz = inputs.rate_hz();
     let ss = model.state_space();
@@ -164,16 +164,8 @@ fn simulate_linear(model: &roadrec_linear::VehicleModel, inputs: &mut super::roa
     while let Some(t) = inputs.next(&mut w)? {
         let x = stepper.step(&w);
         row[0] = t;
-        for i in 0..l {
-            // `simulate`'s sum, in its order
-            let mut y = 0.0;
-            for j in 0..n {
-                y += ss.c[(i, j)] * x[j];
-            }
-            for j in 0..m {
-                y += ss.d[(i, j)] * w[j];
-            }
-            row[1 + i] = y;
+        roadrec_linear::recovery::outputs_into(&ss, x, &w, &mut row[1..1 + l]);
+        for (i, y) in row[1..1 + l].iter().enumerate() {
             peaks[i] = peaks[i].max(y.abs());
             squares[i] += y * y;
         }

@@ -459,23 +459,26 @@ pub fn simulate(model: &StateSpace, roads: &[f64], road_count: usize, rate_hz: f
     let (n, l) = (model.states(), model.outputs());
     let mut outputs = vec![0.0; samples * l];
     let mut states = vec![0.0; samples * n];
-    let c = &model.c;
-    let d = &model.d;
     propagate(&discrete, roads, road_count, |k, x| {
         states[k * n..(k + 1) * n].copy_from_slice(x);
-        let w = &roads[k * road_count..(k + 1) * road_count];
-        for i in 0..l {
-            let mut y = 0.0;
-            for j in 0..n {
-                y += c[(i, j)] * x[j];
-            }
-            for j in 0..road_count {
-                y += d[(i, j)] * w[j];
-            }
-            outputs[k * l + i] = y;
-        }
+        outputs_into(model, x, &roads[k * road_count..(k + 1) * road_count], &mut outputs[k * l..(k + 1) * l]);
     });
     Ok(Simulation { outputs, states, sensors: l, state_count: n })
+}
+
+/// The outputs `y = C x + D w` of `model` at state `x` and inputs `w` into `y`, as [`simulate`]
+/// sums them (a stream stepping the same discretisation gives its numbers bit for bit).
+pub fn outputs_into(model: &StateSpace, x: &[f64], w: &[f64], y: &mut [f64]) {
+    for (i, y) in y.iter_mut().enumerate() {
+        let mut sum = 0.0;
+        for (j, x) in x.iter().enumerate() {
+            sum += model.c[(i, j)] * x;
+        }
+        for (j, w) in w.iter().enumerate() {
+            sum += model.d[(i, j)] * w;
+        }
+        *y = sum;
+    }
 }
 
 /// [`simulate`] of a vehicle model as a record of named channels: its sensors

@@ -87,16 +87,6 @@ impl RoadCsvScan {
         pass.finish(path, &name, columns, speed, time_tolerance)
     }
 
-    /// Rows of the file.
-    pub fn rows(&self) -> usize {
-        self.rows
-    }
-
-    /// Whether the file has a time column (then it sets the grid).
-    pub fn has_time(&self) -> bool {
-        self.columns.time.is_some()
-    }
-
     /// Length from the first to the last sample, m.
     pub fn length_m(&self) -> f64 {
         self.last_distance_m - self.first_distance_m
@@ -454,11 +444,6 @@ impl RoadCsvScan {
             return Err(changed(&name));
         }
         Ok(tracks)
-    }
-
-    /// The distance of the first row, m.
-    pub fn first_distance_m(&self) -> f64 {
-        self.first_distance_m
     }
 }
 
