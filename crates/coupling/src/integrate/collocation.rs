@@ -316,6 +316,73 @@ impl PackedLu {
         }
     }
 
+    /// `X = A^-1 B` in place for the `width` columns of `B`, stored row-major (row `i` of `B`
+    /// at `i * width..`; `im` empty for a real factorisation and right-hand side): the
+    /// substitutions of [`PackedLu::solve`] and [`PackedLu::solve_complex`] on whole rows, in
+    /// the same order for each column, so each column comes out as that solve's.
+    fn solve_rows(&self, width: usize, re: &mut [f64], im: &mut [f64]) {
+        let (n, complex) = (self.n, !im.is_empty());
+        let permuted = |x: &mut [f64]| {
+            let original = x.to_vec();
+            for (i, &r) in self.rows.iter().enumerate() {
+                x[i * width..(i + 1) * width].copy_from_slice(&original[r * width..(r + 1) * width]);
+            }
+        };
+        permuted(re);
+        if complex {
+            permuted(im);
+        }
+        // row `target` less (lr + i li) times row `source`
+        let update = |re: &mut [f64], im: &mut [f64], target: usize, source: usize, lr: f64, li: f64| {
+            let (low, high) = (target.min(source), target.max(source));
+            let (head, tail) = re.split_at_mut(high * width);
+            let (t, s) = if target > source {
+                (&mut tail[..width], &head[low * width..(low + 1) * width])
+            } else {
+                (&mut head[low * width..(low + 1) * width], &tail[..width])
+            };
+            if complex {
+                let (head_im, tail_im) = im.split_at_mut(high * width);
+                let (ti, si) = if target > source {
+                    (&mut tail_im[..width], &head_im[low * width..(low + 1) * width])
+                } else {
+                    (&mut head_im[low * width..(low + 1) * width], &tail_im[..width])
+                };
+                for (((yr, yi), cr), ci) in t.iter_mut().zip(ti.iter_mut()).zip(s).zip(si) {
+                    *yr -= cr * lr - ci * li;
+                    *yi -= cr * li + ci * lr;
+                }
+            } else {
+                for (y, c) in t.iter_mut().zip(s) {
+                    *y -= c * lr;
+                }
+            }
+        };
+        for i in 0..n {
+            for j in i + 1..n {
+                let (lr, li) = (self.re[i * n + j], if complex { self.im[i * n + j] } else { 0.0 });
+                update(re, im, j, i, lr, li);
+            }
+        }
+        for i in (0..n).rev() {
+            let (dr, di) = (self.diagonal_re[i], self.diagonal_im[i]);
+            let row = i * width..(i + 1) * width;
+            if complex {
+                for (xr, xi) in re[row.clone()].iter_mut().zip(im[row].iter_mut()) {
+                    let (a, b) = (*xr, *xi);
+                    *xr = a * dr - b * di;
+                    *xi = a * di + b * dr;
+                }
+            } else {
+                re[row].iter_mut().for_each(|x| *x *= dr);
+            }
+            for j in 0..i {
+                let (ur, ui) = (self.re[i * n + j], if complex { self.im[i * n + j] } else { 0.0 });
+                update(re, im, j, i, ur, ui);
+            }
+        }
+    }
+
     /// `x = A^-1 b` for a complex factorisation, real and imaginary parts apart.
     fn solve_complex(&self, b: (&[f64], &[f64]), x: (&mut [f64], &mut [f64])) {
         let (n, ar, ai) = (self.n, &self.re, &self.im);

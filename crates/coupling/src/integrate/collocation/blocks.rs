@@ -35,11 +35,12 @@ pub(super) struct BlockLu {
     /// The kept states (the Schur complement's), in order.
     kept: Vec<usize>,
     blocks: Vec<Block>,
-    /// `A_ba` by eliminated state: for block `k`'s row `i`, the column `blocks[k].rows[i]` of
-    /// `A` at the kept rows (re, im), in block order.
-    ba_re: Vec<f64>,
-    ba_im: Vec<f64>,
-    schur: PackedLu,
+    /// `x_b = P r`: `P = S^-1 [I, -A_ba A_aa^-1]` in the states' order, `kept x n`
+    /// column-major (re, im). A solve is then one dense product, whose columns are contiguous
+    /// and vectorise, where the triangular solves of `S` with `A_ba`'s product took about five
+    /// instructions per multiply-add (callgrind, the MacPherson corner).
+    p_re: Vec<f64>,
+    p_im: Vec<f64>,
     scratch: RefCell<Scratch>,
 }
 
@@ -62,9 +63,7 @@ struct Scratch {
     /// `A_aa^-1 r_a`, in block order (re, im).
     y_re: Vec<f64>,
     y_im: Vec<f64>,
-    /// The kept part (re, im), and its solution.
-    b_re: Vec<f64>,
-    b_im: Vec<f64>,
+    /// The kept part of the solution (re, im).
     x_re: Vec<f64>,
     x_im: Vec<f64>,
 }
@@ -86,6 +85,8 @@ impl BlockLu {
         let mut s_re: Vec<f64> = (0..nb * nb).map(|x| at(re, kept[x % nb], kept[x / nb])).collect();
         let mut s_im: Vec<f64> = if complex { (0..nb * nb).map(|x| at(im, kept[x % nb], kept[x / nb])).collect() } else { Vec::new() };
         let (mut ba_re, mut ba_im) = (Vec::new(), Vec::new());
+        // `F = A_ba A_aa^-1` by eliminated state (kept-length columns, re then im), with the states
+        let mut f_columns: Vec<(usize, Vec<f64>, Vec<f64>)> = Vec::with_capacity(n - nb);
         let mut factored = Vec::with_capacity(blocks.len());
         for rows in blocks {
             let s = rows.len();
@@ -151,19 +152,57 @@ impl BlockLu {
                     }
                 }
             }
+            // F's columns of this block's states: sum_r A_ba[:, r] A_PP^-1[r, c]
+            for (c, &state) in rows.iter().enumerate() {
+                let (mut fr, mut fi) = (vec![0.0; nb], vec![0.0; if complex { nb } else { 0 }]);
+                for r in 0..s {
+                    let column = first + r * nb..first + (r + 1) * nb;
+                    let (vr, vi) = (inverse_re[c * s + r], if complex { inverse_im[c * s + r] } else { 0.0 });
+                    if complex {
+                        for (((tr, ti), ar), ai) in fr.iter_mut().zip(fi.iter_mut()).zip(&ba_re[column.clone()]).zip(&ba_im[column]) {
+                            *tr += ar * vr - ai * vi;
+                            *ti += ar * vi + ai * vr;
+                        }
+                    } else {
+                        for (t, a) in fr.iter_mut().zip(&ba_re[column]) {
+                            *t += a * vr;
+                        }
+                    }
+                }
+                f_columns.push((state, fr, fi));
+            }
             factored.push(Block { rows, inverse_re, inverse_im, columns, e_re, e_im });
         }
         let schur = PackedLu::new(nb, s_re, s_im)?;
-        let (na, imaginary) = (n - nb, if complex { 1 } else { 0 });
-        let scratch = Scratch {
-            y_re: vec![0.0; na],
-            y_im: vec![0.0; na * imaginary],
-            b_re: vec![0.0; nb],
-            b_im: vec![0.0; nb * imaginary],
-            x_re: vec![0.0; nb],
-            x_im: vec![0.0; nb * imaginary],
-        };
-        Some(BlockLu { n, complex, kept, blocks: factored, ba_re, ba_im, schur, scratch: RefCell::new(scratch) })
+        // P = S^-1 R, R = [e_k for the kept states, -F for the eliminated ones], solved for all
+        // of R's columns at once (row-major, so the substitutions run along whole rows)
+        let imaginary = usize::from(complex);
+        let (mut r_re, mut r_im) = (vec![0.0; nb * n], vec![0.0; nb * n * imaginary]);
+        for (k, &j) in kept.iter().enumerate() {
+            r_re[k * n + j] = 1.0;
+        }
+        for (state, fr, fi) in &f_columns {
+            for k in 0..nb {
+                r_re[k * n + state] = -fr[k];
+                if complex {
+                    r_im[k * n + state] = -fi[k];
+                }
+            }
+        }
+        schur.solve_rows(n, &mut r_re, &mut r_im);
+        let (mut p_re, mut p_im) = (vec![0.0; nb * n], vec![0.0; nb * n * imaginary]);
+        for k in 0..nb {
+            for j in 0..n {
+                p_re[j * nb + k] = r_re[k * n + j];
+                if complex {
+                    p_im[j * nb + k] = r_im[k * n + j];
+                }
+            }
+        }
+        let na = n - nb;
+        let scratch =
+            Scratch { y_re: vec![0.0; na], y_im: vec![0.0; na * imaginary], x_re: vec![0.0; nb], x_im: vec![0.0; nb * imaginary] };
+        Some(BlockLu { n, complex, kept, blocks: factored, p_re, p_im, scratch: RefCell::new(scratch) })
     }
 
     /// `x = A^-1 b` for a real factorisation.
@@ -177,13 +216,39 @@ impl BlockLu {
     }
 
     fn solve_parts(&self, b: (&[f64], Option<&[f64]>), x: (&mut [f64], Option<&mut [f64]>)) {
-        let complex = self.complex;
-        let nb = self.kept.len();
-        let eliminated = self.n - nb;
+        let (n, complex, nb) = (self.n, self.complex, self.kept.len());
         let mut guard = self.scratch.borrow_mut();
-        let Scratch { y_re, y_im, b_re, b_im, x_re: kx_re, x_im: kx_im } = &mut *guard;
+        let Scratch { y_re, y_im, x_re: kx_re, x_im: kx_im } = &mut *guard;
         let (r_re, r_im) = (b.0, b.1.unwrap_or(&[]));
-        // y = A_aa^-1 r_a, block by block
+        // x_b = P r, column by column
+        kx_re.fill(0.0);
+        if complex {
+            kx_im.fill(0.0);
+            let (kr, ki) = (&mut kx_re[..nb], &mut kx_im[..nb]);
+            for (j, (pr, pi)) in self.p_re.chunks_exact(nb).zip(self.p_im.chunks_exact(nb)).enumerate().take(n) {
+                let (br, bi) = (r_re[j], r_im[j]);
+                for (((xr, xi), ar), ai) in kr.iter_mut().zip(ki.iter_mut()).zip(pr).zip(pi) {
+                    *xr += ar * br - ai * bi;
+                    *xi += ar * bi + ai * br;
+                }
+            }
+        } else {
+            let kr = &mut kx_re[..nb];
+            for (j, pr) in self.p_re.chunks_exact(nb).enumerate().take(n) {
+                let br = r_re[j];
+                for (x, a) in kr.iter_mut().zip(pr) {
+                    *x += a * br;
+                }
+            }
+        }
+        let (x_re, mut x_im) = x;
+        for (k, &j) in self.kept.iter().enumerate() {
+            x_re[j] = kx_re[k];
+            if let Some(xi) = x_im.as_deref_mut() {
+                xi[j] = kx_im[k];
+            }
+        }
+        // x_a = A_aa^-1 r_a - E x_b, block by block
         let mut offset = 0;
         for block in &self.blocks {
             let size = block.rows.len();
@@ -210,48 +275,6 @@ impl BlockLu {
                     }
                 }
             }
-            offset += size;
-        }
-        // r_b - A_ba y
-        for (k, &j) in self.kept.iter().enumerate() {
-            b_re[k] = r_re[j];
-            if complex {
-                b_im[k] = r_im[j];
-            }
-        }
-        for p in 0..eliminated {
-            let column = p * nb..(p + 1) * nb;
-            if complex {
-                let (yr, yi) = (y_re[p], y_im[p]);
-                for (((tr, ti), ar), ai) in b_re.iter_mut().zip(b_im.iter_mut()).zip(&self.ba_re[column.clone()]).zip(&self.ba_im[column]) {
-                    *tr -= ar * yr - ai * yi;
-                    *ti -= ar * yi + ai * yr;
-                }
-            } else {
-                let yr = y_re[p];
-                if yr != 0.0 {
-                    for (t, a) in b_re.iter_mut().zip(&self.ba_re[column]) {
-                        *t -= a * yr;
-                    }
-                }
-            }
-        }
-        if complex {
-            self.schur.solve_complex((b_re, b_im), (kx_re, kx_im));
-        } else {
-            self.schur.solve(b_re, kx_re);
-        }
-        let (x_re, mut x_im) = x;
-        for (k, &j) in self.kept.iter().enumerate() {
-            x_re[j] = kx_re[k];
-            if let Some(xi) = x_im.as_deref_mut() {
-                xi[j] = kx_im[k];
-            }
-        }
-        // x_a = y - E x_b
-        let mut offset = 0;
-        for block in &self.blocks {
-            let size = block.rows.len();
             for (r, &i) in block.rows.iter().enumerate() {
                 let (mut vr, mut vi) = (y_re[offset + r], if complex { y_im[offset + r] } else { 0.0 });
                 for (c, &k) in block.columns.iter().enumerate() {
