@@ -12,7 +12,11 @@
 //!
 //! solved through the Schur complement of the block-diagonal mass matrix: `M^-1` per group is
 //! `[I/m, R I^-1 R^T]` (no inversion at run time), `S = J M^-1 J^T` is factorised by an in-place
-//! Cholesky (SVD fallback for redundant rows), `a = M^-1 (f - J^T lambda)`. `Jdot v` is each
+//! Cholesky (SVD fallback for redundant rows), `a = M^-1 (f - J^T lambda)`. A factor of `S` is
+//! kept and serves later positions within `NEARBY_POSITION` of its own, where it solves
+//! `S lambda = b` by iterative refinement against their `J W` (the products, not `S` formed):
+//! an integrator's Newton iterations and difference Jacobians come back to such positions, and
+//! forming and factorising `S` cost about twice a refinement. `Jdot v` is each
 //! row's analytic second derivative along the motion ([`crate::constraints::Row::acceleration_bias`]).
 //! `alpha` ([`Dynamics::baumgarte_per_s`])
 //! keeps the position and velocity drift of the constraints bounded. Quaternions are normalised
@@ -75,7 +79,6 @@ struct Work {
     j: Vec<[f64; 6]>,
     /// `W = M^-1 J^T` by the same blocks (column `k` of `W` in row `k`'s groups).
     w: Vec<[f64; 6]>,
-    s: DMatrix<f64>,
     rhs: DVector<f64>,
     /// `Jdot v` per row.
     bias: Vec<f64>,
@@ -92,7 +95,42 @@ struct Work {
     /// Positions and quaternions the position terms belong to, and whether they are current.
     position_key: Vec<f64>,
     position_valid: bool,
+    /// Cholesky factors of `S` at recent positions, and which one the position terms use.
+    factors: Vec<Factor>,
+    factor: usize,
+    /// Whether that factor is of `S` at a nearby position, not this one (the solve then
+    /// refines its solution against this position's `S`).
+    nearby: bool,
+    /// The next factor to replace.
+    next_factor: usize,
+    /// The multipliers' right-hand side `b`, the constraints' target accelerations `c` (`J a =
+    /// c`) and a residual, per row, and `a0`, while the multipliers are refined.
+    lambda_rhs: DVector<f64>,
+    target: Vec<f64>,
+    residual_rows: DVector<f64>,
+    initial_acc: Vec<f64>,
 }
+
+/// A Cholesky factor of `S` ([`cholesky_factor_in_place`]) and the positions and quaternions
+/// it was formed at.
+struct Factor {
+    key: Vec<f64>,
+    l: DMatrix<f64>,
+}
+
+/// Factors of `S` kept for reuse: the stages of a collocation interval come back to nearby
+/// positions at every Newton iteration (three per step; a located kink's five steps have 15).
+const KEPT_FACTORS: usize = 16;
+/// A kept factor serves positions and quaternions within this distance (largest entry, m or
+/// unit quaternion) of its own: `S` then differs from it by about this much relative to the
+/// arm lengths, and one refinement leaves the square of that.
+const NEARBY_POSITION: f64 = 1e-6;
+/// The refined multipliers are accepted where their estimated error is at most this fraction
+/// of their largest entry: an error `e` of the constraint forces moves the accelerations by
+/// `e` times the largest constraint acceleration (1e3-1e4 m/s^2 on the corners, cancelling the
+/// applied forces' accelerations), so 1e-14 keeps it near 1e-10 m/s^2, far below what the
+/// integrators resolve at their tightest settings (1e-10 over a 1/512 s step is 5e-8 m/s^2).
+const REFINED_ERROR: f64 = 1e-14;
 
 /// The equations of motion of a mechanism with a workspace; see the module documentation.
 pub struct Dynamics<'a> {
@@ -122,6 +160,8 @@ struct Structure {
     /// Per constraint row, the moving groups (0-based) of its gradient's blocks, in block order
     /// (the groups [`crate::constraints::Row::value_and_gradient`] hands over, deduplicated).
     row_groups: Vec<Vec<usize>>,
+    /// Every block of `J` and `W` as (row, block index, first twist entry of its group).
+    blocks: Vec<(usize, usize, usize)>,
     /// `S`'s entries: per pair of rows `(k, l)`, `k <= l`, that share a group, the column-major
     /// indices of `S[k, l]` and `S[l, k]` and the range of its terms in `terms`.
     pairs: Vec<(usize, usize, std::ops::Range<usize>)>,
@@ -188,7 +228,6 @@ impl<'a> Dynamics<'a> {
             forces: vec![0.0; 6 * n],
             j: vec![[0.0; 6]; BLOCKS * rows],
             w: vec![[0.0; 6]; BLOCKS * rows],
-            s: DMatrix::zeros(rows, rows),
             rhs: DVector::zeros(rows),
             bias: vec![0.0; rows],
             acc: vec![0.0; 6 * n],
@@ -199,6 +238,16 @@ impl<'a> Dynamics<'a> {
             factored: false,
             position_key: Vec::with_capacity(StateLayout { groups: n }.poses().len()),
             position_valid: false,
+            factors: (0..KEPT_FACTORS)
+                .map(|_| Factor { key: Vec::with_capacity(StateLayout { groups: n }.poses().len()), l: DMatrix::zeros(rows, rows) })
+                .collect(),
+            factor: 0,
+            nearby: false,
+            next_factor: 0,
+            lambda_rhs: DVector::zeros(rows),
+            target: vec![0.0; rows],
+            residual_rows: DVector::zeros(rows),
+            initial_acc: vec![0.0; 6 * n],
         };
         // the blocks are the groups the gradient is handed over in, recorded from it (they
         // depend on the row, not the configuration)
@@ -236,6 +285,11 @@ impl<'a> Dynamics<'a> {
                 inverse_inertia_body,
                 inverse_mass: m.groups[1..].iter().map(|g| 1.0 / g.mass_kg).collect(),
                 sensors,
+                blocks: row_groups
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(k, groups)| groups.iter().enumerate().map(move |(b, &i)| (k, BLOCKS * k + b, 6 * i)))
+                    .collect(),
                 row_groups,
                 pairs,
                 terms,
@@ -336,31 +390,33 @@ impl<'a> Dynamics<'a> {
             for (k, groups) in structure.row_groups.iter().enumerate() {
                 let blocks = &w.j[BLOCKS * k..BLOCKS * k + groups.len()];
                 let (jv, ja) = (block_dot(blocks, groups, v), block_dot(blocks, groups, &w.acc));
-                w.rhs[k] = ja - (w.position_rhs[k] - w.bias[k] - 2.0 * alpha * jv);
+                w.target[k] = w.position_rhs[k] - w.bias[k] - 2.0 * alpha * jv;
+                w.rhs[k] = ja - w.target[k];
             }
-            if w.factored {
-                cholesky_solve_factored(&w.s, &mut w.rhs);
-            } else {
-                // redundant constraint rows: least squares (rare; allocates)
-                // (nalgebra's SVD solve panics on a NaN singular value: a non-finite state gives a
-                // non-finite derivative, which the integrator reports)
-                let mut s = DMatrix::zeros(rows, rows);
-                assemble_schur(structure, &w.j, &w.w, &mut s);
-                let finite = s.iter().chain(w.rhs.iter()).all(|v| v.is_finite());
-                w.rhs = Some(s)
-                    .filter(|_| finite)
-                    .and_then(|s| s.try_svd_unordered(true, true, f64::EPSILON, roadrec_linear::modal::MAX_ITERATIONS))
-                    .and_then(|svd| svd.solve(&w.rhs, 1e-12).ok())
-                    .unwrap_or_else(|| DVector::from_element(rows, f64::NAN));
+            // the kept factor of a nearby S, refined against this one's; failing that, formed
+            // and factorised here
+            let refined = w.factored && w.nearby && refine(structure, w);
+            if w.factored && w.nearby && !refined {
+                factor_here(structure, &y[layout.poses()], w);
             }
-            // a = a0 - W lambda
-            for (k, groups) in structure.row_groups.iter().enumerate() {
-                let lambda = w.rhs[k];
-                for (block, &i) in w.w[BLOCKS * k..].iter().zip(groups) {
-                    for (a, x) in w.acc[6 * i..6 * i + 6].iter_mut().zip(block) {
-                        *a -= x * lambda;
-                    }
+            if !refined {
+                if w.factored {
+                    cholesky_solve_factored(&w.factors[w.factor].l, &mut w.rhs);
+                } else {
+                    // redundant constraint rows: least squares (rare; allocates)
+                    // (nalgebra's SVD solve panics on a NaN singular value: a non-finite state gives a
+                    // non-finite derivative, which the integrator reports)
+                    let mut s = DMatrix::zeros(rows, rows);
+                    assemble_schur(structure, &w.j, &w.w, &mut s);
+                    let finite = s.iter().chain(w.rhs.iter()).all(|v| v.is_finite());
+                    w.rhs = Some(s)
+                        .filter(|_| finite)
+                        .and_then(|s| s.try_svd_unordered(true, true, f64::EPSILON, roadrec_linear::modal::MAX_ITERATIONS))
+                        .and_then(|svd| svd.solve(&w.rhs, 1e-12).ok())
+                        .unwrap_or_else(|| DVector::from_element(rows, f64::NAN));
                 }
+                // a = a0 - W lambda
+                subtract_w(structure, &w.w, w.rhs.as_slice(), &mut w.acc);
             }
         }
         let residual = w.residual;
@@ -501,12 +557,90 @@ fn position_terms(m: &Mechanism, baumgarte_per_s: f64, structure: &Structure, y:
                 w.w[BLOCKS * k + b] = [gradient[0] * mass_inv, gradient[1] * mass_inv, gradient[2] * mass_inv, rr[0], rr[1], rr[2]];
             }
         }
-        assemble_schur(structure, &w.j, &w.w, &mut w.s);
-        w.factored = cholesky_factor_in_place(&mut w.s);
+        let poses = &y[StateLayout { groups: n }.poses()];
+        // (a factor that failed keeps no key)
+        let near = w
+            .factors
+            .iter()
+            .position(|f| f.key.len() == poses.len() && f.key.iter().zip(poses).all(|(a, b)| (a - b).abs() <= NEARBY_POSITION));
+        match near {
+            Some(k) => {
+                w.factor = k;
+                // at its own position the factor is exact
+                w.nearby = w.factors[k].key.as_slice() != poses;
+            }
+            None => factor_here(structure, poses, w),
+        }
     }
     w.position_key.clear();
     w.position_key.extend_from_slice(&y[StateLayout { groups: n }.poses()]);
     w.position_valid = true;
+}
+
+/// Forms and factorises `S` at the positions `poses` (their `J` and `W` in `w`) into a kept
+/// factor, replacing the oldest; `w.factored` false where `S` is not positive definite.
+fn factor_here(structure: &Structure, poses: &[f64], w: &mut Work) {
+    let k = w.next_factor;
+    w.next_factor = (k + 1) % KEPT_FACTORS;
+    let f = &mut w.factors[k];
+    assemble_schur(structure, &w.j, &w.w, &mut f.l);
+    w.factored = cholesky_factor_in_place(&mut f.l);
+    f.key.clear();
+    if w.factored {
+        f.key.extend_from_slice(poses);
+    }
+    w.factor = k;
+    w.nearby = false;
+}
+
+/// Solves for the multipliers with the kept factor of a nearby position's `S`, and the
+/// accelerations `w.acc` (`a0` on entry) with them, refining twice against this position's
+/// constraints: `lambda += S_near^-1 (J a - c)`, `a -= W` of that (iterative refinement,
+/// without forming `S`). The second correction over the first is the contraction, so the
+/// error after the second is about its square over the first; accepted where that is within
+/// [`REFINED_ERROR`] of the multipliers. Otherwise `w.rhs` and `w.acc` are restored and false
+/// returned.
+fn refine(structure: &Structure, w: &mut Work) -> bool {
+    let factor = w.factor;
+    w.lambda_rhs.copy_from(&w.rhs);
+    w.initial_acc.copy_from_slice(&w.acc);
+    cholesky_solve_factored(&w.factors[factor].l, &mut w.rhs);
+    subtract_w(structure, &w.w, w.rhs.as_slice(), &mut w.acc);
+    let mut sizes = [0.0; 2];
+    for size in &mut sizes {
+        constraint_residual(structure, &w.j, &w.acc, &w.target, w.residual_rows.as_mut_slice());
+        cholesky_solve_factored(&w.factors[factor].l, &mut w.residual_rows);
+        w.rhs += &w.residual_rows;
+        subtract_w(structure, &w.w, w.residual_rows.as_slice(), &mut w.acc);
+        *size = w.residual_rows.amax();
+    }
+    let [first, second] = sizes;
+    let refined = second == 0.0 || second * second <= REFINED_ERROR * first * w.rhs.amax();
+    if !refined {
+        w.rhs.copy_from(&w.lambda_rhs);
+        w.acc.copy_from_slice(&w.initial_acc);
+    }
+    refined
+}
+
+/// `acc -= W lambda` (the blocks of `W`, per row).
+fn subtract_w(structure: &Structure, w: &[[f64; 6]], lambda: &[f64], acc: &mut [f64]) {
+    for &(k, block, at) in &structure.blocks {
+        let (x, l) = (&w[block], lambda[k]);
+        let a: &mut [f64; 6] = (&mut acc[at..at + 6]).try_into().expect("a group's six twist entries");
+        for t in 0..6 {
+            a[t] -= x[t] * l;
+        }
+    }
+}
+
+/// `out = J a - target`, per row (the blocks of `J`).
+fn constraint_residual(structure: &Structure, j: &[[f64; 6]], acc: &[f64], target: &[f64], out: &mut [f64]) {
+    out.iter_mut().zip(target).for_each(|(o, t)| *o = -t);
+    for &(k, block, at) in &structure.blocks {
+        let (x, a) = (&j[block], &acc[at..at + 6]);
+        out[k] += (x[0] * a[0] + x[1] * a[1]) + (x[2] * a[2] + x[3] * a[3]) + (x[4] * a[4] + x[5] * a[5]);
+    }
 }
 
 /// `S = J W` from the blocks (rows share at most the groups of their blocks), both triangles.

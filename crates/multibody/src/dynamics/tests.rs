@@ -63,7 +63,7 @@ fn cholesky_solves_and_refuses_indefinite() {
 
 /// The position terms kept between evaluations give exactly what a fresh workspace gives,
 /// when only velocities change (reuse), when positions change (recompute) and when a
-/// position changes and changes back.
+/// position changes and changes back to the same bits.
 #[test]
 fn kept_position_terms_equal_a_fresh_evaluation() {
     let m = Mechanism::assemble(&crate::parse(crate::models::MACPHERSON, "m").unwrap()).unwrap();
@@ -87,10 +87,44 @@ fn kept_position_terms_equal_a_fresh_evaluation() {
     check(&y);
     y[2] += 1e-4;
     check(&y);
+    let before = y.clone();
     y[layout.quaternion(0).start + 1] += 1e-5;
     check(&y);
-    y[layout.quaternion(0).start + 1] -= 1e-5;
+    // back to the very same position (its kept factor is then exact; a position near it, as
+    // `x + 1e-5 - 1e-5` may be, is refined: `nearby_positions_refine_to_a_fresh_evaluation`)
+    y.copy_from_slice(&before);
     check(&y);
+}
+
+/// At positions within `NEARBY_POSITION` of an earlier one the multipliers come from the
+/// earlier factor of `S`, refined: the derivative is a fresh workspace's to 1e-11 of its
+/// largest entry (the refinement stops at a predicted 1e-12 relative error in the multipliers;
+/// the constraint forces then move the accelerations by about that, times their ratio to the
+/// largest acceleration). Moves of 1e-7 to 9e-7 m or rad, in positions and quaternions.
+#[test]
+fn nearby_positions_refine_to_a_fresh_evaluation() {
+    for (m, name) in models() {
+        let mut kept = Dynamics::new(&m).unwrap();
+        let mut y = kept.equilibrium_state(0.01).unwrap();
+        let layout = kept.layout();
+        for (k, v) in y[layout.twists()].iter_mut().enumerate() {
+            *v = 0.4 * (k as f64 * 0.7).sin();
+        }
+        let (mut dy, mut acc) = (vec![0.0; y.len()], vec![0.0; 2]);
+        kept.derivative(&y, 0.003, &mut dy, &mut acc);
+        for (step, scale) in [1e-7, 3e-7, 9e-7].into_iter().enumerate() {
+            for (k, p) in y[layout.poses()].iter_mut().enumerate() {
+                *p += scale * ((k + step) as f64 * 1.9).cos();
+            }
+            kept.derivative(&y, 0.003, &mut dy, &mut acc);
+            let mut fresh = Dynamics::new(&m).unwrap();
+            let (mut reference, mut reference_acc) = (vec![0.0; y.len()], vec![0.0; 2]);
+            fresh.derivative(&y, 0.003, &mut reference, &mut reference_acc);
+            let largest = reference.iter().fold(0.0_f64, |a, x| a.max(x.abs()));
+            let error = dy.iter().zip(&reference).fold(0.0_f64, |a, (x, r)| a.max((x - r).abs()));
+            assert!(error <= 1e-11 * largest, "{name}, moved {scale}: {error:e} of {largest:e}");
+        }
+    }
 }
 
 /// The index-1 saddle-point system of the module documentation at configuration `c` and twists
