@@ -46,18 +46,41 @@ fn multibody(c: &mut Criterion) {
     let y = dynamics.equilibrium_state(0.0).expect("equilibrium");
     let mut dy = vec![0.0; y.len()];
     let mut acc = vec![0.0; 2];
-    // two states a micrometre apart, alternated: every evaluation recomputes the position terms
-    // (as in a Newton iteration); the velocity-only variant reuses them (as in the velocity
-    // columns of a finite-difference Jacobian)
-    let mut y_moved = y.clone();
-    y_moved[2] += 1e-6;
-    let mut flip = false;
+    // states 10 um apart in turn, more of them than `Dynamics` keeps factors of `S` for: every
+    // evaluation recomputes the position terms and forms and factorises `S` (a new position, as
+    // in a Newton iteration's first evaluation); then states within 1e-6 of one whose factor
+    // is kept, whose multipliers are refined against it (as in the later iterations); the
+    // velocity-only variant reuses the position terms (as in the velocity columns of a
+    // finite-difference Jacobian)
+    let moved: Vec<Vec<f64>> = (0..32)
+        .map(|k| {
+            let mut x = y.clone();
+            x[2] += 1e-5 * k as f64;
+            x
+        })
+        .collect();
+    let mut turn = 0;
     c.bench_function("multibody/derivative_macpherson", |b| {
         b.iter(|| {
-            flip = !flip;
-            dynamics.derivative(black_box(if flip { &y } else { &y_moved }), 0.001, &mut dy, &mut acc)
+            turn = (turn + 1) % moved.len();
+            dynamics.derivative(black_box(&moved[turn]), 0.001, &mut dy, &mut acc)
         })
     });
+    let nearby: Vec<Vec<f64>> = (1..=32)
+        .map(|k| {
+            let mut x = y.clone();
+            x[2] += 2e-8 * k as f64;
+            x
+        })
+        .collect();
+    dynamics.derivative(&y, 0.001, &mut dy, &mut acc);
+    c.bench_function("multibody/derivative_macpherson_nearby_position", |b| {
+        b.iter(|| {
+            turn = (turn + 1) % nearby.len();
+            dynamics.derivative(black_box(&nearby[turn]), 0.001, &mut dy, &mut acc)
+        })
+    });
+    let mut flip = false;
     let n = m.moving();
     let mut y_faster = y.clone();
     y_faster[7 * n + 2] += 1e-3;
