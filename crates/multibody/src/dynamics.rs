@@ -16,7 +16,7 @@
 //! kept and serves later positions within `NEARBY_POSITION` of its own, where it solves
 //! `S lambda = b` by iterative refinement against their `J W` (the products, not `S` formed):
 //! an integrator's Newton iterations and difference Jacobians come back to such positions, and
-//! forming and factorising `S` cost about twice a refinement. `Jdot v` is each
+//! forming and factorising `S` take about twice the instructions of the refinement. `Jdot v` is each
 //! row's analytic second derivative along the motion ([`crate::constraints::Row::acceleration_bias`]).
 //! `alpha` ([`Dynamics::baumgarte_per_s`])
 //! keeps the position and velocity drift of the constraints bounded. Quaternions are normalised
@@ -122,8 +122,9 @@ struct Factor {
 /// positions at every Newton iteration (three per step; a located kink's five steps have 15).
 const KEPT_FACTORS: usize = 16;
 /// A kept factor serves positions and quaternions within this distance (largest entry, m or
-/// unit quaternion) of its own: `S` then differs from it by about this much relative to the
-/// arm lengths, and one refinement leaves the square of that.
+/// unit quaternion) of its own. `S` then differs from its own by a few parts in 1e4 at most
+/// (the contraction of the refinement, measured 5e-7 to 1.2e-4 on the corners at 1e-7 to
+/// 9e-7), which two refinements take below [`REFINED_ERROR`].
 const NEARBY_POSITION: f64 = 1e-6;
 /// The refined multipliers are accepted where their estimated error is at most this fraction
 /// of their largest entry: an error `e` of the constraint forces moves the accelerations by

@@ -15,8 +15,9 @@
 //! partial pivoting of the whole matrix it replaces ([`PackedLu`] on `S`). Which rows qualify
 //! is read from the matrix itself (exact zeros: a finite-difference column of a pose derivative
 //! is exactly zero in the other groups' states), so any system gets it where its rows allow.
-//! For the MacPherson corner the factorisation costs about a fifth and a solve about a third of
-//! the dense one's flops.
+//! The factorisation keeps `P = S^-1 [I, -A_ba A_aa^-1]` (its columns solved for at once, row
+//! by row), so that `x_b = P r` is one product over the right-hand side and a solve runs no
+//! triangular substitution; `x_a` follows block by block.
 
 use super::PackedLu;
 use std::cell::RefCell;
