@@ -435,6 +435,17 @@ fn bad_inputs_exit_2_with_a_message_and_no_file() {
     // an acceleration of 1e308 m/s^2 is refused, not recovered into a road of 1e305 m
     let huge = dir.write("huge.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,1e308,0\n0.00390625,0,0\n");
     assert_bad_input(&["recover", "--accel", &huge, "--out", &out], "line 3: body_acc_mps2 = 1e308", outp);
+    // a speed or rate that is not positive is refused also where the road's own time grid
+    // leaves it unused (it was ignored there, and a NaN speed made cosim panic)
+    assert_bad_input(&["simulate", "--road", &road, "--out", &out, "--speed-mps", "0"], "'--speed-mps", outp);
+    assert_bad_input(&["cosim", "--road", &road, "--out", &cosim_out, "--speed-mps=nan"], "positive, finite", None);
+    assert_bad_input(&["recover", "--accel", &accel, "--out", &out, "--truth", &road, "--speed-mps", "-3"], "positive, finite", outp);
+    assert_bad_input(&["tune", "--road", &road, "--rate-hz", "0", "--method", "nelder-mead"], "'--rate-hz", None);
+    // a file with another separator is named so at its header
+    let semicolons = dir.write("semi.csv", "time_s;distance_m;elevation_m\n0;0;0\n");
+    assert_bad_input(&["simulate", "--road", &semicolons, "--out", &out], "separated by semicolons", outp);
+    // the sensors to choose from, each once (a quarter car's were listed twice)
+    assert_bad_input(&["recover", "--accel", &accel, "--out", &out, "--sensors", "body,foo"], "choose from body, wheel\n", outp);
 }
 
 #[test]

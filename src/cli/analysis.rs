@@ -54,7 +54,7 @@ pub struct FilterArgs {
     #[arg(long = "lowpass-hz")]
     lowpass_hz: Option<f64>,
     /// Sample rate for the digital (bilinear, pre-warped) design, Hz.
-    #[arg(long = "rate-hz")]
+    #[arg(long = "rate-hz", value_parser = crate::cli::positive_number, allow_hyphen_values = true)]
     rate_hz: Option<f64>,
 }
 

@@ -46,11 +46,15 @@ pub fn resolve_sensors(all: &[String], spec: Option<&str>) -> CliResult<Vec<usiz
             .map(|(i, _)| i)
             .collect();
         if matches.is_empty() {
-            let short: Vec<&str> = all.iter().map(|n| n.trim_end_matches("_acc_mps2")).collect();
-            return Err(usage(format!(
-                "--sensors: '{token}' is not a sensor of this model: choose from body, wheel, {}",
-                short.join(", ")
-            )));
+            // body and wheel, then every column's own name not already listed (a quarter car's
+            // are body and wheel themselves)
+            let mut names = vec!["body", "wheel"];
+            for name in all.iter().map(|n| n.trim_end_matches("_acc_mps2")) {
+                if !names.contains(&name) {
+                    names.push(name);
+                }
+            }
+            return Err(usage(format!("--sensors: '{token}' is not a sensor of this model: choose from {}", names.join(", "))));
         }
         for i in matches {
             chosen[i] = true;

@@ -34,7 +34,7 @@ pub struct GainsCheckArgs {
     #[arg(long = "confirm-hz", default_value_t = 3.0)]
     confirm_hz: f64,
     /// Sample rate of the co-simulation, Hz.
-    #[arg(long = "rate-hz", default_value_t = 512.0)]
+    #[arg(long = "rate-hz", value_parser = crate::cli::positive_number, allow_hyphen_values = true, default_value_t = 512.0)]
     rate_hz: f64,
     /// Plot the check and its confirmation against the travel (PNG).
     #[arg(long)]

@@ -34,7 +34,7 @@ pub struct IdentifyArgs {
     #[arg(long = "road-right")]
     road_right: Option<Path>,
     /// Speed over a road on distance when the recording has no speed_mps or distance_m, m/s.
-    #[arg(long = "speed-mps")]
+    #[arg(long = "speed-mps", value_parser = crate::cli::positive_number, allow_hyphen_values = true)]
     speed_mps: Option<f64>,
     /// The sensors used (body, wheel, body_front, ...); default every sensor of the model.
     #[arg(long)]

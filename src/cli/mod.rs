@@ -141,6 +141,17 @@ pub struct CliError {
 /// A command's result.
 pub type CliResult<T> = Result<T, CliError>;
 
+/// clap's parser of a positive, finite number (`--speed-mps`, `--rate-hz`): anything else is
+/// refused with the flag named before the command starts, also where the value would go unused
+/// (a road with its own time grid), so that a mistyped value is never silently ignored.
+pub fn positive_number(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(_) => Err("must be a positive, finite number".to_string()),
+        Err(_) => Err("not a number".to_string()),
+    }
+}
+
 /// A usage error (exit 2).
 pub fn usage(message: impl Into<String>) -> CliError {
     CliError { kind: Kind::Usage, message: message.into() }

@@ -56,10 +56,10 @@ pub struct GenerateArgs {
     #[arg(long = "length-m", default_value_t = 250.0)]
     length_m: f64,
     /// Speed, m/s.
-    #[arg(long = "speed-mps", default_value_t = 10.0)]
+    #[arg(long = "speed-mps", value_parser = crate::cli::positive_number, allow_hyphen_values = true, default_value_t = 10.0)]
     speed_mps: f64,
     /// Sample rate, Hz.
-    #[arg(long = "rate-hz", default_value_t = 512.0)]
+    #[arg(long = "rate-hz", value_parser = crate::cli::positive_number, allow_hyphen_values = true, default_value_t = 512.0)]
     rate_hz: f64,
     /// Seed of the random phases.
     #[arg(long, default_value_t = 1)]
@@ -74,7 +74,7 @@ pub struct FileArgs {
     /// Road file (road CSV, two-column text, ERD, OpenCRG).
     road: Path,
     /// Speed for time-only road CSVs, m/s.
-    #[arg(long = "speed-mps")]
+    #[arg(long = "speed-mps", value_parser = crate::cli::positive_number, allow_hyphen_values = true)]
     speed_mps: Option<f64>,
     /// OpenCRG lateral offset of the long section, m.
     #[arg(long = "lateral-m", allow_hyphen_values = true)]
@@ -95,10 +95,10 @@ pub struct ImportArgs {
     /// Input file.
     file: Path,
     /// Speed, m/s.
-    #[arg(long = "speed-mps", default_value_t = 10.0)]
+    #[arg(long = "speed-mps", value_parser = crate::cli::positive_number, allow_hyphen_values = true, default_value_t = 10.0)]
     speed_mps: f64,
     /// Sample rate, Hz.
-    #[arg(long = "rate-hz", default_value_t = 512.0)]
+    #[arg(long = "rate-hz", value_parser = crate::cli::positive_number, allow_hyphen_values = true, default_value_t = 512.0)]
     rate_hz: f64,
     /// OpenCRG lateral offset of the long section, m (default 0).
     #[arg(long = "lateral-m", allow_hyphen_values = true)]
@@ -233,10 +233,10 @@ pub struct RoadArgs {
     #[arg(long)]
     pub road: Path,
     /// Speed, m/s (needed for distance-only roads).
-    #[arg(long = "speed-mps")]
+    #[arg(long = "speed-mps", value_parser = crate::cli::positive_number, allow_hyphen_values = true)]
     pub speed_mps: Option<f64>,
     /// Sample rate for distance-only roads, Hz.
-    #[arg(long = "rate-hz", default_value_t = 512.0)]
+    #[arg(long = "rate-hz", value_parser = crate::cli::positive_number, allow_hyphen_values = true, default_value_t = 512.0)]
     pub rate_hz: f64,
 }
 

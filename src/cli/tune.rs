@@ -20,11 +20,11 @@ pub struct TuneArgs {
     road: Option<Path>,
     /// Speed, m/s: of a distance-only road, and the speed the model method designs for
     /// (default 10).
-    #[arg(long = "speed-mps")]
+    #[arg(long = "speed-mps", value_parser = crate::cli::positive_number, allow_hyphen_values = true)]
     speed_mps: Option<f64>,
     /// Sample rate, Hz: of a distance-only road, and of the recordings the model method designs
     /// for.
-    #[arg(long = "rate-hz", default_value_t = 512.0)]
+    #[arg(long = "rate-hz", value_parser = crate::cli::positive_number, allow_hyphen_values = true, default_value_t = 512.0)]
     rate_hz: f64,
     /// nelder-mead or genetic (on --road), or model (from the model alone: the gains that
     /// minimise the recovery error predicted for an ISO 8608 road and the sensor noise).

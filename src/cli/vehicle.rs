@@ -48,7 +48,7 @@ pub struct RecoverArgs {
     #[arg(long)]
     truth: Option<Path>,
     /// Speed of the truth road when it has no time column, m/s.
-    #[arg(long = "speed-mps")]
+    #[arg(long = "speed-mps", value_parser = crate::cli::positive_number, allow_hyphen_values = true)]
     speed_mps: Option<f64>,
     /// High-pass cut-off applied to recovered (and true) roads, Hz.
     #[arg(long = "highpass-hz")]

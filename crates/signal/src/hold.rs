@@ -58,11 +58,15 @@ pub fn sample_at(values: &[f64], t0: f64, dt: f64, t: f64, hold: Hold) -> f64 {
     }
 }
 
-/// Linear interpolation of `(x, y)` nodes (strictly increasing `x`) at `xq`, clamped at the ends.
+/// Linear interpolation of `(x, y)` nodes (strictly increasing `x`) at `xq`, clamped at the ends
+/// (NaN at a NaN `xq`).
 pub fn interpolate_linear(x: &[f64], y: &[f64], xq: f64) -> f64 {
     debug_assert_eq!(x.len(), y.len());
     if x.is_empty() {
         return 0.0;
+    }
+    if xq.is_nan() {
+        return f64::NAN;
     }
     if xq <= x[0] {
         return y[0];
@@ -112,5 +116,14 @@ mod tests {
         assert_eq!(sample_at(&v, 0.0, 1.0, 0.5, Hold::Linear), 1.0);
         assert_eq!(sample_at(&v, 0.0, 1.0, 0.5, Hold::Zero), 0.0);
         assert_eq!(sample_at(&v, 0.0, 1.0, 9.0, Hold::Linear), 4.0);
+    }
+
+    /// A NaN query gives NaN (it used to index below the first node), infinities clamp.
+    #[test]
+    fn linear_interpolation_of_non_finite_queries() {
+        let (x, y) = ([0.0, 1.0, 2.0], [5.0, 6.0, 7.0]);
+        assert!(interpolate_linear(&x, &y, f64::NAN).is_nan());
+        assert_eq!(interpolate_linear(&x, &y, f64::INFINITY), 7.0);
+        assert_eq!(interpolate_linear(&x, &y, f64::NEG_INFINITY), 5.0);
     }
 }

@@ -111,6 +111,20 @@ impl Rows {
         if headers.iter().all(|h| h.is_empty()) {
             return Err(RoadError::file(&name, Some(1), "the file is empty: expected a CSV header row"));
         }
+        // a file written with another separator reads as one column: say so, not that its first
+        // cell is not a number
+        if let [only] = headers.as_slice() {
+            let separators = [(';', "semicolons"), ('\t', "tabs"), (' ', "spaces")];
+            if let Some((_, what)) = separators.iter().find(|(c, _)| only.split(*c).filter(|s| !s.is_empty()).count() > 1) {
+                return Err(RoadError::file(
+                    &name,
+                    Some(1),
+                    format!(
+                        "the header '{only}' is one column: the file looks separated by {what}, and roadrec reads comma-separated CSV (replace them with commas)"
+                    ),
+                ));
+            }
+        }
         Ok(Rows::with(name, headers, Source::File(Box::new(reader))))
     }
 
@@ -298,5 +312,23 @@ mod tests {
         let e = provide(vec!["a".into()], vec![vec![1.0, f64::NAN]], path).unwrap_err().to_string();
         assert!(e.contains("line 3") && e.contains("not finite"), "{e}");
         assert!(provide(vec!["a".into(), "b".into()], vec![vec![1.0], vec![]], path).is_err());
+    }
+
+    /// A file separated by semicolons, tabs or spaces is refused at its header, naming the
+    /// separator; a one-column file is still read.
+    #[test]
+    fn other_separators_are_named_at_the_header() {
+        let dir = tempfile::tempdir().unwrap();
+        for (text, what) in
+            [("time_s;elevation_m\n0;0\n", "semicolons"), ("time_s\televation_m\n0\t0\n", "tabs"), ("time_s elevation_m\n0 0\n", "spaces")]
+        {
+            let path = dir.path().join("road.csv");
+            std::fs::write(&path, text).unwrap();
+            let e = read_table(&path).unwrap_err().to_string();
+            assert!(e.contains("line 1") && e.contains(what) && e.contains("comma"), "{e}");
+        }
+        let path = dir.path().join("one.csv");
+        std::fs::write(&path, "elevation_m\n0.5\n").unwrap();
+        assert_eq!(read_table(&path).unwrap().columns, [vec![0.5]]);
     }
 }
