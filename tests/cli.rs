@@ -460,6 +460,9 @@ fn multibody_statics_kinematics_modes_and_equivalent() {
         assert!((eq["tire_force_n"].as_f64().unwrap() - total * 9.81).abs() < 1e-3, "{model}: {eq}");
         let kin = json_ok(&["kinematics", "--model", model, "--travel-m=-0.08:0.08:0.005"]);
         assert_eq!(kin["points"].as_array().unwrap().len(), 33);
+        // the grid is the decimal one: -0.08 + 16 * 0.005 is 0, not 1.4e-17
+        assert_eq!(kin["points"][16]["wheel_travel_m"], 0.0);
+        assert_eq!(kin["points"][4]["wheel_travel_m"], -0.06);
         assert!(kin["motion_ratio_spring"].as_f64().unwrap() > 0.0);
         let modal = json_ok(&["modal", "--model", model]);
         let first = modal["modes"][0]["frequency_hz"].as_f64().unwrap();
@@ -472,6 +475,8 @@ fn multibody_statics_kinematics_modes_and_equivalent() {
     let quarter = json_ok(&["equilibrium", "--model", "quarter-car"]);
     assert!((quarter["tire_force_n"].as_f64().unwrap() - 550.0 * 9.81).abs() < 1e-6);
     assert_bad_input(&["kinematics", "--model", "double-wishbone", "--travel-m", "0.1:-0.1:0.01"], "MIN:MAX:STEP", None);
+    // a range beyond the mechanism's reach is the request's error, with how far it reached
+    assert_bad_input(&["kinematics", "--model", "macpherson", "--travel-m=-0.5:0.5:0.1"], "the sweep reached 0.2 m", None);
     let dir = Dir::new();
     let accel = dir.write("a.csv", "time_s,body_acc_mps2,wheel_acc_mps2\n0,0,0\n0.001953125,0,0\n");
     assert_bad_input(&["recover", "--model", "macpherson", "--accel", &accel, "--out", &dir.file("r.csv")], "settling time", None);

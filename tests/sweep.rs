@@ -87,6 +87,7 @@ fn resuming_checks_the_manifest_and_survives_a_torn_line() {
         (r#"{"road": [{"class": "C", "length_m": 30}], "gain": 1}"#, "unknown key 'gain'"),
         (r#"{"road": [{"class": "C", "length_m": 30}], "rtol": []}"#, "empty list"),
         (r#"{"road": [{"class": "C", "length_m": 30}],"#, "line 1"),
+        (r#"{"road": [{"class": "Q", "length_m": 30}]}"#, "unknown road class \"Q\""),
     ] {
         std::fs::write(p("bad.json"), manifest).unwrap();
         let out = roadrec(&["sweep", &p("bad.json"), "--out", &p("bad.jsonl")]);

@@ -24,6 +24,8 @@ fn failed(e: QueryError) -> CliError {
     match e {
         QueryError::Missing { .. } => usage(e.to_string()),
         QueryError::NoLoadedEquilibrium { .. } => CliError { kind: Kind::Computation, message: e.to_string() },
+        // a range the mechanism does not reach is the request's
+        QueryError::Unreachable { .. } => usage(e.to_string()),
         QueryError::Solve(s) => CliError { kind: Kind::Computation, message: s.to_string() },
     }
 }
@@ -65,7 +67,9 @@ pub fn parse_range(text: &str) -> CliResult<Vec<f64>> {
         return Err(bad());
     }
     let count = ((hi - lo) / step + 1e-9).floor() as usize;
-    Ok((0..=count).map(|k| lo + k as f64 * step).collect())
+    // on a picometre grid, so that -0.08 + 8 * 0.01 is 0 and not 1.4e-17 (nothing a wheel
+    // travel resolves)
+    Ok((0..=count).map(|k| ((lo + k as f64 * step) * 1e12).round() / 1e12).collect())
 }
 
 pub fn kinematics(a: &KinematicsArgs) -> CliResult<Output> {

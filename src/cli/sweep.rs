@@ -72,6 +72,9 @@ fn check_road(road: &Value, at: &str) -> CliResult<()> {
         (Some(_), Some(_)) => Err(usage(format!("{at}: give class (an ISO 8608 road) or file, not both"))),
         (None, None) => Err(usage(format!("{at}: give class (with length_m) or file"))),
         (Some(class), None) if !class.is_string() => Err(usage(format!("{at}: class must be a string such as \"C\" or \"D-E\""))),
+        (Some(class), None) if roadrec_road::iso8608::RoadClass::parse(class.as_str().unwrap_or_default()).is_err() => {
+            Err(usage(format!("{at}: unknown road class {class}: use A..H or a boundary such as \"B-C\"")))
+        }
         (Some(_), None) if !object.get("length_m").is_some_and(|v| v.as_f64().is_some_and(|l| l > 0.0)) => {
             Err(usage(format!("{at}: an ISO road needs a positive length_m")))
         }

@@ -34,6 +34,18 @@ pub enum QueryError {
         /// The travel asked for, m.
         travel_m: f64,
     },
+    /// A sweep's point the mechanism cannot be assembled at (its loops do not close there).
+    #[error(
+        "wheel travel {travel_m} m is beyond the mechanism's reach (the assembly there failed: {source}); the sweep reached {reached_m} m on that side: choose a --travel-m range within it"
+    )]
+    Unreachable {
+        /// The travel asked for, m.
+        travel_m: f64,
+        /// The largest travel on the same side that was solved (0 for none), m.
+        reached_m: f64,
+        /// The failed solve.
+        source: SolveError,
+    },
     /// The solve failed.
     #[error(transparent)]
     Solve(#[from] SolveError),
@@ -207,12 +219,21 @@ pub fn sweep(m: &Mechanism, travels_m: &[f64], contact_radius_m: f64) -> Result<
     order.sort_by(|&a, &b| travels_m[a].abs().total_cmp(&travels_m[b].abs()));
     let mut points: Vec<Option<KinematicsPoint>> = vec![None; travels_m.len()];
     let (mut up, mut down) = (design.clone(), design.clone());
+    let (mut reached_up, mut reached_down) = (0.0_f64, 0.0_f64);
     for i in order {
         let t = travels_m[i];
         let start = if t >= 0.0 { &up } else { &down };
-        let s = solve_at(start, t)?;
+        let s = solve_at(start, t).map_err(|source| QueryError::Unreachable {
+            travel_m: t,
+            reached_m: if t >= 0.0 { reached_up } else { reached_down },
+            source,
+        })?;
         points[i] = Some(measure(m, &s.configuration, wheel, &reference, contact_radius_m, t));
-        if t >= 0.0 { up = s.configuration } else { down = s.configuration }
+        if t >= 0.0 {
+            (up, reached_up) = (s.configuration, t);
+        } else {
+            (down, reached_down) = (s.configuration, t);
+        }
     }
     let h = 1e-4;
     let plus = solve_at(&design, h)?.configuration;

@@ -54,7 +54,7 @@ pub enum ParamsError {
         element: &'static str,
     },
     /// The static solves that keep the ride height failed.
-    #[error("--params: keeping the ride height of '{model}': {source}")]
+    #[error("--params: keeping the ride height of '{model}': {source}{}", ride_height_fix(.source))]
     RideHeight {
         /// The model.
         model: String,
@@ -87,6 +87,17 @@ pub fn values(m: &Mechanism) -> Result<Vec<(String, f64)>, ParamsError> {
         ("tire_stiffness_n_per_m".into(), tire.stiffness_n_per_m),
         ("bushing_stiffness_scale".into(), 1.0),
     ])
+}
+
+/// What to do where the static solves of the ride height fail (nothing to add where an element
+/// is missing: the error says what to add).
+fn ride_height_fix(e: &QueryError) -> &'static str {
+    match e {
+        QueryError::Missing { .. } => "",
+        _ => {
+            " (these values leave the corner no static equilibrium near the file's: give spring_free_length_m yourself, or values nearer the file's)"
+        }
+    }
 }
 
 fn travel(m: &Mechanism) -> Result<f64, QueryError> {
