@@ -118,7 +118,8 @@ pub fn identify_command(a: &IdentifyArgs) -> CliResult<Output> {
     let keys = model.keys().to_vec();
     let params = crate::model_choice::parse_params(a.params.as_deref().unwrap_or(""))?;
     set(&keys, &mut start, &params, "--params")?;
-    let fixed_pairs = crate::model_choice::parse_params(a.fix.as_deref().unwrap_or(""))?;
+    let fixed_pairs = crate::model_choice::parse_params(a.fix.as_deref().unwrap_or(""))
+        .map_err(|e| usage(e.to_string().replacen("--params", "--fix", 1)))?;
     let fixed = set(&keys, &mut start, &fixed_pairs, "--fix")?;
     let used = super::estimate::resolve_sensors(&sensor_names, a.sensors.as_deref())?;
     let used_names: Vec<String> = used.iter().map(|&i| sensor_names[i].clone()).collect();
@@ -653,7 +654,8 @@ fn identify_multibody(a: &IdentifyArgs) -> CliResult<Output> {
     let values = base.values();
     let keys: Vec<String> = values.iter().map(|(k, _)| k.clone()).collect();
     let mut start: Vec<f64> = values.iter().map(|(_, v)| *v).collect();
-    let fixed_pairs = crate::model_choice::parse_params(a.fix.as_deref().unwrap_or(""))?;
+    let fixed_pairs = crate::model_choice::parse_params(a.fix.as_deref().unwrap_or(""))
+        .map_err(|e| usage(e.to_string().replacen("--params", "--fix", 1)))?;
     let fixed = set(&keys, &mut start, &fixed_pairs, "--fix")?;
     // held: the free length (the ride-height rule sets it), and the bushings' scale, whose small
     // share of the wheel rate trades against the spring rate (freed on 30 s of ISO C from the

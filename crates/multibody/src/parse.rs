@@ -419,8 +419,17 @@ fn read_extensions<'a>(
                             return Err(cx.error(point, format!("velocity_mps {v:?} does not increase (previous {last:?}): the damper table must be strictly increasing in velocity")));
                         }
                     }
+                    let f = cx.number(point, "force_n")?;
+                    if let Some(&last) = force.last() {
+                        if f < last {
+                            return Err(cx.error(
+                                point,
+                                format!("force_n {f:?} falls from {last:?} as the velocity rises: a damper's force must not fall with the velocity (that segment would be negative damping, feeding energy into the corner)"),
+                            ));
+                        }
+                    }
                     velocity.push(v);
-                    force.push(cx.number(point, "force_n")?);
+                    force.push(f);
                 }
                 if velocity.len() < 2 {
                     return Err(cx.error(node, "a damper table needs at least two <roadrec:point> rows"));

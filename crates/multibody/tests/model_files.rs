@@ -264,6 +264,13 @@ fn errors_name_file_line_and_element() {
         "strictly increasing",
     );
     assert_error(
+        &format!(
+            "{JOINT}\n  <roadrec:damper name=\"d\" body1=\"ground\" point1=\"0 0 1\" body2=\"a\" point2=\"0 0 0\">\n    <roadrec:point velocity_mps=\"0\" force_n=\"0\"/>\n    <roadrec:point velocity_mps=\"1\" force_n=\"-1\"/>\n  </roadrec:damper>"
+        ),
+        7,
+        "negative damping",
+    );
+    assert_error(
         "  <joint name=\"j\" type=\"fixed\"><parent link=\"ground\"/><child link=\"a\"/><origin xyz=\"0 0 0\" rpy=\"0 0.1 0\"/></joint>",
         4,
         "rpy",
