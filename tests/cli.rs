@@ -203,6 +203,20 @@ fn imports_opencrg_text_and_binary() {
         "outside",
         Some(Path::new(&dir.file("no.csv"))),
     );
+    // a file that only references the data file ($ROAD_CRG_FILE, its name split over two lines
+    // and commented as in ASAM's fileref.crg) reads as the data file, found beside it
+    let direct = dir.file("direct.csv");
+    json_ok(&["road", "import", &data("crg/handmade_sloped.crg"), "--out", &direct]);
+    std::fs::copy(data("crg/handmade_sloped.crg"), dir.file("sloped.crg")).unwrap();
+    let reference = "* a reference\n$ROAD_CRG_FILE  ! crg file reference\n* > /home/name/other.crg  ! a comment\n  slo  ! split\n  ped.crg\n$!****\n$ROAD_CRG_OPTS\n$!****\n";
+    let referencing = dir.write("ref.crg", reference);
+    let via = dir.file("via.csv");
+    json_ok(&["road", "import", &referencing, "--out", &via]);
+    assert_eq!(std::fs::read_to_string(&via).unwrap(), std::fs::read_to_string(&direct).unwrap());
+    let dangling = dir.write("dangling.crg", "$ROAD_CRG_FILE\n  nowhere.crg\n$!****\n");
+    assert_bad_input(&["road", "import", &dangling, "--out", &dir.file("no.csv")], "line 1: references the CRG file 'nowhere.crg'", None);
+    let looping = dir.write("loop.crg", "$ROAD_CRG_FILE\n  loop.crg\n");
+    assert_bad_input(&["road", "import", &looping, "--out", &dir.file("no.csv")], "a loop?", None);
 }
 
 #[test]

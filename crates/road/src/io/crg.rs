@@ -18,8 +18,11 @@
 //! the reference line; for a curved reference line an offset section's own path is longer by
 //! the factor `1 - v kappa`, which is not applied).
 //!
-//! Rejected, with a message: `$ROAD_CRG_FILE` references (read the referenced file instead),
-//! an offset outside the grid, NaN (off-road) samples on the chosen section, a truncated data
+//! `$ROAD_CRG_FILE` references are followed (the name joined from its lines, a leading `$NAME`
+//! from the environment; a relative name from the current directory, as OpenCRG says, then
+//! beside the referencing file), the referencing file's other blocks ignored.
+//!
+//! Rejected, with a message: a reference to a file that is not there, an offset outside the grid, NaN (off-road) samples on the chosen section, a truncated data
 //! block. Ignored: `$ROAD_CRG_OPTS`, `$ROAD_CRG_MODS`, geodetic and x-y data.
 
 use crate::{Profile, RoadError};
@@ -55,6 +58,37 @@ pub fn read_crg(path: &Path, lateral_m: f64) -> Result<Profile, RoadError> {
 /// # Errors
 /// See the module documentation.
 pub fn read_crg_surface(path: &Path) -> Result<CrgSurface, RoadError> {
+    read_surface(path, 0)
+}
+
+/// References followed from one file at most (a chain longer than this is a loop).
+const MAX_REFERENCES: usize = 8;
+
+/// The file a `$ROAD_CRG_FILE` block names (`lines` its header lines after the block's own):
+/// the lines up to the next block, comments (`*`, `%`) and what follows `!` left out, trimmed
+/// and joined (a name may be split over lines), a leading `$NAME` replaced by that environment
+/// variable. `None` where it names nothing.
+fn reference_name(lines: &[(usize, String)]) -> Result<Option<String>, String> {
+    let mut name = String::new();
+    for (_, raw) in lines {
+        if raw.starts_with('$') {
+            break;
+        }
+        if raw.starts_with('*') || raw.starts_with('%') {
+            continue;
+        }
+        name.push_str(raw.split('!').next().unwrap_or("").trim());
+    }
+    if let Some(rest) = name.strip_prefix('$') {
+        let (variable, tail) = rest.split_at(rest.find(['/', '\\']).unwrap_or(rest.len()));
+        let value = std::env::var(variable)
+            .map_err(|_| format!("the reference '{name}' starts with ${variable}, which is not set in the environment"))?;
+        name = format!("{value}{tail}");
+    }
+    Ok(Some(name).filter(|n| !n.is_empty()))
+}
+
+fn read_surface(path: &Path, depth: usize) -> Result<CrgSurface, RoadError> {
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| RoadError::file(&name, None, format!("cannot read: {e}")))?;
     let err = |line: Option<usize>, msg: String| RoadError::file(&name, line, msg);
@@ -74,11 +108,32 @@ pub fn read_crg_surface(path: &Path) -> Result<CrgSurface, RoadError> {
         }
         header_lines.push((line_number, line));
     }
-    if let Some((line_no, _)) = header_lines.iter().find(|(_, l)| l.trim_start().to_ascii_uppercase().starts_with("$ROAD_CRG_FILE")) {
-        return Err(err(
-            Some(*line_no),
-            "this file only references another CRG file ($ROAD_CRG_FILE): import the referenced file itself".into(),
-        ));
+    // a reference to the file that holds the data: read that one (OpenCRG: a relative name is
+    // relative to the reader's current directory; beside this file is tried next)
+    if let Some(at) = header_lines.iter().position(|(_, l)| l.trim_start().to_ascii_uppercase().starts_with("$ROAD_CRG_FILE")) {
+        let line = Some(header_lines[at].0);
+        let referenced = reference_name(&header_lines[at + 1..])
+            .map_err(|m| err(line, m))?
+            .ok_or_else(|| err(line, "the $ROAD_CRG_FILE block names no file".into()))?;
+        if depth >= MAX_REFERENCES {
+            return Err(err(
+                line,
+                format!("more than {MAX_REFERENCES} $ROAD_CRG_FILE references in a row (a loop?): import the file with the data"),
+            ));
+        }
+        let here = Path::new(&referenced);
+        let beside = path.parent().map(|d| d.join(here));
+        let found = if here.is_file() { Some(here.to_path_buf()) } else { beside.clone().filter(|b| b.is_file()) };
+        return match found {
+            Some(file) => read_surface(&file, depth + 1),
+            None => Err(err(
+                line,
+                format!(
+                    "references the CRG file '{referenced}' ($ROAD_CRG_FILE), which is neither in the current directory nor at {}: put it there or import it directly",
+                    beside.map_or_else(|| referenced.clone(), |b| b.display().to_string())
+                ),
+            )),
+        };
     }
     let (data_start, separator_line) =
         data_start.ok_or_else(|| err(None, "no $$$$ separator line before the data: not an OpenCRG file".into()))?;
@@ -91,12 +146,6 @@ pub fn read_crg_surface(path: &Path) -> Result<CrgSurface, RoadError> {
         let line = raw.split('!').next().unwrap_or("").trim_end();
         if line.starts_with('$') {
             block = line.trim_start_matches('$').split_whitespace().next().unwrap_or("").to_ascii_uppercase();
-            if block == "ROAD_CRG_FILE" {
-                return Err(err(
-                    Some(*line_no),
-                    "this file only references another CRG file ($ROAD_CRG_FILE): import the referenced file itself".into(),
-                ));
-            }
             continue;
         }
         if line.starts_with('*') || line.starts_with('%') {
