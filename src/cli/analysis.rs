@@ -266,6 +266,9 @@ pub fn study(a: &StudyArgs, json_output: bool) -> CliResult<Output> {
         Some(path) => roadrec_study::StudyConfig::read(path)?,
         None => roadrec_study::StudyConfig::default(),
     };
+    if a.out.is_file() {
+        return Err(usage(format!("--out {}: is a file: give a directory", a.out.display())));
+    }
     std::fs::create_dir_all(&a.out).map_err(|e| usage(format!("{}: cannot create the output directory: {e}", a.out.display())))?;
     let show = !json_output && std::io::IsTerminal::is_terminal(&std::io::stderr()) && std::env::var_os("CI").is_none();
     let bar = if show { indicatif::ProgressBar::new(1) } else { indicatif::ProgressBar::hidden() };
