@@ -692,3 +692,51 @@ fn a_closed_stdout_is_not_a_panic() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert_eq!(out.status.code(), Some(0), "{stderr}");
 }
+
+/// Every `--plot` draws its PNG and SVG (and the curves as JSON where no table holds them),
+/// and a plot path in a missing directory is refused before the command runs.
+#[test]
+fn plots_are_drawn_where_asked() {
+    let dir = Dir::new();
+    let road = dir.file("road.csv");
+    json_ok(&["road", "generate", "--class", "C", "--length-m", "40", "--out", &road]);
+    let accel = dir.file("a.csv");
+    let plot = |name: &str| dir.file(name);
+    json_ok(&["simulate", "--road", &road, "--out", &accel, "--plot", &plot("sim.png")]);
+    json_ok(&["recover", "--accel", &accel, "--out", &dir.file("r1.csv"), "--truth", &road, "--plot", &plot("truth.png")]);
+    json_ok(&["recover", "--accel", &accel, "--out", &dir.file("r2.csv"), "--plot", &plot("alone.png")]);
+    json_ok(&["road", "classify", &road, "--plot", &plot("psd.png")]);
+    json_ok(&["bode", "--plot", &plot("bode.png")]);
+    json_ok(&["kinematics", "--model", "double-wishbone", "--travel-m=-0.02:0.02:0.01", "--plot", &plot("kin.png")]);
+    let cosim = dir.file("cosim");
+    json_ok(&["cosim", "--road", &road, "--out", &cosim, "--plot"]);
+    let cosim_plot = Path::new(&cosim).join("recovered.png").display().to_string();
+    for (png, with_data) in [
+        (plot("sim.png"), false),
+        (plot("truth.png"), false),
+        (plot("alone.png"), true),
+        (plot("psd.png"), true),
+        (plot("bode.png"), true),
+        (plot("kin.png"), true),
+        (cosim_plot, false),
+    ] {
+        let bytes = std::fs::read(&png).unwrap_or_else(|e| panic!("{png}: {e}"));
+        assert!(bytes.starts_with(b"\x89PNG"), "{png} is not a PNG");
+        let svg = std::fs::read_to_string(Path::new(&png).with_extension("svg")).unwrap();
+        assert!(svg.contains("<svg"), "{png}: no SVG beside it");
+        assert_eq!(Path::new(&png).with_extension("json").exists(), with_data, "{png}: the JSON of its curves");
+    }
+    // the classify plot's curves: the PSD and the two fits, the ISO fit at the reported G_d(n0)
+    let classified = json_ok(&["road", "classify", &road]);
+    let data: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.file("psd.json")).unwrap()).unwrap();
+    let series = data["panels"][0]["series"].as_array().unwrap();
+    assert_eq!(series.len(), 3);
+    let (n, g) = (series[1]["x"][0].as_f64().unwrap(), series[1]["y"][0].as_f64().unwrap());
+    let gd = classified["gd_n0_m3"].as_f64().unwrap();
+    assert!((g - gd * (n / 0.1).powi(-2)).abs() <= 1e-12 * g, "{g} against {gd} at {n}");
+    assert_bad_input(
+        &["recover", "--accel", &accel, "--out", &dir.file("r3.csv"), "--plot", &dir.file("nodir/p.png")],
+        "does not exist",
+        None,
+    );
+}

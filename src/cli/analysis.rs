@@ -1,6 +1,6 @@
 //! `modal`, `poles`, `bode`, `filter design`, `equivalent`, `fit-eigen`, `study`.
 
-use super::{CliResult, GainArgs, ModelArgs, Output, Path, usage};
+use super::{CliResult, GainArgs, ModelArgs, Output, Path, check_output, usage};
 use clap::{Args, Subcommand};
 use roadrec_linear::Complex;
 use roadrec_linear::equivalent::{Frequencies, fit_eigenvalues, from_frequencies};
@@ -34,6 +34,10 @@ pub struct BodeArgs {
     /// double-wishbone under --model equivalent:double-wishbone).
     #[arg(long = "test-model")]
     test_model: Option<String>,
+    /// The Bode diagram as a plot, PNG (and SVG and the curve as JSON beside it): 20 points per
+    /// decade from the lowest to the highest of --frequencies-hz (a decade either side of one).
+    #[arg(long)]
+    plot: Option<Path>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -152,6 +156,9 @@ pub fn bode(a: &BodeArgs) -> CliResult<Output> {
     if let Some(bad) = a.frequencies_hz.iter().find(|f| !(f.is_finite() && **f > 0.0)) {
         return Err(usage(format!("--frequencies-hz: {bad} is not a positive frequency")));
     }
+    if let Some(plot) = &a.plot {
+        check_output(plot)?;
+    }
     let mut points = Vec::new();
     let mut text = String::from("frequency_hz magnitude magnitude_db phase_deg\n");
     for &f in &a.frequencies_hz {
@@ -160,6 +167,20 @@ pub fn bode(a: &BodeArgs) -> CliResult<Output> {
         let (db, phase) = (20.0 * magnitude.log10(), t.arg().to_degrees());
         text.push_str(&format!("{f} {magnitude:.8} {db:.6} {phase:.6}\n"));
         points.push(json!({ "frequency_hz": f, "magnitude": magnitude, "magnitude_db": db, "phase_deg": phase }));
+    }
+    if let Some(plot) = &a.plot {
+        let (lo, hi) = a.frequencies_hz.iter().fold((f64::INFINITY, 0.0_f64), |(l, h), f| (l.min(*f), h.max(*f)));
+        let (lo, hi) = if hi > lo { (lo, hi) } else { (lo / 10.0, hi * 10.0) };
+        let count = (20.0 * (hi / lo).log10()).ceil().max(1.0) as usize;
+        let curve: Vec<(f64, f64, f64)> = (0..=count)
+            .map(|k| {
+                let f = lo * (hi / lo).powf(k as f64 / count as f64);
+                let t = system.overall_response(&test, f)[(0, 0)];
+                (f, t.norm(), t.arg().to_degrees())
+            })
+            .collect();
+        roadrec_study::plots::bode(plot, &curve)?;
+        text.push_str(&format!("plot: {}\n", plot.display()));
     }
     Ok(Output { text, json: json!({ "model": name, "road": road, "points": points }) })
 }

@@ -280,6 +280,10 @@ pub struct CosimArgs {
     /// Output directory (created if missing; its parent must exist).
     #[arg(long)]
     out: Path,
+    /// Also draw the first road, recovered over true with their difference, as
+    /// DIR/recovered.png (and .svg).
+    #[arg(long)]
+    plot: bool,
     /// High-pass cut-off applied to true and recovered roads, Hz.
     #[arg(long = "highpass-hz")]
     highpass_hz: Option<f64>,
@@ -446,6 +450,13 @@ pub fn cosim_command(a: &CosimArgs, quiet: bool) -> CliResult<Output> {
     let refs: Vec<&[f64]> = rec_columns.iter().map(|c| c.as_slice()).collect();
     let recovered_path = a.out.join("recovered.csv");
     write_columns(&recovered_path, &rec_headers, &refs)?;
+    if a.plot && m > 0 {
+        // the first road against the distance driven (columns 1 and 2: its truth, then it)
+        let distance: Vec<f64> = run.time_s.iter().map(|t| road.speed_mps * t).collect();
+        let title = format!("cosim {} / {}", test.name(), recovery.name());
+        roadrec_study::plots::profile(&a.out.join("recovered.png"), &title, &distance, &rec_columns[1], &rec_columns[2])?;
+        text.push_str(&format!("  plot: {}\n", a.out.join("recovered.png").display()));
+    }
     let mut acc_headers = vec!["time_s".to_string()];
     let mut acc_columns: Vec<Vec<f64>> = vec![run.time_s.clone()];
     for (k, name) in run.channels.iter().enumerate().filter(|(_, c)| c.starts_with("test_") || c.starts_with("recovery_")) {

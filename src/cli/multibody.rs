@@ -18,6 +18,10 @@ pub struct KinematicsArgs {
     /// Contact radius for the track change, m.
     #[arg(long = "contact-radius-m", default_value_t = 0.3)]
     contact_radius_m: f64,
+    /// Camber and toe over the wheel travel as a plot, PNG (and SVG and the curves as JSON
+    /// beside it).
+    #[arg(long)]
+    plot: Option<super::Path>,
 }
 
 fn failed(e: QueryError) -> CliError {
@@ -74,6 +78,9 @@ pub fn parse_range(text: &str) -> CliResult<Vec<f64>> {
 
 pub fn kinematics(a: &KinematicsArgs) -> CliResult<Output> {
     let travels = parse_range(&a.travel_m)?;
+    if let Some(plot) = &a.plot {
+        super::check_output(plot)?;
+    }
     let m = mechanism(&a.model)?;
     let s = sweep(&m, &travels, a.contact_radius_m).map_err(failed)?;
     let mut text = format!(
@@ -88,6 +95,20 @@ pub fn kinematics(a: &KinematicsArgs) -> CliResult<Output> {
             json!({ "wheel_travel_m": p.wheel_travel_m, "camber_deg": p.camber_deg, "toe_deg": p.toe_deg, "track_change_m": p.track_change_m, "spring_length_m": p.spring_length_m, "damper_length_m": p.damper_length_m })
         })
         .collect();
+    if let Some(plot) = &a.plot {
+        let curve = |value: fn(&roadrec_multibody::kinematics::KinematicsPoint) -> f64| -> Vec<(f64, f64)> {
+            s.points.iter().map(|p| (p.wheel_travel_m, value(p))).collect()
+        };
+        let series = [("camber_deg".to_string(), curve(|p| p.camber_deg)), ("toe_deg".to_string(), curve(|p| p.toe_deg))];
+        roadrec_study::plots::lines(
+            plot,
+            &format!("{}: camber and toe over the wheel travel", m.name),
+            "wheel travel (m, bump +)",
+            "angle (deg)",
+            &series,
+        )?;
+        text.push_str(&format!("plot: {}\n", plot.display()));
+    }
     Ok(Output {
         text,
         json: json!({ "model": m.name, "points": points, "motion_ratio_spring": s.motion_ratio_spring, "motion_ratio_damper": s.motion_ratio_damper }),

@@ -13,7 +13,7 @@ pub enum RoadCommand {
     /// Generate an ISO 8608 random road or a deterministic shape.
     Generate(GenerateArgs),
     /// Welch PSD fit over the ISO band: G_d(n0), class, waviness.
-    Classify(FileArgs),
+    Classify(ClassifyArgs),
     /// International Roughness Index (ASTM E1926), overall and per segment.
     Iri(IriArgs),
     /// Convert CSV, two-column text, ERD or OpenCRG to a road CSV on a time grid.
@@ -82,6 +82,16 @@ pub struct FileArgs {
 }
 
 #[derive(Debug, Args)]
+pub struct ClassifyArgs {
+    #[command(flatten)]
+    file: FileArgs,
+    /// The road's PSD with its two ISO fits over the class boundaries, PNG (and SVG and the
+    /// curves as JSON beside it).
+    #[arg(long)]
+    plot: Option<Path>,
+}
+
+#[derive(Debug, Args)]
 pub struct IriArgs {
     #[command(flatten)]
     file: FileArgs,
@@ -124,10 +134,29 @@ pub fn run(command: &RoadCommand) -> CliResult<Output> {
     match command {
         RoadCommand::Generate(a) => generate(a),
         RoadCommand::Classify(a) => {
-            let profile = read_any(a)?;
+            if let Some(plot) = &a.plot {
+                check_output(plot)?;
+            }
+            let profile = read_any(&a.file)?;
             let c = classify::classify(&profile)?;
+            let mut text = format!("G_d(n0) = {:.4e} m^3, class {}, waviness {:.3}\n", c.gd_n0_m3, c.class, c.waviness);
+            if let Some(plot) = &a.plot {
+                let psd = classify::profile_psd(&profile)?;
+                let n0 = roadrec_road::iso8608::N0_CYCLES_PER_M;
+                let [lo, hi] = c.band_cycles_per_m;
+                let fit = |gd: f64, w: f64| -> Vec<(f64, f64)> {
+                    (0..=40).map(|k| lo * (hi / lo).powf(f64::from(k) / 40.0)).map(|n| (n, gd * (n / n0).powf(-w))).collect()
+                };
+                let curves = vec![
+                    ("Welch PSD".to_string(), psd.frequency.iter().copied().zip(psd.density.iter().copied()).collect()),
+                    (format!("ISO fit, waviness 2: class {}", c.class), fit(c.gd_n0_m3, 2.0)),
+                    (format!("free fit, waviness {:.2}", c.waviness), fit(c.gd_n0_free_m3, c.waviness)),
+                ];
+                roadrec_study::plots::spectra(plot, &format!("{}: displacement PSD", a.file.road.display()), &curves)?;
+                text.push_str(&format!("plot: {}\n", plot.display()));
+            }
             Ok(Output {
-                text: format!("G_d(n0) = {:.4e} m^3, class {}, waviness {:.3}\n", c.gd_n0_m3, c.class, c.waviness),
+                text,
                 json: json!({ "gd_n0_m3": c.gd_n0_m3, "class": c.class, "waviness": c.waviness, "gd_n0_free_m3": c.gd_n0_free_m3, "band_cycles_per_m": c.band_cycles_per_m, "segments": c.segments, "length_m": profile.length_m() }),
             })
         }

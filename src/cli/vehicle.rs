@@ -29,6 +29,10 @@ pub struct SimulateArgs {
     /// Output acceleration CSV.
     #[arg(long)]
     out: Path,
+    /// Every sensor's acceleration over time as a plot, PNG (and SVG beside it), one panel per
+    /// sensor, drawn from the written CSV.
+    #[arg(long)]
+    plot: Option<Path>,
     /// Integrator for multibody models.
     #[command(flatten)]
     integrator: IntegratorArgs,
@@ -47,6 +51,12 @@ pub struct RecoverArgs {
     /// True road, for error figures.
     #[arg(long)]
     truth: Option<Path>,
+    /// The recovered road as a plot, PNG (and SVG beside it): over the true road with its
+    /// difference in mm where --truth is given (with the Kalman smoother's 2-sigma band), else
+    /// every recovered road over time (or distance). The plot holds the whole record, so the
+    /// recording is read whole rather than streamed.
+    #[arg(long)]
+    plot: Option<Path>,
     /// Speed of the truth road when it has no time column, m/s.
     #[arg(long = "speed-mps", value_parser = crate::cli::positive_number, allow_hyphen_values = true)]
     speed_mps: Option<f64>,
@@ -126,6 +136,39 @@ fn pearson(pairs: &[(f64, f64)]) -> Option<f64> {
 }
 
 pub fn simulate(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {
+    if let Some(plot) = &a.plot {
+        check_output(plot)?;
+    }
+    let mut output = simulate_to_file(a, quiet)?;
+    if let Some(plot) = &a.plot {
+        plot_accelerations(&a.out, plot, &format!("simulate {}", a.model.model))?;
+        output.text.push_str(&format!("  plot: {}\n", plot.display()));
+    }
+    Ok(output)
+}
+
+/// `simulate --plot`: the `_acc_mps2` columns of the written CSV over its `time_s`, parsed
+/// alone (an hour's recording holds them in about 15 MB per sensor).
+fn plot_accelerations(csv: &std::path::Path, plot: &std::path::Path, title: &str) -> CliResult<()> {
+    let mut rows = roadrec_road::io::table::Rows::open(csv)?;
+    let headers = rows.headers().to_vec();
+    let time =
+        headers.iter().position(|h| h == "time_s").ok_or_else(|| usage(format!("{}: no time_s column to plot against", csv.display())))?;
+    let wanted: Vec<usize> = std::iter::once(time).chain((0..headers.len()).filter(|&i| headers[i].ends_with("_acc_mps2"))).collect();
+    rows.select(&wanted);
+    let mut columns = vec![Vec::new(); wanted.len()];
+    while let Some((_, values)) = rows.next_row()? {
+        for (c, v) in columns.iter_mut().zip(values) {
+            c.push(*v);
+        }
+    }
+    let time = columns.remove(0);
+    let channels: Vec<(String, Vec<f64>)> = wanted[1..].iter().map(|&i| headers[i].clone()).zip(columns).collect();
+    roadrec_study::plots::channels(plot, &format!("{title}: accelerations"), &time, "time (s)", &channels)?;
+    Ok(())
+}
+
+fn simulate_to_file(a: &SimulateArgs, quiet: bool) -> CliResult<Output> {
     check_output(&a.out)?;
     if a.model.model.starts_with("reduced:") {
         let params = crate::model_choice::parse_params(a.model.params.as_deref().unwrap_or(""))?;
@@ -218,7 +261,7 @@ fn compare_with_truth(
     r: &Recovered,
     filtering: Option<(&roadrec_signal::butterworth::Sos, &[Vec<f64>])>,
     text: &mut String,
-) -> CliResult<serde_json::Map<String, serde_json::Value>> {
+) -> CliResult<(serde_json::Map<String, serde_json::Value>, TruthTrace)> {
     let t0 = recording.time_s[0];
     let mut json_errors = serde_json::Map::new();
     // where each sample was on the road: the drive's own distance, or the truth's speed
@@ -248,10 +291,14 @@ fn compare_with_truth(
     let mut diffs_filtered = Vec::new();
     let mut pairs: Vec<(f64, f64)> = Vec::new();
     let mut inside = 0usize;
+    let mut trace = TruthTrace { road: usize::MAX, distance_m: Vec::new(), true_m: Vec::new() };
     for i in (0..r.roads.len()).filter(|&i| r.track[i] == 0) {
         // heights relative to the first sample: the datum accelerations cannot carry
         let start = profile.elevation_at(d0 + along[0] + r.offsets_m[i]);
         let true_road: Vec<f64> = along.iter().map(|x| profile.elevation_at(d0 + x + r.offsets_m[i]) - start).collect();
+        if trace.road == usize::MAX {
+            trace = TruthTrace { road: i, distance_m: along.iter().map(|x| d0 + x + r.offsets_m[i]).collect(), true_m: true_road.clone() };
+        }
         diffs.extend(r.roads[i].iter().zip(&true_road).map(|(u, w)| u - w));
         pairs.extend(r.roads[i].iter().copied().zip(true_road.iter().copied()));
         if let Some(sigma) = r.sigma {
@@ -284,11 +331,48 @@ fn compare_with_truth(
         json_errors.insert("rms_error_filtered_m".into(), json!(rms));
         text.push_str(&format!("  filtered error: max {:.4} mm, rms {:.4} mm\n", max * 1e3, rms * 1e3));
     }
-    Ok(json_errors)
+    Ok((json_errors, trace))
+}
+
+/// The true road under the first recovered road of the first track, for the plot: which road,
+/// and where and what it is at each sample.
+struct TruthTrace {
+    road: usize,
+    distance_m: Vec<f64>,
+    true_m: Vec<f64>,
+}
+
+/// `recover --plot`: the first track's first road over the truth (with the 2-sigma band of a
+/// smoother), or without a truth every road against time or distance.
+fn plot_recovered(
+    path: &std::path::Path,
+    title: &str,
+    recording: &crate::files::Recording,
+    roads: &[Vec<f64>],
+    names: &[String],
+    sigma: Option<&[Vec<f64>]>,
+    truth: Option<&TruthTrace>,
+) -> CliResult<()> {
+    match (truth, sigma) {
+        (Some(t), Some(sigma)) => roadrec_study::plots::band(path, title, &t.distance_m, &t.true_m, &roads[t.road], &sigma[t.road])?,
+        (Some(t), None) => roadrec_study::plots::profile(path, title, &t.distance_m, &t.true_m, &roads[t.road])?,
+        (None, _) => {
+            let (x, x_label) = match &recording.distance_m {
+                Some(d) => (d, "distance (m)"),
+                None => (&recording.time_s, "time (s)"),
+            };
+            let series: Vec<(String, Vec<(f64, f64)>)> =
+                names.iter().zip(roads).map(|(n, r)| (n.clone(), x.iter().copied().zip(r.iter().copied()).collect())).collect();
+            roadrec_study::plots::lines(path, &format!("{title}: recovered road"), x_label, "elevation (m)", &series)?;
+        }
+    }
+    Ok(())
 }
 
 pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
-    check_output(&a.out)?;
+    for path in [Some(&a.out), a.plot.as_ref()].into_iter().flatten() {
+        check_output(path)?;
+    }
     let hold = parse_hold(&a.hold)?;
     let params = crate::model_choice::parse_params(a.gains.model.params.as_deref().unwrap_or(""))?;
     let chosen = crate::model_choice::Chosen::resolve(&a.gains.model.model, &params)?;
@@ -326,6 +410,7 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
         if estimator == Estimator::Controller
             && formulation != Formulation::HighGainDae
             && a.truth.is_none()
+            && a.plot.is_none()
             && a.highpass_hz.is_none()
             && a.measurement.is_clean()
             && (a.gains.h_per_s.is_some() || !subset)
@@ -336,6 +421,7 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
     } else if estimator == Estimator::Controller
         && formulation == Formulation::Sampled
         && a.truth.is_none()
+        && a.plot.is_none()
         && a.highpass_hz.is_none()
         && a.measurement.is_clean()
         && (a.gains.h_per_s.is_some() || !subset)
@@ -478,14 +564,15 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
         None => None,
     };
     let mut text = format!("recovered {samples} samples at {:.3} Hz to {}\n", recording.rate_hz, a.out.display());
-    let json_errors = match &a.truth {
+    let (json_errors, truth_trace) = match &a.truth {
         Some(truth_path) => {
             let recovered =
                 Recovered { roads: &recovered_columns, track: &road_track, offsets_m: &road_offsets, sigma: sigma_columns.as_deref() };
             let filtering = highpass.as_ref().zip(filtered.as_deref());
-            compare_with_truth(truth_path, a.speed_mps, &recording, &recovered, filtering, &mut text)?
+            let (errors, trace) = compare_with_truth(truth_path, a.speed_mps, &recording, &recovered, filtering, &mut text)?;
+            (errors, Some(trace))
         }
-        None => serde_json::Map::new(),
+        None => (serde_json::Map::new(), None),
     };
     let mut headers = vec!["time_s".to_string()];
     let mut columns: Vec<&[f64]> = vec![&recording.time_s];
@@ -510,6 +597,11 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
         }
     }
     write_columns(&a.out, &headers, &columns)?;
+    if let Some(plot) = &a.plot {
+        let title = format!("recover {}", a.gains.model.model);
+        plot_recovered(plot, &title, &recording, &recovered_columns, &road_names, sigma_columns.as_deref(), truth_trace.as_ref())?;
+        text.push_str(&format!("  plot: {}\n", plot.display()));
+    }
     let mut json = json!({ "out": a.out, "model": model_name, "samples": samples, "rate_hz": recording.rate_hz,
         "sensors": used_names, "settling_time_s": settling });
     if let Some(map) = json.as_object_mut() {

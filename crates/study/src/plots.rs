@@ -234,6 +234,44 @@ pub fn fit(path: &Path, title: &str, time_s: &[f64], channels: &[(String, Vec<f6
     })
 }
 
+/// Channels over a common axis, one panel each (`simulate --plot`: each sensor's acceleration
+/// over time), a series longer than the figure can show drawn as its min/max envelope.
+///
+/// # Errors
+/// Drawing or file failures.
+pub fn channels(path: &Path, title: &str, x: &[f64], x_label: &str, channels: &[(String, Vec<f64>)]) -> Result<(), StudyError> {
+    if x.len() < 2 || channels.is_empty() {
+        return Ok(());
+    }
+    let panel = 320;
+    figure!(path, (1400, 60 + panel * channels.len() as u32), |root| {
+        let (head, body) = root.split_vertically(60);
+        head.titled(title, ("sans-serif", 26)).map_err(|e| fail(path, e))?;
+        let panels = body.split_evenly((channels.len(), 1));
+        for (area, (name, y)) in panels.iter().zip(channels) {
+            let rms = (y.iter().map(|v| v * v).sum::<f64>() / y.len().max(1) as f64).sqrt();
+            let (y0, y1) = range(y);
+            let mut chart = ChartBuilder::on(area)
+                .caption(format!("{name}: RMS {rms:.4}"), ("sans-serif", 22))
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(80)
+                .build_cartesian_2d(x[0]..x[x.len() - 1], y0..y1)
+                .map_err(|e| fail(path, e))?;
+            chart
+                .configure_mesh()
+                .x_label_formatter(&linear_label)
+                .y_label_formatter(&linear_label)
+                .x_desc(x_label)
+                .y_desc(name.as_str())
+                .draw()
+                .map_err(|e| fail(path, e))?;
+            trace(&mut chart, x, y, BLUE, 1, path)?;
+        }
+        Ok(())
+    })
+}
+
 /// The longest window [`fit`] draws, s.
 pub const FIT_WINDOW_S: f64 = 4.0;
 
@@ -365,17 +403,26 @@ pub fn band(path: &Path, name: &str, distance_m: &[f64], truth: &[f64], recovere
 /// Drawing or file failures.
 pub fn psd(path: &Path, name: &str, truth: &Spectrum, recovered: &Spectrum) -> Result<(), StudyError> {
     let spectrum = |s: &Spectrum| s.frequency.iter().copied().zip(s.density.iter().copied()).collect::<Vec<_>>();
-    let series = vec![("true".to_string(), spectrum(truth)), ("recovered".to_string(), spectrum(recovered))];
-    write_data(
+    spectra(
         path,
         &format!("{name}: displacement PSD"),
-        &[Panel { x_label: "spatial frequency n (cycles/m)", y_label: "Gd(n) (m^3)", series }],
-    )?;
+        &[("true".to_string(), spectrum(truth)), ("recovered".to_string(), spectrum(recovered))],
+    )
+}
+
+/// Displacement PSDs `(n cycles/m, Gd m^3)` over the ISO 8608 class boundaries and letters,
+/// the first curve drawn heavier (`road classify --plot`: the road's PSD and its fits; the
+/// study: true and recovered).
+///
+/// # Errors
+/// Drawing or file failures.
+pub fn spectra(path: &Path, title: &str, curves: &[(String, Vec<(f64, f64)>)]) -> Result<(), StudyError> {
+    write_data(path, title, &[Panel { x_label: "spatial frequency n (cycles/m)", y_label: "Gd(n) (m^3)", series: curves.to_vec() }])?;
     figure!(path, (1200, 900), |root| {
         let (n0, n1) = (0.01f64, 10.0f64);
         let (g0, g1) = (1e-12f64, 1e-1f64);
         let mut chart = ChartBuilder::on(root)
-            .caption(format!("{name}: displacement PSD and ISO 8608 classes"), ("sans-serif", 26))
+            .caption(format!("{title} and ISO 8608 classes"), ("sans-serif", 26))
             .margin(12)
             .x_label_area_size(50)
             .y_label_area_size(90)
@@ -404,19 +451,16 @@ pub fn psd(path: &Path, name: &str, truth: &Spectrum, recovered: &Spectrum) -> R
                     .map_err(|e| fail(path, e))?;
             }
         }
-        let points = |s: &Spectrum| -> Vec<(f64, f64)> {
-            s.frequency.iter().zip(&s.density).filter(|(f, d)| **f >= n0 && **f <= n1 && **d > g0).map(|(f, d)| (*f, *d)).collect()
-        };
-        chart
-            .draw_series(LineSeries::new(points(truth), BLUE.stroke_width(2)))
-            .map_err(|e| fail(path, e))?
-            .label("true")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
-        chart
-            .draw_series(LineSeries::new(points(recovered), RED))
-            .map_err(|e| fail(path, e))?
-            .label("recovered")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        let colours = [BLUE, RED, GREEN, MAGENTA, CYAN];
+        for (k, (name, curve)) in curves.iter().enumerate() {
+            let colour = colours[k % colours.len()];
+            let points: Vec<(f64, f64)> = curve.iter().copied().filter(|(f, d)| *f >= n0 && *f <= n1 && *d > g0).collect();
+            chart
+                .draw_series(LineSeries::new(points, colour.stroke_width(if k == 0 { 2 } else { 1 })))
+                .map_err(|e| fail(path, e))?
+                .label(name.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+        }
         chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.85)).draw().map_err(|e| fail(path, e))?;
         Ok(())
     })
