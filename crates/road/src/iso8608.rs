@@ -204,7 +204,7 @@ impl IsoRoad {
                 expected: "below 1 / (2 n_max): the grid must resolve the band",
             });
         }
-        let samples = (length_m / step_m * (1.0 + 1e-12)).floor() as usize + 1;
+        let samples = crate::profile::grid_samples(length_m, step_m)?;
         if samples < 2 {
             return Err(RoadError::InvalidParameter { name: "length_m", value: length_m, expected: "at least one sample interval" });
         }

@@ -194,6 +194,22 @@ impl TimedRoad {
     }
 }
 
+/// Samples of a uniform grid of `step_m` over `length_m` from its start (at most
+/// [`MAX_TIME_SAMPLES`] + 1, refused before anything is allocated: a generated road of 1e9 m
+/// at 2 cm steps grew to 14 GB before).
+///
+/// # Errors
+/// More than [`MAX_TIME_SAMPLES`] intervals.
+pub(crate) fn grid_samples(length_m: f64, step_m: f64) -> Result<usize, RoadError> {
+    let intervals = (length_m / step_m * (1.0 + 1e-12)).floor();
+    if !(intervals <= MAX_TIME_SAMPLES as f64) {
+        return Err(RoadError::InvalidProfile(format!(
+            "{length_m:.6e} m at {step_m} m steps would be {intervals:.3e} samples, more than {MAX_TIME_SAMPLES}: shorten the road or choose a longer step (a lower rate or a higher speed)"
+        )));
+    }
+    Ok(intervals as usize + 1)
+}
+
 /// Samples of a road `length_m` long driven at `speed_mps` on a grid at `rate_hz` from its
 /// start ([`Profile::on_time_grid`]).
 ///

@@ -118,7 +118,7 @@ impl Shape {
         self.check()?;
         check_positive("length_m", length_m)?;
         check_positive("step_m", step_m)?;
-        let samples = (length_m / step_m * (1.0 + 1e-12)).floor() as usize + 1;
+        let samples = crate::profile::grid_samples(length_m, step_m)?;
         Profile::uniform(0.0, step_m, (0..samples).map(|k| self.elevation_at(k as f64 * step_m)).collect())
     }
 }
@@ -126,6 +126,17 @@ impl Shape {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A grid beyond the samples a timed road may hold is refused before it is allocated, by
+    /// the shapes and the ISO generator alike.
+    #[test]
+    fn grids_beyond_the_sample_limit_are_refused() {
+        let bump = Shape::Bump { height_m: 0.05, length_m: 0.5, start_m: 5.0 };
+        let e = bump.generate(1e12, 0.02).unwrap_err().to_string();
+        assert!(e.contains("more than 268435456"), "{e}");
+        let iso = crate::iso8608::IsoRoad::for_gd_n0(256e-6, 1);
+        assert!(iso.generate(1e9, 0.02).unwrap_err().to_string().contains("more than 268435456"));
+    }
 
     #[test]
     fn bump_peak_and_support() {
