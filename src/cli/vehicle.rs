@@ -261,7 +261,7 @@ fn compare_with_truth(
     r: &Recovered,
     filtering: Option<(&roadrec_signal::butterworth::Sos, &[Vec<f64>])>,
     text: &mut String,
-) -> CliResult<(serde_json::Map<String, serde_json::Value>, TruthTrace)> {
+) -> CliResult<(serde_json::Map<String, serde_json::Value>, Option<TruthTrace>)> {
     let t0 = recording.time_s[0];
     let mut json_errors = serde_json::Map::new();
     // where each sample was on the road: the drive's own distance, or the truth's speed
@@ -291,13 +291,17 @@ fn compare_with_truth(
     let mut diffs_filtered = Vec::new();
     let mut pairs: Vec<(f64, f64)> = Vec::new();
     let mut inside = 0usize;
-    let mut trace = TruthTrace { road: usize::MAX, distance_m: Vec::new(), true_m: Vec::new() };
+    let mut trace = None;
     for i in (0..r.roads.len()).filter(|&i| r.track[i] == 0) {
         // heights relative to the first sample: the datum accelerations cannot carry
         let start = profile.elevation_at(d0 + along[0] + r.offsets_m[i]);
         let true_road: Vec<f64> = along.iter().map(|x| profile.elevation_at(d0 + x + r.offsets_m[i]) - start).collect();
-        if trace.road == usize::MAX {
-            trace = TruthTrace { road: i, distance_m: along.iter().map(|x| d0 + x + r.offsets_m[i]).collect(), true_m: true_road.clone() };
+        if trace.is_none() {
+            trace = Some(TruthTrace {
+                road: i,
+                distance_m: along.iter().map(|x| d0 + x + r.offsets_m[i]).collect(),
+                true_m: true_road.clone(),
+            });
         }
         diffs.extend(r.roads[i].iter().zip(&true_road).map(|(u, w)| u - w));
         pairs.extend(r.roads[i].iter().copied().zip(true_road.iter().copied()));
@@ -569,8 +573,7 @@ pub fn recover(a: &RecoverArgs, quiet: bool) -> CliResult<Output> {
             let recovered =
                 Recovered { roads: &recovered_columns, track: &road_track, offsets_m: &road_offsets, sigma: sigma_columns.as_deref() };
             let filtering = highpass.as_ref().zip(filtered.as_deref());
-            let (errors, trace) = compare_with_truth(truth_path, a.speed_mps, &recording, &recovered, filtering, &mut text)?;
-            (errors, Some(trace))
+            compare_with_truth(truth_path, a.speed_mps, &recording, &recovered, filtering, &mut text)?
         }
         None => (serde_json::Map::new(), None),
     };

@@ -114,14 +114,7 @@ impl Profile {
     /// A non-positive step, or one longer than the profile.
     pub fn resampled(&self, step_m: f64) -> Result<Profile, RoadError> {
         check_positive("step_m", step_m)?;
-        let intervals = (self.length_m() / step_m * (1.0 + 1e-12)).floor();
-        if !(intervals <= MAX_TIME_SAMPLES as f64) {
-            return Err(RoadError::InvalidProfile(format!(
-                "{:.6e} m at {step_m} m steps would be {intervals:.3e} samples, more than {MAX_TIME_SAMPLES}: check the distances for a typo, or choose a longer step",
-                self.length_m()
-            )));
-        }
-        let count = intervals as usize + 1;
+        let count = grid_samples(self.length_m(), step_m)?;
         if count < 2 {
             return Err(RoadError::InvalidParameter { name: "step_m", value: step_m, expected: "shorter than the profile" });
         }
@@ -204,7 +197,7 @@ pub(crate) fn grid_samples(length_m: f64, step_m: f64) -> Result<usize, RoadErro
     let intervals = (length_m / step_m * (1.0 + 1e-12)).floor();
     if !(intervals <= MAX_TIME_SAMPLES as f64) {
         return Err(RoadError::InvalidProfile(format!(
-            "{length_m:.6e} m at {step_m} m steps would be {intervals:.3e} samples, more than {MAX_TIME_SAMPLES}: shorten the road or choose a longer step (a lower rate or a higher speed)"
+            "{length_m:.6e} m at {step_m} m steps would be {intervals:.3e} samples, more than {MAX_TIME_SAMPLES}: check the distances for a typo, or give a shorter road or a longer step (a lower rate, a higher speed)"
         )));
     }
     Ok(intervals as usize + 1)
