@@ -458,6 +458,13 @@ fn bad_inputs_exit_2_with_a_message_and_no_file() {
     // a file with another separator is named so at its header
     let semicolons = dir.write("semi.csv", "time_s;distance_m;elevation_m\n0;0;0\n");
     assert_bad_input(&["simulate", "--road", &semicolons, "--out", &out], "separated by semicolons", outp);
+    // a negative number is a value, not a flag: refused by the check it reaches (clap called it
+    // an unexpected argument), and taken where it means something (a pothole)
+    assert_bad_input(&["recover", "--accel", &accel, "--out", &out, "--highpass-hz", "-1"], "positive and finite", outp);
+    assert_bad_input(&["kinematics", "--model", "macpherson", "--contact-radius-m", "-0.3"], "positive, finite", None);
+    let pothole =
+        json_ok(&["road", "generate", "--shape", "bump", "--height-m", "-0.05", "--length-m", "20", "--out", &dir.file("pothole.csv")]);
+    assert!((pothole["min_elevation_m"].as_f64().unwrap() + 0.05).abs() < 1e-3, "{pothole}");
     // the sensors to choose from, each once (a quarter car's were listed twice)
     assert_bad_input(&["recover", "--accel", &accel, "--out", &out, "--sensors", "body,foo"], "choose from body, wheel\n", outp);
 }

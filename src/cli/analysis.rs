@@ -52,10 +52,10 @@ pub struct FilterArgs {
     #[arg(long, default_value_t = 9)]
     order: usize,
     /// High-pass cut-off, Hz.
-    #[arg(long = "highpass-hz", conflicts_with = "lowpass_hz")]
+    #[arg(long = "highpass-hz", conflicts_with = "lowpass_hz", allow_negative_numbers = true)]
     highpass_hz: Option<f64>,
     /// Low-pass cut-off, Hz.
-    #[arg(long = "lowpass-hz")]
+    #[arg(long = "lowpass-hz", allow_negative_numbers = true)]
     lowpass_hz: Option<f64>,
     /// Sample rate for the digital (bilinear, pre-warped) design, Hz.
     #[arg(long = "rate-hz", value_parser = crate::cli::positive_number, allow_hyphen_values = true)]
@@ -71,7 +71,7 @@ pub struct FitEigenArgs {
     #[arg(long = "wheel-hz", value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
     wheel_hz: Vec<f64>,
     /// Tire stiffness (held fixed), N/m.
-    #[arg(long = "tire-stiffness-n-per-m")]
+    #[arg(long = "tire-stiffness-n-per-m", allow_negative_numbers = true)]
     tire_stiffness_n_per_m: f64,
     /// Start KS,MU,CS,MS.
     #[arg(long, value_delimiter = ',', default_value = "15000,50,1000,500")]

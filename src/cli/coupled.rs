@@ -24,13 +24,13 @@ pub struct IntegratorArgs {
     #[arg(long)]
     pub method: Option<String>,
     /// Relative tolerance [default: 1e-6 for cosim and recover's ode and dae; 1e-8 for simulate, whose accelerations are the product, and recover's sampled formulation: nothing cancels their integration error]
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub rtol: Option<f64>,
     /// Absolute tolerance of positions, rotations and road inputs (m, rad) [default: as --rtol]
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub atol: Option<f64>,
     /// Absolute tolerance of velocities as a multiple of --atol, 1/s (velocities: atol x this, m/s, rad/s) [default: 100 for cosim; 1 for simulate and recover, whose integration error an offline recovery turns into drift]
-    #[arg(long = "velocity-atol-scale-per-s")]
+    #[arg(long = "velocity-atol-scale-per-s", allow_negative_numbers = true)]
     pub velocity_atol_scale_per_s: Option<f64>,
     /// radau: steps per sample interval, 1 to 64 [default: for simulate of a multibody corner as many as keep a step within 1/512 s (1 at 512 Hz); 1 for recover's sampled formulation and when every model is a reduced corner, which has no stiff modes; 3 otherwise]; a step that crosses a damper table's kink is halved, and the half that holds it halved again, down to a sixteenth of the step; a step whose error estimate exceeds the tolerances is halved (split into 4 in a model that reports no kinks), and so again (up to 16 times these steps, at most 64); unless --fixed-steps
     #[arg(long = "steps-per-sample")]
@@ -211,7 +211,7 @@ impl IntegratorArgs {
 #[derive(Debug, Args, Clone)]
 pub struct ControllerArgs {
     /// Controller G, 1/s.
-    #[arg(long = "g-per-s", default_value_t = roadrec_linear::recovery::THESIS_G_PER_S)]
+    #[arg(long = "g-per-s", default_value_t = roadrec_linear::recovery::THESIS_G_PER_S, allow_negative_numbers = true)]
     pub g_per_s: f64,
     /// Controller H, 1/s: body,wheel (every corner) or the full roads x sensors matrix.
     #[arg(long = "h-per-s", value_delimiter = ',', allow_hyphen_values = true)]
@@ -285,7 +285,7 @@ pub struct CosimArgs {
     #[arg(long)]
     plot: bool,
     /// High-pass cut-off applied to true and recovered roads, Hz.
-    #[arg(long = "highpass-hz")]
+    #[arg(long = "highpass-hz", allow_negative_numbers = true)]
     highpass_hz: Option<f64>,
     /// High-pass order.
     #[arg(long = "highpass-order", default_value_t = 9)]

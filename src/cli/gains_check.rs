@@ -27,11 +27,11 @@ pub struct GainsCheckArgs {
     band_hz: Vec<f64>,
     /// Length of the nonlinear co-simulation that confirms the check, s (0: none). Its road is
     /// a sine whose amplitude grows linearly from 0 to what sweeps the largest travel asked for.
-    #[arg(long = "confirm-s", default_value_t = 20.0)]
+    #[arg(long = "confirm-s", default_value_t = 20.0, allow_negative_numbers = true)]
     confirm_s: f64,
     /// Frequency of that sine, Hz: between the body and wheel-hop modes, where the wheel
     /// follows the road and the body does not, so the road becomes wheel travel.
-    #[arg(long = "confirm-hz", default_value_t = 3.0)]
+    #[arg(long = "confirm-hz", default_value_t = 3.0, allow_negative_numbers = true)]
     confirm_hz: f64,
     /// Sample rate of the co-simulation, Hz.
     #[arg(long = "rate-hz", value_parser = crate::cli::positive_number, allow_hyphen_values = true, default_value_t = 512.0)]

@@ -95,7 +95,7 @@ pub struct GainArgs {
     #[command(flatten)]
     pub model: ModelArgs,
     /// Controller G, 1/s.
-    #[arg(long = "g-per-s", default_value_t = roadrec_linear::recovery::THESIS_G_PER_S)]
+    #[arg(long = "g-per-s", default_value_t = roadrec_linear::recovery::THESIS_G_PER_S, allow_negative_numbers = true)]
     pub g_per_s: f64,
     /// Controller H, 1/s: body,wheel (every corner) or the full roads x sensors matrix.
     #[arg(long = "h-per-s", value_delimiter = ',', allow_hyphen_values = true)]

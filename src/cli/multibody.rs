@@ -16,7 +16,7 @@ pub struct KinematicsArgs {
     #[arg(long = "travel-m", default_value = "-0.08:0.08:0.005", allow_hyphen_values = true)]
     travel_m: String,
     /// Contact radius for the track change, m.
-    #[arg(long = "contact-radius-m", default_value_t = 0.3)]
+    #[arg(long = "contact-radius-m", default_value_t = 0.3, value_parser = crate::cli::positive_number, allow_hyphen_values = true)]
     contact_radius_m: f64,
     /// Camber and toe over the wheel travel as a plot, PNG (and SVG and the curves as JSON
     /// beside it).

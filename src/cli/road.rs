@@ -26,34 +26,34 @@ pub struct GenerateArgs {
     #[arg(long, conflicts_with_all = ["gd_n0_m3", "shape"])]
     class: Option<String>,
     /// Any G_d(n0), m^3.
-    #[arg(long = "gd-n0-m3", conflicts_with = "shape")]
+    #[arg(long = "gd-n0-m3", conflicts_with = "shape", allow_negative_numbers = true)]
     gd_n0_m3: Option<f64>,
     /// PSD waviness w.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     waviness: f64,
     /// Deterministic shape instead: bump (1-cos), ramp, sine, planks.
     #[arg(long)]
     shape: Option<String>,
     /// Shape height (bump, ramp, planks) or amplitude (sine), m.
-    #[arg(long = "height-m", default_value_t = 0.05)]
+    #[arg(long = "height-m", default_value_t = 0.05, allow_negative_numbers = true)]
     height_m: f64,
     /// Shape length: bump base, ramp rise, plank length, m.
-    #[arg(long = "shape-length-m", default_value_t = 0.5)]
+    #[arg(long = "shape-length-m", default_value_t = 0.5, allow_negative_numbers = true)]
     shape_length_m: f64,
     /// Shape start, m.
-    #[arg(long = "start-m", default_value_t = 5.0)]
+    #[arg(long = "start-m", default_value_t = 5.0, allow_negative_numbers = true)]
     start_m: f64,
     /// Sine wavelength, m.
-    #[arg(long = "wavelength-m", default_value_t = 5.0)]
+    #[arg(long = "wavelength-m", default_value_t = 5.0, allow_negative_numbers = true)]
     wavelength_m: f64,
     /// Plank pitch, m.
-    #[arg(long = "pitch-m", default_value_t = 2.0)]
+    #[arg(long = "pitch-m", default_value_t = 2.0, allow_negative_numbers = true)]
     pitch_m: f64,
     /// Number of planks.
     #[arg(long, default_value_t = 10)]
     count: usize,
     /// Road length, m.
-    #[arg(long = "length-m", default_value_t = 250.0)]
+    #[arg(long = "length-m", default_value_t = 250.0, allow_negative_numbers = true)]
     length_m: f64,
     /// Speed, m/s.
     #[arg(long = "speed-mps", value_parser = crate::cli::positive_number, allow_hyphen_values = true, default_value_t = 10.0)]
@@ -96,7 +96,7 @@ pub struct IriArgs {
     #[command(flatten)]
     file: FileArgs,
     /// Segment length, m.
-    #[arg(long = "segment-m")]
+    #[arg(long = "segment-m", allow_negative_numbers = true)]
     segment_m: Option<f64>,
 }
 
@@ -120,10 +120,10 @@ pub struct ImportArgs {
     #[arg(long)]
     detrend: bool,
     /// Envelope with a rigid tire of this radius, m (parry3d; with --envelope-width-m).
-    #[arg(long = "envelope-radius-m")]
+    #[arg(long = "envelope-radius-m", allow_negative_numbers = true)]
     envelope_radius_m: Option<f64>,
     /// Tire width for enveloping, m.
-    #[arg(long = "envelope-width-m", default_value_t = 0.2)]
+    #[arg(long = "envelope-width-m", default_value_t = 0.2, allow_negative_numbers = true)]
     envelope_width_m: f64,
     /// Output road CSV.
     #[arg(long)]

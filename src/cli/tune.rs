@@ -45,7 +45,7 @@ pub struct TuneArgs {
     #[arg(long)]
     sensors: Option<String>,
     /// Model method: RMS white noise of each used sensor, m/s^2 (default 0, the twin world).
-    #[arg(long = "sensor-noise-mps2")]
+    #[arg(long = "sensor-noise-mps2", allow_negative_numbers = true)]
     sensor_noise_mps2: Option<f64>,
     /// Model method: ISO 8608 class of the road the gains are for (A..H or a boundary such as
     /// C-D; default C). Only its level against the noise matters.
@@ -53,12 +53,12 @@ pub struct TuneArgs {
     road_class: Option<String>,
     /// Model method: length of the records the gains are for, s (default 156, the thesis's
     /// 1560 m at 10 m/s): the drift a record's start leaves grows with it.
-    #[arg(long = "duration-s")]
+    #[arg(long = "duration-s", allow_negative_numbers = true)]
     duration_s: Option<f64>,
     /// Model method: the error is the one left after this high pass on both roads, Hz (as
     /// `recover --highpass-hz` compares them; needed with --sensor-noise-mps2, whose double
     /// integral no gain removes).
-    #[arg(long = "highpass-hz")]
+    #[arg(long = "highpass-hz", allow_negative_numbers = true)]
     highpass_hz: Option<f64>,
     /// Model method: order of that high pass.
     #[arg(long = "highpass-order", default_value_t = 9)]

@@ -61,7 +61,7 @@ pub struct RecoverArgs {
     #[arg(long = "speed-mps", value_parser = crate::cli::positive_number, allow_hyphen_values = true)]
     speed_mps: Option<f64>,
     /// High-pass cut-off applied to recovered (and true) roads, Hz.
-    #[arg(long = "highpass-hz")]
+    #[arg(long = "highpass-hz", allow_negative_numbers = true)]
     highpass_hz: Option<f64>,
     /// High-pass order.
     #[arg(long = "highpass-order", default_value_t = 9)]
