@@ -21,6 +21,9 @@
 //! order `h` elsewhere) are such rows, while partial pivoting swapped in a dense twist row
 //! (stiff bushings put `h k / m` of 10-100 in the pose columns) and filled the factor: with them
 //! as pivots the pose columns cost a few column updates each, and the dense work is the twists'.
+//! The elimination keeps, per column of `U`, the runs of rows it wrote, so the back
+//! substitution skips a twist column's zero pose rows; a dominant row's entries come from its
+//! dominance test, so it is scanned once.
 
 use diffsol::{
     Context, LaError, LaLinearOp as LinearOp, Matrix, MatrixCommon, NalgebraContext, NalgebraMat, NalgebraVec, Vector, VectorCommon,
@@ -28,17 +31,39 @@ use diffsol::{
 use diffsol_la::LinearSolver;
 
 /// Whether row `i` of the active columns `i..e` dominates itself, `|a_ii| > sum_{j>i} |a_ij|`
-/// (stopping as soon as it does not).
-fn dominates(a: &[f64], n: usize, i: usize, e: usize) -> bool {
+/// (stopping as soon as it does not), with the columns of its non-zero entries right of the
+/// diagonal into `entries` (complete where it dominates).
+fn dominates(a: &[f64], n: usize, i: usize, e: usize, entries: &mut Vec<usize>) -> bool {
+    entries.clear();
     let diagonal = a[i * n + i].abs();
     let mut rest = 0.0;
     for c in i + 1..e {
-        rest += a[c * n + i].abs();
-        if rest >= diagonal {
-            return false;
+        let x = a[c * n + i];
+        if x != 0.0 {
+            entries.push(c);
+            rest += x.abs();
+            if rest >= diagonal {
+                return false;
+            }
         }
     }
     diagonal > 0.0
+}
+
+/// The index of the first non-zero entry of `column` (its length if none), eight entries at a
+/// time: the recovery model's columns of a pair start with the test model's 65 zeros, and
+/// one test per entry was a tenth of the factorisation.
+fn first_non_zero(column: &[f64]) -> usize {
+    let mut chunks = column.chunks_exact(8);
+    let mut at = 0;
+    for chunk in &mut chunks {
+        // the bits without the sign: zero for 0.0 and -0.0 alone
+        if chunk.iter().fold(0u64, |any, x| any | (x.to_bits() << 1)) != 0 {
+            break;
+        }
+        at += 8;
+    }
+    at + column[at..].iter().position(|x| *x != 0.0).unwrap_or(column.len() - at)
 }
 
 /// Block-by-block partial-pivoting LU (see the module documentation).
@@ -61,7 +86,19 @@ pub struct BlockTriangularLu {
     /// these.
     coupled: Vec<usize>,
     coupled_start: Vec<usize>,
+    /// The runs of non-zero entries of each column's `U` above the diagonal, `[from, to)` rows,
+    /// found as the elimination meets them. The back substitution runs over these alone: a
+    /// multibody pair's pose rows reach only their own group's columns, so a dense loop over
+    /// a twist column's pose rows is mostly zeros.
+    upper_runs: Vec<Vec<(usize, usize)>>,
+    /// The columns of the pivot row's non-zero entries right of the diagonal, where the row is
+    /// its own pivot (scratch of `factor`: found by the dominance test, used by the update).
+    row_entries: Vec<usize>,
 }
+
+/// Zeros that a run of non-zero entries bridges: a loop over a few zeros costs less than a
+/// new run.
+const RUN_GAP: usize = 4;
 
 impl BlockTriangularLu {
     /// The diagonal blocks of the last factorisation, as `[start, end)` ranges.
@@ -77,7 +114,7 @@ impl BlockTriangularLu {
         // once), and its minimum over the columns right of k
         let first = &mut self.first;
         first.clear();
-        first.extend((0..n).map(|c| a[c * n..(c + 1) * n].iter().position(|x| *x != 0.0).unwrap_or(n)));
+        first.extend((0..n).map(|c| first_non_zero(&a[c * n..(c + 1) * n])));
         for c in (0..n.saturating_sub(1)).rev() {
             first[c] = first[c].min(first[c + 1]);
         }
@@ -98,10 +135,13 @@ impl BlockTriangularLu {
         }
         self.swaps.clear();
         self.singular = false;
+        self.upper_runs.resize_with(n, Vec::new);
+        self.upper_runs.iter_mut().for_each(Vec::clear);
         for w in 1..self.bounds.len() {
             let (s, e) = (self.bounds[w - 1], self.bounds[w]);
             for i in s..e {
-                let p = if dominates(a, n, i, e) {
+                let dominant = dominates(a, n, i, e, &mut self.row_entries);
+                let p = if dominant {
                     i
                 } else {
                     let mut p = i;
@@ -127,14 +167,23 @@ impl BlockTriangularLu {
                 for x in &mut a[i * n + i + 1..i * n + e] {
                     *x *= inverse;
                 }
-                for c in i + 1..e {
+                // the pivot row's entries: as the dominance test found them, or (a swapped-in
+                // row) scanned
+                if !dominant {
+                    self.row_entries.clear();
+                    self.row_entries.extend((i + 1..e).filter(|&c| a[c * n + i] != 0.0));
+                }
+                for &c in &self.row_entries {
                     let f = a[c * n + i];
-                    if f != 0.0 {
-                        let (left, right) = a.split_at_mut(c * n);
-                        let l = &left[i * n + i + 1..i * n + e];
-                        for (x, m) in right[i + 1..e].iter_mut().zip(l) {
-                            *x -= f * m;
-                        }
+                    let runs = &mut self.upper_runs[c];
+                    match runs.last_mut() {
+                        Some(run) if run.1 + RUN_GAP >= i => run.1 = i + 1,
+                        _ => runs.push((i, i + 1)),
+                    }
+                    let (left, right) = a.split_at_mut(c * n);
+                    let l = &left[i * n + i + 1..i * n + e];
+                    for (x, m) in right[i + 1..e].iter_mut().zip(l) {
+                        *x -= f * m;
                     }
                 }
             }
@@ -170,13 +219,15 @@ impl BlockTriangularLu {
                     }
                 }
             }
-            // U, column-oriented
+            // U, column-oriented, over each column's runs
             for c in (s..e).rev() {
                 x[c] /= a[c * n + c];
                 let xc = x[c];
                 if xc != 0.0 {
-                    for (r, m) in (s..c).zip(&a[c * n + s..c * n + c]) {
-                        x[r] -= m * xc;
+                    for &(from, to) in &self.upper_runs[c] {
+                        for (y, m) in x[from..to].iter_mut().zip(&a[c * n + from..c * n + to]) {
+                            *y -= m * xc;
+                        }
                     }
                 }
             }
@@ -355,6 +406,10 @@ mod tests {
         let mut f = a.clone();
         lu.factor(f.as_mut_slice(), n);
         assert!(lu.swaps.iter().all(|&(i, _)| i >= poses), "pose rows swapped: {:?}", lu.swaps);
+        // the back substitution skips the twist columns' zero pose rows: the runs cover every
+        // non-zero entry of U (the solve above matches) and under a third of the pose rows
+        let covered: usize = (poses..n).flat_map(|c| lu.upper_runs[c].iter().map(|&(from, to)| to.min(poses).saturating_sub(from))).sum();
+        assert!(3 * covered < poses * twists, "{covered} of {} pose entries covered", poses * twists);
     }
 
     /// The pair's shape: of the second block's rows only the last (the controller's) sees the
