@@ -74,6 +74,35 @@ fn digits(mut m: u64, buffer: &mut [u8]) {
     }
 }
 
+/// The two-digit strings `00` to `99`, in order.
+const PAIRS: [u8; 200] = {
+    let mut pairs = [0u8; 200];
+    let mut k = 0;
+    while k < 100 {
+        pairs[2 * k] = b'0' + (k / 10) as u8;
+        pairs[2 * k + 1] = b'0' + (k % 10) as u8;
+        k += 1;
+    }
+    pairs
+};
+
+/// The four digits of `x < 10^4` into `out`.
+fn four_digits(x: u32, out: &mut [u8]) {
+    let (a, b) = ((x / 100) as usize, (x % 100) as usize);
+    out[..2].copy_from_slice(&PAIRS[2 * a..2 * a + 2]);
+    out[2..4].copy_from_slice(&PAIRS[2 * b..2 * b + 2]);
+}
+
+/// The 13 digits of `m < 10^13` ([`digits`] by pairs: four divisions where it takes thirteen,
+/// each waiting on the last).
+fn thirteen_digits(m: u64, out: &mut [u8; 13]) {
+    let (high, low) = ((m / 100_000_000) as u32, (m % 100_000_000) as u32);
+    out[0] = b'0' + (high / 10_000) as u8;
+    four_digits(high % 10_000, &mut out[1..5]);
+    four_digits(low / 10_000, &mut out[5..9]);
+    four_digits(low % 10_000, &mut out[9..13]);
+}
+
 /// `|v|` as `m 10^(exponent - 12)`, `m` of exactly 13 digits, as `{:.12e}` rounds it; `None`
 /// where the standard formatter must decide.
 fn scientific_parts(v: f64) -> Option<(u64, i32)> {
@@ -100,19 +129,30 @@ fn scientific_parts(v: f64) -> Option<(u64, i32)> {
 /// Appends `v` as `format!("{v:.12e}")` does.
 pub fn write_scientific(out: &mut Vec<u8>, v: f64) {
     if let Some((m, exponent)) = scientific_parts(v) {
-        let mut buffer = [0u8; 13];
-        digits(m, &mut buffer);
-        if v < 0.0 {
-            out.push(b'-');
+        // `-d.dddddddddddde-ddd` at most, composed on the stack and appended once
+        let mut text = [0u8; 20];
+        let mut mantissa = [0u8; 13];
+        thirteen_digits(m, &mut mantissa);
+        let mut at = usize::from(v < 0.0);
+        text[0] = b'-';
+        text[at] = mantissa[0];
+        text[at + 1] = b'.';
+        text[at + 2..at + 14].copy_from_slice(&mantissa[1..]);
+        text[at + 14] = b'e';
+        text[at + 15] = b'-';
+        at += 15 + usize::from(exponent < 0);
+        // a normal value's decimal exponent has at most three digits
+        let e = exponent.unsigned_abs();
+        if e >= 100 {
+            text[at] = b'0' + (e / 100) as u8;
+            at += 1;
         }
-        out.push(buffer[0]);
-        out.push(b'.');
-        out.extend_from_slice(&buffer[1..]);
-        out.push(b'e');
-        if exponent < 0 {
-            out.push(b'-');
+        if e >= 10 {
+            text[at] = b'0' + (e / 10 % 10) as u8;
+            at += 1;
         }
-        push_integer(out, u64::from(exponent.unsigned_abs()));
+        text[at] = b'0' + (e % 10) as u8;
+        out.extend_from_slice(&text[..at + 1]);
         return;
     }
     let _ = write!(out, "{v:.12e}");
