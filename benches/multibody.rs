@@ -10,6 +10,10 @@
 //!
 //! The reduced corner: its derivation and the offline recovery of those 10 s through it.
 //!
+//! The double-wishbone corner at issue 14's targets alike: `simulate`'s default over 25 s of ISO
+//! C, the pair over 1560 m of ISO D at the cosim command's defaults, and the sampled recovery's
+//! default over 10 s of C-D.
+//!
 //! `cargo bench --bench multibody`
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -249,5 +253,83 @@ fn multibody(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, multibody);
+/// The double-wishbone corner at the commands' defaults (issue 14's targets: 50x `simulate`,
+/// 30x the pair and the sampled recovery), on the roads of the MacPherson runs above.
+fn double_wishbone(c: &mut Criterion) {
+    let m = Mechanism::assemble(&parse(models::DOUBLE_WISHBONE, "double_wishbone.urdf").expect("model")).expect("assemble");
+    let rate = 512.0;
+    let on_grid = |class: &str, seed: u64, length_m: f64| {
+        IsoRoad::for_class(RoadClass::parse(class).expect("class"), seed)
+            .generate(length_m, 10.0 / rate)
+            .expect("road")
+            .on_time_grid(10.0, rate)
+            .expect("grid")
+            .elevation_m
+    };
+    let (c_road, d_road, cd_road) = (on_grid("C", 8608, 250.0), on_grid("D", 1, 1560.0), on_grid("C-D", 8608, 1560.0));
+    let mut plant = MechanismPlant::new(&m).expect("plant");
+    let mut recovery = MechanismPlant::new(&m).expect("plant");
+    let gains = Gains::thesis_quarter_car();
+    let mut group = c.benchmark_group("double_wishbone");
+    group.sample_size(10);
+    let recording = SolverConfig { rtol: 1e-8, atol: 1e-8, velocity_atol_scale_per_s: 1.0, ..SolverConfig::default() }
+        .collocation(RECORDING_STEPS_PER_SAMPLE, true);
+    let once = simulate(&mut plant, &c_road, rate, &recording, &mut |_| {}).expect("simulate");
+    eprintln!(
+        "double wishbone ISO C 25 s, simulate's default: {:?}, {:.3} s wall ({:.1} x real time)",
+        once.statistics,
+        once.wall_time_s,
+        25.0 / once.wall_time_s
+    );
+    group.bench_function("iso_c_25s_simulate_default", |b| {
+        b.iter(|| simulate(&mut plant, black_box(&c_road), rate, &recording, &mut |_| {}).expect("simulate"))
+    });
+    let mut pair = || {
+        cosim(
+            &mut plant,
+            &mut recovery,
+            &gains,
+            &d_road,
+            rate,
+            Formulation::Ode,
+            &Measurement::default(),
+            &SolverConfig::default(),
+            &mut |_| {},
+        )
+        .expect("cosim")
+    };
+    let once = pair();
+    eprintln!(
+        "double wishbone pair ISO D 156 s: {:?}, {:.3} s wall ({:.1} x real time)",
+        once.statistics,
+        once.wall_time_s,
+        156.0 / once.wall_time_s
+    );
+    group.measurement_time(std::time::Duration::from_secs(40));
+    group.bench_function("pair_iso_d_156s_command_default", |b| b.iter(&mut pair));
+    let tight = SolverConfig {
+        rtol: SAMPLED_INTEGRATION_TOLERANCE,
+        atol: SAMPLED_INTEGRATION_TOLERANCE,
+        velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
+        ..SolverConfig::default()
+    };
+    let short = &cd_road[..5121];
+    let recorded = simulate(&mut plant, short, rate, &tight, &mut |_| {}).expect("simulate");
+    let accelerations = recorded.interleaved(&plant.sensor_names()).expect("sensors");
+    let default = tight.collocation(SAMPLED_STEPS_PER_SAMPLE, true);
+    let mut offline =
+        || recover(&mut recovery, &gains, &accelerations, rate, Formulation::Sampled, &default, &mut |_| {}).expect("recover");
+    let once = offline();
+    let error = once.channel("road_m").expect("road").iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    eprintln!(
+        "double wishbone sampled C-D 10 s, recover's default: {:?}, {:.3} s wall ({:.1} x real time), max error {error:.2e} m",
+        once.statistics,
+        once.wall_time_s,
+        10.0 / once.wall_time_s
+    );
+    group.bench_function("sampled_command_default_c-d_10s", |b| b.iter(&mut offline));
+    group.finish();
+}
+
+criterion_group!(benches, multibody, double_wishbone);
 criterion_main!(benches);
