@@ -679,7 +679,8 @@ fn read(layout: StateLayout, y: &[f64], c: &mut Configuration) {
 /// when `S` is not positive definite (a pivot within `1e-14` of its largest diagonal entry).
 /// `L`'s rows are kept in the storage's columns (its upper triangle): `S` is symmetric, so its
 /// column-major storage is also its row-major one, and each dot product runs over contiguous
-/// entries. The diagonal keeps `1 / L[i, i]`: the solves multiply instead of dividing, which
+/// entries. `L`'s columns are copied into the lower triangle, where the forward substitution
+/// reads them. The diagonal keeps `1 / L[i, i]`: the solves multiply instead of dividing, which
 /// each substitution would wait on in turn.
 fn cholesky_factor_in_place(s: &mut DMatrix<f64>) -> bool {
     let n = s.nrows();
@@ -697,6 +698,9 @@ fn cholesky_factor_in_place(s: &mut DMatrix<f64>) -> bool {
         for i in j + 1..n {
             let x = a[i * n + j] - dot(&a[i * n..i * n + j], &a[j * n..j * n + j]);
             a[i * n + j] = x * inverse;
+            // column j of L below the diagonal too, for the forward substitution (nothing reads
+            // S's lower triangle)
+            a[j * n + i] = a[i * n + j];
         }
     }
     true
@@ -723,9 +727,15 @@ fn cholesky_solve_factored(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     let n = l.nrows();
     let a = l.as_slice();
     let b = b.as_mut_slice();
-    for i in 0..n {
-        let x = b[i] - dot(&a[i * n..i * n + i], &b[..i]);
-        b[i] = x * a[i * n + i];
+    // L y = b by columns: each unknown waits on one multiply and subtract of the last, where
+    // by rows it waited on a dot product over all before it (the substitution was 13 % of
+    // `simulate`)
+    for j in 0..n {
+        let (x, rest) = b[j..].split_first_mut().expect("j < n");
+        *x *= a[j * n + j];
+        for (y, l) in rest.iter_mut().zip(&a[j * n + j + 1..(j + 1) * n]) {
+            *y -= l * *x;
+        }
     }
     for i in (0..n).rev() {
         let x = b[i] * a[i * n + i];

@@ -59,6 +59,19 @@ fn cholesky_solves_and_refuses_indefinite() {
     assert!((b - x).amax() < 1e-14);
     let mut singular = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
     assert!(!cholesky_factor_in_place(&mut singular));
+    // the corner's size, against nalgebra's Cholesky: `B B^T + I` from a fixed pattern, to the
+    // round-off of a condition number near 1e2 (the two order their sums differently)
+    let n = 17;
+    let b = DMatrix::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 11) as f64 / 11.0 - 0.4);
+    let a = &b * b.transpose() + DMatrix::identity(n, n);
+    let x = DVector::from_fn(n, |i, _| (i as f64 * 0.37).sin());
+    let mut rhs = &a * &x;
+    let reference = a.clone().cholesky().expect("positive definite").solve(&rhs);
+    let mut s = a.clone();
+    assert!(cholesky_factor_in_place(&mut s));
+    cholesky_solve_factored(&s, &mut rhs);
+    assert!((&rhs - &reference).amax() < 1e-13, "{rhs} vs {reference}");
+    assert!((rhs - x).amax() < 1e-12);
 }
 
 /// The position terms kept between evaluations give exactly what a fresh workspace gives,
