@@ -43,6 +43,9 @@ pub(super) struct BlockLu {
     p_re: Vec<f64>,
     p_im: Vec<f64>,
     scratch: RefCell<Scratch>,
+    /// The widest vector instructions this processor has (detected once, at the
+    /// factorisation): the solve's loops are compiled for them too and run there.
+    arch: pulp::Arch,
 }
 
 /// A block of eliminated rows: their states, the block's inverse, and `E = A_aa^-1 A_ab` on the
@@ -203,7 +206,7 @@ impl BlockLu {
         let na = n - nb;
         let scratch =
             Scratch { y_re: vec![0.0; na], y_im: vec![0.0; na * imaginary], x_re: vec![0.0; nb], x_im: vec![0.0; nb * imaginary] };
-        Some(BlockLu { n, complex, kept, blocks: factored, p_re, p_im, scratch: RefCell::new(scratch) })
+        Some(BlockLu { n, complex, kept, blocks: factored, p_re, p_im, scratch: RefCell::new(scratch), arch: pulp::Arch::new() })
     }
 
     /// `x = A^-1 b` for a real factorisation.
@@ -216,7 +219,18 @@ impl BlockLu {
         self.solve_parts((b.0, Some(b.1)), (x.0, Some(x.1)));
     }
 
+    /// The solve, its loops in the widest vectors the processor has ([`pulp::Arch`]: AVX2 on
+    /// x86-64 where present, four lanes where the baseline has two). The same operations on each
+    /// entry in the same order, so the same bits on every processor.
     fn solve_parts(&self, b: (&[f64], Option<&[f64]>), x: (&mut [f64], Option<&mut [f64]>)) {
+        self.arch.dispatch(
+            #[inline(always)]
+            || self.solve_parts_here(b, x),
+        )
+    }
+
+    #[inline(always)]
+    fn solve_parts_here(&self, b: (&[f64], Option<&[f64]>), x: (&mut [f64], Option<&mut [f64]>)) {
         let (n, complex, nb) = (self.n, self.complex, self.kept.len());
         let mut guard = self.scratch.borrow_mut();
         let Scratch { y_re, y_im, x_re: kx_re, x_im: kx_im } = &mut *guard;
