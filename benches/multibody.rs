@@ -21,7 +21,7 @@ use roadrec::coupling::Measurement;
 use roadrec::coupling::cosim::{
     Formulation, RECORDING_STEPS_PER_SAMPLE, SAMPLED_INTEGRATION_TOLERANCE, SAMPLED_STEPS_PER_SAMPLE, cosim, recover, simulate,
 };
-use roadrec::coupling::integrate::{OFFLINE_VELOCITY_ATOL_SCALE_PER_S, SolverConfig};
+use roadrec::coupling::integrate::{OFFLINE_VELOCITY_ATOL_SCALE_PER_S, Run, SolverConfig};
 use roadrec::coupling::plant::{MechanismPlant, MinimalPlant, Plant};
 use roadrec::coupling::reduced::{REDUCED_STEPS_PER_SAMPLE, ReducedCorner};
 use roadrec::linear::recovery::Gains;
@@ -168,20 +168,7 @@ fn multibody(c: &mut Criterion) {
     group.sample_size(10);
     group.measurement_time(std::time::Duration::from_secs(60));
     for (name, road) in [("macpherson_pair_c-d_156s_rtol_1e-6", &long_road), ("macpherson_pair_iso_d_156s_command_default", &d_road)] {
-        let mut run = || {
-            cosim(
-                &mut plant,
-                &mut recovery,
-                &gains,
-                &road.elevation_m,
-                rate,
-                Formulation::Ode,
-                &Measurement::default(),
-                &SolverConfig::default(),
-                &mut |_| {},
-            )
-            .expect("cosim")
-        };
+        let mut run = || pair_at_defaults(&mut plant, &mut recovery, &gains, &road.elevation_m, rate);
         let once = run();
         eprintln!("{name}: {:?}, {:.3} s wall ({:.1} x real time)", once.statistics, once.wall_time_s, 156.0 / once.wall_time_s);
         group.bench_function(name, |b| b.iter(&mut run));
@@ -189,12 +176,7 @@ fn multibody(c: &mut Criterion) {
     group.finish();
     // offline, sampled formulation: 10 s of the same road recorded and recovered at its default
     // tolerance (simulated seconds per wall second = 10 / reported time)
-    let tight = SolverConfig {
-        rtol: SAMPLED_INTEGRATION_TOLERANCE,
-        atol: SAMPLED_INTEGRATION_TOLERANCE,
-        velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
-        ..SolverConfig::default()
-    };
+    let tight = sampled_tolerances();
     let short = &long_road.elevation_m[..5121];
     let recorded = simulate(&mut plant, short, rate, &tight, &mut |_| {}).expect("simulate");
     let accelerations = recorded.interleaved(&plant.sensor_names()).expect("sensors");
@@ -253,6 +235,24 @@ fn multibody(c: &mut Criterion) {
     }
 }
 
+/// The test and recovery plants over `road` by the controller ODE at the cosim command's
+/// defaults (which are `SolverConfig::default()`'s).
+fn pair_at_defaults(plant: &mut dyn Plant, recovery: &mut dyn Plant, gains: &Gains, road: &[f64], rate: f64) -> Run {
+    cosim(plant, recovery, gains, road, rate, Formulation::Ode, &Measurement::default(), &SolverConfig::default(), &mut |_| {})
+        .expect("cosim")
+}
+
+/// What the sampled recovery records and recovers at (`SAMPLED_INTEGRATION_TOLERANCE`, the
+/// offline velocity scale).
+fn sampled_tolerances() -> SolverConfig {
+    SolverConfig {
+        rtol: SAMPLED_INTEGRATION_TOLERANCE,
+        atol: SAMPLED_INTEGRATION_TOLERANCE,
+        velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
+        ..SolverConfig::default()
+    }
+}
+
 /// The double-wishbone corner at the commands' defaults (issue 14's targets: 50x `simulate`,
 /// 30x the pair and the sampled recovery), on the roads of the MacPherson runs above.
 fn double_wishbone(c: &mut Criterion) {
@@ -284,20 +284,7 @@ fn double_wishbone(c: &mut Criterion) {
     group.bench_function("iso_c_25s_simulate_default", |b| {
         b.iter(|| simulate(&mut plant, black_box(&c_road), rate, &recording, &mut |_| {}).expect("simulate"))
     });
-    let mut pair = || {
-        cosim(
-            &mut plant,
-            &mut recovery,
-            &gains,
-            &d_road,
-            rate,
-            Formulation::Ode,
-            &Measurement::default(),
-            &SolverConfig::default(),
-            &mut |_| {},
-        )
-        .expect("cosim")
-    };
+    let mut pair = || pair_at_defaults(&mut plant, &mut recovery, &gains, &d_road, rate);
     let once = pair();
     eprintln!(
         "double wishbone pair ISO D 156 s: {:?}, {:.3} s wall ({:.1} x real time)",
@@ -307,12 +294,7 @@ fn double_wishbone(c: &mut Criterion) {
     );
     group.measurement_time(std::time::Duration::from_secs(40));
     group.bench_function("pair_iso_d_156s_command_default", |b| b.iter(&mut pair));
-    let tight = SolverConfig {
-        rtol: SAMPLED_INTEGRATION_TOLERANCE,
-        atol: SAMPLED_INTEGRATION_TOLERANCE,
-        velocity_atol_scale_per_s: OFFLINE_VELOCITY_ATOL_SCALE_PER_S,
-        ..SolverConfig::default()
-    };
+    let tight = sampled_tolerances();
     let short = &cd_road[..5121];
     let recorded = simulate(&mut plant, short, rate, &tight, &mut |_| {}).expect("simulate");
     let accelerations = recorded.interleaved(&plant.sensor_names()).expect("sensors");
