@@ -193,7 +193,7 @@ fn multibody(c: &mut Criterion) {
         let mut offline =
             || recover(&mut recovery, &gains, &accelerations, rate, Formulation::Sampled, &config, &mut |_| {}).expect("recover");
         let once = offline();
-        let error = once.channel("road_m").expect("road").iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let error = max_road_error(&once, short);
         eprintln!(
             "{name}: {:?}, {:.3} s wall ({:.1} x real time), max error {:.2e} m",
             once.statistics,
@@ -220,7 +220,7 @@ fn multibody(c: &mut Criterion) {
     ] {
         let mut run = || recover(&mut reduced, &gains, &accelerations, rate, formulation, &config, &mut |_| {}).expect("recover");
         let once = run();
-        let error = once.channel("road_m").expect("road").iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let error = max_road_error(&once, short);
         eprintln!(
             "reduced macpherson {name} C-D 10 s: {:?}, {:.4} s wall ({:.0} x real time), max error {:.2e} m",
             once.statistics,
@@ -233,6 +233,11 @@ fn multibody(c: &mut Criterion) {
         group.bench_function(format!("recover_macpherson_c-d_10s_{name}"), |b| b.iter(&mut run));
         group.finish();
     }
+}
+
+/// The largest difference of a recovery's `road_m` from the true road, m.
+fn max_road_error(run: &Run, truth: &[f64]) -> f64 {
+    run.channel("road_m").expect("road").iter().zip(truth).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)
 }
 
 /// The test and recovery plants over `road` by the controller ODE at the cosim command's
@@ -302,7 +307,7 @@ fn double_wishbone(c: &mut Criterion) {
     let mut offline =
         || recover(&mut recovery, &gains, &accelerations, rate, Formulation::Sampled, &default, &mut |_| {}).expect("recover");
     let once = offline();
-    let error = once.channel("road_m").expect("road").iter().zip(short).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let error = max_road_error(&once, short);
     eprintln!(
         "double wishbone sampled C-D 10 s, recover's default: {:?}, {:.3} s wall ({:.1} x real time), max error {error:.2e} m",
         once.statistics,
