@@ -18,7 +18,7 @@
 use crate::block_lu::BlockTriangularLu;
 mod collocation;
 mod shooting;
-pub use collocation::{REFINEMENT, REFINEMENTS, SMOOTH_ESTIMATE_LIMIT, STEPS_PER_SAMPLE};
+pub use collocation::{CUT_FACTOR_AGE, REFINEMENT, REFINEMENTS, SMOOTH_ESTIMATE_LIMIT, STEPS_PER_SAMPLE};
 use diffsol::{NalgebraMat, OdeBuilder, OdeSolverConfig, OdeSolverMethod, OdeSolverStopReason, VectorCommon};
 use roadrec_signal::Record;
 use serde::Serialize;

@@ -3,7 +3,7 @@
 //! kinks fall: `y' = |sin(w t)|`, whose right-hand side has a slope jump of `2 w` wherever
 //! `sin(w t)` crosses zero, `y(t) = (2 floor(w t / pi) + 1 - cos(w t mod pi)) / w`.
 
-use roadrec_coupling::integrate::{Method, SolverConfig, Statistics, System, integrate};
+use roadrec_coupling::integrate::{CUT_FACTOR_AGE, Method, SolverConfig, Statistics, System, integrate};
 
 const RATE_HZ: f64 = 512.0;
 
@@ -71,10 +71,14 @@ fn run(error_control: bool, steps_per_sample: usize, report: bool) -> (f64, Stat
     (error, run.statistics)
 }
 
-/// A located kink: the interval that holds one is solved again with the step around it halved
-/// down to the sixteenth that holds the kink (5 steps: a half, a quarter, an eighth and two
-/// sixteenths), every other interval at its one step. Measured: fixed one step per sample
-/// 8.5e-6 of error (see the output), located 2.6e-8.
+/// A located kink: the interval that holds one is solved again with the step around it split
+/// at the sixteenth that holds the kink, every other interval at its one step. Until the
+/// Jacobians have served `CUT_FACTOR_AGE` intervals (one Jacobian here, at the start) the step
+/// is halved down to the sixteenth where its stretches' lengths are not factorised (at most 4
+/// steps more: a half, a quarter, an eighth and two sixteenths); after that it is cut at the
+/// sixteenth's ends (at most 2 more: the step up to the kink, the sixteenth, the step after it).
+/// Measured: fixed one step per sample 8.5e-6 of error (see the output), located 2.6e-8, as
+/// when every kink was halved.
 #[test]
 fn a_reported_kink_is_solved_with_short_steps_around_it_only() {
     let (fixed, fixed_stats) = run(false, 1, true);
@@ -85,7 +89,11 @@ fn a_reported_kink_is_solved_with_short_steps_around_it_only() {
     // the intervals refined are exactly the kinks' (the estimate, held to the tolerances,
     // refines none of this smooth motion)
     assert_eq!(stats.number_of_error_test_failures, KINKS, "{stats:?}");
-    assert_eq!(stats.number_of_steps, 512 + 4 * KINKS, "{stats:?}");
+    // the kinks at `k pi / w` in the intervals before and after the cut's age (`ceil(512 t)`)
+    let halved = (1..=KINKS).filter(|&k| (k as f64 * std::f64::consts::PI / W * RATE_HZ).ceil() <= CUT_FACTOR_AGE as f64).count();
+    assert_eq!(halved, 7);
+    let most = 512 + 4 * halved + 2 * (KINKS - halved);
+    assert!((512 + KINKS..=most).contains(&stats.number_of_steps), "{stats:?}, at most {most} steps");
     assert!(located < fixed / 50.0, "located {located:e} against fixed {fixed:e}");
 }
 

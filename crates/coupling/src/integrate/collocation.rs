@@ -4,9 +4,10 @@
 //! Newton iteration as the stages of all of them. By default an interval is solved again at
 //! shorter steps where it needs them ([`collocate`]): around a kink of the right-hand side that
 //! the system reports ([`System::kink_signature`], located by [`locate`]), and where RADAU5's
-//! local error estimate exceeds the tolerances (a kink's step halved down to the finest level,
-//! [`REFINEMENTS`] times at most; a step that fails its estimate halved, or where the system
-//! reports no kinks split into [`ESTIMATE_SPLIT`]).
+//! local error estimate exceeds the tolerances (a kink's step cut at the finest level's cell
+//! that holds the kink, [`CUT_FACTOR_AGE`], or halved down to it, [`REFINEMENTS`] times at most;
+//! a step that fails its estimate halved, or where the system reports no kinks split into
+//! [`ESTIMATE_SPLIT`]).
 //!
 //! Why steps on the sample grid: a road held linearly between samples has a kink at every
 //! sample, so an adaptive multistep method restarts at low order there and re-integrates the
@@ -22,7 +23,9 @@
 //! sixteenths and the other quarters kept: 0.091 um on that road (0.030 um RMS against BDF's
 //! 0.088), for 37 % fewer evaluations. Now the step that holds it is halved down to its
 //! sixteenth ([`REFINEMENT`]: a half, a quarter, an eighth and two sixteenths, 5 steps instead
-//! of 7), for the same accuracy in 6-21 % fewer evaluations (README). Where the long step's Newton
+//! of 7), for the same accuracy in 6-21 % fewer evaluations (README); where every step is held to
+//! its estimate it is cut at the sixteenth's ends instead (3 steps), for 8 % fewer evaluations
+//! on `simulate`'s ISO C (README). Where the long step's Newton
 //! iteration does not converge (across a kink at high gains) the interval is refined too,
 //! before a fresh Jacobian.
 //!
@@ -56,7 +59,7 @@
 //! its sparse, diagonally dominant rows where it has them (a multibody system's poses,
 //! [`blocks`]), which leaves the twists' Schur complement dense.
 
-use super::{Adapter, Failure, Grid, MAX_STEPS_PER_SAMPLE, Reason, Recorder, System};
+use super::{Adapter, Failure, Grid, Reason, Recorder, System};
 use crate::integrate::ShootingError;
 use nalgebra::{Complex, DMatrix, DVector, Dyn, LU, Matrix3};
 use std::sync::LazyLock;
@@ -104,8 +107,35 @@ const DD: [f64; 3] = [-(13.0 + 7.0 * SQRT6) / 3.0, (-13.0 + 7.0 * SQRT6) / 3.0, 
 /// that recovery, a halved step passing the estimate just below it); with them it does not.
 pub const REFINEMENT: usize = 2;
 /// Refinements of one interval at most (at one step per sample: 1, 2, 4, 8, 16 steps); the
-/// last level is accepted without an estimate.
+/// last level is accepted without an estimate. Every step starts and ends on the last level's
+/// grid, whose cells [`locate`] finds the kinks in.
 pub const REFINEMENTS: usize = 4;
+
+/// Where every step is held to its error estimate (`simulate`; not the sampled recovery, whose
+/// estimate is relaxed, [`SMOOTH_ESTIMATE_LIMIT`]), a step that holds a located kink is cut at
+/// the ends of the kink's cell: the step up to the kink, the cell, the step after it (3 steps
+/// where halving down to the cell takes 5: a half, a quarter, an eighth and two sixteenths).
+/// The stretches are then of any length in cells, and each new length is factorised (both
+/// stage matrices, about 56 us on the MacPherson corner by the profile's share, some 17
+/// evaluations), which pays only
+/// if the Jacobians it is formed from serve long enough to use it again. So a stretch is one
+/// step where its length is factorised already or the Jacobians have served this many
+/// intervals; otherwise the step is halved as before, and each half cut where it may be.
+/// Measured (2026-12-24; MacPherson corner, 156 s of D-E and 25 s of ISO C, against halving):
+///
+/// | age | ISO C evaluations, factorisations | D-E evaluations, factorisations |
+/// |---|---|---|
+/// | halving | 133,163, 45 | 1,318,675, 4,065 |
+/// | 0 | 119,707, 133 | 1,271,278, 8,839 |
+/// | 128 | 121,000, 121 | 1,307,110, 5,109 |
+/// | 256 | 121,936, 80 | 1,314,662, 4,344 |
+/// | 512 | 122,362, 56 | 1,317,867, 4,089 |
+///
+/// On D-E the Jacobians are refreshed every 18 intervals (884 times), and at age 0 `simulate`
+/// took 6 % longer than halving (4.86 against 4.57 s); at 256 the same time (4.72 against
+/// 4.74 s), on ISO C 6 % less at either. The accelerations are as close to BDF at 1e-10 as
+/// halving's (1.18e-6 / 2.40e-7 of the RMS on ISO C, 6.34e-7 / 1.89e-7 on D-E).
+pub const CUT_FACTOR_AGE: usize = 256;
 
 /// In a system that does not report its kinks ([`System::locates_kinks`]), a step whose error
 /// estimate exceeds its limit is split into steps this many times shorter (two refinements),
@@ -535,33 +565,42 @@ struct Sensitivities {
     s: Option<LU<f64, Dyn, Dyn>>,
 }
 
-/// A level's factors and the sensitivities of its uniform steps.
-struct Linearisation {
-    factors: Factors,
-    sensitivities: Sensitivities,
-}
-
-/// The shape of a level's steps: states, steps per interval, step length, mass diagonal.
+/// An interval's finest grid, on which every step starts and ends: the states, the cells per
+/// interval (the finest level's steps), a cell's length (s) and the mass diagonal.
 struct Shape<'a> {
     n: usize,
-    p: usize,
+    cells: usize,
     h: f64,
     mass: &'a [f64],
 }
 
-/// One step of an interval: its level, whose step length it has, and its place among that
-/// level's steps (it starts at `index / p` of the interval, `p` the level's steps).
+/// One step of an interval: its first cell and its length, in cells of the finest grid.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Step {
-    level: usize,
-    index: usize,
+    start: usize,
+    cells: usize,
 }
 
 impl Step {
     /// Where the step starts and how long it is, as fractions of the interval.
-    fn span(self, shapes: &[Shape]) -> (f64, f64) {
-        let p = shapes[self.level].p as f64;
-        (self.index as f64 / p, 1.0 / p)
+    fn span(self, shape: &Shape) -> (f64, f64) {
+        let cells = shape.cells as f64;
+        (self.start as f64 / cells, self.cells as f64 / cells)
+    }
+
+    /// The step's length, s.
+    fn h(self, shape: &Shape) -> f64 {
+        self.cells as f64 * shape.h
+    }
+
+    /// The time from the interval's start to the step's, s.
+    fn begins(self, shape: &Shape) -> f64 {
+        self.start as f64 * shape.h
+    }
+
+    /// Whether the step is one cell long: a step of the finest level, accepted without checks.
+    fn finest(self) -> bool {
+        self.cells == 1
     }
 }
 
@@ -585,7 +624,7 @@ struct Buffers {
 #[allow(clippy::too_many_arguments)]
 fn residuals<S: System + ?Sized>(
     system: &mut S,
-    shapes: &[Shape],
+    shape: &Shape,
     steps: &[Step],
     b: &mut Buffers,
     k: usize,
@@ -598,17 +637,17 @@ fn residuals<S: System + ?Sized>(
     g: &mut [f64],
     counts: &mut Counts,
 ) {
-    let (n, mass) = (shapes[0].n, shapes[0].mass);
+    let (n, mass) = (shape.n, shape.mass);
     set_ramp(system, k, start, end);
     b.base.copy_from_slice(y0);
     for (q, step) in steps.iter().enumerate() {
-        let h = shapes[step.level].h;
+        let (h, begins) = (step.h(shape), t0 + step.begins(shape));
         let at = 3 * n * q;
         for (i, fi) in b.f.iter_mut().enumerate() {
             for j in 0..n {
                 b.stage_y[j] = b.base[j] + w[at + i * n + j];
             }
-            system.rhs(t0 + (step.index as f64 + C[i]) * h, &b.stage_y, fi);
+            system.rhs(begins + C[i] * h, &b.stage_y, fi);
         }
         counts.evaluations += 3;
         b.step_end_f[q * n..(q + 1) * n].copy_from_slice(&b.f[2]);
@@ -640,11 +679,11 @@ fn residual_after_rhs<S: System + ?Sized>(system: &mut S, k: usize, y: &[f64], e
     }
 }
 
-/// The factors of a level (factorised before they are asked for).
-fn factors(lins: &[Option<Linearisation>], level: usize) -> &Factors {
-    match &lins[level] {
-        Some(l) => &l.factors,
-        None => unreachable!("level {level} is factorised before its steps are solved"),
+/// The factors of the steps `cells` long (factorised before they are asked for).
+fn factors(lins: &[Option<Factors>], cells: usize) -> &Factors {
+    match &lins[cells] {
+        Some(f) => f,
+        None => unreachable!("steps of {cells} cells are factorised before they are solved"),
     }
 }
 
@@ -652,7 +691,7 @@ fn factors(lins: &[Option<Linearisation>], level: usize) -> &Factors {
 /// (the input corrections into `du`), each step by its level's factors.
 #[allow(clippy::too_many_arguments)]
 fn solve(
-    lins: &[Option<Linearisation>],
+    lins: &[Option<Factors>],
     steps: &[Step],
     sensitivities: &Sensitivities,
     b: &mut Buffers,
@@ -663,7 +702,7 @@ fn solve(
     let n = b.sum_a.len();
     b.sum_a.fill(0.0);
     for (q, step) in steps.iter().enumerate() {
-        let f = factors(lins, step.level);
+        let f = factors(lins, step.cells);
         let at = 3 * n * q;
         if q > 0 {
             b.j_sum.gemv(1.0, &f.hj, &b.sum_a, 0.0);
@@ -711,19 +750,20 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     };
     // the steps per interval of each refinement level
     let ladder: Vec<usize> = {
-        let base = config.radau_steps_per_sample;
-        let (levels, most) = (if config.radau_error_control { 1 + REFINEMENTS } else { 1 }, MAX_STEPS_PER_SAMPLE.max(base));
-        let mut ladder: Vec<usize> = (0..levels).map(|l| (base * REFINEMENT.pow(l as u32)).min(most)).collect();
-        ladder.dedup();
-        ladder
+        let levels = if config.radau_error_control { 1 + REFINEMENTS } else { 1 };
+        (0..levels).map(|l| config.radau_steps_per_sample * REFINEMENT.pow(l as u32)).collect()
     };
     let top = ladder.len() - 1;
-    let shapes: Vec<Shape> = ladder.iter().map(|&p| Shape { n, p, h: 1.0 / (rate_hz * p as f64), mass: &mass }).collect();
-    let uniform: Vec<Vec<Step>> =
-        ladder.iter().enumerate().map(|(level, &p)| (0..p).map(|index| Step { level, index }).collect()).collect();
-    // kinks are located where each level's steps split into the next one's (not where the
-    // largest steps per sample cut the ladder short)
-    let locating = top > 0 && ladder.windows(2).all(|pair| pair[1] % pair[0] == 0);
+    // every step starts and ends on the finest level's grid
+    let shape = Shape { n, cells: ladder[top], h: 1.0 / (rate_hz * ladder[top] as f64), mass: &mass };
+    let uniform: Vec<Vec<Step>> = ladder
+        .iter()
+        .map(|&p| {
+            let cells = ladder[top] / p;
+            (0..p).map(|index| Step { start: index * cells, cells }).collect()
+        })
+        .collect();
+    let locating = top > 0;
     // the attempts' buffers: the uniform levels', then the located steps'
     let located_slot = top + 1;
     let atol = system.absolute_tolerances(config);
@@ -771,13 +811,18 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     let mut estimate_scale = vec![0.0; n];
     // held to the tolerances, except in a shooting system that reports its kinks (the sampled
     // recovery, whose residual pins each sample: SMOOTH_ESTIMATE_LIMIT)
-    let estimate_limit = if locating && m > 0 && system.locates_kinks() { SMOOTH_ESTIMATE_LIMIT } else { 1.0 };
+    let relaxed = locating && m > 0 && system.locates_kinks();
+    let estimate_limit = if relaxed { SMOOTH_ESTIMATE_LIMIT } else { 1.0 };
+    // intervals since the Jacobians were evaluated (CUT_FACTOR_AGE)
+    let mut jacobian_age = 0;
     // a failing step halved, or where a failure may be an unreported kink, split further
     let estimate_split = if system.locates_kinks() { REFINEMENT } else { ESTIMATE_SPLIT };
     let mut work = LinearisationWork::new(n, m);
-    // the frozen Jacobians and each level's factorisations of them
+    // the frozen Jacobians, their factorisations for each step length (in cells) and the
+    // sensitivities of each uniform level's steps
     let mut jacobians: Option<Jacobians> = None;
-    let mut lins: Vec<Option<Linearisation>> = ladder.iter().map(|_| None).collect();
+    let mut lins: Vec<Option<Factors>> = (0..=ladder[top]).map(|_| None).collect();
+    let mut uniform_sensitivities: Vec<Option<Sensitivities>> = ladder.iter().map(|_| None).collect();
     // each attempt's contraction estimate (the uniform levels' and the located steps')
     // carried from interval to interval; 1 until one is measured
     let mut eta_last = vec![1.0_f64; ladder.len() + 1];
@@ -790,6 +835,7 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
     }
 
     for k in 1..samples {
+        jacobian_age += 1;
         let t0 = (k - 1) as f64 / rate_hz;
         let t = k as f64 / rate_hz;
         for (s, (a, y)) in scale.iter_mut().zip(atol.iter().zip(&y0)) {
@@ -817,7 +863,7 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                 // interval's coarser solution
                 if coarse_converged {
                     end.copy_from_slice(&coarse_end);
-                    resample(&coarse_w, &coarse_steps, 0.0, &mut ws[slot], steps, &shapes, n);
+                    resample(&coarse_w, &coarse_steps, 0.0, &mut ws[slot], steps, &shape, n);
                 } else {
                     for i in 0..m {
                         end[i] = 2.0 * start[i] - previous[i];
@@ -825,38 +871,29 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                     if last_steps.is_empty() {
                         ws[slot].fill(0.0);
                     } else {
-                        resample(&last_w, &last_steps, 1.0, &mut ws[slot], steps, &shapes, n);
+                        resample(&last_w, &last_steps, 1.0, &mut ws[slot], steps, &shape, n);
                     }
                 }
-                for level in 0..=top {
-                    if lins[level].is_some() || !steps.iter().any(|s| s.level == level) {
-                        continue;
-                    }
-                    if jacobians.is_none() {
-                        jacobians = Some(
-                            work.jacobians(system, k, t, &y0, &ws[slot], steps.len(), &start, &end, &mut counts)
+                let kept = if slot == located_slot { &mut located_sensitivities } else { &mut uniform_sensitivities[slot] };
+                if (kept.is_none() || steps.iter().any(|s| lins[s.cells].is_none())) && jacobians.is_none() {
+                    jacobian_age = 0;
+                    jacobians = Some(
+                        work.jacobians(system, k, t, &y0, &ws[slot], steps.len(), &start, &end, &mut counts)
+                            .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?,
+                    );
+                    fresh = true;
+                }
+                if let Some(j) = jacobians.as_ref() {
+                    factor_lengths(j, &shape, steps, &mut lins, k, &mut counts)
+                        .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?;
+                    if kept.is_none() {
+                        *kept = Some(
+                            sensitivities(j, &shape, steps, |cells| factors(&lins, cells), k)
                                 .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?,
                         );
-                        fresh = true;
                     }
-                    let Some(j) = jacobians.as_ref() else { unreachable!("evaluated above") };
-                    lins[level] = Some(
-                        factor(j, &shapes, &uniform[level], k, &mut counts)
-                            .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?,
-                    );
                 }
-                if slot == located_slot && located_sensitivities.is_none() {
-                    let Some(j) = jacobians.as_ref() else { unreachable!("evaluated with the factors") };
-                    located_sensitivities = Some(
-                        sensitivities(j, &shapes, steps, |level| factors(&lins, level), k)
-                            .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?,
-                    );
-                }
-                let sens = match (slot == located_slot, &located_sensitivities, &lins[slot.min(top)]) {
-                    (true, Some(s), _) => s,
-                    (false, _, Some(l)) => &l.sensitivities,
-                    _ => unreachable!("the attempt's sensitivities are formed above"),
-                };
+                let Some(sens) = kept.as_ref() else { unreachable!("the attempt's sensitivities are formed above") };
                 let w = &mut ws[slot];
                 let correction = &mut corrections[slot];
                 let mut last_norm = f64::NAN;
@@ -868,7 +905,7 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                 let limit = if fresh { FRESH_NEWTON_ITERATIONS } else { MAX_NEWTON_ITERATIONS };
                 for iteration in 0..limit {
                     counts.newton_iterations += 1;
-                    residuals(system, &shapes, steps, &mut buffers, k, t0, &y0, &start, &end, w, correction, &mut g, &mut counts);
+                    residuals(system, &shape, steps, &mut buffers, k, t0, &y0, &start, &end, w, correction, &mut g, &mut counts);
                     solve(&lins, steps, sens, &mut buffers, correction, &g, &mut du);
                     let norm = weighted_rms(correction, &scale, n);
                     let input_step = du.amax();
@@ -905,6 +942,7 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                         // refreshed before the next interval
                         jacobians = None;
                         lins.iter_mut().for_each(|l| *l = None);
+                        uniform_sensitivities.iter_mut().for_each(|s| *s = None);
                         located_sensitivities = None;
                     }
                     break;
@@ -922,6 +960,7 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                 // a stale Jacobian: refresh it and start the interval again
                 jacobians = None;
                 lins.iter_mut().for_each(|l| *l = None);
+                uniform_sensitivities.iter_mut().for_each(|s| *s = None);
                 located_sensitivities = None;
             }
             if newton_failed {
@@ -939,31 +978,27 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
             coarse_steps.extend_from_slice(steps);
             coarse_w.clear();
             coarse_w.extend_from_slice(ws[slot].as_slice());
-            // which of its steps below the top level cross a kink, and their error estimates;
-            // the factorisations may have been dropped for a refresh, and the estimate needs them
+            // which of its steps above the finest cross a kink, and their error estimates; the
+            // factorisations may have been dropped for a refresh, and the estimate needs them
             let kinks =
-                locating && crosses_kink(system, &shapes, t0, &y0, &ws[slot], &coarse_steps, &mut buffers.base, &mut buffers.stage_y);
-            for level in 0..top {
-                if lins[level].is_some() || !coarse_steps.iter().any(|s| s.level == level) {
-                    continue;
-                }
+                locating && crosses_kink(system, &shape, t0, &y0, &ws[slot], &coarse_steps, &mut buffers.base, &mut buffers.stage_y);
+            if coarse_steps.iter().any(|s| !s.finest() && lins[s.cells].is_none()) {
                 if jacobians.is_none() {
+                    jacobian_age = 0;
                     jacobians = Some(
                         work.jacobians(system, k, t, &y0, &ws[slot], coarse_steps.len(), &start, &end, &mut counts)
                             .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?,
                     );
                 }
                 let Some(j) = jacobians.as_ref() else { unreachable!("evaluated above") };
-                lins[level] = Some(
-                    factor(j, &shapes, &uniform[level], k, &mut counts)
-                        .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?,
-                );
+                factor_lengths(j, &shape, coarse_steps.iter().filter(|s| !s.finest()), &mut lins, k, &mut counts)
+                    .map_err(|source| rec.fail(t, Reason::Unsolvable { sample: k, source }))?;
                 located_sensitivities = None;
             }
             error_estimates(
                 system,
                 &lins,
-                &shapes,
+                &shape,
                 &coarse_steps,
                 &mut buffers,
                 t0,
@@ -983,8 +1018,7 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                 // around the kinks and where the estimate failed, the next levels' steps
                 if !locate(
                     system,
-                    &shapes,
-                    &ladder,
+                    &shape,
                     t0,
                     &y0,
                     &coarse_w,
@@ -992,6 +1026,7 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                     kinks,
                     &failed_steps,
                     estimate_split,
+                    &|cells| !relaxed && (lins[cells].is_some() || jacobian_age >= CUT_FACTOR_AGE),
                     &mut buffers.stage_y,
                     &mut kinked_cells,
                     &mut located,
@@ -1057,8 +1092,8 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
 #[allow(clippy::too_many_arguments)]
 fn error_estimates<S: System + ?Sized>(
     system: &mut S,
-    lins: &[Option<Linearisation>],
-    shapes: &[Shape],
+    lins: &[Option<Factors>],
+    shape: &Shape,
     steps: &[Step],
     b: &mut Buffers,
     t0: f64,
@@ -1069,14 +1104,14 @@ fn error_estimates<S: System + ?Sized>(
     counts: &mut Counts,
     out: &mut Vec<f64>,
 ) {
-    let (n, mass, top) = (shapes[0].n, shapes[0].mass, shapes.len() - 1);
+    let (n, mass) = (shape.n, shape.mass);
     out.clear();
     b.base.copy_from_slice(y0);
     for (q, step) in steps.iter().enumerate() {
         let at = 3 * n * q;
-        if step.level < top {
-            let h = shapes[step.level].h;
-            let l = factors(lins, step.level);
+        if !step.finest() {
+            let h = step.h(shape);
+            let l = factors(lins, step.cells);
             let f0 = if q == 0 { start_f } else { &b.step_end_f[(q - 1) * n..q * n] };
             let filtered = |f0: &[f64], out: &mut DVector<f64>, scratch: &mut StageScratch| {
                 for j in 0..n {
@@ -1091,7 +1126,7 @@ fn error_estimates<S: System + ?Sized>(
                 for j in 0..n {
                     b.stage_y[j] = b.base[j] + b.estimate[j];
                 }
-                system.rhs(t0 + step.index as f64 * h, &b.stage_y, &mut b.f[0]);
+                system.rhs(t0 + step.begins(shape), &b.stage_y, &mut b.f[0]);
                 counts.evaluations += 1;
                 let f = std::mem::take(&mut b.f[0]);
                 filtered(&f, &mut b.estimate, &mut b.scratch);
@@ -1110,10 +1145,10 @@ fn error_estimates<S: System + ?Sized>(
 
 /// The source step that holds interval time `t` (the first or last beyond the ends) and the
 /// weights of its three stages at `t` on its collocation polynomial (through 0 at its start).
-fn on_polynomial(steps: &[Step], shapes: &[Shape], t: f64) -> (usize, [f64; 3]) {
+fn on_polynomial(steps: &[Step], shape: &Shape, t: f64) -> (usize, [f64; 3]) {
     let nodes = [0.0, C[0], C[1], C[2]];
-    let q = steps.iter().rposition(|s| s.span(shapes).0 <= t).unwrap_or(0);
-    let (begin, length) = steps[q].span(shapes);
+    let q = steps.iter().rposition(|s| s.span(shape).0 <= t).unwrap_or(0);
+    let (begin, length) = steps[q].span(shape);
     let s = (t - begin) / length;
     let mut weights = [0.0; 3];
     for (j, l) in weights.iter_mut().enumerate() {
@@ -1143,12 +1178,12 @@ fn increment(src: &[f64], at_a: (usize, [f64; 3]), at_b: (usize, [f64; 3]), n: u
 /// at its start and its three stages), the target interval starting at `offset` in units of
 /// the source interval: 1 for the next interval (the source's last step continued), 0 for the
 /// same interval at other steps.
-fn resample(src: &[f64], src_steps: &[Step], offset: f64, dst: &mut DVector<f64>, dst_steps: &[Step], shapes: &[Shape], n: usize) {
+fn resample(src: &[f64], src_steps: &[Step], offset: f64, dst: &mut DVector<f64>, dst_steps: &[Step], shape: &Shape, n: usize) {
     for (q, step) in dst_steps.iter().enumerate() {
-        let (begin, length) = step.span(shapes);
-        let at_a = on_polynomial(src_steps, shapes, offset + begin);
+        let (begin, length) = step.span(shape);
+        let at_a = on_polynomial(src_steps, shape, offset + begin);
         for i in 0..3 {
-            let at_b = on_polynomial(src_steps, shapes, offset + begin + C[i] * length);
+            let at_b = on_polynomial(src_steps, shape, offset + begin + C[i] * length);
             for j in 0..n {
                 dst[3 * n * q + i * n + j] = increment(src, at_a, at_b, n, j);
             }
@@ -1162,7 +1197,7 @@ fn resample(src: &[f64], src_steps: &[Step], offset: f64, dst: &mut DVector<f64>
 #[allow(clippy::too_many_arguments)]
 fn crosses_kink<S: System + ?Sized>(
     system: &mut S,
-    shapes: &[Shape],
+    shape: &Shape,
     t0: f64,
     y0: &[f64],
     w: &DVector<f64>,
@@ -1170,18 +1205,18 @@ fn crosses_kink<S: System + ?Sized>(
     base: &mut [f64],
     y: &mut [f64],
 ) -> bool {
-    let (n, top) = (y0.len(), shapes.len() - 1);
+    let n = y0.len();
     base.copy_from_slice(y0);
     for (q, step) in steps.iter().enumerate() {
         let at = 3 * n * q;
-        if step.level < top {
-            let h = shapes[step.level].h;
-            let start = system.kink_signature(t0 + step.index as f64 * h, base);
+        if !step.finest() {
+            let (h, begins) = (step.h(shape), t0 + step.begins(shape));
+            let start = system.kink_signature(begins, base);
             for i in 0..3 {
                 for j in 0..n {
                     y[j] = base[j] + w[at + i * n + j];
                 }
-                if system.kink_signature(t0 + (step.index as f64 + C[i]) * h, y) != start {
+                if system.kink_signature(begins + C[i] * h, y) != start {
                     return true;
                 }
             }
@@ -1193,21 +1228,20 @@ fn crosses_kink<S: System + ?Sized>(
     false
 }
 
-/// The refined steps of an interval solved on `steps` (stage increments `w`; `ladder`: each
-/// level's steps, each a multiple of the one before), into `plan`:
-/// - with `kinks`, the system's kink signature is taken at each point of the top level's grid on
-///   the solution's polynomials, and a step that holds a grid cell whose ends differ is split
-///   into the next level's steps, down to the top level's;
-/// - a step whose error estimate failed (`failed`) and holds no kink is split into steps
-///   `estimate_split` times shorter (or the top level's);
+/// The refined steps of an interval solved on `steps` (stage increments `w`), into `plan`:
+/// - with `kinks`, the system's kink signature is taken at each point of the finest grid on the
+///   solution's polynomials, and a step that holds a grid cell whose ends differ is split as
+///   `style` says (the cell becomes a step of its own);
+/// - a step whose error estimate failed (`failed`) and holds no kink is split into
+///   `estimate_split` steps as equal as the grid allows (or into its cells), and those of them
+///   that hold a kink split further as `style` says;
 /// - the others are kept.
 ///
 /// Returns whether a step was split.
 #[allow(clippy::too_many_arguments)]
 fn locate<S: System + ?Sized>(
     system: &mut S,
-    shapes: &[Shape],
-    ladder: &[usize],
+    shape: &Shape,
     t0: f64,
     y0: &[f64],
     w: &[f64],
@@ -1215,55 +1249,71 @@ fn locate<S: System + ?Sized>(
     kinks: bool,
     failed: &[bool],
     estimate_split: usize,
+    one_step: &dyn Fn(usize) -> bool,
     y: &mut [f64],
     kinked: &mut Vec<bool>,
     plan: &mut Vec<Step>,
 ) -> bool {
-    // whether the step holds a kink on the top level's grid
-    fn holds_kink(level: usize, index: usize, ladder: &[usize], kinked: &[bool]) -> bool {
-        let (top, cells) = (ladder.len() - 1, ladder[ladder.len() - 1] / ladder[level]);
-        level < top && kinked[index * cells..(index + 1) * cells].iter().any(|&k| k)
-    }
-    // a step is split into the next level's steps while it holds a kink or its level is above
-    // `until`
-    fn split(level: usize, index: usize, until: usize, ladder: &[usize], kinked: &[bool], plan: &mut Vec<Step>) {
-        if level == ladder.len() - 1 || !(holds_kink(level, index, ladder, kinked) || level < until) {
-            plan.push(Step { level, index });
+    // a step into the plan, split around the kinked cells it holds
+    fn around_kinks(step: Step, one_step: &dyn Fn(usize) -> bool, kinked: &[bool], plan: &mut Vec<Step>) {
+        let (first, end) = (step.start, step.start + step.cells);
+        if step.finest() || !kinked[first..end].iter().any(|&k| k) {
+            plan.push(step);
             return;
         }
-        let ratio = ladder[level + 1] / ladder[level];
-        for child in 0..ratio {
-            split(level + 1, index * ratio + child, until, ladder, kinked, plan);
+        // the stretches between the kinked cells, and whether each may be one step
+        let mut from = first;
+        let mut cut = true;
+        for c in (first..=end).filter(|&c| c == end || kinked[c]) {
+            cut &= from == c || one_step(c - from);
+            from = c + 1;
+        }
+        if cut {
+            let mut from = first;
+            for c in (first..end).filter(|&c| kinked[c]) {
+                if from < c {
+                    plan.push(Step { start: from, cells: c - from });
+                }
+                plan.push(Step { start: c, cells: 1 });
+                from = c + 1;
+            }
+            if from < end {
+                plan.push(Step { start: from, cells: end - from });
+            }
+        } else {
+            let half = step.cells / 2;
+            around_kinks(Step { start: first, cells: half }, one_step, kinked, plan);
+            around_kinks(Step { start: first + half, cells: step.cells - half }, one_step, kinked, plan);
         }
     }
-    let n = y0.len();
-    let cells = ladder[ladder.len() - 1];
+    let (n, cells) = (y0.len(), shape.cells);
     kinked.clear();
     kinked.resize(cells, false);
     if kinks {
-        let origin = on_polynomial(steps, shapes, 0.0);
-        let interval = shapes[0].h * shapes[0].p as f64;
+        let origin = on_polynomial(steps, shape, 0.0);
         let mut previous = system.kink_signature(t0, y0);
         for c in 1..=cells {
-            let at = on_polynomial(steps, shapes, c as f64 / cells as f64);
+            let at = on_polynomial(steps, shape, c as f64 / cells as f64);
             for j in 0..n {
                 y[j] = y0[j] + increment(w, origin, at, n, j);
             }
-            let signature = system.kink_signature(t0 + c as f64 / cells as f64 * interval, y);
+            let signature = system.kink_signature(t0 + c as f64 * shape.h, y);
             kinked[c - 1] = signature != previous;
             previous = signature;
         }
     }
     plan.clear();
     for (step, &failed) in steps.iter().zip(failed) {
-        // a failed step into steps `estimate_split` times shorter; one that holds a kink around
-        // the kink only (the kink fails its estimate; the split steps are estimated again)
-        let until = if failed && !holds_kink(step.level, step.index, ladder, kinked) {
-            ladder.iter().position(|&p| p >= estimate_split * ladder[step.level]).unwrap_or(ladder.len() - 1)
+        let holds_kink = kinked[step.start..step.start + step.cells].iter().any(|&k| k);
+        if failed && !holds_kink {
+            let parts = estimate_split.min(step.cells);
+            for i in 0..parts {
+                let (a, b) = (step.start + step.cells * i / parts, step.start + step.cells * (i + 1) / parts);
+                around_kinks(Step { start: a, cells: b - a }, one_step, kinked, plan);
+            }
         } else {
-            0
-        };
-        split(step.level, step.index, until, ladder, kinked, plan);
+            around_kinks(*step, one_step, kinked, plan);
+        }
     }
     plan.len() != steps.len()
 }
@@ -1393,42 +1443,51 @@ struct Jacobians {
     gu: Option<DMatrix<f64>>,
 }
 
-/// Factorises the stage matrices of a level for the Jacobians `jac`, with the sensitivities of
-/// its uniform steps.
-fn factor(jac: &Jacobians, shapes: &[Shape], uniform: &[Step], k: usize, counts: &mut Counts) -> Result<Linearisation, ShootingError> {
-    let Shape { h, mass, .. } = shapes[uniform[0].level];
-    let hj = &jac.j * h;
-    counts.factorisations += 1;
-    let stages = StageSolver::new(&hj, mass).ok_or(ShootingError::SingularDerivative { sample: k })?;
-    let factors = Factors { stages, hj };
-    let sensitivities = sensitivities(jac, shapes, uniform, |_| &factors, k)?;
-    Ok(Linearisation { factors, sensitivities })
+/// Factorises the stage matrices for the Jacobians `jac` at the step lengths (in cells) that
+/// `lins` (by length) does not hold yet.
+fn factor_lengths<'s>(
+    jac: &Jacobians,
+    shape: &Shape,
+    steps: impl IntoIterator<Item = &'s Step>,
+    lins: &mut [Option<Factors>],
+    k: usize,
+    counts: &mut Counts,
+) -> Result<(), ShootingError> {
+    for step in steps {
+        if lins[step.cells].is_none() {
+            let hj = &jac.j * step.h(shape);
+            counts.factorisations += 1;
+            let stages = StageSolver::new(&hj, shape.mass).ok_or(ShootingError::SingularDerivative { sample: k })?;
+            lins[step.cells] = Some(Factors { stages, hj });
+        }
+    }
+    Ok(())
 }
 
-/// How the end inputs act on the stages of `steps`, each factorised by its level's factors
-/// (`factors_of`):
-/// `X^q = K_q^-1 (E^q + h_q c (x) J sum_{r<q} X^r_3)`, `E^q_i = -h_q (s_q c_i + c_i^2 / 2p_q) B`
-/// for a step of length `h_q` starting at the interval fraction `s_q` (its level's `p_q`
-/// steps), and the Schur complement `Gu - Gy sum_q X^q_3` factorised.
+/// How the end inputs act on the stages of `steps`, each factorised by its length's factors
+/// (`factors_of`, by cells):
+/// `X^q = K_q^-1 (E^q + h_q c (x) J sum_{r<q} X^r_3)`, `E^q_i = -h_q (s_q c_i + l_q c_i^2 / 2) B`
+/// for a step of length `h_q` starting at the interval fraction `s_q`, `l_q` the fraction it
+/// spans, and the Schur complement `Gu - Gy sum_q X^q_3` factorised.
 fn sensitivities<'f>(
     jac: &Jacobians,
-    shapes: &[Shape],
+    shape: &Shape,
     steps: &[Step],
     factors_of: impl Fn(usize) -> &'f Factors,
     k: usize,
 ) -> Result<Sensitivities, ShootingError> {
-    let n = shapes[0].n;
+    let n = shape.n;
     let m = jac.b.ncols();
     let mut scratch = StageScratch::new(n);
     let mut x = DMatrix::zeros(3 * n * steps.len(), m);
     let mut sum_x = DMatrix::<f64>::zeros(n, m);
     for (q, step) in steps.iter().enumerate() {
-        let Shape { p, h, .. } = shapes[step.level];
-        let f = factors_of(step.level);
+        let (h, (begin, length)) = (step.h(shape), step.span(shape));
+        let f = factors_of(step.cells);
         let j_sum = &f.hj * &sum_x;
         let mut block = DMatrix::<f64>::zeros(3 * n, m);
         for i in 0..3 {
-            let weight = -h / p as f64 * (step.index as f64 * C[i] + C[i] * C[i] / 2.0);
+            let weight = -h * (begin * C[i] + length * C[i] * C[i] / 2.0);
             block.rows_mut(i * n, n).copy_from(&(&jac.b * weight + &j_sum * C[i]));
         }
         for column in block.as_mut_slice().chunks_exact_mut(3 * n) {
@@ -1564,9 +1623,10 @@ mod tests {
                 for p in [1, 2, 4, 16] {
                     let mut w = DVector::zeros(3 * p);
                     let mass = [1.0];
-                    let shapes = [Shape { n: 1, p: ps, h: 1.0, mass: &mass }, Shape { n: 1, p, h: 1.0, mass: &mass }];
-                    let steps = |level: usize, p: usize| (0..p).map(|index| Step { level, index }).collect::<Vec<_>>();
-                    resample(source.as_slice(), &steps(0, ps), offset, &mut w, &steps(1, p), &shapes, 1);
+                    // a grid both step counts divide
+                    let shape = Shape { n: 1, cells: 48, h: 1.0 / 48.0, mass: &mass };
+                    let steps = |p: usize| (0..p).map(|index| Step { start: index * 48 / p, cells: 48 / p }).collect::<Vec<_>>();
+                    resample(source.as_slice(), &steps(ps), offset, &mut w, &steps(p), &shape, 1);
                     let start = origin + offset;
                     for q in 0..p {
                         for i in 0..3 {
@@ -1584,30 +1644,35 @@ mod tests {
         }
     }
 
+    /// Steps of `(start, cells)`.
+    fn steps(spans: &[(usize, usize)]) -> Vec<Step> {
+        spans.iter().map(|&(start, cells)| Step { start, cells }).collect()
+    }
+
     /// The predictor follows a cubic exactly across steps of mixed lengths too: from a source
-    /// interval of one level's steps with a kink's steps split twice (the plans [`locate`]
-    /// builds) to uniform steps, and back.
+    /// interval of quarters with a kink's quarter split into sixteenths, or cut at a sixteenth
+    /// (the plans [`locate`] builds), to uniform steps, and back.
     #[test]
     fn the_predictor_resamples_mixed_steps_exactly() {
         let cubic = |s: f64| 0.3 * s - 1.2 * s * s + 0.7 * s * s * s;
         let mass = [1.0];
-        let shapes = [1, 4, 16].map(|p| Shape { n: 1, p, h: 1.0, mass: &mass });
-        let mixed: Vec<Step> =
-            [(1, 0), (2, 4), (2, 5), (2, 6), (2, 7), (1, 2), (1, 3)].map(|(level, index)| Step { level, index }).to_vec();
-        let uniform: Vec<Step> = (0..4).map(|index| Step { level: 1, index }).collect();
+        let shape = Shape { n: 1, cells: 16, h: 1.0 / 16.0, mass: &mass };
+        let mixed = steps(&[(0, 4), (4, 1), (5, 1), (6, 1), (7, 1), (8, 4), (12, 4)]);
+        let cut = steps(&[(0, 4), (4, 1), (5, 11)]);
+        let uniform = steps(&[(0, 4), (4, 4), (8, 4), (12, 4)]);
         let increments = |steps: &[Step]| {
             let mut w = DVector::zeros(3 * steps.len());
             for (q, step) in steps.iter().enumerate() {
-                let (begin, length) = step.span(&shapes);
+                let (begin, length) = step.span(&shape);
                 for i in 0..3 {
                     w[3 * q + i] = cubic(begin + C[i] * length) - cubic(begin);
                 }
             }
             w
         };
-        for (from, to) in [(&mixed, &uniform), (&uniform, &mixed), (&mixed, &mixed)] {
+        for (from, to) in [(&mixed, &uniform), (&uniform, &mixed), (&mixed, &mixed), (&cut, &mixed), (&uniform, &cut)] {
             let mut w = DVector::zeros(3 * to.len());
-            resample(increments(from).as_slice(), from, 0.0, &mut w, to, &shapes, 1);
+            resample(increments(from).as_slice(), from, 0.0, &mut w, to, &shape, 1);
             let want = increments(to);
             assert!((&w - &want).amax() < 1e-14, "{from:?} -> {to:?}: {w} against {want}");
         }
@@ -1643,64 +1708,53 @@ mod tests {
         }
     }
 
-    /// [`locate`] splits the step that holds the kink, twice, and only that one: `y = t` over
-    /// one step passes 0.3 in the fifth sixteenth, the second of the four quarters. A step whose
-    /// estimate failed is split into 4 (as [`ESTIMATE_SPLIT`]). On the default ladder, by halves,
-    /// the kink's steps are halved down to its sixteenth and a failed step split into quarters
-    /// (or halved).
+    /// [`locate`] splits the step that holds the kink, and only that one: `y = t` over one step
+    /// passes 0.3 in the fifth sixteenth, `[0.25, 0.3125)`, the second of the four quarters.
+    /// Where each length may be one step the step is cut at the sixteenth's ends; where none
+    /// may, halved down to it; where some may, halved until its stretches may. A step whose
+    /// estimate failed is split into 4 (as [`ESTIMATE_SPLIT`]) or halved, as equal as the grid
+    /// allows.
     #[test]
     fn a_kink_is_located_on_the_finest_grid() {
         let mass = [1.0];
-        let ladder = [1, 4, 16];
-        let shapes = ladder.map(|p| Shape { n: 1, p, h: 1.0 / p as f64, mass: &mass });
-        let one = [Step { level: 0, index: 0 }];
+        let shape = Shape { n: 1, cells: 16, h: 1.0 / 16.0, mass: &mass };
+        let any: &dyn Fn(usize) -> bool = &|_| true;
+        let none: &dyn Fn(usize) -> bool = &|_| false;
+        let not_11: &dyn Fn(usize) -> bool = &|cells| cells != 11;
+        let one = steps(&[(0, 16)]);
         let w = C.to_vec();
         let (mut y, mut kinked, mut plan) = (vec![0.0], Vec::new(), Vec::new());
-        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &one, true, &[false], 4, &mut y, &mut kinked, &mut plan));
-        let want: Vec<Step> = [(1, 0), (2, 4), (2, 5), (2, 6), (2, 7), (1, 2), (1, 3)].map(|(level, index)| Step { level, index }).to_vec();
-        assert_eq!(plan, want);
-        assert_eq!(kinked.iter().position(|&k| k), Some(4), "{kinked:?}");
+        let mut locate_in =
+            |y0: f64, w: &[f64], from: &[Step], kinks: bool, failed: &[bool], split: usize, one_step: &dyn Fn(usize) -> bool| {
+                let split_any =
+                    locate(&mut Ramp, &shape, 0.0, &[y0], w, from, kinks, failed, split, one_step, &mut y, &mut kinked, &mut plan);
+                (split_any, plan.clone(), kinked.iter().position(|&k| k))
+            };
+        assert_eq!(locate_in(0.0, &w, &one, true, &[false], 2, any), (true, steps(&[(0, 4), (4, 1), (5, 11)]), Some(4)));
+        let halved = steps(&[(0, 4), (4, 1), (5, 1), (6, 2), (8, 8)]);
+        assert_eq!(locate_in(0.0, &w, &one, true, &[false], 2, none), (true, halved, Some(4)));
+        // the stretch after the kink may not be 11 long: halved, and its first half cut
+        let mixed = steps(&[(0, 4), (4, 1), (5, 3), (8, 8)]);
+        assert_eq!(locate_in(0.0, &w, &one, true, &[false], 2, not_11).1, mixed);
         // from the quarters, only the second one splits
-        let quarters: Vec<Step> = (0..4).map(|index| Step { level: 1, index }).collect();
-        let w: Vec<f64> = (0..12).map(|i| C[i % 3] / 4.0).collect();
-        let none = [false; 4];
-        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &quarters, true, &none, 4, &mut y, &mut kinked, &mut plan));
-        assert_eq!(plan, want);
+        let quarters = steps(&[(0, 4), (4, 4), (8, 4), (12, 4)]);
+        let wq: Vec<f64> = (0..12).map(|i| C[i % 3] / 4.0).collect();
+        let kept = [false; 4];
+        let cut = steps(&[(0, 4), (4, 1), (5, 3), (8, 4), (12, 4)]);
+        assert_eq!(locate_in(0.0, &wq, &quarters, true, &kept, 2, any).1, cut);
+        let halved = steps(&[(0, 4), (4, 1), (5, 1), (6, 2), (8, 4), (12, 4)]);
+        assert_eq!(locate_in(0.0, &wq, &quarters, true, &kept, 2, none).1, halved);
         // no kink: nothing split, unless an estimate failed
-        assert!(!locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.5], &w, &quarters, true, &none, 4, &mut y, &mut kinked, &mut plan));
-        assert_eq!(plan, quarters);
-        assert!(locate(
-            &mut Ramp,
-            &shapes,
-            &ladder,
-            0.0,
-            &[0.5],
-            &w,
-            &quarters,
-            false,
-            &[false, false, true, false],
-            4,
-            &mut y,
-            &mut kinked,
-            &mut plan
-        ));
-        let want: Vec<Step> =
-            [(1, 0), (1, 1), (2, 8), (2, 9), (2, 10), (2, 11), (1, 3)].map(|(level, index)| Step { level, index }).to_vec();
-        assert_eq!(plan, want);
-        // halves: the sixteenth [0.25, 0.3125) holds the kink
-        let ladder: Vec<usize> = (0..=REFINEMENTS).map(|l| REFINEMENT.pow(l as u32)).collect();
-        assert_eq!(ladder, [1, 2, 4, 8, 16]);
-        let shapes: Vec<Shape> = ladder.iter().map(|&p| Shape { n: 1, p, h: 1.0 / p as f64, mass: &mass }).collect();
-        let w = C.to_vec();
-        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.0], &w, &one, true, &[false], 4, &mut y, &mut kinked, &mut plan));
-        let want: Vec<Step> = [(2, 0), (4, 4), (4, 5), (3, 3), (1, 1)].map(|(level, index)| Step { level, index }).to_vec();
-        assert_eq!(plan, want);
-        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.5], &w, &one, false, &[true], 4, &mut y, &mut kinked, &mut plan));
-        let want: Vec<Step> = (0..4).map(|index| Step { level: 2, index }).collect();
-        assert_eq!(plan, want);
-        assert!(locate(&mut Ramp, &shapes, &ladder, 0.0, &[0.5], &w, &one, false, &[true], 2, &mut y, &mut kinked, &mut plan));
-        let want: Vec<Step> = (0..2).map(|index| Step { level: 1, index }).collect();
-        assert_eq!(plan, want);
+        assert_eq!(locate_in(0.5, &wq, &quarters, true, &kept, 2, any), (false, quarters.clone(), None));
+        let failed = [false, false, true, false];
+        let want = steps(&[(0, 4), (4, 4), (8, 1), (9, 1), (10, 1), (11, 1), (12, 4)]);
+        assert_eq!(locate_in(0.5, &wq, &quarters, false, &failed, 4, any), (true, want, None));
+        assert_eq!(locate_in(0.5, &w, &one, false, &[true], 4, any).1, quarters);
+        assert_eq!(locate_in(0.5, &w, &one, false, &[true], 2, any).1, steps(&[(0, 8), (8, 8)]));
+        // a failed stretch of odd length: as equal halves as the grid allows
+        let odd = steps(&[(0, 5), (5, 11)]);
+        let w_odd: Vec<f64> = (0..6).map(|i| C[i % 3] * if i < 3 { 5.0 } else { 11.0 } / 16.0).collect();
+        assert_eq!(locate_in(0.5, &w_odd, &odd, false, &[false, true], 2, any).1, steps(&[(0, 5), (5, 5), (10, 6)]));
     }
 
     /// The error estimate's constants: `gamma0` is the real eigenvalue of `A`, and the weights
