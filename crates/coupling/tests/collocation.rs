@@ -77,8 +77,10 @@ fn run(error_control: bool, steps_per_sample: usize, report: bool) -> (f64, Stat
 /// is halved down to the sixteenth where its stretches' lengths are not factorised (at most 4
 /// steps more: a half, a quarter, an eighth and two sixteenths); after that it is cut at the
 /// sixteenth's ends (at most 2 more: the step up to the kink, the sixteenth, the step after it).
-/// Measured: fixed one step per sample 8.5e-6 of error (see the output), located 2.6e-8, as
-/// when every kink was halved.
+/// Each kink is seen on the predictor (the last interval's polynomial continued), so no interval
+/// is solved first at its one step and then again. Measured: fixed one step per sample 8.5e-6
+/// of error (see the output), located 2.6e-8, as when every kink was halved and found by a
+/// first attempt.
 #[test]
 fn a_reported_kink_is_solved_with_short_steps_around_it_only() {
     let (fixed, fixed_stats) = run(false, 1, true);
@@ -86,9 +88,9 @@ fn a_reported_kink_is_solved_with_short_steps_around_it_only() {
     println!("fixed: {fixed:.3e} ({fixed_stats:?}); located: {located:.3e} ({stats:?})");
     assert_eq!(fixed_stats.number_of_steps, 512);
     assert_eq!(fixed_stats.number_of_error_test_failures, 0);
-    // the intervals refined are exactly the kinks' (the estimate, held to the tolerances,
-    // refines none of this smooth motion)
-    assert_eq!(stats.number_of_error_test_failures, KINKS, "{stats:?}");
+    // no interval is solved again: the kinks' are planned from the predictor, and the estimate,
+    // held to the tolerances, refines none of this smooth motion
+    assert_eq!(stats.number_of_error_test_failures, 0, "{stats:?}");
     // the kinks at `k pi / w` in the intervals before and after the cut's age (`ceil(512 t)`)
     let halved = (1..=KINKS).filter(|&k| (k as f64 * std::f64::consts::PI / W * RATE_HZ).ceil() <= CUT_FACTOR_AGE as f64).count();
     assert_eq!(halved, 7);

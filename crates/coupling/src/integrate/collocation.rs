@@ -730,13 +730,18 @@ fn solve(
 /// shooting system's end inputs with the stages. With [`SolverConfig::radau_error_control`]
 /// (the default) an interval is solved again at shorter steps ([`locate`]) where a step crosses
 /// a kink of the right-hand side ([`System::kink_signature`]; the steps around the kink,
-/// located on the finest level's grid, split into [`REFINEMENT`] steps, at most [`REFINEMENTS`]
-/// times) and where a step's error estimate ([`error_estimates`]) exceeds the tolerances
-/// ([`SMOOTH_ESTIMATE_LIMIT`] times them in a shooting system that reports its kinks; the step
-/// halved, or split into [`ESTIMATE_SPLIT`] where the system reports no kinks), the other
-/// steps kept; the split steps are checked again in turn. The finest level is accepted without
-/// checks. An attempt whose Newton iteration does not converge is
-/// solved again on the next uniform level (a located plan, on the finest).
+/// located on the finest level's grid, cut at the kink's cell ([`CUT_FACTOR_AGE`]) or split
+/// into [`REFINEMENT`] steps, at most [`REFINEMENTS`] times) and where a step's error estimate
+/// ([`error_estimates`]) exceeds the tolerances ([`SMOOTH_ESTIMATE_LIMIT`] times them in a
+/// shooting system that reports its kinks; the step halved, or split into [`ESTIMATE_SPLIT`]
+/// where the system reports no kinks), the other steps kept; the split steps are checked again
+/// in turn. The finest level is accepted without checks. Where every step is held to its
+/// estimate and the predictor (the last interval's polynomial continued) already crosses a
+/// kink, the interval starts from the plan located on the predictor, without the attempt at
+/// the first level's steps that would have found the kink (MacPherson corner, 25 s of ISO C:
+/// 1,139 of 12,800 intervals; the located solution is checked as any other and located again
+/// where the kink is not where the predictor had it). An attempt whose Newton iteration does
+/// not converge is solved again on the next uniform level (a located plan, on the finest).
 ///
 /// [`SolverConfig::radau_error_control`]: crate::integrate::SolverConfig::radau_error_control
 pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Recorder, grid: &Grid) -> Result<Counts, Failure> {
@@ -834,6 +839,7 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
         counts.evaluations += 1;
     }
 
+    let unfailed = vec![false; ladder[0]];
     for k in 1..samples {
         jacobian_age += 1;
         let t0 = (k - 1) as f64 / rate_hz;
@@ -849,6 +855,43 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
         let mut attempts = 0;
         // whether a coarser attempt converged (its solution then predicts this one's)
         let mut coarse_converged = false;
+        // where the predictor already crosses a kink, the plan around it from the predictor,
+        // without the attempt at the first level's steps that would find it
+        // whether `ws[0]` holds the predictor (the first attempt then starts from it as it is)
+        let mut predicted = false;
+        if locating && !relaxed && !last_steps.is_empty() {
+            resample(&last_w, &last_steps, 1.0, &mut ws[0], &uniform[0], &shape, n);
+            predicted = true;
+            if crosses_kink(system, &shape, t0, &y0, &ws[0], &uniform[0], &mut buffers.base, &mut buffers.stage_y)
+                && locate(
+                    system,
+                    &shape,
+                    t0,
+                    &y0,
+                    ws[0].as_slice(),
+                    &uniform[0],
+                    true,
+                    &unfailed,
+                    estimate_split,
+                    &|cells| lins[cells].is_some() || jacobian_age >= CUT_FACTOR_AGE,
+                    &mut buffers.stage_y,
+                    &mut kinked_cells,
+                    &mut located,
+                )
+            {
+                coarse_steps.clear();
+                coarse_steps.extend_from_slice(&uniform[0]);
+                coarse_w.clear();
+                coarse_w.extend_from_slice(ws[0].as_slice());
+                for i in 0..m {
+                    coarse_end[i] = 2.0 * start[i] - previous[i];
+                }
+                size_located(&mut ws[located_slot], &mut corrections[located_slot], &mut spare, n, located.len());
+                located_sensitivities = None;
+                slot = located_slot;
+                coarse_converged = true;
+            }
+        }
         loop {
             attempts += 1;
             let steps: &[Step] = if slot == located_slot { &located } else { &uniform[slot] };
@@ -870,9 +913,10 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                     }
                     if last_steps.is_empty() {
                         ws[slot].fill(0.0);
-                    } else {
+                    } else if !(predicted && slot == 0) {
                         resample(&last_w, &last_steps, 1.0, &mut ws[slot], steps, &shape, n);
                     }
+                    predicted = false;
                 }
                 let kept = if slot == located_slot { &mut located_sensitivities } else { &mut uniform_sensitivities[slot] };
                 if (kept.is_none() || steps.iter().any(|s| lins[s.cells].is_none())) && jacobians.is_none() {
@@ -1034,16 +1078,7 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                     // crossed and crossed back between two points of the finest grid
                     break;
                 }
-                // the buffers of the new plan's length, the old plan's put aside
-                let (was, length) = (ws[located_slot].len().checked_div(3 * n).unwrap_or(0), located.len());
-                std::mem::swap(&mut ws[located_slot], &mut spare[was].0);
-                std::mem::swap(&mut corrections[located_slot], &mut spare[was].1);
-                std::mem::swap(&mut ws[located_slot], &mut spare[length].0);
-                std::mem::swap(&mut corrections[located_slot], &mut spare[length].1);
-                if ws[located_slot].len() != 3 * n * length {
-                    ws[located_slot] = DVector::zeros(3 * n * length);
-                    corrections[located_slot] = DVector::zeros(3 * n * length);
-                }
+                size_located(&mut ws[located_slot], &mut corrections[located_slot], &mut spare, n, located.len());
                 located_sensitivities = None;
                 slot = located_slot;
             } else {
@@ -1076,6 +1111,20 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
         start.copy_from_slice(&end);
     }
     Ok(counts)
+}
+
+/// The located slot's buffers (`w`, `correction`) sized for a plan of `length` steps, from the
+/// buffers put aside by plan length (`spare`), where the old plan's go.
+fn size_located(w: &mut DVector<f64>, correction: &mut DVector<f64>, spare: &mut [(DVector<f64>, DVector<f64>)], n: usize, length: usize) {
+    let was = w.len().checked_div(3 * n).unwrap_or(0);
+    std::mem::swap(w, &mut spare[was].0);
+    std::mem::swap(correction, &mut spare[was].1);
+    std::mem::swap(w, &mut spare[length].0);
+    std::mem::swap(correction, &mut spare[length].1);
+    if w.len() != 3 * n * length {
+        *w = DVector::zeros(3 * n * length);
+        *correction = DVector::zeros(3 * n * length);
+    }
 }
 
 /// The local error estimate of each step of an interval below the top level, as a weighted RMS
