@@ -856,8 +856,8 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
         // whether a coarser attempt converged (its solution then predicts this one's)
         let mut coarse_converged = false;
         // where the predictor already crosses a kink, the plan around it from the predictor,
-        // without the attempt at the first level's steps that would find it
-        // whether `ws[0]` holds the predictor (the first attempt then starts from it as it is)
+        // without the attempt at the first level's steps that would find it; `predicted`:
+        // `ws[0]` holds the predictor (the first attempt then starts from it as it is)
         let mut predicted = false;
         if locating && !relaxed && !last_steps.is_empty() {
             resample(&last_w, &last_steps, 1.0, &mut ws[0], &uniform[0], &shape, n);
@@ -873,7 +873,8 @@ pub(crate) fn collocate<S: System + ?Sized>(adapter: &Adapter<S>, rec: &mut Reco
                     true,
                     &unfailed,
                     estimate_split,
-                    &|cells| lins[cells].is_some() || jacobian_age >= CUT_FACTOR_AGE,
+                    // (Jacobians dropped for a refresh are as young as the next ones)
+                    &|cells| lins[cells].is_some() || (jacobians.is_some() && jacobian_age >= CUT_FACTOR_AGE),
                     &mut buffers.stage_y,
                     &mut kinked_cells,
                     &mut located,
