@@ -547,7 +547,7 @@ impl StageSolver {
     }
 }
 
-/// A level's frozen linearisation: `K^-1` at its step length and `h J`.
+/// A step length's frozen linearisation: `K^-1` at that length and `h J`.
 struct Factors {
     /// `K^-1` (its real factor is the error estimate's `M - h gamma0 J`, [`error_estimates`]).
     stages: StageSolver,
@@ -688,7 +688,7 @@ fn factors(lins: &[Option<Factors>], cells: usize) -> &Factors {
 }
 
 /// The Newton correction from the residuals in `c` (replaced by the stage corrections) and `g`
-/// (the input corrections into `du`), each step by its level's factors.
+/// (the input corrections into `du`), each step by its length's factors.
 #[allow(clippy::too_many_arguments)]
 fn solve(
     lins: &[Option<Factors>],
@@ -1128,9 +1128,9 @@ fn size_located(w: &mut DVector<f64>, correction: &mut DVector<f64>, spare: &mut
     }
 }
 
-/// The local error estimate of each step of an interval below the top level, as a weighted RMS
-/// (at most 1 where the step meets the tolerances; 0 for the top level's steps) into `out`,
-/// each step by its level's factors: RADAU5's (Hairer & Wanner, *Solving
+/// The local error estimate of each step of an interval longer than a cell, as a weighted RMS
+/// (at most 1 where the step meets the tolerances; 0 for the finest steps) into `out`, each
+/// step by its length's factors: RADAU5's (Hairer & Wanner, *Solving
 /// ODEs II*, IV.8, (8.19)-(8.20), code `ESTRAD`), the difference between the collocation
 /// solution and an embedded third-order one filtered by `(M - h gamma0 J)^-1`,
 /// ```text
@@ -1241,7 +1241,7 @@ fn resample(src: &[f64], src_steps: &[Step], offset: f64, dst: &mut DVector<f64>
     }
 }
 
-/// Whether a kink of the right-hand side lies inside one of `steps` below the top level (the
+/// Whether a kink of the right-hand side lies inside one of `steps` longer than a cell (the
 /// interval from `t0`, `y0`): the system's [`System::kink_signature`] at one of the step's
 /// stages differs from its start's.
 #[allow(clippy::too_many_arguments)]
@@ -1280,11 +1280,12 @@ fn crosses_kink<S: System + ?Sized>(
 
 /// The refined steps of an interval solved on `steps` (stage increments `w`), into `plan`:
 /// - with `kinks`, the system's kink signature is taken at each point of the finest grid on the
-///   solution's polynomials, and a step that holds a grid cell whose ends differ is split as
-///   `style` says (the cell becomes a step of its own);
+///   solution's polynomials, and a step that holds a grid cell whose ends differ is split around
+///   it: cut at the cell's ends where `one_step` allows each stretch between kinked cells as
+///   one step (its length in cells), else halved and each half split so in turn (the cell
+///   becomes a step of its own);
 /// - a step whose error estimate failed (`failed`) and holds no kink is split into
-///   `estimate_split` steps as equal as the grid allows (or into its cells), and those of them
-///   that hold a kink split further as `style` says;
+///   `estimate_split` steps as equal as the grid allows (or into its cells);
 /// - the others are kept.
 ///
 /// Returns whether a step was split.
@@ -1357,10 +1358,10 @@ fn locate<S: System + ?Sized>(
         let holds_kink = kinked[step.start..step.start + step.cells].iter().any(|&k| k);
         if failed && !holds_kink {
             let parts = estimate_split.min(step.cells);
-            for i in 0..parts {
+            plan.extend((0..parts).map(|i| {
                 let (a, b) = (step.start + step.cells * i / parts, step.start + step.cells * (i + 1) / parts);
-                around_kinks(Step { start: a, cells: b - a }, one_step, kinked, plan);
-            }
+                Step { start: a, cells: b - a }
+            }));
         } else {
             around_kinks(*step, one_step, kinked, plan);
         }
